@@ -1,0 +1,19 @@
+"""airspace: a traffic-scale urban airspace simulator.
+
+Helicopters fly among 3D building meshes; each sees only what its sensors can (line of sight
+through the city), and steers with a pluggable guidance law.
+"""
+
+from __future__ import annotations
+
+__version__ = "0.1.0"
+__all__ = ["__version__", "cpa", "detect_conflicts"]
+
+
+def __getattr__(name: str):
+    # Lazy: importing airspace must not compile numba kernels.
+    if name in ("cpa", "detect_conflicts"):
+        from airspace.kernels import api
+
+        return getattr(api, name)
+    raise AttributeError(f"module 'airspace' has no attribute {name!r}")

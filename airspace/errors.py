@@ -1,0 +1,48 @@
+"""The one exception hierarchy of airspace.
+
+Every ``raise`` in the package uses one of these. The CLI maps :class:`AirspaceError` to one line
+on stderr and exit code 2 (the input is wrong) or 1 (the run failed); anything else is a bug and
+keeps its traceback.
+"""
+
+from __future__ import annotations
+
+
+class AirspaceError(Exception):
+    """Base of every error airspace raises on purpose."""
+
+    exit_code = 1
+
+
+class ConfigError(AirspaceError):
+    """A config or world file is wrong. The message reads ``file:line:col: dotted.path: msg``."""
+
+    exit_code = 2
+
+
+class PluginError(AirspaceError):
+    """A guidance plugin cannot be found, loaded, validated, or misbehaved during a run."""
+
+    exit_code = 2
+
+    def __init__(self, plugin: str, message: str) -> None:
+        super().__init__(f"plugin {plugin!r}: {message}")
+        self.plugin = plugin
+
+
+class ScheduleError(AirspaceError):
+    """The system schedule is inconsistent (cycle, race, unknown edge, bad rate)."""
+
+
+class StaleEntityError(AirspaceError, KeyError):
+    """An entity id refers to an agent that no longer exists."""
+
+
+class AssetError(AirspaceError):
+    """A mesh, GeoJSON or other input asset is missing or malformed."""
+
+    exit_code = 2
+
+
+class CapacityError(AirspaceError):
+    """A fixed-capacity kernel buffer kept overflowing after regrowth."""

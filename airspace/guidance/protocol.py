@@ -1,0 +1,136 @@
+"""Guidance plugin contract, API version 1.
+
+A guidance plugin steers a *group* of agents with one vectorised call per decide step. It never
+sees the World or the truth: it sees its own agents' state and their **tracks** of the others
+(what their sensors observed, dead-reckoned to now). It never loops over agents in Python and
+never keeps the arrays it is handed: the engine reuses them.
+
+Commands are accelerations in the agent's **body axes**, the axes of the paper's laws:
+
+* ``acc_cmd[:, 0]`` along-track (``a_x``, changes speed) [m/s^2];
+* ``acc_cmd[:, 1]`` lateral, positive to the left (``a_y``, turns: ``omega = a_y / V``) [m/s^2];
+* ``acc_cmd[:, 2]`` vertical, positive up [m/s^2].
+
+``out.acc_cmd`` arrives pre-filled with the course-keeping command (``batch.acc_ck``, Eq. 13 of
+the paper plus a vertical altitude-hold loop), so a plugin that writes nothing keeps course. The
+ACT phase clips whatever the plugin writes into the aircraft's flight envelope: plugins may
+command anything finite, the envelope is never trusted to them.
+
+Frames and units: SI, city frame (x east, y north, z up). Headings are counter-clockwise from +x
+(``psi = atan2(vy, vx)``), as in the paper.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, ClassVar, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import BaseModel
+
+from airspace.ecs.column import Col
+
+API_VERSION = 1
+F64 = NDArray[np.float64]
+
+#: Track sources (bit flags in ``Tracks.source``).
+SOURCE_VISUAL = 1
+SOURCE_COOPERATIVE = 2
+
+
+@dataclass(frozen=True, slots=True)
+class Tracks:
+    """What each agent of the batch knows of the others: CSR over batch rows.
+
+    Batch row ``r`` owns entries ``ptr[r]:ptr[r + 1]``; ``owner`` repeats ``r`` for each of its
+    entries, ready for ``np.add.at(acc, owner, x)`` or ``np.maximum.at``. Entries of one owner are
+    sorted by the other's entity id. ``c`` is the total number of entries.
+    """
+
+    ptr: NDArray[np.int64]  # (m + 1,)
+    owner: NDArray[np.int64]  # (c,) batch row that holds the track
+    eid: NDArray[np.int64]  # (c,) entity id of the tracked aircraft
+    pos: F64  # (c, 3) estimated position now (dead-reckoned from the last observation) [m]
+    vel: F64  # (c, 3) last observed velocity [m/s]
+    age_s: F64  # (c,) time since the last observation [s]
+    source: NDArray[np.int8]  # (c,) SOURCE_* bit flags of the observations behind the track
+    cooperative: NDArray[np.bool_]  # (c,) the tracked aircraft has a working transponder
+    priority: NDArray[np.int8]  # (c,) its priority (0 normal; higher gives way less)
+    intent: NDArray[np.int16]  # (c,) its broadcast intent code (cooperative link only; 0 none)
+
+    @property
+    def count(self) -> NDArray[np.int64]:
+        """Number of tracks per batch row, shape (m,)."""
+        return np.diff(self.ptr)
+
+
+@dataclass(frozen=True, slots=True)
+class GuidanceBatch:
+    """Read-only inputs for the m agents one plugin instance steers; row r = one agent."""
+
+    t_s: float  # simulation time [s]
+    dt_s: float  # time until this plugin's next decision [s]
+    eid: NDArray[np.int64]  # (m,) stable entity ids (for logs and tie-breaks, never as rows)
+    pos: F64  # (m, 3) [m]
+    vel: F64  # (m, 3) [m/s]
+    heading_rad: F64  # (m,) body x axis, CCW from +x (kept through hover) [rad]
+    target: F64  # (m, 3) current route waypoint [m]
+    psi_ref_rad: F64  # (m,) course to the target [rad]
+    v_ref_mps: F64  # (m,) reference horizontal speed [m/s]
+    acc_ck: F64  # (m, 3) course-keeping command, body axes [m/s^2]
+    accel_max: F64  # (m,) max horizontal acceleration [m/s^2]
+    v_min: F64  # (m,) min horizontal speed [m/s]
+    v_max: F64  # (m,) max horizontal speed [m/s]
+    climb_max: F64  # (m,) max climb rate [m/s]
+    descent_max: F64  # (m,) max descent rate (positive number) [m/s]
+    turn_rate_max: F64  # (m,) [rad/s]
+    floor_m: F64  # (m,) highest rooftop within the aircraft's clearance radius (0: none) [m]
+    priority: NDArray[np.int8]  # (m,) 0 normal; higher = priority flight (e.g. Doctor-heli)
+    cooperative: NDArray[np.bool_]  # (m,) this aircraft has a working transponder
+    tracks: Tracks
+    state: Mapping[str, np.ndarray]  # this plugin's own per-agent columns, (m, ...), writable
+
+
+@dataclass(frozen=True, slots=True)
+class GuidanceOutput:
+    """Outputs, pre-filled with course keeping. Frozen: write in place (``out.acc_cmd[:] = ...``)."""
+
+    acc_cmd: F64  # (m, 3) body-axis acceleration command [m/s^2]
+    mode: NDArray[np.int8]  # (m,) index into the plugin's ``modes``; pre-filled 0
+    intent: NDArray[np.int16]  # (m,) broadcast on the cooperative link; pre-filled 0
+
+
+@dataclass(frozen=True, slots=True)
+class PluginContext:
+    """What a plugin instance gets once, at construction."""
+
+    rng: np.random.Generator  # this instance's own stream, derived from the run seed
+    city: Any  # read-only geometry service (airspace.city.City) or None
+    log: logging.Logger
+    dt_s: float  # engine time step [s]
+
+
+class Guidance(Protocol):
+    """Instance side: what the DECIDE phase calls."""
+
+    def decide(self, batch: GuidanceBatch, out: GuidanceOutput) -> None: ...
+
+
+class GuidanceClass(Protocol):
+    """Class side: what an ``airspace.guidance`` entry point must resolve to.
+
+    ``modes[0]`` is the mode a row is in when the plugin leaves ``out.mode`` at 0 (by convention
+    ``"course"``: course keeping). Mode names appear in the results tables.
+    """
+
+    name: ClassVar[str]  # equals the entry-point name, e.g. "iafb"
+    api_version: ClassVar[int]
+    summary: ClassVar[str]  # one line for ``airspace plugins``
+    Params: ClassVar[type[BaseModel]]  # validates the fleet's ``guidance_params``
+    state_columns: ClassVar[Mapping[str, Col]]  # per-agent state the engine stores for it
+    modes: ClassVar[tuple[str, ...]]
+
+    def __call__(self, params: BaseModel, ctx: PluginContext) -> Guidance: ...
