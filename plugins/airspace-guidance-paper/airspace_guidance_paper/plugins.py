@@ -1,0 +1,214 @@
+"""The three guidance plugins of the paper, entry-point group ``airspace.guidance``.
+
+* ``iafb``: collision avoidance > information gathering (IAFB) > course keeping (Fig. 1);
+* ``avoidance``: collision avoidance > course keeping (the paper's "w/o IAFB");
+* ``none``: course keeping only (leaves the engine's pre-filled command alone).
+
+Each decides for all of its agents in one vectorised call. They share one implementation
+(:class:`_PaperGuidance`) that differs only by whether the information gathering layer is on.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt
+
+from airspace.ecs.column import Col, col
+from airspace.guidance.protocol import GuidanceBatch, GuidanceOutput, PluginContext
+
+from .avoidance import min_norm_command, risk_constraints, single_command
+from .iafb import iafb_command, next_hold, rearm_threshold
+from .information import InfoRate, ray_fan_info, wall_corner_info, world_to_body
+
+
+class AvoidanceParams(BaseModel):
+    """Collision avoidance (Eqs. 16-25); defaults from ``equations.md`` Section 5."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    r0_m: PositiveFloat = 45.0  # safety range R0: phi(R0) = 1/2 (D3)
+    risk_form: Literal["exponential", "gaussian", "cauchy"] = "exponential"
+    rearm_tcpa_s: float = Field(1.0, ge=0.0)  # A-10: re-engage after a pass only if TCPA > this
+    multi_intruder: Literal["min_norm", "highest_risk"] = "min_norm"
+    max_track_age_s: PositiveFloat = 1.0  # older tracks are no longer "recognised"
+    vertical_window_m: PositiveFloat | None = None  # ignore tracks farther above/below (None: all)
+
+
+class IafbParams(AvoidanceParams):
+    """Avoidance plus information gathering (Eqs. 1-15)."""
+
+    i_r: float = Field(0.9, gt=0.0, le=1.0)  # information acquisition requirement I_R
+    k_e_per_s: PositiveFloat = 0.5  # IAFB gain k_E
+    focus_time_s: PositiveFloat = 12.0  # Delta t: x_P = V0 * Delta t (Eq. 7)
+    theta_p_deg: float = Field(45.0, gt=0.0, lt=90.0)  # half apex angle of the triangle (D2)
+    info_model: Literal["rays", "wall_corner"] = "rays"
+    wall_corner_m: tuple[float, float] = (0.0, 0.0)  # info_model "wall_corner": corner A
+    wall_dir: tuple[float, float] = (0.0, 1.0)  # ... and the direction the wall extends from A
+    n_rays: PositiveInt = 128  # info_model "rays": rays per fan
+    fd_step_s: PositiveFloat = 0.05  # ... finite-difference step of the rate coefficients
+
+
+class NoParams(BaseModel):
+    """``none`` takes no parameters."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+_AVOID_STATE: dict[str, Col] = {
+    "risk": col(np.float64, default=0.0),  # perceived risk: max phi over recognised tracks
+    "tcpa_s": col(np.float64, default=0.0, unit="s"),  # TCPA of that track
+    "ca_hold": col(np.bool_, default=False),  # A-10 re-arm latch
+    "last_mode": col(np.int8, default=0),  # mode of the previous decision
+}
+
+
+class _PaperGuidance:
+    """Shared decide(): avoidance, then (optionally) IAFB, else course keeping."""
+
+    name: ClassVar[str]
+    api_version: ClassVar[int] = 1
+    summary: ClassVar[str]
+    Params: ClassVar[type[BaseModel]]
+    state_columns: ClassVar[dict[str, Col]]
+    modes: ClassVar[tuple[str, ...]]
+    uses_iafb: ClassVar[bool]
+
+    def __init__(self, params: Any, ctx: PluginContext) -> None:
+        self.p = params
+        self.city = ctx.city
+        self._avoid_code = self.modes.index("avoid")
+        self._iafb_code = self.modes.index("iafb") if self.uses_iafb else -1
+
+    # ---------------------------------------------------------------------------------------
+    def _avoidance(self, batch: GuidanceBatch, psi: np.ndarray, hold: np.ndarray):
+        """Risk of every track and the avoidance command per row (Eqs. 16-25)."""
+        p, tr, m = self.p, batch.tracks, batch.pos.shape[0]
+        own = tr.owner
+        rel = tr.pos - batch.pos[own]
+        recognised = tr.age_s <= p.max_track_age_s
+        if p.vertical_window_m is not None:
+            recognised &= np.abs(rel[:, 2]) <= p.vertical_window_m
+        rc = risk_constraints(
+            world_to_body(rel[:, :2], psi[own]),
+            world_to_body(tr.vel[:, :2] - batch.vel[own, :2], psi[own]),
+            p.r0_m,
+            p.risk_form,
+        )
+        risky = recognised & (rc.phi > 0.5)
+        active = risky & (rc.tcpa > rearm_threshold(hold, p.rearm_tcpa_s)[own])
+        passed = np.zeros(m, dtype=bool)
+        np.logical_or.at(passed, own, risky & (rc.tcpa <= 0.0))
+
+        # Perceived risk (Fig. 8) and its TCPA: the riskiest recognised track of each row.
+        perceived = np.where(recognised, rc.phi, 0.0)
+        order = np.lexsort((-perceived, own))
+        first = order[np.r_[True, own[order][1:] != own[order][:-1]]] if own.size else order
+        risk_row, tcpa_row = np.zeros(m), np.zeros(m)
+        risk_row[own[first]] = perceived[first]
+        tcpa_row[own[first]] = np.where(perceived[first] > 0.0, rc.tcpa[first], 0.0)
+
+        a = np.flatnonzero(active)
+        if p.multi_intruder == "min_norm":
+            acc, avoiding = min_norm_command(
+                own[a], rc.c[a], rc.d[a], rc.phi[a], rc.tcpa[a], m
+            )
+        else:  # highest risk first: serve only the riskiest active track
+            o = own[a]
+            pick = np.lexsort((a, rc.tcpa[a], -rc.phi[a], o))
+            top = a[pick[np.r_[True, o[pick][1:] != o[pick][:-1]]]] if a.size else a
+            acc, avoiding = np.zeros((m, 2)), np.zeros(m, dtype=bool)
+            acc[own[top]] = single_command(rc.c[top], rc.d[top])
+            avoiding[own[top]] = True
+        return acc, avoiding, passed, risk_row, tcpa_row
+
+    def _information(self, batch: GuidanceBatch, psi: np.ndarray, v0: np.ndarray) -> InfoRate:
+        """I_L and its rate model with the configured information model."""
+        p = self.p
+        theta = np.deg2rad(p.theta_p_deg)
+        if p.info_model == "wall_corner":
+            return wall_corner_info(
+                batch.pos[:, :2], psi, v0, np.array(p.wall_corner_m), np.array(p.wall_dir),
+                p.focus_time_s, theta,
+            )
+        return ray_fan_info(
+            self.city, batch.pos, psi, v0, p.focus_time_s, theta, p.n_rays, p.fd_step_s
+        )
+
+    # ---------------------------------------------------------------------------------------
+    def decide(self, batch: GuidanceBatch, out: GuidanceOutput) -> None:
+        m = batch.pos.shape[0]
+        if m == 0:
+            return
+        st = batch.state
+        psi = np.asarray(batch.heading_rad, dtype=float)
+        v0 = np.hypot(batch.vel[:, 0], batch.vel[:, 1])
+        hold = st["ca_hold"].astype(bool)
+        was_avoiding = st["last_mode"] == self._avoid_code
+
+        acc_ca, avoiding, passed, risk_row, tcpa_row = self._avoidance(batch, psi, hold)
+        acc = batch.acc_ck[:, :2].copy()
+        mode = np.zeros(m, dtype=np.int8)
+        if self.uses_iafb:
+            info = self._information(batch, psi, v0)
+            acc_ig, on = iafb_command(info, batch.acc_ck[:, :2], self.p.i_r, self.p.k_e_per_s)
+            acc = np.where(on[:, None], acc_ig, acc)
+            mode[on] = self._iafb_code
+            st["il"][:] = info.il
+            st["il_rate_ck"][:] = (
+                info.f0 + info.fx * batch.acc_ck[:, 0] + info.fy * batch.acc_ck[:, 1]
+            )
+        acc = np.where(avoiding[:, None], acc_ca, acc)  # Fig. 1: high risk overrides all
+        mode[avoiding] = self._avoid_code
+
+        out.acc_cmd[:, :2] = acc
+        out.mode[:] = mode
+        st["risk"][:] = risk_row
+        st["tcpa_s"][:] = tcpa_row
+        st["ca_hold"][:] = next_hold(hold, was_avoiding, avoiding, passed)
+        st["last_mode"][:] = mode
+
+
+class IafbGuidance(_PaperGuidance):
+    """Higuchi et al. (2011): avoidance > information amount feedback > course keeping."""
+
+    name: ClassVar[str] = "iafb"
+    summary: ClassVar[str] = "Risk-function avoidance with information amount feedback (IAFB)"
+    Params: ClassVar[type[BaseModel]] = IafbParams
+    state_columns: ClassVar[dict[str, Col]] = {
+        **_AVOID_STATE,
+        "il": col(np.float64, default=1.0),  # information of localization I_L
+        "il_rate_ck": col(np.float64, default=0.0, unit="1/s"),  # dI_L/dt under course keeping
+    }
+    modes: ClassVar[tuple[str, ...]] = ("course", "iafb", "avoid")
+    uses_iafb: ClassVar[bool] = True
+
+
+class AvoidanceGuidance(_PaperGuidance):
+    """Higuchi et al. (2011) without IAFB: risk-function avoidance > course keeping."""
+
+    name: ClassVar[str] = "avoidance"
+    summary: ClassVar[str] = "Risk-function collision avoidance (paper's 'w/o IAFB')"
+    Params: ClassVar[type[BaseModel]] = AvoidanceParams
+    state_columns: ClassVar[dict[str, Col]] = dict(_AVOID_STATE)
+    modes: ClassVar[tuple[str, ...]] = ("course", "avoid")
+    uses_iafb: ClassVar[bool] = False
+
+
+class NoGuidance:
+    """Course keeping only: the engine's pre-filled command is left as it is."""
+
+    name: ClassVar[str] = "none"
+    api_version: ClassVar[int] = 1
+    summary: ClassVar[str] = "Course keeping only (no avoidance, no information gathering)"
+    Params: ClassVar[type[BaseModel]] = NoParams
+    state_columns: ClassVar[dict[str, Col]] = {}
+    modes: ClassVar[tuple[str, ...]] = ("course",)
+
+    def __init__(self, params: NoParams, ctx: PluginContext) -> None:
+        self.p = params
+
+    def decide(self, batch: GuidanceBatch, out: GuidanceOutput) -> None:
+        return None
+
