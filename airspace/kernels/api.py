@@ -1,0 +1,356 @@
+"""Public, validated entry points to the pairwise kernels: CPA, conflict detection, neighbours.
+
+Conventions shared by every function here:
+
+* Arrays are float64 in SI units in the city frame (x east, y north, z up): positions [m],
+  velocities [m/s]. Inputs are copied to contiguous float64 only when needed.
+* A pair is ownship ``o`` and intruder ``i``; separation is lost while the horizontal distance is
+  below ``r_h_m`` **and** the vertical distance is below ``h_m`` (a cylinder of radius ``r_h_m``
+  and half-height ``h_m`` around the ownship, as in BlueSky). States are extrapolated in straight
+  lines.
+* Results are symmetric: swapping own and intruder gives bitwise-identical values.
+* Fixed-capacity kernel outputs that overflow are regrown here (at least 1.5x, or to the exact
+  count the kernel reports); :class:`airspace.errors.CapacityError` is raised if they keep
+  overflowing or would exceed ``max_pairs``.
+
+Python code here is O(1) per call plus numpy on whole arrays; no loop runs over agents or pairs.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from airspace.errors import CapacityError
+from airspace.kernels import broadphase, cpa as _cpa
+
+__all__ = [
+    "Cpa",
+    "Conflicts",
+    "PairConflicts",
+    "conflicts_for_pairs",
+    "cpa",
+    "detect_conflicts",
+    "pairs_within",
+]
+
+_GROWTH = 1.5
+_MAX_TRIES = 4
+_MAX_PAIRS = 1 << 28  # 268 M pairs = 4.3 GB of int64 (i, j): beyond this, refuse
+_EPS = np.finfo(np.float64).eps
+
+
+class Cpa(NamedTuple):
+    """Closest point of approach of k pairs, from :func:`cpa`. All fields are (k,) float64."""
+
+    t_cpa_h_s: np.ndarray  # time of horizontal closest approach, >= 0 [s]
+    d_cpa_h_m: np.ndarray  # horizontal distance at t_cpa_h_s [m]
+    t_cpa_s: np.ndarray  # time of 3D closest approach, >= 0 [s]
+    d_cpa_m: np.ndarray  # 3D distance at t_cpa_s [m]
+    dz_cpa_m: np.ndarray  # vertical distance |dz| at t_cpa_h_s [m]
+
+
+class Conflicts(NamedTuple):
+    """Conflicting pairs from :func:`detect_conflicts`, sorted by ``(i, j)``; all (c,)."""
+
+    i: np.ndarray  # int64 row of the first agent, i < j
+    j: np.ndarray  # int64 row of the second agent
+    t_in_s: np.ndarray  # start of loss of separation, 0 if already lost, <= lookahead [s]
+    t_out_s: np.ndarray  # end of loss of separation, not clipped, may be inf [s]
+    t_cpa_s: np.ndarray  # time of horizontal closest approach, >= 0, not clipped [s]
+    d_cpa_h_m: np.ndarray  # horizontal distance at t_cpa_s [m]
+
+
+class PairConflicts(NamedTuple):
+    """Conflict test of k explicit pairs, from :func:`conflicts_for_pairs`; all (k,)."""
+
+    conflict: np.ndarray  # bool: separation is lost within the look-ahead
+    t_in_s: np.ndarray  # as in Conflicts; inf where conflict is False [s]
+    t_out_s: np.ndarray  # as in Conflicts; -inf where conflict is False [s]
+    t_cpa_s: np.ndarray  # time of horizontal closest approach, >= 0 [s]
+    d_cpa_h_m: np.ndarray  # horizontal distance at t_cpa_s [m]
+
+
+def _states(a: np.ndarray, name: str, k: int | None = None) -> np.ndarray:
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    if a.ndim != 2 or a.shape[1] != 3:
+        raise ValueError(f"{name} must have shape (k, 3), got {a.shape}")
+    if k is not None and a.shape[0] != k:
+        raise ValueError(f"{name} has {a.shape[0]} rows, expected {k} like the first argument")
+    if not np.isfinite(a).all():
+        raise ValueError(f"{name} contains NaN or inf")
+    return a
+
+
+def _positive(x: float, name: str, *, allow_zero: bool = False) -> float:
+    x = float(x)
+    if not math.isfinite(x) or x < 0.0 or (x == 0.0 and not allow_zero):
+        need = ">= 0" if allow_zero else "> 0"
+        raise ValueError(f"{name} must be finite and {need}, got {x}")
+    return x
+
+
+def _capacity(capacity: int | None, estimate: float, max_pairs: int) -> int:
+    if capacity is None:
+        capacity = int(min(estimate, max_pairs))
+    return max(16, int(capacity))
+
+
+def _grow(capacity: int, needed: int, max_pairs: int, what: str) -> int:
+    new = max(int(capacity * _GROWTH) + 1, needed)
+    if new > max_pairs:
+        raise CapacityError(
+            f"{what}: {needed} pairs exceed max_pairs={max_pairs}; pass a larger max_pairs or "
+            "a smaller range"
+        )
+    return new
+
+
+def cpa(p_own: np.ndarray, v_own: np.ndarray, p_intr: np.ndarray, v_intr: np.ndarray) -> Cpa:
+    """Compute the horizontal and 3D closest point of approach of k straight-line pairs.
+
+    Parameters
+    ----------
+    p_own, v_own : (k, 3) float64
+        Ownship positions [m] and velocities [m/s], city frame.
+    p_intr, v_intr : (k, 3) float64
+        Intruder positions [m] and velocities [m/s], row by row with the ownship.
+
+    Returns
+    -------
+    Cpa
+        Named tuple of (k,) float64 arrays: ``t_cpa_h_s`` and ``d_cpa_h_m`` (time [s] and
+        distance [m] of horizontal closest approach), ``t_cpa_s`` and ``d_cpa_m`` (the same in
+        3D), and ``dz_cpa_m`` (absolute vertical separation at ``t_cpa_h_s`` [m]). Times are
+        clamped to 0 when the aircraft diverge (the closest approach is now) or their relative
+        velocity is zero (below 1e-9 m/s); they are not limited by any look-ahead. Swapping own
+        and intruder gives identical results.
+
+    Raises
+    ------
+    ValueError
+        If an array is not (k, 3), the row counts differ, or a value is not finite.
+
+    Examples
+    --------
+    >>> r = cpa([[0, 0, 100]], [[20, 0, 0]], [[1000, 0, 100]], [[-20, 0, 0]])
+    >>> float(r.t_cpa_h_s[0]), float(r.d_cpa_h_m[0])
+    (25.0, 0.0)
+    """
+    p_own = _states(p_own, "p_own")
+    k = p_own.shape[0]
+    v_own, p_intr, v_intr = (
+        _states(a, name, k) for a, name in ((v_own, "v_own"), (p_intr, "p_intr"), (v_intr, "v_intr"))
+    )
+    out = Cpa(*(np.empty(k) for _ in range(5)))
+    _cpa.cpa_states(p_own, v_own, p_intr, v_intr, *out)
+    return out
+
+
+def conflicts_for_pairs(
+    p_own: np.ndarray,
+    v_own: np.ndarray,
+    p_intr: np.ndarray,
+    v_intr: np.ndarray,
+    r_h_m: float,
+    h_m: float,
+    lookahead_s: float,
+) -> PairConflicts:
+    """Test k explicit (own, intruder) state pairs for a conflict within the look-ahead.
+
+    Meant for tracks (what agents believe), where each pair carries its own states and no row
+    is shared. The semantics are those of :func:`detect_conflicts`.
+
+    Parameters
+    ----------
+    p_own, v_own : (k, 3) float64
+        Ownship positions [m] and velocities [m/s], city frame.
+    p_intr, v_intr : (k, 3) float64
+        Intruder positions [m] and velocities [m/s], row by row with the ownship.
+    r_h_m : float
+        Horizontal separation radius [m], > 0.
+    h_m : float
+        Vertical separation half-height [m], > 0.
+    lookahead_s : float
+        Look-ahead horizon [s], >= 0.
+
+    Returns
+    -------
+    PairConflicts
+        Named tuple of (k,) arrays: ``conflict`` (bool), ``t_in_s`` (start of loss of
+        separation, 0 if already lost, inf where no conflict), ``t_out_s`` (end, not clipped to
+        the look-ahead, inf if it never ends, -inf where no conflict), ``t_cpa_s`` and
+        ``d_cpa_h_m`` (horizontal closest approach, time clamped to >= 0 and not clipped), all
+        float64 in [s] and [m].
+
+    Raises
+    ------
+    ValueError
+        On a bad shape, a non-finite value, or a non-positive radius or height.
+    """
+    p_own = _states(p_own, "p_own")
+    k = p_own.shape[0]
+    v_own, p_intr, v_intr = (
+        _states(a, name, k) for a, name in ((v_own, "v_own"), (p_intr, "p_intr"), (v_intr, "v_intr"))
+    )
+    r_h, h = _positive(r_h_m, "r_h_m"), _positive(h_m, "h_m")
+    look = _positive(lookahead_s, "lookahead_s", allow_zero=True)
+    # Rows 0..k-1 are ownships and k..2k-1 intruders: one indexed kernel serves both entry points.
+    pos, vel = np.concatenate((p_own, p_intr)), np.concatenate((v_own, v_intr))
+    own = np.arange(k, dtype=np.int64)
+    out = PairConflicts(np.empty(k, np.bool_), *(np.empty(k) for _ in range(4)))
+    _cpa.conflicts_indexed(pos, vel, own, own + k, r_h, h, look, *out)
+    return out
+
+
+def detect_conflicts(
+    pos: np.ndarray,
+    vel: np.ndarray,
+    r_h_m: float,
+    h_m: float,
+    lookahead_s: float,
+    *,
+    capacity: int | None = None,
+    max_pairs: int = _MAX_PAIRS,
+) -> Conflicts:
+    """Find every pair of agents that loses separation within the look-ahead.
+
+    A pair ``(i, j)`` is in conflict when, extrapolating both in straight lines, there is a time
+    ``t`` with ``t_in_s <= lookahead_s`` at which their horizontal distance is below ``r_h_m``
+    and their vertical distance below ``h_m`` (strictly: exactly tangent is no conflict). Pairs
+    already in loss of separation have ``t_in_s = 0``. Candidates come from a sort-and-sweep over
+    each agent's swept box (its straight path over the look-ahead, inflated by ``r_h_m / 2`` and
+    ``h_m / 2``), so the cost grows with the pairs that can meet, not with n^2, and no n x n
+    array is built.
+
+    Parameters
+    ----------
+    pos : (n, 3) float64
+        Positions [m], city frame.
+    vel : (n, 3) float64
+        Velocities [m/s].
+    r_h_m : float
+        Horizontal separation radius [m], > 0.
+    h_m : float
+        Vertical separation half-height [m], > 0.
+    lookahead_s : float
+        Look-ahead horizon [s], >= 0.
+    capacity : int, optional
+        Initial size of the conflict buffer; defaults to ``2 n + 64``. It grows when exceeded.
+    max_pairs : int, optional
+        Largest buffer to allocate before raising :class:`~airspace.errors.CapacityError`.
+
+    Returns
+    -------
+    Conflicts
+        Named tuple of (c,) arrays sorted by ``(i, j)``: ``i``, ``j`` (int64 rows, ``i < j``),
+        ``t_in_s`` (start of loss of separation [s], in ``[0, lookahead_s]``), ``t_out_s`` (true
+        exit time [s], **not** clipped to the look-ahead; inf when the pair never separates
+        because its relative velocity is zero), ``t_cpa_s`` (time of *horizontal* closest
+        approach [s], clamped to >= 0, not clipped) and ``d_cpa_h_m`` (horizontal distance at
+        ``t_cpa_s`` [m]). The result does not depend on the order of the agents, up to the
+        renumbering of ``i`` and ``j``.
+
+    Raises
+    ------
+    ValueError
+        On a bad shape, a non-finite value, or a non-positive radius or height.
+    CapacityError
+        If the number of conflicts exceeds ``max_pairs``.
+
+    Examples
+    --------
+    >>> c = detect_conflicts([[0, 0, 100], [1000, 0, 100]], [[20, 0, 0], [-20, 0, 0]],
+    ...                      r_h_m=100.0, h_m=30.0, lookahead_s=60.0)
+    >>> c.i.tolist(), c.j.tolist(), c.t_in_s.tolist(), c.t_cpa_s.tolist()
+    ([0], [1], [22.5], [25.0])
+    """
+    pos = _states(pos, "pos")
+    n = pos.shape[0]
+    vel = _states(vel, "vel", n)
+    r_h, h = _positive(r_h_m, "r_h_m"), _positive(h_m, "h_m")
+    look = _positive(lookahead_s, "lookahead_s", allow_zero=True)
+    # Pad a little beyond r/2 so that rounding in the box bounds can never drop a pair the
+    # narrow phase would call a conflict.
+    scale = float(np.abs(pos).max(initial=0.0) + look * np.abs(vel).max(initial=0.0))
+    pad_h = 0.5 * r_h * (1.0 + 1e-9) + 64.0 * _EPS * scale
+    pad_v = 0.5 * h * (1.0 + 1e-9) + 64.0 * _EPS * scale
+    cap = _capacity(capacity, 2 * n + 64, max_pairs)
+    for _ in range(_MAX_TRIES):
+        out = Conflicts(np.empty(cap, np.int64), np.empty(cap, np.int64), *(np.empty(cap) for _ in range(4)))
+        c = _cpa.sweep_conflicts(pos, vel, r_h, h, look, pad_h, pad_v, *out)
+        if c <= cap:
+            break
+        cap = _grow(cap, c, max_pairs, "detect_conflicts")
+    else:
+        raise CapacityError(f"detect_conflicts: conflict buffer kept overflowing ({c} > {cap})")
+    order = np.argsort(out.i[:c] * np.int64(n) + out.j[:c], kind="stable")
+    return Conflicts(*(a[:c][order] for a in out))
+
+
+def pairs_within(
+    pos: np.ndarray,
+    r_m: float,
+    *,
+    horizontal: bool = True,
+    capacity: int | None = None,
+    max_pairs: int = _MAX_PAIRS,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Find all unordered pairs of points closer than a range, through a cell list.
+
+    Parameters
+    ----------
+    pos : (n, 3) float64
+        Positions [m], city frame.
+    r_m : float
+        Range [m], >= 0; a pair is kept when its distance is strictly below it.
+    horizontal : bool, optional
+        Use the horizontal (x, y) distance (default), else the 3D distance.
+    capacity : int, optional
+        Initial size of the pair buffer, e.g. the previous step's count times 1.2. The default
+        assumes uniform density over the bounding box. One extra pass runs when it is too small.
+    max_pairs : int, optional
+        Largest buffer to allocate before raising :class:`~airspace.errors.CapacityError`.
+
+    Returns
+    -------
+    i, j : (p,) int64
+        Rows of each pair, ``i < j``, sorted by ``(i, j)``.
+
+    Raises
+    ------
+    ValueError
+        On a bad shape, a non-finite position, or a negative or non-finite range.
+    CapacityError
+        If the number of pairs exceeds ``max_pairs``.
+
+    Examples
+    --------
+    >>> i, j = pairs_within([[0, 0, 0], [50, 0, 900], [500, 0, 0]], 100.0)
+    >>> i.tolist(), j.tolist()
+    ([0], [1])
+    """
+    pos = _states(pos, "pos")
+    n = pos.shape[0]
+    r = _positive(r_m, "r_m", allow_zero=True)
+    if n < 2 or r == 0.0:
+        return np.empty(0, np.int64), np.empty(0, np.int64)
+    lo, hi = pos[:, :2].min(axis=0), pos[:, :2].max(axis=0)
+    ext = float((hi - lo).max())
+    # Cells of edge r with a 3 x 3 stencil. Grow the cell by a few ulps of the coordinates so a
+    # rounding error in floor((x - x0) / cell) cannot put two points closer than r three cells
+    # apart, and cap the grid at 2^24 cells per axis so the int64 cell key cannot overflow.
+    scale = float(np.abs(pos[:, :2]).max())
+    cell = max(r * (1.0 + 1e-9) + 64.0 * _EPS * scale, ext / float(1 << 24))
+    area = float(np.prod(hi - lo + r))
+    estimate = 1.25 * 0.5 * n * (n - 1) * min(1.0, math.pi * r * r / area) + n
+    cap = _capacity(capacity, estimate, max_pairs)
+    for _ in range(_MAX_TRIES):
+        out_i, out_j = np.empty(cap, np.int64), np.empty(cap, np.int64)
+        c = broadphase.cell_pairs(pos, r, bool(horizontal), 1, cell, out_i, out_j)
+        if c <= cap:
+            return out_i[:c], out_j[:c]
+        cap = _grow(cap, c, max_pairs, "pairs_within")
+    raise CapacityError(f"pairs_within: pair buffer kept overflowing ({c} > {cap})")

@@ -1,0 +1,82 @@
+"""Cell-list neighbour search: all pairs of points closer than a range, without N x N arrays.
+
+Used for sensor ranges (which agents can see which), where the pair count is large (millions at
+n = 10,000 and a 10 km range) and must come out sorted and deterministic. The swept-box broad
+phase of conflict detection is fused with its narrow phase in :mod:`airspace.kernels.cpa`.
+
+Pure numba on float64 arrays, serial (the output is written at a running offset, which threads
+could not share deterministically). Imports nothing from World, config or plugins.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+
+@nb.njit(cache=True)
+def cell_pairs(pos, r, horizontal, m, cell, out_i, out_j):
+    """Write all pairs ``i < j`` closer than ``r`` to the outputs; return their count.
+
+    Parameters
+    ----------
+    pos : (n, 3) float64
+        Positions [m].
+    r : float
+        Range [m]; pairs with distance strictly below it are kept.
+    horizontal : bool
+        Horizontal (x, y) distance if true, else 3D distance.
+    m : int
+        Stencil half-width in cells; requires ``m * cell >= r`` (with margin for rounding).
+    cell : float
+        Cell edge [m] of the horizontal grid.
+    out_i, out_j : (cap,) int64
+        Output rows. Pairs are written sorted by ``(i, j)``. Past ``cap`` they are counted, not
+        written, so the caller can regrow once to the exact size.
+    """
+    n = pos.shape[0]
+    x0, y0 = math.inf, math.inf
+    for a in range(n):
+        x0 = min(x0, pos[a, 0])
+        y0 = min(y0, pos[a, 1])
+    cx = np.empty(n, np.int64)
+    cy = np.empty(n, np.int64)
+    for a in range(n):
+        cx[a] = np.int64(math.floor((pos[a, 0] - x0) / cell))
+        cy[a] = np.int64(math.floor((pos[a, 1] - y0) / cell))
+    # Key = cx * ny + cy with m cells of padding in y, so a stencil row never wraps into the
+    # next column; the cells (cx + dx, cy - m .. cy + m) are then one contiguous key range.
+    ny = cy.max() + 1 + 2 * m
+    key = cx * ny + cy + m
+    order = np.argsort(key, kind="mergesort")  # stable: ascending row within a cell
+    skey = key[order]
+    sx, sy, sz = pos[order, 0], pos[order, 1], pos[order, 2]
+    r2 = r * r
+    cap = out_i.shape[0]
+    c = 0
+    for i in range(n):
+        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+        start = c
+        for dx in range(-m, m + 1):
+            k0 = (cx[i] + dx) * ny + cy[i]
+            lo = np.searchsorted(skey, k0, side="left")
+            hi = np.searchsorted(skey, k0 + 2 * m, side="right")
+            for s in range(lo, hi):
+                j = order[s]
+                if j <= i:
+                    continue
+                ex, ey = sx[s] - xi, sy[s] - yi
+                d2 = ex * ex + ey * ey
+                if not horizontal:
+                    ez = sz[s] - zi
+                    d2 += ez * ez
+                if d2 < r2:
+                    if c < cap:
+                        out_i[c] = i
+                        out_j[c] = j
+                    c += 1
+        if c <= cap:
+            out_j[start:c].sort()
+    return c

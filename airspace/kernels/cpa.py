@@ -1,0 +1,204 @@
+"""Closest point of approach (CPA) and cylinder conflict kernels for straight-line tracks.
+
+Every kernel here is a pure numba function on float64 arrays in SI units (city frame, z up). They
+write one output slot per pair, so the ``prange`` loops are deterministic, and they never raise on
+data. The public, validated entry points are in :mod:`airspace.kernels.api`.
+
+Geometry of one pair, ownship ``o`` and intruder ``i``: relative position ``r = p_i - p_o`` and
+relative velocity ``v = v_i - v_o``. Separation is lost while the horizontal distance
+``|r_xy + v_xy t| < r_h`` **and** the vertical distance ``|r_z + v_z t| < h`` (BlueSky's protected
+zone: radius ``r_h``, half-height ``h``). Swapping own and intruder negates ``r`` and ``v``
+exactly in IEEE arithmetic, and every formula below is even in ``(r, v)``, so all results are
+bitwise symmetric in the pair order. This is why ``fastmath`` stays off: it would allow
+contractions and reassociations that break that symmetry.
+
+The fused detection kernel :func:`sweep_conflicts` lives here, not in ``broadphase.py``, on
+purpose: numba's on-disk cache only watches the file that defines a kernel, so a kernel calling
+helpers from another file would keep running stale code after that file is edited.
+
+Imports nothing from World, config or plugins.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+# Relative speeds below 1e-9 m/s count as zero: the time of closest approach is then undefined
+# (t = x / 0), and the pair keeps its present geometry for ever.
+_VV_EPS = 1e-18  # (m/s)^2
+_VZ_EPS = 1e-9  # m/s
+
+
+@nb.njit(cache=True)
+def pair_cpa(rx, ry, rz, vx, vy, vz):
+    """Return ``(t_h, d_h, t_3d, d_3d, dz_h)`` for one pair; times clamped to >= 0 [s, m]."""
+    vv = vx * vx + vy * vy
+    rv = rx * vx + ry * vy
+    t_h = -rv / vv if (vv > _VV_EPS and rv < 0.0) else 0.0
+    # Evaluate the separation vector at t instead of using rr - rv^2/vv, which cancels
+    # catastrophically for far-apart aircraft with a small miss distance.
+    ex, ey = rx + vx * t_h, ry + vy * t_h
+    d_h = math.sqrt(ex * ex + ey * ey)
+    dz_h = abs(rz + vz * t_h)
+
+    vv3 = vv + vz * vz
+    rv3 = rv + rz * vz
+    t_3 = -rv3 / vv3 if (vv3 > _VV_EPS and rv3 < 0.0) else 0.0
+    ex, ey, ez = rx + vx * t_3, ry + vy * t_3, rz + vz * t_3
+    d_3 = math.sqrt(ex * ex + ey * ey + ez * ez)
+    return t_h, d_h, t_3, d_3, dz_h
+
+
+@nb.njit(cache=True)
+def pair_loss_interval(rx, ry, rz, vx, vy, vz, r_h, h):
+    """Return ``(t_in, t_out)`` of the open loss-of-separation interval, unclipped [s].
+
+    ``t_in >= t_out`` means separation is never lost (``(inf, -inf)`` when either axis never
+    overlaps). ``-inf``/``inf`` ends mean the overlap has no start/end (zero relative speed).
+    """
+    inf = math.inf
+    vv = vx * vx + vy * vy
+    if vv > _VV_EPS:
+        ts = -(rx * vx + ry * vy) / vv  # unclamped horizontal CPA time
+        ex, ey = rx + vx * ts, ry + vy * ts
+        d2 = ex * ex + ey * ey
+        r2 = r_h * r_h
+        if d2 < r2:
+            half = math.sqrt((r2 - d2) / vv)
+            h_in, h_out = ts - half, ts + half
+        else:
+            h_in, h_out = inf, -inf
+    elif rx * rx + ry * ry < r_h * r_h:
+        h_in, h_out = -inf, inf
+    else:
+        h_in, h_out = inf, -inf
+
+    if abs(vz) > _VZ_EPS:
+        a = (-h - rz) / vz
+        b = (h - rz) / vz
+        v_in, v_out = min(a, b), max(a, b)
+    elif abs(rz) < h:
+        v_in, v_out = -inf, inf
+    else:
+        v_in, v_out = inf, -inf
+    return max(h_in, v_in), min(h_out, v_out)
+
+
+@nb.njit(cache=True)
+def _pair_conflict(rx, ry, rz, vx, vy, vz, r_h, h, lookahead):
+    """Return ``(conflict, t_in, t_out, t_cpa_h, d_cpa_h)`` for one pair."""
+    t_in, t_out = pair_loss_interval(rx, ry, rz, vx, vy, vz, r_h, h)
+    t_in = max(t_in, 0.0)  # already in loss of separation: the conflict starts now
+    conflict = t_in < t_out and t_in <= lookahead
+    vv = vx * vx + vy * vy
+    rv = rx * vx + ry * vy
+    t_c = -rv / vv if (vv > _VV_EPS and rv < 0.0) else 0.0
+    ex, ey = rx + vx * t_c, ry + vy * t_c
+    if not conflict:
+        t_in, t_out = math.inf, -math.inf
+    return conflict, t_in, t_out, t_c, math.sqrt(ex * ex + ey * ey)
+
+
+@nb.njit(parallel=True, cache=True)
+def cpa_states(p_own, v_own, p_intr, v_intr, t_h, d_h, t_3, d_3, dz_h):
+    """Fill the (k,) outputs with the CPA of k explicit (own, intruder) state pairs."""
+    for k in nb.prange(p_own.shape[0]):  # each k writes only slot k
+        t_h[k], d_h[k], t_3[k], d_3[k], dz_h[k] = pair_cpa(
+            p_intr[k, 0] - p_own[k, 0],
+            p_intr[k, 1] - p_own[k, 1],
+            p_intr[k, 2] - p_own[k, 2],
+            v_intr[k, 0] - v_own[k, 0],
+            v_intr[k, 1] - v_own[k, 1],
+            v_intr[k, 2] - v_own[k, 2],
+        )
+
+
+@nb.njit(parallel=True, cache=True)
+def conflicts_indexed(
+    pos, vel, own, intr, r_h, h, lookahead, conflict, t_in, t_out, t_cpa, d_cpa_h
+):
+    """Fill the (p,) outputs for the row pairs ``(own[k], intr[k])`` of ``pos``/``vel``."""
+    for k in nb.prange(own.shape[0]):  # each k writes only slot k
+        a, b = own[k], intr[k]
+        conflict[k], t_in[k], t_out[k], t_cpa[k], d_cpa_h[k] = _pair_conflict(
+            pos[b, 0] - pos[a, 0],
+            pos[b, 1] - pos[a, 1],
+            pos[b, 2] - pos[a, 2],
+            vel[b, 0] - vel[a, 0],
+            vel[b, 1] - vel[a, 1],
+            vel[b, 2] - vel[a, 2],
+            r_h,
+            h,
+            lookahead,
+        )
+
+
+@nb.njit(cache=True)
+def sweep_conflicts(
+    pos, vel, r_h, h, lookahead, pad_h, pad_v, out_i, out_j, t_in, t_out, t_cpa, d_cpa_h
+):
+    """Find all conflicting pairs with a sort-and-sweep over swept boxes; return their count.
+
+    Each agent's axis-aligned box covers its straight path over ``[0, lookahead]``, inflated by
+    ``pad_h`` horizontally and ``pad_v`` vertically (at least ``r_h / 2`` and ``h / 2``: two
+    agents closer than ``r_h`` have boxes that overlap). Boxes are swept along x; pairs whose
+    boxes overlap on all three axes go through the narrow phase, and conflicts are written to
+    the fixed-capacity outputs (``i < j``, in sweep order, not sorted). When more conflicts exist
+    than the outputs hold, the excess is counted but not written; the caller compares the
+    returned count with the capacity.
+    """
+    n = pos.shape[0]
+    xlo, xhi = np.empty(n), np.empty(n)
+    for a in range(n):
+        x1 = pos[a, 0] + vel[a, 0] * lookahead
+        xlo[a] = min(pos[a, 0], x1) - pad_h
+        xhi[a] = max(pos[a, 0], x1) + pad_h
+    order = np.argsort(xlo, kind="mergesort")
+    # Sorted, contiguous copies so the inner loop streams through memory.
+    sxlo, sxhi = xlo[order], xhi[order]
+    sylo, syhi, szlo, szhi = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    sp, sv = np.empty((n, 3)), np.empty((n, 3))
+    for s in range(n):
+        a = order[s]
+        for d in range(3):
+            sp[s, d] = pos[a, d]
+            sv[s, d] = vel[a, d]
+        y1 = pos[a, 1] + vel[a, 1] * lookahead
+        z1 = pos[a, 2] + vel[a, 2] * lookahead
+        sylo[s] = min(pos[a, 1], y1) - pad_h
+        syhi[s] = max(pos[a, 1], y1) + pad_h
+        szlo[s] = min(pos[a, 2], z1) - pad_v
+        szhi[s] = max(pos[a, 2], z1) + pad_v
+
+    cap = out_i.shape[0]
+    c = 0
+    for s in range(n):
+        x_end, y0, y1, z0, z1 = sxhi[s], sylo[s], syhi[s], szlo[s], szhi[s]
+        for u in range(s + 1, n):
+            if sxlo[u] > x_end:
+                break
+            if sylo[u] > y1 or syhi[u] < y0 or szlo[u] > z1 or szhi[u] < z0:
+                continue
+            # Narrow phase oriented from the lower row, so values do not depend on sweep order.
+            a, b = order[s], order[u]
+            lo, hi = (s, u) if a < b else (u, s)
+            hit, ti, to, tc, dc = _pair_conflict(
+                sp[hi, 0] - sp[lo, 0],
+                sp[hi, 1] - sp[lo, 1],
+                sp[hi, 2] - sp[lo, 2],
+                sv[hi, 0] - sv[lo, 0],
+                sv[hi, 1] - sv[lo, 1],
+                sv[hi, 2] - sv[lo, 2],
+                r_h,
+                h,
+                lookahead,
+            )
+            if hit:
+                if c < cap:
+                    out_i[c], out_j[c] = min(a, b), max(a, b)
+                    t_in[c], t_out[c], t_cpa[c], d_cpa_h[c] = ti, to, tc, dc
+                c += 1
+    return c
