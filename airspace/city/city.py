@@ -1,0 +1,493 @@
+"""``City``: the buildings of one world and every geometry query against them.
+
+One mesh of all buildings feeds the ray backend (Embree or numpy); per-building arrays
+(footprints, base and roof heights) feed a shapely STRtree for footprint queries; a 2.5-D height
+grid answers rooftop corridor maxima; python-fcl answers clearance at low rates. All queries take
+whole batches. Built by :func:`airspace.city.build.build_city`; must not import the engine.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import warnings
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+import shapely
+from numpy.typing import NDArray
+
+from airspace.city.geodesy import LocalProjection
+from airspace.city.grid import HeightGrid, build_height_grid
+from airspace.city.rays import EmbreeRays, NoRays, NumpyRays, embree_available
+from airspace.errors import ConfigError
+
+if TYPE_CHECKING:
+    import trimesh
+
+    from airspace.city.clearance import FclClearance
+
+__all__ = ["City", "CityData"]
+
+log = logging.getLogger(__name__)
+
+F64 = NDArray[np.float64]
+BOOL = NDArray[np.bool_]
+
+Backend = Literal["embree", "numpy"]
+
+#: Directions are perturbed off the vertical for parity counts, so no ray runs inside a wall.
+_PARITY_DIR = np.array([1.3e-3, 0.7e-3, 1.0]) / np.linalg.norm([1.3e-3, 0.7e-3, 1.0])
+#: tfar given to Embree for "infinite" rays [m]; float32-safe.
+_FAR_M = 1.0e9
+
+
+@dataclass(frozen=True)
+class CityData:
+    """Everything a world source produces; the input of :class:`City`."""
+
+    kind: str  # world kind ("procedural", "geojson", ...)
+    source: str  # path of the input file, or "procedural"/"boxes"/"none"
+    vertices: F64  # (V, 3) mesh vertices [m]
+    faces: NDArray[np.int64]  # (F, 3) triangles, contiguous per building
+    face_building: NDArray[np.int64]  # (F,) building of each face, non-decreasing
+    base_m: F64  # (b,) lowest z of each building [m]
+    heights_m: F64  # (b,) roof z of each building [m]
+    footprints: list[shapely.Polygon]  # b footprints (exact for extruded kinds)
+    extruded: bool  # footprints x [base, top] describe the buildings exactly
+    bounds: F64  # (2, 3) world extent [m]
+    origin: tuple[float, float, float]  # lat_deg, lon_deg, h_m of the frame origin
+    helipads: F64 = field(default_factory=lambda: np.zeros((0, 3)))  # (h, 3) [m]
+    helipad_names: tuple[str, ...] = ()
+    names: tuple[str, ...] = ()  # b building names, "" when unnamed
+    defaults_applied: int = 0  # buildings that got the default height
+    ground_z_m: float = 0.0
+    height_grid_cell_m: float = 5.0
+
+
+class City:
+    """Read-only geometry of one world; implements :class:`airspace.city.protocol.Geometry`.
+
+    Parameters
+    ----------
+    data : CityData
+        Arrays from a world source.
+    backend : {"embree", "numpy"}
+        Ray backend. ``"embree"`` falls back to ``"numpy"`` with a warning when embreex is
+        missing.
+    """
+
+    def __init__(self, data: CityData, backend: Backend = "embree") -> None:
+        if backend not in ("embree", "numpy"):
+            raise ConfigError(f"city backend: unknown {backend!r}; use 'embree' or 'numpy'")
+        self._data = data
+        self.bounds: F64 = np.asarray(data.bounds, dtype=np.float64)
+        self.helipads: F64 = np.asarray(data.helipads, dtype=np.float64).reshape(-1, 3)
+        self.helipad_names: tuple[str, ...] = data.helipad_names
+        self.heights_m: F64 = np.asarray(data.heights_m, dtype=np.float64)
+        self.base_m: F64 = np.asarray(data.base_m, dtype=np.float64)
+        self.footprints: list[shapely.Polygon] = list(data.footprints)
+        self.names: tuple[str, ...] = data.names or ("",) * len(self.heights_m)
+        self.kind = data.kind
+        self.source = data.source
+        self.defaults_applied = int(data.defaults_applied)
+        self.ground_z_m = float(data.ground_z_m)
+        self.origin = data.origin
+        self._proj = LocalProjection(data.origin[0], data.origin[1])
+        if len(data.faces) == 0:
+            self._rays: EmbreeRays | NumpyRays | NoRays = NoRays()
+        elif backend == "embree" and embree_available():
+            self._rays = EmbreeRays(data.vertices, data.faces)
+        else:
+            if backend == "embree":
+                warnings.warn(
+                    "embreex is not installed: using the slow numpy ray backend "
+                    "(pip install embreex)",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
+            self._rays = NumpyRays(data.vertices, data.faces, data.face_building)
+        self.backend: str = self._rays.name
+        self._tree = shapely.STRtree(np.asarray(self.footprints, dtype=object))
+        self._fcl: FclClearance | None = None
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def building_count(self) -> int:
+        """Number of buildings."""
+        return len(self.heights_m)
+
+    @property
+    def vertices(self) -> F64:
+        """(V, 3) float64 mesh vertices [m]."""
+        return self._data.vertices
+
+    @property
+    def faces(self) -> NDArray[np.int64]:
+        """(F, 3) int64 mesh triangles."""
+        return self._data.faces
+
+    @property
+    def face_building(self) -> NDArray[np.int64]:
+        """(F,) int64 building index of each triangle."""
+        return self._data.face_building
+
+    @property
+    def triangle_count(self) -> int:
+        """Number of triangles of the city mesh."""
+        return len(self._data.faces)
+
+    @property
+    def extruded(self) -> bool:
+        """Whether footprints and heights describe the buildings exactly (not a free mesh)."""
+        return self._data.extruded
+
+    @cached_property
+    def mesh(self) -> trimesh.Trimesh:
+        """The city as one ``trimesh.Trimesh`` (not processed: vertices as built)."""
+        import trimesh
+
+        return trimesh.Trimesh(self._data.vertices, self._data.faces, process=False)
+
+    @cached_property
+    def content_hash(self) -> str:
+        """sha256 hex digest of the vertex (float64) and face (int64) bytes."""
+        h = hashlib.sha256()
+        h.update(np.ascontiguousarray(self._data.vertices, dtype="<f8").tobytes())
+        h.update(np.ascontiguousarray(self._data.faces, dtype="<i8").tobytes())
+        return h.hexdigest()
+
+    @cached_property
+    def height_grid(self) -> HeightGrid:
+        """Conservative 2.5-D rooftop grid over the world extent and every building."""
+        lo = self.bounds[0, :2].copy()
+        hi = self.bounds[1, :2].copy()
+        if len(self._data.vertices):
+            lo = np.minimum(lo, self._data.vertices[:, :2].min(axis=0))
+            hi = np.maximum(hi, self._data.vertices[:, :2].max(axis=0))
+        return build_height_grid(
+            self._data.vertices[self._data.faces],
+            lo,
+            hi,
+            self._data.height_grid_cell_m,
+            self.ground_z_m,
+        )
+
+    # ------------------------------------------------------------------ frame
+    def to_latlon(self, x: F64, y: F64) -> F64:
+        """City frame (k,), (k,) [m] -> (k, 2) latitude, longitude [deg] (WGS84)."""
+        return self._proj.to_latlon(x, y)
+
+    def from_latlon(self, lat_deg: F64, lon_deg: F64) -> F64:
+        """Latitude, longitude (k,), (k,) [deg] -> (k, 2) city frame x, y [m]."""
+        return self._proj.from_latlon(lat_deg, lon_deg)
+
+    # ------------------------------------------------------------------ rays
+    def occluded(self, a: F64, b: F64) -> BOOL:
+        """Whether each segment ``a[i]`` -> ``b[i]`` touches a building.
+
+        Parameters
+        ----------
+        a, b : (k, 3) float64
+            Segment ends [m]. Zero-length segments are never occluded.
+
+        Returns
+        -------
+        (k,) bool
+        """
+        a = np.asarray(a, dtype=np.float64).reshape(-1, 3)
+        d = np.asarray(b, dtype=np.float64).reshape(-1, 3) - a
+        length = np.linalg.norm(d, axis=1)
+        valid = length > 0.0
+        dirs = np.divide(d, length[:, None], out=np.zeros_like(d), where=valid[:, None])
+        dirs[~valid, 2] = 1.0
+        out = np.zeros(len(a), dtype=bool)
+        if valid.all():
+            return self._rays.any_hit(a, dirs, length)
+        out[valid] = self._rays.any_hit(a[valid], dirs[valid], length[valid])
+        return out
+
+    def ray_distance(self, origins: F64, dirs: F64, tmax: float | F64) -> F64:
+        """Distance to the first building along each ray, up to ``tmax``.
+
+        Parameters
+        ----------
+        origins : (k, 3) float64
+            Ray origins [m].
+        dirs : (k, 3) float64
+            Directions (normalised here; zero vectors hit nothing).
+        tmax : float or (k,) float64
+            Maximum distance [m]; may be ``inf``.
+
+        Returns
+        -------
+        (k,) float64
+            Distance [m], ``inf`` where nothing is hit within ``tmax``.
+        """
+        o = np.asarray(origins, dtype=np.float64).reshape(-1, 3)
+        d = np.asarray(dirs, dtype=np.float64).reshape(-1, 3)
+        norm = np.linalg.norm(d, axis=1)
+        tm = np.broadcast_to(np.asarray(tmax, dtype=np.float64), (len(o),))
+        tm = np.minimum(tm, _FAR_M)
+        valid = (norm > 0.0) & (tm > 0.0)
+        out = np.full(len(o), np.inf)
+        if not valid.any():
+            return out
+        dn = d[valid] / norm[valid, None]
+        t, _ = self._rays.first_hit(o[valid], dn, tm[valid])
+        out[valid] = t
+        return out
+
+    # ------------------------------------------------------------------ footprints
+    def inside(self, points: F64) -> BOOL:
+        """Whether each point is inside (or on the surface of) a building.
+
+        Extruded worlds: footprint index plus height test, exact. Mesh worlds: ray parity.
+
+        Parameters
+        ----------
+        points : (k, 3) float64
+            Points [m].
+
+        Returns
+        -------
+        (k,) bool
+        """
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        out = np.zeros(len(p), dtype=bool)
+        if self.building_count == 0:
+            return out
+        if self.extruded:
+            pi, bi = self._tree.query(shapely.points(p[:, :2]), predicate="intersects")
+            ok = (p[pi, 2] >= self.base_m[bi]) & (p[pi, 2] <= self.heights_m[bi])
+            out[pi[ok]] = True
+            return out
+        top = float(self.heights_m.max())
+        cand = p[:, 2] <= top
+        idx = np.flatnonzero(cand)
+        dirs = np.broadcast_to(_PARITY_DIR, (len(idx), 3))
+        n = self._rays.count_hits(p[idx], dirs, np.full(len(idx), 2.0 * (top - p[idx, 2]) + 10.0))
+        out[idx] = (n % 2) == 1
+        return out
+
+    def roof_height(self, xy: F64, radius_m: float = 0.0) -> F64:
+        """Highest rooftop within ``radius_m`` of each point.
+
+        Exact for extruded worlds (STRtree ``dwithin``); the conservative height grid for mesh
+        worlds.
+
+        Parameters
+        ----------
+        xy : (k, 2) float64
+            Ground positions [m].
+        radius_m : float
+            Search radius [m].
+
+        Returns
+        -------
+        (k,) float64
+            Roof z [m]; ``ground_z_m`` where there is no building.
+        """
+        q = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        if not self.extruded:
+            return self.height_grid.max_along(q, q, radius_m)
+        out = np.full(len(q), self.ground_z_m)
+        if self.building_count == 0:
+            return out
+        pts = shapely.points(q)
+        if radius_m > 0:
+            pi, bi = self._tree.query(pts, predicate="dwithin", distance=float(radius_m))
+        else:
+            pi, bi = self._tree.query(pts, predicate="intersects")
+        np.maximum.at(out, pi, self.heights_m[bi])
+        return out
+
+    def max_height_along(
+        self, a_xy: F64, b_xy: F64, radius_m: float = 0.0, *, exact: bool = False
+    ) -> F64:
+        """Highest rooftop within ``radius_m`` of each ground segment.
+
+        By default an upper bound from the 2.5-D height grid (numba, ~µs per segment), never
+        below the exact value and above it only by buildings within about one grid cell plus
+        half a sample spacing (``max(cell/2, radius)``) of the corridor. ``exact=True`` uses
+        the STRtree (extruded worlds; much slower).
+
+        Parameters
+        ----------
+        a_xy, b_xy : (k, 2) float64
+            Segment ends [m].
+        radius_m : float
+            Corridor half-width [m].
+        exact : bool
+            Exact footprint distances instead of the grid.
+
+        Returns
+        -------
+        (k,) float64
+            Roof z [m]; ``ground_z_m`` where the corridor holds no building.
+        """
+        a = np.asarray(a_xy, dtype=np.float64).reshape(-1, 2)
+        b = np.asarray(b_xy, dtype=np.float64).reshape(-1, 2)
+        if not exact or not self.extruded:
+            return self.height_grid.max_along(a, b, radius_m)
+        out = np.full(len(a), self.ground_z_m)
+        if self.building_count == 0:
+            return out
+        lines = shapely.linestrings(np.stack([a, b], axis=1))
+        same = np.all(a == b, axis=1)
+        lines[same] = shapely.points(a[same])
+        pred = "dwithin" if radius_m > 0 else "intersects"
+        kw = {"distance": float(radius_m)} if radius_m > 0 else {}
+        li, bi = self._tree.query(lines, predicate=pred, **kw)
+        np.maximum.at(out, li, self.heights_m[bi])
+        return out
+
+    def sample_free_points(self, rng: np.random.Generator, n: int, margin_m: float = 0.0) -> F64:
+        """Draw ground points uniformly in the extent, at least ``margin_m`` from any footprint.
+
+        Parameters
+        ----------
+        rng : numpy Generator
+            Source of randomness (the caller's stream).
+        n : int
+            Number of points.
+        margin_m : float
+            Minimum distance to any footprint [m].
+
+        Returns
+        -------
+        (n, 2) float64
+            Points [m].
+        """
+        lo, hi = self.bounds[0, :2], self.bounds[1, :2]
+        out = np.empty((0, 2))
+        for _ in range(1000):  # batches of candidates, not points
+            if len(out) >= n:
+                break
+            cand = rng.uniform(lo, hi, (max(2 * (n - len(out)), 64), 2))
+            if self.building_count:
+                pts = shapely.points(cand)
+                if margin_m > 0:
+                    ci, _ = self._tree.query(pts, predicate="dwithin", distance=float(margin_m))
+                else:
+                    ci, _ = self._tree.query(pts, predicate="intersects")
+                keep = np.ones(len(cand), dtype=bool)
+                keep[ci] = False
+                cand = cand[keep]
+            out = np.concatenate([out, cand])
+        if len(out) < n:
+            raise ConfigError(
+                f"city: cannot find {n} free points {margin_m} m from buildings; "
+                "lower the margin or enlarge the extent"
+            )
+        return out[:n]
+
+    def nearest_helipad(self, xy: F64) -> NDArray[np.int64]:
+        """Index of the nearest helipad to each ground point (k, 2) -> (k,); -1 if none."""
+        q = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        if len(self.helipads) == 0:
+            return np.full(len(q), -1, dtype=np.int64)
+        d2 = ((q[:, None, :] - self.helipads[None, :, :2]) ** 2).sum(-1)
+        return np.argmin(d2, axis=1).astype(np.int64)
+
+    def building_at(self, xy: F64) -> NDArray[np.int64]:
+        """Index of a building whose footprint contains each point (k, 2) -> (k,); -1 if none."""
+        q = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        out = np.full(len(q), -1, dtype=np.int64)
+        if self.building_count:
+            pi, bi = self._tree.query(shapely.points(q), predicate="intersects")
+            out[pi] = bi
+        return out
+
+    # ------------------------------------------------------------------ fcl
+    def _fcl_model(self) -> FclClearance:
+        if self._fcl is None:
+            from airspace.city.clearance import FclClearance
+
+            self._fcl = FclClearance(self._data.vertices, self._data.faces)
+        return self._fcl
+
+    def clearance(self, points: F64, radius_m: float = 0.0) -> F64:
+        """Distance from spheres of ``radius_m`` around points to the nearest building (fcl).
+
+        For low rates: python-fcl answers distance one object at a time.
+
+        Parameters
+        ----------
+        points : (k, 3) float64
+            Sphere centres [m].
+        radius_m : float
+            Sphere radius [m] (rotor disc).
+
+        Returns
+        -------
+        (k,) float64
+            Clearance [m], 0 where the sphere touches a building; ``inf`` without buildings.
+        """
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        if self.building_count == 0:
+            return np.full(len(p), np.inf)
+        return self._fcl_model().clearance(p, radius_m)
+
+    def collides(self, points: F64, radius_m: float = 0.0) -> BOOL:
+        """Whether spheres of ``radius_m`` around points touch a building (fcl manager query).
+
+        Parameters
+        ----------
+        points : (k, 3) float64
+            Sphere centres [m].
+        radius_m : float
+            Sphere radius [m].
+
+        Returns
+        -------
+        (k,) bool
+        """
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        if self.building_count == 0:
+            return np.zeros(len(p), dtype=bool)
+        return self._fcl_model().collides(p, radius_m)
+
+    # ------------------------------------------------------------------ reporting
+    def info(self) -> dict[str, Any]:
+        """Summary for ``airspace world info``: counts, extent, heights, helipads, hash."""
+        h = self.heights_m - self.ground_z_m
+        stats = (
+            {
+                "min": float(h.min()),
+                "median": float(np.median(h)),
+                "p90": float(np.percentile(h, 90)),
+                "max": float(h.max()),
+            }
+            if len(h)
+            else {"min": None, "median": None, "p90": None, "max": None}
+        )
+        return {
+            "kind": self.kind,
+            "source": self.source,
+            "backend": self.backend,
+            "origin": {
+                "lat_deg": self.origin[0],
+                "lon_deg": self.origin[1],
+                "h_m": self.origin[2],
+            },
+            "building_count": self.building_count,
+            "bounds_m": self.bounds.tolist(),
+            "extent_m": (self.bounds[1] - self.bounds[0]).tolist(),
+            "height_m": stats,
+            "defaults_applied": self.defaults_applied,
+            "helipads": [
+                {"name": nm, "xyz_m": [round(float(v), 3) for v in p]}
+                for nm, p in zip(self.helipad_names, self.helipads, strict=True)
+            ],
+            "triangle_count": self.triangle_count,
+            "content_hash": self.content_hash,
+        }
+
+    def __repr__(self) -> str:
+        return (
+            f"City(kind={self.kind!r}, buildings={self.building_count}, "
+            f"triangles={self.triangle_count}, backend={self.backend!r})"
+        )
