@@ -238,19 +238,24 @@ def ray_fan_il(
         hit = np.asarray(geometry.ray_distance(p[rr], dirs, far), dtype=float)
         return np.minimum(hit, far)
 
-    rr = np.repeat(np.arange(k), n_rays)
-    aa = np.tile(alpha, k)
-    r = depth(rr, aa).reshape(k, n_rays)
-    far = xp[:, None] / np.cos(alpha)[None, :]
-    q = (r / far) ** 2  # (k, n) visible fraction of each wedge
-    area = (q * wedge[None, :]).sum(1)  # (k,) visible area / x_P^2
+    # Centre rays plus the two edge rays: a building entering the fan from a side edge is
+    # seen by an edge ray before any centre ray, and is then located like any silhouette.
+    ang = np.r_[edges[0], alpha, edges[-1]]  # (n + 2,)
+    rr = np.repeat(np.arange(k), n_rays + 2)
+    r = depth(rr, np.tile(ang, k)).reshape(k, n_rays + 2)
+    far = xp[:, None] / np.cos(ang)[None, :]
+    q = (r / far) ** 2  # (k, n + 2) visible fraction along each ray
+    area = (q[:, 1:-1] * wedge[None, :]).sum(1)  # (k,) visible area / x_P^2
 
-    # Silhouettes: neighbouring centre rays whose depths differ by more than 5 % of the far
-    # edge; a smooth wall seen at grazing incidence changes by far less between two rays.
-    jump = np.abs(r[:, 1:] - r[:, :-1]) > 0.05 * far[:, 1:]
+    # Silhouettes: neighbouring rays whose depths differ by more than 5 % of the far edge; a
+    # smooth wall seen at grazing incidence changes by far less between two rays. The plain
+    # sum switches from the left ray's fraction to the right one's at ``split`` (the wedge
+    # edge between two centre rays; the fan edge itself for the edge-ray pairs).
+    split = edges  # (n + 1,) one per neighbouring pair
+    jump = np.abs(r[:, 1:] - r[:, :-1]) > 0.05 * np.maximum(far[:, 1:], far[:, :-1])
     fj, jj = np.nonzero(jump)
     if fj.size:
-        lo, hi = alpha[jj].copy(), alpha[jj + 1].copy()
+        lo, hi = ang[jj].copy(), ang[jj + 1].copy()
         r_lo, r_hi = r[fj, jj].copy(), r[fj, jj + 1].copy()
         for _ in range(n_bisect):  # iterations, not agents: one batched ray cast each
             mid = 0.5 * (lo + hi)
@@ -261,11 +266,9 @@ def ray_fan_il(
             hi = np.where(to_lo, hi, mid)
             r_hi = np.where(to_lo, r_hi, r_mid)
         a_star = 0.5 * (lo + hi)
-        # Between the two centre rays the plain sum splits at the wedge edge e_{j+1}; the
-        # silhouette is at a_star instead: move the difference from one side to the other.
+        # Move the part between ``split`` and the silhouette to the correct side's fraction.
         dq = q[fj, jj] - q[fj, jj + 1]
-        corr = dq * 0.5 * (np.tan(a_star) - np.tan(edges[jj + 1]))
-        np.add.at(area, fj, corr)
+        np.add.at(area, fj, dq * 0.5 * (np.tan(a_star) - np.tan(split[jj])))
     il = np.clip(area / np.tan(theta_p_rad), 0.0, 1.0)
     out = np.ones(m)
     out[rows] = il
@@ -315,13 +318,14 @@ def ray_fan_info(
 ) -> InfoRate:
     """I_L from the ray fan and its rate model by finite differences of predicted states.
 
-    With ``I(h; a)`` the fan's I_L after flying ``h`` with constant body inputs ``a``:
+    With ``I(h; a)`` the fan's I_L after flying ``h`` (may be negative) with constant body
+    inputs ``a``, and ``I(h; a) = I_0 + h (f0 + f . a) + h^2/2 (g0 + g . a) + O(h^3)``:
 
-    * ``f0  = [I(+h; 0) - I(-h; 0)] / (2 h)`` (central, O(h^2));
-    * ``f_x = [I(h; +d e_x) - I(h; -d e_x)] / (2 h d)`` and likewise ``f_y``: central in the
-      input, so the input-independent terms cancel; O(h) from the mixed second-order terms.
+    * ``f_x = [I(h; +d e_x) - I(h; -d e_x) - I(-h; +d e_x) + I(-h; -d e_x)] / (4 h d)``, and
+      likewise ``f_y``: central in time *and* input, so the h^2 terms cancel, O(h^2);
+    * ``f0`` = the mean over those 4 inputs of the time-central difference, also O(h^2).
 
-    All 7 predicted states of all agents go to the geometry in one batch.
+    All 9 predicted states of all agents go to the geometry in one batch.
 
     Parameters
     ----------
@@ -348,12 +352,16 @@ def ray_fan_info(
     if geometry is None or m == 0:
         return InfoRate.clear(m)
     h, d = fd_step_s, fd_acc_mps2
-    zero = np.zeros((m, 2))
-    ex, ey = np.array([d, 0.0]), np.array([0.0, d])
-    cases = [(0.0, zero), (h, zero), (-h, zero), (h, zero + ex), (h, zero - ex)]
-    cases += [(h, zero + ey), (h, zero - ey)]
-    # 7 fixed cases, each vectorised over all agents (h = 0 reproduces the current state)
-    ps, hs, vs = zip(*(predict_states(pos, psi, v0, acc, hh) for hh, acc in cases), strict=True)
+    # (time offset, input) of the 9 predicted states; each case is vectorised over all agents
+    cases = [(0.0, 0.0, 0.0)] + [
+        (sh * h, sx * d, sy * d)
+        for sx, sy in ((1, 0), (-1, 0), (0, 1), (0, -1))
+        for sh in (1.0, -1.0)
+    ]
+    ps, hs, vs = zip(
+        *(predict_states(pos, psi, v0, np.tile([ax, ay], (m, 1)), hh) for hh, ax, ay in cases),
+        strict=True,
+    )
     v_all = np.concatenate(vs)
     il_all = ray_fan_il(
         geometry,
@@ -362,9 +370,9 @@ def ray_fan_info(
         np.maximum(v_all, 0.0) * focus_time_s,
         theta_p_rad,
         n_rays,
-    ).reshape(7, m)
-    i0, ip, im, ixp, ixm, iyp, iym = il_all
-    f0 = (ip - im) / (2.0 * h)
-    fx = (ixp - ixm) / (2.0 * h * d)
-    fy = (iyp - iym) / (2.0 * h * d)
+    ).reshape(9, m)
+    i0, xpp, xpm, xmp, xmm, ypp, ypm, ymp, ymm = il_all  # e.g. xpm: +d e_x, -h
+    fx = (xpp - xmp - xpm + xmm) / (4.0 * h * d)
+    fy = (ypp - ymp - ypm + ymm) / (4.0 * h * d)
+    f0 = (xpp + xmp + ypp + ymp - xpm - xmm - ypm - ymm) / (8.0 * h)
     return InfoRate(i0, f0, fx, fy)
