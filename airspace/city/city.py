@@ -429,7 +429,9 @@ class City:
         p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         if self.building_count == 0:
             return np.full(len(p), np.inf)
-        return self._fcl_model().clearance(p, radius_m)
+        out = self._fcl_model().clearance(p, radius_m)
+        out[self.inside(p)] = 0.0
+        return out
 
     def collides(self, points: F64, radius_m: float = 0.0) -> BOOL:
         """Whether spheres of ``radius_m`` around points touch a building (fcl manager query).
@@ -448,7 +450,7 @@ class City:
         p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         if self.building_count == 0:
             return np.zeros(len(p), dtype=bool)
-        return self._fcl_model().collides(p, radius_m)
+        return self._fcl_model().collides(p, radius_m) | self.inside(p)
 
     # ------------------------------------------------------------------ reporting
     def info(self) -> dict[str, Any]:
