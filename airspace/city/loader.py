@@ -1,0 +1,79 @@
+"""Read the ``city:`` section of a scenario YAML file into a ``CitySpec`` and a ``City``.
+
+A stop-gap until the project's YAML loader (with line:col marks) takes over: errors already read
+``file: dotted.path: message`` and are :class:`~airspace.errors.ConfigError`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
+from pydantic import ValidationError
+
+from airspace.city.build import build_city
+from airspace.city.city import Backend, City
+from airspace.city.config import CitySpec, parse_city
+from airspace.errors import ConfigError
+
+__all__ = ["load_city", "load_city_spec", "spec_error"]
+
+
+def spec_error(path: Path | str, exc: ValidationError, prefix: str = "city") -> ConfigError:
+    """Turn a pydantic error on the ``city:`` mapping into one ``ConfigError`` listing all issues.
+
+    Parameters
+    ----------
+    path : Path
+        World file, named in the message.
+    exc : ValidationError
+        From validating the mapping under ``prefix``.
+    prefix : str
+        Dotted location of the mapping inside the file.
+    """
+    lines = []
+    kinds = {"procedural", "geojson", "mesh", "boxes", "none", "osm_pbf"}
+    for err in exc.errors():
+        parts = list(err["loc"])
+        if parts and parts[0] in kinds:  # the discriminated union's tag, not a key of the file
+            parts = parts[1:]
+        loc = ".".join(str(p) for p in (prefix, *parts))
+        got = f" (got {err['input']!r})" if "input" in err and err["type"] != "missing" else ""
+        lines.append(f"{path}: {loc}: {err['msg']}{got}")
+    return ConfigError("\n".join(lines))
+
+
+def load_city_spec(path: Path | str) -> tuple[CitySpec, Path]:
+    """Validate the ``city:`` section of a scenario file.
+
+    Parameters
+    ----------
+    path : Path
+        YAML scenario file.
+
+    Returns
+    -------
+    spec : CitySpec
+    base_dir : Path
+        The file's folder, against which the spec's relative paths resolve.
+    """
+    p = Path(path)
+    try:
+        doc = yaml.safe_load(p.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read: {exc.strerror or exc}") from exc
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{p}: not valid YAML: {exc}") from exc
+    if not isinstance(doc, dict) or "city" not in doc:
+        raise ConfigError(f"{p}: city: missing section (add `city: {{kind: procedural}}`)")
+    try:
+        spec = parse_city(doc["city"])
+    except ValidationError as exc:
+        raise spec_error(p, exc) from exc
+    return spec, p.resolve().parent
+
+
+def load_city(path: Path | str, backend: Backend = "embree") -> City:
+    """Build the city of a scenario file (see :func:`airspace.city.build.build_city`)."""
+    spec, base = load_city_spec(path)
+    return build_city(spec, base, backend=backend)
