@@ -108,6 +108,14 @@ def _grow(capacity: int, needed: int, max_pairs: int, what: str) -> int:
     return new
 
 
+def _uniform_pairs(n: int, r: float, a: float, b: float) -> float:
+    """Expected pairs closer than r among n points uniform in an a x b rectangle (r <= a, b)."""
+    # Exact for a rectangle: P(|X - Y| < r) = (pi r^2 ab - 4/3 r^3 (a + b) + r^4 / 2) / (ab)^2.
+    ab = a * b
+    p = (math.pi * r * r * ab - 4.0 / 3.0 * r**3 * (a + b) + 0.5 * r**4) / (ab * ab)
+    return 0.5 * n * (n - 1) * min(max(p, 0.0), 1.0)
+
+
 def cpa(p_own: np.ndarray, v_own: np.ndarray, p_intr: np.ndarray, v_intr: np.ndarray) -> Cpa:
     """Compute the horizontal and 3D closest point of approach of k straight-line pairs.
 
@@ -337,20 +345,22 @@ def pairs_within(
     r = _positive(r_m, "r_m", allow_zero=True)
     if n < 2 or r == 0.0:
         return np.empty(0, np.int64), np.empty(0, np.int64)
-    lo, hi = pos[:, :2].min(axis=0), pos[:, :2].max(axis=0)
-    ext = float((hi - lo).max())
-    # Cells of edge r with a 3 x 3 stencil. Grow the cell by a few ulps of the coordinates so a
-    # rounding error in floor((x - x0) / cell) cannot put two points closer than r three cells
-    # apart, and cap the grid at 2^24 cells per axis so the int64 cell key cannot overflow.
+    a, b = np.maximum(pos[:, :2].max(axis=0) - pos[:, :2].min(axis=0), r)
+    # Stencil: 3 x 3 cells of edge r, or 5 x 5 of edge r / 2 (a third fewer candidates, more
+    # lookups) once a cell of edge r would hold many points; measured on 10,000 points.
+    m = 2 if n * r * r / (a * b) > 100.0 else 1
+    # Grow the cell by a few ulps of the coordinates so a rounding error in
+    # floor((x - x0) / cell) cannot put two points closer than r more than m cells apart, and
+    # cap the grid at 2^24 cells per axis so the int64 cell key cannot overflow.
     scale = float(np.abs(pos[:, :2]).max())
-    cell = max(r * (1.0 + 1e-9) + 64.0 * _EPS * scale, ext / float(1 << 24))
-    area = float(np.prod(hi - lo + r))
-    estimate = 1.25 * 0.5 * n * (n - 1) * min(1.0, math.pi * r * r / area) + n
-    cap = _capacity(capacity, estimate, max_pairs)
+    cell = max(r / m * (1.0 + 1e-9) + 64.0 * _EPS * scale, max(a, b) / float(1 << 24))
+    cap = _capacity(capacity, 1.1 * _uniform_pairs(n, r, a, b) + n, max_pairs)
     for _ in range(_MAX_TRIES):
         out_i, out_j = np.empty(cap, np.int64), np.empty(cap, np.int64)
-        c = broadphase.cell_pairs(pos, r, bool(horizontal), 1, cell, out_i, out_j)
+        c = broadphase.cell_pairs(pos, r, bool(horizontal), m, cell, out_i, out_j)
         if c <= cap:
+            if c < cap // 2:  # do not pin a mostly empty buffer
+                return out_i[:c].copy(), out_j[:c].copy()
             return out_i[:c], out_j[:c]
         cap = _grow(cap, c, max_pairs, "pairs_within")
     raise CapacityError(f"pairs_within: pair buffer kept overflowing ({c} > {cap})")

@@ -33,8 +33,9 @@ def cell_pairs(pos, r, horizontal, m, cell, out_i, out_j):
     cell : float
         Cell edge [m] of the horizontal grid.
     out_i, out_j : (cap,) int64
-        Output rows. Pairs are written sorted by ``(i, j)``. Past ``cap`` they are counted, not
-        written, so the caller can regrow once to the exact size.
+        Output rows, sorted by ``(i, j)`` on return. When there are more than ``cap`` pairs,
+        the outputs hold garbage and the return value is the exact count, so the caller can
+        regrow once to the right size.
     """
     n = pos.shape[0]
     x0, y0 = math.inf, math.inf
@@ -55,28 +56,45 @@ def cell_pairs(pos, r, horizontal, m, cell, out_i, out_j):
     sx, sy, sz = pos[order, 0], pos[order, 1], pos[order, 2]
     r2 = r * r
     cap = out_i.shape[0]
+    # Pass 1 takes j in ascending order and writes its partners i < j into out_i, in any order,
+    # counting pairs per i. Pass 2 is a stable counting sort by i: within each i the j then
+    # arrive in ascending order, so the (i, j) order costs no comparisons at all.
+    start = np.zeros(n + 1, np.int64)  # start[i + 1] = pairs of i, later the offsets by i
+    j_end = np.empty(n, np.int64)  # out_i[j_end[j - 1]:j_end[j]] are the partners of j
     c = 0
-    for i in range(n):
-        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
-        start = c
+    for j in range(n):
+        xj, yj, zj = pos[j, 0], pos[j, 1], pos[j, 2]
         for dx in range(-m, m + 1):
-            k0 = (cx[i] + dx) * ny + cy[i]
+            k0 = (cx[j] + dx) * ny + cy[j]
             lo = np.searchsorted(skey, k0, side="left")
             hi = np.searchsorted(skey, k0 + 2 * m, side="right")
             for s in range(lo, hi):
-                j = order[s]
-                if j <= i:
+                i = order[s]
+                if i >= j:
                     continue
-                ex, ey = sx[s] - xi, sy[s] - yi
+                ex, ey = sx[s] - xj, sy[s] - yj
                 d2 = ex * ex + ey * ey
                 if not horizontal:
-                    ez = sz[s] - zi
+                    ez = sz[s] - zj
                     d2 += ez * ez
                 if d2 < r2:
                     if c < cap:
                         out_i[c] = i
-                        out_j[c] = j
+                    start[i + 1] += 1
                     c += 1
-        if c <= cap:
-            out_j[start:c].sort()
+        j_end[j] = c
+    if c > cap:
+        return c
+    for i in range(n):
+        start[i + 1] += start[i]
+    fill = start[:n].copy()
+    q = 0
+    for j in range(n):
+        while q < j_end[j]:
+            i = out_i[q]
+            out_j[fill[i]] = j
+            fill[i] += 1
+            q += 1
+    for i in range(n):
+        out_i[start[i] : start[i + 1]] = i
     return c
