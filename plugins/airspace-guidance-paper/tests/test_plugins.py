@@ -238,3 +238,13 @@ def test_iafb_rays_in_the_engine_path_matches_wall_corner_at_psi_zero():
         make(IafbGuidance, city=WallGeometry.paper_wall(), info_model=model).decide(b, o)
         outs.append(b.state["il"].copy())
     np.testing.assert_allclose(outs[0], outs[1], atol=2e-3)
+
+
+@pytest.mark.parametrize(
+    ("name", "params"),
+    [("iafb", None), ("iafb", {"info_model": "wall_corner"}), ("avoidance", None), ("none", None)],
+)
+def test_engine_conformance_suite(name, params):
+    testing = pytest.importorskip("airspace.testing")
+    report = testing.check_guidance(CLASSES[name], params, sizes=(0, 1, 300), timing_m=None)
+    assert report is not None
