@@ -970,6 +970,8 @@ def simulate(
     dt_s: float = 0.5,
     seed: int = 0,
     az_max_mps2: float = 0.5 * 9.80665,
+    steered: np.ndarray | None = None,
+    unsteered_acc: Any = None,
     **batch_kwargs: Any,
 ) -> Trajectory:
     """Fly ``n`` point-mass aircraft, all steered by one instance of ``cls``, in closed loop.
@@ -993,8 +995,16 @@ def simulate(
         ``ctx.rng`` seed.
     az_max_mps2 : float
         Vertical acceleration limit of the crude envelope [m/s^2].
+    steered : (n,) bool, optional
+        Rows the plugin steers (default all). The plugin sees only those rows (tracking all n
+        aircraft); the others are unequipped: they broadcast no intent and fly
+        ``unsteered_acc``.
+    unsteered_acc : callable, optional
+        ``f(t_s, pos, vel) -> (n, 3)`` body-axis command for the unsteered rows (only those rows
+        are used); default zero: constant velocity.
     **batch_kwargs
-        Passed to :func:`batch_from_states` every step (eid, target, priority, floor_m, ...).
+        Passed to :func:`batch_from_states` every step (eid, target, priority, floor_m, ...);
+        ``target`` defaults to 100 km straight ahead at the initial altitude, fixed.
 
     Returns
     -------
@@ -1011,6 +1021,9 @@ def simulate(
     rec: dict[str, list] = {k: [] for k in ("t", "pos", "vel", "acc", "mode", "intent")}
     rec_state: dict[str, list] = {k: [] for k in state}
     env = batch_kwargs.pop("envelope", None)
+    if batch_kwargs.get("target") is None:  # hold the initial course and altitude
+        ahead = np.column_stack([np.cos(heading), np.sin(heading), np.zeros(n)])
+        batch_kwargs["target"] = pos + 1e5 * ahead
     n_steps = int(round(duration_s / dt_s))
     for k in range(n_steps):
         t = k * dt_s
@@ -1018,18 +1031,35 @@ def simulate(
             pos, vel, t_s=t, dt_s=dt_s, heading_rad=heading, intent=intent, state=state,
             envelope=env, **batch_kwargs,
         )  # fmt: skip
-        inst.decide(batch, out)
-        state = dict(batch.state)
-        for key in (k for k in rec_state):
+        if steered is None:
+            inst.decide(batch, out)
+            state = dict(batch.state)
+            intent = out.intent.copy()
+            a = out.acc_cmd.copy()
+            mode = out.mode.copy()
+        else:
+            rows = np.flatnonzero(steered)
+            sub = permute_batch(batch, rows, read_only=False)
+            sub = _with_time(sub, t, {k: v[rows] for k, v in state.items()})
+            sub_out = _fresh_output(sub)
+            inst.decide(sub, sub_out)
+            for key, v in sub.state.items():
+                state[key][rows] = v
+            a = (np.zeros((n, 3)) if unsteered_acc is None
+                 else np.array(unsteered_acc(t, pos, vel), dtype=np.float64).reshape(n, 3))  # fmt: skip
+            a[rows] = sub_out.acc_cmd
+            intent = np.zeros(n, np.int16)
+            intent[rows] = sub_out.intent
+            mode = np.zeros(n, np.int8)
+            mode[rows] = sub_out.mode
+        for key in rec_state:
             rec_state[key].append(state[key].copy())
-        intent = out.intent.copy()
-        a = out.acc_cmd.copy()
         amax = batch.accel_max
         a[:, 0] = np.clip(a[:, 0], -amax, amax)
         a[:, 1] = np.clip(a[:, 1], -amax, amax)
         a[:, 2] = np.clip(a[:, 2], -az_max_mps2, az_max_mps2)
         for key, val in (("t", t), ("pos", pos.copy()), ("vel", vel.copy()), ("acc", a),
-                         ("mode", out.mode.copy()), ("intent", intent)):  # fmt: skip
+                         ("mode", mode), ("intent", intent)):  # fmt: skip
             rec[key].append(val)
         c, s = np.cos(heading), np.sin(heading)
         acc_world = np.column_stack([a[:, 0] * c - a[:, 1] * s, a[:, 0] * s + a[:, 1] * c, a[:, 2]])

@@ -1,0 +1,495 @@
+"""``tcas``: TCAS II version 7.1-like collision avoidance, vectorised over all agents.
+
+What it does, per decision, for all agents at once (no loop over agents or tracks):
+
+**Surveillance.** Only tracks with ``SOURCE_COOPERATIVE`` in ``tracks.source`` are used (TCAS
+interrogates transponders; it cannot see a non-cooperative aircraft). An agent whose own
+transponder is off (``batch.cooperative`` False) is in standby: no advisories, no intent.
+
+**Detection** (``shared/research/tcas.md`` 1.1-1.2, as NASA DAIDALUS ``TCAS3D``). The
+sensitivity level (SL) comes from the own altitude ``z`` (the city frame has the ground at
+``z = 0``, so ``z`` stands for the radar altitude). With relative position ``s = p_own - p_int`` and
+velocity ``v``, range ``r = |s_h|``:
+
+* horizontal test: ``r <= DMOD`` or (closing and ``tau_mod <= TAU``), with the modified tau
+  ``tau_mod = (DMOD^2 - r^2) / (s_h . v_h)``;
+* vertical test: ``|dz| <= ZTHR`` or ``0 <= tcoa <= TAU`` with ``tcoa = -dz / dvz``;
+* TA = both tests with the TA thresholds; RA = both tests with the RA thresholds, the HMD filter
+  (straight-line horizontal miss distance <= HMD) and an intruder vertical rate below 10 000 ft/min.
+
+**Resolution.** A new RA is chosen against the most urgent threat (smallest time to horizontal
+CPA; multi-threat logic is not modelled). The sense is the non-crossing one if it achieves ALIM at
+CPA, else the one with the larger predicted vertical separation, both modelled with the standard
+response (5 s, 0.25 g, 1500 ft/min) against a straight-line intruder. The strength is the least
+disruptive that achieves ALIM: "level off" (vertical rate 0; v7.1's replacement of "adjust vertical
+speed"), else climb / descend at 1500 ft/min. While the RA is on, once the response has started,
+the predicted separation is re-checked every decision: an RA that no longer achieves ALIM is
+strengthened (level off -> climb/descend -> increase to 2500 ft/min, 2.5 s and 0.35 g) and, at
+full strength, reversed (``max_reversals``, 1500 ft/min, 2.5 s, 0.35 g) if the opposite sense
+predicts more separation. The RA ends ("clear of conflict") when no track meets the RA test and
+the threat is diverging horizontally and outside DMOD.
+
+**Response.** Until the delay of the current demand has passed, the pilot keeps flying the
+previous demand (or course keeping, for the initial RA); then the vertical command is
+``a_z = clip((vz_des - vz) / dt, -a_resp, a_resp)`` toward ``vz_des = max(vz, target)`` for an
+upward sense and ``min(vz, target)`` for a downward one ("maintain" if already beyond the
+target). The horizontal command stays course keeping.
+
+**Coordination** (over the cooperative link: ``out.intent`` -> ``tracks.intent`` of the others at
+their next decision). Each agent broadcasts ``INTENT_EQUIPPED`` (0x5400), or ``INTENT_RA_UP``
+(0x5401) / ``INTENT_RA_DOWN`` (0x5402) while in an RA of that sense (a level-off after a descent
+is an upward sense). Of two equipped aircraft the *master* is the one with the higher priority,
+then (tie-break, deterministic) the lower eid; the other is the *slave*:
+
+* an intruder that already broadcasts an RA sense gets the complementary sense;
+* otherwise the master chooses by geometry and the slave takes the complement of what it predicts
+  the master chooses (the same computation with the roles swapped, on its track of the master);
+  on an exact geometric tie the master climbs;
+* if both nevertheless fly the same sense (simultaneous first RAs on stale intents), the slave
+  reverses at its next decision; only the master (or an agent against an unequipped intruder)
+  makes geometric reversals, which the slave then follows.
+
+So two equipped aircraft never keep the same sense for longer than one decision step.
+
+**Priority.** Doctor-heli flights (``batch.priority`` / ``tracks.priority`` > 0) still get RAs
+(collision avoidance is never switched off), but in a coordinated encounter the higher-priority
+aircraft is the master: its geometric choice stands and the other aircraft adapts, reverses and
+gives way in sense. With ``priority_first=False`` the master is simply the lower eid.
+
+**Deviations for urban helicopters** (TCAS gives only TAs below 1000 ft AGL, where they fly):
+
+* ``ra_below_1000ft_agl`` (default True): below 1000 ft the RA thresholds of SL3 are used (RA tau
+  15 s, DMOD 0.20 NM, ZTHR 600 ft, ALIM 300 ft, HMD 1215 ft), TA thresholds stay SL2's. False gives
+  real TCAS behaviour there: TAs only.
+* Rooftop clearance instead of the 1100 ft / 1450 ft AGL descend inhibits: no descend RA (new,
+  coordinated, or by reversal) when ``z - floor_m < descend_inhibit_clearance_m``; no increase
+  descent below ``increase_descent_inhibit_clearance_m``; a coordinated downward sense that cannot
+  descend becomes a downward "level off" (no climb, no descent). An active descent stops (vertical
+  rate clamped to >= 0) when ``z - floor_m < descend_stop_clearance_m``: it never descends into
+  rooftops. ``floor_m`` is the highest rooftop within the clearance radius (engine).
+* The vertical command is an acceleration the engine clips into the helicopter's envelope
+  (climb and descent rates below 2500 ft/min are common: an increase RA may be flown slower).
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from airspace.ecs.column import Col, col
+from airspace.guidance.protocol import (
+    SOURCE_COOPERATIVE,
+    GuidanceBatch,
+    GuidanceOutput,
+    PluginContext,
+)
+from airspace.units import FPM, G0
+
+from airspace_guidance_tcas.tables import thresholds
+
+__all__ = ["INTENT_EQUIPPED", "INTENT_RA_DOWN", "INTENT_RA_UP", "Tcas"]
+
+#: Intent codes on the cooperative link (high byte 0x54, "T"); low bits carry the RA sense.
+INTENT_EQUIPPED = 0x5400
+INTENT_RA_UP = 0x5401
+INTENT_RA_DOWN = 0x5402
+
+# RA strengths (state column ``ra_strength``).
+NONE, LEVEL_OFF, CORRECTIVE, INCREASE = 0, 1, 2, 3
+
+_MODES = (
+    "course",
+    "ta",
+    "ra_climb",
+    "ra_descend",
+    "ra_level_off",
+    "ra_increase_climb",
+    "ra_increase_descent",
+)
+_MODE = {name: np.int8(i) for i, name in enumerate(_MODES)}
+
+
+class Tcas:
+    """TCAS II v7.1-like TAs and vertical RAs with coordination; see the module docstring."""
+
+    name = "tcas"
+    api_version = 1
+    summary = "TCAS II v7.1-like TA/RA logic with coordinated vertical RAs (helicopter deviation)"
+    modes = _MODES
+    state_columns: ClassVar[dict[str, Col]] = {
+        "ra_sense": col(np.int8, default=0, unit="1"),  # +1 up, -1 down, 0 no RA
+        "ra_strength": col(np.int8, default=0, unit="1"),  # 1 level off, 2 climb/descend, 3 incr.
+        "ra_t0_s": col(np.float64, default=np.nan, unit="s"),  # RA start
+        "threat_eid": col(np.int64, default=-1, unit="1"),  # eid of the threat (-1: none)
+        "reversals": col(np.int8, default=0, unit="1"),
+        "resp_t0_s": col(np.float64, default=np.nan, unit="s"),  # current demand issued at
+        "resp_delay_s": col(np.float64, default=0.0, unit="s"),  # its pilot delay
+        "resp_accel_mps2": col(np.float64, default=0.0, unit="m/s^2"),  # its acceleration
+        "vz_target_mps": col(np.float64, default=0.0, unit="m/s"),  # its target vertical rate
+        "prev_sense": col(np.int8, default=0, unit="1"),  # previous demand, flown during delay
+        "prev_vz_target_mps": col(np.float64, default=0.0, unit="m/s"),
+        "prev_accel_mps2": col(np.float64, default=0.0, unit="m/s^2"),
+    }
+
+    class Params(BaseModel):
+        """Parameters of :class:`Tcas` (defaults: TCAS II v7.1 and its standard pilot)."""
+
+        model_config = ConfigDict(frozen=True, extra="forbid")
+
+        ra_below_1000ft_agl: bool = Field(
+            True, description="deviation: issue RAs below 1000 ft with SL3 thresholds"
+        )
+        delay_s: float = Field(5.0, ge=0.0, description="pilot delay, initial RA [s]")
+        accel_g: float = Field(0.25, gt=0.0, description="response acceleration, initial RA [g]")
+        rate_fpm: float = Field(1500.0, gt=0.0, description="climb/descend RA rate [ft/min]")
+        delay_strengthen_s: float = Field(2.5, ge=0.0, description="delay, increase/reversal [s]")
+        accel_strengthen_g: float = Field(0.35, gt=0.0, description="accel., increase/reversal [g]")
+        rate_increase_fpm: float = Field(2500.0, gt=0.0, description="increase RA rate [ft/min]")
+        max_reversals: int = Field(1, ge=0, description="sense reversals per RA")
+        max_intruder_vz_fpm: float = Field(
+            10000.0, gt=0.0, description="no RA against intruders climbing/descending faster"
+        )
+        lookahead_s: float = Field(60.0, gt=0.0, description="cap on the time to CPA modelled [s]")
+        descend_inhibit_clearance_m: float = Field(
+            100.0, ge=0.0, description="no descend RA below this height above rooftops [m]"
+        )
+        increase_descent_inhibit_clearance_m: float = Field(
+            150.0, ge=0.0, description="no increase-descent RA below this clearance [m]"
+        )
+        descend_stop_clearance_m: float = Field(
+            50.0, ge=0.0, description="an active descent stops below this clearance [m]"
+        )
+        priority_first: bool = Field(
+            True, description="the higher-priority aircraft is the coordination master"
+        )
+
+    def __init__(self, params: Params, ctx: PluginContext) -> None:
+        self.p = params
+
+    # ----------------------------------------------------------------------------------------
+
+    def decide(self, batch: GuidanceBatch, out: GuidanceOutput) -> None:
+        """One TCAS cycle for all m agents; writes ``out.acc_cmd[:, 2]``, mode, intent, state.
+
+        Parameters
+        ----------
+        batch : GuidanceBatch
+            m agents and their tracks (CSR, c entries).
+        out : GuidanceOutput
+            ``acc_cmd`` (m, 3) body axes [m/s^2], pre-filled with course keeping; ``mode`` (m,)
+            int8; ``intent`` (m,) int16.
+        """
+        p = self.p
+        m = batch.eid.shape[0]
+        st = batch.state
+        if m == 0:
+            return
+        t = batch.t_s
+        tr = batch.tracks
+        o = tr.owner
+        z, vz = batch.pos[:, 2], batch.vel[:, 2]
+        th = thresholds(z, ra_below_1000ft_agl=p.ra_below_1000ft_agl)
+        active = batch.cooperative.astype(bool)  # own transponder off: standby
+
+        # ---- per-entry detection -------------------------------------------------------------
+        use = ((tr.source & SOURCE_COOPERATIVE) != 0) & active[o]
+        s = batch.pos[o] - tr.pos  # (c, 3) own minus intruder [m]
+        v = batch.vel[o] - tr.vel  # (c, 3) [m/s]
+        r2 = s[:, 0] ** 2 + s[:, 1] ** 2
+        sv = s[:, 0] * v[:, 0] + s[:, 1] * v[:, 1]  # < 0: closing
+        vv = v[:, 0] ** 2 + v[:, 1] ** 2
+        closing = sv < 0.0
+        safe_sv = np.where(closing, sv, -1.0)
+        dz, dvz = s[:, 2], v[:, 2]
+        conv_z = dz * dvz < 0.0
+        tcoa = np.where(conv_z, -dz / np.where(conv_z, dvz, 1.0), np.inf)
+
+        def hit(tau: np.ndarray, dmod: np.ndarray, zthr: np.ndarray) -> np.ndarray:
+            tau_mod = (dmod**2 - r2) / safe_sv  # valid where closing and r > dmod
+            horiz = (r2 <= dmod**2) | (closing & (tau_mod <= tau))
+            vert = (np.abs(dz) <= zthr) | ((tcoa >= 0.0) & (tcoa <= tau))
+            return horiz & vert
+
+        ta_e = use & hit(th["ta_tau_s"][o], th["ta_dmod_m"][o], th["ta_zthr_m"][o])
+        moving = vv > 1e-12
+        t_cpa = np.where(closing & moving, -sv / np.where(moving, vv, 1.0), 0.0)  # (c,) [s]
+        hmd = np.sqrt(np.maximum(r2 - t_cpa**2 * vv, 0.0))
+        ra_on = th["ra_enabled"][o]
+        with np.errstate(invalid="ignore"):  # NaN thresholds where RAs are disabled
+            ra_e = (
+                use
+                & ra_on
+                & hit(th["ra_tau_s"][o], th["ra_dmod_m"][o], th["ra_zthr_m"][o])
+                & (hmd <= th["hmd_m"][o])
+                & (np.abs(tr.vel[:, 2]) <= p.max_intruder_vz_fpm * FPM)
+            )
+        # Time at which the vertical separation is judged: horizontal CPA, or the RA tau if
+        # the aircraft are not closing horizontally (vertical chase inside DMOD).
+        t_eval = np.where(closing & moving, t_cpa, th["ra_tau_s"][o])
+        t_eval = np.clip(np.nan_to_num(t_eval, nan=0.0), 0.0, p.lookahead_s)
+
+        any_ta = np.zeros(m, bool)
+        np.logical_or.at(any_ta, o, ta_e)
+
+        # ---- threat per row ------------------------------------------------------------------
+        sense = st["ra_sense"]
+        in_ra = sense != 0
+        keep_e = (
+            use
+            & (tr.eid == st["threat_eid"][o])
+            & (closing | (r2 <= np.nan_to_num(th["ra_dmod_m"][o], nan=0.0) ** 2))
+        )
+        kept = _first_per_owner(keep_e & in_ra[o], t_eval, tr.eid, o, m)
+        newest = _first_per_owner(ra_e, t_eval, tr.eid, o, m)
+        threat = np.where(kept >= 0, kept, newest)  # (m,) entry index, -1: none
+
+        cleared = in_ra & (threat < 0)
+        _reset(st, cleared)
+        new = ~in_ra & (threat >= 0)
+        cont = in_ra & (threat >= 0)
+
+        rows = np.flatnonzero(threat >= 0)
+        if rows.size:
+            self._resolve(batch, rows, threat[rows], new[rows], cont[rows], t_eval, th)
+
+        # ---- commands, modes, intents --------------------------------------------------------
+        sense = st["ra_sense"]
+        ra_rows = np.flatnonzero(sense != 0)
+        if ra_rows.size:
+            out.acc_cmd[ra_rows, 2] = self._vertical_command(batch, ra_rows, out.acc_cmd[ra_rows, 2])
+        strength = st["ra_strength"]
+        mode = np.where(any_ta & active, _MODE["ta"], _MODE["course"]).astype(np.int8)
+        up, down = sense > 0, sense < 0
+        mode[strength == LEVEL_OFF] = _MODE["ra_level_off"]
+        mode[up & (strength == CORRECTIVE)] = _MODE["ra_climb"]
+        mode[down & (strength == CORRECTIVE)] = _MODE["ra_descend"]
+        mode[up & (strength == INCREASE)] = _MODE["ra_increase_climb"]
+        mode[down & (strength == INCREASE)] = _MODE["ra_increase_descent"]
+        out.mode[:] = mode
+        intent = np.where(up, INTENT_RA_UP, np.where(down, INTENT_RA_DOWN, INTENT_EQUIPPED))
+        out.intent[:] = np.where(active, intent, 0).astype(np.int16)
+
+    # ----------------------------------------------------------------------------------------
+
+    def _resolve(
+        self,
+        batch: GuidanceBatch,
+        rows: np.ndarray,
+        e: np.ndarray,
+        new: np.ndarray,
+        cont: np.ndarray,
+        t_eval_all: np.ndarray,
+        th: dict[str, np.ndarray],
+    ) -> None:
+        """Choose, coordinate, strengthen or reverse the RA of ``rows`` against threats ``e``."""
+        p, st, tr, t = self.p, batch.state, batch.tracks, batch.t_s
+        z, vz = batch.pos[rows, 2], batch.vel[rows, 2]
+        zi, vzi = tr.pos[e, 2], tr.vel[e, 2]
+        te = t_eval_all[e]
+        alim = th["alim_m"][rows]
+        clearance = z - batch.floor_m[rows]
+        desc_ok = clearance >= p.descend_inhibit_clearance_m
+        inc_desc_ok = clearance >= p.increase_descent_inhibit_clearance_m
+
+        own_key_prio = batch.priority[rows].astype(np.int64) if p.priority_first else 0
+        int_key_prio = tr.priority[e].astype(np.int64) if p.priority_first else 0
+        own_eid, int_eid = batch.eid[rows], tr.eid[e]
+        master = (own_key_prio > int_key_prio) | (
+            (own_key_prio == int_key_prio) & (own_eid < int_eid)
+        )
+        code = tr.intent[e].astype(np.int64)
+        equipped = (code >> 8) == (INTENT_EQUIPPED >> 8)
+        int_sense = np.where(equipped & (code == INTENT_RA_UP), 1,
+                             np.where(equipped & (code == INTENT_RA_DOWN), -1, 0))  # fmt: skip
+
+        init = (p.delay_s, p.accel_g * G0)
+        quick = (p.delay_strengthen_s, p.accel_strengthen_g * G0)
+        rate, rate_inc = p.rate_fpm * FPM, p.rate_increase_fpm * FPM
+
+        # ---- new RAs -------------------------------------------------------------------------
+        if new.any():
+            k = np.flatnonzero(new)
+            own_choice = _choose_sense(z[k], vz[k], zi[k], vzi[k], te[k], alim[k], desc_ok[k],
+                                       master[k], rate, *init)  # fmt: skip
+            master_choice = _choose_sense(zi[k], vzi[k], z[k], vz[k], te[k], alim[k],
+                                          np.ones(k.size, bool), np.ones(k.size, bool), rate,
+                                          *init)  # fmt: skip
+            sn = np.where(
+                int_sense[k] != 0,
+                -int_sense[k],
+                np.where(equipped[k] & ~master[k], -master_choice, own_choice),
+            ).astype(np.int8)
+            strength = _choose_strength(sn, z[k], vz[k], zi[k], vzi[k], te[k], alim[k], rate, *init)
+            strength = np.where((sn < 0) & ~desc_ok[k], LEVEL_OFF, strength)
+            r = rows[k]
+            st["ra_sense"][r] = sn
+            st["ra_strength"][r] = strength
+            st["ra_t0_s"][r] = t
+            st["reversals"][r] = 0
+            st["resp_t0_s"][r] = t
+            st["resp_delay_s"][r] = init[0]
+            st["resp_accel_mps2"][r] = init[1]
+            st["vz_target_mps"][r] = sn * np.where(strength == LEVEL_OFF, 0.0, rate)
+            st["prev_sense"][r] = 0
+
+        # ---- continuing RAs ------------------------------------------------------------------
+        if cont.any():
+            k = np.flatnonzero(cont)
+            r = rows[k]
+            sn = st["ra_sense"][r].astype(np.int64)
+            strength = st["ra_strength"][r].astype(np.int64)
+            started = t >= st["resp_t0_s"][r] + st["resp_delay_s"][r]
+
+            # Coordination clash: the slave takes the complement.
+            flip = (int_sense[k] == sn) & ~master[k]
+            # Re-check the separation once the response has started.
+            check = started & ~flip
+            cur_rate = np.where(strength == LEVEL_OFF, 0.0, np.where(strength == INCREASE,
+                                                                     rate_inc, rate))  # fmt: skip
+            # A coordinated intruder (complementary RA) is modelled flying its own RA.
+            coord = equipped[k] & (int_sense[k] == -sn)
+            sep_cur = _separation(sn, z[k], vz[k], zi[k], vzi[k], te[k], cur_rate, 0.0,
+                                  st["resp_accel_mps2"][r], coord, rate, init[1])  # fmt: skip
+            short = check & (sep_cur < alim[k])
+            can_inc = (sn > 0) | inc_desc_ok[k]
+            sep_cor = _separation(sn, z[k], vz[k], zi[k], vzi[k], te[k], rate, *quick, coord,
+                                  rate, init[1])  # fmt: skip
+            to_cor = short & (strength == LEVEL_OFF)
+            to_inc = short & (strength == CORRECTIVE) & can_inc
+            to_inc |= to_cor & (sep_cor < alim[k]) & can_inc
+            to_cor &= ~to_inc
+            may_reverse = short & ((strength == INCREASE) | ((strength == CORRECTIVE) & ~can_inc))
+            may_reverse &= (st["reversals"][r] < p.max_reversals) & (master[k] | ~equipped[k])
+            may_reverse &= (sn < 0) | desc_ok[k]  # reversing an up sense means descending
+            sep_rev = _separation(-sn, z[k], vz[k], zi[k], vzi[k], te[k], rate, *quick)
+            reverse = may_reverse & (sep_rev > sep_cur)
+
+            new_sense = np.where(flip | reverse, -sn, sn)
+            new_strength = np.where(to_inc, INCREASE, np.where(to_cor, CORRECTIVE, strength))
+            if flip.any():
+                kf = np.flatnonzero(flip)
+                s_f = _choose_strength(-sn[kf], z[k][kf], vz[k][kf], zi[k][kf], vzi[k][kf],
+                                       te[k][kf], alim[k][kf], rate, *init)  # fmt: skip
+                new_strength[kf] = s_f
+            new_strength = np.where(reverse, CORRECTIVE, new_strength)
+            new_strength = np.where((new_sense < 0) & ~desc_ok[k] & (flip | reverse), LEVEL_OFF,
+                                    new_strength)  # fmt: skip
+            changed = (new_sense != sn) | (new_strength != strength)
+            # A change before the pilot responded just replaces the pending demand (same timers);
+            # after, it is a new demand with the quick response, the old one flown meanwhile.
+            demand = changed & started
+            rd = r[demand]
+            st["prev_sense"][rd] = sn[demand]
+            st["prev_vz_target_mps"][rd] = st["vz_target_mps"][rd]
+            st["prev_accel_mps2"][rd] = st["resp_accel_mps2"][rd]
+            st["resp_t0_s"][rd] = t
+            st["resp_delay_s"][rd] = quick[0]
+            st["resp_accel_mps2"][rd] = quick[1]
+            tgt_rate = np.where(new_strength == LEVEL_OFF, 0.0,
+                                np.where(new_strength == INCREASE, rate_inc, rate))  # fmt: skip
+            st["vz_target_mps"][r] = new_sense * tgt_rate
+            st["ra_sense"][r] = new_sense
+            st["ra_strength"][r] = new_strength
+            st["reversals"][r] += reverse.astype(np.int8)
+        st["threat_eid"][rows] = tr.eid[e]
+
+    def _vertical_command(self, batch: GuidanceBatch, rows: np.ndarray, a_ck: np.ndarray) -> np.ndarray:
+        """Vertical acceleration (k,) [m/s^2] for RA ``rows``, from the pilot-response model."""
+        p, st, t = self.p, batch.state, batch.t_s
+        vz = batch.vel[rows, 2]
+        started = t >= st["resp_t0_s"][rows] + st["resp_delay_s"][rows]
+        prev = ~started & (st["prev_sense"][rows] != 0)
+        sense = np.where(started, st["ra_sense"][rows], st["prev_sense"][rows])
+        target = np.where(started, st["vz_target_mps"][rows], st["prev_vz_target_mps"][rows])
+        acc = np.where(started, st["resp_accel_mps2"][rows], st["prev_accel_mps2"][rows])
+        vz_des = np.where(sense > 0, np.maximum(vz, target), np.minimum(vz, target))
+        low = batch.pos[rows, 2] - batch.floor_m[rows] < p.descend_stop_clearance_m
+        vz_des = np.where(low, np.maximum(vz_des, 0.0), vz_des)
+        a = np.clip((vz_des - vz) / max(batch.dt_s, 1e-3), -acc, acc)
+        return np.where(started | prev, a, a_ck)
+
+
+# --------------------------------------------------------------------------------------------
+# Vectorised helpers
+# --------------------------------------------------------------------------------------------
+
+
+def _first_per_owner(
+    mask: np.ndarray, key: np.ndarray, eid: np.ndarray, owner: np.ndarray, m: int
+) -> np.ndarray:
+    """Per owner, the entry with the smallest ``key`` (then eid) among ``mask``; -1 if none."""
+    res = np.full(m, -1, dtype=np.int64)
+    idx = np.flatnonzero(mask)
+    if idx.size:
+        idx = idx[np.lexsort((eid[idx], key[idx], owner[idx]))]
+        own = owner[idx]
+        first = np.ones(idx.size, bool)
+        first[1:] = own[1:] != own[:-1]
+        res[own[first]] = idx[first]
+    return res
+
+
+def _climb(
+    vz0: np.ndarray, target: np.ndarray, sense: np.ndarray, delay: float, acc: float, t: np.ndarray
+) -> np.ndarray:
+    """Own vertical displacement after ``t`` [m] flying the standard response.
+
+    Vertical rate ``vz0`` is kept for ``delay``, then changed at ``acc`` toward ``max(vz0,
+    target)`` (upward sense) or ``min(vz0, target)`` (downward) and held. All arrays (k,).
+    """
+    goal = np.where(sense > 0, np.maximum(vz0, target), np.minimum(vz0, target))
+    t1 = np.minimum(t, delay)
+    tau = np.maximum(t - delay, 0.0)
+    dv = goal - vz0
+    t_acc = np.abs(dv) / acc
+    ta = np.minimum(tau, t_acc)
+    return vz0 * t1 + vz0 * ta + 0.5 * np.sign(dv) * acc * ta**2 + goal * (tau - ta)
+
+
+def _separation(
+    sense, z, vz, zi, vzi, t, rate, delay, acc, coordinated=None, rate_i=0.0, acc_i=1.0
+) -> np.ndarray:
+    """Predicted vertical separation at ``t`` in the direction of ``sense`` [m] (k,).
+
+    The own aircraft flies the response (``rate``, ``delay``, ``acc``); the intruder keeps its
+    vertical rate, or, where ``coordinated``, flies the complementary RA at ``rate_i`` and
+    ``acc_i`` from now.
+    """
+    sense = np.asarray(sense, dtype=np.float64)
+    own = z + _climb(vz, sense * rate, sense, delay, acc, t)
+    intruder = zi + vzi * t
+    if coordinated is not None and np.any(coordinated):
+        resp = zi + _climb(vzi, -sense * rate_i, -sense, 0.0, acc_i, t)
+        intruder = np.where(coordinated, resp, intruder)
+    return sense * (own - intruder)
+
+
+def _choose_sense(z, vz, zi, vzi, t, alim, desc_ok, climbs_on_tie, rate, delay, acc) -> np.ndarray:
+    """Geometric sense choice (k,) int8: +1 up, -1 down (see the module docstring)."""
+    k = np.shape(z)[0]
+    up, down = np.ones(k), -np.ones(k)
+    sep_up = _separation(up, z, vz, zi, vzi, t, rate, delay, acc)
+    sep_dn = _separation(down, z, vz, zi, vzi, t, rate, delay, acc)
+    dz = z - zi
+    nc = np.where(dz > 0.5, 1, np.where(dz < -0.5, -1, 0))
+    sep_nc = np.where(nc > 0, sep_up, sep_dn)
+    best = np.where(np.abs(sep_up - sep_dn) < 1e-6, np.where(climbs_on_tie, 1, -1),
+                    np.where(sep_up > sep_dn, 1, -1))  # fmt: skip
+    sense = np.where((nc != 0) & (sep_nc >= alim), nc, best)
+    return np.where(desc_ok, sense, 1).astype(np.int8)
+
+
+def _choose_strength(sense, z, vz, zi, vzi, t, alim, rate, delay, acc) -> np.ndarray:
+    """Least disruptive strength achieving ALIM (k,): level off, else climb/descend."""
+    sep_lvl = _separation(sense, z, vz, zi, vzi, t, 0.0, delay, acc)
+    return np.where(sep_lvl >= alim, LEVEL_OFF, CORRECTIVE).astype(np.int8)
+
+
+def _reset(st, rows: np.ndarray) -> None:
+    """Clear of conflict: back to the column defaults."""
+    if not rows.any():
+        return
+    for key, spec in Tcas.state_columns.items():
+        st[key][rows] = spec.default
