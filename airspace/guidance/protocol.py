@@ -12,7 +12,10 @@ Commands are accelerations in the agent's **body axes**, the axes of the paper's
 * ``acc_cmd[:, 2]`` vertical, positive up [m/s^2].
 
 ``out.acc_cmd`` arrives pre-filled with the course-keeping command (``batch.acc_ck``, Eq. 13 of
-the paper plus a vertical altitude-hold loop), so a plugin that writes nothing keeps course. The
+the paper plus a vertical altitude-hold loop), so a plugin that writes nothing keeps course.
+Rows a plugin leaves in mode 0 follow fresh course keeping at every engine step, also between
+the plugin's decisions; rows in any other mode hold the plugin's last command until it decides
+again (``decide_every_s``). The
 ACT phase clips whatever the plugin writes into the aircraft's flight envelope: plugins may
 command anything finite, the envelope is never trusted to them.
 
@@ -60,6 +63,13 @@ class Tracks:
     cooperative: NDArray[np.bool_]  # (c,) the tracked aircraft has a working transponder
     priority: NDArray[np.int8]  # (c,) its priority (0 normal; higher gives way less)
     intent: NDArray[np.int16]  # (c,) its broadcast intent code (cooperative link only; 0 none)
+    # Conflict prediction on the track (the engine's DETECT phase: straight-line extrapolation of
+    # the track against the own state, the scenario's separation cylinder and look-ahead). Filled
+    # by the engine; ``None`` in hand-built batches.
+    conflict: NDArray[np.bool_] | None = None  # (c,) loss of separation predicted in look-ahead
+    t_in_s: F64 | None = None  # (c,) predicted start of the loss of separation (inf: none) [s]
+    t_cpa_s: F64 | None = None  # (c,) time of horizontal closest approach, >= 0 [s]
+    d_cpa_h_m: F64 | None = None  # (c,) horizontal distance at that time [m]
 
     @property
     def count(self) -> NDArray[np.int64]:

@@ -1,0 +1,261 @@
+"""The ``airspace`` command line. Thin by rule: parse, call the library, print.
+
+Exit codes: 0 ok, 2 the input is wrong (config, world file, plugin not loadable), 1 the run
+failed. Progress and logs go to stderr; ``--json`` prints one JSON object on stdout.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from airspace import __version__
+from airspace.errors import AirspaceError
+
+app = typer.Typer(
+    no_args_is_help=True,
+    add_completion=False,
+    rich_markup_mode=None,
+    help="airspace: traffic-scale urban airspace simulation among 3D buildings.\n\n"
+    "Run a scenario with `airspace run worlds/city.yaml --agents 200`; results are Parquet "
+    "tables plus a manifest in the output folder.",
+)
+
+Overrides = Annotated[
+    list[str] | None,
+    typer.Option("--set", help="Override any field: KEY=VALUE, e.g. --set run.seed=7 "
+                 "--set fleets.0.count=50 (value parsed as YAML)."),
+]  # fmt: skip
+
+
+@contextmanager
+def user_errors():
+    """AirspaceError -> its message on stderr and its exit code, without a traceback."""
+    try:
+        yield
+    except AirspaceError as exc:
+        for line in str(exc).splitlines():
+            typer.echo(line if line.startswith(("error", "  ")) else f"error: {line}", err=True)
+        raise typer.Exit(exc.exit_code) from None
+
+
+def _overrides(overrides: list[str] | None, agents: int | None, duration: float | None,
+               seed: int | None, path: Path) -> list[str]:  # fmt: skip
+    out = list(overrides or [])
+    if seed is not None:
+        out.append(f"run.seed={seed}")
+    if duration is not None:
+        out.append(f"run.duration_s={duration}")
+    if agents is not None:
+        from airspace.config import yamlio
+
+        doc = yamlio.load_yaml(path)
+        fleets = doc.data.get("fleets") or [{"name": "traffic", "count": 200}]
+        counts = [int(f.get("count", 0) or 0) if isinstance(f, dict) else 0 for f in fleets]
+        scalable = [i for i, f in enumerate(fleets) if isinstance(f, dict) and
+                    (f.get("routes") or {}).get("kind", "random") == "random"]  # fmt: skip
+        if not scalable:
+            from airspace.errors import ConfigError
+
+            raise ConfigError(f"{path}:1:1: --agents: no fleet with random routes to scale")
+        total = sum(counts[i] for i in scalable) or len(scalable)
+        new = [round(agents * (counts[i] or 1) / total) for i in scalable]
+        new[0] += agents - sum(new)
+        if "fleets" not in doc.data:
+            out.insert(0, "fleets.0.name=traffic")
+        out.extend(f"fleets.{i}.count={n}" for i, n in zip(scalable, new, strict=True))
+    return out
+
+
+@app.command()
+def run(
+    world: Annotated[Path, typer.Argument(help="Scenario YAML (city + traffic).")],
+    agents: Annotated[int | None, typer.Option("--agents", "-n", min=0,
+                      help="Aircraft kept airborne (scales the random-route fleets).")] = None,
+    duration: Annotated[float | None, typer.Option("--duration", min=0.0,
+                        help="Simulated seconds (run.duration_s).")] = None,
+    seed: Annotated[int | None, typer.Option("--seed", help="Run seed (run.seed).")] = None,
+    out: Annotated[Path | None, typer.Option("--out", "-o", help="Results folder "
+                   "[default: results/<scenario>-<config sha12>].")] = None,
+    overrides: Overrides = None,
+    json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    profile: Annotated[bool, typer.Option("--profile", help="Print wall time per system.")] = False,
+    backend: Annotated[str, typer.Option(help="Ray backend: embree or numpy.")] = "embree",
+) -> None:
+    """Run WORLD and write Parquet results (trajectories, events, agents, encounters)."""
+    from airspace import runner
+    from airspace.config import schema
+
+    with user_errors():
+        resolved = schema.load(world, _overrides(overrides, agents, duration, seed, world))
+    out_dir = out or Path("results") / f"{world.stem}-{resolved.sha256[:12]}"
+    show = not (quiet or json_out) and sys.stderr.isatty()
+    with user_errors():
+        if show:
+            from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+            cols = (TextColumn("{task.description}"), BarColumn(), TextColumn("{task.fields[info]}"),
+                    TimeRemainingColumn())  # fmt: skip
+            with Progress(*cols, transient=True, console=_stderr()) as bar:
+                task = bar.add_task(world.name, total=resolved.scenario.run.duration_s, info="")
+
+                def progress(t: float, total: float, n: int) -> None:
+                    bar.update(task, completed=t, info=f"t={t:,.0f} s  airborne={n}")
+
+                summary = runner.run(resolved, out_dir, progress=progress, backend=backend)
+        else:
+            summary = runner.run(resolved, out_dir, backend=backend)
+    if json_out:
+        typer.echo(json.dumps(summary.to_dict(), sort_keys=True))
+    else:
+        _print_summary(summary, profile)
+    if summary.status != "complete":
+        raise typer.Exit(1)
+
+
+def _stderr():
+    from rich.console import Console
+
+    return Console(stderr=True)
+
+
+def _print_summary(s, profile: bool) -> None:
+    from rich.table import Table
+
+    t = Table(title=f"airspace run: {s.status}", show_header=False)
+    rows = [
+        ("results", s.out_dir),
+        ("agents flown", f"{s.agents:,} (peak airborne {s.peak_airborne:,})"),
+        ("flight hours", f"{s.flight_hours:,.2f}"),
+        ("losses of separation", f"{s.los_events:,}"),
+        ("NMACs", f"{s.nmac_events:,}"),
+        ("collisions", f"{s.collisions:,}"),
+        ("arrivals", f"{s.arrivals:,}"),
+        ("simulated", f"{s.sim_seconds:,.1f} s"),
+        ("wall", f"{s.wall_seconds:,.1f} s"),
+        ("real-time factor", f"{s.realtime_factor:,.1f}x"),
+    ]
+    for k, v in rows:
+        t.add_row(k, v)
+    con = _stderr()
+    con.print(t)
+    if profile:
+        p = Table(title="wall time per system", show_header=True)
+        p.add_column("system")
+        p.add_column("total s", justify="right")
+        p.add_column("share", justify="right")
+        total = sum(s.timings_s.values()) or 1.0
+        for name, sec in sorted(s.timings_s.items(), key=lambda kv: -kv[1]):
+            p.add_row(name, f"{sec:.3f}", f"{100 * sec / total:.1f} %")
+        con.print(p)
+
+
+@app.command()
+def validate(
+    world: Annotated[Path, typer.Argument(help="Scenario YAML to check.")],
+    overrides: Overrides = None,
+) -> None:
+    """Check WORLD (core schema and every plugin's parameters) without running it."""
+    from airspace.config import schema
+
+    with user_errors():
+        resolved = schema.load(world, overrides or [])
+    typer.echo(f"ok  {world}  config sha256 {resolved.sha256[:12]}")
+
+
+@app.command("plugins")
+def list_plugins(
+    json_out: Annotated[bool, typer.Option("--json", help="JSON on stdout.")] = False,
+) -> None:
+    """List installed guidance plugins: name, version, distribution, summary, parameters."""
+    from airspace.guidance import registry
+
+    with user_errors():
+        rows = [registry.describe(name) for name in registry.available()]
+    if json_out:
+        typer.echo(json.dumps(rows, indent=2))
+        return
+    for r in rows:
+        typer.echo(f"{r['name']:<20} {r['distribution']} {r['version']}  {r['summary']}")
+        for k, v in r["params"].items():
+            typer.echo(f"    {k} = {v['default']}")
+
+
+@app.command()
+def schema() -> None:
+    """Print the JSON Schema of scenario files (for editor completion)."""
+    from airspace.config.schema import Scenario
+
+    typer.echo(json.dumps(Scenario.model_json_schema(), indent=1))
+
+
+@app.command()
+def plot(
+    run_dir: Annotated[Path, typer.Argument(help="A results folder of `airspace run`.")],
+    out: Annotated[Path | None, typer.Option("--out", "-o", help="PNG path "
+                   "[default: RUN_DIR/plot.png].")] = None,
+) -> None:
+    """Draw a top-down PNG: buildings, trajectories, losses of separation and collisions."""
+    from airspace.city.plot import plot_run
+
+    with user_errors():
+        city = _city_of_run(run_dir)
+        png = out or run_dir / "plot.png"
+        plot_run(run_dir, png, city)
+    typer.echo(str(png))
+
+
+def _city_of_run(run_dir: Path):
+    from airspace.city.build import build_city
+    from airspace.config.schema import Scenario
+    from airspace.errors import AssetError
+
+    mpath = run_dir / "manifest.json"
+    if not mpath.exists():
+        raise AssetError(f"{run_dir}: no manifest.json; is this an `airspace run` folder?")
+    man = json.loads(mpath.read_text())
+    scn = Scenario.model_validate(man["config"])
+    return build_city(scn.city, Path(man["scenario_file"]).parent)
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"airspace {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(
+    version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
+                       help="Print the version and exit.")] = False,
+    verbose: Annotated[bool, typer.Option("--verbose", "-v", help="Log to stderr.")] = False,
+) -> None:
+    logging.basicConfig(level=logging.INFO if verbose else logging.WARNING, stream=sys.stderr,
+                        format="%(levelname)s %(name)s: %(message)s")  # fmt: skip
+
+
+def _mount_world() -> None:
+    try:
+        from airspace.city.cli import world_app
+    except ImportError:  # pragma: no cover - the world commands ship with airspace.city
+        return
+    app.add_typer(world_app, name="world", help="Inspect and export world files.")
+
+
+_mount_world()
+
+
+def main() -> None:
+    """Console-script entry point."""
+    app()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,86 @@
+"""Components of a flying agent: the fleet table's column schemas.
+
+Internals are SI in the city frame (x east, y north, z up); headings are CCW from +x [rad].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from airspace.ecs.column import col, component
+
+#: Waypoints per route row: (x, y, z, v_ref) each [m, m, m, m/s]. Routes use up to ROUTE_K.
+ROUTE_K = 8
+
+
+@component
+class Kinematics:
+    """Motion state. INTEGRATE is its only writer."""
+
+    pos = col(np.float64, (3,), unit="m")
+    vel = col(np.float64, (3,), unit="m/s")
+    heading = col(np.float64, unit="rad")  # body x axis; follows the track above hover speed
+
+
+@component
+class Envelope:
+    """Flight envelope of the agent's aircraft type. Enforced by ACT, never trusted to plugins."""
+
+    accel_max = col(np.float64, default=1.0, unit="m/s^2")  # horizontal
+    accel_box = col(np.bool_, default=False)  # clip (a_x, a_y) per component, not by norm
+    v_min = col(np.float64, default=0.0, unit="m/s")
+    v_max = col(np.float64, default=72.0, unit="m/s")
+    climb_max = col(np.float64, default=7.6, unit="m/s")
+    descent_max = col(np.float64, default=7.6, unit="m/s")
+    vz_accel_max = col(np.float64, default=2.0, unit="m/s^2")
+    turn_rate_max = col(np.float64, default=np.deg2rad(20.0), unit="rad/s")
+    radius = col(np.float64, default=6.0, unit="m")  # rotor radius: building-collision margin
+
+
+@component
+class Route:
+    """Waypoints ``(x, y, z, v_ref)`` and progress; ``idx`` is the waypoint being flown to."""
+
+    wp = col(np.float64, (ROUTE_K, 4))
+    idx = col(np.int16)
+    n = col(np.int16)
+    length = col(np.float64, unit="m")  # planned route length, 3-D
+    v_cruise = col(np.float64, unit="m/s")
+
+
+@component
+class Control:
+    """Course keeping and the guidance command, body axes (along-track, lateral-left, up)."""
+
+    acc_ck = col(np.float64, (3,), unit="m/s^2")  # course-keeping command (Eq. 13)
+    acc_cmd = col(np.float64, (3,), unit="m/s^2")  # guidance output
+    acc = col(np.float64, (3,), unit="m/s^2")  # after the envelope (ACT)
+    psi_ref = col(np.float64, unit="rad")
+    v_ref = col(np.float64, unit="m/s")
+
+
+@component
+class Agent:
+    """Labels and bookkeeping copied into the results."""
+
+    fleet = col(np.int16)  # index into scenario.fleets
+    actype = col(np.int16)  # index into the resolved aircraft types
+    slot = col(np.int16, default=-1)  # guidance plugin instance
+    mode = col(np.int16)  # global mode id (see Runner.mode_names)
+    priority = col(np.int8)
+    cooperative = col(np.bool_, default=True)  # transponder on
+    intent = col(np.int16)  # broadcast on the cooperative link
+    t_spawn = col(np.float64, unit="s")
+    flown = col(np.float64, unit="m")  # 3-D distance flown
+    min_sep = col(np.float64, default=np.inf, unit="m")  # 3-D, to any other agent (truth)
+    t_avoid = col(np.float64, unit="s")  # time spent in a non-course mode
+    collided = col(np.bool_)
+    arrived = col(np.bool_)
+    announced = col(np.bool_)  # its departure event was written
+    demand_slot = col(np.int64)  # demand slot of its fleet (see systems.traffic)
+    flight = col(np.int64)  # flight number within the slot
+    floor = col(np.float64, unit="m")  # highest rooftop within 50 m (sensed)
+    min_clearance = col(np.float64, default=np.inf, unit="m")  # to buildings (python-fcl)
+
+
+COMPONENTS = (Kinematics, Envelope, Route, Control, Agent)

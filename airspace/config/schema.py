@@ -1,0 +1,310 @@
+"""Scenario schema: one YAML file holds the city and the traffic (``worlds/city.yaml``).
+
+Every model is frozen and forbids unknown keys (a typo is an error, not a silent default). Field
+names carry their unit. Validation runs in two stages: this core schema, then each guidance
+plugin's own ``Params`` for its ``params`` mapping, with errors at ``file:line:col``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    NonNegativeFloat,
+    NonNegativeInt,
+    PositiveFloat,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+
+from airspace.city.config import CitySpec, ProceduralCity
+from airspace.config import yamlio
+from airspace.errors import ConfigError, PluginError
+from airspace.units import FT
+
+SCHEMA_VERSION = 1
+
+
+class Frozen(BaseModel):
+    """Base of every config model."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class Run(Frozen):
+    """``run:`` time step, duration, seed, recording rate."""
+
+    duration_s: PositiveFloat = 600.0
+    dt_s: PositiveFloat = 0.1
+    seed: int = 0
+    record_every_s: PositiveFloat = 1.0
+
+
+class Rates(Frozen):
+    """``rates:`` how often the periodic systems run (multiples of ``run.dt_s``)."""
+
+    sense_every_s: PositiveFloat = 0.5  # sensors -> tracks
+    detect_every_s: PositiveFloat = 0.5  # conflict detection on tracks, for guidance
+    monitor_every_s: PositiveFloat | None = None  # truth safety monitors; None: every step
+    clearance_every_s: PositiveFloat = 2.0  # python-fcl building clearance
+
+
+class Separation(Frozen):
+    """``separation:`` loss-of-separation cylinder, NMAC cylinder and look-ahead."""
+
+    horizontal_m: PositiveFloat = 300.0
+    vertical_m: PositiveFloat = 60.0  # half-height: |dz| < vertical_m
+    lookahead_s: PositiveFloat = 60.0
+    nmac_horizontal_m: PositiveFloat = 500 * FT
+    nmac_vertical_m: PositiveFloat = 100 * FT
+
+    @model_validator(mode="after")
+    def _nmac_inside_los(self) -> Separation:
+        if self.nmac_horizontal_m > self.horizontal_m or self.nmac_vertical_m > self.vertical_m:
+            raise ValueError("the NMAC cylinder must fit inside the loss-of-separation cylinder")
+        return self
+
+
+class Weather(Frozen):
+    """``weather:`` meteorological visibility limits every visual sensor."""
+
+    visibility_m: PositiveFloat = 10_000.0
+
+
+class VisualSensor(Frozen):
+    """See-and-avoid: blocked by buildings, limited by range, visibility and field of view."""
+
+    enabled: bool = True
+    range_m: PositiveFloat = 3000.0
+    fov_deg: float = Field(240.0, gt=0.0, le=360.0)  # centred on the heading
+
+
+class CooperativeSensor(Frozen):
+    """Transponder / ADS-B-like link: not blocked by buildings, needs both ends equipped."""
+
+    transponder: bool = True  # this aircraft is visible to others' receivers
+    receiver: bool = True  # this aircraft receives others' broadcasts
+    range_m: PositiveFloat = 10_000.0
+    dropout_p: float = Field(0.05, ge=0.0, le=1.0)  # per observation
+
+
+class Sensors(Frozen):
+    """An aircraft type's sensors and how long a track survives without observations."""
+
+    visual: VisualSensor = VisualSensor()
+    cooperative: CooperativeSensor = CooperativeSensor()
+    track_timeout_s: PositiveFloat = 5.0
+
+
+class AircraftType(Frozen):
+    """A flight envelope (defaults: an EC135-like light twin helicopter)."""
+
+    accel_max_mps2: PositiveFloat = 1.0  # horizontal, as in the paper
+    accel_limit: Literal["norm", "box"] = "norm"  # box: clip a_x, a_y separately (the paper)
+    v_min_mps: NonNegativeFloat = 0.0  # 0: hover allowed
+    v_max_mps: PositiveFloat = 72.0
+    climb_max_mps: PositiveFloat = 7.6
+    descent_max_mps: PositiveFloat = 7.6
+    vz_accel_max_mps2: PositiveFloat = 2.0
+    turn_rate_max_dps: PositiveFloat = 20.0
+    radius_m: PositiveFloat = 6.0  # rotor radius, for building clearance
+    sensors: Sensors = Sensors()
+
+    @model_validator(mode="after")
+    def _speeds(self) -> AircraftType:
+        if self.v_min_mps >= self.v_max_mps:
+            raise ValueError("v_min_mps must be below v_max_mps")
+        return self
+
+
+def _default_types() -> dict[str, AircraftType]:
+    return {"ec135": AircraftType()}
+
+
+class CourseKeeping(Frozen):
+    """``course_keeping:`` gains of Eq. 13 and the route-following thresholds."""
+
+    k_v_per_s: PositiveFloat = 0.2
+    k_psi_per_s: PositiveFloat = 0.2
+    k_z_per_s: PositiveFloat = 0.2
+    k_vz_per_s: PositiveFloat = 1.0
+    decel_fraction: float = Field(0.6, gt=0.0, le=1.0)  # of accel_max, for stopping
+    switch_radius_m: PositiveFloat = 60.0
+    arrive_radius_m: PositiveFloat = 30.0
+    dz_switch_m: PositiveFloat = 10.0
+
+
+class RandomRoutes(Frozen):
+    """Origin-destination flights between random free points (or helipads) of the city."""
+
+    kind: Literal["random"] = "random"
+    endpoints: Literal["free", "helipads", "mixed"] = "free"
+    min_length_m: PositiveFloat = 1000.0
+    max_length_m: PositiveFloat = 4000.0
+    cruise_speed_mps: PositiveFloat = 50.0
+    cruise_clearance_m: PositiveFloat = 60.0  # above the highest rooftop near the route
+    clearance_radius_m: NonNegativeFloat = 60.0  # how far from the route rooftops count
+    cruise_alt_min_m: NonNegativeFloat = 150.0
+    cruise_alt_max_m: PositiveFloat = 600.0
+    # Quadrantal rule: cruise altitude rises by this step per 90 deg quadrant of the course,
+    # so crossing and head-on traffic is vertically layered (0 disables).
+    layer_step_m: NonNegativeFloat = 30.0
+    warm_start: bool = True  # initial flights start mid-cruise, not on the ground
+
+    @model_validator(mode="after")
+    def _lengths(self) -> RandomRoutes:
+        if self.min_length_m > self.max_length_m:
+            raise ValueError("min_length_m must not exceed max_length_m")
+        return self
+
+
+class ExplicitRoute(Frozen):
+    """One fixed flight: start state and waypoints ``[x_m, y_m, z_m, v_mps]``."""
+
+    kind: Literal["explicit"] = "explicit"
+    start_m: tuple[float, float, float]
+    start_speed_mps: NonNegativeFloat = 0.0
+    start_heading_deg: float = 0.0
+    waypoints: list[tuple[float, float, float, NonNegativeFloat]] = Field(min_length=1)
+
+
+Routes = Annotated[RandomRoutes | ExplicitRoute, Field(discriminator="kind")]
+yamlio.register_union_tags("random", "explicit", "procedural", "geojson", "mesh", "boxes", "none", "osm_pbf")
+
+
+class GuidanceShare(Frozen):
+    """One plugin for a fraction of a fleet (mixed equipage)."""
+
+    plugin: str
+    fraction: float = Field(gt=0.0, le=1.0)
+    params: dict[str, Any] = {}
+
+
+class Fleet(Frozen):
+    """``fleets:`` a group of aircraft of one type with one demand model."""
+
+    name: str
+    count: NonNegativeInt = 0  # kept airborne (replace_on_arrival) or flown once
+    aircraft: str = "ec135"
+    guidance: str | list[GuidanceShare] = "none"
+    guidance_params: dict[str, Any] = {}  # for a single plugin; checked by its Params
+    decide_every_s: PositiveFloat | None = None  # None: every step
+    priority: int = Field(0, ge=0, le=100)
+    transponder: bool | None = None  # None: as the aircraft type says
+    routes: Routes = RandomRoutes()
+    replace_on_arrival: bool = True
+
+    @field_validator("guidance")
+    @classmethod
+    def _shares(cls, v: str | list[GuidanceShare]) -> str | list[GuidanceShare]:
+        if isinstance(v, list):
+            if not v:
+                raise ValueError("give at least one plugin")
+            total = sum(s.fraction for s in v)
+            if abs(total - 1.0) > 1e-6:
+                raise ValueError(f"fractions must add up to 1, they add up to {total:g}")
+        return v
+
+    def shares(self) -> list[GuidanceShare]:
+        """The plugin mix as a list (a single plugin has fraction 1)."""
+        if isinstance(self.guidance, str):
+            return [GuidanceShare(plugin=self.guidance, fraction=1.0, params=self.guidance_params)]
+        return list(self.guidance)
+
+
+class Scenario(Frozen):
+    """A whole scenario file."""
+
+    schema_version: Literal[1] = 1
+    description: str = ""
+    city: CitySpec = ProceduralCity()
+    run: Run = Run()
+    rates: Rates = Rates()
+    separation: Separation = Separation()
+    weather: Weather = Weather()
+    course_keeping: CourseKeeping = CourseKeeping()
+    aircraft_types: dict[str, AircraftType] = Field(default_factory=_default_types)
+    fleets: list[Fleet] = Field(default_factory=lambda: [Fleet(name="traffic", count=200)])
+
+    @model_validator(mode="after")
+    def _references(self) -> Scenario:
+        names = [f.name for f in self.fleets]
+        if len(set(names)) != len(names):
+            raise ValueError(f"fleet names must be unique, got {names}")
+        for f in self.fleets:
+            if f.aircraft not in self.aircraft_types:
+                raise ValueError(
+                    f"fleet {f.name!r}: aircraft {f.aircraft!r} is not in aircraft_types "
+                    f"({', '.join(sorted(self.aircraft_types))})"
+                )
+        return self
+
+
+@dataclass(frozen=True)
+class Resolved:
+    """A scenario whose every part, plugin parameters included, passed validation."""
+
+    path: Path
+    scenario: Scenario
+    plugin_params: tuple[tuple[BaseModel, ...], ...]  # [fleet][share]
+
+    def to_dict(self) -> dict[str, Any]:
+        """Every default spelled out, plugin parameters included."""
+        doc = self.scenario.model_dump(mode="json")
+        for fdoc, params in zip(doc["fleets"], self.plugin_params, strict=True):
+            shares = fdoc["guidance"]
+            if isinstance(shares, str):
+                fdoc["guidance_params"] = params[0].model_dump(mode="json")
+            else:
+                for sdoc, p in zip(shares, params, strict=True):
+                    sdoc["params"] = p.model_dump(mode="json")
+        return doc
+
+    def to_json(self) -> str:
+        """Canonical JSON of :meth:`to_dict`, stored in every results file."""
+        return json.dumps(self.to_dict(), sort_keys=True)
+
+    @property
+    def sha256(self) -> str:
+        return hashlib.sha256(self.to_json().encode()).hexdigest()
+
+    @property
+    def base_dir(self) -> Path:
+        return self.path.parent
+
+
+def load(path: Path | str, overrides: list[str] | tuple[str, ...] = ()) -> Resolved:
+    """YAML -> ``--set`` overrides -> core schema -> each plugin's ``Params``."""
+    from airspace.guidance import registry
+
+    path = Path(path)
+    doc = yamlio.load_yaml(path)
+    for item in overrides:
+        yamlio.apply_override(doc, item)
+    scenario = yamlio.validate(Scenario, doc)
+    params: list[tuple[BaseModel, ...]] = []
+    for i, fleet in enumerate(scenario.fleets):
+        per: list[BaseModel] = []
+        for k, share in enumerate(fleet.shares()):
+            single = isinstance(fleet.guidance, str)
+            at = ("fleets", i, "guidance") if single else ("fleets", i, "guidance", k, "plugin")
+            try:
+                cls = registry.load(share.plugin)
+            except PluginError as exc:
+                raise ConfigError(f"{doc.where(at)}: {yamlio._dotted(at)}: {exc}") from None
+            ploc = ("fleets", i, "guidance_params") if single else ("fleets", i, "guidance", k,
+                                                                    "params")  # fmt: skip
+            try:
+                per.append(cls.Params.model_validate(share.params))
+            except ValidationError as exc:
+                raise ConfigError(yamlio.explain(doc, exc, cls.Params, ploc)) from None
+        params.append(tuple(per))
+    return Resolved(path, scenario, tuple(params))

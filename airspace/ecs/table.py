@@ -1,0 +1,88 @@
+"""Struct-of-arrays storage for one kind of entity (the fleet).
+
+One array per column, live rows ``[0, n)``, amortised 1.5x growth, despawn by stable compaction
+(survivors keep their relative order, so results never depend on deletion patterns).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from types import SimpleNamespace
+
+import numpy as np
+
+from airspace.ecs.column import Col
+from airspace.ecs.entity import INDEX, Entities
+
+
+class Table:
+    """Struct of arrays: one array per column ``owner.field``, row r = one agent in every array."""
+
+    def __init__(self, components: Iterable[type], capacity: int = 64) -> None:
+        self.entities, self.n = Entities(capacity), 0
+        self._eid = np.zeros(capacity, np.int64)
+        self.spec: dict[str, Col] = {}
+        self._data: dict[str, np.ndarray] = {}
+        for comp in components:
+            self.add_columns(comp.__key__, comp.__columns__)
+
+    def add_columns(self, owner: str, specs: Mapping[str, Col]) -> None:
+        """Add columns ``owner.field``: components, and the per-agent state plugins declare."""
+        for field, spec in specs.items():
+            key = f"{owner}.{field}"
+            if key in self.spec:
+                raise KeyError(f"column {key!r} declared twice")
+            self.spec[key] = spec
+            self._data[key] = np.full((self._eid.size, *spec.shape), spec.default, spec.dtype)
+
+    @property
+    def eid(self) -> np.ndarray:
+        """(n,) int64 entity ids of the live rows."""
+        return self._eid[: self.n]
+
+    def column(self, key: str) -> np.ndarray:
+        """Live view ``[:n]`` of one column: writes go straight to storage."""
+        return self._data[key][: self.n]
+
+    def view(self, comp: type) -> SimpleNamespace:
+        """Live views of every column of a component."""
+        return SimpleNamespace(**{f: self.column(f"{comp.__key__}.{f}") for f in comp.__columns__})
+
+    def spawn(self, n: int, init: Mapping[str, np.ndarray]) -> np.ndarray:
+        """Append ``n`` rows initialised from ``init`` (others get defaults); return their ids."""
+        unknown = set(init) - set(self.spec)
+        if unknown:
+            raise KeyError(f"unknown columns {sorted(unknown)}")
+        self._reserve(self.n + n)
+        lo, hi = self.n, self.n + n
+        eids = self.entities.allocate(n)
+        self._eid[lo:hi] = eids
+        for key, spec in self.spec.items():
+            self._data[key][lo:hi] = init[key] if key in init else spec.default
+        self.entities.row[eids & INDEX] = np.arange(lo, hi)
+        self.n = hi
+        return eids
+
+    def despawn_rows(self, rows: np.ndarray) -> None:
+        """Remove ``rows`` by stable compaction (once per step, at a sync point)."""
+        if rows.size == 0:
+            return
+        keep = np.ones(self.n, bool)
+        keep[rows] = False
+        gone = self._eid[: self.n][~keep]
+        m = int(keep.sum())
+        self._eid[:m] = self._eid[: self.n][keep]
+        for arr in self._data.values():
+            arr[:m] = arr[: self.n][keep]
+        self.entities.free(gone)
+        self.n = m
+        self.entities.row[self._eid[:m] & INDEX] = np.arange(m)
+
+    def _reserve(self, size: int) -> None:
+        if size <= (cap := self._eid.size):
+            return
+        new = max(size, cap * 3 // 2)  # amortised growth, not a reallocation per spawn
+        self._eid = np.concatenate([self._eid, np.zeros(new - cap, np.int64)])
+        for key, arr in self._data.items():
+            pad = np.full((new - cap, *arr.shape[1:]), self.spec[key].default, arr.dtype)
+            self._data[key] = np.concatenate([arr, pad])

@@ -1,0 +1,185 @@
+"""DECIDE, ACT and INTEGRATE: course keeping, guidance dispatch, envelope, dynamics.
+
+Guidance runs as one batched call per plugin instance: rows are sorted by slot, gathered into
+read-only arrays, the plugin fills its pre-allocated outputs, and the outputs are checked and
+scattered back. Python loops here run over plugin instances, never over agents.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from airspace.components import Agent, Control, Envelope, Kinematics, Route
+from airspace.ecs.entity import INDEX
+from airspace.ecs.schedule import Phase, system
+from airspace.errors import PluginError
+from airspace.guidance.protocol import GuidanceBatch, GuidanceOutput, Tracks
+from airspace.kernels import dynamics
+
+
+@system(Phase.DECIDE, reads={"kinematics.*", "route.*", "envelope.*"},
+        writes={"control.acc_ck", "control.psi_ref", "control.v_ref"})  # fmt: skip
+def course_keeping(world) -> None:
+    """Eq. 13 toward the current waypoint, for every agent."""
+    from airspace.systems.sim import Sim
+
+    ck = world.resources[Sim].scenario.course_keeping
+    f = world.fleet
+    k, r, e, c = f.view(Kinematics), f.view(Route), f.view(Envelope), f.view(Control)
+    dynamics.course_keeping(k.pos, k.vel, k.heading, r.wp, r.idx, r.n, e.accel_max, e.climb_max,
+                            e.descent_max, ck.k_v_per_s, ck.k_psi_per_s, ck.k_z_per_s,
+                            ck.k_vz_per_s, ck.decel_fraction, 2.0 * ck.arrive_radius_m, c.acc_ck,
+                            c.psi_ref, c.v_ref)  # fmt: skip
+
+
+@system(Phase.DECIDE, after=("course_keeping",),
+        reads={"kinematics.*", "route.*", "envelope.*", "control.acc_ck", "control.psi_ref",
+               "control.v_ref", "agent.*", "Tracks"},
+        writes={"control.acc_cmd", "agent.mode", "agent.intent", "agent.t_avoid", "Events",
+                "plugin.*"})  # fmt: skip
+def run_guidance(world) -> None:
+    """Gather each plugin's rows, call it once, check and scatter its outputs."""
+    from airspace.systems.sim import Sim
+
+    sim: Sim = world.resources[Sim]
+    f = world.fleet
+    a, c = f.view(Agent), f.view(Control)
+    step = world.clock.step
+    mode_before = a.mode.copy()
+    # Rows whose plugin left them in course keeping follow fresh course keeping every step,
+    # also between their plugin's decisions (held outputs apply to the other modes only).
+    follow = sim.mode_is_course[a.mode]
+    c.acc_cmd[follow] = c.acc_ck[follow]
+    if f.n:
+        order = np.argsort(a.slot, kind="stable")
+        bounds = np.searchsorted(a.slot[order], np.arange(len(sim.plugins) + 1))
+        for slot, inst in enumerate(sim.plugins):
+            if step % inst.stride:
+                continue
+            rows = order[bounds[slot] : bounds[slot + 1]]
+            _decide(world, sim, inst, rows)
+    changed = a.mode != mode_before
+    if changed.any():
+        rows = np.flatnonzero(changed)
+        sim.events.add(world.clock.t_s, "mode_change", f.eid[rows],
+                       pos=f.column("kinematics.pos")[rows], mode=sim.mode_event_id[a.mode[rows]])  # fmt: skip
+    a.t_avoid[~sim.mode_is_course[a.mode]] += world.clock.dt_s
+
+
+def _decide(world, sim, inst, rows: np.ndarray) -> None:
+    f = world.fleet
+    k, r, e, c, a = (f.view(x) for x in (Kinematics, Route, Envelope, Control, Agent))
+    m = rows.size
+    state = {name: f.column(key)[rows] for name, key in inst.state_keys.items()}
+    target = r.wp[rows, r.idx[rows].astype(np.int64), :3]
+    batch = GuidanceBatch(
+        t_s=world.clock.t_s,
+        dt_s=inst.stride * world.clock.dt_s,
+        eid=_ro(f.eid[rows]),
+        pos=_ro(k.pos[rows]),
+        vel=_ro(k.vel[rows]),
+        heading_rad=_ro(k.heading[rows]),
+        target=_ro(target),
+        psi_ref_rad=_ro(c.psi_ref[rows]),
+        v_ref_mps=_ro(c.v_ref[rows]),
+        acc_ck=_ro(c.acc_ck[rows]),
+        accel_max=_ro(e.accel_max[rows]),
+        v_min=_ro(e.v_min[rows]),
+        v_max=_ro(e.v_max[rows]),
+        climb_max=_ro(e.climb_max[rows]),
+        descent_max=_ro(e.descent_max[rows]),
+        turn_rate_max=_ro(e.turn_rate_max[rows]),
+        floor_m=_ro(a.floor[rows]),
+        priority=_ro(a.priority[rows]),
+        cooperative=_ro(a.cooperative[rows]),
+        tracks=gather_tracks(world, sim, rows),
+        state=state,
+    )
+    out = GuidanceOutput(
+        acc_cmd=c.acc_ck[rows].copy(),
+        mode=np.zeros(m, np.int8),
+        intent=np.zeros(m, np.int16),
+    )
+    try:
+        inst.plugin.decide(batch, out)
+    except PluginError:
+        raise
+    except Exception as exc:  # a plugin's bug is reported with its name and the sim time
+        raise PluginError(inst.name, f"decide() raised at t={world.clock.t_s:.2f} s: {exc!r}") from exc
+    if not (ok := np.isfinite(out.acc_cmd).all(axis=1)).all():
+        bad = batch.eid[~ok][:5]
+        raise PluginError(inst.name, f"non-finite acc_cmd at t={world.clock.t_s:.2f} s, eids {bad}")
+    if m and (out.mode.min() < 0 or out.mode.max() >= len(inst.modes)):
+        raise PluginError(inst.name, f"mode outside 0..{len(inst.modes) - 1}")
+    c.acc_cmd[rows] = out.acc_cmd
+    a.mode[rows] = inst.mode_ids[out.mode]
+    a.intent[rows] = out.intent
+    for name, key in inst.state_keys.items():  # state was gathered (a copy): scatter it back
+        f.column(key)[rows] = state[name]
+
+
+def gather_tracks(world, sim, rows: np.ndarray) -> Tracks:
+    """Cut the track store down to the tracks owned by ``rows``, CSR in batch-row order."""
+    ts = sim.tracks
+    f = world.fleet
+    m = rows.size
+    if len(ts) == 0 or m == 0:
+        z = np.zeros(0)
+        return Tracks(ptr=np.zeros(m + 1, np.int64), owner=np.zeros(0, np.int64),
+                      eid=np.zeros(0, np.int64), pos=np.zeros((0, 3)), vel=np.zeros((0, 3)),
+                      age_s=z, source=np.zeros(0, np.int8), cooperative=np.zeros(0, bool),
+                      priority=np.zeros(0, np.int8), intent=np.zeros(0, np.int16),
+                      conflict=np.zeros(0, bool), t_in_s=z, t_cpa_s=z, d_cpa_h_m=z)  # fmt: skip
+    inv = np.full(f.n, -1, np.int64)
+    inv[rows] = np.arange(m)
+    owner_row = f.entities.row[ts.owner & INDEX]
+    b = inv[owner_row]
+    sel = np.flatnonzero(b >= 0)
+    sel = sel[np.lexsort((ts.other[sel], b[sel]))]
+    owner = b[sel]
+    ptr = np.zeros(m + 1, np.int64)
+    np.cumsum(np.bincount(owner, minlength=m), out=ptr[1:])
+    t = world.clock.t_s
+    age = t - ts.t_obs[sel]
+    return Tracks(
+        ptr=ptr,
+        owner=owner,
+        eid=_ro(ts.other[sel]),
+        pos=_ro(ts.pos[sel] + ts.vel[sel] * age[:, None]),
+        vel=_ro(ts.vel[sel]),
+        age_s=_ro(age),
+        source=_ro(ts.source[sel]),
+        cooperative=_ro(ts.cooperative[sel]),
+        priority=_ro(ts.priority[sel]),
+        intent=_ro(ts.intent[sel]),
+        conflict=_ro(ts.conflict[sel]),
+        t_in_s=_ro(ts.t_in[sel]),
+        t_cpa_s=_ro(ts.t_cpa[sel]),
+        d_cpa_h_m=_ro(ts.d_cpa_h[sel]),
+    )
+
+
+def _ro(x: np.ndarray) -> np.ndarray:
+    x = np.ascontiguousarray(x)
+    x.flags.writeable = False  # a gathered copy: writing to it would silently do nothing
+    return x
+
+
+@system(Phase.ACT, reads={"control.acc_cmd", "kinematics.vel", "envelope.*"},
+        writes={"control.acc"})  # fmt: skip
+def apply_envelope(world) -> None:
+    """Clip every command into its aircraft's flight envelope."""
+    f = world.fleet
+    k, e, c = f.view(Kinematics), f.view(Envelope), f.view(Control)
+    dynamics.apply_envelope(c.acc_cmd, k.vel, e.accel_max, e.accel_box, e.v_min, e.v_max,
+                            e.vz_accel_max, e.turn_rate_max, world.clock.dt_s, c.acc)  # fmt: skip
+
+
+@system(Phase.INTEGRATE, reads={"control.acc", "envelope.*"},
+        writes={"kinematics.*", "agent.flown"})  # fmt: skip
+def integrate_kinematics(world) -> None:
+    """Advance every agent by one step under its held, clipped acceleration."""
+    f = world.fleet
+    k, e, c, a = f.view(Kinematics), f.view(Envelope), f.view(Control), f.view(Agent)
+    dynamics.integrate(k.pos, k.vel, k.heading, c.acc, world.clock.dt_s, e.v_max, e.climb_max,
+                       e.descent_max, a.flown)  # fmt: skip

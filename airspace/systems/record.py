@@ -1,0 +1,109 @@
+"""RECORD: trajectories into buffered column chunks, flushed as large Parquet row groups.
+
+Runs after the clock advanced, so a row's ``t_s`` is the time of the state it holds. Agent rows
+for ``agents.parquet`` are taken when agents are despawned (their final state) and at the end.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from airspace.components import Agent, Kinematics, Route
+from airspace.ecs.schedule import Phase, system
+from airspace.results.tables import TRAJECTORIES, AtomicParquet, dict_array
+
+FLUSH_ROWS = 500_000
+
+
+@dataclass
+class Recorder:
+    """Trajectory buffer and writer of one run (``writer`` is None when not writing files)."""
+
+    writer: AtomicParquet | None
+    fleet_names: list[str]
+    guidance_names: list[str]
+    mode_names: list[str]
+    chunks: dict[str, list[np.ndarray]] = field(default_factory=dict)
+    rows: int = 0
+    total_rows: int = 0
+
+    def add(self, cols: dict[str, np.ndarray]) -> None:
+        for k, v in cols.items():
+            self.chunks.setdefault(k, []).append(v)
+        self.rows += len(cols["t_s"])
+        if self.rows >= FLUSH_ROWS:
+            self.flush()
+
+    def flush(self) -> None:
+        if not self.rows:
+            return
+        cat = {k: np.concatenate(v) for k, v in self.chunks.items()}
+        cols = {
+            **{k: cat[k] for k in ("t_s", "agent_id", "x_m", "y_m", "z_m", "vx_mps", "vy_mps",
+                                   "vz_mps", "heading_deg")},
+            "fleet": dict_array(cat["fleet"], self.fleet_names),
+            "guidance": dict_array(cat["guidance"], self.guidance_names),
+            "mode": dict_array(cat["mode"], self.mode_names),
+        }  # fmt: skip
+        if self.writer is not None:
+            self.writer.write(cols)
+        self.total_rows += self.rows
+        self.chunks.clear()
+        self.rows = 0
+
+
+@system(Phase.RECORD, reads={"kinematics.*", "agent.*"}, writes={"Recorder"})
+def record_trajectories(world) -> None:
+    """One row per live agent: state, fleet, guidance plugin and its mode."""
+    from airspace.systems.sim import Sim
+
+    sim: Sim = world.resources[Sim]
+    f = world.fleet
+    if f.n == 0:
+        return
+    k, a = f.view(Kinematics), f.view(Agent)
+    f32 = np.float32
+    sim.recorder.add({
+        "t_s": np.full(f.n, world.clock.t_s),
+        "agent_id": f.eid.copy(),
+        "fleet": a.fleet.astype(np.int16),
+        "x_m": k.pos[:, 0].astype(f32), "y_m": k.pos[:, 1].astype(f32),
+        "z_m": k.pos[:, 2].astype(f32),
+        "vx_mps": k.vel[:, 0].astype(f32), "vy_mps": k.vel[:, 1].astype(f32),
+        "vz_mps": k.vel[:, 2].astype(f32),
+        "heading_deg": np.rad2deg(k.heading).astype(f32),
+        "guidance": a.slot.astype(np.int16),
+        "mode": a.mode.astype(np.int16),
+    })  # fmt: skip
+
+
+def agent_rows(world, sim, rows: np.ndarray, t_end: float) -> None:
+    """Append the agents.parquet rows of ``rows`` (called before they are despawned)."""
+    f = world.fleet
+    a, r = f.view(Agent), f.view(Route)
+    flight = t_end - a.t_spawn[rows]
+    nominal = r.length[rows] / np.maximum(r.v_cruise[rows], 1e-9)
+    cols = {
+        "agent_id": f.eid[rows].copy(),
+        "fleet": a.fleet[rows].astype(np.int16),
+        "aircraft": a.actype[rows].astype(np.int16),
+        "guidance": a.slot[rows].astype(np.int16),
+        "priority": a.priority[rows].copy(),
+        "cooperative": a.cooperative[rows].copy(),
+        "t_departure_s": a.t_spawn[rows].copy(),
+        "t_end_s": np.full(rows.size, t_end),
+        "flight_time_s": flight,
+        "route_length_m": r.length[rows].copy(),
+        "flown_m": a.flown[rows].copy(),
+        "extra_distance_m": a.flown[rows] - r.length[rows],
+        "delay_s": flight - nominal,
+        "time_avoiding_s": a.t_avoid[rows].copy(),
+        "min_separation_m": a.min_sep[rows].copy(),
+        "min_clearance_m": a.min_clearance[rows].copy(),
+        "arrived": a.arrived[rows].copy(),
+        "collided": a.collided[rows].copy(),
+    }
+    for k, v in cols.items():
+        sim.agents_done.setdefault(k, []).append(v)

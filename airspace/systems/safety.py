@@ -1,0 +1,91 @@
+"""Safety monitors on the truth: losses of separation, NMACs, encounters, minimum separation.
+
+These never look at tracks: they measure what really happened. A loss of separation (LOS) is a
+pair inside the scenario's separation cylinder (``separation.horizontal_m`` radius,
+``separation.vertical_m`` half-height); an NMAC is a pair inside the NMAC cylinder (500 ft /
+100 ft by default). An *encounter* is one episode of a pair that is predicted to lose
+separation within the look-ahead (straight-line truth prediction) or has lost it; it ends when
+neither holds any more.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from airspace.components import Agent, Kinematics
+from airspace.ecs.schedule import Phase, system
+from airspace.kernels.api import detect_conflicts, pairs_within
+from airspace.systems.resources import pair_key
+
+MIN_SEP_RANGE_M = 1000.0  # agent.min_sep counts other agents within this 3-D range
+
+
+@system(Phase.DETECT, reads={"kinematics.pos"},
+        writes={"agent.min_sep", "Events", "Encounters", "Monitor"})  # fmt: skip
+def monitor_separation(world) -> None:
+    """LOS and NMAC start/end events and each agent's minimum separation."""
+    from airspace.systems.sim import Sim
+
+    sim: Sim = world.resources[Sim]
+    f = world.fleet
+    t = world.clock.t_s
+    sep = sim.scenario.separation
+    mon = sim.monitor
+    if f.n < 2:
+        i = j = np.zeros(0, np.int64)
+    else:
+        i, j = pairs_within(f.column("kinematics.pos"), max(MIN_SEP_RANGE_M, sep.horizontal_m),
+                            horizontal=False)  # fmt: skip
+    pos = f.view(Kinematics).pos
+    rel = pos[j] - pos[i]
+    dh = np.hypot(rel[:, 0], rel[:, 1])
+    dv = np.abs(rel[:, 2])
+    d3 = np.sqrt(dh * dh + dv * dv)
+    ms = f.view(Agent).min_sep
+    np.minimum.at(ms, i, d3)
+    np.minimum.at(ms, j, d3)
+    los = (dh < sep.horizontal_m) & (dv < sep.vertical_m)
+    nmac = (dh < sep.nmac_horizontal_m) & (dv < sep.nmac_vertical_m)
+    ea, eb = f.eid[i], f.eid[j]
+    lo, hi = np.minimum(ea, eb), np.maximum(ea, eb)
+    for kind, mask, attr in (("los", los, "los_keys"), ("nmac", nmac, "nmac_keys")):
+        key = pair_key(lo[mask], hi[mask])
+        order = np.argsort(key)
+        key = key[order]
+        old = getattr(mon, attr)
+        started = ~np.isin(key, old)
+        sel = np.flatnonzero(mask)[order][started]
+        name = "los_start" if kind == "los" else "nmac"
+        sim.events.add(t, name, lo[sel], hi[sel], d_h=dh[sel], d_v=dv[sel], pos=pos[i[sel]])
+        if kind == "los":
+            ended = ~np.isin(old, key)
+            if ended.any():
+                ok = old[ended]
+                sim.events.add(t, "los_end", mon.los_a[np.isin(mon.los_keys, ok)],
+                               mon.los_b[np.isin(mon.los_keys, ok)])  # fmt: skip
+            mon.los_a, mon.los_b = lo[mask][order], hi[mask][order]
+        setattr(mon, attr, key)
+    sim.encounters.touch(t, ea[los], eb[los], dh[los], dv[los], los[los], nmac[los])
+
+
+@system(Phase.DETECT, after=("monitor_separation",), reads={"kinematics.*"},
+        writes={"Encounters"})  # fmt: skip
+def predict_encounters(world) -> None:
+    """Open or extend encounters of pairs predicted (truth) to lose separation; close the rest."""
+    from airspace.systems.sim import Sim
+
+    sim: Sim = world.resources[Sim]
+    f = world.fleet
+    t = world.clock.t_s
+    sep = sim.scenario.separation
+    if f.n >= 2:
+        k = f.view(Kinematics)
+        c = detect_conflicts(k.pos, k.vel, sep.horizontal_m, sep.vertical_m, sep.lookahead_s)
+        rel = k.pos[c.j] - k.pos[c.i]
+        dh, dv = np.hypot(rel[:, 0], rel[:, 1]), np.abs(rel[:, 2])
+        inside = (dh < sep.horizontal_m) & (dv < sep.vertical_m)
+        nmac = (dh < sep.nmac_horizontal_m) & (dv < sep.nmac_vertical_m)
+        sim.encounters.touch(t, f.eid[c.i], f.eid[c.j], dh, dv, inside, nmac)
+    enc = sim.encounters
+    gap = 1.5 * sim.scenario.rates.detect_every_s
+    enc.close(enc.t_last < t - gap + 1e-9)
