@@ -240,6 +240,13 @@ class City:
         out[valid] = t
         return out
 
+    @cached_property
+    def _parity(self) -> NumpyRays:
+        """Exact float64 crossing counter for ``inside`` on mesh worlds."""
+        if isinstance(self._rays, NumpyRays):
+            return self._rays
+        return NumpyRays(self._data.vertices, self._data.faces, self._data.face_building)
+
     # ------------------------------------------------------------------ footprints
     def inside(self, points: F64) -> BOOL:
         """Whether each point is inside (or on the surface of) a building.
@@ -268,7 +275,7 @@ class City:
         cand = p[:, 2] <= top
         idx = np.flatnonzero(cand)
         dirs = np.broadcast_to(_PARITY_DIR, (len(idx), 3))
-        n = self._rays.count_hits(p[idx], dirs, np.full(len(idx), 2.0 * (top - p[idx, 2]) + 10.0))
+        n = self._parity.count_hits(p[idx], dirs, 2.0 * (top - p[idx, 2]) + 10.0)
         out[idx] = (n % 2) == 1
         return out
 

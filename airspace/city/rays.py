@@ -1,8 +1,10 @@
 """Ray and segment backends behind one small interface.
 
 ``first_hit(origins, dirs, tmax) -> (t, hit)`` and ``any_hit(origins, dirs, tmax) -> hit`` take
-unit directions and finite, positive ``tmax``; ``count_hits`` counts every crossing along a ray
-(parity tests for ``inside`` on meshes). ``EmbreeRays`` calls embreex directly (float32, GIL
+unit directions and finite, positive ``tmax``. ``NumpyRays.count_hits`` counts every crossing
+along a ray, for parity tests (``inside`` on mesh worlds): exact float64 and cheap for the
+near-vertical parity rays, whose tiny bounding boxes select only the buildings under them; a
+stepping Embree loop re-hits walls at grazing angles in float32. ``EmbreeRays`` calls embreex directly (float32, GIL
 released, 2 threads for large batches); ``NumpyRays`` is exact float64 Möller-Trumbore against
 the candidate triangles of an STRtree broad phase: slow, always available, the reference the
 fast backend is tested against. Neither raises on data.
@@ -111,24 +113,6 @@ class EmbreeRays:
         hit = res["geomID"] >= 0
         return np.where(hit, res["tfar"].astype(np.float64), np.inf), hit
 
-    def count_hits(self, origins: F64, dirs: F64, tmax: F64) -> NDArray[np.int64]:
-        count = np.zeros(len(origins), dtype=np.int64)
-        o = np.asarray(origins, dtype=np.float64).copy()
-        d = np.asarray(dirs, dtype=np.float64)
-        left = np.broadcast_to(np.asarray(tmax, dtype=np.float64), (len(o),)).copy()
-        active = np.arange(len(o))
-        for _ in range(256):  # layers of surfaces along a ray, not agents
-            if not len(active):
-                break
-            t, hit = self.first_hit(o[active], d[active], left[active])
-            active = active[hit]
-            step = t[hit] + 1e-3  # step past the surface (float32 scene)
-            count[active] += 1
-            o[active] += d[active] * step[:, None]
-            left[active] -= step
-            active = active[left[active] > 0]
-        return count
-
 
 class NumpyRays:
     """Exact float64 Möller-Trumbore against STRtree candidates, in chunks.
@@ -225,8 +209,18 @@ class NumpyRays:
         return self.first_hit(origins, dirs, tmax)[1]
 
     def count_hits(self, origins: F64, dirs: F64, tmax: F64) -> NDArray[np.int64]:
-        count = np.zeros(len(origins), dtype=np.int64)
+        """Surfaces crossed by each ray; a crossing through a shared edge counts once."""
+        segs, ts = [], []
         for seg, tri in self._pairs(origins, dirs, tmax):
-            hit, _ = self._hits(origins, dirs, tmax, seg, tri)
-            np.add.at(count, seg[hit], 1)
+            hit, t = self._hits(origins, dirs, tmax, seg, tri)
+            segs.append(seg[hit])
+            ts.append(t[hit])
+        count = np.zeros(len(origins), dtype=np.int64)
+        if segs:
+            # Hits of one ray at the same distance (to 1 µm) are one crossing of an edge.
+            key = np.unique(
+                np.stack([np.concatenate(segs), np.round(np.concatenate(ts) * 1e6)], axis=1),
+                axis=0,
+            )
+            np.add.at(count, key[:, 0].astype(np.int64), 1)
         return count
