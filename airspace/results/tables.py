@@ -1,0 +1,151 @@
+"""Result tables: Arrow schemas with units, atomic Parquet writers, the run manifest.
+
+Every table carries units in its column names (``x_m``) and in field metadata (``unit``), and the
+resolved config in its schema metadata. Files are written under a temporary name
+(``name.parquet.partial``) and renamed only when complete, so an interrupted run never leaves a
+table that looks complete; the manifest says how the run ended.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+
+def field(name: str, typ: pa.DataType, unit: str = "", doc: str = "") -> pa.Field:
+    """A non-nullable field with ``unit`` (and ``doc``) metadata."""
+    meta = {}
+    if unit:
+        meta["unit"] = unit
+    if doc:
+        meta["doc"] = doc
+    return pa.field(name, typ, nullable=False, metadata=meta or None)
+
+
+STR = pa.dictionary(pa.int16(), pa.string())
+
+TRAJECTORIES = pa.schema([
+    field("t_s", pa.float64(), "s"),
+    field("agent_id", pa.int64(), doc="generational entity id"),
+    field("fleet", STR),
+    *(field(f"{c}_m", pa.float32(), "m", f"{c} in the city frame") for c in "xyz"),
+    *(field(f"v{c}_mps", pa.float32(), "m/s") for c in "xyz"),
+    field("heading_deg", pa.float32(), "deg", "CCW from east"),
+    field("guidance", STR),
+    field("mode", STR),
+])  # fmt: skip
+
+EVENTS = pa.schema([
+    field("t_s", pa.float64(), "s"),
+    field("kind", STR, doc="departure, arrival, los_start, los_end, nmac, collision, "
+          "ground_collision, detection, mode_change"),
+    field("agent_a", pa.int64()),
+    field("agent_b", pa.int64(), doc="-1 when the event involves one agent"),
+    pa.field("d_h_m", pa.float64(), metadata={"unit": "m", "doc": "horizontal distance"}),
+    pa.field("d_v_m", pa.float64(), metadata={"unit": "m", "doc": "vertical distance"}),
+    pa.field("x_m", pa.float64(), metadata={"unit": "m"}),
+    pa.field("y_m", pa.float64(), metadata={"unit": "m"}),
+    pa.field("z_m", pa.float64(), metadata={"unit": "m"}),
+    field("mode", STR, doc="new mode (mode_change events)"),
+])  # fmt: skip
+
+AGENTS = pa.schema([
+    field("agent_id", pa.int64()),
+    field("fleet", STR),
+    field("aircraft", STR),
+    field("guidance", STR),
+    field("priority", pa.int8()),
+    field("cooperative", pa.bool_()),
+    field("t_departure_s", pa.float64(), "s"),
+    field("t_end_s", pa.float64(), "s"),
+    field("flight_time_s", pa.float64(), "s"),
+    field("route_length_m", pa.float64(), "m", "planned 3-D route length"),
+    field("flown_m", pa.float64(), "m", "3-D distance flown"),
+    field("extra_distance_m", pa.float64(), "m", "flown minus planned"),
+    field("delay_s", pa.float64(), "s", "flight time minus planned length / cruise speed"),
+    field("time_avoiding_s", pa.float64(), "s", "time in a non-course guidance mode"),
+    pa.field("min_separation_m", pa.float64(), metadata={"unit": "m", "doc":
+             "3-D distance to the nearest other agent (within 1 km; null if none came closer)"}),
+    pa.field("min_clearance_m", pa.float64(), metadata={"unit": "m", "doc":
+             "distance from the rotor disc to the nearest building (null if never measured)"}),
+    field("arrived", pa.bool_()),
+    field("collided", pa.bool_()),
+])  # fmt: skip
+
+ENCOUNTERS = pa.schema([
+    field("agent_a", pa.int64()),
+    field("agent_b", pa.int64()),
+    field("t_start_s", pa.float64(), "s"),
+    field("t_end_s", pa.float64(), "s"),
+    field("min_h_sep_m", pa.float64(), "m", "minimum horizontal separation sampled"),
+    field("min_v_sep_m", pa.float64(), "m", "minimum vertical separation sampled"),
+    field("min_sep_m", pa.float64(), "m", "minimum 3-D separation sampled"),
+    field("los", pa.bool_(), doc="became a loss of separation"),
+    field("nmac", pa.bool_(), doc="became a near mid-air collision"),
+])  # fmt: skip
+
+
+def with_meta(schema: pa.Schema, meta: dict[str, str]) -> pa.Schema:
+    """``schema`` with ``airspace.<key>`` schema metadata."""
+    return schema.with_metadata({f"airspace.{k}": v for k, v in meta.items()})
+
+
+def dict_array(codes: np.ndarray, names: list[str]) -> pa.DictionaryArray:
+    """Dictionary-encoded strings from int codes into ``names``."""
+    return pa.DictionaryArray.from_arrays(pa.array(np.asarray(codes, np.int16)), pa.array(names))
+
+
+class AtomicParquet:
+    """A Parquet writer to ``path.partial``, renamed to ``path`` by :meth:`close`."""
+
+    def __init__(self, path: Path, schema: pa.Schema) -> None:
+        self.path = Path(path)
+        self.tmp = self.path.with_name(self.path.name + ".partial")
+        self.schema = schema
+        self.rows = 0
+        self._w = pq.ParquetWriter(self.tmp, schema, compression="zstd",
+                                   use_byte_stream_split=_float_columns(schema))  # fmt: skip
+
+    def write(self, columns: dict[str, Any]) -> None:
+        batch = pa.record_batch([pa.array(columns[f.name], type=f.type) if not isinstance(
+            columns[f.name], pa.Array) else columns[f.name] for f in self.schema],
+            schema=self.schema)  # fmt: skip
+        self._w.write_batch(batch)
+        self.rows += batch.num_rows
+
+    def close(self) -> None:
+        """Finish the file and move it into place (atomic on POSIX)."""
+        self._w.close()
+        os.replace(self.tmp, self.path)
+
+    def abort(self) -> None:
+        """Close without renaming: the ``.partial`` file stays, visibly incomplete."""
+        self._w.close()
+
+
+def _float_columns(schema: pa.Schema) -> list[str]:
+    return [f.name for f in schema if pa.types.is_floating(f.type)]
+
+
+def write_table(path: Path, schema: pa.Schema, columns: dict[str, Any]) -> int:
+    """Write one whole table atomically; return its row count."""
+    w = AtomicParquet(path, schema)
+    w.write(columns)
+    w.close()
+    return w.rows
+
+
+def write_json_atomic(path: Path, doc: dict[str, Any]) -> None:
+    """``json.dump`` to ``path.partial``, fsync, rename."""
+    tmp = Path(path).with_name(Path(path).name + ".partial")
+    with open(tmp, "w") as fh:
+        json.dump(doc, fh, indent=2, sort_keys=True, default=str)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
