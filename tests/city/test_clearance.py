@@ -1,0 +1,45 @@
+"""python-fcl clearance and collision against the analytic distance to boxes."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from airspace.city.build import build_city
+from airspace.city.config import parse_city
+
+from .conftest import TWO_BOX
+
+
+def box_distance(p, lo, hi):
+    """Euclidean distance from points (k, 3) to an axis-aligned box; 0 inside."""
+    d = np.maximum(np.maximum(lo - p, 0.0), p - hi)
+    return np.linalg.norm(d, axis=1)
+
+
+def test_clearance_matches_analytic_box_distance():
+    c = build_city(parse_city(TWO_BOX))
+    boxes = [(np.array([-10, -5, 0.0]), np.array([10, 5, 30.0])),
+             (np.array([45, -5, 0.0]), np.array([55, 5, 60.0]))]
+    rng = np.random.default_rng(0)
+    p = np.column_stack([rng.uniform(-40, 80, 400), rng.uniform(-30, 30, 400),
+                         rng.uniform(0, 90, 400)])
+    exact = np.min([box_distance(p, lo, hi) for lo, hi in boxes], axis=0)
+    for r in (0.0, 2.5):
+        want = np.maximum(exact - r, 0.0)
+        got = c.clearance(p, r)
+        np.testing.assert_allclose(got, want, atol=1e-4)
+        np.testing.assert_array_equal(c.collides(p, r), want <= 0.0)
+
+
+def test_inside_counts_as_collision():
+    c = build_city(parse_city(TWO_BOX))
+    p = np.array([[0.0, 0.0, 15.0], [0.0, 0.0, 40.0]])  # deep inside A, above A
+    np.testing.assert_array_equal(c.collides(p, 1.0), [True, False])
+    np.testing.assert_allclose(c.clearance(p, 1.0), [0.0, 9.0], atol=1e-6)
+
+
+def test_collides_agrees_with_clearance_on_city(procedural_embree):
+    rng = np.random.default_rng(1)
+    p = np.column_stack([rng.uniform(-2000, 2000, (300, 2)), rng.uniform(0, 160, 300)])
+    np.testing.assert_array_equal(procedural_embree.collides(p, 8.0),
+                                  procedural_embree.clearance(p, 8.0) <= 0.0)

@@ -1,0 +1,110 @@
+"""inside / roof_height / max_height_along against brute force over every building."""
+
+from __future__ import annotations
+
+import numpy as np
+import shapely
+
+from airspace.city.build import build_city
+from airspace.city.config import parse_city
+
+
+def brute_corridor(city, a, b, r):
+    """Exact highest roof within r of each segment, one shapely distance per building."""
+    out = np.full(len(a), city.ground_z_m)
+    lines = shapely.linestrings(np.stack([a, b], axis=1))
+    for poly, h in zip(city.footprints, city.heights_m, strict=True):  # reference only
+        near = shapely.distance(lines, poly) <= r
+        out[near] = np.maximum(out[near], h)
+    return out
+
+
+def test_inside_matches_brute_force(procedural_embree):
+    c = procedural_embree
+    rng = np.random.default_rng(10)
+    p = np.column_stack([rng.uniform(-2000, 2000, (4000, 2)), rng.uniform(0, 160, 4000)])
+    want = np.zeros(len(p), dtype=bool)
+    pts = shapely.points(p[:, :2])
+    for poly, lo, hi in zip(c.footprints, c.base_m, c.heights_m, strict=True):
+        want |= shapely.intersects(pts, poly) & (p[:, 2] >= lo) & (p[:, 2] <= hi)
+    assert want.sum() > 50
+    np.testing.assert_array_equal(c.inside(p), want)
+
+
+def test_roof_height_matches_brute_force(procedural_embree):
+    c = procedural_embree
+    rng = np.random.default_rng(11)
+    xy = rng.uniform(-2000, 2000, (600, 2))
+    for r in (0.0, 12.0):
+        want = brute_corridor(c, xy, xy + 1e-9, r)
+        np.testing.assert_allclose(c.roof_height(xy, r), want)
+
+
+def test_max_height_along_exact_and_grid_bounds(procedural_embree):
+    c = procedural_embree
+    rng = np.random.default_rng(12)
+    a = rng.uniform(-2000, 2000, (300, 2))
+    b = a + rng.normal(0, 400, (300, 2))
+    cell = c.height_grid.cell_m
+    for r in (0.0, 20.0):
+        exact = brute_corridor(c, a, b, r)
+        np.testing.assert_allclose(c.max_height_along(a, b, r, exact=True), exact)
+        grid = c.max_height_along(a, b, r)
+        # Conservative: never below the exact answer...
+        assert np.all(grid >= exact - 1e-9)
+        # ...and above it only by buildings within one cell diagonal of the corridor.
+        loose = brute_corridor(c, a, b, r + cell * np.sqrt(2.0) + 1e-6)
+        assert np.all(grid <= loose + 1e-9)
+        assert np.mean(grid == exact) > 0.8
+
+
+def test_max_height_along_is_fast(procedural_embree):
+    import time
+
+    c = procedural_embree
+    rng = np.random.default_rng(13)
+    a = rng.uniform(-2000, 2000, (20_000, 2))
+    b = rng.uniform(-2000, 2000, (20_000, 2))
+    c.max_height_along(a[:10], b[:10], 0.0)  # compile
+    t0 = time.perf_counter()
+    c.max_height_along(a, b, 0.0)
+    assert time.perf_counter() - t0 < 2.0  # ~2 km segments; typically ~0.1-0.3 s
+
+
+def test_sample_free_points(procedural_embree):
+    c = procedural_embree
+    rng = np.random.default_rng(14)
+    p = c.sample_free_points(rng, 500, margin_m=5.0)
+    assert p.shape == (500, 2)
+    assert np.all((p >= c.bounds[0, :2]) & (p <= c.bounds[1, :2]))
+    d = shapely.distance(shapely.points(p)[:, None], np.asarray(c.footprints)[None, :]).min(1)
+    assert d.min() >= 5.0
+    # Same generator state: same points.
+    np.testing.assert_array_equal(
+        c.sample_free_points(np.random.default_rng(14), 500, margin_m=5.0), p
+    )
+
+
+def test_helipads_and_lookups(procedural_embree):
+    c = procedural_embree
+    assert len(c.helipads) >= 3
+    # Rooftop helipads sit on their hospital's roof.
+    np.testing.assert_allclose(c.roof_height(c.helipads[:, :2]), c.helipads[:, 2])
+    b = c.building_at(c.helipads[:, :2])
+    assert all(c.names[i].startswith("Hospital") for i in b)
+    np.testing.assert_array_equal(c.nearest_helipad(c.helipads[:, :2] + 3.0), np.arange(3))
+
+
+def test_none_world():
+    c = build_city(parse_city({"kind": "none", "extent_m": [1000, 500]}))
+    assert c.building_count == 0 and c.triangle_count == 0
+    a = np.zeros((3, 3))
+    b = np.ones((3, 3)) * 100
+    assert not c.occluded(a, b).any()
+    assert np.all(np.isinf(c.ray_distance(a, b, 1000.0)))
+    assert not c.inside(a).any()
+    np.testing.assert_array_equal(c.roof_height(a[:, :2], 5.0), 0.0)
+    np.testing.assert_array_equal(c.max_height_along(a[:, :2], b[:, :2], 5.0), 0.0)
+    np.testing.assert_array_equal(c.bounds[:, :2], [[-500, -250], [500, 250]])
+    assert c.sample_free_points(np.random.default_rng(0), 10).shape == (10, 2)
+    assert np.all(np.isinf(c.clearance(a, 1.0)))
