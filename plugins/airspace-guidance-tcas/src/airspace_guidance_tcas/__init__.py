@@ -7,8 +7,9 @@ from airspace_guidance_tcas.plugin import (
     INTENT_RA_DOWN,
     INTENT_RA_UP,
     Tcas,
+    decode_intent,
 )
 from airspace_guidance_tcas.tables import SL_TABLE, thresholds
 
-__all__ = ["INTENT_EQUIPPED", "INTENT_RA_DOWN", "INTENT_RA_UP", "SL_TABLE", "Tcas", "thresholds"]
+__all__ = ["INTENT_EQUIPPED", "INTENT_RA_DOWN", "INTENT_RA_UP", "SL_TABLE", "Tcas", "decode_intent", "thresholds"]
 __version__ = "0.1.0"

@@ -38,7 +38,8 @@ target). The horizontal command stays course keeping.
 **Coordination** (over the cooperative link: ``out.intent`` -> ``tracks.intent`` of the others at
 their next decision). Each agent broadcasts ``INTENT_EQUIPPED`` (0x5400), or ``INTENT_RA_UP``
 (0x5401) / ``INTENT_RA_DOWN`` (0x5402) while in an RA of that sense (a level-off after a descent
-is an upward sense). Of two equipped aircraft the *master* is the one with the higher priority,
+is an upward sense), with the RA strength in bits 2-3 (:func:`decode_intent`); an RA against a
+coordinated intruder is re-checked assuming the intruder flies the RA it broadcasts. Of two equipped aircraft the *master* is the one with the higher priority,
 then (tie-break, deterministic) the lower eid; the other is the *slave*:
 
 * an intruder that already broadcasts an RA sense gets the complementary sense;
@@ -65,8 +66,8 @@ gives way in sense. With ``priority_first=False`` the master is simply the lower
   coordinated, or by reversal) when ``z - floor_m < descend_inhibit_clearance_m``; no increase
   descent below ``increase_descent_inhibit_clearance_m``; a coordinated downward sense that cannot
   descend becomes a downward "level off" (no climb, no descent). An active descent stops (vertical
-  rate clamped to >= 0) when ``z - floor_m < descend_stop_clearance_m``: it never descends into
-  rooftops. ``floor_m`` is the highest rooftop within the clearance radius (engine).
+  rate clamped to >= 0) when ``z - floor_m``, less the stopping distance and one decision step of
+  descent, falls below ``descend_stop_clearance_m``: it never descends into rooftops. ``floor_m`` is the highest rooftop within the clearance radius (engine).
 * The vertical command is an acceleration the engine clips into the helicopter's envelope
   (climb and descent rates below 2500 ft/min are common: an increase RA may be flown slower).
 """
@@ -89,9 +90,10 @@ from airspace.units import FPM, G0
 
 from airspace_guidance_tcas.tables import thresholds
 
-__all__ = ["INTENT_EQUIPPED", "INTENT_RA_DOWN", "INTENT_RA_UP", "Tcas"]
+__all__ = ["INTENT_EQUIPPED", "INTENT_RA_DOWN", "INTENT_RA_UP", "Tcas", "decode_intent"]
 
-#: Intent codes on the cooperative link (high byte 0x54, "T"); low bits carry the RA sense.
+#: Intent codes on the cooperative link: high byte 0x54 ("T"), bits 0-1 the RA sense
+#: (1 up, 2 down, 0 none), bits 2-3 the RA strength (1 level off, 2 climb/descend, 3 increase).
 INTENT_EQUIPPED = 0x5400
 INTENT_RA_UP = 0x5401
 INTENT_RA_DOWN = 0x5402
@@ -269,6 +271,7 @@ class Tcas:
         mode[down & (strength == INCREASE)] = _MODE["ra_increase_descent"]
         out.mode[:] = mode
         intent = np.where(up, INTENT_RA_UP, np.where(down, INTENT_RA_DOWN, INTENT_EQUIPPED))
+        intent = intent | (strength.astype(np.int64) << 2)
         out.intent[:] = np.where(active, intent, 0).astype(np.int16)
 
     # ----------------------------------------------------------------------------------------
@@ -299,14 +302,13 @@ class Tcas:
         master = (own_key_prio > int_key_prio) | (
             (own_key_prio == int_key_prio) & (own_eid < int_eid)
         )
-        code = tr.intent[e].astype(np.int64)
-        equipped = (code >> 8) == (INTENT_EQUIPPED >> 8)
-        int_sense = np.where(equipped & (code == INTENT_RA_UP), 1,
-                             np.where(equipped & (code == INTENT_RA_DOWN), -1, 0))  # fmt: skip
+        equipped, int_sense, int_strength = decode_intent(tr.intent[e])
 
         init = (p.delay_s, p.accel_g * G0)
         quick = (p.delay_strengthen_s, p.accel_strengthen_g * G0)
         rate, rate_inc = p.rate_fpm * FPM, p.rate_increase_fpm * FPM
+        rate_i = np.where(int_strength == LEVEL_OFF, 0.0,
+                          np.where(int_strength == INCREASE, rate_inc, rate))  # fmt: skip
 
         # ---- new RAs -------------------------------------------------------------------------
         if new.any():
@@ -351,11 +353,11 @@ class Tcas:
             # A coordinated intruder (complementary RA) is modelled flying its own RA.
             coord = equipped[k] & (int_sense[k] == -sn)
             sep_cur = _separation(sn, z[k], vz[k], zi[k], vzi[k], te[k], cur_rate, 0.0,
-                                  st["resp_accel_mps2"][r], coord, rate, init[1])  # fmt: skip
+                                  st["resp_accel_mps2"][r], coord, rate_i[k], init[1])  # fmt: skip
             short = check & (sep_cur < alim[k])
             can_inc = (sn > 0) | inc_desc_ok[k]
             sep_cor = _separation(sn, z[k], vz[k], zi[k], vzi[k], te[k], rate, *quick, coord,
-                                  rate, init[1])  # fmt: skip
+                                  rate_i[k], init[1])  # fmt: skip
             to_cor = short & (strength == LEVEL_OFF)
             to_inc = short & (strength == CORRECTIVE) & can_inc
             to_inc |= to_cor & (sep_cor < alim[k]) & can_inc
@@ -405,7 +407,10 @@ class Tcas:
         target = np.where(started, st["vz_target_mps"][rows], st["prev_vz_target_mps"][rows])
         acc = np.where(started, st["resp_accel_mps2"][rows], st["prev_accel_mps2"][rows])
         vz_des = np.where(sense > 0, np.maximum(vz, target), np.minimum(vz, target))
-        low = batch.pos[rows, 2] - batch.floor_m[rows] < p.descend_stop_clearance_m
+        # Stop descending where the stopping distance would take us below the clearance.
+        stop_acc = np.maximum(acc, p.accel_g * G0)
+        brake = np.where(vz < 0.0, vz**2 / (2.0 * stop_acc) - vz * batch.dt_s, 0.0)
+        low = batch.pos[rows, 2] - batch.floor_m[rows] - brake < p.descend_stop_clearance_m
         vz_des = np.where(low, np.maximum(vz_des, 0.0), vz_des)
         a = np.clip((vz_des - vz) / max(batch.dt_s, 1e-3), -acc, acc)
         return np.where(started | prev, a, a_ck)
@@ -414,6 +419,25 @@ class Tcas:
 # --------------------------------------------------------------------------------------------
 # Vectorised helpers
 # --------------------------------------------------------------------------------------------
+
+
+def decode_intent(code: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Decode TCAS intent codes (k,) int16.
+
+    Returns
+    -------
+    equipped : (k,) bool
+        The sender runs this TCAS logic.
+    sense : (k,) int64
+        Its RA sense: +1 up, -1 down, 0 none (0 too where not equipped).
+    strength : (k,) int64
+        Its RA strength: 0 none, 1 level off, 2 climb/descend, 3 increase.
+    """
+    code = np.asarray(code).astype(np.int64)
+    equipped = (code >> 8) == (INTENT_EQUIPPED >> 8)
+    bits = np.where(equipped, code & 3, 0)
+    sense = np.where(bits == 1, 1, np.where(bits == 2, -1, 0))
+    return equipped, sense, np.where(equipped, (code >> 2) & 3, 0)
 
 
 def _first_per_owner(
@@ -454,8 +478,8 @@ def _separation(
     """Predicted vertical separation at ``t`` in the direction of ``sense`` [m] (k,).
 
     The own aircraft flies the response (``rate``, ``delay``, ``acc``); the intruder keeps its
-    vertical rate, or, where ``coordinated``, flies the complementary RA at ``rate_i`` and
-    ``acc_i`` from now.
+    vertical rate, or, where ``coordinated``, flies the complementary RA (the strength it
+    broadcasts: target rate ``rate_i``) at ``acc_i`` from now.
     """
     sense = np.asarray(sense, dtype=np.float64)
     own = z + _climb(vz, sense * rate, sense, delay, acc, t)
