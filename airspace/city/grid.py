@@ -173,7 +173,20 @@ class HeightGrid:
     floor_z: float  # value of empty cells [m]
 
     def max_along(self, a_xy: F64, b_xy: F64, radius_m: float) -> F64:
-        """Upper bound of the highest roof within ``radius_m`` of segments (k, 2), (k, 2) -> (k,)."""
+        """Upper bound of the highest roof within ``radius_m`` of segments.
+
+        Parameters
+        ----------
+        a_xy, b_xy : (k, 2) float64
+            Segment ends [m].
+        radius_m : float
+            Corridor half-width [m].
+
+        Returns
+        -------
+        (k,) float64
+            Roof z [m], ``floor_z`` where no building is near.
+        """
         a = np.ascontiguousarray(a_xy, dtype=np.float64).reshape(-1, 2)
         b = np.ascontiguousarray(b_xy, dtype=np.float64).reshape(-1, 2)
         out = np.empty(len(a))

@@ -4,10 +4,10 @@
 unit directions and finite, positive ``tmax``. ``NumpyRays.count_hits`` counts every crossing
 along a ray, for parity tests (``inside`` on mesh worlds): exact float64 and cheap for the
 near-vertical parity rays, whose tiny bounding boxes select only the buildings under them; a
-stepping Embree loop re-hits walls at grazing angles in float32. ``EmbreeRays`` calls embreex directly (float32, GIL
-released, 2 threads for large batches); ``NumpyRays`` is exact float64 Möller-Trumbore against
-the candidate triangles of an STRtree broad phase: slow, always available, the reference the
-fast backend is tested against. Neither raises on data.
+stepping Embree loop re-hits walls at grazing angles in float32. ``EmbreeRays`` calls embreex
+directly (float32, GIL released, 2 threads for large batches); ``NumpyRays`` is exact float64
+Möller-Trumbore against the candidate triangles of an STRtree broad phase: slow, always
+available, the reference the fast backend is tested against. Neither raises on data.
 """
 
 from __future__ import annotations

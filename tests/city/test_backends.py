@@ -92,7 +92,9 @@ def test_inside_parity_on_mesh_world_matches_footprints(tmp_path, procedural_emb
         assert not mesh_city.extruded
         assert mesh_city.building_count == small.building_count
         assert mesh_city.triangle_count == small.triangle_count
-        np.testing.assert_allclose(np.sort(mesh_city.heights_m), np.sort(small.heights_m), rtol=1e-6)
+        np.testing.assert_allclose(
+            np.sort(mesh_city.heights_m), np.sort(small.heights_m), rtol=1e-6
+        )
         assert np.count_nonzero(mesh_city.inside(p) != want) <= 1
         # Mesh worlds answer roof heights from the conservative grid.
         xy = p[:200, :2]
