@@ -2,7 +2,8 @@
 
 One mesh of all buildings feeds the ray backend (Embree or numpy); per-building arrays
 (footprints, base and roof heights) feed a shapely STRtree for footprint queries; a 2.5-D height
-grid answers rooftop corridor maxima; python-fcl answers clearance at low rates. All queries take
+grid answers rooftop corridor maxima; exact prism distances (extruded worlds) or python-fcl
+(meshes, low rates) answer clearance. All queries take
 whole batches. Built by :func:`airspace.city.build.build_city`; must not import the engine.
 """
 
@@ -416,10 +417,36 @@ class City:
             self._fcl = FclClearance(self._data.vertices, self._data.faces)
         return self._fcl
 
-    def clearance(self, points: F64, radius_m: float = 0.0) -> F64:
-        """Distance from spheres of ``radius_m`` around points to the nearest building (fcl).
+    def _prism_distance(self, p: F64) -> F64:
+        """Exact distance from points (k, 3) to the nearest extruded building -> (k,) [m].
 
-        For low rates: python-fcl answers distance one object at a time.
+        The distance to a prism ``P x [base, top]`` is ``hypot(d_2d(xy, P), d_1d(z, [base,
+        top]))``. The 2-D nearest footprint gives an upper bound; every building closer in 3-D
+        is closer in 2-D too, so a ``dwithin`` query at that bound finds the exact minimum.
+        """
+        pts = shapely.points(p[:, :2])
+        fps = np.asarray(self.footprints, dtype=object)
+
+        def d3(rows: NDArray[np.int64], bld: NDArray[np.int64]) -> F64:
+            d2 = shapely.distance(pts[rows], fps[bld])
+            z = p[rows, 2]
+            dz = np.maximum(np.maximum(self.base_m[bld] - z, 0.0), z - self.heights_m[bld])
+            return np.hypot(d2, dz)
+
+        rows = np.arange(len(p))
+        bound = d3(rows, self._tree.nearest(pts))
+        qi, bi = self._tree.query(pts, predicate="dwithin", distance=bound + 1e-9)
+        np.minimum.at(bound, qi, d3(qi, bi))
+        return bound
+
+    def clearance(
+        self, points: F64, radius_m: float = 0.0, *, method: Literal["auto", "fcl"] = "auto"
+    ) -> F64:
+        """Distance from spheres of ``radius_m`` around points to the nearest building.
+
+        Extruded worlds use the exact, vectorised prism distance (STRtree; ~2-5 µs per point);
+        mesh worlds, or ``method="fcl"``, use python-fcl, which answers distance one object at a
+        time (~60 µs per point): low rates only.
 
         Parameters
         ----------
@@ -427,21 +454,32 @@ class City:
             Sphere centres [m].
         radius_m : float
             Sphere radius [m] (rotor disc).
+        method : {"auto", "fcl"}
+            ``"fcl"`` forces the python-fcl BVH.
 
         Returns
         -------
         (k,) float64
-            Clearance [m], 0 where the sphere touches a building; ``inf`` without buildings.
+            Clearance [m], 0 where the sphere touches or is inside a building; ``inf`` without
+            buildings.
         """
         p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         if self.building_count == 0:
             return np.full(len(p), np.inf)
+        if self.extruded and method == "auto":
+            return np.maximum(self._prism_distance(p) - float(radius_m), 0.0)
         out = self._fcl_model().clearance(p, radius_m)
         out[self.inside(p)] = 0.0
         return out
 
-    def collides(self, points: F64, radius_m: float = 0.0) -> BOOL:
-        """Whether spheres of ``radius_m`` around points touch a building (fcl manager query).
+    def collides(
+        self, points: F64, radius_m: float = 0.0, *, method: Literal["auto", "fcl"] = "auto"
+    ) -> BOOL:
+        """Whether spheres of ``radius_m`` around points touch a building.
+
+        Extruded worlds: exact prism distance. Mesh worlds or ``method="fcl"``: one python-fcl
+        manager-versus-manager query for the batch, plus the inside test (a sphere wholly inside
+        a building touches no triangle).
 
         Parameters
         ----------
@@ -449,6 +487,8 @@ class City:
             Sphere centres [m].
         radius_m : float
             Sphere radius [m].
+        method : {"auto", "fcl"}
+            ``"fcl"`` forces the python-fcl BVH.
 
         Returns
         -------
@@ -457,6 +497,8 @@ class City:
         p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         if self.building_count == 0:
             return np.zeros(len(p), dtype=bool)
+        if self.extruded and method == "auto":
+            return self._prism_distance(p) <= float(radius_m)
         return self._fcl_model().collides(p, radius_m) | self.inside(p)
 
     # ------------------------------------------------------------------ reporting

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from airspace.city.build import build_city
 from airspace.city.config import parse_city
@@ -24,22 +25,28 @@ def test_clearance_matches_analytic_box_distance():
     p = np.column_stack([rng.uniform(-40, 80, 400), rng.uniform(-30, 30, 400),
                          rng.uniform(0, 90, 400)])
     exact = np.min([box_distance(p, lo, hi) for lo, hi in boxes], axis=0)
-    for r in (0.0, 2.5):
-        want = np.maximum(exact - r, 0.0)
-        got = c.clearance(p, r)
-        np.testing.assert_allclose(got, want, atol=1e-4)
-        np.testing.assert_array_equal(c.collides(p, r), want <= 0.0)
+    assert np.count_nonzero(exact == 0) > 5
+    for method in ("fcl", "auto"):
+        for r in (0.0, 2.5):
+            want = np.maximum(exact - r, 0.0)
+            got = c.clearance(p, r, method=method)
+            np.testing.assert_allclose(got, want, atol=1e-4)
+            np.testing.assert_array_equal(c.collides(p, r, method=method), want <= 0.0)
 
 
-def test_inside_counts_as_collision():
+@pytest.mark.parametrize("method", ["fcl", "auto"])
+def test_inside_counts_as_collision(method):
     c = build_city(parse_city(TWO_BOX))
     p = np.array([[0.0, 0.0, 15.0], [0.0, 0.0, 40.0]])  # deep inside A, above A
-    np.testing.assert_array_equal(c.collides(p, 1.0), [True, False])
-    np.testing.assert_allclose(c.clearance(p, 1.0), [0.0, 9.0], atol=1e-6)
+    np.testing.assert_array_equal(c.collides(p, 1.0, method=method), [True, False])
+    np.testing.assert_allclose(c.clearance(p, 1.0, method=method), [0.0, 9.0], atol=1e-6)
 
 
-def test_collides_agrees_with_clearance_on_city(procedural_embree):
+def test_fcl_and_prism_distance_agree_on_city(procedural_embree, helsinki):
     rng = np.random.default_rng(1)
-    p = np.column_stack([rng.uniform(-2000, 2000, (300, 2)), rng.uniform(0, 160, 300)])
-    np.testing.assert_array_equal(procedural_embree.collides(p, 8.0),
-                                  procedural_embree.clearance(p, 8.0) <= 0.0)
+    for c, half, top in ((procedural_embree, 2000, 200), (helsinki, 600, 90)):
+        p = np.column_stack([rng.uniform(-half, half, (300, 2)), rng.uniform(0, top, 300)])
+        fcl_d = c.clearance(p, 8.0, method="fcl")
+        np.testing.assert_allclose(c.clearance(p, 8.0), fcl_d, atol=1e-4)
+        np.testing.assert_array_equal(c.collides(p, 8.0, method="fcl"), fcl_d <= 0.0)
+        np.testing.assert_array_equal(c.collides(p, 8.0), fcl_d <= 0.0)
