@@ -7,7 +7,8 @@ Usage::
 For every y0 and guidance (``iafb``, ``avoidance``) it runs the engine on the paper world (the
 y0 and the plugin set with ``--set``-style overrides), reads ``trajectories.parquet`` and writes
 ``engine_check.csv``: minimum distance, its time, the group, and the first time the evader
-entered avoidance, next to the same numbers from the reference simulator.
+entered avoidance, next to the same numbers from the reference simulator, and the time of a
+collision with the wall if the engine reported one (the reference, like the paper, has none).
 """
 
 from __future__ import annotations
@@ -41,14 +42,19 @@ def engine_run(y0: float, guidance: str, tmp: Path) -> dict:
     fleet = np.array(t["fleet"])
     ev, it = fleet == "evader", fleet == "intruder"
     ts = np.array(t["t_s"])[ev]
+    both = np.isin(np.array(t["t_s"]), ts)  # the evader may end early (a collision)
     pe = np.column_stack([np.array(t["x_m"])[ev], np.array(t["y_m"])[ev]])
-    pi = np.column_stack([np.array(t["x_m"])[it], np.array(t["y_m"])[it]])
+    pi = np.column_stack([np.array(t["x_m"])[it & both], np.array(t["y_m"])[it & both]])
     d = np.linalg.norm(pe - pi, axis=1)
     k = int(d.argmin())
     vi = pi[-1] - pi[0]
     mode = np.array(t["mode"])[ev]
     avoid = np.flatnonzero(mode == "avoid")
+    events = pq.read_table(out / "events.parquet").to_pydict()
+    hit = [ti for ti, kind in zip(events["t_s"], events["kind"], strict=True)
+           if kind in ("collision", "ground_collision")]  # fmt: skip
     return {
+        "collision_s": float(hit[0]) if hit else float("nan"),
         "min_distance_m": float(d[k]),
         "t_min_s": float(ts[k]),
         "group": "B" if float((pe[k] - pi[k]) @ vi) > 0 else "A",
@@ -79,6 +85,7 @@ def main() -> int:
                     "engine_group": e["group"], "reference_group": r["group"],
                     "engine_t_avoid_s": f"{e['t_avoid_s']:.2f}",
                     "reference_t_avoid_s": f"{r['t_avoid_s']:.2f}",
+                    "engine_collision_s": f"{e['collision_s']:.2f}",
                 })  # fmt: skip
                 print(rows[-1], flush=True)
     with (HERE / "engine_check.csv").open("w", newline="") as f:

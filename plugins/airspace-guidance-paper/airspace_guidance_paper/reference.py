@@ -245,6 +245,8 @@ def summarize(run: Run) -> list[dict]:
             "t_detect_s": float(run.t[k_det[r]]) if seen_any[r] else float("nan"),
             "min_il_before_detect": float(il_before[r]),
             "speed_at_detect_mps": float(run.speed[min(k_det[r], run.t.size - 1), r]),
+            "x_at_detect_m": float(run.pos[min(k_det[r], run.t.size - 1), r, 0]),
+            "range_at_detect_m": float(d[min(k_det[r], run.t.size - 1), r]),
             "min_speed_mps": float(run.speed[:, r].min()),
             "heading_at_cpa_deg": float(np.rad2deg(run.psi[k_min[r], r])),
             "turn_at_cpa": "left" if turn[r] > 0 else "right",
