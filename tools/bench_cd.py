@@ -99,18 +99,34 @@ def draw(n: int, seed: int, lat0: float):
 
 
 def unique_pairs(confpairs, ids) -> set[tuple[int, int]]:
+    """Map BlueSky's ordered (id, id) conflict pairs to unique (row, row) pairs, row < row."""
     row = {a: k for k, a in enumerate(ids)}
     return {tuple(sorted((row[a], row[b]))) for a, b in confpairs}
 
 
-def main() -> None:
-    ensure_bluesky()
-    import numba
-
+def methods_for(traf, pos, vel, numpy_too: bool) -> dict:
+    """Return the timed callables, by name, for one draw."""
     from bluesky.traffic.asas import cstatebased
     from bluesky.traffic.asas.statebased import StateBased
 
     import airspace
+
+    n = traf.ntraf
+    rpz, hpz, look = np.full(n, R_H), np.full(n, H), np.full(n, LOOK)
+    methods = {
+        "airspace": lambda: airspace.detect_conflicts(pos, vel, R_H, H, LOOK),
+        "CStateBased": lambda: cstatebased.detect(traf, traf, rpz, hpz, look),
+    }
+    if numpy_too:
+        # detect() does not read self; no ConflictDetection entity (and no sim) is needed.
+        methods["StateBased"] = lambda: StateBased.detect(None, traf, traf, rpz, hpz, look)
+    return methods
+
+
+def main() -> None:
+    """Run the benchmark and print the table."""
+    ensure_bluesky()
+    import numba
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ns", default="200,1000,5000")
@@ -123,21 +139,16 @@ def main() -> None:
     reps = [int(s) for s in args.reps.split(",")]
     reps += [reps[-1]] * (len(ns) - len(reps))
 
-    print(f"python {sys.version.split()[0]}, numpy {np.__version__}, numba {numba.__version__}, "
-          f"threads {numba.get_num_threads()}, load {os.getloadavg()[0]:.2f}")
+    print(
+        f"python {sys.version.split()[0]}, numpy {np.__version__}, numba {numba.__version__}, "
+        f"threads {numba.get_num_threads()}, load {os.getloadavg()[0]:.2f}"
+    )
     print(f"lookahead {LOOK} s, rpz {R_H} m, hpz {H} m, box 20 km at lat0={args.lat0}")
 
     rows = []
     for n, rep in zip(ns, reps, strict=True):
         traf, pos, vel = draw(n, args.seed + n, args.lat0)
-        rpz, hpz, look = np.full(n, R_H), np.full(n, H), np.full(n, LOOK)
-        methods = {
-            "airspace": lambda: airspace.detect_conflicts(pos, vel, R_H, H, LOOK),
-            "CStateBased": lambda: cstatebased.detect(traf, traf, rpz, hpz, look),
-        }
-        if not args.no_numpy:
-            # detect() does not read self; no ConflictDetection entity (and no sim) is needed.
-            methods["StateBased"] = lambda: StateBased.detect(None, traf, traf, rpz, hpz, look)
+        methods = methods_for(traf, pos, vel, not args.no_numpy)
         results = {name: f() for name, f in methods.items()}  # warm-up, and the pair sets
         times = {name: [] for name in methods}
         for _ in range(rep):
@@ -156,8 +167,10 @@ def main() -> None:
             row["s_pairs"], row["diff_s"] = len(s_set), len(ours_set ^ s_set)
         rows.append(row)
         med = {k: statistics.median(v) for k, v in times.items()}
-        print(f"  N={n}: " + ", ".join(f"{k} {v * 1e3:.2f} ms" for k, v in med.items()),
-              file=sys.stderr)
+        print(
+            f"  N={n}: " + ", ".join(f"{k} {v * 1e3:.2f} ms" for k, v in med.items()),
+            file=sys.stderr,
+        )
 
     names = list(rows[0]["times"])
     print()
@@ -173,14 +186,17 @@ def main() -> None:
         cells.append(f"{row['pairs']:,}")
         same = "yes" if row["same_as_c"] else f"NO ({row['diff_c']} differ)"
         if "s_pairs" in row:
-            same += f"; StateBased {'equal' if row['diff_s'] == 0 else str(row['diff_s']) + ' differ'}"
+            diff = row["diff_s"]
+            same += f"; StateBased {'equal' if diff == 0 else f'{diff} differ'}"
         cells.append(same)
         print("| " + " | ".join(cells) + " |")
     print()
     print("Times: median [min] per call. Ratios: median / median, same round-robin run.")
-    print("BlueSky evaluates N(N-1) ordered pairs; CStateBased ordered pairs/s:",
-          ", ".join(f"N={r['n']}: {r['n'] * (r['n'] - 1) / statistics.median(r['times']['CStateBased']):.2e}"
-                    for r in rows))
+    rates = []
+    for r in rows:
+        rate = r["n"] * (r["n"] - 1) / statistics.median(r["times"]["CStateBased"])
+        rates.append(f"N={r['n']}: {rate:.2e}")
+    print("BlueSky evaluates N(N-1) ordered pairs; CStateBased ordered pairs/s:", ", ".join(rates))
 
 
 if __name__ == "__main__":

@@ -24,11 +24,12 @@ from typing import NamedTuple
 import numpy as np
 
 from airspace.errors import CapacityError
-from airspace.kernels import broadphase, cpa as _cpa
+from airspace.kernels import broadphase
+from airspace.kernels import cpa as _cpa
 
 __all__ = [
-    "Cpa",
     "Conflicts",
+    "Cpa",
     "PairConflicts",
     "conflicts_for_pairs",
     "cpa",
@@ -109,7 +110,7 @@ def _grow(capacity: int, needed: int, max_pairs: int, what: str) -> int:
 
 
 def _uniform_pairs(n: int, r: float, a: float, b: float) -> float:
-    """Expected pairs closer than r among n points uniform in an a x b rectangle (r <= a, b)."""
+    """Estimate the pairs closer than r among n points uniform in an a x b rectangle."""
     # Exact for a rectangle: P(|X - Y| < r) = (pi r^2 ab - 4/3 r^3 (a + b) + r^4 / 2) / (ab)^2.
     ab = a * b
     p = (math.pi * r * r * ab - 4.0 / 3.0 * r**3 * (a + b) + 0.5 * r**4) / (ab * ab)
@@ -146,11 +147,13 @@ def cpa(p_own: np.ndarray, v_own: np.ndarray, p_intr: np.ndarray, v_intr: np.nda
     >>> r = cpa([[0, 0, 100]], [[20, 0, 0]], [[1000, 0, 100]], [[-20, 0, 0]])
     >>> float(r.t_cpa_h_s[0]), float(r.d_cpa_h_m[0])
     (25.0, 0.0)
+
     """
     p_own = _states(p_own, "p_own")
     k = p_own.shape[0]
     v_own, p_intr, v_intr = (
-        _states(a, name, k) for a, name in ((v_own, "v_own"), (p_intr, "p_intr"), (v_intr, "v_intr"))
+        _states(a, name, k)
+        for a, name in ((v_own, "v_own"), (p_intr, "p_intr"), (v_intr, "v_intr"))
     )
     out = Cpa(*(np.empty(k) for _ in range(5)))
     _cpa.cpa_states(p_own, v_own, p_intr, v_intr, *out)
@@ -197,11 +200,13 @@ def conflicts_for_pairs(
     ------
     ValueError
         On a bad shape, a non-finite value, or a non-positive radius or height.
+
     """
     p_own = _states(p_own, "p_own")
     k = p_own.shape[0]
     v_own, p_intr, v_intr = (
-        _states(a, name, k) for a, name in ((v_own, "v_own"), (p_intr, "p_intr"), (v_intr, "v_intr"))
+        _states(a, name, k)
+        for a, name in ((v_own, "v_own"), (p_intr, "p_intr"), (v_intr, "v_intr"))
     )
     r_h, h = _positive(r_h_m, "r_h_m"), _positive(h_m, "h_m")
     look = _positive(lookahead_s, "lookahead_s", allow_zero=True)
@@ -274,6 +279,7 @@ def detect_conflicts(
     ...                      r_h_m=100.0, h_m=30.0, lookahead_s=60.0)
     >>> c.i.tolist(), c.j.tolist(), c.t_in_s.tolist(), c.t_cpa_s.tolist()
     ([0], [1], [22.5], [25.0])
+
     """
     pos = _states(pos, "pos")
     n = pos.shape[0]
@@ -287,7 +293,9 @@ def detect_conflicts(
     pad_v = 0.5 * h * (1.0 + 1e-9) + 64.0 * _EPS * scale
     cap = _capacity(capacity, 2 * n + 64, max_pairs)
     for _ in range(_MAX_TRIES):
-        out = Conflicts(np.empty(cap, np.int64), np.empty(cap, np.int64), *(np.empty(cap) for _ in range(4)))
+        out = Conflicts(
+            np.empty(cap, np.int64), np.empty(cap, np.int64), *(np.empty(cap) for _ in range(4))
+        )
         c = _cpa.sweep_conflicts(pos, vel, r_h, h, look, pad_h, pad_v, *out)
         if c <= cap:
             break
@@ -339,6 +347,7 @@ def pairs_within(
     >>> i, j = pairs_within([[0, 0, 0], [50, 0, 900], [500, 0, 0]], 100.0)
     >>> i.tolist(), j.tolist()
     ([0], [1])
+
     """
     pos = _states(pos, "pos")
     n = pos.shape[0]

@@ -36,6 +36,7 @@ def cell_pairs(pos, r, horizontal, m, cell, out_i, out_j):
         Output rows, sorted by ``(i, j)`` on return. When there are more than ``cap`` pairs,
         the outputs hold garbage and the return value is the exact count, so the caller can
         regrow once to the right size.
+
     """
     n = pos.shape[0]
     x0, y0 = math.inf, math.inf

@@ -12,8 +12,18 @@ R_H, H, LOOK = 150.0, 30.0, 60.0
 SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 kinds_and_seeds = st.tuples(
     st.sampled_from(
-        ("random", "integer", "identical", "tangent", "parallel", "static", "inside",
-         "diverging", "vertical", "huge")
+        (
+            "random",
+            "integer",
+            "identical",
+            "tangent",
+            "parallel",
+            "static",
+            "inside",
+            "diverging",
+            "vertical",
+            "huge",
+        )
     ),
     st.integers(0, 2**32 - 1),
 )
@@ -50,10 +60,14 @@ def test_conflicts_are_bracketed_by_the_reference(ref, case):
     assert not (got.conflict & ~loose[0]).any(), "invented a conflict"
     slack = 1e-9
     m = tight[0]
-    assert (loose[1][m] - slack <= got.t_in_s[m]).all() and (got.t_in_s[m] <= tight[1][m] + slack).all()
-    assert (tight[2][m] - slack <= got.t_out_s[m]).all() and (got.t_out_s[m] <= loose[2][m] + slack).all()
-    assert (got.t_in_s[got.conflict] >= 0).all() and (got.t_in_s[got.conflict] <= LOOK).all()
-    assert np.isinf(got.t_in_s[~got.conflict]).all() and np.isinf(got.t_out_s[~got.conflict]).all()
+    assert (loose[1][m] - slack <= got.t_in_s[m]).all()
+    assert (got.t_in_s[m] <= tight[1][m] + slack).all()
+    assert (tight[2][m] - slack <= got.t_out_s[m]).all()
+    assert (got.t_out_s[m] <= loose[2][m] + slack).all()
+    assert (got.t_in_s[got.conflict] >= 0).all()
+    assert (got.t_in_s[got.conflict] <= LOOK).all()
+    assert np.isinf(got.t_in_s[~got.conflict]).all()
+    assert np.isinf(got.t_out_s[~got.conflict]).all()
 
 
 @settings(max_examples=25, deadline=None)
@@ -98,14 +112,20 @@ def test_exactly_tangent_is_not_a_conflict_and_just_inside_is():
 
 
 def test_already_in_loss_of_separation_starts_now():
-    conflict, t_in, t_out, t_cpa, d = one([0, 0, 100], [20, 0, 0], [50, 0, 110], [-20, 0, 0])
-    assert conflict and t_in == 0.0
-    assert t_cpa == 1.25 and t_out == pytest.approx(1.25 + 2.5)
+    conflict, t_in, t_out, t_cpa, _ = one([0, 0, 100], [20, 0, 0], [50, 0, 110], [-20, 0, 0])
+    assert conflict
+    assert t_in == 0.0
+    assert t_cpa == 1.25
+    assert t_out == pytest.approx(1.25 + 2.5)
 
 
 def test_parallel_tracks_inside_never_separate():
     conflict, t_in, t_out, t_cpa, d = one([0, 0, 100], [30, 10, 1], [60, 0, 90], [30, 10, 1])
-    assert conflict and t_in == 0.0 and t_out == np.inf and t_cpa == 0.0 and d == 60.0
+    assert conflict
+    assert t_in == 0.0
+    assert t_out == np.inf
+    assert t_cpa == 0.0
+    assert d == 60.0
     assert not one([0, 0, 100], [30, 10, 1], [160, 0, 100], [30, 10, 1])[0]
 
 
@@ -120,8 +140,11 @@ def test_diverging_pair_outside_the_zone_is_no_conflict():
 def test_purely_vertical_encounter():
     # Same column, 200 m apart, closing at 10 m/s: inside |dz| < 30 from 17 s to 23 s.
     conflict, t_in, t_out, t_cpa, d = one([5, 5, 100], [0, 0, 5], [5, 5, 300], [0, 0, -5])
-    assert conflict and t_in == pytest.approx(17.0) and t_out == pytest.approx(23.0)
-    assert t_cpa == 0.0 and d == 0.0
+    assert conflict
+    assert t_in == pytest.approx(17.0)
+    assert t_out == pytest.approx(23.0)
+    assert t_cpa == 0.0
+    assert d == 0.0
 
 
 def test_lookahead_boundary_is_inclusive():

@@ -11,8 +11,18 @@ from airspace.kernels.api import cpa
 SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 kinds_and_seeds = st.tuples(
     st.sampled_from(
-        ("random", "integer", "identical", "tangent", "parallel", "static", "inside",
-         "diverging", "vertical", "huge")
+        (
+            "random",
+            "integer",
+            "identical",
+            "tangent",
+            "parallel",
+            "static",
+            "inside",
+            "diverging",
+            "vertical",
+            "huge",
+        )
     ),
     st.integers(0, 2**32 - 1),
 )
@@ -41,7 +51,8 @@ def test_cpa_matches_long_double_reference(ref, case):
     np.testing.assert_allclose(got.dz_cpa_m, dz, rtol=1e-9, atol=atol_d)
     np.testing.assert_allclose(got.t_cpa_h_s, t_h, rtol=1e-9, atol=1e-9 + atol_d / 1e-3)
     np.testing.assert_allclose(got.t_cpa_s, t_3, rtol=1e-9, atol=1e-9 + atol_d / 1e-3)
-    assert (got.t_cpa_h_s >= 0).all() and (got.t_cpa_s >= 0).all()
+    assert (got.t_cpa_h_s >= 0).all()
+    assert (got.t_cpa_s >= 0).all()
 
 
 @settings(max_examples=30, deadline=None)
@@ -72,26 +83,34 @@ def test_swapping_own_and_intruder_gives_identical_results(ref, case):
 
 def test_diverging_pair_has_its_closest_approach_now():
     r = cpa([[0.0, 0, 100]], [[-20.0, 0, 1]], [[1000.0, 0, 100]], [[20.0, 0, -1]])
-    assert r.t_cpa_h_s[0] == 0.0 and r.t_cpa_s[0] == 0.0
-    assert r.d_cpa_h_m[0] == 1000.0 and r.d_cpa_m[0] == 1000.0
+    assert r.t_cpa_h_s[0] == 0.0
+    assert r.t_cpa_s[0] == 0.0
+    assert r.d_cpa_h_m[0] == 1000.0
+    assert r.d_cpa_m[0] == 1000.0
 
 
 def test_zero_relative_velocity_clamps_time_to_zero():
     r = cpa([[0.0, 0, 100]], [[30.0, 5, 2]], [[300.0, 400, 100]], [[30.0, 5, 2]])
-    assert r.t_cpa_h_s[0] == 0.0 and r.t_cpa_s[0] == 0.0
-    assert r.d_cpa_h_m[0] == 500.0 and r.d_cpa_m[0] == 500.0
+    assert r.t_cpa_h_s[0] == 0.0
+    assert r.t_cpa_s[0] == 0.0
+    assert r.d_cpa_h_m[0] == 500.0
+    assert r.d_cpa_m[0] == 500.0
 
 
 def test_purely_vertical_encounter():
     # Same column, closing vertically at 10 m/s from 200 m: horizontal CPA is now, 3D at 20 s.
     r = cpa([[5.0, 5, 100]], [[0.0, 0, 5]], [[5.0, 5, 300]], [[0.0, 0, -5]])
-    assert r.t_cpa_h_s[0] == 0.0 and r.d_cpa_h_m[0] == 0.0 and r.dz_cpa_m[0] == 200.0
-    assert r.t_cpa_s[0] == 20.0 and r.d_cpa_m[0] == 0.0
+    assert r.t_cpa_h_s[0] == 0.0
+    assert r.d_cpa_h_m[0] == 0.0
+    assert r.dz_cpa_m[0] == 200.0
+    assert r.t_cpa_s[0] == 20.0
+    assert r.d_cpa_m[0] == 0.0
 
 
 def test_crossing_at_huge_coordinates_keeps_metre_precision():
     off = np.array([1e9, -1e9, 0.0])
-    r = cpa([off + [0, 0, 0]], [[50.0, 0, 0]], [off + [5000, -5000, 0]], [[0.0, 50, 0]])
+    p_intr = off + np.array([5000.0, -5000, 0])
+    r = cpa([off], [[50.0, 0, 0]], [p_intr], [[0.0, 50, 0]])
     assert r.t_cpa_h_s[0] == pytest.approx(100.0, abs=1e-6)
     assert r.d_cpa_h_m[0] == pytest.approx(0.0, abs=1e-5)
 

@@ -67,7 +67,8 @@ def test_far_pair_closing_fast_is_found():
     pos = np.array([[0.0, 0, 300], [8300, 0, 300]])
     vel = np.array([[70.0, 0, 0], [-70, 0, 0]])
     c = detect_conflicts(pos, vel, R_H, H, LOOK)
-    assert c.i.tolist() == [0] and c.t_in_s[0] == pytest.approx((8300 - 150) / 140)
+    assert c.i.tolist() == [0]
+    assert c.t_in_s[0] == pytest.approx((8300 - 150) / 140)
 
 
 def test_small_capacity_grows_to_the_right_answer(ref):

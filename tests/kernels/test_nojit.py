@@ -40,7 +40,8 @@ def test_kernels_without_jit_match_compiled(tmp_path):
     pos, vel = z["pos"], z["vel"]
     i, j = pairs_within(pos, 700.0)
     i3, j3 = pairs_within(pos, 700.0, horizontal=False)
-    assert len(i) > 20 and len(i3) < len(i)
+    assert len(i) > 20
+    assert len(i3) < len(i)
     want = [*detect_conflicts(pos, vel, 150.0, 30.0, 60.0)]
     want += [*cpa(pos[i], vel[i], pos[j], vel[j])]
     want += [*conflicts_for_pairs(pos[i], vel[i], pos[j], vel[j], 150.0, 30.0, 60.0)]
