@@ -200,14 +200,14 @@ class City:
         """
         a = np.asarray(a, dtype=np.float64).reshape(-1, 3)
         d = np.asarray(b, dtype=np.float64).reshape(-1, 3) - a
-        length = np.linalg.norm(d, axis=1)
+        length = np.sqrt(np.einsum("ij,ij->i", d, d))
         valid = length > 0.0
-        dirs = np.divide(d, length[:, None], out=np.zeros_like(d), where=valid[:, None])
-        dirs[~valid, 2] = 1.0
-        out = np.zeros(len(a), dtype=bool)
         if valid.all():
-            return self._rays.any_hit(a, dirs, length)
-        out[valid] = self._rays.any_hit(a[valid], dirs[valid], length[valid])
+            d /= length[:, None]
+            return self._rays.any_hit(a, d, length)
+        out = np.zeros(len(a), dtype=bool)
+        dv = d[valid] / length[valid, None]
+        out[valid] = self._rays.any_hit(a[valid], dv, length[valid])
         return out
 
     def ray_distance(self, origins: F64, dirs: F64, tmax: float | F64) -> F64:

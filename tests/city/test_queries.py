@@ -108,3 +108,31 @@ def test_none_world():
     np.testing.assert_array_equal(c.bounds[:, :2], [[-500, -250], [500, 250]])
     assert c.sample_free_points(np.random.default_rng(0), 10).shape == (10, 2)
     assert np.all(np.isinf(c.clearance(a, 1.0)))
+
+
+def test_rotated_boxes_city_against_brute_force():
+    """Rotated footprints exercise the separating-axis rasteriser and the prism distance."""
+    rng = np.random.default_rng(20)
+    lots = np.stack(np.meshgrid(np.arange(-4, 5) * 60.0, np.arange(-4, 5) * 60.0), -1)
+    boxes = [
+        {"center_m": [float(x), float(y)], "size_m": [float(sx), float(sy)],
+         "height_m": float(h), "yaw_deg": float(yaw)}
+        for (x, y), sx, sy, h, yaw in zip(
+            lots.reshape(-1, 2), rng.uniform(8, 35, 81), rng.uniform(8, 35, 81),
+            rng.uniform(5, 80, 81), rng.uniform(0, 90, 81), strict=True)
+    ]
+    spec = parse_city({"kind": "boxes", "boxes": boxes, "height_grid_cell_m": 4.0})
+    c = build_city(spec)
+    cn = build_city(spec, backend="numpy")
+    a = rng.uniform(-300, 300, (500, 2))
+    b = a + rng.normal(0, 150, (500, 2))
+    for r in (0.0, 7.0):
+        exact = brute_corridor(c, a, b, r)
+        grid = c.max_height_along(a, b, r)
+        assert np.all(grid >= exact - 1e-9)
+        assert np.all(grid <= brute_corridor(c, a, b, r + 4.0 * np.sqrt(2.0) + 1e-6) + 1e-9)
+    a3 = np.column_stack([a, rng.uniform(0, 90, 500)])
+    b3 = np.column_stack([b, rng.uniform(0, 90, 500)])
+    assert np.count_nonzero(c.occluded(a3, b3) != cn.occluded(a3, b3)) <= 1
+    fcl_d = c.clearance(a3, 2.0, method="fcl")
+    np.testing.assert_allclose(c.clearance(a3, 2.0), fcl_d, atol=1e-4)
