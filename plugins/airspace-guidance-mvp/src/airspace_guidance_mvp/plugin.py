@@ -1,0 +1,291 @@
+"""``mvp``: Modified Voltage Potential conflict resolution (BlueSky's default), vectorised.
+
+Method (Hoekstra, Ruigrok & van Gent, *Free flight in a crowded airspace?*, 2000; Hoekstra's
+MVP as described in the BlueSky documentation and papers), written from that description, one
+term per track entry, summed per owner with ``np.add.at``:
+
+1. **Detection**, state based: straight-line extrapolation of the own state and each track; a
+   conflict is a predicted loss of the protected zone (cylinder of radius ``r_h_m`` and half
+   height ``h_half_m``) starting within ``lookahead_s`` and not yet over.
+2. **Resolution per conflict.** Let ``d`` be the intruder's position relative to the own
+   aircraft, ``v_r`` its relative velocity, ``t_cpa`` the time to horizontal closest approach and
+   ``d_cpa = d_h + v_r,h t_cpa`` the predicted relative position there. The velocity change that
+   moves the CPA to the edge of the enlarged zone (``resolution_factor`` x the radius) in the time
+   left is ``dv_h = -(R' - |d_cpa|) d_cpa / (|d_cpa| t_cpa)``, with BlueSky's geometric
+   correction ``R' = R / cos(asin(R / |d|) - asin(|d_cpa| / |d|))`` while outside the zone (the
+   tangent of the velocity obstacle). A (nearly) head-on conflict, ``|d_cpa| < dcpa_min_m``,
+   takes the miss direction perpendicular to the line of sight so that **both aircraft turn
+   right** (rules of the air; BlueSky's choice turns them left). Vertically, the predicted
+   relative altitude at CPA ``dz*`` is pushed to ``+-H'``: ``dv_z = -sign(dz*) (H' - |dz*|) / t*``;
+   on an exact tie the lower eid climbs. ``t*`` is the time of horizontal CPA, or the entry time for
+   vertical-only conflicts, at least ``tcpa_min_s``.
+3. **Sum** the velocity changes of all conflicts of an aircraft (the "voltage potential"
+   superposition), switch off the axes not enabled (``horizontal`` / ``vertical``), never push
+   down when ``z - floor_m < min_clearance_m``, then clip the target velocity ``v + dv`` into the
+   speed, climb and descent limits of the batch.
+4. **Command**: ``a = dv / tau_response_s`` in the city frame, rotated into body axes
+   (along-track, lateral-left, up); the engine clips it into the envelope.
+5. **Resume** (BlueSky's ``PastCPA``): the intruders of the conflicts being resolved are kept per
+   agent in the state column ``reso_eids`` (at most :data:`MAX_RESO` of them, the most urgent
+   first). While none of them is in conflict but one is not yet past its CPA (still closing, or
+   inside the zone), the agent holds its resolved velocity (mode ``"hold"``, zero body
+   acceleration); once all are past CPA it returns to course keeping, i.e. to its route.
+
+Each aircraft resolves the full intrusion itself (as in BlueSky), so two MVP aircraft share the
+manoeuvre with margin: the cooperative superposition is what makes MVP robust.
+
+**Priority.** With ``priority_rules`` (default) an aircraft gives way only to traffic of higher or
+equal priority (``tracks.priority >= batch.priority``): normal traffic resolves conflicts with a
+Doctor-heli (priority > 0), the Doctor-heli ignores conflicts with lower-priority traffic and keeps
+its course, and equal priorities share the resolution. Without ``priority_rules`` everyone
+resolves every conflict.
+
+**Surveillance.** Tracks whose ``source`` has a bit of ``sources`` are used (default: visual and
+cooperative); the conflict prediction is the plugin's own (its zone and look-ahead), not the
+engine's ``tracks.conflict``.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from airspace.ecs.column import Col, col
+from airspace.guidance.protocol import (
+    SOURCE_COOPERATIVE,
+    SOURCE_VISUAL,
+    GuidanceBatch,
+    GuidanceOutput,
+    PluginContext,
+)
+
+__all__ = ["MAX_RESO", "Mvp", "mvp_velocity_change"]
+
+#: Intruders remembered per agent for the resume-after-CPA logic.
+MAX_RESO = 4
+
+COURSE, RESOLVE, HOLD = 0, 1, 2
+
+
+class Mvp:
+    """Modified Voltage Potential resolution with resume after CPA; see the module docstring."""
+
+    name = "mvp"
+    api_version = 1
+    summary = "Modified Voltage Potential conflict resolution (BlueSky's default), vectorised"
+    modes = ("course", "resolve", "hold")
+    state_columns: ClassVar[dict[str, Col]] = {
+        "reso_eids": col(np.int64, (MAX_RESO,), default=-1, unit="1"),  # -1: empty slot
+    }
+
+    class Params(BaseModel):
+        """Parameters of :class:`Mvp`; defaults sized for helicopters in a city.
+
+        The protected zone defaults to the NMAC cylinder (500 ft x +-100 ft, rounded to 150 m x
+        +-30 m), a look-ahead of 60 s (twice the head-on time at 2 x 70 m/s from 4 km) and BlueSky's
+        resolution factor 1.05.
+        """
+
+        model_config = ConfigDict(frozen=True, extra="forbid")
+
+        r_h_m: float = Field(150.0, gt=0.0, description="protected-zone radius [m]")
+        h_half_m: float = Field(30.0, gt=0.0, description="protected-zone half height [m]")
+        lookahead_s: float = Field(60.0, gt=0.0, description="conflict look-ahead [s]")
+        resolution_factor: float = Field(
+            1.05, ge=1.0, description="zone enlargement for the resolution (BlueSky RFACH/RFACV)"
+        )
+        horizontal: bool = Field(True, description="resolve with speed and heading changes")
+        vertical: bool = Field(True, description="resolve with vertical-rate changes")
+        tau_response_s: float = Field(3.0, gt=0.0, description="time to reach the new velocity [s]")
+        tcpa_min_s: float = Field(1.0, gt=0.0, description="floor of the time left to CPA [s]")
+        dcpa_min_m: float = Field(10.0, gt=0.0, description="below this miss: head-on rule [m]")
+        min_clearance_m: float = Field(
+            50.0, ge=0.0, description="no downward resolution below this height over rooftops [m]"
+        )
+        priority_rules: bool = Field(True, description="give way only to higher or equal priority")
+        sources: int = Field(
+            SOURCE_VISUAL | SOURCE_COOPERATIVE, ge=1, le=3, description="track sources used (bits)"
+        )
+
+    def __init__(self, params: Params, ctx: PluginContext) -> None:
+        self.p = params
+
+    def decide(self, batch: GuidanceBatch, out: GuidanceOutput) -> None:
+        """Resolve, hold or resume for all m agents at once.
+
+        Parameters
+        ----------
+        batch : GuidanceBatch
+            m agents; tracks in CSR (c entries).
+        out : GuidanceOutput
+            ``acc_cmd`` (m, 3) body-axis [m/s^2] pre-filled with course keeping, ``mode`` (m,).
+        """
+        p = self.p
+        m = batch.eid.shape[0]
+        if m == 0:
+            return
+        tr = batch.tracks
+        o = tr.owner
+        use = (tr.source & p.sources) != 0
+        if p.priority_rules:
+            use &= tr.priority >= batch.priority[o]
+        d = tr.pos - batch.pos[o]  # (c, 3) intruder relative to own [m]
+        vr = tr.vel - batch.vel[o]  # (c, 3) [m/s]
+        det = _detect(d, vr, p.r_h_m, p.h_half_m, p.lookahead_s)
+        conf = use & det["conflict"]
+
+        # ---- resolution: one velocity change per conflict, summed per owner ------------------
+        k = np.flatnonzero(conf)
+        dv = np.zeros((m, 3))
+        if k.size:
+            own_climbs = batch.eid[o[k]] < tr.eid[k]
+            dv_e = mvp_velocity_change(
+                d[k], vr[k], det["t_cpa"][k], det["t_in"][k],
+                r_m=p.r_h_m * p.resolution_factor, h_m=p.h_half_m * p.resolution_factor,
+                tcpa_min_s=p.tcpa_min_s, dcpa_min_m=p.dcpa_min_m, own_climbs_on_tie=own_climbs,
+            )  # fmt: skip
+            np.add.at(dv, o[k], dv_e)
+        resolve = np.zeros(m, bool)
+        resolve[o[k]] = True
+        if not p.horizontal:
+            dv[:, :2] = 0.0
+        if not p.vertical:
+            dv[:, 2] = 0.0
+        low = batch.pos[:, 2] - batch.floor_m < p.min_clearance_m
+        dv[:, 2] = np.where(low, np.maximum(dv[:, 2], 0.0), dv[:, 2])
+        v_t = batch.vel + dv
+        speed = np.hypot(v_t[:, 0], v_t[:, 1])
+        lim = np.clip(speed, batch.v_min, batch.v_max)
+        v_t[:, :2] *= np.divide(lim, speed, out=np.ones(m), where=speed > 1e-9)[:, None]
+        v_t[:, 2] = np.clip(v_t[:, 2], -batch.descent_max, batch.climb_max)
+        a_w = (v_t - batch.vel) / p.tau_response_s  # (m, 3) city frame [m/s^2]
+
+        # ---- resume after CPA ----------------------------------------------------------------
+        reso = batch.state["reso_eids"]  # (m, MAX_RESO)
+        remembered = (tr.eid[:, None] == reso[o]).any(axis=1) & use
+        inside = (det["r2"] < p.r_h_m**2) & (np.abs(d[:, 2]) < p.h_half_m)
+        not_past = (det["closing"] & (det["t_cpa"] > 0.0)) | inside
+        active = conf | (remembered & not_past)
+        hold = np.zeros(m, bool)
+        np.logical_or.at(hold, o, active)
+        hold &= ~resolve
+        _remember(reso, active, det["t_cpa"], tr.eid, o)
+
+        # ---- commands ------------------------------------------------------------------------
+        c, s = np.cos(batch.heading_rad), np.sin(batch.heading_rad)
+        body = np.column_stack(
+            [a_w[:, 0] * c + a_w[:, 1] * s, -a_w[:, 0] * s + a_w[:, 1] * c, a_w[:, 2]]
+        )
+        axes = np.array([p.horizontal, p.horizontal, p.vertical])
+        body[hold] = 0.0  # keep the resolved velocity until past CPA
+        steer = resolve | hold
+        cmd = np.where(axes[None, :], body, out.acc_cmd)
+        out.acc_cmd[steer] = cmd[steer]
+        out.mode[:] = np.where(resolve, RESOLVE, np.where(hold, HOLD, COURSE)).astype(np.int8)
+
+
+def _detect(d: np.ndarray, vr: np.ndarray, r: float, h: float, lookahead: float) -> dict:
+    """State-based conflict detection per entry (c,): conflict, t_in, t_cpa, r2, closing."""
+    vv = vr[:, 0] ** 2 + vr[:, 1] ** 2
+    dv = d[:, 0] * vr[:, 0] + d[:, 1] * vr[:, 1]
+    r2 = d[:, 0] ** 2 + d[:, 1] ** 2
+    moving = vv > 1e-12
+    safe_vv = np.where(moving, vv, 1.0)
+    t_cpa = np.where(moving, -dv / safe_vv, 0.0)
+    dcpa2 = np.maximum(r2 - t_cpa**2 * vv, 0.0)
+    half = np.sqrt(np.maximum(r**2 - dcpa2, 0.0) / safe_vv)
+    hit_h = dcpa2 < r**2
+    inside_h = r2 < r**2
+    t_in_h = np.where(moving, np.where(hit_h, t_cpa - half, np.inf), np.where(inside_h, -np.inf, np.inf))
+    t_out_h = np.where(moving, np.where(hit_h, t_cpa + half, -np.inf),
+                       np.where(inside_h, np.inf, -np.inf))  # fmt: skip
+    vz = vr[:, 2]
+    moving_z = np.abs(vz) > 1e-9
+    safe_vz = np.where(moving_z, vz, 1.0)
+    t1, t2 = (-h - d[:, 2]) / safe_vz, (h - d[:, 2]) / safe_vz
+    inside_v = np.abs(d[:, 2]) < h
+    t_in_v = np.where(moving_z, np.minimum(t1, t2), np.where(inside_v, -np.inf, np.inf))
+    t_out_v = np.where(moving_z, np.maximum(t1, t2), np.where(inside_v, np.inf, -np.inf))
+    t_in, t_out = np.maximum(t_in_h, t_in_v), np.minimum(t_out_h, t_out_v)
+    conflict = (t_in < t_out) & (t_in < lookahead) & (t_out > 0.0)
+    return {
+        "conflict": conflict,
+        "t_in": np.where(conflict, np.maximum(t_in, 0.0), np.inf),
+        "t_cpa": t_cpa,
+        "r2": r2,
+        "closing": dv < 0.0,
+    }
+
+
+def mvp_velocity_change(
+    d: np.ndarray,
+    vr: np.ndarray,
+    t_cpa: np.ndarray,
+    t_in: np.ndarray,
+    *,
+    r_m: float,
+    h_m: float,
+    tcpa_min_s: float,
+    dcpa_min_m: float,
+    own_climbs_on_tie: np.ndarray,
+) -> np.ndarray:
+    """Own velocity change that moves each conflict's CPA to the zone edge (MVP), (k, 3) [m/s].
+
+    Parameters
+    ----------
+    d, vr : (k, 3) float64
+        Intruder position and velocity relative to the own aircraft [m], [m/s].
+    t_cpa : (k,) float64
+        Time to horizontal closest approach (may be negative once past) [s].
+    t_in : (k,) float64
+        Predicted start of the loss of separation (>= 0) [s].
+    r_m, h_m : float
+        Resolution zone radius and half height (already enlarged) [m].
+    tcpa_min_s : float
+        Floor of the time left for the manoeuvre [s].
+    dcpa_min_m : float
+        Below this predicted miss the miss direction is taken perpendicular to the line of
+        sight, to the own aircraft's left, so that the own aircraft turns right [m].
+    own_climbs_on_tie : (k,) bool
+        Vertical tie-break (exactly co-altitude at CPA): True climbs, False descends.
+    """
+    t_h = np.maximum(np.abs(t_cpa), tcpa_min_s)
+    dcpa = d[:, :2] + vr[:, :2] * t_cpa[:, None]
+    dabs = np.hypot(dcpa[:, 0], dcpa[:, 1])
+    dist = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)
+    head_on = dabs < dcpa_min_m
+    left = np.column_stack([-d[:, 1], d[:, 0]]) / dist[:, None]  # LOS rotated +90 deg
+    unit = np.where(head_on[:, None], left, dcpa / np.maximum(dabs, 1e-9)[:, None])
+    dabs = np.maximum(dabs, dcpa_min_m)
+    outside = (dist > r_m) & (dabs < dist)
+    with np.errstate(invalid="ignore"):
+        err = np.cos(np.arcsin(np.clip(r_m / dist, 0, 1)) - np.arcsin(np.clip(dabs / dist, 0, 1)))
+    reach = np.where(outside & (err > 1e-6), r_m / np.where(err > 1e-6, err, 1.0), r_m)
+    push = np.maximum(reach - dabs, 0.0) / t_h  # (k,) [m/s]
+    dv = np.zeros((d.shape[0], 3))
+    dv[:, :2] = -push[:, None] * unit
+
+    t_v = np.maximum(np.maximum(t_cpa, t_in), tcpa_min_s)
+    dz = d[:, 2] + vr[:, 2] * t_v  # intruder's relative altitude then
+    tie = np.abs(dz) < 1e-6
+    up = np.where(tie, own_climbs_on_tie, dz < 0.0)  # move away from the intruder
+    intrusion = np.maximum(h_m - np.abs(dz), 0.0)
+    dv[:, 2] = np.where(up, 1.0, -1.0) * intrusion / t_v
+    return dv
+
+
+def _remember(
+    reso: np.ndarray, active: np.ndarray, t_cpa: np.ndarray, eid: np.ndarray, owner: np.ndarray
+) -> None:
+    """Write the eids of each owner's active conflicts, most urgent first, into ``reso``."""
+    reso[:] = -1
+    idx = np.flatnonzero(active)
+    if not idx.size:
+        return
+    idx = idx[np.lexsort((eid[idx], t_cpa[idx], owner[idx]))]
+    own = owner[idx]
+    rank = np.arange(idx.size) - np.searchsorted(own, own, side="left")
+    keep = rank < reso.shape[1]
+    reso[own[keep], rank[keep]] = eid[idx[keep]]

@@ -1,0 +1,142 @@
+"""Tests of the mvp plugin: resolution, symmetry, resume after CPA, priority, conformance."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from airspace.guidance.protocol import SOURCE_COOPERATIVE
+from airspace.testing import batch_from_states, check_guidance, simulate
+from airspace_guidance_mvp import Mvp, mvp_velocity_change
+
+COURSE, RESOLVE, HOLD = (Mvp.modes.index(m) for m in ("course", "resolve", "hold"))
+R_H, H_HALF = Mvp.Params().r_h_m, Mvp.Params().h_half_m
+
+
+def _head_on(z0=300.0, z1=300.0, y1=0.0, speed=40.0, gap=4000.0):
+    pos = np.array([[0.0, 0.0, z0], [gap, y1, z1]])
+    vel = np.array([[speed, 0.0, 0.0], [-speed, 0.0, 0.0]])
+    return pos, vel
+
+
+def _separations(traj, i=0, j=1):
+    dh = np.linalg.norm(traj.pos[:, i, :2] - traj.pos[:, j, :2], axis=1)
+    dz = np.abs(traj.pos[:, i, 2] - traj.pos[:, j, 2])
+    return dh, dz
+
+
+def test_conformance_default():
+    check_guidance(Mvp)
+
+
+@pytest.mark.parametrize(
+    "params",
+    [{"vertical": False}, {"horizontal": False}, {"priority_rules": False, "sources": 2}],
+)
+def test_conformance_variants(params):
+    check_guidance(Mvp, params, timing_m=None)
+
+
+@pytest.mark.parametrize("params", [{"vertical": False}, {}])
+def test_head_on_is_resolved_to_the_protected_radius(params):
+    pos, vel = _head_on()
+    traj = simulate(Mvp, params, pos=pos, vel=vel, duration_s=100.0, dt_s=0.5)
+    dh, dz = _separations(traj)
+    assert dh.min() >= R_H  # horizontal resolution alone reaches r_h
+    assert not ((dh < R_H) & (dz < H_HALF)).any()
+    assert (traj.mode[0] == RESOLVE).all()
+
+
+def test_vertical_only_resolution_reaches_the_half_height():
+    pos, vel = _head_on()
+    traj = simulate(Mvp, {"horizontal": False}, pos=pos, vel=vel, duration_s=100.0, dt_s=0.5)
+    dh, dz = _separations(traj)
+    assert np.allclose(traj.pos[:, :, 1], 0.0)  # no lateral manoeuvre
+    assert dz[dh.argmin()] >= H_HALF
+    assert traj.pos[dh.argmin(), 0, 2] > traj.pos[dh.argmin(), 1, 2]  # lower eid climbs on a tie
+
+
+def test_symmetric_pair_gets_symmetric_manoeuvres():
+    pos, vel = _head_on(gap=3000.0)
+    traj = simulate(Mvp, pos=pos, vel=vel, duration_s=60.0, dt_s=0.5)
+    centre = pos.mean(axis=0)
+    a, b = traj.pos[:, 0] - centre, traj.pos[:, 1] - centre
+    assert np.allclose(a[:, :2], -b[:, :2], atol=1e-6)  # point symmetric in the plane
+    assert np.allclose(a[:, 2], -b[:, 2], atol=1e-6)  # and mirror symmetric vertically
+    assert np.allclose(traj.acc_cmd[:, 0, :2], traj.acc_cmd[:, 1, :2])  # same body commands
+    assert (traj.acc_cmd[traj.mode[:, 0] == RESOLVE, 0, 1] <= 1e-12).all()  # both turn right
+    assert traj.pos[-1, 0, 1] < 0.0 < traj.pos[-1, 1, 1]
+
+
+def test_resumes_route_only_after_cpa():
+    pos, vel = _head_on(gap=3000.0, y1=40.0)
+    traj = simulate(Mvp, {"vertical": False}, pos=pos, vel=vel, duration_s=150.0, dt_s=0.5)
+    dh, _ = _separations(traj)
+    k_cpa = int(dh.argmin())
+    first = int(np.flatnonzero(traj.mode[:, 0] == RESOLVE)[0])
+    assert (traj.mode[first : k_cpa - 1, 0] != COURSE).all()  # no resume before CPA
+    assert (traj.mode[first:k_cpa, 0] == HOLD).any()  # resolved, then held
+    assert (traj.mode[k_cpa + 2 :, 0] == COURSE).all()  # resumed right after CPA
+    # Back toward the route: the heading error to the waypoint shrinks after CPA.
+    heading = np.arctan2(traj.vel[:, 0, 1], traj.vel[:, 0, 0])
+    assert abs(heading[-1]) < 0.2 * abs(heading[k_cpa])
+
+
+def test_priority_flight_keeps_course_and_the_other_gives_way():
+    pos, vel = _head_on()
+    traj = simulate(Mvp, pos=pos, vel=vel, duration_s=100.0, dt_s=0.5,
+                    priority=np.array([1, 0]))  # fmt: skip
+    assert (traj.mode[:, 0] == COURSE).all()  # the Doctor-heli ignores lower priority
+    assert np.allclose(traj.pos[:, 0, 1:], [0.0, 300.0])
+    assert (traj.mode[:, 1] == RESOLVE).any()
+    dh, dz = _separations(traj)
+    assert not ((dh < R_H) & (dz < H_HALF)).any()  # the other resolves alone
+    # Without priority rules both manoeuvre again.
+    traj = simulate(Mvp, {"priority_rules": False}, pos=pos, vel=vel, duration_s=20.0, dt_s=0.5,
+                    priority=np.array([1, 0]))  # fmt: skip
+    assert (traj.mode == RESOLVE).any(axis=0).all()
+
+
+def test_no_downward_resolution_near_rooftops():
+    pos, vel = _head_on(z0=100.0, z1=105.0)
+    traj = simulate(Mvp, {"horizontal": False}, pos=pos, vel=vel, duration_s=60.0, dt_s=0.5,
+                    floor_m=np.array([70.0, 0.0]))  # fmt: skip
+    # Row 0 is below and would be pushed down, but only 30 m above the rooftops: it is not.
+    assert traj.pos[:, 0, 2].min() >= 100.0 - 1e-6
+    assert traj.pos[:, 1, 2].max() > 105.0 + H_HALF - 5.0  # the other climbs
+
+
+def test_sources_filter():
+    pos, vel = _head_on()
+    kw = dict(pos=pos, vel=vel, duration_s=10.0, dt_s=0.5, cooperative=np.array([True, False]))
+    traj = simulate(Mvp, **kw)  # visual tracks are used by default
+    assert (traj.mode[:, 0] == RESOLVE).any()
+    traj = simulate(Mvp, {"sources": SOURCE_COOPERATIVE}, **kw)
+    assert (traj.mode[:, 0] == COURSE).all()  # row 0 sees row 1 only visually: ignored
+
+
+def test_velocity_change_moves_cpa_to_the_zone_edge():
+    # Intruder 2 km ahead, closing at 80 m/s, predicted miss 50 m to the left.
+    d = np.array([[2000.0, 50.0, 0.0]])
+    vr = np.array([[-80.0, 0.0, 0.0]])
+    t_cpa = np.array([25.0])
+    dv = mvp_velocity_change(d, vr, t_cpa, np.array([20.0]), r_m=150.0, h_m=30.0,
+                             tcpa_min_s=1.0, dcpa_min_m=10.0,
+                             own_climbs_on_tie=np.array([True]))  # fmt: skip
+    # New relative velocity -> new miss distance about the (corrected) radius.
+    vr_new = vr - dv
+    t_new = -(d[0, :2] @ vr_new[0, :2]) / (vr_new[0, :2] @ vr_new[0, :2])
+    miss = np.linalg.norm(d[0, :2] + vr_new[0, :2] * t_new)
+    assert 150.0 - 1e-6 <= miss <= 160.0
+    assert dv[0, 1] < 0.0  # away from the intruder's side
+    assert dv[0, 2] > 0.0  # co-altitude tie: the own aircraft (climbs_on_tie) is pushed up
+
+
+def test_hand_built_batch_with_no_conflicts_keeps_course():
+    pos = np.array([[0.0, 0.0, 300.0], [0.0, 5000.0, 300.0]])
+    vel = np.array([[40.0, 0.0, 0.0], [40.0, 0.0, 0.0]])
+    batch, out = batch_from_states(pos, vel, state_columns=Mvp.state_columns)
+    ck = out.acc_cmd.copy()
+    Mvp(Mvp.Params(), None).decide(batch, out)
+    assert np.array_equal(out.acc_cmd, ck) and (out.mode == COURSE).all()
+    assert (batch.state["reso_eids"] == -1).all()
