@@ -384,11 +384,25 @@ def _osm_pbf(spec: OsmPbfCity, base_dir: Path) -> dict[str, Any]:
     hs: list[float | None] = []
     mins: list[float] = []
     names: list[str] = []
+    part_geoms: list[shapely.Geometry] = []
+    part_hs: list[float] = []
+
+    def tag_heights(tags: dict[str, str]) -> tuple[float | None, float]:
+        h = _as_float(tags.get("height")) or _as_float(tags.get("building:height"))
+        if h is None and tags.get("building:levels") is not None:
+            lv = _as_float(tags.get("building:levels"))
+            rl = _as_float(tags.get("roof:levels")) or 0.0
+            h = None if lv is None else (lv + rl) * spec.level_height_m
+        mh = _as_float(tags.get("min_height"))
+        if mh is None and tags.get("building:min_level") is not None:
+            mh = (_as_float(tags.get("building:min_level")) or 0.0) * spec.level_height_m
+        return h, mh or 0.0
+
     try:
         fp = (
             osmium.FileProcessor(str(path))
             .with_areas()
-            .with_filter(osmium.filter.KeyFilter("building"))
+            .with_filter(osmium.filter.KeyFilter("building", "building:part"))
         )
         for o in fp:  # OSM objects at build time
             if not o.is_area():
@@ -398,20 +412,32 @@ def _osm_pbf(spec: OsmPbfCity, base_dir: Path) -> dict[str, Any]:
                 g = shapely.from_wkb(bytes.fromhex(fab.create_multipolygon(o)))
             except (RuntimeError, shapely.errors.GEOSException):
                 continue
-            h = _as_float(tags.get("height")) or _as_float(tags.get("building:height"))
-            if h is None and tags.get("building:levels") is not None:
-                lv = _as_float(tags.get("building:levels"))
-                rl = _as_float(tags.get("roof:levels")) or 0.0
-                h = None if lv is None else (lv + rl) * spec.level_height_m
-            mh = _as_float(tags.get("min_height"))
-            if mh is None and tags.get("building:min_level") is not None:
-                mh = (_as_float(tags.get("building:min_level")) or 0.0) * spec.level_height_m
+            h, mh = tag_heights(tags)
+            if "building" not in tags:  # a building:part: only lends its height
+                if h:
+                    part_geoms.append(shapely.make_valid(g).representative_point())
+                    part_hs.append(h)
+                continue
             geoms.append(g)
             hs.append(h)
-            mins.append(mh or 0.0)
+            mins.append(mh)
             names.append(tags.get("name") or "")
     except RuntimeError as exc:
         raise AssetError(f"{path}: not readable as OSM PBF: {exc}") from exc
+    # Buildings without a height of their own take their tallest contained part's (same rule
+    # as the shipped GeoJSON extract).
+    missing = [i for i, h in enumerate(hs) if not h]
+    if part_geoms and missing:
+        tree = shapely.STRtree(part_geoms)
+        bi, pi = tree.query(
+            shapely.make_valid(np.asarray([geoms[i] for i in missing], dtype=object)),
+            predicate="contains",
+        )
+        best = np.zeros(len(missing))
+        np.maximum.at(best, bi, np.asarray(part_hs)[pi])
+        for k, i in enumerate(missing):
+            if best[k] > 0:
+                hs[i] = float(best[k])
     projected = shapely.transform(
         np.asarray(geoms, dtype=object), lambda c: proj.from_latlon(c[:, 1], c[:, 0])
     )

@@ -180,16 +180,27 @@ def test_mesh_units_and_offset(tmp_path):
     assert c.building_count == 1
 
 
-def test_osm_pbf_optional(tmp_path):
-    spec = parse_city({"kind": "osm_pbf", "path": "x.osm.pbf"})
-    try:
-        import osmium  # noqa: F401
-    except ImportError:
-        with pytest.raises(ConfigError, match="osmium"):
-            build_city(spec, tmp_path)
-    else:
-        with pytest.raises(AssetError):
-            build_city(spec, tmp_path)
+def test_osm_pbf_without_osmium_is_a_clear_error(tmp_path, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "osmium", None)  # import osmium -> ImportError
+    with pytest.raises(ConfigError, match="osmium"):
+        build_city(parse_city({"kind": "osm_pbf", "path": "x.osm.pbf"}), tmp_path)
+
+
+def test_osm_pbf_matches_the_geojson_extract(helsinki):
+    pytest.importorskip("osmium")
+    from .conftest import WORLDS
+
+    spec = parse_city({"kind": "osm_pbf", "path": "data/helsinki_center.osm.pbf",
+                       "origin": {"lat_deg": 60.1716, "lon_deg": 24.9443}})
+    c = build_city(spec, WORLDS)
+    assert c.building_count == 446
+    assert c.defaults_applied == helsinki.defaults_applied == 279
+    np.testing.assert_allclose(np.sort(c.heights_m), np.sort(helsinki.heights_m))
+    assert c.triangle_count == helsinki.triangle_count
+    with pytest.raises(AssetError):
+        build_city(parse_city({"kind": "osm_pbf", "path": "nope.pbf"}), WORLDS)
 
 
 def test_config_models_are_strict():
