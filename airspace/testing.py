@@ -29,7 +29,7 @@ import logging
 import time
 import warnings
 from collections.abc import Mapping, Sequence
-from dataclasses import MISSING, dataclass, fields
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -60,12 +60,28 @@ __all__ = [
     "simulate",
 ]
 
-_BATCH_ARRAYS = tuple(
-    f.name for f in fields(GuidanceBatch) if f.name not in ("t_s", "dt_s", "tracks", "state")
-)
-_TRACK_ARRAYS = tuple(f.name for f in fields(Tracks) if f.default is MISSING)
-#: Optional per-track conflict predictions the engine's DETECT phase fills (None if absent).
-_TRACK_OPTIONAL = tuple(f.name for f in fields(Tracks) if f.default is not MISSING)
+_TRACK_FIELDS = tuple(f.name for f in fields(Tracks))
+#: The track fields :func:`_tracks` always builds; any other field (e.g. the conflict predictions
+#: the engine's DETECT phase fills) is optional and passed through when given.
+_TRACK_CORE = ("ptr", "owner", "eid", "pos", "vel", "age_s", "source", "cooperative", "priority",
+               "intent")  # fmt: skip
+
+
+def _batch_arrays(batch: GuidanceBatch) -> dict[str, np.ndarray]:
+    """Every per-agent input array of ``batch`` (not tracks, not state)."""
+    out = {}
+    for f in fields(GuidanceBatch):
+        if f.name not in ("tracks", "state") and isinstance(
+            v := getattr(batch, f.name), np.ndarray
+        ):
+            out[f.name] = v
+    return out
+
+
+def _replace_batch(batch: GuidanceBatch, **changes: Any) -> GuidanceBatch:
+    kwargs = {f.name: getattr(batch, f.name) for f in fields(GuidanceBatch)}
+    kwargs.update(changes)
+    return GuidanceBatch(**kwargs)
 
 
 class GuidanceTimingWarning(UserWarning):
@@ -108,7 +124,8 @@ def course_keeping(
     Returns
     -------
     (m, 3) float64
-        ``(a_x, a_y, a_z)``: along-track ``k_v (v_ref - V)``, lateral ``V k_psi wrap(psi_ref - psi)``,
+        ``(a_x, a_y, a_z)``: along-track ``k_v (v_ref - V)``, lateral
+        ``V k_psi wrap(psi_ref - psi)``,
         vertical ``omega_z^2 (z_t - z) - 2 omega_z v_z`` [m/s^2].
     """
     pos = np.asarray(pos, dtype=np.float64)
@@ -151,7 +168,11 @@ def _tracks(
     optional: Mapping[str, np.ndarray] | None = None,
 ) -> Tracks:
     """Assemble a :class:`Tracks` from entries already sorted by (owner, eid)."""
-    extra = {k: np.ascontiguousarray(v) for k, v in (optional or {}).items() if k in _TRACK_OPTIONAL}
+    extra = {
+        k: np.ascontiguousarray(v)
+        for k, v in (optional or {}).items()
+        if k in _TRACK_FIELDS and k not in _TRACK_CORE
+    }
     ptr = np.zeros(m + 1, dtype=np.int64)
     np.cumsum(np.bincount(owner, minlength=m), out=ptr[1:])
     t = Tracks(
@@ -174,9 +195,7 @@ def _tracks(
 
 def _track_arrays(t: Tracks) -> dict[str, np.ndarray]:
     """Every array of ``t``: the required ones and the optional ones that are set."""
-    out = {k: getattr(t, k) for k in _TRACK_ARRAYS}
-    out.update({k: getattr(t, k) for k in _TRACK_OPTIONAL if getattr(t, k) is not None})
-    return out
+    return {k: v for k in _TRACK_FIELDS if isinstance(v := getattr(t, k), np.ndarray)}
 
 
 def predict_conflicts(
@@ -306,7 +325,9 @@ def make_batch(
     target[:, 2] = np.clip(target[:, 2], 30.0, 650.0)
     v_ref = np.clip(speed + rng.normal(0.0, 3.0, m), 10.0, 70.0)
     acc_ck = course_keeping(pos, vel, heading, target, v_ref)
-    floor = np.where(rng.random(m) < 0.3, 0.0, rng.uniform(0.0, 1.0, m) * np.minimum(pos[:, 2], 200.0))
+    floor = np.where(
+        rng.random(m) < 0.3, 0.0, rng.uniform(0.0, 1.0, m) * np.minimum(pos[:, 2], 200.0)
+    )
     priority = (rng.random(m) < priority_fraction).astype(np.int8)
     cooperative = rng.random(m) < cooperative_fraction
 
@@ -376,7 +397,7 @@ def make_batch(
         state=_state_arrays(state_columns, m),
     )
     if read_only:
-        _read_only(*(getattr(batch, k) for k in _BATCH_ARRAYS))
+        _read_only(*_batch_arrays(batch).values())
     return batch, _fresh_output(batch)
 
 
@@ -425,15 +446,13 @@ def permute_batch(
         tr.intent[entry],
         m,
         read_only,
-        {k: v[entry] for k, v in _track_arrays(tr).items() if k in _TRACK_OPTIONAL},
+        {k: v[entry] for k, v in _track_arrays(tr).items() if k not in _TRACK_CORE},
     )
-    arrays = {k: np.array(getattr(batch, k)[perm], copy=True) for k in _BATCH_ARRAYS}
+    arrays = {k: np.array(v[perm], copy=True) for k, v in _batch_arrays(batch).items()}
     if read_only:
         _read_only(*arrays.values())
     state = {k: np.array(v[perm], copy=True) for k, v in batch.state.items()}
-    return GuidanceBatch(
-        t_s=batch.t_s, dt_s=batch.dt_s, tracks=tracks, state=state, **arrays
-    )
+    return _replace_batch(batch, tracks=tracks, state=state, **arrays)
 
 
 def _copy_batch(batch: GuidanceBatch, *, read_only: bool = True) -> GuidanceBatch:
@@ -442,10 +461,7 @@ def _copy_batch(batch: GuidanceBatch, *, read_only: bool = True) -> GuidanceBatc
 
 def _with_time(batch: GuidanceBatch, t_s: float, state: dict[str, np.ndarray]) -> GuidanceBatch:
     """The same inputs at another time, with the given state arrays (not copied)."""
-    arrays = {k: getattr(batch, k) for k in _BATCH_ARRAYS}
-    return GuidanceBatch(
-        t_s=float(t_s), dt_s=batch.dt_s, tracks=batch.tracks, state=state, **arrays
-    )
+    return _replace_batch(batch, t_s=float(t_s), state=state)
 
 
 # --------------------------------------------------------------------------------------------
@@ -550,8 +566,10 @@ def _params(cls: Any, params: Any) -> BaseModel:
 
 
 def _snapshot(batch: GuidanceBatch) -> dict[str, np.ndarray]:
-    snap = {f"batch.{k}": np.array(getattr(batch, k), copy=True) for k in _BATCH_ARRAYS}
-    snap.update({f"tracks.{k}": np.array(v, copy=True) for k, v in _track_arrays(batch.tracks).items()})
+    snap = {f"batch.{k}": np.array(v, copy=True) for k, v in _batch_arrays(batch).items()}
+    snap.update(
+        {f"tracks.{k}": np.array(v, copy=True) for k, v in _track_arrays(batch.tracks).items()}
+    )
     return snap
 
 
@@ -567,7 +585,7 @@ def _changed(batch: GuidanceBatch, snap: Mapping[str, np.ndarray]) -> list[str]:
 
 def _held_arrays(obj: Any, batch: GuidanceBatch, out: GuidanceOutput) -> list[str]:
     """Attributes of the plugin instance that alias batch, track, state or output arrays."""
-    theirs = [(f"batch.{k}", getattr(batch, k)) for k in _BATCH_ARRAYS]
+    theirs = [(f"batch.{k}", v) for k, v in _batch_arrays(batch).items()]
     theirs += [(f"tracks.{k}", v) for k, v in _track_arrays(batch.tracks).items()]
     theirs += [(f"batch.state[{k!r}]", v) for k, v in batch.state.items()]
     theirs += [(f"out.{f.name}", getattr(out, f.name)) for f in fields(GuidanceOutput)]
@@ -810,7 +828,9 @@ def _check_size(cls: Any, p: BaseModel, m: int, seed: int, steps: int, name: str
 
 
 def _time_per_agent(cls: Any, p: BaseModel, m: int, seed: int, name: str) -> float | None:
-    batch, _ = make_batch(m, rng=np.random.default_rng([seed, m, 1]), state_columns=cls.state_columns)
+    batch, _ = make_batch(
+        m, rng=np.random.default_rng([seed, m, 1]), state_columns=cls.state_columns
+    )
     inst = _make(cls, p, seed, batch.dt_s, name)
     best = np.inf
     for _ in range(3):
@@ -1024,7 +1044,7 @@ def simulate(
     if batch_kwargs.get("target") is None:  # hold the initial course and altitude
         ahead = np.column_stack([np.cos(heading), np.sin(heading), np.zeros(n)])
         batch_kwargs["target"] = pos + 1e5 * ahead
-    n_steps = int(round(duration_s / dt_s))
+    n_steps = round(duration_s / dt_s)
     for k in range(n_steps):
         t = k * dt_s
         batch, out = batch_from_states(
@@ -1045,8 +1065,10 @@ def simulate(
             inst.decide(sub, sub_out)
             for key, v in sub.state.items():
                 state[key][rows] = v
-            a = (np.zeros((n, 3)) if unsteered_acc is None
-                 else np.array(unsteered_acc(t, pos, vel), dtype=np.float64).reshape(n, 3))  # fmt: skip
+            if unsteered_acc is None:
+                a = np.zeros((n, 3))
+            else:
+                a = np.array(unsteered_acc(t, pos, vel), dtype=np.float64).reshape(n, 3)
             a[rows] = sub_out.acc_cmd
             intent = np.zeros(n, np.int16)
             intent[rows] = sub_out.intent

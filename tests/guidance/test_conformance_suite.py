@@ -70,7 +70,8 @@ def test_good_plugin_passes_and_reports_timing():
     with pytest.warns(GuidanceTimingWarning, match=r"us per agent at m=2000"):
         report = check_guidance(Good, sizes=(0, 1, 1000), timing_m=2000)
     assert isinstance(report, CheckReport)
-    assert report.us_per_agent is not None and report.us_per_agent > 0
+    assert report.us_per_agent is not None
+    assert report.us_per_agent > 0
 
 
 def test_params_as_mapping_and_bad_params():
@@ -101,27 +102,27 @@ def test_row_order_dependence_is_caught():
     def decide(self, batch, out):
         out.acc_cmd[:, 2] = 0.01 * np.arange(batch.eid.shape[0])
 
-    with pytest.raises(PluginError, match="not row-permutation equivariant.*out.acc_cmd"):
+    with pytest.raises(PluginError, match=r"not row-permutation equivariant.*out\.acc_cmd"):
         _check(_variant("row-order", decide=decide))
 
 
 def test_per_row_random_draws_are_not_equivariant():
-    def __init__(self, params, ctx):
+    def init(self, params, ctx):
         self.rng = ctx.rng
 
     def decide(self, batch, out):
         out.acc_cmd[:, 2] += self.rng.normal(0.0, 0.1, batch.eid.shape[0])
 
     with pytest.raises(PluginError, match="not row-permutation equivariant") as err:
-        _check(_variant("per-row-rng", __init__=__init__, decide=decide))
+        _check(_variant("per-row-rng", __init__=init, decide=decide))
     assert "not deterministic" not in str(err.value)  # ctx.rng is seeded: deterministic
 
 
 def test_nondeterminism_is_caught():
     def decide(self, batch, out):
-        out.acc_cmd[:, 2] += np.random.default_rng().normal()  # noqa: NPY002 - deliberately unseeded
+        out.acc_cmd[:, 2] += np.random.default_rng().normal()
 
-    with pytest.raises(PluginError, match="not deterministic.*out.acc_cmd"):
+    with pytest.raises(PluginError, match=r"not deterministic.*out\.acc_cmd"):
         _check(_variant("nondeterministic", decide=decide))
 
 
@@ -149,7 +150,9 @@ def test_wrong_decide_signature_is_caught():
     def decide(self, batch):
         pass
 
-    with pytest.raises(PluginError, match=r"decide must be decide\(self, batch, out\), not decide\(self, batch\)"):
+    with pytest.raises(
+        PluginError, match=r"decide must be decide\(self, batch, out\), not decide\(self, batch\)"
+    ):
         _check(_variant("bad-sig", decide=decide))
 
 
@@ -168,8 +171,15 @@ def test_bad_class_contract_details():
     with pytest.raises(PluginError) as err:
         _check(cls)
     msg = str(err.value)
-    for needle in ("api_version=2", "one non-empty line", "frozen=True", 'modes[0] must be "course"',
-                   "duplicate", "state_columns['x'] must be an airspace.ecs.column.Col"):  # fmt: skip
+    needles = (
+        "api_version=2",
+        "one non-empty line",
+        "frozen=True",
+        'modes[0] must be "course"',
+        "duplicate",
+        "state_columns['x'] must be an airspace.ecs.column.Col",
+    )
+    for needle in needles:
         assert needle in msg, needle
 
 
@@ -180,7 +190,8 @@ def test_bad_outputs_are_caught():
 
     with pytest.raises(PluginError) as err:
         _check(_variant("bad-out", decide=decide))
-    assert "not finite" in str(err.value) and "outside 0..1" in str(err.value)
+    assert "not finite" in str(err.value)
+    assert "outside 0..1" in str(err.value)
 
 
 def test_rebinding_output_is_caught():
@@ -206,20 +217,22 @@ def test_kept_references_and_rebound_state_are_caught():
 
 
 def test_constructor_errors_are_reported():
-    def __init__(self, params, ctx):
+    def init(self, params, ctx):
         raise RuntimeError("boom")
 
     with pytest.raises(PluginError, match="constructing the plugin raised RuntimeError"):
-        _check(_variant("ctor", __init__=__init__))
+        _check(_variant("ctor", __init__=init))
 
 
 def test_make_batch_shapes_and_csr():
     rng = np.random.default_rng(3)
     batch, out = make_batch(500, rng=rng, state_columns=Good.state_columns)
     tr = batch.tracks
-    assert batch.pos.shape == (500, 3) and out.acc_cmd.shape == (500, 3)
+    assert batch.pos.shape == (500, 3)
+    assert out.acc_cmd.shape == (500, 3)
     assert np.array_equal(out.acc_cmd, batch.acc_ck)
-    assert tr.ptr[0] == 0 and tr.ptr[-1] == tr.eid.size == tr.owner.size
+    assert tr.ptr[0] == 0
+    assert tr.ptr[-1] == tr.eid.size == tr.owner.size
     assert np.array_equal(np.repeat(np.arange(500), tr.count), tr.owner)
     key = tr.owner * 10**9 + tr.eid
     assert (np.diff(key) > 0).all()  # sorted by owner, then eid, no duplicates
@@ -227,9 +240,11 @@ def test_make_batch_shapes_and_csr():
     assert ((batch.pos[:, 2] >= 50) & (batch.pos[:, 2] <= 600)).all()
     speed = np.hypot(batch.vel[:, 0], batch.vel[:, 1])
     assert ((speed >= 10) & (speed <= 70)).all()
-    assert not batch.pos.flags.writeable and not tr.pos.flags.writeable
+    assert not batch.pos.flags.writeable
+    assert not tr.pos.flags.writeable
     assert batch.state["n_climb"].flags.writeable
-    assert tr.conflict is not None and tr.conflict.any()
+    assert tr.conflict is not None
+    assert tr.conflict.any()
 
 
 def test_permute_batch_moves_tracks_with_rows():

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
+from airspace_guidance_example import ClimbAway
 
 from airspace.testing import check_guidance, simulate
-from airspace_guidance_example import ClimbAway
 
 
 def test_conformance():

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from airspace_guidance_mvp import Mvp, mvp_velocity_change
 
 from airspace.guidance.protocol import SOURCE_COOPERATIVE
 from airspace.testing import batch_from_states, check_guidance, simulate
-from airspace_guidance_mvp import Mvp, mvp_velocity_change
 
 COURSE, RESOLVE, HOLD = (Mvp.modes.index(m) for m in ("course", "resolve", "hold"))
 R_H, H_HALF = Mvp.Params().r_h_m, Mvp.Params().h_half_m
@@ -108,7 +108,13 @@ def test_no_downward_resolution_near_rooftops():
 
 def test_sources_filter():
     pos, vel = _head_on()
-    kw = dict(pos=pos, vel=vel, duration_s=10.0, dt_s=0.5, cooperative=np.array([True, False]))
+    kw = {
+        "pos": pos,
+        "vel": vel,
+        "duration_s": 10.0,
+        "dt_s": 0.5,
+        "cooperative": np.array([True, False]),
+    }
     traj = simulate(Mvp, **kw)  # visual tracks are used by default
     assert (traj.mode[:, 0] == RESOLVE).any()
     traj = simulate(Mvp, {"sources": SOURCE_COOPERATIVE}, **kw)
@@ -138,5 +144,6 @@ def test_hand_built_batch_with_no_conflicts_keeps_course():
     batch, out = batch_from_states(pos, vel, state_columns=Mvp.state_columns)
     ck = out.acc_cmd.copy()
     Mvp(Mvp.Params(), None).decide(batch, out)
-    assert np.array_equal(out.acc_cmd, ck) and (out.mode == COURSE).all()
+    assert np.array_equal(out.acc_cmd, ck)
+    assert (out.mode == COURSE).all()
     assert (batch.state["reso_eids"] == -1).all()

@@ -4,10 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from airspace_guidance_tcas import (
+    INTENT_EQUIPPED,
+    INTENT_RA_DOWN,
+    INTENT_RA_UP,
+    Tcas,
+    decode_intent,
+)
 
 from airspace.testing import batch_from_states, check_guidance, simulate
 from airspace.units import FT, G0, NM
-from airspace_guidance_tcas import INTENT_EQUIPPED, INTENT_RA_DOWN, INTENT_RA_UP, Tcas, decode_intent
 
 MODES = {name: i for i, name in enumerate(Tcas.modes)}
 RA_MODES = [i for name, i in MODES.items() if name.startswith("ra_")]
@@ -53,7 +59,8 @@ def test_head_on_fires_at_ra_tau_with_complementary_senses_and_reaches_alim():
     pos, vel = _pair()
     traj = simulate(Tcas, pos=pos, vel=vel, duration_s=80.0, dt_s=DT)
     k0, k1 = _first_ra(traj, 0), _first_ra(traj, 1)
-    assert k0 is not None and k0 == k1  # symmetric: both fire at the same decision
+    assert k0 is not None
+    assert k0 == k1
     assert _tau_mod(traj, k0) <= RA_TAU_SL3 < _tau_mod(traj, k0 - 1)
     assert traj.mode[k0 - 1].tolist() == [MODES["ta"]] * 2  # a TA came first
     # Exact co-altitude tie: the master (lower eid) climbs, the other descends.
@@ -71,7 +78,7 @@ def test_pilot_response_delay_and_acceleration():
     pos, vel = _pair()
     traj = simulate(Tcas, pos=pos, vel=vel, duration_s=60.0, dt_s=DT)
     k0 = _first_ra(traj, 0)
-    delay = int(round(5.0 / DT))
+    delay = round(5.0 / DT)
     assert np.allclose(traj.vel[: k0 + delay + 1, :, 2], 0.0)  # nothing happens for 5 s
     assert traj.acc_cmd[k0 + delay, 0, 2] > 0.0 > traj.acc_cmd[k0 + delay, 1, 2]
     in_ra = traj.state["ra_sense"] != 0
@@ -94,7 +101,8 @@ def test_overtaking():
     pos, vel = _pair(z0=290.0, z1=300.0, v0=(60.0, 0.0, 0.0), v1=(25.0, 0.0, 0.0), x1=1500.0)
     traj = simulate(Tcas, pos=pos, vel=vel, duration_s=90.0, dt_s=DT)
     k0 = _first_ra(traj, 0)
-    assert k0 is not None and _first_ra(traj, 1) is not None
+    assert k0 is not None
+    assert _first_ra(traj, 1) is not None
     assert traj.state["ra_sense"][k0 + 1].tolist() == [-1, 1]
     kc = _cpa_index(traj)
     assert traj.pos[kc, 1, 2] - traj.pos[kc, 0, 2] >= 0.9 * ALIM_SL3
@@ -129,7 +137,8 @@ def test_reversal_against_a_manoeuvring_unequipped_intruder():
                     steered=np.array([True, False]), unsteered_acc=intruder)  # fmt: skip
     modes = traj.mode[:, 0]
     assert (traj.intent[:, 1] == 0).all()  # the unequipped intruder says nothing
-    assert MODES["ra_climb"] in modes and MODES["ra_increase_climb"] in modes
+    assert MODES["ra_climb"] in modes
+    assert MODES["ra_increase_climb"] in modes
     assert traj.state["reversals"][:, 0].max() == 1
     k_rev = np.flatnonzero(traj.state["reversals"][:, 0] == 1)[0]
     assert traj.state["ra_sense"][k_rev, 0] == -1
@@ -171,7 +180,8 @@ def test_floor_limited_master_climbs_and_the_slave_follows():
     traj = simulate(Tcas, pos=pos, vel=vel, duration_s=60.0, dt_s=DT, floor_m=floor)
     sense = traj.state["ra_sense"]
     k0 = _first_ra(traj, 0)
-    assert (sense[k0 + 2 :, 0] >= 0).all() and sense[k0 + 2, 0] == 1
+    assert (sense[k0 + 2 :, 0] >= 0).all()
+    assert sense[k0 + 2, 0] == 1
     both = (sense[:, 0] != 0) & (sense[:, 1] != 0)
     same = both & (sense[:, 0] == sense[:, 1])
     assert not (same[1:] & same[:-1]).any()  # never the same sense for two decisions
@@ -196,7 +206,8 @@ def test_uses_cooperative_tracks_only():
                     cooperative=np.array([True, False]))  # fmt: skip
     # Row 0 sees the intruder only visually: no advisory. Row 1's transponder is off: standby.
     assert (traj.mode == MODES["course"]).all()
-    assert (traj.intent[:, 0] == INTENT_EQUIPPED).all() and (traj.intent[:, 1] == 0).all()
+    assert (traj.intent[:, 0] == INTENT_EQUIPPED).all()
+    assert (traj.intent[:, 1] == 0).all()
 
 
 def test_decide_on_a_hand_built_batch_writes_only_vertical():

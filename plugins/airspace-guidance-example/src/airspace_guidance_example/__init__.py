@@ -17,7 +17,12 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from airspace.ecs.column import Col, col
-from airspace.guidance.protocol import SOURCE_COOPERATIVE, GuidanceBatch, GuidanceOutput, PluginContext
+from airspace.guidance.protocol import (
+    SOURCE_COOPERATIVE,
+    GuidanceBatch,
+    GuidanceOutput,
+    PluginContext,
+)
 
 __all__ = ["ClimbAway"]
 __version__ = "0.1.0"

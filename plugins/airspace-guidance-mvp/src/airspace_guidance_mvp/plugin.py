@@ -198,7 +198,9 @@ def _detect(d: np.ndarray, vr: np.ndarray, r: float, h: float, lookahead: float)
     half = np.sqrt(np.maximum(r**2 - dcpa2, 0.0) / safe_vv)
     hit_h = dcpa2 < r**2
     inside_h = r2 < r**2
-    t_in_h = np.where(moving, np.where(hit_h, t_cpa - half, np.inf), np.where(inside_h, -np.inf, np.inf))
+    t_in_h = np.where(
+        moving, np.where(hit_h, t_cpa - half, np.inf), np.where(inside_h, -np.inf, np.inf)
+    )
     t_out_h = np.where(moving, np.where(hit_h, t_cpa + half, -np.inf),
                        np.where(inside_h, np.inf, -np.inf))  # fmt: skip
     vz = vr[:, 2]

@@ -1,4 +1,4 @@
-"""TCAS II v7.1-like guidance plugin ``tcas`` for airspace; see :mod:`airspace_guidance_tcas.plugin`."""
+"""TCAS II v7.1-like guidance plugin ``tcas``; see :mod:`airspace_guidance_tcas.plugin`."""
 
 from __future__ import annotations
 
@@ -11,5 +11,13 @@ from airspace_guidance_tcas.plugin import (
 )
 from airspace_guidance_tcas.tables import SL_TABLE, thresholds
 
-__all__ = ["INTENT_EQUIPPED", "INTENT_RA_DOWN", "INTENT_RA_UP", "SL_TABLE", "Tcas", "decode_intent", "thresholds"]
+__all__ = [
+    "INTENT_EQUIPPED",
+    "INTENT_RA_DOWN",
+    "INTENT_RA_UP",
+    "SL_TABLE",
+    "Tcas",
+    "decode_intent",
+    "thresholds",
+]
 __version__ = "0.1.0"

@@ -39,8 +39,9 @@ target). The horizontal command stays course keeping.
 their next decision). Each agent broadcasts ``INTENT_EQUIPPED`` (0x5400), or ``INTENT_RA_UP``
 (0x5401) / ``INTENT_RA_DOWN`` (0x5402) while in an RA of that sense (a level-off after a descent
 is an upward sense), with the RA strength in bits 2-3 (:func:`decode_intent`); an RA against a
-coordinated intruder is re-checked assuming the intruder flies the RA it broadcasts. Of two equipped aircraft the *master* is the one with the higher priority,
-then (tie-break, deterministic) the lower eid; the other is the *slave*:
+coordinated intruder is re-checked assuming the intruder flies the RA it broadcasts. Of two
+equipped aircraft the *master* is the one with the higher priority, then (tie-break,
+deterministic) the lower eid; the other is the *slave*:
 
 * an intruder that already broadcasts an RA sense gets the complementary sense;
 * otherwise the master chooses by geometry and the slave takes the complement of what it predicts
@@ -67,7 +68,8 @@ gives way in sense. With ``priority_first=False`` the master is simply the lower
   descent below ``increase_descent_inhibit_clearance_m``; a coordinated downward sense that cannot
   descend becomes a downward "level off" (no climb, no descent). An active descent stops (vertical
   rate clamped to >= 0) when ``z - floor_m``, less the stopping distance and one decision step of
-  descent, falls below ``descend_stop_clearance_m``: it never descends into rooftops. ``floor_m`` is the highest rooftop within the clearance radius (engine).
+  descent, falls below ``descend_stop_clearance_m``: it never descends into rooftops.
+  ``floor_m`` is the highest rooftop within the aircraft's clearance radius (from the engine).
 * The vertical command is an acceleration the engine clips into the helicopter's envelope
   (climb and descent rates below 2500 ft/min are common: an increase RA may be flown slower).
 """
@@ -87,7 +89,6 @@ from airspace.guidance.protocol import (
     PluginContext,
 )
 from airspace.units import FPM, G0
-
 from airspace_guidance_tcas.tables import thresholds
 
 __all__ = ["INTENT_EQUIPPED", "INTENT_RA_DOWN", "INTENT_RA_UP", "Tcas", "decode_intent"]
@@ -188,10 +189,9 @@ class Tcas:
         st = batch.state
         if m == 0:
             return
-        t = batch.t_s
         tr = batch.tracks
         o = tr.owner
-        z, vz = batch.pos[:, 2], batch.vel[:, 2]
+        z = batch.pos[:, 2]
         th = thresholds(z, ra_below_1000ft_agl=p.ra_below_1000ft_agl)
         active = batch.cooperative.astype(bool)  # own transponder off: standby
 
@@ -260,7 +260,9 @@ class Tcas:
         sense = st["ra_sense"]
         ra_rows = np.flatnonzero(sense != 0)
         if ra_rows.size:
-            out.acc_cmd[ra_rows, 2] = self._vertical_command(batch, ra_rows, out.acc_cmd[ra_rows, 2])
+            out.acc_cmd[ra_rows, 2] = self._vertical_command(
+                batch, ra_rows, out.acc_cmd[ra_rows, 2]
+            )
         strength = st["ra_strength"]
         mode = np.where(any_ta & active, _MODE["ta"], _MODE["course"]).astype(np.int8)
         up, down = sense > 0, sense < 0
@@ -397,7 +399,9 @@ class Tcas:
             st["reversals"][r] += reverse.astype(np.int8)
         st["threat_eid"][rows] = tr.eid[e]
 
-    def _vertical_command(self, batch: GuidanceBatch, rows: np.ndarray, a_ck: np.ndarray) -> np.ndarray:
+    def _vertical_command(
+        self, batch: GuidanceBatch, rows: np.ndarray, a_ck: np.ndarray
+    ) -> np.ndarray:
         """Vertical acceleration (k,) [m/s^2] for RA ``rows``, from the pilot-response model."""
         p, st, t = self.p, batch.state, batch.t_s
         vz = batch.vel[rows, 2]
