@@ -228,3 +228,14 @@ def test_loader_errors_name_file_and_path(tmp_path):
         load_city_spec(f)
     with pytest.raises(ConfigError, match="cannot read"):
         load_city_spec(tmp_path / "nope.yaml")
+
+
+def test_every_shipped_world_builds():
+    from airspace.city.loader import load_city
+
+    from .conftest import WORLDS
+
+    for f in sorted(WORLDS.glob("*.yaml")):
+        c = load_city(f)
+        assert c.building_count >= 1, f
+        assert np.all(c.bounds[1] > c.bounds[0]), f
