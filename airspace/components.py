@@ -77,6 +77,9 @@ class Agent:
     collided = col(np.bool_)
     arrived = col(np.bool_)
     announced = col(np.bool_)  # its departure event was written
+    managed = col(np.bool_)  # a mission controller (airspace.missions) owns its route and end
+    leg_done = col(np.bool_)  # managed agents: the last waypoint was reached this step
+    phase = col(np.int8)  # flight phase id (Sim.phase_names): climb, cruise, descent, ...
     demand_slot = col(np.int64)  # demand slot of its fleet (see systems.traffic)
     flight = col(np.int64)  # flight number within the slot
     floor = col(np.float64, unit="m")  # highest rooftop within 50 m (sensed)

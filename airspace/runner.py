@@ -62,8 +62,14 @@ def build_world(resolved: Resolved, *, backend: str = "embree") -> World:
         control.integrate_kinematics,
         traffic.check_collisions,
         traffic.advance_routes,
+        traffic.update_phase,
         with_rate(record.record_trajectories, scn.run.record_every_s),
     ]
+    missions = None
+    if resolved.missions is not None:
+        from airspace import missions
+
+        systems += missions.systems(resolved)
     world = World(COMPONENTS, systems, scn.run.dt_s, on_despawn=_on_despawn)
     plugins, mode_names = build_plugins(resolved, city, world.fleet)
     sim = Sim(
@@ -80,8 +86,10 @@ def build_world(resolved: Resolved, *, backend: str = "embree") -> World:
     sim.events.modes = list(mode_names)
     world.resources[Sim] = sim
     sim.demand = traffic.build_demand(sim, world)
+    if missions is not None:
+        missions.setup(world, sim)
     sim.recorder = record.Recorder(None, [f.name for f in scn.fleets], sim.guidance_names,
-                                   mode_names)  # fmt: skip
+                                   mode_names, sim.phase_names)  # fmt: skip
     return world
 
 
@@ -108,6 +116,7 @@ class Summary:
     realtime_factor: float
     peak_airborne: int
     timings_s: dict[str, float] = field(default_factory=dict)
+    missions: dict[str, Any] | None = None  # mission metrics, when the scenario has missions
 
     def to_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -190,6 +199,10 @@ def run(
             sim.recorder.flush()
             writer.close()
             _write_tables(out_dir, sim, resolved)
+            if resolved.missions is not None:
+                from airspace import missions
+
+                missions.write_results(out_dir, sim, world)
         else:
             writer.abort()  # the .partial file stays and is named as incomplete
         manifest.update(status=status, wall_s=summary.wall_seconds, summary=summary.to_dict(),
@@ -197,6 +210,10 @@ def run(
         tables.write_json_atomic(out_dir / "manifest.json", manifest)
     else:
         sim.recorder.flush()
+    if resolved.missions is not None and status == "complete":
+        from airspace import missions
+
+        summary.missions = missions.summary(sim, world)
     world.resources["summary"] = summary
     run.last_world = world  # for tests and notebooks: the World of the last run
     return summary
@@ -216,6 +233,8 @@ def _write_tables(out_dir: Path, sim: Sim, resolved: Resolved) -> None:
     order = np.lexsort((ev_cols["agent_b"], ev_cols["agent_a"], ev["kind"], ev["t_s"]))
     ev_cols = {k: (v.take(order) if hasattr(v, "take") and not isinstance(v, np.ndarray)
                    else v[order]) for k, v in ev_cols.items()}  # fmt: skip
+    for k in ("d_h_m", "d_v_m", "x_m", "y_m", "z_m"):
+        ev_cols[k] = _nan_to_null(ev_cols[k])  # not applicable: null, not NaN
     tables.write_table(out_dir / "events.parquet", tables.with_meta(tables.EVENTS, meta), ev_cols)
     scn = resolved.scenario
     if not sim.agents_done:

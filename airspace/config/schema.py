@@ -233,6 +233,8 @@ class Scenario(Frozen):
     course_keeping: CourseKeeping = CourseKeeping()
     aircraft_types: dict[str, AircraftType] = Field(default_factory=_default_types)
     fleets: list[Fleet] = Field(default_factory=lambda: [Fleet(name="traffic", count=200)])
+    # Emergency missions (Doctor-heli): validated by airspace.missions.MissionsSpec (stage 2)
+    missions: dict[str, Any] | None = None
 
     @model_validator(mode="after")
     def _references(self) -> Scenario:
@@ -255,6 +257,7 @@ class Resolved:
     path: Path
     scenario: Scenario
     plugin_params: tuple[tuple[BaseModel, ...], ...]  # [fleet][share]
+    missions: BaseModel | None = None  # the validated ``missions:`` section
 
     def to_dict(self) -> dict[str, Any]:
         """Every default spelled out, plugin parameters included."""
@@ -266,6 +269,8 @@ class Resolved:
             else:
                 for sdoc, p in zip(shares, params, strict=True):
                     sdoc["params"] = p.model_dump(mode="json")
+        if self.missions is not None:
+            doc["missions"] = self.missions.model_dump(mode="json")
         return doc
 
     def to_json(self) -> str:
@@ -307,4 +312,9 @@ def load(path: Path | str, overrides: list[str] | tuple[str, ...] = ()) -> Resol
             except ValidationError as exc:
                 raise ConfigError(yamlio.explain(doc, exc, cls.Params, ploc)) from None
         params.append(tuple(per))
-    return Resolved(path, scenario, tuple(params))
+    missions = None
+    if scenario.missions is not None:
+        from airspace.missions import MissionsSpec
+
+        missions = yamlio.validate(MissionsSpec, doc, scenario.missions, prefix=("missions",))
+    return Resolved(path, scenario, tuple(params), missions)

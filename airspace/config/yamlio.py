@@ -102,6 +102,8 @@ def apply_override(doc: Located, item: str) -> None:
     for i, p in enumerate(parts[:-1]):
         nxt = parts[i + 1]
         if isinstance(node, list):
+            if isinstance(p, int) and p == len(node):  # one past the end appends an item
+                node.append([] if isinstance(nxt, int) else {})
             if not isinstance(p, int) or p >= len(node):
                 raise ConfigError(f"--set: {_dotted(tuple(parts[: i + 1]))}: no such list item")
             node = node[p]

@@ -50,7 +50,7 @@ class Tracks:
 
     Batch row ``r`` owns entries ``ptr[r]:ptr[r + 1]``; ``owner`` repeats ``r`` for each of its
     entries, ready for ``np.add.at(acc, owner, x)`` or ``np.maximum.at``. Entries of one owner are
-    sorted by the other's entity id. ``c`` is the total number of entries.
+    sorted by the other's entity index (``eid & 0xFFFFFFFF``). ``c`` is the number of entries.
     """
 
     ptr: NDArray[np.int64]  # (m + 1,)
@@ -133,7 +133,9 @@ class GuidanceClass(Protocol):
     """Class side: what an ``airspace.guidance`` entry point must resolve to.
 
     ``modes[0]`` is the mode a row is in when the plugin leaves ``out.mode`` at 0 (by convention
-    ``"course"``: course keeping). Mode names appear in the results tables.
+    ``"course"``: course keeping). Mode names appear in the results tables. An optional class
+    attribute ``uses_tracks = False`` tells the engine not to gather tracks for the plugin (its
+    batches then carry empty tracks).
     """
 
     name: ClassVar[str]  # equals the entry-point name, e.g. "iafb"

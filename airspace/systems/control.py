@@ -92,7 +92,7 @@ def _decide(world, sim, inst, rows: np.ndarray) -> None:
         floor_m=_ro(a.floor[rows]),
         priority=_ro(a.priority[rows]),
         cooperative=_ro(a.cooperative[rows]),
-        tracks=gather_tracks(world, sim, rows),
+        tracks=gather_tracks(world, sim, rows if inst.uses_tracks else rows[:0], m),
         state=state,
     )
     out = GuidanceOutput(
@@ -118,12 +118,16 @@ def _decide(world, sim, inst, rows: np.ndarray) -> None:
         f.column(key)[rows] = state[name]
 
 
-def gather_tracks(world, sim, rows: np.ndarray) -> Tracks:
-    """Cut the track store down to the tracks owned by ``rows``, CSR in batch-row order."""
+def gather_tracks(world, sim, rows: np.ndarray, m: int | None = None) -> Tracks:
+    """Cut the track store down to the tracks owned by ``rows``, CSR in batch-row order.
+
+    ``m`` is the batch size (``len(rows)`` by default); pass ``rows[:0]`` with the batch size
+    for a plugin that declares ``uses_tracks = False``: it gets empty tracks, at no cost.
+    """
     ts = sim.tracks
     f = world.fleet
-    m = rows.size
-    if len(ts) == 0 or m == 0:
+    m = rows.size if m is None else m
+    if len(ts) == 0 or rows.size == 0:
         z = np.zeros(0)
         return Tracks(ptr=np.zeros(m + 1, np.int64), owner=np.zeros(0, np.int64),
                       eid=np.zeros(0, np.int64), pos=np.zeros((0, 3)), vel=np.zeros((0, 3)),
@@ -135,7 +139,9 @@ def gather_tracks(world, sim, rows: np.ndarray) -> Tracks:
     owner_row = f.entities.row[ts.owner & INDEX]
     b = inv[owner_row]
     sel = np.flatnonzero(b >= 0)
-    sel = sel[np.lexsort((ts.other[sel], b[sel]))]
+    # the store is sorted by (owner index, other index): a stable sort by batch row keeps that
+    bs = b[sel].astype(np.int16 if m < 32_000 else np.int32)
+    sel = sel[np.argsort(bs, kind="stable")]
     owner = b[sel]
     ptr = np.zeros(m + 1, np.int64)
     np.cumsum(np.bincount(owner, minlength=m), out=ptr[1:])

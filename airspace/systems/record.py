@@ -25,6 +25,7 @@ class Recorder:
     fleet_names: list[str]
     guidance_names: list[str]
     mode_names: list[str]
+    phase_names: list[str]
     chunks: dict[str, list[np.ndarray]] = field(default_factory=dict)
     rows: int = 0
     total_rows: int = 0
@@ -46,6 +47,7 @@ class Recorder:
             "fleet": dict_array(cat["fleet"], self.fleet_names),
             "guidance": dict_array(cat["guidance"], self.guidance_names),
             "mode": dict_array(cat["mode"], self.mode_names),
+            "phase": dict_array(cat["phase"], self.phase_names),
         }  # fmt: skip
         if self.writer is not None:
             self.writer.write(cols)
@@ -76,6 +78,7 @@ def record_trajectories(world) -> None:
         "heading_deg": np.rad2deg(k.heading).astype(f32),
         "guidance": a.slot.astype(np.int16),
         "mode": a.mode.astype(np.int16),
+        "phase": a.phase.astype(np.int16),
     })  # fmt: skip
 
 

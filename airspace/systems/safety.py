@@ -17,7 +17,7 @@ from airspace.ecs.schedule import Phase, system
 from airspace.kernels.api import detect_conflicts, pairs_within
 from airspace.systems.resources import pair_key
 
-MIN_SEP_RANGE_M = 1000.0  # agent.min_sep counts other agents within this 3-D range
+MIN_SEP_RANGE_M = 600.0  # agent.min_sep counts other agents within this 3-D range
 
 
 @system(Phase.DETECT, reads={"kinematics.pos"},

@@ -51,36 +51,41 @@ def sense_tracks(world) -> None:
     obs_owner = obs_other = np.zeros(0, np.int64)
     if r_max > 0:
         i, j = pairs_within(k.pos, r_max, horizontal=False)
+        rel_ij = k.pos[j] - k.pos[i]
+        d_ij = np.sqrt(np.einsum("ij,ij->i", rel_ij, rel_ij))
+        dh_ij = np.hypot(rel_ij[:, 0], rel_ij[:, 1])
         owner = np.concatenate([i, j])
         other = np.concatenate([j, i])
-        rel = k.pos[other] - k.pos[owner]
-        dist = np.linalg.norm(rel, axis=1)
+        dist = np.concatenate([d_ij, d_ij])
+        dh = np.maximum(np.concatenate([dh_ij, dh_ij]), 1e-9)
+        sign = np.concatenate([np.ones(i.size), -np.ones(i.size)])
         # visual: range and field of view per direction, then one LOS cast per unordered pair
         head = k.heading[owner]
-        cosang = (rel[:, 0] * np.cos(head) + rel[:, 1] * np.sin(head)) / np.maximum(
-            np.hypot(rel[:, 0], rel[:, 1]), 1e-9
-        )
+        relx = sign * np.concatenate([rel_ij[:, 0], rel_ij[:, 0]])
+        rely = sign * np.concatenate([rel_ij[:, 1], rel_ij[:, 1]])
+        cosang = (relx * np.cos(head) + rely * np.sin(head)) / dh
         vis = (dist < r_vis[owner]) & (cosang >= ty.visual_cos_half_fov[act[owner]])
         if sim.city.building_count:
             npair = i.size
-            need = vis[:npair] | vis[npair:]
-            blocked = np.zeros(npair, bool)
-            q = np.flatnonzero(need)
+            q = np.flatnonzero(vis[:npair] | vis[npair:])
             if q.size:
+                blocked = np.zeros(npair, bool)
                 blocked[q] = sim.city.occluded(k.pos[i[q]], k.pos[j[q]])
-            vis &= ~np.concatenate([blocked, blocked])
+                vis &= ~np.concatenate([blocked, blocked])
         drop = sim.stream("sense.dropout").random(owner.size) < ty.coop_dropout[act[owner]]
         coop = (dist < r_coop[owner]) & a.cooperative[other] & ~drop
-        seen = vis | coop
+        seen = np.flatnonzero(vis | coop)
         owner, other, dist = owner[seen], other[seen], dist[seen]
-        source = (np.where(vis[seen], SOURCE_VISUAL, 0) | np.where(coop[seen], SOURCE_COOPERATIVE, 0))
-        # keep the MAX_TRACKS nearest per owner
-        order = np.lexsort((dist, owner))
-        owner, other, source = owner[order], other[order], source[order]
-        start = np.searchsorted(owner, owner, side="left")
-        rank = np.arange(owner.size) - start
-        keep = rank < MAX_TRACKS
-        obs_owner, obs_other, source = owner[keep], other[keep], source[keep].astype(np.int8)
+        source = (np.where(vis[seen], SOURCE_VISUAL, 0)
+                  | np.where(coop[seen], SOURCE_COOPERATIVE, 0)).astype(np.int8)  # fmt: skip
+        counts = np.bincount(owner, minlength=f.n)
+        if counts.size and counts.max() > MAX_TRACKS:  # keep the MAX_TRACKS nearest per owner
+            order = np.argsort(owner * (4.0 * r_max + 1.0) + dist, kind="stable")
+            owner, other, source = owner[order], other[order], source[order]
+            start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+            keep = np.arange(owner.size) - start[owner] < MAX_TRACKS
+            owner, other, source = owner[keep], other[keep], source[keep]
+        obs_owner, obs_other = owner, other
     _merge(world, sim, ts, obs_owner, obs_other, source, t)
 
 
@@ -105,7 +110,11 @@ def _merge(world, sim, ts: TrackStore, owner_row, other_row, source, t: float) -
         rows = f.entities.row[ts.owner[alive] & INDEX]
         timeout[alive] = sim.types.track_timeout[a.actype[rows].astype(np.int64)]
         ts.take(np.flatnonzero(alive & (t - ts.t_obs <= timeout)))
-    fresh = ~np.isin(key, ts.key, assume_unique=False) if len(ts) else np.ones(key.size, bool)
+    if len(ts):  # ts.key is sorted (np.unique below keeps it so)
+        at = np.minimum(np.searchsorted(ts.key, key), ts.key.size - 1)
+        fresh = ts.key[at] != key
+    else:
+        fresh = np.ones(key.size, bool)
     if fresh.any():
         rel = new.pos[fresh] - k.pos[owner_row[fresh]]
         sim.events.add(t, "detection", o_eid[fresh], x_eid[fresh], d_h=np.hypot(rel[:, 0], rel[:, 1]),
@@ -144,7 +153,8 @@ def update_floor(world) -> None:
     sim: Sim = world.resources[Sim]
     f = world.fleet
     if f.n and sim.city.building_count:
-        f.column("agent.floor")[:] = sim.city.roof_height(f.column("kinematics.pos")[:, :2], 50.0)
+        xy = f.column("kinematics.pos")[:, :2]
+        f.column("agent.floor")[:] = sim.city.height_grid.max_along(xy, xy, 50.0)  # upper bound
 
 
 @system(Phase.SENSE, reads={"kinematics.pos", "envelope.radius", "City"},

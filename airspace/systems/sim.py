@@ -33,6 +33,7 @@ class PluginInstance:
     stride: int  # decide every `stride` steps
     fleet: int
     dist: str  # "distribution version", for provenance
+    uses_tracks: bool = True  # the plugin class may say False (course keeping only)
 
 
 @dataclass
@@ -66,6 +67,9 @@ class Sim:
     agents_done: dict[str, list[np.ndarray]] = field(default_factory=dict)
     stats: dict[str, float] = field(default_factory=dict)
     demand: Any = None
+    phase_names: list[str] = field(default_factory=lambda: ["climb", "cruise", "descent"])
+    missions: Any = None  # the mission controller's state (airspace.missions), if any
+    recorder: Any = None
 
     def stream(self, name: str) -> np.random.Generator:
         """The RNG stream of one system, created on first use from the run seed."""
@@ -146,5 +150,6 @@ def build_plugins(resolved: Resolved, city: Any, table) -> tuple[list[PluginInst
                 state_keys={k: f"{owner}.{k}" for k in cls.state_columns},
                 stride=stride, fleet=fi,
                 dist=f"{info.dist} {info.version}".strip() if info else "(local)",
+                uses_tracks=bool(getattr(cls, "uses_tracks", True)),
             ))  # fmt: skip
     return plugins, mode_names

@@ -215,8 +215,8 @@ def spawn_flights(world) -> None:
 
 
 @system(Phase.INTEGRATE, after=("check_collisions",),
-        reads={"kinematics.pos", "agent.collided"},
-        writes={"route.idx", "agent.arrived", "Commands", "Events", "Demand"})  # fmt: skip
+        reads={"kinematics.pos", "agent.collided", "agent.managed"},
+        writes={"route.idx", "agent.arrived", "agent.leg_done", "Commands", "Events", "Demand"})  # fmt: skip
 def advance_routes(world) -> None:
     """Waypoint switching; arrivals end the flight (despawn) and queue the slot's next flight."""
     from airspace.systems.sim import Sim
@@ -231,6 +231,8 @@ def advance_routes(world) -> None:
     dynamics.advance_routes(k.pos, r.wp, r.idx, r.n, ck.switch_radius_m, ck.dz_switch_m,
                             ck.arrive_radius_m, arrived)  # fmt: skip
     arrived &= ~a.collided
+    a.leg_done[:] = arrived & a.managed  # a mission controller decides what happens next
+    arrived &= ~a.managed
     rows = np.flatnonzero(arrived)
     if rows.size:
         a.arrived[rows] = True
@@ -263,7 +265,13 @@ def check_collisions(world) -> None:
     if f.n == 0:
         return
     k, a = f.view(Kinematics), f.view(Agent)
-    building = sim.city.inside(k.pos) if sim.city.building_count else np.zeros(f.n, bool)
+    building = np.zeros(f.n, bool)
+    if sim.city.building_count:
+        # the 2.5-D height grid (an upper bound) filters; the exact test runs on candidates only
+        xy = k.pos[:, :2]
+        cand = np.flatnonzero(k.pos[:, 2] <= sim.city.height_grid.max_along(xy, xy, 0.0))
+        if cand.size:
+            building[cand] = sim.city.inside(k.pos[cand])
     ground = k.pos[:, 2] < sim.city.ground_z_m - 1.0
     hit = (building | ground) & ~a.collided
     rows = np.flatnonzero(hit)
@@ -290,3 +298,27 @@ def announce_departures(world) -> None:
         a.announced[rows] = True
         sim.events.add(world.clock.t_s, "departure", world.fleet.eid[rows],
                        pos=world.fleet.column("kinematics.pos")[rows])  # fmt: skip
+
+
+PHASES = ("climb", "cruise", "descent")  # ids 0, 1, 2; mission controllers append their own
+
+
+@system(Phase.INTEGRATE, after=("advance_routes",), reads={"kinematics.pos", "route.*",
+        "agent.managed"}, writes={"agent.phase"})  # fmt: skip
+def update_phase(world) -> None:
+    """Flight phase of every agent not managed by a mission controller, from its current leg."""
+    from airspace.systems.sim import Sim
+
+    sim: Sim = world.resources[Sim]
+    f = world.fleet
+    if f.n == 0:
+        return
+    k, r, a = f.view(Kinematics), f.view(Route), f.view(Agent)
+    tgt = r.wp[np.arange(f.n), r.idx.astype(np.int64)]
+    dz = tgt[:, 2] - k.pos[:, 2]
+    vertical = (np.hypot(tgt[:, 0] - k.pos[:, 0], tgt[:, 1] - k.pos[:, 1])
+                < 2.0 * sim.scenario.course_keeping.arrive_radius_m)  # fmt: skip
+    vertical &= np.abs(dz) > sim.scenario.course_keeping.dz_switch_m
+    phase = np.where(vertical, np.where(dz > 0, 0, 2), 1).astype(np.int8)
+    free = ~a.managed
+    a.phase[free] = phase[free]

@@ -1,0 +1,5 @@
+"""``python -m airspace`` is the ``airspace`` command."""
+
+from airspace.cli import main
+
+main()
