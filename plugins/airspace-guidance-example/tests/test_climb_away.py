@@ -19,3 +19,15 @@ def test_climbs_away_from_close_traffic_only():
     assert (traj.mode[:, :2] == 1).any(axis=0).all()
     assert (traj.mode[:, 2] == 0).all()  # the far aircraft keeps course
     assert traj.pos[-1, :2, 2].min() > 210.0
+
+
+def test_entry_point_resolves_to_the_class():
+    from importlib.metadata import entry_points
+
+    import pytest
+
+    from airspace.guidance.registry import load
+
+    if not [ep for ep in entry_points(group="airspace.guidance") if ep.name == ClimbAway.name]:
+        pytest.skip("airspace-guidance-example is not installed (pip install -e plugins/...)")
+    assert load(ClimbAway.name) is ClimbAway

@@ -147,3 +147,13 @@ def test_hand_built_batch_with_no_conflicts_keeps_course():
     assert np.array_equal(out.acc_cmd, ck)
     assert (out.mode == COURSE).all()
     assert (batch.state["reso_eids"] == -1).all()
+
+
+def test_entry_point_resolves_to_the_class():
+    from importlib.metadata import entry_points
+
+    from airspace.guidance.registry import load
+
+    if not [ep for ep in entry_points(group="airspace.guidance") if ep.name == "mvp"]:
+        pytest.skip("airspace-guidance-mvp is not installed (pip install -e plugins/...)")
+    assert load("mvp") is Mvp

@@ -247,3 +247,13 @@ def test_coordination_never_same_sense_in_random_encounters():
     # RAs never descend into rooftops: clearance >= descend_stop_clearance_m (50 m), less a few
     # metres of discretisation (dt = 0.5 s).
     assert (z - np.array(floor).reshape(n_pairs, 2) >= 45.0).all()
+
+
+def test_entry_point_resolves_to_the_class():
+    from importlib.metadata import entry_points
+
+    from airspace.guidance.registry import load
+
+    if not [ep for ep in entry_points(group="airspace.guidance") if ep.name == "tcas"]:
+        pytest.skip("airspace-guidance-tcas is not installed (pip install -e plugins/...)")
+    assert load("tcas") is Tcas
