@@ -313,7 +313,7 @@ def _geojson(spec: GeoJsonCity, base_dir: Path) -> dict[str, Any]:
         parts = _explode_valid(g)
         if not parts:
             continue
-        defaults += used_default
+        defaults += int(used_default) * len(parts)
         for poly in parts:
             polys.append(poly)
             base.append(spec.ground_z_m + mh)
@@ -452,7 +452,7 @@ def _osm_pbf(spec: OsmPbfCity, base_dir: Path) -> dict[str, Any]:
         parts = _explode_valid(g)
         if not parts:
             continue
-        defaults += used_default
+        defaults += int(used_default) * len(parts)
         for poly in parts:
             polys.append(poly)
             base.append(spec.ground_z_m + (mh if 0 <= mh < hh else 0.0))

@@ -192,7 +192,8 @@ class City:
         Parameters
         ----------
         a, b : (k, 3) float64
-            Segment ends [m]. Zero-length segments are never occluded.
+            Segment ends [m]. Zero-length segments are never occluded. A segment that crosses
+            a building's surface is occluded, also when it starts inside the building.
 
         Returns
         -------

@@ -61,6 +61,10 @@ def export_glb(city, out: Path, *, y_up: bool = True) -> int:
         "up_axis": "y" if y_up else "z",
         "origin": {"lat_deg": lat, "lon_deg": lon, "h_m": h},
         "building_count": city.building_count,
+        "helipads": [
+            {"name": n, "xyz_m": [float(v) for v in p]}
+            for n, p in zip(city.helipad_names, city.helipads, strict=True)
+        ],
         "content_hash": city.content_hash,
         "source": city.source,
         "attribution": "© OpenStreetMap contributors (ODbL 1.0)"
