@@ -157,3 +157,18 @@ def test_entry_point_resolves_to_the_class():
     if not [ep for ep in entry_points(group="airspace.guidance") if ep.name == "mvp"]:
         pytest.skip("airspace-guidance-mvp is not installed (pip install -e plugins/...)")
     assert load("mvp") is Mvp
+
+
+@pytest.mark.parametrize("params", [{"vertical": False}, {}])
+def test_eight_aircraft_superconflict_has_no_loss_of_separation(params):
+    n = 8
+    ang = np.arange(n) * 2.0 * np.pi / n
+    pos = np.column_stack([-2500.0 * np.cos(ang), -2500.0 * np.sin(ang), np.full(n, 300.0)])
+    vel = np.column_stack([40.0 * np.cos(ang), 40.0 * np.sin(ang), np.zeros(n)])
+    traj = simulate(Mvp, params, pos=pos, vel=vel, duration_s=150.0, dt_s=0.5)
+    p = traj.pos
+    dh = np.linalg.norm(p[:, :, None, :2] - p[:, None, :, :2], axis=-1)
+    dz = np.abs(p[:, :, None, 2] - p[:, None, :, 2])
+    i, j = np.triu_indices(n, 1)
+    assert not ((dh < R_H) & (dz < H_HALF))[:, i, j].any()
+    assert (traj.mode[-1] == COURSE).all()  # everyone resumed
