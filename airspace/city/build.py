@@ -286,9 +286,9 @@ def _geojson(spec: GeoJsonCity, base_dir: Path) -> dict[str, Any]:
         if not isinstance(gj, dict) or gj.get("type") not in ("Polygon", "MultiPolygon"):
             continue
         p = feat.get("properties") or {}
-        if spec.kind_property is not None and spec.kind_property in p:
-            if p[spec.kind_property] not in spec.kinds:
-                continue
+        kind = p.get(spec.kind_property) if spec.kind_property is not None else None
+        if kind is not None and kind not in spec.kinds:
+            continue
         try:
             geoms.append(shapely.from_geojson(json.dumps(gj)))
         except shapely.errors.GEOSException as exc:

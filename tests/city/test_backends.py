@@ -115,3 +115,19 @@ def test_numpy_fallback_warns_without_embree(monkeypatch, backend):
         c = build_city(spec, ".", backend=backend)
     assert c.backend == "numpy"
     assert c.occluded(np.array([[-5.0, 0, 1]]), np.array([[5.0, 0, 1]]))[0]
+
+
+def test_numpy_backend_chunking_does_not_change_answers(procedural_numpy):
+    from airspace.city.rays import NumpyRays
+
+    c = procedural_numpy
+    small = NumpyRays(c.vertices, c.faces, c.face_building, max_pairs=997)
+    rng = np.random.default_rng(6)
+    a, b = random_segments(rng, 300)
+    d = b - a
+    length = np.linalg.norm(d, axis=1)
+    d /= length[:, None]
+    t_ref, hit_ref = c._rays.first_hit(a, d, length)
+    t, hit = small.first_hit(a, d, length)
+    np.testing.assert_array_equal(hit, hit_ref)
+    np.testing.assert_array_equal(t, t_ref)
