@@ -49,7 +49,11 @@ def test_conformance_default():
 
 
 @pytest.mark.parametrize(
-    "params", [{"ra_below_1000ft_agl": False}, {"priority_first": False, "max_reversals": 0}]
+    "params",
+    [
+        {"ra_below_1000ft_agl": False},
+        {"priority_first": False, "max_reversals": 0, "report_ta": False},
+    ],
 )
 def test_conformance_variants(params):
     check_guidance(Tcas, params, timing_m=None)

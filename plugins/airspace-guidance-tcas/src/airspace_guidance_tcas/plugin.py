@@ -58,6 +58,11 @@ So two equipped aircraft never keep the same sense for longer than one decision 
 aircraft is the master: its geometric choice stands and the other aircraft adapts, reverses and
 gives way in sense. With ``priority_first=False`` the master is simply the lower eid.
 
+**Modes.** ``"ta"`` marks a traffic advisory (no manoeuvre: the command stays course keeping);
+as for every mode but ``"course"`` the engine holds that command until the next decision, so with
+``decide_every_s`` longer than the engine step ``report_ta=False`` keeps course keeping fresh.
+The RA modes name the sense and strength being flown (``"ra_level_off"`` for both senses).
+
 **Deviations for urban helicopters** (TCAS gives only TAs below 1000 ft AGL, where they fly):
 
 * ``ra_below_1000ft_agl`` (default True): below 1000 ft the RA thresholds of SL3 are used (RA tau
@@ -167,6 +172,7 @@ class Tcas:
         priority_first: bool = Field(
             True, description="the higher-priority aircraft is the coordination master"
         )
+        report_ta: bool = Field(True, description='report TAs as mode "ta" (else "course")')
 
     def __init__(self, params: Params, ctx: PluginContext) -> None:
         self.p = params
@@ -264,7 +270,8 @@ class Tcas:
                 batch, ra_rows, out.acc_cmd[ra_rows, 2]
             )
         strength = st["ra_strength"]
-        mode = np.where(any_ta & active, _MODE["ta"], _MODE["course"]).astype(np.int8)
+        ta = any_ta & active & p.report_ta
+        mode = np.where(ta, _MODE["ta"], _MODE["course"]).astype(np.int8)
         up, down = sense > 0, sense < 0
         mode[strength == LEVEL_OFF] = _MODE["ra_level_off"]
         mode[up & (strength == CORRECTIVE)] = _MODE["ra_climb"]
