@@ -10,7 +10,15 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, TypeAdapter, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    PositiveFloat,
+    TypeAdapter,
+    field_validator,
+    model_validator,
+)
 
 __all__ = [
     "BoxSpec",
@@ -147,7 +155,17 @@ class ProceduralCity(_CityBase):
     footprint: FootprintDist = FootprintDist()
     height: HeightDist = HeightDist()
     built_fraction: float = Field(0.54, ge=0.0, le=1.0)
+    #: Hospitals, or a count of automatically placed ones ("Hospital A", "Hospital B", ...).
     hospitals: list[HospitalSpec] = Field(default_factory=_default_hospitals)
+
+    @field_validator("hospitals", mode="before")
+    @classmethod
+    def _count_to_list(cls, v: object) -> object:
+        if isinstance(v, int) and not isinstance(v, bool):
+            if v < 0:
+                raise ValueError("hospital count must be >= 0")
+            return [{"name": f"Hospital {i + 1}"} for i in range(v)]
+        return v
 
 
 class GeoJsonCity(_CityBase):

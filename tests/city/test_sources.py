@@ -239,3 +239,19 @@ def test_every_shipped_world_builds():
         c = load_city(f)
         assert c.building_count >= 1, f
         assert np.all(c.bounds[1] > c.bounds[0]), f
+
+
+def test_hospital_count_shorthand():
+    c = build_city(parse_city({"kind": "procedural", "hospitals": 5}))
+    assert len(c.helipads) == 5
+    assert c.helipad_names[0] == "Hospital 1 helipad"
+    assert len(build_city(parse_city({"kind": "procedural", "hospitals": 0})).helipads) == 0
+
+
+def test_city_has_every_protocol_member(procedural_embree):
+    from airspace.city.protocol import Geometry
+
+    members = [m for m in dir(Geometry) if not m.startswith("_")]
+    members += list(Geometry.__annotations__)
+    for m in members:
+        assert hasattr(procedural_embree, m), m
