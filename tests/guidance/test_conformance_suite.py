@@ -267,3 +267,19 @@ def test_simulate_runs_the_good_plugin():
     assert (traj.mode == 1).any()
     assert traj.pos[-1, :, 2].min() > 200.0  # both climbed away
     assert dataclasses.is_dataclass(traj)
+
+
+def test_simulate_with_unsteered_rows():
+    pos = np.array([[0.0, 0.0, 200.0], [2000.0, 0.0, 200.0]])
+    vel = np.array([[40.0, 0.0, 0.0], [-40.0, 0.0, 0.0]])
+
+    def push(t, pos, vel):
+        return np.tile([0.0, 0.0, -0.5], (2, 1))
+
+    traj = simulate(Good, pos=pos, vel=vel, duration_s=30.0, dt_s=0.5,
+                    steered=np.array([True, False]), unsteered_acc=push)  # fmt: skip
+    assert (traj.mode[:, 1] == 0).all()
+    assert (traj.intent[:, 1] == 0).all()
+    assert (traj.mode[:, 0] == 1).any()
+    assert traj.pos[-1, 1, 2] < 200.0 < traj.pos[-1, 0, 2]  # scripted descent vs. plugin climb
+    assert traj.state["n_climb"][-1, 1] == 0  # unsteered rows keep default state
