@@ -131,3 +131,13 @@ def test_empty_input_gives_empty_output():
 def test_bad_input_raises_value_error(args, match):
     with pytest.raises(ValueError, match=match):
         cpa(*args)
+
+
+def test_api_docstring_examples_run():
+    import doctest
+
+    from airspace.kernels import api
+
+    result = doctest.testmod(api)
+    assert result.attempted >= 3
+    assert result.failed == 0

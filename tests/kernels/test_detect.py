@@ -26,12 +26,15 @@ def all_pairs(pos, vel, r_h=R_H, h=H, look=LOOK):
 
 
 @SETTINGS
-@given(cases)
-def test_detect_equals_narrow_phase_on_all_pairs(ref, case):
+@given(
+    cases,
+    st.sampled_from(((R_H, H, LOOK), (1.0, 1.0, 60.0), (2000.0, 5.0, 10.0), (150.0, 30.0, 0.0))),
+)
+def test_detect_equals_narrow_phase_on_all_pairs(ref, case, sep):
     kind, n, seed = case
     pos, vel = ref.draw_agents(np.random.default_rng(seed), kind, n)
-    got = detect_conflicts(pos, vel, R_H, H, LOOK)
-    for x, y in zip(got, all_pairs(pos, vel), strict=True):
+    got = detect_conflicts(pos, vel, *sep)
+    for x, y in zip(got, all_pairs(pos, vel, *sep), strict=True):
         np.testing.assert_array_equal(x, y)
 
 
