@@ -8,6 +8,7 @@ folder). Missing or malformed inputs raise ``AssetError``; inconsistent specs ``
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import re
@@ -147,7 +148,7 @@ def _finish(
     z = np.array([hp.z_m if hp.z_m is not None else roof[i] for i, hp in enumerate(spec.helipads)])
     pads = np.concatenate([data.helipads, np.column_stack([xy, z])])
     names = data.helipad_names + tuple(hp.name for hp in spec.helipads)
-    return CityData(**{**data.__dict__, "helipads": pads, "helipad_names": names})
+    return dataclasses.replace(data, helipads=pads, helipad_names=names)
 
 
 def _box_parts(center: F64, size: F64, yaw_rad: F64, base: F64, top: F64) -> dict[str, Any]:

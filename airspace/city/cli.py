@@ -9,12 +9,15 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import numpy as np
 import typer
 
 from airspace.errors import AirspaceError
+
+if TYPE_CHECKING:
+    from airspace.city.city import City
 
 __all__ = ["export_glb", "world_app"]
 
@@ -28,7 +31,7 @@ def _fail(exc: AirspaceError) -> typer.Exit:
     return typer.Exit(code=exc.exit_code)
 
 
-def export_glb(city, out: Path, *, y_up: bool = True) -> int:
+def export_glb(city: City, out: Path, *, y_up: bool = True) -> int:
     """Write the city mesh to a GLB file, with its georeference in the scene ``extras``.
 
     Parameters

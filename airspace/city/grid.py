@@ -197,7 +197,7 @@ class HeightGrid:
 
 
 def build_height_grid(
-    triangles: F64, lo_xy: F64, hi_xy: F64, cell_m: float, floor_z: float, max_cells: int = 2**24
+    triangles: F64, lo_xy: F64, hi_xy: F64, cell_m: float, floor_z: float, max_cells: int = 2**22
 ) -> HeightGrid:
     """Rasterise the top of every triangle into a grid covering ``lo_xy``..``hi_xy``.
 
