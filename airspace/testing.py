@@ -67,6 +67,9 @@ _TRACK_CORE = ("ptr", "owner", "eid", "pos", "vel", "age_s", "source", "cooperat
                "intent")  # fmt: skip
 
 
+_INDEX = np.int64(0xFFFFFFFF)  # entity index bits of an eid (tracks are sorted by index)
+
+
 def _batch_arrays(batch: GuidanceBatch) -> dict[str, np.ndarray]:
     """Every per-agent input array of ``batch`` (not tracks, not state)."""
     out = {}
@@ -306,13 +309,17 @@ def make_batch(
         Rows are agents; positions at 50-600 m, horizontal speeds 10-70 m/s, ``acc_ck`` from
         :func:`course_keeping`; tracks in CSR sorted by owner then eid, with mixed sources
         (visual, cooperative, both), ages 0-3 s, some priority flights and some non-zero intents.
+        Entity ids are generational (index in the low 32 bits, generation above); tracks of one
+        owner are sorted by the other's index (``eid & 0xFFFFFFFF``), as the engine sorts them.
     out : GuidanceOutput
         ``acc_cmd`` pre-filled with ``acc_ck``, ``mode`` and ``intent`` zero.
     """
     if m < 0:
         raise ValueError(f"m must be >= 0, got {m}")
     half = 500.0 * np.sqrt(max(m, 1))  # about one aircraft per km^2
-    eid = rng.choice(np.arange(1, 20 * m + 100, dtype=np.int64), size=m, replace=False)
+    # Generational entity ids: index in the low 32 bits, generation (0-3) above.
+    index = rng.choice(np.arange(1, 20 * m + 100, dtype=np.int64), size=m, replace=False)
+    eid = (rng.integers(0, 4, m, dtype=np.int64) << 32) | index
     pos = np.column_stack([rng.uniform(-half, half, (m, 2)), rng.uniform(50.0, 600.0, m)])
     speed = rng.uniform(10.0, 70.0, m)
     heading = rng.uniform(-np.pi, np.pi, m)
@@ -334,11 +341,12 @@ def make_batch(
     # Tracks: Poisson count per owner, other eids from a pool that includes the batch's own eids.
     counts = rng.poisson(tracks_per_agent, m) if m else np.zeros(0, dtype=np.int64)
     owner = np.repeat(np.arange(m, dtype=np.int64), counts)
-    other = rng.integers(1, 20 * m + 100, owner.size, dtype=np.int64)
-    key = np.unique(owner * np.int64(1 << 32) + other)  # sorted by owner, then eid; no dupes
-    owner, other = key >> 32, key & np.int64((1 << 32) - 1)
-    keep = other != eid[owner]
+    other = rng.integers(1, 20 * m + 100, owner.size, dtype=np.int64)  # entity indices
+    key = np.unique(owner * np.int64(1 << 32) + other)  # sorted by owner, then index; no dupes
+    owner, other = key >> 32, key & _INDEX
+    keep = other != index[owner]
     owner, other = owner[keep], other[keep]
+    other = other | (rng.integers(0, 4, other.size, dtype=np.int64) << 32)
     c = owner.size
     t_speed = rng.uniform(10.0, 70.0, c)
     t_head = rng.uniform(-np.pi, np.pi, c)
@@ -694,7 +702,8 @@ def check_guidance(
        consistently) gives the same outputs and state, shuffled the same way.
 
     Finally it times ``decide`` at ``m = timing_m`` and reports microseconds per agent as a
-    :class:`GuidanceTimingWarning` (not a failure).
+    :class:`GuidanceTimingWarning` (not a failure). A plugin with ``uses_tracks = False`` gets
+    batches with empty tracks, as the engine gives it.
 
     Parameters
     ----------
@@ -761,7 +770,8 @@ def _make(cls: Any, p: BaseModel, seed: int, dt_s: float, name: str) -> Any:
 def _check_size(cls: Any, p: BaseModel, m: int, seed: int, steps: int, name: str) -> list[str]:
     problems: list[str] = []
     rng = np.random.default_rng([seed, m])
-    base, _ = make_batch(m, rng=rng, state_columns=cls.state_columns)
+    per_agent = 8.0 if getattr(cls, "uses_tracks", True) else 0.0
+    base, _ = make_batch(m, rng=rng, tracks_per_agent=per_agent, state_columns=cls.state_columns)
     perm = rng.permutation(m)
     runs: dict[str, list[tuple[GuidanceOutput, dict[str, np.ndarray]]]] = {}
     for label, rows in (("A", None), ("B", None), ("P", perm)):
@@ -828,9 +838,9 @@ def _check_size(cls: Any, p: BaseModel, m: int, seed: int, steps: int, name: str
 
 
 def _time_per_agent(cls: Any, p: BaseModel, m: int, seed: int, name: str) -> float | None:
-    batch, _ = make_batch(
-        m, rng=np.random.default_rng([seed, m, 1]), state_columns=cls.state_columns
-    )
+    per_agent = 8.0 if getattr(cls, "uses_tracks", True) else 0.0
+    rng = np.random.default_rng([seed, m, 1])
+    batch, _ = make_batch(m, rng=rng, tracks_per_agent=per_agent, state_columns=cls.state_columns)
     inst = _make(cls, p, seed, batch.dt_s, name)
     best = np.inf
     for _ in range(3):
@@ -921,7 +931,7 @@ def batch_from_states(
     }
     env.update(envelope or {})
 
-    order = np.argsort(eid, kind="stable")
+    order = np.argsort(eid & _INDEX, kind="stable")
     owner = np.repeat(np.arange(n, dtype=np.int64), n)
     other = np.tile(order, n)
     keep = owner != other

@@ -234,9 +234,11 @@ def test_make_batch_shapes_and_csr():
     assert tr.ptr[0] == 0
     assert tr.ptr[-1] == tr.eid.size == tr.owner.size
     assert np.array_equal(np.repeat(np.arange(500), tr.count), tr.owner)
-    key = tr.owner * 10**9 + tr.eid
-    assert (np.diff(key) > 0).all()  # sorted by owner, then eid, no duplicates
-    assert not (tr.eid == batch.eid[tr.owner]).any()  # nobody tracks itself
+    index = tr.eid & 0xFFFFFFFF
+    key = tr.owner * 2**32 + index
+    assert (np.diff(key) > 0).all()  # sorted by owner, then entity index, no duplicates
+    assert not (index == batch.eid[tr.owner] & 0xFFFFFFFF).any()  # nobody tracks itself
+    assert (batch.eid >> 32).max() > 0  # generational ids
     assert ((batch.pos[:, 2] >= 50) & (batch.pos[:, 2] <= 600)).all()
     speed = np.hypot(batch.vel[:, 0], batch.vel[:, 1])
     assert ((speed >= 10) & (speed <= 70)).all()
