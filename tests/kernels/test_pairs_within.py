@@ -92,3 +92,16 @@ def test_too_many_pairs_raise_capacity_error():
 def test_bad_range_raises_value_error(r):
     with pytest.raises(ValueError, match="r_m"):
         pairs_within(np.zeros((3, 3)), r)
+
+
+def test_sparse_huge_extent_caps_the_grid_and_stays_exact():
+    # 1e12 m across with a 1 m range: cells are enlarged so the int64 cell key cannot overflow.
+    rng = np.random.default_rng(6)
+    centres = rng.uniform(-5e11, 5e11, (100, 3))
+    pos = np.concatenate([centres, centres + rng.uniform(-0.8, 0.8, (100, 3))])
+    for horizontal in (True, False):
+        i, j = pairs_within(pos, 1.0, horizontal=horizontal)
+        bi, bj = brute_force(pos, 1.0, horizontal)
+        assert len(bi) >= 50
+        np.testing.assert_array_equal(i, bi)
+        np.testing.assert_array_equal(j, bj)
