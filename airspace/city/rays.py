@@ -79,20 +79,17 @@ class EmbreeRays:
         )
 
     def _run(self, o: NDArray[np.float32], d: NDArray[np.float32], t: NDArray[np.float32], query):
+        """``EmbreeScene.run`` over one or two slices; ``query="DISTANCE"`` overwrites ``t``."""
         if len(o) < THREADED_MIN_BATCH:
-            return self._scene.run(o, d, dists=t, query=query, output=query == "INTERSECT")
+            return np.asarray(self._scene.run(o, d, dists=t, query=query))
         h = len(o) // 2
         with ThreadPoolExecutor(2) as pool:
             parts = list(
                 pool.map(
-                    lambda s: self._scene.run(
-                        o[s], d[s], dists=t[s], query=query, output=query == "INTERSECT"
-                    ),
+                    lambda s: np.asarray(self._scene.run(o[s], d[s], dists=t[s], query=query)),
                     [slice(0, h), slice(h, None)],
                 )
             )
-        if query == "INTERSECT":
-            return {k: np.concatenate([parts[0][k], parts[1][k]]) for k in ("tfar", "geomID")}
         return np.concatenate(parts)
 
     @staticmethod
@@ -106,12 +103,15 @@ class EmbreeRays:
     def any_hit(self, origins: F64, dirs: F64, tmax: F64) -> BOOL:
         res = self._run(*self._f32(origins, dirs, tmax), "OCCLUDED")
         # embreex returns geomID after rtcOccluded1: 0 when occluded, -1 (invalid) otherwise.
-        return np.asarray(res) >= 0
+        return res >= 0
 
     def first_hit(self, origins: F64, dirs: F64, tmax: F64) -> tuple[F64, BOOL]:
-        res = self._run(*self._f32(origins, dirs, tmax), "INTERSECT")
-        hit = res["geomID"] >= 0
-        return np.where(hit, res["tfar"].astype(np.float64), np.inf), hit
+        o, d, t = self._f32(origins, dirs, tmax)
+        # DISTANCE writes the hit distance into its dists array: give it a copy, and a ray hit
+        # something exactly where tfar shrank below tmax.
+        tfar = self._run(o, d, t.copy(), "DISTANCE")
+        hit = tfar < t
+        return np.where(hit, tfar.astype(np.float64), np.inf), hit
 
 
 class NumpyRays:
