@@ -2,9 +2,10 @@
 
 Usage::
 
-    python experiments/higuchi2011/engine_check.py          # 10 engine runs, ~2 min
+    python experiments/higuchi2011/engine_check.py          # 15 engine runs, ~4 min
 
-For every y0 and guidance (``iafb``, ``avoidance``) it runs the engine on the paper world (the
+For every y0 and guidance (``iafb``, ``avoidance``, and ``iafb`` with ``info_model: rays``
+against the engine's Embree mesh of the wall) it runs the engine on the paper world (the
 y0 and the plugin set with ``--set``-style overrides), reads ``trajectories.parquet`` and writes
 ``engine_check.csv``: minimum distance, its time, the group, and the first time the evader
 entered avoidance, next to the same numbers from the reference simulator, and the time of a
@@ -19,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
+from airspace_guidance_paper.reference import simulate
 
 from airspace import runner
 from airspace.config.schema import load
-from airspace_guidance_paper.reference import simulate
 
 HERE = Path(__file__).resolve().parent
 WORLD = HERE.parents[1] / "worlds" / "paper_wall.yaml"
@@ -34,7 +35,10 @@ def engine_run(y0: float, guidance: str, tmp: Path) -> dict:
     sets = [f"fleets.0.routes.start_m=[-150, {y0}, 50]",
             f"fleets.0.routes.waypoints=[[100000, {y0}, 50, 10]]",
             f"fleets.0.guidance={guidance}"]  # fmt: skip
-    if guidance != "iafb":  # the avoidance plugin has no information-model parameters
+    if guidance == "iafb-rays":  # I_L from the ray fan against the engine's Embree wall mesh
+        sets[2] = "fleets.0.guidance=iafb"
+        sets.append("fleets.0.guidance_params={info_model: rays, max_track_age_s: 0.03}")
+    elif guidance != "iafb":  # the avoidance plugin has no information-model parameters
         sets.append("fleets.0.guidance_params={max_track_age_s: 0.03}")
     out = tmp / f"{guidance}_{int(-y0)}"
     runner.run(load(WORLD, sets), out)
@@ -63,17 +67,17 @@ def engine_run(y0: float, guidance: str, tmp: Path) -> dict:
 
 
 def main() -> int:
-    """Run the 10 engine cases and write ``engine_check.csv``."""
+    """Run the 15 engine cases and write ``engine_check.csv``."""
     ref = {}
-    for g in ("iafb", "avoidance"):
-        run = simulate(g)
+    for g in ("iafb", "avoidance", "iafb-rays"):
+        run = simulate("iafb", {"info_model": "rays"}) if g == "iafb-rays" else simulate(g)
         avoid = run.modes.index("avoid")
         for r, row in enumerate(run.summary):
             k = np.flatnonzero(run.mode[:, r] == avoid)
             ref[g, row["y0_m"]] = {**row, "t_avoid_s": float(run.t[k[0]]) if k.size else np.nan}
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for g in ("iafb", "avoidance"):
+        for g in ("iafb", "avoidance", "iafb-rays"):
             for y0 in Y0:
                 e = engine_run(y0, g, Path(tmp))
                 r = ref[g, y0]
@@ -81,7 +85,8 @@ def main() -> int:
                     "y0_m": f"{y0:g}", "guidance": g,
                     "engine_min_distance_m": f"{e['min_distance_m']:.3f}",
                     "reference_min_distance_m": f"{r['min_distance_m']:.3f}",
-                    "engine_t_min_s": f"{e['t_min_s']:.2f}", "reference_t_min_s": f"{r['t_min_s']:.2f}",
+                    "engine_t_min_s": f"{e['t_min_s']:.2f}",
+                    "reference_t_min_s": f"{r['t_min_s']:.2f}",
                     "engine_group": e["group"], "reference_group": r["group"],
                     "engine_t_avoid_s": f"{e['t_avoid_s']:.2f}",
                     "reference_t_avoid_s": f"{r['t_avoid_s']:.2f}",

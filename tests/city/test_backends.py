@@ -131,3 +131,17 @@ def test_numpy_backend_chunking_does_not_change_answers(procedural_numpy):
     t, hit = small.first_hit(a, d, length)
     np.testing.assert_array_equal(hit, hit_ref)
     np.testing.assert_array_equal(t, t_ref)
+
+
+def test_queries_do_not_mutate_inputs(procedural_embree):
+    rng = np.random.default_rng(7)
+    a, b = random_segments(rng, 500)
+    a32, b32 = a.astype(np.float32), b.astype(np.float32)
+    d = ((b - a) / np.linalg.norm(b - a, axis=1, keepdims=True)).astype(np.float32)
+    tmax = np.full(500, 300.0, dtype=np.float32)
+    copies = [x.copy() for x in (a32, b32, d, tmax)]
+    procedural_embree.occluded(a32, b32)
+    procedural_embree.ray_distance(a32, d, tmax)
+    procedural_embree._rays.first_hit(a32, d, tmax)
+    for x, x0 in zip((a32, b32, d, tmax), copies, strict=True):
+        np.testing.assert_array_equal(x, x0)

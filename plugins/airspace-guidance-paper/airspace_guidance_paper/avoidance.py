@@ -202,7 +202,7 @@ def min_norm_command(
     if k == 0:
         return acc, has
     has[owner] = True
-    start, end = _groups(owner)
+    _start, end = _groups(owner)
     idx = np.arange(k)
 
     # Candidates: one per track (projection on its line) and one per pair (line intersection).

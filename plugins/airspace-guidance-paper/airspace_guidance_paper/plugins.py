@@ -205,6 +205,7 @@ class NoGuidance:
     Params: ClassVar[type[BaseModel]] = NoParams
     state_columns: ClassVar[dict[str, Col]] = {}
     modes: ClassVar[tuple[str, ...]] = ("course",)
+    uses_tracks: ClassVar[bool] = False  # the engine need not gather tracks for it
 
     def __init__(self, params: NoParams, ctx: PluginContext) -> None:
         self.p = params

@@ -149,7 +149,7 @@ def simulate(guidance: str, params: dict | None = None, scenario: Scenario | Non
     )
     p_i0 = np.array(sc.intruder_start_m, dtype=float)
 
-    n = int(round(sc.t_end_s / sc.dt_s)) + 1
+    n = round(sc.t_end_s / sc.dt_s) + 1
     t = np.arange(n) * sc.dt_s
     rec = {
         "pos": np.zeros((n, m, 2)), "speed": np.zeros((n, m)), "psi": np.zeros((n, m)),
@@ -235,6 +235,14 @@ def summarize(run: Run) -> list[dict]:
     before = np.arange(run.t.size)[:, None] < k_det[None, :]
     il_before = np.where(before, run.il, np.inf).min(0)
     turn = np.sign(np.angle(np.exp(1j * run.psi[k_min, cols])))
+    # Flying through the wall (nothing in the paper's laws, or here, prevents it; D8).
+    sc = run.scenario
+    wall = WallGeometry.paper_wall(sc.wall_length_m, sc.wall_height_m)
+    z = np.full((run.t.size - 1) * m, sc.altitude_m)
+    a = np.column_stack([run.pos[:-1].reshape(-1, 2), z])
+    b = np.column_stack([run.pos[1:].reshape(-1, 2), z])
+    hit = wall.occluded(a, b).reshape(-1, m)
+    k_hit = np.where(hit.any(0), hit.argmax(0) + 1, -1)
     return [
         {
             "y0_m": run.scenario.y0_m[r],
@@ -249,6 +257,7 @@ def summarize(run: Run) -> list[dict]:
             "range_at_detect_m": float(d[min(k_det[r], run.t.size - 1), r]),
             "min_speed_mps": float(run.speed[:, r].min()),
             "heading_at_cpa_deg": float(np.rad2deg(run.psi[k_min[r], r])),
+            "t_through_wall_s": float(run.t[k_hit[r]]) if k_hit[r] >= 0 else float("nan"),
             "turn_at_cpa": "left" if turn[r] > 0 else "right",
             "avoid_time_s": float(
                 (run.mode[:, r] == run.modes.index("avoid")).sum() * run.scenario.dt_s

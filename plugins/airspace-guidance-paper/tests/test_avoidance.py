@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.optimize import minimize
-
 from airspace_guidance_paper.avoidance import (
     cpa,
     min_norm_command,
@@ -14,6 +12,7 @@ from airspace_guidance_paper.avoidance import (
     single_command,
 )
 from airspace_guidance_paper.information import world_to_body
+from scipy.optimize import minimize
 
 R0 = 45.0
 
@@ -31,8 +30,10 @@ def _encounters(rng, k):
 @pytest.mark.parametrize("form", ["exponential", "gaussian", "cauchy"])
 def test_risk_function_normalisation(form):
     phi, dphi = risk(np.array([0.0, R0, 2 * R0]), R0, form)
-    assert phi[0] == pytest.approx(1.0) and phi[1] == pytest.approx(0.5)
-    assert phi[2] < 0.5 and (dphi[1:] < 0).all()
+    assert phi[0] == pytest.approx(1.0)
+    assert phi[1] == pytest.approx(0.5)
+    assert phi[2] < 0.5
+    assert (dphi[1:] < 0).all()
     h = 1e-5
     r = np.array([10.0, 30.0, 60.0])
     fd = (risk(r + h, R0, form)[0] - risk(r - h, R0, form)[0]) / (2 * h)
@@ -89,7 +90,10 @@ def test_risk_rate_model_matches_finite_differences_in_the_world_frame():
 
 
 def _brute_min_norm(c, d):
-    cons = [{"type": "ineq", "fun": lambda a, ci=ci, di=di: di - ci @ a} for ci, di in zip(c, d)]
+    cons = [
+        {"type": "ineq", "fun": lambda a, ci=ci, di=di: di - ci @ a}
+        for ci, di in zip(c, d, strict=True)
+    ]
     best = None
     for x0 in ([1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]):
         r = minimize(lambda a: a @ a, np.array(x0) * 3, constraints=cons, method="SLSQP",
@@ -157,6 +161,7 @@ def test_owners_are_independent_and_rows_without_tracks_get_zero():
 
 def test_exact_collision_course_turns_right():
     g = cpa(np.array([[100.0, 0.0]]), np.array([[-20.0, 0.0]]))
-    assert g.rcpa[0] == 0.0 and g.unit_c[0, 1] > 0
+    assert g.rcpa[0] == 0.0
+    assert g.unit_c[0, 1] > 0
     rc = risk_constraints(np.array([[100.0, 0.0]]), np.array([[-20.0, 0.0]]), R0)
     assert single_command(rc.c, rc.d)[0, 1] < 0  # a_y < 0: right turn

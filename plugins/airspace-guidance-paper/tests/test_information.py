@@ -14,8 +14,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from shapely.geometry import Polygon
-
 from airspace_guidance_paper.information import (
     exact_wall_fy,
     predict_states,
@@ -25,6 +23,7 @@ from airspace_guidance_paper.information import (
     wall_corner_info,
 )
 from airspace_guidance_paper.wallworld import WallGeometry
+from shapely.geometry import Polygon
 
 TH = np.pi / 4
 DT = 12.0
@@ -67,7 +66,7 @@ def test_trapezoid_matches_polygon_area_of_model_shadow():
     for i in range(k):  # reference loop over test cases, not over agents of a batch
         if x_a[i] > 0:
             a = np.array([x_a[i], y_a[i]])
-            want[i] = exact_il(np.zeros(2), 0.0, v0[i] * DT, [(a, a + [0.0, 1e4])])
+            want[i] = exact_il(np.zeros(2), 0.0, v0[i] * DT, [(a, [*a, 0.0, 10000.0])])
     np.testing.assert_allclose(got, want, atol=1e-9)
 
 
@@ -146,7 +145,10 @@ def test_ray_fan_sees_only_buildings_taller_than_the_aircraft():
 
 def test_ray_fan_without_geometry_is_fully_informed():
     r = ray_fan_info(None, np.zeros((3, 3)), np.zeros(3), np.full(3, 5.0), DT, TH)
-    assert (r.il == 1).all() and not (r.f0.any() or r.fx.any() or r.fy.any())
+    assert (r.il == 1).all()
+    assert not (r.f0.any())
+    assert not (r.fx.any())
+    assert not (r.fy.any())
 
 
 @pytest.mark.parametrize(

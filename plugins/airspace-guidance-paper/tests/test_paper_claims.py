@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from airspace_guidance_paper.reference import literal, simulate
 
 
@@ -62,7 +61,8 @@ def test_literal_intruder_never_triggers_avoidance(literal_runs):
     for run in literal_runs.values():
         assert all(r["avoid_time_s"] == 0.0 for r in run.summary)
         d = [r["min_distance_m"] for r in run.summary]
-        assert 70.0 <= min(d) and max(d) <= 115.0
+        assert min(d) >= 70.0
+        assert max(d) <= 115.0
         # straight flight without avoidance: RCPA0 = (140 + y0) / sqrt(2) (D1)
     straight = [r["min_distance_m"] for r in literal_runs["avoidance"].summary]
     y0 = np.array([0.0, -10.0, -20.0, -30.0, -40.0])

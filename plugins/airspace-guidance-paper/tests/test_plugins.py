@@ -7,6 +7,11 @@ from importlib.metadata import entry_points
 
 import numpy as np
 import pytest
+from airspace_guidance_paper.avoidance import cpa
+from airspace_guidance_paper.iafb import iafb_command
+from airspace_guidance_paper.information import wall_corner_info
+from airspace_guidance_paper.plugins import AvoidanceGuidance, IafbGuidance, NoGuidance
+from airspace_guidance_paper.wallworld import WallGeometry
 from pydantic import ValidationError
 
 from airspace.guidance.protocol import (
@@ -16,11 +21,6 @@ from airspace.guidance.protocol import (
     PluginContext,
     Tracks,
 )
-from airspace_guidance_paper.avoidance import cpa
-from airspace_guidance_paper.iafb import iafb_command
-from airspace_guidance_paper.information import wall_corner_info
-from airspace_guidance_paper.plugins import AvoidanceGuidance, IafbGuidance, NoGuidance
-from airspace_guidance_paper.wallworld import WallGeometry
 
 CLASSES = {"iafb": IafbGuidance, "avoidance": AvoidanceGuidance, "none": NoGuidance}
 
@@ -57,7 +57,7 @@ def make_batch(pos, vel, tracks_owner=(), tracks_pos=None, tracks_vel=None, ages
     one = np.ones(m)
     batch = GuidanceBatch(
         t_s=0.0, dt_s=0.02, eid=_ro(np.arange(m)), pos=_ro(pos), vel=_ro(vel),
-        heading_rad=_ro(psi), target=_ro(pos + [1000.0, 0, 0]), psi_ref_rad=_ro(0 * one),
+        heading_rad=_ro(psi), target=_ro([*pos, 1000.0, 0, 0]), psi_ref_rad=_ro(0 * one),
         v_ref_mps=_ro(10 * one), acc_ck=_ro(ck), accel_max=_ro(one), v_min=_ro(one),
         v_max=_ro(30 * one), climb_max=_ro(5 * one), descent_max=_ro(5 * one),
         turn_rate_max=_ro(one), floor_m=_ro(0 * one), priority=_ro(np.zeros(m, np.int8)),
@@ -91,7 +91,9 @@ def test_entry_points_resolve_to_the_classes():
     eps = {ep.name: ep for ep in entry_points(group="airspace.guidance")}
     for name, cls in CLASSES.items():
         assert eps[name].load() is cls
-        assert cls.name == name and cls.api_version == 1 and cls.summary
+        assert cls.name == name
+        assert cls.api_version == 1
+        assert cls.summary
         assert cls.modes[0] == "course"
         assert list(cls.decide.__code__.co_varnames[:3]) == ["self", "batch", "out"]
 
@@ -99,7 +101,8 @@ def test_entry_points_resolve_to_the_classes():
 def test_params_defaults_are_the_specification_and_strict():
     p = IafbGuidance.Params()
     assert (p.i_r, p.k_e_per_s, p.focus_time_s, p.theta_p_deg, p.r0_m) == (0.9, 0.5, 12, 45, 45)
-    assert p.risk_form == "exponential" and p.info_model == "rays"
+    assert p.risk_form == "exponential"
+    assert p.info_model == "rays"
     with pytest.raises(ValidationError):
         IafbGuidance.Params(k_e=0.5)  # unknown key
     with pytest.raises(ValidationError):
@@ -123,14 +126,16 @@ def test_conformance_shapes_determinism_permutation(name, m):
                           state_cols=fresh_state(cls, m))
         before = {k: np.array(v) for k, v in b.state.items()}
         make(cls, city, **params).decide(b, o)
-        assert o.acc_cmd.shape == (m, 3) and np.isfinite(o.acc_cmd).all()
-        assert ((0 <= o.mode) & (o.mode < len(cls.modes))).all()
+        assert o.acc_cmd.shape == (m, 3)
+        assert np.isfinite(o.acc_cmd).all()
+        assert ((o.mode >= 0) & (o.mode < len(cls.modes))).all()
         for k, v in b.state.items():
-            assert v.shape == before[k].shape and v.dtype == before[k].dtype
+            assert v.shape == before[k].shape
+            assert v.dtype == before[k].dtype
         return o.acc_cmd[inv], o.mode[inv], {k: v[inv] for k, v in b.state.items()}
 
     a1, m1, s1 = run(np.arange(m))
-    a2, m2, s2 = run(np.arange(m))
+    a2, _m2, _s2 = run(np.arange(m))
     np.testing.assert_array_equal(a1, a2)
     perm = rng.permutation(m)
     a3, m3, s3 = run(perm)
@@ -181,17 +186,20 @@ def test_rearm_latch_after_passing_the_cpa():
     b, o = make_batch([[0, 0, 50.0]], [[10.0, 0, 0]], [0], [[-1.0, 20.0, 50.0]], [[-10, 0, 0]],
                       state_cols=st)
     plugin.decide(b, o)
-    assert o.mode[0] == 0 and st["ca_hold"][0]
+    assert o.mode[0] == 0
+    assert st["ca_hold"][0]
     # TCPA = 0.5 s > 0 but < 1 s: still latched
     b, o = make_batch([[0, 0, 50.0]], [[10.0, 0, 0]], [0], [[10.0, 20.0, 50.0]], [[-10, 0, 0]],
                       state_cols=st)
     plugin.decide(b, o)
-    assert o.mode[0] == 0 and st["ca_hold"][0]
+    assert o.mode[0] == 0
+    assert st["ca_hold"][0]
     # TCPA = 2 s: re-engages and releases the latch
     b, o = make_batch([[0, 0, 50.0]], [[10.0, 0, 0]], [0], [[40.0, 20.0, 50.0]], [[-10, 0, 0]],
                       state_cols=st)
     plugin.decide(b, o)
-    assert cls.modes[o.mode[0]] == "avoid" and not st["ca_hold"][0]
+    assert cls.modes[o.mode[0]] == "avoid"
+    assert not st["ca_hold"][0]
 
 
 def test_iafb_plugin_wall_corner_equals_the_law_functions():
@@ -226,7 +234,8 @@ def test_iafb_rays_without_city_is_course_keeping():
     ck = o.acc_cmd.copy()
     make(IafbGuidance, city=None).decide(b, o)
     np.testing.assert_array_equal(o.acc_cmd, ck)
-    assert o.mode[0] == 0 and b.state["il"][0] == 1.0
+    assert o.mode[0] == 0
+    assert b.state["il"][0] == 1.0
 
 
 def test_iafb_rays_in_the_engine_path_matches_wall_corner_at_psi_zero():
