@@ -3,14 +3,13 @@
 One mesh of all buildings feeds the ray backend (Embree or numpy); per-building arrays
 (footprints, base and roof heights) feed a shapely STRtree for footprint queries; a 2.5-D height
 grid answers rooftop corridor maxima; exact prism distances (extruded worlds) or python-fcl
-(meshes, low rates) answer clearance. All queries take
-whole batches. Built by :func:`airspace.city.build.build_city`; must not import the engine.
+(meshes, low rates) answer clearance. All queries take whole batches. Built by
+:func:`airspace.city.build.build_city`; must not import the engine.
 """
 
 from __future__ import annotations
 
 import hashlib
-import logging
 import warnings
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -31,8 +30,6 @@ if TYPE_CHECKING:
     from airspace.city.clearance import FclClearance
 
 __all__ = ["City", "CityData"]
-
-log = logging.getLogger(__name__)
 
 F64 = NDArray[np.float64]
 BOOL = NDArray[np.bool_]
