@@ -66,7 +66,7 @@ def test_trapezoid_matches_polygon_area_of_model_shadow():
     for i in range(k):  # reference loop over test cases, not over agents of a batch
         if x_a[i] > 0:
             a = np.array([x_a[i], y_a[i]])
-            want[i] = exact_il(np.zeros(2), 0.0, v0[i] * DT, [(a, [*a, 0.0, 10000.0])])
+            want[i] = exact_il(np.zeros(2), 0.0, v0[i] * DT, [(a, a + np.array([0.0, 1e4]))])
     np.testing.assert_allclose(got, want, atol=1e-9)
 
 

@@ -57,7 +57,7 @@ def make_batch(pos, vel, tracks_owner=(), tracks_pos=None, tracks_vel=None, ages
     one = np.ones(m)
     batch = GuidanceBatch(
         t_s=0.0, dt_s=0.02, eid=_ro(np.arange(m)), pos=_ro(pos), vel=_ro(vel),
-        heading_rad=_ro(psi), target=_ro([*pos, 1000.0, 0, 0]), psi_ref_rad=_ro(0 * one),
+        heading_rad=_ro(psi), target=_ro(pos + np.array([1000.0, 0, 0])), psi_ref_rad=_ro(0 * one),
         v_ref_mps=_ro(10 * one), acc_ck=_ro(ck), accel_max=_ro(one), v_min=_ro(one),
         v_max=_ro(30 * one), climb_max=_ro(5 * one), descent_max=_ro(5 * one),
         turn_rate_max=_ro(one), floor_m=_ro(0 * one), priority=_ro(np.zeros(m, np.int8)),
