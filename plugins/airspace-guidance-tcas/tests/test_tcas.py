@@ -59,9 +59,10 @@ def test_conformance_variants(params):
     check_guidance(Tcas, params, timing_m=None)
 
 
-def test_head_on_fires_at_ra_tau_with_complementary_senses_and_reaches_alim():
+@pytest.mark.parametrize("weaken", [True, False])
+def test_head_on_fires_at_ra_tau_with_complementary_senses_and_reaches_alim(weaken):
     pos, vel = _pair()
-    traj = simulate(Tcas, pos=pos, vel=vel, duration_s=80.0, dt_s=DT)
+    traj = simulate(Tcas, {"weaken": weaken}, pos=pos, vel=vel, duration_s=80.0, dt_s=DT)
     k0, k1 = _first_ra(traj, 0), _first_ra(traj, 1)
     assert k0 is not None
     assert k0 == k1
@@ -73,6 +74,8 @@ def test_head_on_fires_at_ra_tau_with_complementary_senses_and_reaches_alim():
     assert decode_intent(traj.intent[k0])[1].tolist() == [1, -1]
     kc = _cpa_index(traj)
     assert abs(traj.pos[kc, 0, 2] - traj.pos[kc, 1, 2]) >= ALIM_SL3
+    strengths = set(traj.state["ra_strength"][:, 0].tolist())
+    assert (1 in strengths) == weaken  # weakened to level off once ALIM is assured
     # Clear of conflict after CPA, then back to the cleared altitude.
     assert (traj.mode[-1] == MODES["course"]).all()
     assert np.allclose(traj.pos[-1, :, 2], 300.0, atol=5.0)
@@ -86,7 +89,10 @@ def test_pilot_response_delay_and_acceleration():
     assert np.allclose(traj.vel[: k0 + delay + 1, :, 2], 0.0)  # nothing happens for 5 s
     assert traj.acc_cmd[k0 + delay, 0, 2] > 0.0 > traj.acc_cmd[k0 + delay, 1, 2]
     in_ra = traj.state["ra_sense"] != 0
-    assert np.abs(traj.acc_cmd[:, :, 2][in_ra]).max() <= 0.25 * G0 + 1e-9
+    strength = traj.state["ra_strength"]
+    k_change = k0 + int(np.flatnonzero(strength[k0:, 0] != strength[k0, 0])[0])
+    assert np.abs(traj.acc_cmd[k0:k_change, :, 2]).max() <= 0.25 * G0 + 1e-9  # initial response
+    assert np.abs(traj.acc_cmd[:, :, 2][in_ra]).max() <= 0.35 * G0 + 1e-9  # weakening
     assert np.abs(traj.vel[:, :, 2][in_ra]).max() <= 1500 * FT / 60 + 1e-6  # no increase RA
 
 
@@ -247,6 +253,10 @@ def test_coordination_never_same_sense_in_random_encounters():
     same = both & (sense[..., 0] == sense[..., 1])
     assert both.any(axis=0).mean() > 0.5  # most pairs had coordinated RAs
     assert not (same[1:] & same[:-1]).any()  # never the same sense beyond one decision
+    p = traj.pos.reshape(-1, n_pairs, 2, 3)
+    dh = np.linalg.norm(p[:, :, 0, :2] - p[:, :, 1, :2], axis=-1)
+    dz = np.abs(p[:, :, 0, 2] - p[:, :, 1, 2])
+    assert not ((dh < 500 * FT) & (dz < 100 * FT)).any()  # no NMAC
     z = traj.pos[..., 2].reshape(-1, n_pairs, 2)
     # RAs never descend into rooftops: clearance >= descend_stop_clearance_m (50 m), less a few
     # metres of discretisation (dt = 0.5 s).

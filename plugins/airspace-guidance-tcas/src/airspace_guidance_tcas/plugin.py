@@ -26,14 +26,16 @@ speed"), else climb / descend at 1500 ft/min. While the RA is on, once the respo
 the predicted separation is re-checked every decision: an RA that no longer achieves ALIM is
 strengthened (level off -> climb/descend -> increase to 2500 ft/min, 2.5 s and 0.35 g) and, at
 full strength, reversed (``max_reversals``, 1500 ft/min, 2.5 s, 0.35 g) if the opposite sense
-predicts more separation. The RA ends ("clear of conflict") when no track meets the RA test and
-the threat is diverging horizontally and outside DMOD.
+predicts more separation; a corrective RA whose level-off would still keep
+``weaken_alim_factor`` x ALIM is weakened to "level off" (``weaken``; 2.5 s, 0.35 g). The RA
+ends ("clear of conflict") when no track meets the RA test and the threat is diverging
+horizontally and outside DMOD.
 
 **Response.** Until the delay of the current demand has passed, the pilot keeps flying the
 previous demand (or course keeping, for the initial RA); then the vertical command is
 ``a_z = clip((vz_des - vz) / dt, -a_resp, a_resp)`` toward ``vz_des = max(vz, target)`` for an
 upward sense and ``min(vz, target)`` for a downward one ("maintain" if already beyond the
-target). The horizontal command stays course keeping.
+target; "level off" asks for exactly 0). The horizontal command stays course keeping.
 
 **Coordination** (over the cooperative link: ``out.intent`` -> ``tracks.intent`` of the others at
 their next decision). Each agent broadcasts ``INTENT_EQUIPPED`` (0x5400), or ``INTENT_RA_UP``
@@ -173,6 +175,10 @@ class Tcas:
             True, description="the higher-priority aircraft is the coordination master"
         )
         report_ta: bool = Field(True, description='report TAs as mode "ta" (else "course")')
+        weaken: bool = Field(True, description="weaken a corrective RA to level off when safe")
+        weaken_alim_factor: float = Field(
+            1.25, ge=1.0, description="level off must keep this multiple of ALIM to weaken"
+        )
 
     def __init__(self, params: Params, ctx: PluginContext) -> None:
         self.p = params
@@ -377,8 +383,21 @@ class Tcas:
             sep_rev = _separation(-sn, z[k], vz[k], zi[k], vzi[k], te[k], rate, *quick)
             reverse = may_reverse & (sep_rev > sep_cur)
 
+            # Weaken to level off once that still keeps ALIM with margin (the coordinated
+            # intruder assumed to level off too; an unequipped one keeps its vertical rate).
+            sep_lvl = _separation(sn, z[k], vz[k], zi[k], vzi[k], te[k], 0.0, quick[0], init[1],
+                                  coord, 0.0, init[1])  # fmt: skip
+            weaken = (
+                p.weaken
+                & check
+                & ~short
+                & (strength >= CORRECTIVE)
+                & (sep_lvl >= p.weaken_alim_factor * alim[k])
+            )
+
             new_sense = np.where(flip | reverse, -sn, sn)
             new_strength = np.where(to_inc, INCREASE, np.where(to_cor, CORRECTIVE, strength))
+            new_strength = np.where(weaken, LEVEL_OFF, new_strength)
             if flip.any():
                 kf = np.flatnonzero(flip)
                 s_f = _choose_strength(-sn[kf], z[k][kf], vz[k][kf], zi[k][kf], vzi[k][kf],
@@ -417,7 +436,7 @@ class Tcas:
         sense = np.where(started, st["ra_sense"][rows], st["prev_sense"][rows])
         target = np.where(started, st["vz_target_mps"][rows], st["prev_vz_target_mps"][rows])
         acc = np.where(started, st["resp_accel_mps2"][rows], st["prev_accel_mps2"][rows])
-        vz_des = np.where(sense > 0, np.maximum(vz, target), np.minimum(vz, target))
+        vz_des = _goal(vz, target, sense)
         # Stop descending where the stopping distance would take us below the clearance.
         stop_acc = np.maximum(acc, p.accel_g * G0)
         brake = np.where(vz < 0.0, vz**2 / (2.0 * stop_acc) - vz * batch.dt_s, 0.0)
@@ -466,15 +485,22 @@ def _first_per_owner(
     return res
 
 
+def _goal(vz: np.ndarray, target: np.ndarray, sense: np.ndarray) -> np.ndarray:
+    """Vertical rate a demand asks for (k,) [m/s]: 0 to level off, else at least ``target``."""
+    keep = np.where(sense > 0, np.maximum(vz, target), np.minimum(vz, target))
+    return np.where(target == 0.0, 0.0, keep)
+
+
 def _climb(
     vz0: np.ndarray, target: np.ndarray, sense: np.ndarray, delay: float, acc: float, t: np.ndarray
 ) -> np.ndarray:
     """Own vertical displacement after ``t`` [m] flying the standard response.
 
     Vertical rate ``vz0`` is kept for ``delay``, then changed at ``acc`` toward ``max(vz0,
-    target)`` (upward sense) or ``min(vz0, target)`` (downward) and held. All arrays (k,).
+    target)`` (upward sense) or ``min(vz0, target)`` (downward), or exactly 0 for a zero target
+    (level off), and held. All arrays (k,).
     """
-    goal = np.where(sense > 0, np.maximum(vz0, target), np.minimum(vz0, target))
+    goal = _goal(vz0, target, sense)
     t1 = np.minimum(t, delay)
     tau = np.maximum(t - delay, 0.0)
     dv = goal - vz0
