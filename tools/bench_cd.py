@@ -26,7 +26,8 @@ Usage::
 
 Run with a Python that lacks BlueSky, it creates ``tools/.venv-bluesky`` (``python -m venv``,
 ``pip install bluesky-simulator==1.1.1 numba``, ``pip install --no-deps -e .`` of this repo: the
-kernels need only numpy and numba) and re-executes itself there.
+kernels need only numpy and numba) and re-executes itself there. ``AIRSPACE_BLUESKY_VENV``
+overrides the venv's location.
 """
 
 from __future__ import annotations
@@ -43,7 +44,7 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
-VENV = REPO / "tools" / ".venv-bluesky"
+VENV = Path(os.environ.get("AIRSPACE_BLUESKY_VENV", REPO / "tools" / ".venv-bluesky"))
 RE_M = 6371000.0  # BlueSky's earth radius in kwikdist [m]
 R_H, H, LOOK = 150.0, 30.0, 60.0
 
