@@ -236,13 +236,16 @@ def test_coordination_never_same_sense_in_random_encounters():
     for i in range(n_pairs):  # building the scenario, not the plugin: a loop is fine here
         center = np.array([i * 30_000.0, 0.0, rng.uniform(200.0, 500.0)])
         t_cpa = rng.uniform(35.0, 55.0)
+        while True:  # closing at >= 40 m/s, so that the encounter starts >= 1.4 km apart
+            speed = rng.uniform(20.0, 60.0, 2)
+            psi = rng.uniform(-np.pi, np.pi, 2)
+            v = np.column_stack([speed * np.cos(psi), speed * np.sin(psi), rng.uniform(-1, 1, 2)])
+            if np.hypot(*(v[0, :2] - v[1, :2])) >= 40.0:
+                break
         for side in (0, 1):
-            speed = rng.uniform(20.0, 60.0)
-            psi = rng.uniform(-np.pi, np.pi)
-            v = np.array([speed * np.cos(psi), speed * np.sin(psi), rng.uniform(-1.0, 1.0)])
             miss = np.r_[rng.uniform(-150.0, 150.0, 2), rng.uniform(-40.0, 40.0)] * side
-            pos.append(center + miss - v * t_cpa)
-            vel.append(v)
+            pos.append(center + miss - v[side] * t_cpa)
+            vel.append(v[side])
             floor.append(rng.choice([0.0, rng.uniform(0.0, center[2] - 170.0)]))
             prio.append(int(rng.random() < 0.2))
     eid = rng.permutation(2 * n_pairs) + 1
