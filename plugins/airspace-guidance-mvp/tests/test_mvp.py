@@ -172,3 +172,22 @@ def test_eight_aircraft_superconflict_has_no_loss_of_separation(params):
     i, j = np.triu_indices(n, 1)
     assert not ((dh < R_H) & (dz < H_HALF))[:, i, j].any()
     assert (traj.mode[-1] == COURSE).all()  # everyone resumed
+
+
+def test_dense_random_traffic_loses_far_fewer_separations():
+    rng = np.random.default_rng(3)
+    n = 40
+    psi, speed = rng.uniform(-np.pi, np.pi, n), rng.uniform(20.0, 60.0, n)
+    vel = np.column_stack([speed * np.cos(psi), speed * np.sin(psi), np.zeros(n)])
+    centre = np.column_stack([rng.uniform(-500.0, 500.0, (n, 2)), rng.uniform(280.0, 320.0, n)])
+    pos = centre - vel * rng.uniform(30.0, 90.0, n)[:, None]  # all cross a 1 km core
+    traj = simulate(Mvp, pos=pos, vel=vel, duration_s=180.0, dt_s=0.5)
+    i, j = np.triu_indices(n, 1)
+
+    def lost(p):
+        dh = np.linalg.norm(p[:, i, :2] - p[:, j, :2], axis=-1)
+        return ((dh < R_H) & (np.abs(p[:, i, 2] - p[:, j, 2]) < H_HALF)).any(axis=0).sum()
+
+    straight = pos[None] + vel[None] * traj.t_s[:, None, None]  # unmitigated: straight lines
+    assert lost(straight) > 50
+    assert lost(traj.pos) <= 0.1 * lost(straight)
