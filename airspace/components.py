@@ -11,6 +11,9 @@ from airspace.ecs.column import col, component
 
 #: Waypoints per route row: (x, y, z, v_ref) each [m, m, m, m/s]. Routes use up to ROUTE_K.
 ROUTE_K = 8
+#: Track slots per agent: the nearest TRACK_K observed aircraft are tracked (TCAS II tracks
+#: about 30 intruders; a see-and-avoid pilot far fewer).
+TRACK_K = 32
 
 
 @component
@@ -86,4 +89,22 @@ class Agent:
     min_clearance = col(np.float64, default=np.inf, unit="m")  # to buildings (python-fcl)
 
 
-COMPONENTS = (Kinematics, Envelope, Route, Control, Agent)
+@component
+class Trk:
+    """Each agent's tracks of others: TRACK_K slots, ``other = -1`` when empty (systems.sense)."""
+
+    other = col(np.int64, (TRACK_K,), default=-1)  # entity id of the tracked aircraft
+    pos = col(np.float64, (TRACK_K, 3), unit="m")  # observed position, at t_obs
+    vel = col(np.float64, (TRACK_K, 3), unit="m/s")
+    t_obs = col(np.float64, (TRACK_K,), unit="s")
+    source = col(np.int8, (TRACK_K,))  # SOURCE_* bits of the last observation
+    coop = col(np.bool_, (TRACK_K,))  # the tracked aircraft transmits
+    prio = col(np.int8, (TRACK_K,))
+    intent = col(np.int16, (TRACK_K,))
+    conflict = col(np.bool_, (TRACK_K,))  # DETECT on the track
+    t_in = col(np.float64, (TRACK_K,), default=np.inf, unit="s")
+    t_cpa = col(np.float64, (TRACK_K,), unit="s")
+    d_cpa_h = col(np.float64, (TRACK_K,), default=np.inf, unit="m")
+
+
+COMPONENTS = (Kinematics, Envelope, Route, Control, Agent, Trk)

@@ -132,6 +132,7 @@ def run(
 ) -> Summary:
     """Run ``resolved`` and write its results to ``out_dir`` (no files when ``None``)."""
     t_wall0 = time.perf_counter()
+    _set_threads(resolved.scenario.run.threads)
     world = build_world(resolved, backend=backend)
     sim: Sim = world.resources[Sim]
     scn = resolved.scenario
@@ -217,6 +218,12 @@ def run(
     world.resources["summary"] = summary
     run.last_world = world  # for tests and notebooks: the World of the last run
     return summary
+
+
+def _set_threads(n: int) -> None:
+    import numba
+
+    numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
 
 
 def _flight_hours(sim: Sim) -> float:

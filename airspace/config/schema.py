@@ -46,6 +46,9 @@ class Run(Frozen):
     dt_s: PositiveFloat = 0.1
     seed: int = 0
     record_every_s: PositiveFloat = 1.0
+    # numba threads for the kernels; 1 is fastest on small or shared machines (a parallel
+    # kernel's threads compete with everything else); results never depend on it
+    threads: int = Field(1, ge=1, le=256)
 
 
 class Rates(Frozen):
@@ -53,7 +56,7 @@ class Rates(Frozen):
 
     sense_every_s: PositiveFloat = 0.5  # sensors -> tracks
     detect_every_s: PositiveFloat = 0.5  # conflict detection on tracks, for guidance
-    monitor_every_s: PositiveFloat | None = None  # truth safety monitors; None: every step
+    monitor_every_s: PositiveFloat | None = 0.2  # truth safety monitors; None: every step
     clearance_every_s: PositiveFloat = 2.0  # python-fcl building clearance
 
 

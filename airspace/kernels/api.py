@@ -313,6 +313,7 @@ def pairs_within(
     horizontal: bool = True,
     capacity: int | None = None,
     max_pairs: int = _MAX_PAIRS,
+    out: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Find all unordered pairs of points closer than a range, through a cell list.
 
@@ -329,6 +330,11 @@ def pairs_within(
         assumes uniform density over the bounding box. One extra pass runs when it is too small.
     max_pairs : int, optional
         Largest buffer to allocate before raising :class:`~airspace.errors.CapacityError`.
+    out : tuple of two (cap,) int64 arrays, optional
+        Buffers to write into, e.g. the ones a caller keeps from step to step: at millions of
+        pairs, touching freshly allocated memory costs more than the search itself. When the
+        pairs fit, ``i`` and ``j`` are views into them (and change when the buffers are reused);
+        otherwise new buffers are allocated as without ``out``. ``capacity`` is then ignored.
 
     Returns
     -------
@@ -363,13 +369,26 @@ def pairs_within(
     # cap the grid at 2^24 cells per axis so the int64 cell key cannot overflow.
     scale = float(np.abs(pos[:, :2]).max())
     cell = max(r / m * (1.0 + 1e-9) + 64.0 * _EPS * scale, max(a, b) / float(1 << 24))
-    cap = _capacity(capacity, 1.1 * _uniform_pairs(n, r, a, b) + n, max_pairs)
-    for _ in range(_MAX_TRIES):
+    if out is not None:
+        out_i, out_j = out
+        if not all(
+            isinstance(b, np.ndarray)
+            and b.dtype == np.int64
+            and b.ndim == 1
+            and b.flags.c_contiguous
+            for b in out
+        ) or len(out_i) != len(out_j):
+            raise ValueError("out must be two contiguous 1-D int64 arrays of equal length")
+        cap = len(out_i)
+    else:
+        cap = _capacity(capacity, 1.1 * _uniform_pairs(n, r, a, b) + n, max_pairs)
         out_i, out_j = np.empty(cap, np.int64), np.empty(cap, np.int64)
+    for _ in range(_MAX_TRIES):
         c = broadphase.cell_pairs(pos, r, bool(horizontal), m, cell, out_i, out_j)
         if c <= cap:
-            if c < cap // 2:  # do not pin a mostly empty buffer
+            if out is None and c < cap // 2:  # do not pin a mostly empty buffer
                 return out_i[:c].copy(), out_j[:c].copy()
             return out_i[:c], out_j[:c]
         cap = _grow(cap, c, max_pairs, "pairs_within")
+        out_i, out_j = np.empty(cap, np.int64), np.empty(cap, np.int64)
     raise CapacityError(f"pairs_within: pair buffer kept overflowing ({c} > {cap})")

@@ -9,8 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from airspace.components import Agent, Control, Envelope, Kinematics, Route
-from airspace.ecs.entity import INDEX
+from airspace.components import Agent, Control, Envelope, Kinematics, Route, Trk
 from airspace.ecs.schedule import Phase, system
 from airspace.errors import PluginError
 from airspace.guidance.protocol import GuidanceBatch, GuidanceOutput, Tracks
@@ -34,7 +33,7 @@ def course_keeping(world) -> None:
 
 @system(Phase.DECIDE, after=("course_keeping",),
         reads={"kinematics.*", "route.*", "envelope.*", "control.acc_ck", "control.psi_ref",
-               "control.v_ref", "agent.*", "Tracks"},
+               "control.v_ref", "agent.*", "trk.*"},
         writes={"control.acc_cmd", "agent.mode", "agent.intent", "agent.t_avoid", "Events",
                 "plugin.*"})  # fmt: skip
 def run_guidance(world) -> None:
@@ -119,49 +118,36 @@ def _decide(world, sim, inst, rows: np.ndarray) -> None:
 
 
 def gather_tracks(world, sim, rows: np.ndarray, m: int | None = None) -> Tracks:
-    """Cut the track store down to the tracks owned by ``rows``, CSR in batch-row order.
+    """The tracks held by ``rows``, as CSR in batch-row order (slots in entity-index order).
 
     ``m`` is the batch size (``len(rows)`` by default); pass ``rows[:0]`` with the batch size
     for a plugin that declares ``uses_tracks = False``: it gets empty tracks, at no cost.
     """
-    ts = sim.tracks
-    f = world.fleet
     m = rows.size if m is None else m
-    if len(ts) == 0 or rows.size == 0:
-        z = np.zeros(0)
-        return Tracks(ptr=np.zeros(m + 1, np.int64), owner=np.zeros(0, np.int64),
-                      eid=np.zeros(0, np.int64), pos=np.zeros((0, 3)), vel=np.zeros((0, 3)),
-                      age_s=z, source=np.zeros(0, np.int8), cooperative=np.zeros(0, bool),
-                      priority=np.zeros(0, np.int8), intent=np.zeros(0, np.int16),
-                      conflict=np.zeros(0, bool), t_in_s=z, t_cpa_s=z, d_cpa_h_m=z)  # fmt: skip
-    inv = np.full(f.n, -1, np.int64)
-    inv[rows] = np.arange(m)
-    owner_row = f.entities.row[ts.owner & INDEX]
-    b = inv[owner_row]
-    sel = np.flatnonzero(b >= 0)
-    # the store is sorted by (owner index, other index): a stable sort by batch row keeps that
-    bs = b[sel].astype(np.int16 if m < 32_000 else np.int32)
-    sel = sel[np.argsort(bs, kind="stable")]
-    owner = b[sel]
+    tk = world.fleet.view(Trk)
+    valid = tk.other[rows] >= 0  # (m', K)
+    rr, ss = np.nonzero(valid)
+    full = rows[rr]
     ptr = np.zeros(m + 1, np.int64)
-    np.cumsum(np.bincount(owner, minlength=m), out=ptr[1:])
-    t = world.clock.t_s
-    age = t - ts.t_obs[sel]
+    if rows.size:
+        np.cumsum(valid.sum(axis=1), out=ptr[1:])
+    age = world.clock.t_s - tk.t_obs[full, ss]
+    vel = tk.vel[full, ss]
     return Tracks(
         ptr=ptr,
-        owner=owner,
-        eid=_ro(ts.other[sel]),
-        pos=_ro(ts.pos[sel] + ts.vel[sel] * age[:, None]),
-        vel=_ro(ts.vel[sel]),
+        owner=rr.astype(np.int64),
+        eid=_ro(tk.other[full, ss]),
+        pos=_ro(tk.pos[full, ss] + vel * age[:, None]),
+        vel=_ro(vel),
         age_s=_ro(age),
-        source=_ro(ts.source[sel]),
-        cooperative=_ro(ts.cooperative[sel]),
-        priority=_ro(ts.priority[sel]),
-        intent=_ro(ts.intent[sel]),
-        conflict=_ro(ts.conflict[sel]),
-        t_in_s=_ro(ts.t_in[sel]),
-        t_cpa_s=_ro(ts.t_cpa[sel]),
-        d_cpa_h_m=_ro(ts.d_cpa_h[sel]),
+        source=_ro(tk.source[full, ss]),
+        cooperative=_ro(tk.coop[full, ss]),
+        priority=_ro(tk.prio[full, ss]),
+        intent=_ro(tk.intent[full, ss]),
+        conflict=_ro(tk.conflict[full, ss]),
+        t_in_s=_ro(tk.t_in[full, ss]),
+        t_cpa_s=_ro(tk.t_cpa[full, ss]),
+        d_cpa_h_m=_ro(tk.d_cpa_h[full, ss]),
     )
 
 

@@ -1,7 +1,7 @@
 """Resources shared by the systems of one run (singletons stored in ``World.resources``).
 
-Everything per agent lives in the fleet table; these hold what is per *pair* (tracks, encounters)
-or per *run* (lookup tables, events, RNG streams). Pairs are keyed by one ``int64``:
+Everything per agent lives in the fleet table (tracks too: fixed slots per agent); these hold
+what is per *pair* (encounters) or per *run* (lookup tables, events, RNG streams). Pairs are keyed by one ``int64``:
 ``owner_index << 32 | other_index`` (entity indices, not rows), so merging the pairs of two
 steps is a sort, never a Python loop.
 """
@@ -42,38 +42,6 @@ class TypeTable:
     coop_dropout: np.ndarray
     track_timeout: np.ndarray
     envelope: dict[str, np.ndarray]  # envelope column -> (types,) values
-
-
-@dataclass
-class TrackStore:
-    """Every agent's tracks of the others, as arrays sorted by pair key."""
-
-    key: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
-    owner: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # eid
-    other: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # eid
-    pos: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # at t_obs [m]
-    vel: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # [m/s]
-    t_obs: np.ndarray = field(default_factory=lambda: np.zeros(0))  # [s]
-    source: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int8))
-    cooperative: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
-    priority: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int8))
-    intent: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int16))
-    # conflict prediction on the track (DETECT), aligned with the rows above
-    conflict: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
-    t_in: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    t_cpa: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    d_cpa_h: np.ndarray = field(default_factory=lambda: np.zeros(0))
-
-    FIELDS = ("key", "owner", "other", "pos", "vel", "t_obs", "source", "cooperative",
-              "priority", "intent", "conflict", "t_in", "t_cpa", "d_cpa_h")  # fmt: skip
-
-    def __len__(self) -> int:
-        return self.key.size
-
-    def take(self, idx: np.ndarray) -> None:
-        """Keep rows ``idx`` of every array."""
-        for f in self.FIELDS:
-            setattr(self, f, getattr(self, f)[idx])
 
 
 @dataclass

@@ -15,7 +15,7 @@ import numpy as np
 from airspace.config.schema import Resolved, Scenario
 from airspace.guidance import registry
 from airspace.guidance.protocol import PluginContext
-from airspace.systems.resources import EncounterStore, EventLog, TrackStore, TypeTable, rng_stream
+from airspace.systems.resources import EncounterStore, EventLog, TypeTable, rng_stream
 
 log = logging.getLogger(__name__)
 
@@ -60,7 +60,6 @@ class Sim:
     mode_event_id: np.ndarray  # (modes,) int16 index into events.modes
     guidance_names: list[str]  # slot -> plugin name
     events: EventLog = field(default_factory=EventLog)
-    tracks: TrackStore = field(default_factory=TrackStore)
     encounters: EncounterStore = field(default_factory=EncounterStore)
     monitor: Monitor = field(default_factory=Monitor)
     streams: dict[str, np.random.Generator] = field(default_factory=dict)

@@ -10,7 +10,7 @@ HEAD_ON = """\
 description: two helicopters head-on with a 100 m lateral offset, no buildings
 city: {kind: none, extent_m: [12000, 12000]}
 run: {duration_s: 60, dt_s: 0.1, seed: 3, record_every_s: 0.5}
-rates: {sense_every_s: 0.5, detect_every_s: 0.5}
+rates: {sense_every_s: 0.5, detect_every_s: 0.5, monitor_every_s: 0.1}
 separation: {horizontal_m: 300, vertical_m: 60, lookahead_s: 60}
 fleets:
   - name: east

@@ -1,0 +1,198 @@
+"""Sensing kernels: which pairs each sensor observes, and the per-agent track tables (numba).
+
+Tracks live in fixed-capacity per-agent slots (``K`` per agent, a component of the fleet table,
+so they are compacted with everything else): slot ``s`` of row ``r`` holds one tracked aircraft
+(``other < 0``: empty). Each kernel writes only the rows or pairs it owns; there are no float
+reductions across threads.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+INDEX = 0xFFFFFFFF
+
+
+@nb.njit(cache=True)
+def observe_pairs(pos, cos_h, sin_h, i, j, r_vis, cos_fov, r_coop, tx, u, drop_p,
+                  vis_ij, vis_ji, coop_ij, coop_ji, dist):  # fmt: skip
+    """Per unordered pair ``(i[p], j[p])``: can ``i`` see ``j`` (and ``j`` see ``i``)?
+
+    Visual: within the observer's range ``r_vis`` and field of view (``cos_fov`` = cosine of the
+    half angle about the heading, given as its cosine and sine; line of sight is tested
+    afterwards). Cooperative: within the
+    observer's receiver range ``r_coop`` (0: no receiver), the observed aircraft transmits
+    (``tx``), and the uniform ``u[2p]`` / ``u[2p + 1]`` exceeds the observer's dropout
+    probability. ``dist`` gets the 3-D distance.
+    """
+    for p in range(i.shape[0]):
+        a = i[p]
+        b = j[p]
+        dx = pos[b, 0] - pos[a, 0]
+        dy = pos[b, 1] - pos[a, 1]
+        dz = pos[b, 2] - pos[a, 2]
+        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+        dh = max(math.hypot(dx, dy), 1e-9)
+        dist[p] = d
+        ca = (dx * cos_h[a] + dy * sin_h[a]) / dh
+        cb = -(dx * cos_h[b] + dy * sin_h[b]) / dh
+        vis_ij[p] = d < r_vis[a] and ca >= cos_fov[a]
+        vis_ji[p] = d < r_vis[b] and cb >= cos_fov[b]
+        coop_ij[p] = d < r_coop[a] and tx[b] and u[2 * p] >= drop_p[a]
+        coop_ji[p] = d < r_coop[b] and tx[a] and u[2 * p + 1] >= drop_p[b]
+
+
+@nb.njit(cache=True)
+def directed_observations(n, i, j, dist, src_ij, src_ji, k_max):
+    """CSR by observer row of what each agent observed, the ``k_max`` nearest per observer.
+
+    Returns ``(ptr (n + 1,), other (c,), source (c,))``; an observer with more than ``k_max``
+    observations keeps those nearer than its ``k_max``-th nearest, then ties in row order.
+    """
+    counts = np.zeros(n, np.int64)
+    for p in range(i.shape[0]):
+        if src_ij[p]:
+            counts[i[p]] += 1
+        if src_ji[p]:
+            counts[j[p]] += 1
+    ptr = np.zeros(n + 1, np.int64)
+    for r in range(n):
+        ptr[r + 1] = ptr[r] + counts[r]
+    fill = ptr[:-1].copy()
+    other = np.empty(ptr[n], np.int64)
+    source = np.empty(ptr[n], np.int8)
+    dd = np.empty(ptr[n], np.float64)
+    for p in range(i.shape[0]):
+        if src_ij[p]:
+            q = fill[i[p]]
+            other[q], source[q], dd[q] = j[p], src_ij[p], dist[p]
+            fill[i[p]] += 1
+        if src_ji[p]:
+            q = fill[j[p]]
+            other[q], source[q], dd[q] = i[p], src_ji[p], dist[p]
+            fill[j[p]] += 1
+    optr = np.zeros(n + 1, np.int64)
+    for r in range(n):
+        optr[r + 1] = optr[r] + min(counts[r], k_max)
+    oo = np.empty(optr[n], np.int64)
+    os_ = np.empty(optr[n], np.int8)
+    for r in range(n):
+        lo, hi = ptr[r], ptr[r + 1]
+        q = optr[r]
+        if hi - lo <= k_max:
+            for e in range(lo, hi):
+                oo[q], os_[q] = other[e], source[e]
+                q += 1
+            continue
+        thr = np.partition(dd[lo:hi].copy(), k_max - 1)[k_max - 1]  # the k-th smallest distance
+        for e in range(lo, hi):
+            if dd[e] < thr:
+                oo[q], os_[q] = other[e], source[e]
+                q += 1
+        for e in range(lo, hi):  # ties at the threshold, in row order, until k_max are taken
+            if dd[e] == thr and q < optr[r + 1]:
+                oo[q], os_[q] = other[e], source[e]
+                q += 1
+    return optr, oo, os_
+
+
+@nb.njit(cache=True)
+def merge_tracks(t, ptr, obs_eid, obs_pos, obs_vel, obs_src, obs_coop, obs_prio, obs_intent,
+                 own_pos, timeout, alive, tk_other, tk_pos, tk_vel, tk_t, tk_src, tk_coop,
+                 tk_prio, tk_intent, fresh):  # fmt: skip
+    """Merge each row's new observations into its K track slots, in place.
+
+    Old tracks survive if the tracked aircraft is ``alive`` and was observed within the row's
+    ``timeout``; an observation refreshes the track of the same aircraft or opens a new one
+    (``fresh[o] = True``). When more than K remain, the K nearest (dead-reckoned) are kept.
+    Slots end up ordered by the tracked aircraft's entity index; empty slots have ``other = -1``.
+    """
+    n, k_max = tk_other.shape
+    cap = k_max + (ptr[1:] - ptr[:-1]).max() if n else k_max
+    c_eid = np.empty(cap, np.int64)
+    c_pos = np.empty((cap, 3))
+    c_vel = np.empty((cap, 3))
+    c_t = np.empty(cap)
+    c_src = np.empty(cap, np.int8)
+    c_coop = np.empty(cap, np.bool_)
+    c_prio = np.empty(cap, np.int8)
+    c_int = np.empty(cap, np.int16)
+    c_d = np.empty(cap)
+    for r in range(n):
+        m = 0
+        for s in range(k_max):
+            if tk_other[r, s] >= 0 and alive[r, s] and t - tk_t[r, s] <= timeout[r]:
+                c_eid[m] = tk_other[r, s]
+                for x in range(3):
+                    c_pos[m, x] = tk_pos[r, s, x]
+                    c_vel[m, x] = tk_vel[r, s, x]
+                c_t[m], c_src[m], c_coop[m] = tk_t[r, s], tk_src[r, s], tk_coop[r, s]
+                c_prio[m], c_int[m] = tk_prio[r, s], tk_intent[r, s]
+                m += 1
+        n_old = m
+        for o in range(ptr[r], ptr[r + 1]):
+            q = -1
+            for c in range(n_old):
+                if c_eid[c] == obs_eid[o]:
+                    q = c
+                    break
+            fresh[o] = q < 0
+            if q < 0:
+                q = m
+                m += 1
+            c_eid[q] = obs_eid[o]
+            for x in range(3):
+                c_pos[q, x] = obs_pos[o, x]
+                c_vel[q, x] = obs_vel[o, x]
+            c_t[q], c_src[q], c_coop[q] = t, obs_src[o], obs_coop[o]
+            c_prio[q], c_int[q] = obs_prio[o], obs_intent[o]
+        if m > k_max:  # keep the nearest, dead-reckoned to now
+            for c in range(m):
+                age = t - c_t[c]
+                s2 = 0.0
+                for x in range(3):
+                    e = c_pos[c, x] + c_vel[c, x] * age - own_pos[r, x]
+                    s2 += e * e
+                c_d[c] = s2
+            keep = np.argsort(c_d[:m], kind="mergesort")[:k_max]
+        else:
+            keep = np.arange(m)
+        idx = np.empty(keep.size, np.int64)
+        for c in range(keep.size):
+            idx[c] = c_eid[keep[c]] & INDEX
+        order = keep[np.argsort(idx, kind="mergesort")]
+        for s in range(k_max):
+            if s < order.size:
+                c = order[s]
+                tk_other[r, s] = c_eid[c]
+                for x in range(3):
+                    tk_pos[r, s, x] = c_pos[c, x]
+                    tk_vel[r, s, x] = c_vel[c, x]
+                tk_t[r, s], tk_src[r, s], tk_coop[r, s] = c_t[c], c_src[c], c_coop[c]
+                tk_prio[r, s], tk_intent[r, s] = c_prio[c], c_int[c]
+            else:
+                tk_other[r, s] = -1
+
+
+def warm_up() -> None:
+    """Compile (or load from cache) the kernels of this module on tiny inputs."""
+    pos = np.zeros((2, 3))
+    pos[1, 0] = 10.0
+    z2, one2 = np.zeros(2), np.ones(2)
+    i, j = np.array([0], np.int64), np.array([1], np.int64)
+    b = np.zeros(1, np.bool_)
+    observe_pairs(pos, one2, z2, i, j, one2 * 100, -one2, one2 * 100, np.ones(2, np.bool_),
+                  np.ones(2), z2, b, b.copy(), b.copy(), b.copy(), np.zeros(1))  # fmt: skip
+    s = np.ones(1, np.int8)
+    ptr, oth, src = directed_observations(2, i, j, np.ones(1), s, s, 4)
+    k = 4
+    merge_tracks(0.0, ptr, oth, np.zeros((oth.size, 3)), np.zeros((oth.size, 3)), src,
+                 np.ones(oth.size, np.bool_), np.zeros(oth.size, np.int8),
+                 np.zeros(oth.size, np.int16), pos, one2, np.ones((2, k), np.bool_),
+                 np.full((2, k), -1, np.int64), np.zeros((2, k, 3)), np.zeros((2, k, 3)),
+                 np.zeros((2, k)), np.zeros((2, k), np.int8), np.zeros((2, k), np.bool_),
+                 np.zeros((2, k), np.int8), np.zeros((2, k), np.int16),
+                 np.zeros(oth.size, np.bool_))  # fmt: skip

@@ -1,0 +1,480 @@
+"""The mission controller: dispatch, spawn and the phase machine of managed helicopters.
+
+Mission helicopters and loop helicopters are *managed* agents (``agent.managed``): the engine
+flies their current leg and sets ``agent.leg_done`` when its last waypoint is reached; the
+systems here decide what comes next, for all such rows at once.
+
+Per-agent state lives in fleet-table columns ``missions.*`` (declared in :data:`COLUMNS`, added
+by :func:`setup`); per-mission records live in :class:`MissionState` (``sim.missions``), arrays
+indexed by mission number, written vectorised when rows change stage.
+
+Stages (each one a flight phase of the results, ``agent.phase`` = ``phase_base + stage``):
+
+=============  ========================================================================
+dh_liftoff     vertical climb over the base pad, up to ``liftoff_height_m`` above it
+dh_climb       the rest of the climb to cruise height over the pad
+dh_cruise      cruise to the point over the incident site
+dh_descent     descent and landing at the scene (ends when the landing switch is reached)
+dh_on_scene    on the ground for ``on_scene_s`` (guidance commands are overridden: parked)
+dh_to_hospital the whole leg from the scene to the receiving hospital
+dh_at_hospital patient handover, ``handover_s`` (parked)
+dh_return      the leg back to base; the agent is removed when it lands
+loop           loop traffic (sightseeing / news / police)
+=============  ========================================================================
+
+Python loops here run over the dispatches being assigned in a step (O(dispatches) over a run),
+never over agents.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from airspace.components import ROUTE_K, Agent, Control, Kinematics, Route
+from airspace.ecs.column import col
+from airspace.ecs.schedule import Phase, system
+from airspace.errors import ConfigError
+from airspace.missions.dispatch import draw_sites, poisson_times, site_pool
+from airspace.missions.profile import nominal_leg_s, plan_legs
+from airspace.missions.spec import MissionsSpec
+from airspace.systems.resources import rng_stream
+
+STAGES = ("dh_liftoff", "dh_climb", "dh_cruise", "dh_descent", "dh_on_scene", "dh_to_hospital",
+          "dh_at_hospital", "dh_return", "loop")  # fmt: skip
+LIFTOFF, CLIMB, CRUISE, DESCENT, ON_SCENE, TO_HOSPITAL, AT_HOSPITAL, RETURN, LOOP = range(9)
+
+#: Mission status codes (``MissionState.status``).
+STATUS = ("pending", "assigned", "airborne", "done", "lost")
+PENDING, ASSIGNED, AIRBORNE, DONE, LOST = range(5)
+
+COLUMNS = {
+    "mission": col(np.int64, default=-1),  # mission number, -1 for loop agents
+    "loop": col(np.int64, default=-1),  # loop agent number, -1 for missions
+    "stage": col(np.int8, default=0),  # STAGES id
+    "t_until": col(np.float64, unit="s"),  # end of the current ground stage
+    "z_origin": col(np.float64, unit="m"),  # pad height of the current leg's origin
+    "avoid_mark": col(np.float64, unit="s"),  # agent.t_avoid at the last lift-off
+}
+
+
+@dataclass
+class MissionState:
+    """Everything the controller keeps besides the ``missions.*`` columns."""
+
+    spec: MissionsSpec
+    fleet: int  # index of the mission fleet in scenario.fleets
+    actype: int
+    slot: int  # guidance plugin instance of the mission fleet
+    priority: int
+    transponder: bool
+    envelope: dict[str, float]  # the mission aircraft type's envelope columns
+    phase_base: int  # sim.phase_names index of STAGES[0]
+    base_names: list[str]
+    base_xyz: np.ndarray  # (B, 3) pad positions [m]
+    recv_names: list[str]
+    recv_xyz: np.ndarray  # (R, 3)
+    ac_base: np.ndarray  # (A,) base of each aircraft
+    ac_busy: np.ndarray  # (A,) bool
+    # per mission (M,)
+    t_dispatch: np.ndarray
+    site: np.ndarray  # (M, 2) [m]
+    site_z: np.ndarray  # (M,) pad height at the site (ground) [m]
+    hospital: np.ndarray  # receiving hospital (index into recv_*)
+    status: np.ndarray  # int8 STATUS code
+    aircraft: np.ndarray  # -1 until assigned
+    base: np.ndarray
+    eid: np.ndarray
+    times: dict[str, np.ndarray]  # t_assigned_s, t_liftoff_s, ... (NaN until it happens)
+    avoid_s: np.ndarray  # time in avoidance modes while airborne [s]
+    dist_to_scene_m: np.ndarray
+    nominal_to_scene_s: np.ndarray
+    # loops
+    loop_fleets: list[int]
+    loop_count: int = 0
+
+    @property
+    def n(self) -> int:
+        return self.t_dispatch.size
+
+
+TIMES = ("t_assigned_s", "t_liftoff_s", "t_on_scene_s", "t_leave_scene_s", "t_at_hospital_s",
+         "t_leave_hospital_s", "t_end_s")  # fmt: skip
+
+
+def _fleet_index(scn, name: str, what: str) -> int:
+    names = [f.name for f in scn.fleets]
+    if name not in names:
+        raise ConfigError(f"{what}: fleet {name!r} is not in fleets ({', '.join(names)})")
+    fi = names.index(name)
+    f = scn.fleets[fi]
+    if f.count != 0:
+        raise ConfigError(f"{what}: fleet {name!r} must have count: 0 (the missions spawn it)")
+    if f.replace_on_arrival:
+        raise ConfigError(f"{what}: fleet {name!r} must have replace_on_arrival: false")
+    if len(f.shares()) != 1:
+        raise ConfigError(f"{what}: fleet {name!r} must use a single guidance plugin")
+    return fi
+
+
+def _pads(city, names: list[str], what: str) -> np.ndarray:
+    known = list(city.helipad_names)
+    idx = []
+    for nm in names:
+        if nm not in known:
+            raise ConfigError(f"{what}: helipad {nm!r} is not in the city ({', '.join(known)})")
+        idx.append(known.index(nm))
+    return city.helipads[np.asarray(idx, np.int64)].reshape(-1, 3)
+
+
+def setup(world, sim) -> None:
+    """Check cross references, add the ``missions.*`` columns, draw the dispatches."""
+    spec: MissionsSpec = sim.resolved.missions
+    scn = sim.scenario
+    fi = _fleet_index(scn, spec.fleet, "missions.fleet")
+    fleet = scn.fleets[fi]
+    ti = list(scn.aircraft_types).index(fleet.aircraft)
+    slot = sum(len(f.shares()) for f in scn.fleets[:fi])
+    tx = bool(sim.types.coop_tx[ti] if fleet.transponder is None else fleet.transponder)
+    env = {c: float(v[ti]) for c, v in sim.types.envelope.items()}
+    city = sim.city
+    base_names = [b.helipad for b in spec.bases]
+    base_xyz = _pads(city, base_names, "missions.bases")
+    recv_names = list(spec.receiving) if spec.receiving is not None else list(city.helipad_names)
+    if not recv_names:
+        raise ConfigError("missions.receiving: the city has no helipads; add some")
+    recv_xyz = _pads(city, recv_names, "missions.receiving")
+    ac_base = np.repeat(np.arange(len(spec.bases)), [b.aircraft for b in spec.bases])
+    loop_fleets = [_fleet_index(scn, lp.fleet, f"missions.loops.{i}.fleet")
+                   for i, lp in enumerate(spec.loops)]  # fmt: skip
+
+    seed = scn.run.seed
+    t_end = spec.dispatch_until_s or scn.run.duration_s
+    t_p = poisson_times(rng_stream(seed, "missions", "dispatch"), spec.dispatch_rate_per_h, t_end)
+    pts, p = site_pool(city, spec.incidents, rng_stream(seed, "missions", "site_pool"))
+    s_p = draw_sites(rng_stream(seed, "missions", "sites"), pts, p, t_p.size)
+    t_x = np.array([d.t_s for d in spec.dispatches], float)
+    s_x = np.array([d.site_m for d in spec.dispatches], float).reshape(-1, 2)
+    t_all = np.concatenate([t_x, t_p])
+    order = np.argsort(t_all, kind="stable")
+    t_d, site = t_all[order], np.concatenate([s_x, s_p])[order]
+    m = t_d.size
+    d2 = ((site[:, None, :] - recv_xyz[None, :, :2]) ** 2).sum(-1)
+    hospital = np.argmin(d2, axis=1) if m else np.zeros(0, np.int64)
+    site_z = np.full(m, city.ground_z_m)
+    sim.missions = MissionState(
+        spec=spec, fleet=fi, actype=ti, slot=slot, priority=int(fleet.priority), transponder=tx,
+        envelope=env, phase_base=len(sim.phase_names), base_names=base_names, base_xyz=base_xyz,
+        recv_names=recv_names, recv_xyz=recv_xyz, ac_base=ac_base,
+        ac_busy=np.zeros(ac_base.size, bool), t_dispatch=t_d, site=site, site_z=site_z,
+        hospital=hospital, status=np.zeros(m, np.int8), aircraft=np.full(m, -1, np.int64),
+        base=np.full(m, -1, np.int64), eid=np.full(m, -1, np.int64),
+        times={k: np.full(m, np.nan) for k in TIMES}, avoid_s=np.zeros(m),
+        dist_to_scene_m=np.full(m, np.nan), nominal_to_scene_s=np.full(m, np.nan),
+        loop_fleets=loop_fleets,
+    )  # fmt: skip
+    sim.phase_names.extend(STAGES)
+    world.fleet.add_columns("missions", COLUMNS)
+
+
+# ---------------------------------------------------------------------------- spawning
+
+
+def _init(sim, ms: MissionState, n: int, t: float, fleet: int, actype: int, slot: int,
+          priority: int, tx: bool, env: dict[str, float], pos, vel, heading, wp, nwp, idx, length,
+          v_cruise: float) -> dict:  # fmt: skip
+    """Spawn columns of managed agents (the same columns as ``traffic.spawn_flights``)."""
+    return {
+        "kinematics.pos": pos, "kinematics.vel": vel, "kinematics.heading": heading,
+        "route.wp": wp, "route.idx": idx, "route.n": nwp, "route.length": length,
+        "route.v_cruise": np.full(n, v_cruise),
+        "agent.fleet": np.full(n, fleet), "agent.actype": np.full(n, actype),
+        "agent.slot": np.full(n, slot), "agent.priority": np.full(n, priority),
+        "agent.cooperative": np.full(n, tx), "agent.t_spawn": np.full(n, t),
+        "agent.managed": np.ones(n, bool),
+        **{f"envelope.{c}": np.full(n, v) for c, v in env.items()},
+    }  # fmt: skip
+
+
+def _assign(ms: MissionState, t: float) -> None:
+    """Give due dispatches (FIFO) the nearest free aircraft; O(dispatches this step)."""
+    due = np.flatnonzero((ms.status == PENDING) & (ms.t_dispatch <= t))
+    for m in due:  # dispatches, not agents
+        free = np.flatnonzero(~ms.ac_busy)
+        if free.size == 0:
+            return
+        d = np.linalg.norm(ms.base_xyz[ms.ac_base[free], :2] - ms.site[m], axis=1)
+        a = free[np.argmin(d)]
+        ms.ac_busy[a] = True
+        ms.aircraft[m], ms.base[m], ms.status[m] = a, ms.ac_base[a], ASSIGNED
+        ms.times["t_assigned_s"][m] = t
+
+
+@system(Phase.SPAWN, after=("spawn_flights",), reads={"Missions", "City"},
+        writes={"Commands", "Missions", "Events"})  # fmt: skip
+def dispatch_missions(world) -> None:
+    """Assign dispatches to aircraft; spawn the ones whose lift-off delay is over; loops at t=0."""
+    from airspace.systems.sim import Sim
+
+    sim: Sim = world.resources[Sim]
+    ms: MissionState = sim.missions
+    spec = ms.spec
+    t = world.clock.t_s
+    if world.clock.step == 0 and spec.loops:
+        _spawn_loops(world, sim, ms)
+    new = np.flatnonzero((ms.status == PENDING) & (ms.t_dispatch <= t)
+                         & ~(ms.t_dispatch <= t - world.clock.dt_s))  # fmt: skip
+    if new.size:
+        sim.events.add(t, "mission_dispatch", np.full(new.size, -1),
+                       pos=np.column_stack([ms.site[new], ms.site_z[new]]))  # fmt: skip
+    _assign(ms, t)
+    go = np.flatnonzero((ms.status == ASSIGNED)
+                        & (ms.times["t_assigned_s"] + spec.liftoff_delay_s <= t + 1e-9))  # fmt: skip
+    if go.size == 0:
+        return
+    n = go.size
+    o = ms.base_xyz[ms.base[go]]
+    o_z = o[:, 2] + spec.pad_clearance_m
+    wp, length, z_c = plan_legs(sim.city, spec, o[:, :2], o[:, 2], ms.site[go], ms.site_z[go])
+    dh = np.linalg.norm(ms.site[go] - o[:, :2], axis=1)
+    ms.dist_to_scene_m[go] = dh
+    ms.nominal_to_scene_s[go] = nominal_leg_s(dh, o_z, z_c, ms.site_z[go] + spec.pad_clearance_m,
+                                              ms.envelope, sim.scenario.course_keeping,
+                                              spec.cruise_speed_mps)  # fmt: skip
+    leg = ms.site[go] - o[:, :2]
+    init = _init(sim, ms, n, t, ms.fleet, ms.actype, ms.slot, ms.priority, ms.transponder,
+                 ms.envelope, np.column_stack([o[:, :2], o_z]), np.zeros((n, 3)),
+                 np.arctan2(leg[:, 1], leg[:, 0]), wp, np.full(n, 3, np.int16),
+                 np.zeros(n, np.int16), length, spec.cruise_speed_mps)  # fmt: skip
+    init.update({"missions.mission": go, "missions.stage": np.full(n, LIFTOFF, np.int8),
+                 "missions.z_origin": o[:, 2], "agent.demand_slot": ms.aircraft[go],
+                 "agent.flight": go})  # fmt: skip
+    world.commands.spawn(n, init)
+    ms.status[go] = AIRBORNE
+    ms.times["t_liftoff_s"][go] = t
+    sim.stats["departures"] = sim.stats.get("departures", 0) + n
+
+
+def _spawn_loops(world, sim, ms: MissionState) -> None:
+    """All loop agents at t = 0, airborne on their loops (one batch per loop spec)."""
+    scn = sim.scenario
+    city = sim.city
+    lo, hi = city.bounds[0, :2], city.bounds[1, :2]
+    for li, (lp, fi) in enumerate(zip(ms.spec.loops, ms.loop_fleets, strict=True)):  # specs
+        n = lp.count
+        if n == 0:
+            continue
+        rng = rng_stream(scn.run.seed, "missions", "loops", li)
+        r = rng.uniform(lp.radius_min_m, lp.radius_max_m, n)
+        c = rng.uniform(lo + r[:, None], np.maximum(hi - r[:, None], lo + r[:, None] + 1.0))
+        phi0 = rng.uniform(0, 2 * np.pi, n)
+        sense = np.where(rng.uniform(size=n) < 0.5, 1.0, -1.0)
+        z = rng.uniform(lp.alt_min_m, lp.alt_max_m, n)
+        ang = phi0[:, None] + sense[:, None] * (2 * np.pi / ROUTE_K) * np.arange(ROUTE_K)
+        pts = c[:, None, :] + r[:, None, None] * np.stack([np.cos(ang), np.sin(ang)], axis=2)
+        a_xy = pts.reshape(-1, 2)
+        b_xy = np.roll(pts, -1, axis=1).reshape(-1, 2)
+        top = city.max_height_along(a_xy, b_xy, radius_m=60.0).reshape(n, ROUTE_K).max(axis=1)
+        z = np.minimum(np.maximum(z, top + lp.rooftop_clearance_m), city.bounds[1, 2])
+        wp = np.zeros((n, ROUTE_K, 4))
+        wp[:, :, :2], wp[:, :, 2], wp[:, :, 3] = pts, z[:, None], lp.speed_mps
+        chord = pts[:, 1] - pts[:, 0]
+        heading = np.arctan2(chord[:, 1], chord[:, 0])
+        pos = np.column_stack([0.5 * (pts[:, 0] + pts[:, 1]), z])
+        vel = lp.speed_mps * np.column_stack([np.cos(heading), np.sin(heading), np.zeros(n)])
+        fleet = scn.fleets[fi]
+        ti = list(scn.aircraft_types).index(fleet.aircraft)
+        slot = sum(len(f.shares()) for f in scn.fleets[:fi])
+        tx = bool(sim.types.coop_tx[ti] if fleet.transponder is None else fleet.transponder)
+        env = {k: float(v[ti]) for k, v in sim.types.envelope.items()}
+        length = np.full(n, float(np.linalg.norm(chord, axis=1).mean()) * ROUTE_K)
+        init = _init(sim, ms, n, 0.0, fi, ti, slot, int(fleet.priority), tx, env, pos, vel,
+                     heading, wp, np.full(n, ROUTE_K, np.int16), np.ones(n, np.int16), length,
+                     lp.speed_mps)  # fmt: skip
+        init.update({"missions.loop": ms.loop_count + np.arange(n),
+                     "missions.stage": np.full(n, LOOP, np.int8),
+                     "agent.demand_slot": np.arange(n)})  # fmt: skip
+        world.commands.spawn(n, init)
+        ms.loop_count += n
+        sim.stats["departures"] = sim.stats.get("departures", 0) + n
+
+
+# ---------------------------------------------------------------------------- per step
+
+
+#: Approach controller gains: position -> velocity [1/s], velocity -> acceleration [1/s].
+K_POS_PER_S, K_VEL_PER_S = 0.25, 0.5
+APPROACH_RADIUS_M = 600.0  # inside this horizontal distance of its pad a helicopter lands
+
+
+@system(Phase.DECIDE, after=("run_guidance",),
+        reads={"missions.stage", "control.acc_ck", "kinematics.*", "route.*", "envelope.*",
+               "agent.*"},
+        writes={"control.acc_cmd", "agent.mode"})  # fmt: skip
+def approach_and_park(world) -> None:
+    """Precision approach and pad hold of managed helicopters.
+
+    The engine's course keeping turns with ``a_y = V k_psi (psi_R - psi)``, which cannot move a
+    hovering aircraft sideways, so a hover point it overshoots is never reached. Mission
+    helicopters inside ``APPROACH_RADIUS_M`` of the end of their leg (current waypoint past the
+    climb) and in course mode (their plugin is not avoiding) instead fly a damped position loop
+    to the pad, ``v_des = e_hat min(v_cruise, sqrt(2 a_b d), K_POS d)``,
+    ``a = K_VEL (v_des - v)`` (``a_b`` the braking of course keeping), rotated into body axes;
+    the vertical command stays course keeping. Landed helicopters (on scene, at the hospital)
+    always hold their pad this way and are kept in course mode: guidance cannot move them.
+    """
+    from airspace.systems.sim import Sim
+
+    f = world.fleet
+    if f.n == 0:
+        return
+    st = f.column("missions.stage")
+    a = f.view(Agent)
+    ground = (st == ON_SCENE) | (st == AT_HOSPITAL)
+    rows = np.flatnonzero(a.managed & (f.column("missions.mission") >= 0))
+    if rows.size == 0:
+        return
+    k, r, c = f.view(Kinematics), f.view(Route), f.view(Control)
+    last = r.wp[rows, r.n[rows].astype(np.int64) - 1]
+    e = last[:, :2] - k.pos[rows, :2]
+    d = np.hypot(e[:, 0], e[:, 1])
+    sim = world.resources[Sim]
+    mode_course = sim.mode_is_course[a.mode[rows]]
+    use = ground[rows] | ((r.idx[rows] >= 1) & (d < APPROACH_RADIUS_M) & mode_course)
+    rows, e, d = rows[use], e[use], d[use]
+    if rows.size == 0:
+        return
+    acc_max = f.column("envelope.accel_max")[rows]
+    a_b = sim.scenario.course_keeping.decel_fraction * acc_max
+    speed = np.minimum.reduce([r.v_cruise[rows], np.sqrt(2 * a_b * d), K_POS_PER_S * d])
+    u = e / np.maximum(d, 1e-9)[:, None]
+    aw = K_VEL_PER_S * (u * speed[:, None] - k.vel[rows, :2])
+    h = k.heading[rows]
+    ch, sh = np.cos(h), np.sin(h)
+    c.acc_cmd[rows, 0] = aw[:, 0] * ch + aw[:, 1] * sh
+    c.acc_cmd[rows, 1] = -aw[:, 0] * sh + aw[:, 1] * ch
+    c.acc_cmd[rows, 2] = c.acc_ck[rows, 2]
+    g = rows[ground[rows]]
+    a.mode[g] = 0
+
+
+def _park(r, rows: np.ndarray) -> None:
+    """Replace the route of ``rows`` by one hover point: their landing point."""
+    land = r.wp[rows, r.n[rows].astype(np.int64) - 1].copy()
+    r.wp[rows] = 0.0
+    r.wp[rows, 0] = land
+    r.n[rows] = 1
+    r.idx[rows] = 0
+
+
+def _new_leg(sim, ms, world, rows, mission, o_xyz, d_xy, d_z, stage) -> None:
+    """Start the next leg of ``rows``: route from the pad they stand on to ``d``."""
+    f = world.fleet
+    r, a = f.view(Route), f.view(Agent)
+    spec = ms.spec
+    wp, length, _ = plan_legs(sim.city, spec, o_xyz[:, :2], o_xyz[:, 2], d_xy, d_z)
+    r.wp[rows], r.n[rows], r.idx[rows] = wp, 3, 0
+    r.length[rows] += length
+    f.column("missions.stage")[rows] = stage
+    f.column("missions.z_origin")[rows] = o_xyz[:, 2]
+    f.column("missions.avoid_mark")[rows] = a.t_avoid[rows]
+
+
+@system(Phase.INTEGRATE, after=("update_phase",),
+        reads={"kinematics.*", "agent.*", "route.*", "missions.*", "Missions"},
+        writes={"route.*", "agent.phase", "agent.arrived", "missions.*", "Missions", "Commands",
+                "Events", "Demand"})  # fmt: skip
+def mission_step(world) -> None:
+    """Stage of every managed row; leg ends, ground timers and the next legs; loop wrap-around."""
+    from airspace.systems import traffic
+    from airspace.systems.sim import Sim
+
+    sim: Sim = world.resources[Sim]
+    ms: MissionState = sim.missions
+    f = world.fleet
+    if f.n == 0:
+        return
+    spec = ms.spec
+    t = world.clock.t_s + world.clock.dt_s  # the state now held is that of t + dt
+    k, r, a = f.view(Kinematics), f.view(Route), f.view(Agent)
+    mis = f.column("missions.mission")
+    st = f.column("missions.stage")
+    until = f.column("missions.t_until")
+    rows = np.flatnonzero(mis >= 0)
+    if rows.size:
+        m = mis[rows]
+        ms.eid[m] = f.eid[rows]
+        s = st[rows]
+        # collided: the engine removes them; the mission is lost, its aircraft stays busy
+        lost = a.collided[rows]
+        if lost.any():
+            ms.status[m[lost]] = LOST
+            ms.times["t_end_s"][m[lost]] = t
+            ms.avoid_s[m[lost]] += a.t_avoid[rows[lost]] - f.column("missions.avoid_mark")[rows[lost]]
+        ok = ~lost
+        out = ok & (s <= DESCENT)
+        if out.any():  # phases of the outbound leg from the route position
+            ro = rows[out]
+            idx = r.idx[ro]
+            low = k.pos[ro, 2] < f.column("missions.z_origin")[ro] + spec.liftoff_height_m
+            st[ro] = np.where(idx == 0, np.where(low, LIFTOFF, CLIMB),
+                              np.where(idx == 1, CRUISE, DESCENT))  # fmt: skip
+        done = ok & a.leg_done[rows]
+        landed = rows[done & (s <= DESCENT)]
+        at_hosp = rows[done & (s == TO_HOSPITAL)]
+        home = rows[done & (s == RETURN)]
+        for grp, stage, dur, key in ((landed, ON_SCENE, spec.on_scene_s, "t_on_scene_s"),
+                                     (at_hosp, AT_HOSPITAL, spec.handover_s, "t_at_hospital_s")):
+            if grp.size:
+                mm = mis[grp]
+                ms.times[key][mm] = t
+                ms.avoid_s[mm] += a.t_avoid[grp] - f.column("missions.avoid_mark")[grp]
+                st[grp] = stage
+                until[grp] = t + dur
+                _park(r, grp)
+                sim.events.add(t, "mission_" + STAGES[stage][3:], f.eid[grp], pos=k.pos[grp])
+        # ground timers
+        s = st[rows]
+        leave_scene = rows[ok & (s == ON_SCENE) & (until[rows] <= t + 1e-9)]
+        if leave_scene.size:
+            mm = mis[leave_scene]
+            ms.times["t_leave_scene_s"][mm] = t
+            o = np.column_stack([ms.site[mm], ms.site_z[mm]])
+            h = ms.recv_xyz[ms.hospital[mm]]
+            _new_leg(sim, ms, world, leave_scene, mm, o, h[:, :2], h[:, 2], TO_HOSPITAL)
+        leave_hosp = rows[ok & (s == AT_HOSPITAL) & (until[rows] <= t + 1e-9)]
+        end = [home]
+        if leave_hosp.size:
+            mm = mis[leave_hosp]
+            ms.times["t_leave_hospital_s"][mm] = t
+            same = np.all(ms.recv_xyz[ms.hospital[mm]] == ms.base_xyz[ms.base[mm]], axis=1)
+            end.append(leave_hosp[same])
+            go = leave_hosp[~same]
+            if go.size:
+                mg = mis[go]
+                b = ms.base_xyz[ms.base[mg]]
+                _new_leg(sim, ms, world, go, mg, ms.recv_xyz[ms.hospital[mg]], b[:, :2], b[:, 2],
+                         RETURN)  # fmt: skip
+        fin = np.concatenate(end)
+        if fin.size:
+            mm = mis[fin]
+            ms.times["t_end_s"][mm] = t
+            home_m = mis[home]
+            ms.avoid_s[home_m] += a.t_avoid[home] - f.column("missions.avoid_mark")[home]
+            ms.status[mm] = DONE
+            ms.ac_busy[ms.aircraft[mm]] = False
+            a.arrived[fin] = True
+            sim.events.add(t, "mission_end", f.eid[fin], pos=k.pos[fin])
+            traffic.end_flights(world, sim, fin)
+        live = rows[ok]
+        a.phase[live] = ms.phase_base + st[live]
+    lrows = np.flatnonzero(f.column("missions.loop") >= 0)
+    if lrows.size:  # keep the target off the last waypoint: no braking, the loop never ends
+        wrap = lrows[r.idx[lrows] >= 3]
+        if wrap.size:
+            shift = r.idx[wrap].astype(np.int64) - 1
+            j = (np.arange(ROUTE_K)[None, :] + shift[:, None]) % ROUTE_K
+            r.wp[wrap] = r.wp[wrap[:, None], j]
+            r.idx[wrap] = 1
+        a.phase[lrows] = ms.phase_base + LOOP

@@ -1,0 +1,136 @@
+"""The ``missions:`` section of a scenario: Doctor-heli (HEMS) missions and loop traffic.
+
+Validated in stage 2 of :func:`airspace.config.schema.load`. Cross references (fleet names,
+helipad names) are checked when the World is built (:func:`airspace.missions.setup`), because
+helipads exist only once the city is. Defaults follow ``shared/research/tcas.md`` section 4:
+airborne about 5 min after the call, about 300 m above ground, 200-250 km/h, 15 min on scene.
+
+Example::
+
+    fleets:
+      - {name: doctor_heli, count: 0, aircraft: bk117, guidance: mvp, priority: 10}
+    missions:
+      fleet: doctor_heli
+      bases: [{helipad: Hospital A helipad, aircraft: 1}]
+      dispatch_rate_per_h: 2.0
+      incidents: {distribution: density, hotspots: [{center_m: [0, 0], sigma_m: 800}]}
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    NonNegativeFloat,
+    NonNegativeInt,
+    PositiveFloat,
+    PositiveInt,
+    model_validator,
+)
+
+
+class _Frozen(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class Hotspot(_Frozen):
+    """One Gaussian component of the incident density layer (city frame)."""
+
+    center_m: tuple[float, float]
+    sigma_m: PositiveFloat = 800.0
+    weight: PositiveFloat = 1.0
+
+
+class Incidents(_Frozen):
+    """Where incidents happen: uniform over the free ground, or weighted by a density layer.
+
+    ``density`` is a Gaussian mixture of ``hotspots`` plus a uniform share ``uniform_weight``
+    (relative to the sum of hotspot weights). Sites are drawn from ``candidates`` free ground
+    points at least ``margin_m`` from any building (a landing site), once per run.
+    """
+
+    distribution: Literal["uniform", "density"] = "uniform"
+    hotspots: list[Hotspot] = []
+    uniform_weight: NonNegativeFloat = 0.0
+    margin_m: NonNegativeFloat = 20.0
+    edge_margin_m: NonNegativeFloat = 200.0  # keep sites this far inside the world extent
+    candidates: PositiveInt = 8192
+
+    @model_validator(mode="after")
+    def _layer(self) -> Incidents:
+        if self.distribution == "density" and not self.hotspots:
+            raise ValueError("distribution 'density' needs at least one hotspot")
+        return self
+
+
+class Base(_Frozen):
+    """A Doctor-heli base: a hospital helipad (by name) and its number of aircraft."""
+
+    helipad: str
+    aircraft: PositiveInt = 1
+
+
+class Dispatch(_Frozen):
+    """One scheduled dispatch (in addition to the Poisson ones)."""
+
+    t_s: NonNegativeFloat
+    site_m: tuple[float, float]
+
+
+class Loop(_Frozen):
+    """Background helicopters flying closed loops (sightseeing, news, police orbits).
+
+    ``count`` aircraft of fleet ``fleet`` (which must have ``count: 0`` in ``fleets``) fly
+    8-point polygons round a centre drawn uniformly over the city, radius and altitude uniform in
+    their ranges; the altitude is raised to ``rooftop_clearance_m`` above the highest rooftop
+    under the loop. They start airborne on their loop and fly it until the end of the run.
+    """
+
+    fleet: str
+    count: NonNegativeInt = 0
+    radius_min_m: PositiveFloat = 300.0
+    radius_max_m: PositiveFloat = 800.0
+    alt_min_m: NonNegativeFloat = 150.0
+    alt_max_m: PositiveFloat = 450.0
+    speed_mps: PositiveFloat = 40.0
+    rooftop_clearance_m: NonNegativeFloat = 60.0
+
+    @model_validator(mode="after")
+    def _ranges(self) -> Loop:
+        if self.radius_min_m > self.radius_max_m or self.alt_min_m > self.alt_max_m:
+            raise ValueError("min must not exceed max (radius_*_m, alt_*_m)")
+        return self
+
+
+class MissionsSpec(_Frozen):
+    """Doctor-heli missions: bases, Poisson dispatches, mission timing and flight profile.
+
+    A mission is dispatched at ``t_dispatch``; the nearest base with a free aircraft takes it
+    (FIFO queue when none is free), lifts off ``liftoff_delay_s`` later, climbs over its pad to
+    cruise, flies to the incident site, lands, stays ``on_scene_s``, flies the patient to the
+    nearest receiving hospital, hands over for ``handover_s`` and returns to its base (no
+    return leg when the receiving hospital is its base). The aircraft type, guidance plugin and
+    priority are those of fleet ``fleet`` (``count: 0``, one plugin).
+    """
+
+    fleet: str = "doctor_heli"
+    bases: list[Base] = Field(min_length=1)
+    receiving: list[str] | None = None  # receiving hospitals' helipads; None: every helipad
+    dispatch_rate_per_h: NonNegativeFloat = 2.0  # Poisson rate over the whole city
+    dispatch_until_s: PositiveFloat | None = None  # no Poisson dispatch after this (None: end)
+    dispatches: list[Dispatch] = []
+    incidents: Incidents = Incidents()
+    liftoff_delay_s: NonNegativeFloat = 300.0  # call to lift-off (crew to the aircraft)
+    on_scene_s: NonNegativeFloat = 900.0
+    handover_s: NonNegativeFloat = 300.0  # at the receiving hospital
+    cruise_speed_mps: PositiveFloat = 60.0  # 216 km/h
+    cruise_agl_m: PositiveFloat = 300.0  # above ground ...
+    rooftop_clearance_m: NonNegativeFloat = 60.0  # ... and at least this above the rooftops
+    clearance_radius_m: NonNegativeFloat = 100.0  # corridor half-width for those rooftops
+    max_cruise_m: PositiveFloat | None = None  # cap on the cruise height (None: the ceiling)
+    liftoff_height_m: PositiveFloat = 30.0  # above the pad: lift-off phase, then climb
+    pad_clearance_m: NonNegativeFloat = 1.0  # skid height of a landed aircraft above the pad
+    loops: list[Loop] = []
