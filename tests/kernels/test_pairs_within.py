@@ -105,3 +105,19 @@ def test_sparse_huge_extent_caps_the_grid_and_stays_exact():
         assert len(bi) >= 50
         np.testing.assert_array_equal(i, bi)
         np.testing.assert_array_equal(j, bj)
+
+
+def test_out_buffers_are_reused_when_large_enough_and_regrown_when_not():
+    pos = np.random.default_rng(7).uniform(0, 3000, (500, 3))
+    want = pairs_within(pos, 300.0)
+    big = (np.empty(len(want[0]) + 5, np.int64), np.empty(len(want[0]) + 5, np.int64))
+    got = pairs_within(pos, 300.0, out=big)
+    assert np.shares_memory(got[0], big[0])
+    assert np.shares_memory(got[1], big[1])
+    small = (np.empty(3, np.int64), np.empty(3, np.int64))
+    regrown = pairs_within(pos, 300.0, out=small)
+    for g, r, w in zip(got, regrown, want, strict=True):
+        np.testing.assert_array_equal(g, w)
+        np.testing.assert_array_equal(r, w)
+    with pytest.raises(ValueError, match="out must be"):
+        pairs_within(pos, 300.0, out=(np.empty(9), np.empty(9)))
