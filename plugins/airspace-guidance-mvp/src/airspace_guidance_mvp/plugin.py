@@ -83,15 +83,17 @@ class Mvp:
     class Params(BaseModel):
         """Parameters of :class:`Mvp`; defaults sized for helicopters in a city.
 
-        The protected zone defaults to the NMAC cylinder (500 ft x +-100 ft, rounded to 150 m x
-        +-30 m), a look-ahead of 60 s (twice the head-on time at 2 x 70 m/s from 4 km) and BlueSky's
-        resolution factor 1.05.
+        The protected zone defaults to the engine's default loss-of-separation cylinder (300 m x
+        +-60 m, about twice the NMAC cylinder of 500 ft x +-100 ft: MVP puts the CPA on the zone
+        edge, so a zone equal to the NMAC cylinder would graze it), a look-ahead of 60 s (the
+        engine's; a head-on at 2 x 70 m/s closes 8.4 km in that time) and BlueSky's resolution
+        factor 1.05. Set ``r_h_m`` / ``h_half_m`` to the scenario's ``separation`` if it differs.
         """
 
         model_config = ConfigDict(frozen=True, extra="forbid")
 
-        r_h_m: float = Field(150.0, gt=0.0, description="protected-zone radius [m]")
-        h_half_m: float = Field(30.0, gt=0.0, description="protected-zone half height [m]")
+        r_h_m: float = Field(300.0, gt=0.0, description="protected-zone radius [m]")
+        h_half_m: float = Field(60.0, gt=0.0, description="protected-zone half height [m]")
         lookahead_s: float = Field(60.0, gt=0.0, description="conflict look-ahead [s]")
         resolution_factor: float = Field(
             1.05, ge=1.0, description="zone enlargement for the resolution (BlueSky RFACH/RFACV)"
