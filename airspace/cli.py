@@ -189,6 +189,60 @@ def list_plugins(
 
 
 @app.command()
+def compare(
+    world: Annotated[Path, typer.Argument(help="Scenario YAML (city + traffic).")],
+    guidance: Annotated[str, typer.Option("--guidance", "-g", help="Comma-separated plugins, "
+                        "e.g. iafb,avoidance,tcas,mvp,none.")] = "none",
+    agents: Annotated[int | None, typer.Option("--agents", "-n", min=0)] = None,
+    seeds: Annotated[int, typer.Option("--seeds", "-k", min=1, help="Seeds per plugin.")] = 3,
+    duration: Annotated[float | None, typer.Option("--duration", min=0.0)] = None,
+    out: Annotated[Path | None, typer.Option("--out", "-o", help="Folder "
+                   "[default: results/compare-<world>].")] = None,
+    workers: Annotated[int | None, typer.Option("--workers", "-j", min=1,
+                       help="Worker processes [default: CPU count].")] = None,
+    overrides: Overrides = None,
+    json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
+) -> None:
+    """Run every plugin on the same traffic and seeds; report metrics with 95 % CIs.
+
+    Writes comparison.parquet (one row per run), summary.parquet, report.md and PNG plots.
+    A rerun skips the runs that are already complete.
+    """
+    from airspace import compare as cmp
+
+    names = [g.strip() for g in guidance.split(",") if g.strip()]
+    out_dir = out or Path("results") / f"compare-{world.stem}"
+    done = []
+
+    def progress(job) -> None:
+        done.append(job)
+        if not json_out:
+            typer.echo(f"  done {job.guidance} seed {job.seed}", err=True)
+
+    with user_errors():
+        res = cmp.compare(world, names, seeds=seeds, agents=agents, duration_s=duration,
+                          out=out_dir, workers=workers or cmp.default_workers(),
+                          overrides=list(overrides or []), progress=progress)  # fmt: skip
+    if json_out:
+        typer.echo(json.dumps(res, default=float))
+        return
+    from rich.table import Table
+
+    t = Table(title=f"airspace compare: {world.name} ({seeds} seeds; mean [95 % CI])")
+    t.add_column("metric")
+    for g in names:
+        t.add_column(g, justify="right")
+    for m, (title, unit, _) in cmp.METRICS.items():
+        row = []
+        for g in names:
+            r = next(x for x in res["summary"] if x["guidance"] == g and x["metric"] == m)
+            row.append(f"{cmp._fmt(r['mean'])} [{cmp._fmt(r['ci_low'])}, {cmp._fmt(r['ci_high'])}]")
+        t.add_row(f"{title}{f' [{unit}]' if unit else ''}", *row)
+    _stderr().print(t)
+    typer.echo(str(out_dir / "report.md"))
+
+
+@app.command()
 def schema() -> None:
     """Print the JSON Schema of scenario files (for editor completion)."""
     from airspace.config.schema import Scenario
