@@ -2,8 +2,8 @@
 
 Cell ``(j, i)`` holds the highest z of every triangle whose ground projection touches the closed
 cell (exact 2-D separating-axis test), so the grid never under-estimates a rooftop. A query
-visits exactly the cells within ``radius`` of the segment (row by row: per row those cells are
-contiguous, and both ends are trimmed with an exact rectangle-segment distance), so
+visits exactly the cells within ``radius`` of the segment (row by row: the capsule meets each
+row's strip in one x-interval, found in closed form), so
 ``max_along`` is an upper bound of the exact corridor maximum that exceeds it only by buildings
 within ``radius + cell * sqrt(2)`` of the segment.
 Kernels are pure: arrays in, preallocated arrays out, no exceptions on data.
@@ -72,90 +72,58 @@ def _raster_max(tri, zmax, x0, y0, cell, out):  # pragma: no cover - compiled
                     out[j, i] = z
 
 
-@nb.njit(cache=True, inline="always")
-def _point_seg_d2(px, py, ax, ay, dx, dy, len2):  # pragma: no cover - compiled
-    t = 0.0
-    if len2 > 0.0:
-        t = min(max(((px - ax) * dx + (py - ay) * dy) / len2, 0.0), 1.0)
-    ex = ax + t * dx - px
-    ey = ay + t * dy - py
-    return ex * ex + ey * ey
-
-
-@nb.njit(cache=True)
-def _rect_seg_d2(rx0, ry0, rx1, ry1, ax, ay, dx, dy, len2):  # pragma: no cover - compiled
-    """Squared distance between an axis-aligned rectangle and a segment (0 if they meet)."""
-    # Liang-Barsky: does the segment enter the rectangle?
-    t0, t1 = 0.0, 1.0
-    inside = True
-    for p, q in ((-dx, ax - rx0), (dx, rx1 - ax), (-dy, ay - ry0), (dy, ry1 - ay)):
-        if p == 0.0:
-            if q < 0.0:
-                inside = False
-                break
-        else:
-            r = q / p
-            if p < 0.0:
-                t0 = max(t0, r)
-            else:
-                t1 = min(t1, r)
-            if t0 > t1:
-                inside = False
-                break
-    if inside:
-        return 0.0
-    best = np.inf
-    for cx, cy in ((rx0, ry0), (rx1, ry0), (rx1, ry1), (rx0, ry1)):
-        best = min(best, _point_seg_d2(cx, cy, ax, ay, dx, dy, len2))
-    for px, py in ((ax, ay), (ax + dx, ay + dy)):
-        ex = max(rx0 - px, 0.0, px - rx1)
-        ey = max(ry0 - py, 0.0, py - ry1)
-        best = min(best, ex * ex + ey * ey)
-    return best
-
-
 @nb.njit(cache=True)
 def _max_along(grid, x0, y0, cell, a, b, radius, floor_z, out):  # pragma: no cover - compiled
     ny, nx = grid.shape
     r = radius
-    lim = (r + 1e-9 * cell) ** 2
+    tol = 1e-9 * cell
+    ys = np.empty(6)
     for k in range(a.shape[0]):
         ax, ay = a[k, 0], a[k, 1]
         dx = b[k, 0] - ax
         dy = b[k, 1] - ay
-        len2 = dx * dx + dy * dy
+        length = np.sqrt(dx * dx + dy * dy)
+        # Where the capsule's edge is steepest in x: |y offset| = r |dx| / length.
+        u_star = r * abs(dx) / length if length > 0.0 else 0.0
         best = floor_z
-        j0 = max(int(np.floor((min(ay, ay + dy) - r - y0) / cell)), 0)
-        j1 = min(int(np.floor((max(ay, ay + dy) + r - y0) / cell)), ny - 1)
+        j0 = max(int(np.floor((min(ay, ay + dy) - r - tol - y0) / cell)), 0)
+        j1 = min(int(np.floor((max(ay, ay + dy) + r + tol - y0) / cell)), ny - 1)
         for j in range(j0, j1 + 1):
             sy0 = y0 + j * cell
             sy1 = sy0 + cell
-            # Part of the segment within r of this row of cells (in y).
-            if dy == 0.0:
-                if ay < sy0 - r or ay > sy1 + r:
+            # x-range of (capsule of radius r around the segment) within this row's strip:
+            # min / max over t of x(t) -+ sqrt(r^2 - dist_y(t)^2), convex / concave in t, so
+            # attained at a region boundary (segment ends, y = sy0, sy1, sy0 - r, sy1 + r) or
+            # at the stationary points y = sy1 + u*, sy0 - u*.
+            ys[0] = sy0
+            ys[1] = sy1
+            ys[2] = sy0 - r
+            ys[3] = sy1 + r
+            ys[4] = sy1 + u_star
+            ys[5] = sy0 - u_star
+            xl = np.inf
+            xr = -np.inf
+            for c in range(8):
+                if c == 6:
+                    t = 0.0
+                elif c == 7:
+                    t = 1.0
+                elif dy != 0.0:
+                    t = min(max((ys[c] - ay) / dy, 0.0), 1.0)
+                else:
                     continue
-                t0, t1 = 0.0, 1.0
-            else:
-                ta = (sy0 - r - ay) / dy
-                tb = (sy1 + r - ay) / dy
-                t0 = max(0.0, min(ta, tb))
-                t1 = min(1.0, max(ta, tb))
-                if t0 > t1:
+                px = ax + t * dx
+                py = ay + t * dy
+                dist = max(sy0 - py, 0.0, py - sy1)
+                if dist > r + tol:
                     continue
-            xa = ax + t0 * dx
-            xb = ax + t1 * dx
-            i0 = max(int(np.floor((min(xa, xb) - r - x0) / cell)), 0)
-            i1 = min(int(np.floor((max(xa, xb) + r - x0) / cell)), nx - 1)
-            # The row's cells within r of the segment are contiguous (capsule and strip are
-            # convex): trim both ends with the exact test, take the interior as is.
-            while i0 <= i1 and _rect_seg_d2(
-                x0 + i0 * cell, sy0, x0 + (i0 + 1) * cell, sy1, ax, ay, dx, dy, len2
-            ) > lim:
-                i0 += 1
-            while i1 >= i0 and _rect_seg_d2(
-                x0 + i1 * cell, sy0, x0 + (i1 + 1) * cell, sy1, ax, ay, dx, dy, len2
-            ) > lim:
-                i1 -= 1
+                w = np.sqrt(max(r * r - dist * dist, 0.0))
+                xl = min(xl, px - w)
+                xr = max(xr, px + w)
+            if xl > xr:
+                continue
+            i0 = max(int(np.floor((xl - tol - x0) / cell)), 0)
+            i1 = min(int(np.floor((xr + tol - x0) / cell)), nx - 1)
             for i in range(i0, i1 + 1):
                 if grid[j, i] > best:
                     best = grid[j, i]
