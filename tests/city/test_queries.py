@@ -136,3 +136,27 @@ def test_rotated_boxes_city_against_brute_force():
     assert np.count_nonzero(c.occluded(a3, b3) != cn.occluded(a3, b3)) <= 1
     fcl_d = c.clearance(a3, 2.0, method="fcl")
     np.testing.assert_allclose(c.clearance(a3, 2.0), fcl_d, atol=1e-4)
+
+
+def test_height_grid_kernel_visits_exactly_the_cells_within_radius():
+    """Against shapely distances from every cell to every segment, on a random grid."""
+    from airspace.city.grid import HeightGrid
+
+    rng = np.random.default_rng(30)
+    ny, nx, cell = 30, 40, 5.0
+    heights = rng.uniform(0, 100, (ny, nx))
+    g = HeightGrid(heights, -100.0, -75.0, cell, 0.0)
+    jj, ii = np.mgrid[0:ny, 0:nx]
+    cells = shapely.box(g.x0 + ii * cell, g.y0 + jj * cell, g.x0 + (ii + 1) * cell,
+                        g.y0 + (jj + 1) * cell).ravel()
+    a = rng.uniform(-120, 120, (150, 2))
+    b = a + rng.normal(0, 40, (150, 2))
+    b[:10] = a[:10]  # points
+    b[10:20, 1] = a[10:20, 1]  # horizontal
+    b[20:30, 0] = a[20:30, 0]  # vertical
+    geoms = shapely.linestrings(np.stack([a, b], axis=1))
+    geoms[:10] = shapely.points(a[:10])
+    dist = shapely.distance(geoms[:, None], cells[None, :])  # (150, cells)
+    for r in (0.0, 1.7, 12.3):
+        want = np.where(dist <= r, heights.ravel()[None, :], 0.0).max(axis=1)
+        np.testing.assert_array_equal(g.max_along(a, b, r), want)
