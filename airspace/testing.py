@@ -48,6 +48,7 @@ from airspace.guidance.protocol import (
 )
 
 __all__ = [
+    "BoxCity",
     "CheckReport",
     "GuidanceTimingWarning",
     "Trajectory",
@@ -664,10 +665,10 @@ def _compare(
     return diffs
 
 
-def _ctx(name: str, seed: int, dt_s: float) -> PluginContext:
+def _ctx(name: str, seed: int, dt_s: float, city: Any = None) -> PluginContext:
     return PluginContext(
         rng=np.random.default_rng(seed),
-        city=None,
+        city=city,
         log=logging.getLogger(f"airspace.testing.{name}"),
         dt_s=dt_s,
     )
@@ -977,6 +978,42 @@ def batch_from_states(
     return batch, _fresh_output(batch)
 
 
+class BoxCity:
+    """A minimal stand-in for ``airspace.city.City``: box buildings on flat ground at z = 0.
+
+    Implements the two height queries guidance plugins use, ``roof_height`` and
+    ``max_height_along``, by sampling (64 points per segment): good enough for tests, not for
+    runs.
+
+    Parameters
+    ----------
+    boxes : (b, 5) float64
+        ``x0, y0, x1, y1, height`` of each axis-aligned building [m].
+    """
+
+    def __init__(self, boxes: np.ndarray) -> None:
+        self.boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
+
+    def roof_height(self, xy: np.ndarray, radius_m: float = 0.0) -> np.ndarray:
+        """Highest rooftop within ``radius_m`` of each point (k, 2) -> (k,) [m]; 0 where none."""
+        q = np.asarray(xy, dtype=np.float64).reshape(-1, 1, 2)
+        b = self.boxes[None]
+        dx = np.maximum(np.maximum(b[..., 0] - q[..., 0], q[..., 0] - b[..., 2]), 0.0)
+        dy = np.maximum(np.maximum(b[..., 1] - q[..., 1], q[..., 1] - b[..., 3]), 0.0)
+        near = np.hypot(dx, dy) <= radius_m
+        return np.where(near, b[..., 4], 0.0).max(axis=1, initial=0.0)
+
+    def max_height_along(
+        self, a_xy: np.ndarray, b_xy: np.ndarray, radius_m: float = 0.0
+    ) -> np.ndarray:
+        """Highest rooftop within ``radius_m`` of each segment (k, 2), (k, 2) -> (k,) [m]."""
+        a = np.asarray(a_xy, dtype=np.float64).reshape(-1, 2)
+        b = np.asarray(b_xy, dtype=np.float64).reshape(-1, 2)
+        f = np.linspace(0.0, 1.0, 64)
+        pts = a[:, None, :] + (b - a)[:, None, :] * f[None, :, None]  # (k, 64, 2)
+        return self.roof_height(pts.reshape(-1, 2), radius_m).reshape(-1, 64).max(axis=1)
+
+
 @dataclass(frozen=True, slots=True)
 class Trajectory:
     """What :func:`simulate` recorded, one row per decision step k (before integrating it)."""
@@ -1002,6 +1039,7 @@ def simulate(
     az_max_mps2: float = 0.5 * 9.80665,
     steered: np.ndarray | None = None,
     unsteered_acc: Any = None,
+    city: Any = None,
     **batch_kwargs: Any,
 ) -> Trajectory:
     """Fly ``n`` point-mass aircraft, all steered by one instance of ``cls``, in closed loop.
@@ -1032,6 +1070,9 @@ def simulate(
     unsteered_acc : callable, optional
         ``f(t_s, pos, vel) -> (n, 3)`` body-axis command for the unsteered rows (only those rows
         are used); default zero: constant velocity.
+    city : object, optional
+        ``ctx.city`` for the plugin, e.g. a :class:`BoxCity`. It does not collide: check the
+        trajectory against it yourself.
     **batch_kwargs
         Passed to :func:`batch_from_states` every step (eid, target, priority, floor_m, ...);
         ``target`` defaults to 100 km straight ahead at the initial altitude, fixed.
@@ -1044,7 +1085,7 @@ def simulate(
     pos = np.array(pos, dtype=np.float64).reshape(-1, 3)
     vel = np.array(vel, dtype=np.float64).reshape(-1, 3)
     n = pos.shape[0]
-    inst = cls(p, _ctx(getattr(cls, "name", "plugin"), seed, dt_s))
+    inst = cls(p, _ctx(getattr(cls, "name", "plugin"), seed, dt_s, city))
     state = _state_arrays(cls.state_columns, n)
     heading = np.arctan2(vel[:, 1], vel[:, 0])
     intent = np.zeros(n, np.int16)

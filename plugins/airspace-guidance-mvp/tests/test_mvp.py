@@ -7,7 +7,7 @@ import pytest
 from airspace_guidance_mvp import Mvp, mvp_velocity_change
 
 from airspace.guidance.protocol import SOURCE_COOPERATIVE
-from airspace.testing import batch_from_states, check_guidance, simulate
+from airspace.testing import BoxCity, batch_from_states, check_guidance, simulate
 
 COURSE, RESOLVE, HOLD = (Mvp.modes.index(m) for m in ("course", "resolve", "hold"))
 R_H, H_HALF = Mvp.Params().r_h_m, Mvp.Params().h_half_m
@@ -101,9 +101,27 @@ def test_no_downward_resolution_near_rooftops():
     pos, vel = _head_on(z0=100.0, z1=105.0)
     traj = simulate(Mvp, {"horizontal": False}, pos=pos, vel=vel, duration_s=60.0, dt_s=0.5,
                     floor_m=np.array([70.0, 0.0]))  # fmt: skip
-    # Row 0 is below and would be pushed down, but only 30 m above the rooftops: it is not.
+    # Row 0 is below and would be pushed down, but it is only 30 m above the rooftops: it
+    # climbs to keep min_clearance_m (50 m) instead, and the pair still separates vertically.
     assert traj.pos[:, 0, 2].min() >= 100.0 - 1e-6
-    assert traj.pos[:, 1, 2].max() > 105.0 + H_HALF - 5.0  # the other climbs
+    assert traj.pos[-1, 0, 2] > 110.0
+    dh, dz = _separations(traj)
+    assert dz[dh.argmin()] >= H_HALF
+
+
+def test_resolution_climbs_over_buildings_on_the_new_path():
+    # Head-on at 120 m; 150 m blocks stand 100 m either side of the track around the CPA, where
+    # the horizontal resolution (both turn right, ~150 m) takes the aircraft. With the city the
+    # resolvers climb over them; without it they fly into them.
+    pos, vel = _head_on(z0=120.0, z1=120.0, gap=3000.0)
+    blocks = [[1200.0, -700.0, 1800.0, -100.0, 150.0], [1200.0, 100.0, 1800.0, 700.0, 150.0]]
+    tower = BoxCity(blocks)
+    for city, clears in ((None, False), (tower, True)):
+        traj = simulate(Mvp, {"vertical": False}, pos=pos, vel=vel, duration_s=60.0, dt_s=0.5,
+                        city=city)  # fmt: skip
+        roof = tower.roof_height(traj.pos[:, :, :2].reshape(-1, 2)).reshape(-1, 2)
+        inside = traj.pos[:, :, 2] < roof
+        assert inside.any() != clears
 
 
 def test_sources_filter():

@@ -20,16 +20,22 @@ term per track entry, summed per owner with ``np.add.at``:
    on an exact tie the lower eid climbs. ``t*`` is the time of horizontal CPA, or the entry time for
    vertical-only conflicts, at least ``tcpa_min_s``.
 3. **Sum** the velocity changes of all conflicts of an aircraft (the "voltage potential"
-   superposition), switch off the axes not enabled (``horizontal`` / ``vertical``), never push
-   down when ``z - floor_m < min_clearance_m``, then clip the target velocity ``v + dv`` into the
-   speed, climb and descent limits of the batch.
+   superposition), switch off the axes not enabled (``horizontal`` / ``vertical``), then clip the
+   target velocity ``v + dv`` into the speed, climb and descent limits of the batch.
 4. **Command**: ``a = dv / tau_response_s`` in the city frame, rotated into body axes
    (along-track, lateral-left, up); the engine clips it into the envelope.
 5. **Resume** (BlueSky's ``PastCPA``): the intruders of the conflicts being resolved are kept per
    agent in the state column ``reso_eids`` (at most :data:`MAX_RESO` of them, the most urgent
    first). While none of them is in conflict but one is not yet past its CPA (still closing, or
-   inside the zone), the agent holds its resolved velocity (mode ``"hold"``, zero body
-   acceleration); once all are past CPA it returns to course keeping, i.e. to its route.
+   inside the zone), the agent holds its resolved horizontal velocity (mode ``"hold"``, zero
+   body acceleration) and levels off at the altitude the resolution reached (a held vertical
+   rate would run away); once all are past CPA it returns to course keeping, i.e. to its route.
+6. **Rooftops** (not in BlueSky, which flies over flat ground): while resolving or holding, the
+   vertical rate is kept above ``(roof + min_clearance_m - z) / (obstacle_lookahead_s / 2)``,
+   where ``roof`` is ``floor_m`` and, when the plugin has a city (``ctx.city``), the highest
+   rooftop within ``obstacle_radius_m`` of the path ahead over ``obstacle_lookahead_s``
+   (``City.max_height_along``): resolutions never descend into buildings, and climb over those
+   the new path meets. This floor applies even with ``vertical=False``.
 
 Each aircraft resolves the full intrusion itself (as in BlueSky), so two MVP aircraft share the
 manoeuvre with margin: the cooperative superposition is what makes MVP robust.
@@ -104,15 +110,23 @@ class Mvp:
         tcpa_min_s: float = Field(1.0, gt=0.0, description="floor of the time left to CPA [s]")
         dcpa_min_m: float = Field(10.0, gt=0.0, description="below this miss: head-on rule [m]")
         min_clearance_m: float = Field(
-            50.0, ge=0.0, description="no downward resolution below this height over rooftops [m]"
+            50.0, ge=0.0, description="height kept above the rooftops ahead while steering [m]"
+        )
+        obstacle_lookahead_s: float = Field(
+            20.0, gt=0.0, description="rooftops along this much of the path ahead count [s]"
+        )
+        obstacle_radius_m: float = Field(
+            30.0, ge=0.0, description="half width of the corridor ahead searched for roofs [m]"
         )
         priority_rules: bool = Field(True, description="give way only to higher or equal priority")
         sources: int = Field(
             SOURCE_VISUAL | SOURCE_COOPERATIVE, ge=1, le=3, description="track sources used (bits)"
         )
 
-    def __init__(self, params: Params, ctx: PluginContext) -> None:
+    def __init__(self, params: Params, ctx: PluginContext | None) -> None:
         self.p = params
+        city = getattr(ctx, "city", None)
+        self._roof_along = getattr(city, "max_height_along", None)  # None: floor_m only
 
     def decide(self, batch: GuidanceBatch, out: GuidanceOutput) -> None:
         """Resolve, hold or resume for all m agents at once.
@@ -155,8 +169,6 @@ class Mvp:
             dv[:, :2] = 0.0
         if not p.vertical:
             dv[:, 2] = 0.0
-        low = batch.pos[:, 2] - batch.floor_m < p.min_clearance_m
-        dv[:, 2] = np.where(low, np.maximum(dv[:, 2], 0.0), dv[:, 2])
         v_t = batch.vel + dv
         speed = np.hypot(v_t[:, 0], v_t[:, 1])
         lim = np.clip(speed, batch.v_min, batch.v_max)
@@ -176,16 +188,43 @@ class Mvp:
         _remember(reso, active, det["t_cpa"], tr.eid, o)
 
         # ---- commands ------------------------------------------------------------------------
-        c, s = np.cos(batch.heading_rad), np.sin(batch.heading_rad)
-        body = np.column_stack(
-            [a_w[:, 0] * c + a_w[:, 1] * s, -a_w[:, 0] * s + a_w[:, 1] * c, a_w[:, 2]]
-        )
-        axes = np.array([p.horizontal, p.horizontal, p.vertical])
-        body[hold] = 0.0  # keep the resolved velocity until past CPA
-        steer = resolve | hold
-        cmd = np.where(axes[None, :], body, out.acc_cmd)
-        out.acc_cmd[steer] = cmd[steer]
+        steer = np.flatnonzero(resolve | hold)
+        if steer.size:
+            c, s = np.cos(batch.heading_rad[steer]), np.sin(batch.heading_rad[steer])
+            a_h = np.where(hold[steer, None], 0.0, a_w[steer, :2])  # hold: keep the velocity
+            if p.horizontal:
+                out.acc_cmd[steer, 0] = a_h[:, 0] * c + a_h[:, 1] * s
+                out.acc_cmd[steer, 1] = -a_h[:, 0] * s + a_h[:, 1] * c
+            # Vertical: the resolved rate, level at the resolved altitude while holding, and
+            # never below the rooftops ahead (on every axis setting: a safety floor).
+            vz = batch.vel[steer, 2]
+            vz_des = np.where(hold[steer], 0.0, v_t[steer, 2])
+            vz_floor = self._vz_floor(batch, steer, v_t[steer])
+            guard = vz_floor > vz_des
+            vz_des = np.clip(np.maximum(vz_des, vz_floor), -batch.descent_max[steer],
+                             batch.climb_max[steer])  # fmt: skip
+            a_z = (vz_des - vz) / p.tau_response_s
+            if p.vertical:
+                out.acc_cmd[steer, 2] = a_z
+            else:
+                out.acc_cmd[steer, 2] = np.where(guard, a_z, out.acc_cmd[steer, 2])
         out.mode[:] = np.where(resolve, RESOLVE, np.where(hold, HOLD, COURSE)).astype(np.int8)
+
+    def _vz_floor(self, batch: GuidanceBatch, rows: np.ndarray, v_path: np.ndarray) -> np.ndarray:
+        """Lowest vertical rate (k,) [m/s] that keeps ``min_clearance_m`` over the roofs ahead.
+
+        The roofs are ``floor_m`` and, with a city, the highest rooftop within
+        ``obstacle_radius_m`` of the path flown at ``v_path`` (k, 3) for ``obstacle_lookahead_s``;
+        the rate reaches the clearance height within half the look-ahead.
+        """
+        p = self.p
+        roof = batch.floor_m[rows]
+        if self._roof_along is not None:
+            a = batch.pos[rows, :2]
+            ahead = self._roof_along(a, a + v_path[:, :2] * p.obstacle_lookahead_s,
+                                     p.obstacle_radius_m)  # fmt: skip
+            roof = np.maximum(roof, ahead)
+        return (roof + p.min_clearance_m - batch.pos[rows, 2]) / (0.5 * p.obstacle_lookahead_s)
 
 
 def _detect(d: np.ndarray, vr: np.ndarray, r: float, h: float, lookahead: float) -> dict:
