@@ -248,9 +248,14 @@ class City:
 
     # ------------------------------------------------------------------ footprints
     def inside(self, points: F64) -> BOOL:
-        """Whether each point is inside (or on the surface of) a building.
+        """Whether each point is inside a building.
 
-        Extruded worlds: footprint index plus height test, exact. Mesh worlds: ray parity.
+        Walls and floors belong to the building, roofs do not: a point is inside when its xy is
+        in the closed footprint and ``base_m <= z < top``, so an aircraft resting on a rooftop
+        helipad is not inside. Extruded worlds: footprint index plus height test, exact. Mesh
+        worlds: parity of the crossings of a near-vertical ray upwards (a surface exactly at
+        the point does not count, which gives the same rule for roofs and floors; a point
+        exactly on a wall may go either way).
 
         Parameters
         ----------
@@ -267,7 +272,7 @@ class City:
             return out
         if self.extruded:
             pi, bi = self._tree.query(shapely.points(p[:, :2]), predicate="intersects")
-            ok = (p[pi, 2] >= self.base_m[bi]) & (p[pi, 2] <= self.heights_m[bi])
+            ok = (p[pi, 2] >= self.base_m[bi]) & (p[pi, 2] < self.heights_m[bi])
             out[pi[ok]] = True
             return out
         top = float(self.heights_m.max())

@@ -183,7 +183,7 @@ class NumpyRays:
             within = np.arange(total) - np.repeat(np.cumsum(c) - c, c)
             yield np.repeat(seg[s0:s1], c), first + within
 
-    def _hits(self, origins: F64, dirs: F64, tmax: F64, seg, tri):
+    def _hits(self, origins: F64, dirs: F64, tmax: F64, seg, tri, strict: bool = False):
         o, d = origins[seg], dirs[seg]
         e1, e2 = self._e1[tri], self._e2[tri]
         p = np.cross(d, e2)
@@ -195,7 +195,8 @@ class NumpyRays:
         q = np.cross(tv, e1)
         v = np.einsum("ij,ij->i", d, q) * inv
         t = np.einsum("ij,ij->i", e2, q) * inv
-        hit = ok & (u >= 0.0) & (v >= 0.0) & (u + v <= 1.0) & (t >= 0.0) & (t <= tmax[seg])
+        ahead = t > 0.0 if strict else t >= 0.0
+        hit = ok & (u >= 0.0) & (v >= 0.0) & (u + v <= 1.0) & ahead & (t <= tmax[seg])
         return hit, t
 
     def first_hit(self, origins: F64, dirs: F64, tmax: F64) -> tuple[F64, BOOL]:
@@ -209,10 +210,10 @@ class NumpyRays:
         return self.first_hit(origins, dirs, tmax)[1]
 
     def count_hits(self, origins: F64, dirs: F64, tmax: F64) -> NDArray[np.int64]:
-        """Surfaces crossed by each ray; a crossing through a shared edge counts once."""
+        """Surfaces crossed by each ray beyond its origin (t > 0); a shared edge counts once."""
         segs, ts = [], []
         for seg, tri in self._pairs(origins, dirs, tmax):
-            hit, t = self._hits(origins, dirs, tmax, seg, tri)
+            hit, t = self._hits(origins, dirs, tmax, seg, tri, strict=True)
             segs.append(seg[hit])
             ts.append(t[hit])
         count = np.zeros(len(origins), dtype=np.int64)

@@ -145,3 +145,18 @@ def test_queries_do_not_mutate_inputs(procedural_embree):
     procedural_embree._rays.first_hit(a32, d, tmax)
     for x, x0 in zip((a32, b32, d, tmax), copies, strict=True):
         np.testing.assert_array_equal(x, x0)
+
+
+def test_mesh_world_inside_rule_matches_extruded_on_surfaces(tmp_path):
+    """Roof points are outside and floor points inside, for parity as for footprints."""
+    from airspace.city.cli import export_glb
+
+    from .conftest import TWO_BOX
+
+    boxes = build_city(parse_city(TWO_BOX))
+    export_glb(boxes, tmp_path / "b.glb", y_up=False)
+    mesh_city = build_city(parse_city({"kind": "mesh", "path": "b.glb"}), tmp_path)
+    p = np.array([[0.0, 0.0, 30.0], [3.0, 1.0, 30.0], [3.0, 1.0, 0.0], [50.0, 0.0, 60.0],
+                  [50.0, 0.0, 59.99]])
+    np.testing.assert_array_equal(boxes.inside(p), [False, False, True, False, True])
+    np.testing.assert_array_equal(mesh_city.inside(p), boxes.inside(p))

@@ -26,7 +26,7 @@ def test_inside_matches_brute_force(procedural_embree):
     want = np.zeros(len(p), dtype=bool)
     pts = shapely.points(p[:, :2])
     for poly, lo, hi in zip(c.footprints, c.base_m, c.heights_m, strict=True):
-        want |= shapely.intersects(pts, poly) & (p[:, 2] >= lo) & (p[:, 2] <= hi)
+        want |= shapely.intersects(pts, poly) & (p[:, 2] >= lo) & (p[:, 2] < hi)
     assert want.sum() > 50
     np.testing.assert_array_equal(c.inside(p), want)
 
@@ -90,6 +90,9 @@ def test_helipads_and_lookups(procedural_embree):
     assert len(c.helipads) >= 3
     # Rooftop helipads sit on their hospital's roof.
     np.testing.assert_allclose(c.roof_height(c.helipads[:, :2]), c.helipads[:, 2])
+    # An aircraft resting on a rooftop pad is not inside the hospital; 1 cm lower it is.
+    assert not c.inside(c.helipads).any()
+    assert c.inside(c.helipads - [0, 0, 0.01]).all()
     b = c.building_at(c.helipads[:, :2])
     assert all(c.names[i].startswith("Hospital") for i in b)
     np.testing.assert_array_equal(c.nearest_helipad(c.helipads[:, :2] + 3.0), np.arange(3))

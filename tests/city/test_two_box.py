@@ -48,7 +48,8 @@ def test_inside_hand_values(two_box):
         [[0, 0, 10], [0, 0, 31], [12, 0, 10], [50, 0, 59], [50, 0, 61], [0, 0, 30], [30, 0, 1]],
         float,
     )
-    np.testing.assert_array_equal(two_box.inside(p), [True, False, False, True, False, True, False])
+    # (0, 0, 30) rests on A's roof: not inside.
+    np.testing.assert_array_equal(two_box.inside(p), [True, False, False, True, False, False, False])
 
 
 def test_roof_height_hand_values(two_box):
