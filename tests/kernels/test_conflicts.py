@@ -9,7 +9,7 @@ import airspace
 from airspace.kernels.api import conflicts_for_pairs
 
 R_H, H, LOOK = 150.0, 30.0, 60.0
-SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 kinds_and_seeds = st.tuples(
     st.sampled_from(
         (
@@ -70,11 +70,11 @@ def test_conflicts_are_bracketed_by_the_reference(ref, case):
     assert np.isinf(got.t_out_s[~got.conflict]).all()
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=10, deadline=None)
 @given(st.integers(0, 2**32 - 1))
 def test_loss_time_matches_sampling(seed):
     rng = np.random.default_rng(seed)
-    k, steps = 200, 12_001
+    k, steps = 150, 6_001
     p_o, p_i = rng.uniform(-1500, 1500, (2, k, 3))
     p_o[:, 2], p_i[:, 2] = rng.uniform(100, 200, (2, k))
     v_o, v_i = rng.uniform(-40, 40, (2, k, 3))

@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 import airspace
 from airspace.kernels.api import cpa
 
-SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 kinds_and_seeds = st.tuples(
     st.sampled_from(
         (

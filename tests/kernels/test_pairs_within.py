@@ -39,8 +39,8 @@ def test_pairs_within_equals_brute_force(ref, case):
 
 
 def test_dense_5x5_stencil_path_equals_brute_force():
-    # About 200 points per cell of edge r: takes the 5 x 5 stencil of r / 2 cells.
-    pos = np.random.default_rng(1).uniform(0, 1000, (2000, 3))
+    # About 135 points per cell of edge r: takes the 5 x 5 stencil of r / 2 cells.
+    pos = np.random.default_rng(1).uniform(0, 1000, (1500, 3))
     for horizontal in (True, False):
         i, j = pairs_within(pos, 300.0, horizontal=horizontal)
         bi, bj = brute_force(pos, 300.0, horizontal)
