@@ -193,11 +193,14 @@ def main() -> None:
         print("| " + " | ".join(cells) + " |")
     print()
     print("Times: median [min] per call. Ratios: median / median, same round-robin run.")
-    rates = []
     for r in rows:
-        rate = r["n"] * (r["n"] - 1) / statistics.median(r["times"]["CStateBased"])
-        rates.append(f"N={r['n']}: {rate:.2e}")
-    print("BlueSky evaluates N(N-1) ordered pairs; CStateBased ordered pairs/s:", ", ".join(rates))
+        n = r["n"]
+        c_rate = n * (n - 1) / statistics.median(r["times"]["CStateBased"])
+        a_rate = n * (n - 1) / 2 / statistics.median(r["times"]["airspace"])
+        print(
+            f"N={n}: CStateBased {c_rate:.2e} ordered pairs/s (it evaluates all N(N-1)); "
+            f"airspace {a_rate:.2e} unique pairs/s equivalent (N(N-1)/2 over its time)"
+        )
 
 
 if __name__ == "__main__":
