@@ -2,8 +2,8 @@
 
 Usage::
 
-    python experiments/higuchi2011/run.py            # ~10 s: figures/, results*.csv, summary.json
-    python experiments/higuchi2011/run.py --no-rays  # skip the ray-fan variant (~5 s)
+    python experiments/higuchi2011/run.py            # ~40 s: figures/, results*.csv, summary.json
+    python experiments/higuchi2011/run.py --no-rays --no-scan  # the paper's cases only (~5 s)
 
 Everything is computed here by the reference simulator (``airspace_guidance_paper.reference``),
 which drives the plugin classes through the plugin contract. Nothing is typed in.
@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import matplotlib
@@ -173,11 +173,61 @@ def fig_min_distance(iafb: Run, avoid: Run, path: Path, title: str, extra: Run |
     plt.close(fig)
 
 
+SCAN_MPS = (1.5, 2.0, 2.25, 2.5, 2.75, 3.0, 3.5, 4.0, 5.0, 6.0, 8.0, 10.0)
+
+
+def speed_scan(sc: Scenario, out: Path, figs: Path) -> None:
+    """D1 evidence: groups, avoidance and minimum distances against the intruder speed."""
+    rows = []
+    for v in SCAN_MPS:
+        for g in ("iafb", "avoidance"):
+            run = simulate(g, scenario=replace(sc, intruder_speed_mps=v))
+            rows.append({
+                "intruder_speed_mps": v, "guidance": g,
+                "groups": "".join(r["group"] for r in run.summary),
+                "cases_avoiding": sum(r["avoid_time_s"] > 0 for r in run.summary),
+                "min_distance_m": min(r["min_distance_m"] for r in run.summary),
+                "max_min_distance_m": max(r["min_distance_m"] for r in run.summary),
+                "d_min_y0_0_m": run.summary[0]["min_distance_m"],
+            })  # fmt: skip
+    with (out / "speed_scan.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, list(rows[0]), lineterminator="\n")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.3f}" if isinstance(v, float) else v) for k, v in r.items()})
+    fig, ax = plt.subplots(figsize=(7, 4))
+    styles = {"iafb": {"color": "k"}, "avoidance": {"mfc": "w", "mec": "k", "color": "k"}}
+    for g, style in styles.items():
+        rr = [r for r in rows if r["guidance"] == g]
+        v = [r["intruder_speed_mps"] for r in rr]
+        lo, hi = [r["min_distance_m"] for r in rr], [r["max_min_distance_m"] for r in rr]
+        ax.fill_between(v, lo, hi, color="0.85" if g == "iafb" else "0.93", zorder=0)
+        name = "IAFB" if g == "iafb" else "w/o IAFB"
+        ax.plot(v, [r["d_min_y0_0_m"] for r in rr], "-o", ms=6, lw=0.8,
+                label=f"{name}: y(0) = 0 (band: all y(0))", **style)
+        if g == "iafb":
+            for r in rr:
+                ax.annotate(r["groups"], (r["intruder_speed_mps"], r["max_min_distance_m"]),
+                            xytext=(0, 4), textcoords="offset points", ha="center", fontsize=6,
+                            rotation=90)
+    ax.axhline(45.0, color="C3", lw=0.8, ls=":", label="R0 = 45 m")
+    ax.set(xlabel="intruder speed [m/s]", ylabel="minimum distance [m]", ylim=(0, 135))
+    ax.set_xticks(range(1, 11))
+    ax.set_title("D1: minimum distance vs intruder speed (labels: IAFB groups for y(0)=0..-40)",
+                 fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    fig.savefig(figs / "fig12_intruder_speed_scan.png", dpi=130)
+    plt.close(fig)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run every study, write the figures, CSV tables and a JSON summary."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=HERE, help="output directory")
     ap.add_argument("--no-rays", action="store_true", help="skip the ray-fan IAFB variant")
+    ap.add_argument("--no-scan", action="store_true", help="skip the intruder-speed scan (D1)")
     args = ap.parse_args(argv)
     out, figs = args.out, args.out / "figures"
     figs.mkdir(parents=True, exist_ok=True)
@@ -226,6 +276,9 @@ def main(argv: list[str] | None = None) -> int:
                          "With IAFB, I_L from the ray fan (exact shadow), intruder 2.5 m/s")
         fig_series(rays, "il", figs / "fig09_rays_il.png", "I_L (ray fan)",
                    "I_L with IAFB driven by the ray-fan model", (0.4, 1.01))
+
+    if not args.no_scan:
+        speed_scan(sc, out, figs)
 
     for name, rs in (("2.5 m/s", runs), ("literal 10 m/s", lit)):
         print(f"intruder {name}")
