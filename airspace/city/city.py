@@ -29,7 +29,7 @@ if TYPE_CHECKING:
 
     from airspace.city.clearance import FclClearance
 
-__all__ = ["City", "CityData"]
+__all__ = ["END_TOL_M", "City", "CityData"]
 
 F64 = NDArray[np.float64]
 BOOL = NDArray[np.bool_]
@@ -38,6 +38,9 @@ Backend = Literal["embree", "numpy"]
 
 #: Directions are perturbed off the vertical for parity counts, so no ray runs inside a wall.
 _PARITY_DIR = np.array([1.3e-3, 0.7e-3, 1.0]) / np.linalg.norm([1.3e-3, 0.7e-3, 1.0])
+#: Contacts this close to a segment's ends do not occlude it [m] (well above float32 rounding of
+#: city coordinates, ~0.1 mm at 2 km).
+END_TOL_M = 0.01
 #: tfar given to Embree for "infinite" rays [m]; float32-safe.
 _FAR_M = 1.0e9
 
@@ -189,8 +192,10 @@ class City:
         Parameters
         ----------
         a, b : (k, 3) float64
-            Segment ends [m]. Zero-length segments are never occluded. A segment that crosses
-            a building's surface is occluded, also when it starts inside the building.
+            Segment ends [m]. A segment that crosses a building's surface is occluded, also
+            when it starts inside the building. Contacts within ``END_TOL_M`` (1 cm) of either
+            end are ignored, so an aircraft resting on a roof sees past it and segments of
+            2 cm or less (including zero length) are never occluded.
 
         Returns
         -------
@@ -199,13 +204,17 @@ class City:
         a = np.asarray(a, dtype=np.float64).reshape(-1, 3)
         d = np.asarray(b, dtype=np.float64).reshape(-1, 3) - a
         length = np.sqrt(np.einsum("ij,ij->i", d, d))
-        valid = length > 0.0
+        # Contacts within END_TOL_M of either end do not occlude: an aircraft resting on a roof
+        # (or a sensor on a wall) must see past the surface it touches.
+        valid = length > 2.0 * END_TOL_M
         if valid.all():
             d /= length[:, None]
-            return self._rays.any_hit(a, d, length)
+            return self._rays.any_hit(a + END_TOL_M * d, d, length - 2.0 * END_TOL_M)
         out = np.zeros(len(a), dtype=bool)
         dv = d[valid] / length[valid, None]
-        out[valid] = self._rays.any_hit(a[valid], dv, length[valid])
+        out[valid] = self._rays.any_hit(
+            a[valid] + END_TOL_M * dv, dv, length[valid] - 2.0 * END_TOL_M
+        )
         return out
 
     def ray_distance(self, origins: F64, dirs: F64, tmax: float | F64) -> F64:

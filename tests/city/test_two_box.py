@@ -20,14 +20,19 @@ def test_occluded_hand_values(two_box):
         ((-20, 0, 29.999), (20, 0, 29.999)),  # grazing just below A's roof
         ((0, 0, 10), (0, 0, 10)),  # zero length (inside A): never occluded
         ((-20, 0, 10), (-10.01, 0, 10)),  # stops short of A
-        ((-20, 0, 10), (-9.99, 0, 10)),  # just reaches A
+        ((-20, 0, 10), (-9.9, 0, 10)),  # reaches 10 cm into A
         ((15, 0, 10), (40, 0, 10)),  # between the boxes
         ((100, 0, 50), (-100, 0, 50)),  # above A, through B
         ((0, -20, 45), (0, 20, 45)),  # above A only
         ((50, 0, 100), (50, 0, 61)),  # vertical, stops above B
         ((50, 0, 100), (50, 0, 59)),  # vertical, into B's roof
+        ((0, 0, 30), (0, 100, 80)),  # from a point resting on A's roof, up and away
+        ((0, 0, 80), (0, 0, 30)),  # straight down onto A's roof
+        ((0, 0, 30), (100, 0, 80)),  # from A's roof, but through B (z = 52.5 at x = 45)
+        ((-10, 0, 10), (-30, 0, 10)),  # from A's wall, away
     )
-    want = [True, False, False, True, False, False, True, False, True, False, False, True]
+    want = [True, False, False, True, False, False, True, False, True, False, False, True,
+            False, False, True, False]
     np.testing.assert_array_equal(two_box.occluded(a, b), want)
 
 
