@@ -163,3 +163,12 @@ def test_height_grid_kernel_visits_exactly_the_cells_within_radius():
     for r in (0.0, 1.7, 12.3):
         want = np.where(dist <= r, heights.ravel()[None, :], 0.0).max(axis=1)
         np.testing.assert_array_equal(g.max_along(a, b, r), want)
+
+
+def test_city_arrays_are_read_only(procedural_embree):
+    import pytest
+
+    for arr in (procedural_embree.heights_m, procedural_embree.bounds,
+                procedural_embree.helipads, procedural_embree.vertices):
+        with pytest.raises(ValueError, match="read-only"):
+            arr[0] = 0
