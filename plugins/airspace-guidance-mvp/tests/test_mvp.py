@@ -74,7 +74,7 @@ def test_resumes_route_only_after_cpa():
     dh, _ = _separations(traj)
     k_cpa = int(dh.argmin())
     first = int(np.flatnonzero(traj.mode[:, 0] == RESOLVE)[0])
-    assert (traj.mode[first : k_cpa - 1, 0] != COURSE).all()  # no resume before CPA
+    assert (traj.mode[first : k_cpa - 2, 0] != COURSE).all()  # no resume before CPA
     assert (traj.mode[first:k_cpa, 0] == HOLD).any()  # resolved, then held
     assert (traj.mode[k_cpa + 2 :, 0] == COURSE).all()  # resumed right after CPA
     # Back toward the route: the heading error to the waypoint shrinks after CPA.

@@ -12,7 +12,7 @@ from airspace_guidance_tcas import (
     decode_intent,
 )
 
-from airspace.testing import batch_from_states, check_guidance, simulate
+from airspace.testing import BoxCity, batch_from_states, check_guidance, simulate
 from airspace.units import FT, G0, NM
 
 MODES = {name: i for i, name in enumerate(Tcas.modes)}
@@ -274,3 +274,16 @@ def test_entry_point_resolves_to_the_class():
     if not [ep for ep in entry_points(group="airspace.guidance") if ep.name == "tcas"]:
         pytest.skip("airspace-guidance-tcas is not installed (pip install -e plugins/...)")
     assert load("tcas") is Tcas
+
+
+def test_no_descent_into_the_buildings_ahead_with_a_city():
+    # Co-altitude head-on at 150 m; the slave (eid 2, westbound) would descend, but a 120 m block
+    # lies on its track from x = 1300 m to x = 400 m. floor_m is 0: only the city shows it.
+    pos, vel = _pair(z0=150.0, z1=150.0)
+    block = BoxCity([[400.0, -50.0, 1300.0, 50.0, 120.0]])
+    for city, hits in ((None, True), (block, False)):
+        traj = simulate(Tcas, pos=pos, vel=vel, duration_s=60.0, dt_s=DT, city=city)
+        roof = block.roof_height(traj.pos[:, 1, :2])
+        assert (traj.pos[:, 1, 2] < roof).any() == hits
+    assert traj.state["ra_sense"][_first_ra(traj, 1), 1] == -1  # still the coordinated sense
+    assert traj.pos[:, 1, 2].min() >= 150.0 - 1e-6  # ... flown as a level off

@@ -24,10 +24,12 @@ term per track entry, summed per owner with ``np.add.at``:
    target velocity ``v + dv`` into the speed, climb and descent limits of the batch.
 4. **Command**: ``a = dv / tau_response_s`` in the city frame, rotated into body axes
    (along-track, lateral-left, up); the engine clips it into the envelope.
-5. **Resume** (BlueSky's ``PastCPA``): the intruders of the conflicts being resolved are kept per
-   agent in the state column ``reso_eids`` (at most :data:`MAX_RESO` of them, the most urgent
-   first). While none of them is in conflict but one is not yet past its CPA (still closing, or
-   inside the zone), the agent holds its resolved horizontal velocity (mode ``"hold"``, zero
+5. **Resume** (after BlueSky's ``PastCPA``): the intruders of the conflicts being resolved are
+   kept per agent in the state column ``reso_eids`` (at most :data:`MAX_RESO` of them, the most
+   urgent first). While none of them is in conflict but one is not yet past its CPA (still
+   closing, or inside the zone) *and* flying the route again (``v_ref_mps`` along
+   ``psi_ref_rad``, level at the target's altitude) would put it back in conflict, the agent
+   holds its resolved horizontal velocity (mode ``"hold"``, zero
    body acceleration) and levels off at the altitude the resolution reached (a held vertical
    rate would run away); once all are past CPA it returns to course keeping, i.e. to its route.
 6. **Rooftops** (not in BlueSky, which flies over flat ground): while resolving or holding, the
@@ -35,7 +37,10 @@ term per track entry, summed per owner with ``np.add.at``:
    where ``roof`` is ``floor_m`` and, when the plugin has a city (``ctx.city``), the highest
    rooftop within ``obstacle_radius_m`` of the path ahead over ``obstacle_lookahead_s``
    (``City.max_height_along``): resolutions never descend into buildings, and climb over those
-   the new path meets. This floor applies even with ``vertical=False``.
+   the new path meets. This floor applies even with ``vertical=False``, and for ``recover_s``
+   after the last resolution or hold to course keeping too, with the path taken along the
+   route velocity: where course keeping would fly below it, the plugin climbs (mode
+   ``"recover"``; horizontal stays course keeping).
 
 Each aircraft resolves the full intrusion itself (as in BlueSky), so two MVP aircraft share the
 manoeuvre with margin: the cooperative superposition is what makes MVP robust.
@@ -72,7 +77,7 @@ __all__ = ["MAX_RESO", "Mvp", "mvp_velocity_change"]
 #: Intruders remembered per agent for the resume-after-CPA logic.
 MAX_RESO = 4
 
-COURSE, RESOLVE, HOLD = 0, 1, 2
+COURSE, RESOLVE, HOLD, RECOVER = 0, 1, 2, 3
 
 
 class Mvp:
@@ -81,9 +86,10 @@ class Mvp:
     name = "mvp"
     api_version = 1
     summary = "Modified Voltage Potential conflict resolution (BlueSky's default), vectorised"
-    modes = ("course", "resolve", "hold")
+    modes = ("course", "resolve", "hold", "recover")
     state_columns: ClassVar[dict[str, Col]] = {
         "reso_eids": col(np.int64, (MAX_RESO,), default=-1, unit="1"),  # -1: empty slot
+        "recover_until_s": col(np.float64, default=-np.inf, unit="s"),  # rooftop guard until
     }
 
     class Params(BaseModel):
@@ -117,6 +123,9 @@ class Mvp:
         )
         obstacle_radius_m: float = Field(
             30.0, ge=0.0, description="half width of the corridor ahead searched for roofs [m]"
+        )
+        recover_s: float = Field(
+            60.0, ge=0.0, description="after steering, guard the roofs ahead this long [s]"
         )
         priority_rules: bool = Field(True, description="give way only to higher or equal priority")
         sources: int = Field(
@@ -181,7 +190,19 @@ class Mvp:
         remembered = (tr.eid[:, None] == reso[o]).any(axis=1) & use
         inside = (det["r2"] < p.r_h_m**2) & (np.abs(d[:, 2]) < p.h_half_m)
         not_past = (det["closing"] & (det["t_cpa"] > 0.0)) | inside
-        active = conf | (remembered & not_past)
+        # Resume as soon as flying the route again would not bring the conflict back.
+        r = np.flatnonzero(remembered & not_past & ~conf)
+        back = np.zeros(tr.eid.shape[0], bool)
+        if r.size:
+            psi, v_ref = batch.psi_ref_rad[o[r]], batch.v_ref_mps[o[r]]
+            v_route = np.column_stack([v_ref * np.cos(psi), v_ref * np.sin(psi), np.zeros(r.size)])
+            d_route = d[r].copy()
+            d_route[:, 2] = tr.pos[r, 2] - batch.target[o[r], 2]  # back at the route altitude
+            f = p.resolution_factor  # the resolution zone: no bounce back into the conflict
+            det_r = _detect(d_route, tr.vel[r] - v_route, p.r_h_m * f, p.h_half_m * f,
+                            p.lookahead_s)  # fmt: skip
+            back[r] = det_r["conflict"]
+        active = conf | back
         hold = np.zeros(m, bool)
         np.logical_or.at(hold, o, active)
         hold &= ~resolve
@@ -208,7 +229,26 @@ class Mvp:
                 out.acc_cmd[steer, 2] = a_z
             else:
                 out.acc_cmd[steer, 2] = np.where(guard, a_z, out.acc_cmd[steer, 2])
-        out.mode[:] = np.where(resolve, RESOLVE, np.where(hold, HOLD, COURSE)).astype(np.int8)
+        mode = np.where(resolve, RESOLVE, np.where(hold, HOLD, COURSE)).astype(np.int8)
+
+        # Back on course keeping after a manoeuvre, possibly off the planned corridor or
+        # altitude: climb where course keeping would fly below the rooftops ahead.
+        until = batch.state["recover_until_s"]
+        until[resolve | hold] = batch.t_s + p.recover_s
+        rec = np.flatnonzero(~(resolve | hold) & (batch.t_s < until))
+        if rec.size:
+            psi, v_ref = batch.psi_ref_rad[rec], batch.v_ref_mps[rec]
+            v_route = np.column_stack(
+                [v_ref * np.cos(psi), v_ref * np.sin(psi), np.zeros(rec.size)]
+            )
+            vz_floor = self._vz_floor(batch, rec, v_route)
+            vz = batch.vel[rec, 2]
+            low = vz + out.acc_cmd[rec, 2] * p.tau_response_s < vz_floor
+            r = rec[low]
+            vz_des = np.minimum(vz_floor[low], batch.climb_max[r])
+            out.acc_cmd[r, 2] = (vz_des - vz[low]) / p.tau_response_s
+            mode[r] = RECOVER
+        out.mode[:] = mode
 
     def _vz_floor(self, batch: GuidanceBatch, rows: np.ndarray, v_path: np.ndarray) -> np.ndarray:
         """Lowest vertical rate (k,) [m/s] that keeps ``min_clearance_m`` over the roofs ahead.

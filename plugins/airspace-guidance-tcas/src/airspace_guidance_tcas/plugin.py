@@ -70,13 +70,17 @@ The RA modes name the sense and strength being flown (``"ra_level_off"`` for bot
 * ``ra_below_1000ft_agl`` (default True): below 1000 ft the RA thresholds of SL3 are used (RA tau
   15 s, DMOD 0.20 NM, ZTHR 600 ft, ALIM 300 ft, HMD 1215 ft), TA thresholds stay SL2's. False gives
   real TCAS behaviour there: TAs only.
-* Rooftop clearance instead of the 1100 ft / 1450 ft AGL descend inhibits: no descend RA (new,
-  coordinated, or by reversal) when ``z - floor_m < descend_inhibit_clearance_m``; no increase
+* Rooftop clearance instead of the 1100 ft / 1450 ft AGL descend inhibits. The *roof* is
+  ``floor_m`` (highest rooftop within the aircraft's clearance radius, from the engine) and, when
+  the plugin has a city (``ctx.city.max_height_along``), the highest rooftop within
+  ``obstacle_radius_m`` of the ground track over the next ``obstacle_lookahead_s``. No descend RA
+  (new, coordinated, or by reversal) when ``z - roof < descend_inhibit_clearance_m``; no increase
   descent below ``increase_descent_inhibit_clearance_m``; a coordinated downward sense that cannot
   descend becomes a downward "level off" (no climb, no descent). An active descent stops (vertical
-  rate clamped to >= 0) when ``z - floor_m``, less the stopping distance and one decision step of
-  descent, falls below ``descend_stop_clearance_m``: it never descends into rooftops.
-  ``floor_m`` is the highest rooftop within the aircraft's clearance radius (from the engine).
+  rate clamped to >= 0) when ``z - roof``, less the stopping distance and one decision step of
+  descent, falls below ``descend_stop_clearance_m``, and an RA below that height climbs at
+  ``(clearance - (z - roof)) / (obstacle_lookahead_s / 2)``: it never descends into rooftops
+  and climbs over the roofs ahead, whatever the sense.
 * The vertical command is an acceleration the engine clips into the helicopter's envelope
   (climb and descent rates below 2500 ft/min are common: an increase RA may be flown slower).
 """
@@ -175,13 +179,34 @@ class Tcas:
             True, description="the higher-priority aircraft is the coordination master"
         )
         report_ta: bool = Field(True, description='report TAs as mode "ta" (else "course")')
+        obstacle_lookahead_s: float = Field(
+            20.0, gt=0.0, description="rooftops along this much of the track ahead count [s]"
+        )
+        obstacle_radius_m: float = Field(
+            30.0, ge=0.0, description="half width of the corridor ahead searched for roofs [m]"
+        )
         weaken: bool = Field(True, description="weaken a corrective RA to level off when safe")
         weaken_alim_factor: float = Field(
             1.25, ge=1.0, description="level off must keep this multiple of ALIM to weaken"
         )
 
-    def __init__(self, params: Params, ctx: PluginContext) -> None:
+    def __init__(self, params: Params, ctx: PluginContext | None) -> None:
         self.p = params
+        city = getattr(ctx, "city", None)
+        self._roof_along = getattr(city, "max_height_along", None)  # None: floor_m only
+
+    def _roofs(self, batch: GuidanceBatch, rows: np.ndarray) -> np.ndarray:
+        """Highest rooftop under and ahead of ``rows`` (k,) [m].
+
+        ``floor_m`` and, with a city, the highest roof within ``obstacle_radius_m`` of the
+        ground track over the next ``obstacle_lookahead_s`` at the current velocity.
+        """
+        roof = batch.floor_m[rows]
+        if self._roof_along is not None and rows.size:
+            a = batch.pos[rows, :2]
+            b = a + batch.vel[rows, :2] * self.p.obstacle_lookahead_s
+            roof = np.maximum(roof, self._roof_along(a, b, self.p.obstacle_radius_m))
+        return roof
 
     # ----------------------------------------------------------------------------------------
 
@@ -307,7 +332,7 @@ class Tcas:
         zi, vzi = tr.pos[e, 2], tr.vel[e, 2]
         te = t_eval_all[e]
         alim = th["alim_m"][rows]
-        clearance = z - batch.floor_m[rows]
+        clearance = z - self._roofs(batch, rows)
         desc_ok = clearance >= p.descend_inhibit_clearance_m
         inc_desc_ok = clearance >= p.increase_descent_inhibit_clearance_m
 
@@ -437,11 +462,15 @@ class Tcas:
         target = np.where(started, st["vz_target_mps"][rows], st["prev_vz_target_mps"][rows])
         acc = np.where(started, st["resp_accel_mps2"][rows], st["prev_accel_mps2"][rows])
         vz_des = _goal(vz, target, sense)
-        # Stop descending where the stopping distance would take us below the clearance.
+        # Stop descending where the stopping distance would take us below the clearance over
+        # the roofs under and ahead, and climb where we already are below it.
+        clear = batch.pos[rows, 2] - self._roofs(batch, rows)
         stop_acc = np.maximum(acc, p.accel_g * G0)
         brake = np.where(vz < 0.0, vz**2 / (2.0 * stop_acc) - vz * batch.dt_s, 0.0)
-        low = batch.pos[rows, 2] - batch.floor_m[rows] - brake < p.descend_stop_clearance_m
+        low = clear - brake < p.descend_stop_clearance_m
         vz_des = np.where(low, np.maximum(vz_des, 0.0), vz_des)
+        climb = (p.descend_stop_clearance_m - clear) / (0.5 * p.obstacle_lookahead_s)
+        vz_des = np.maximum(vz_des, climb)
         a = np.clip((vz_des - vz) / max(batch.dt_s, 1e-3), -acc, acc)
         return np.where(started | prev, a, a_ck)
 
