@@ -231,6 +231,8 @@ def dispatch_missions(world) -> None:
     _assign(ms, t)
     go = np.flatnonzero((ms.status == ASSIGNED)
                         & (ms.times["t_assigned_s"] + spec.liftoff_delay_s <= t + 1e-9))  # fmt: skip
+    if go.size and spec.departure_separation_m > 0:
+        go = _sequence(world, ms, go)
     if go.size == 0:
         return
     n = go.size
@@ -254,6 +256,21 @@ def dispatch_missions(world) -> None:
     ms.status[go] = AIRBORNE
     ms.times["t_liftoff_s"][go] = t
     sim.stats["departures"] = sim.stats.get("departures", 0) + n
+
+
+def _sequence(world, ms: MissionState, go: np.ndarray) -> np.ndarray:
+    """Departures whose pad is clear: no mission helicopter (flying, or departing earlier in
+    this batch) within ``departure_separation_m`` of it. O(departures x mission helicopters)."""
+    f = world.fleet
+    busy = f.column("kinematics.pos")[f.column("missions.mission")[: f.n] >= 0, :2]
+    pads = ms.base_xyz[ms.base[go], :2]
+    r2 = ms.spec.departure_separation_m**2
+    clear = ((pads[:, None, :] - busy[None, :, :]) ** 2).sum(-1).min(axis=1, initial=np.inf) > r2
+    keep = np.zeros(go.size, bool)
+    for i in np.flatnonzero(clear):  # departures of this step (a handful), not agents
+        prev = pads[keep]
+        keep[i] = prev.size == 0 or ((prev - pads[i]) ** 2).sum(axis=1).min() > r2
+    return go[keep]
 
 
 def _spawn_loops(world, sim, ms: MissionState) -> None:

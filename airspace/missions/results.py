@@ -4,7 +4,8 @@ Safety counts involve the Doctor-heli *while airborne* (lift-off to landing on s
 hospital, hospital to base): loss-of-separation starts (``los_start``) and NMACs of the run's
 event log in which either aircraft is a mission helicopter, at a time inside one of its airborne
 intervals. They are split by the other aircraft's kind (drone = no transponder, else
-helicopter). Rates are per Doctor-heli airborne flight hour.
+helicopter). Encounters between two mission helicopters are counted apart (``*_dh_*``), since
+they say nothing about the background traffic. Rates are per Doctor-heli airborne flight hour.
 """
 
 from __future__ import annotations
@@ -53,6 +54,9 @@ MISSIONS = pa.schema([
     _f("nmac_events", I64, doc="NMACs involving it while airborne"),
     _f("los_drone_events", I64, doc="of los_events, with non-cooperative aircraft (drones)"),
     _f("nmac_drone_events", I64, doc="of nmac_events, with non-cooperative aircraft"),
+    _f("los_dh_events", I64, doc="losses of separation with another mission helicopter "
+       "(not in los_events; counted once by each of the two)"),
+    _f("nmac_dh_events", I64, doc="NMACs with another mission helicopter (not in nmac_events)"),
 ])  # fmt: skip
 
 
@@ -81,7 +85,8 @@ def compute(sim, world) -> dict[str, np.ndarray]:
     airborne = (iv[:, :, 1] - iv[:, :, 0]).sum(axis=1)
     ev = sim.events.columns()
     kinds = sim.events.kinds
-    counts = {k: np.zeros(m, np.int64) for k in ("los", "nmac", "los_drone", "nmac_drone")}
+    counts = {k: np.zeros(m, np.int64)
+              for k in ("los", "nmac", "los_drone", "nmac_drone", "los_dh", "nmac_dh")}
     if m and ev["t_s"].size:
         coop = _cooperative_by_eid(sim, world)
         eids = ms.eid
@@ -99,6 +104,10 @@ def compute(sim, world) -> dict[str, np.ndarray]:
                 th = t[hit]
                 inside = ((th[:, None] >= iv[mi, :, 0]) & (th[:, None] <= iv[mi, :, 1])).any(1)
                 mi, oth = mi[inside], other[hit][inside]
+                p2 = np.minimum(np.searchsorted(se, oth), max(se.size - 1, 0))
+                dh = se[p2] == oth  # the other one is a mission helicopter too
+                np.add.at(counts[key + "_dh"], mi[dh], 1)
+                mi, oth = mi[~dh], oth[~dh]
                 np.add.at(counts[key], mi, 1)
                 drone = ~coop(oth)
                 np.add.at(counts[key + "_drone"], mi[drone], 1)
@@ -122,6 +131,7 @@ def compute(sim, world) -> dict[str, np.ndarray]:
         "airborne_s": airborne,
         "los_events": counts["los"], "nmac_events": counts["nmac"],
         "los_drone_events": counts["los_drone"], "nmac_drone_events": counts["nmac_drone"],
+        "los_dh_events": counts["los_dh"], "nmac_dh_events": counts["nmac_dh"],
     }  # fmt: skip
 
 
@@ -195,6 +205,8 @@ def summary(sim, world) -> dict[str, Any]:
         "nmac_events": nmac,
         "los_drone_events": int(c["los_drone_events"].sum()),
         "nmac_drone_events": int(c["nmac_drone_events"].sum()),
+        "los_dh_pairs": int(c["los_dh_events"].sum()) // 2,
+        "nmac_dh_pairs": int(c["nmac_dh_events"].sum()) // 2,
         "los_per_flight_hour": los / fh if fh > 0 else None,
         "nmac_per_flight_hour": nmac / fh if fh > 0 else None,
         "time_avoiding_s_total": float(c["time_avoiding_s"].sum()),

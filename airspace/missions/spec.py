@@ -133,4 +133,7 @@ class MissionsSpec(_Frozen):
     max_cruise_m: PositiveFloat | None = None  # cap on the cruise height (None: the ceiling)
     liftoff_height_m: PositiveFloat = 30.0  # above the pad: lift-off phase, then climb
     pad_clearance_m: NonNegativeFloat = 1.0  # skid height of a landed aircraft above the pad
+    # departure sequencing: a lift-off waits while another mission helicopter is within this
+    # horizontal distance of the pad (0: no sequencing)
+    departure_separation_m: NonNegativeFloat = 300.0
     loops: list[Loop] = []
