@@ -682,6 +682,7 @@ def check_guidance(
     seed: int = 0,
     steps: int = 3,
     timing_m: int | None = 10_000,
+    city: Any = None,
 ) -> CheckReport:
     """Run the guidance-plugin conformance suite on ``cls``.
 
@@ -720,6 +721,9 @@ def check_guidance(
         Consecutive decisions per size (exercises per-agent state).
     timing_m : int or None
         Batch size for the timing warning; None skips timing.
+    city : object, optional
+        ``ctx.city`` for the plugin instances (e.g. a :class:`BoxCity`); default None, as
+        in a run without a city.
 
     Returns
     -------
@@ -746,14 +750,14 @@ def check_guidance(
         raise fail([f"cannot build Params: {exc}"]) from exc
 
     for m in sizes:
-        found = _check_size(cls, p, m, seed, steps, name)
+        found = _check_size(cls, p, m, seed, steps, name, city)
         problems += [f"m={m}: {msg}" for msg in dict.fromkeys(found)]  # dedupe, keep order
     if problems:
         raise fail(problems)
 
     us = None
     if timing_m:
-        us = _time_per_agent(cls, p, timing_m, seed, name)
+        us = _time_per_agent(cls, p, timing_m, seed, name, city)
         if us is not None:
             warnings.warn(
                 f"plugin {name!r}: decide takes {us:.2f} us per agent at m={timing_m} "
@@ -764,11 +768,13 @@ def check_guidance(
     return CheckReport(name, tuple(sizes), us, timing_m)
 
 
-def _make(cls: Any, p: BaseModel, seed: int, dt_s: float, name: str) -> Any:
-    return cls(p, _ctx(name, seed, dt_s))
+def _make(cls: Any, p: BaseModel, seed: int, dt_s: float, name: str, city: Any = None) -> Any:
+    return cls(p, _ctx(name, seed, dt_s, city))
 
 
-def _check_size(cls: Any, p: BaseModel, m: int, seed: int, steps: int, name: str) -> list[str]:
+def _check_size(
+    cls: Any, p: BaseModel, m: int, seed: int, steps: int, name: str, city: Any = None
+) -> list[str]:
     problems: list[str] = []
     rng = np.random.default_rng([seed, m])
     per_agent = 8.0 if getattr(cls, "uses_tracks", True) else 0.0
@@ -777,7 +783,7 @@ def _check_size(cls: Any, p: BaseModel, m: int, seed: int, steps: int, name: str
     runs: dict[str, list[tuple[GuidanceOutput, dict[str, np.ndarray]]]] = {}
     for label, rows in (("A", None), ("B", None), ("P", perm)):
         try:
-            inst = _make(cls, p, seed, base.dt_s, name)
+            inst = _make(cls, p, seed, base.dt_s, name, city)
         except Exception as exc:  # the plugin's constructor can raise anything
             return [f"constructing the plugin raised {exc!r}"]
         b0 = _copy_batch(base) if rows is None else permute_batch(base, rows)
@@ -838,11 +844,13 @@ def _check_size(cls: Any, p: BaseModel, m: int, seed: int, steps: int, name: str
     return problems
 
 
-def _time_per_agent(cls: Any, p: BaseModel, m: int, seed: int, name: str) -> float | None:
+def _time_per_agent(
+    cls: Any, p: BaseModel, m: int, seed: int, name: str, city: Any = None
+) -> float | None:
     per_agent = 8.0 if getattr(cls, "uses_tracks", True) else 0.0
     rng = np.random.default_rng([seed, m, 1])
     batch, _ = make_batch(m, rng=rng, tracks_per_agent=per_agent, state_columns=cls.state_columns)
-    inst = _make(cls, p, seed, batch.dt_s, name)
+    inst = _make(cls, p, seed, batch.dt_s, name, city)
     best = np.inf
     for _ in range(3):
         out = _fresh_output(batch)

@@ -209,3 +209,12 @@ def test_dense_random_traffic_loses_far_fewer_separations():
     straight = pos[None] + vel[None] * traj.t_s[:, None, None]  # unmitigated: straight lines
     assert lost(straight) > 50
     assert lost(traj.pos) <= 0.1 * lost(straight)
+
+
+def test_conformance_with_a_city():
+    rng = np.random.default_rng(1)
+    lo = rng.uniform(-20_000.0, 20_000.0, (60, 2))
+    boxes = np.column_stack(
+        [lo, lo + rng.uniform(300.0, 3000.0, (60, 2)), rng.uniform(10, 400, 60)]
+    )
+    check_guidance(Mvp, city=BoxCity(boxes), sizes=(0, 1, 300), timing_m=None)

@@ -287,3 +287,12 @@ def test_no_descent_into_the_buildings_ahead_with_a_city():
         assert (traj.pos[:, 1, 2] < roof).any() == hits
     assert traj.state["ra_sense"][_first_ra(traj, 1), 1] == -1  # still the coordinated sense
     assert traj.pos[:, 1, 2].min() >= 150.0 - 1e-6  # ... flown as a level off
+
+
+def test_conformance_with_a_city():
+    rng = np.random.default_rng(1)
+    lo = rng.uniform(-20_000.0, 20_000.0, (60, 2))
+    boxes = np.column_stack(
+        [lo, lo + rng.uniform(300.0, 3000.0, (60, 2)), rng.uniform(10, 400, 60)]
+    )
+    check_guidance(Tcas, city=BoxCity(boxes), sizes=(0, 1, 300), timing_m=None)
