@@ -1,12 +1,15 @@
-# A procedural city: 4 km x 4 km street grid, about 2,000 buildings of 10-150 m, hospitals with
-# rooftop helipads. 200 helicopters fly origin-destination routes above the rooftops; each is
-# replaced by a new flight when it lands, so 200 stay airborne.
+# A procedural city: 8 km x 8 km street grid, about 8,000 buildings of 10-150 m (taller towards
+# the centre), five hospitals with rooftop helipads. 200 helicopters fly origin-destination
+# routes above the rooftops; each is replaced by a new flight when it lands, so 200 stay
+# airborne. The same file scales to 10,000 aircraft (--agents 10000).
 #   airspace run worlds/city.yaml --agents 200
 description: Procedural city, helicopter traffic on random origin-destination routes
 city:
   kind: procedural
   seed: 7
-  extent_m: [4000, 4000]
+  extent_m: [8000, 8000]
+  hospitals: 5
+  height: {distribution: lognormal, min_m: 10, max_m: 150, median_m: 30, sigma: 0.6, centre_weight: 0.5}
   origin: {lat_deg: 35.6812, lon_deg: 139.7671, h_m: 0}
 run:
   duration_s: 600
@@ -28,5 +31,5 @@ fleets:
     routes:
       kind: random
       min_length_m: 1500
-      max_length_m: 4500
+      max_length_m: 6000
       cruise_speed_mps: 50

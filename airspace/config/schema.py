@@ -159,7 +159,7 @@ class RandomRoutes(Frozen):
     cruise_alt_max_m: PositiveFloat = 600.0
     # Quadrantal rule: cruise altitude rises by this step per 90 deg quadrant of the course,
     # so crossing and head-on traffic is vertically layered (0 disables).
-    layer_step_m: NonNegativeFloat = 30.0
+    layer_step_m: NonNegativeFloat = 75.0
     warm_start: bool = True  # initial flights start mid-cruise, not on the ground
 
     @model_validator(mode="after")

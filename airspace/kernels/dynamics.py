@@ -151,9 +151,10 @@ def integrate(pos, vel, heading, acc, dt, v_max, climb_max, descent_max, flown):
 def advance_routes(pos, wp, idx, nwp, switch_m, dz_switch_m, arrive_m, arrived):
     """Move to the next waypoint when the current one is reached; flag arrivals at the last.
 
-    A waypoint is reached within ``switch_m`` horizontally (``arrive_m`` for the last one) and
-    ``dz_switch_m`` vertically, or when it is passed horizontally (behind the aircraft relative to
-    the leg from the previous waypoint).
+    A fly-by waypoint is reached within ``switch_m`` horizontally, or when it is passed (behind
+    the aircraft relative to the leg from the previous waypoint). The first waypoint, hover
+    points (the next leg is vertical) and the last waypoint also need the altitude within
+    ``dz_switch_m``; hover points and the last one are reached within ``arrive_m``.
     """
     for r in range(pos.shape[0]):
         arrived[r] = False
@@ -167,8 +168,11 @@ def advance_routes(pos, wp, idx, nwp, switch_m, dz_switch_m, arrive_m, arrived):
         if not last:  # a hover point (the next leg is vertical): stop over it before moving on
             if math.hypot(wp[r, k + 1, 0] - wp[r, k, 0], wp[r, k + 1, 1] - wp[r, k, 1]) < 1.0:
                 radius = arrive_m
-        reached = dh < radius and dz < dz_switch_m
-        if not last and not reached and k > 0 and dz < dz_switch_m and radius == switch_m:
+        # The first waypoint (often a climb over the departure point), hover points and the
+        # last waypoint need their altitude; a fly-by waypoint is reached horizontally.
+        need_dz = k == 0 or radius == arrive_m
+        reached = dh < radius and (dz < dz_switch_m or not need_dz)
+        if not last and not reached and not need_dz:
             lx = wp[r, k, 0] - wp[r, k - 1, 0]
             ly = wp[r, k, 1] - wp[r, k - 1, 1]
             if lx * lx + ly * ly > 1.0 and lx * dx + ly * dy < 0.0:

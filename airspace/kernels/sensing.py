@@ -177,6 +177,104 @@ def merge_tracks(t, ptr, obs_eid, obs_pos, obs_vel, obs_src, obs_coop, obs_prio,
                 tk_other[r, s] = -1
 
 
+@nb.njit(cache=True)
+def knn_within(pos, r_max, k, cell, out_idx, out_d):
+    """The ``k`` nearest other points (3-D distance) closer than ``r_max``, for every point.
+
+    A uniform horizontal grid of ``cell`` metres; each point searches rings of cells outwards
+    and stops once the ring's lower distance bound exceeds ``r_max`` or its k-th best distance.
+    Memory is O(n k), whatever the density. Writes ``out_idx`` (n, k) rows (-1: none) and
+    ``out_d`` (n, k) distances, both sorted by distance, ties by row.
+    """
+    n = pos.shape[0]
+    out_idx[:, :] = -1
+    out_d[:, :] = np.inf
+    if n == 0:
+        return
+    x0, y0 = pos[:, 0].min(), pos[:, 1].min()
+    nx = int((pos[:, 0].max() - x0) / cell) + 1
+    ny = int((pos[:, 1].max() - y0) / cell) + 1
+    cx = np.empty(n, np.int64)
+    cy = np.empty(n, np.int64)
+    counts = np.zeros(nx * ny + 1, np.int64)
+    for a in range(n):
+        cx[a] = min(int((pos[a, 0] - x0) / cell), nx - 1)
+        cy[a] = min(int((pos[a, 1] - y0) / cell), ny - 1)
+        counts[cy[a] * nx + cx[a] + 1] += 1
+    start = np.cumsum(counts)
+    fill = start[:-1].copy()
+    members = np.empty(n, np.int64)
+    for a in range(n):  # counting sort: members of a cell in row order
+        c = cy[a] * nx + cx[a]
+        members[fill[c]] = a
+        fill[c] += 1
+    bd = np.empty(k)
+    bi = np.empty(k, np.int64)
+    rings = max(nx, ny)
+    for a in range(n):
+        m = 0
+        ring = 0
+        while ring <= rings:
+            lb = max(ring - 1, 0) * cell
+            if lb >= r_max or (m == k and lb > bd[k - 1]):
+                break
+            for gy in range(cy[a] - ring, cy[a] + ring + 1):
+                if gy < 0 or gy >= ny:
+                    continue
+                edge = gy == cy[a] - ring or gy == cy[a] + ring
+                step = 1 if edge or ring == 0 else 2 * ring
+                for gx in range(cx[a] - ring, cx[a] + ring + 1, step):
+                    if gx < 0 or gx >= nx:
+                        continue
+                    c = gy * nx + gx
+                    for q in range(start[c], start[c + 1]):
+                        b = members[q]
+                        if b == a:
+                            continue
+                        dx = pos[b, 0] - pos[a, 0]
+                        dy = pos[b, 1] - pos[a, 1]
+                        dz = pos[b, 2] - pos[a, 2]
+                        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+                        if d >= r_max:
+                            continue
+                        if m == k and (d > bd[k - 1] or (d == bd[k - 1] and b > bi[k - 1])):
+                            continue
+                        # insertion into the sorted best list
+                        pos_ = m if m < k else k - 1
+                        while pos_ > 0 and (bd[pos_ - 1] > d or (bd[pos_ - 1] == d and bi[pos_ - 1] > b)):
+                            if pos_ < k:
+                                bd[pos_] = bd[pos_ - 1]
+                                bi[pos_] = bi[pos_ - 1]
+                            pos_ -= 1
+                        bd[pos_] = d
+                        bi[pos_] = b
+                        if m < k:
+                            m += 1
+            ring += 1
+        for q in range(m):
+            out_idx[a, q] = bi[q]
+            out_d[a, q] = bd[q]
+
+
+@nb.njit(cache=True)
+def observe_directed(pos, cos_h, sin_h, owner, other, r_vis, cos_fov, r_coop, tx, u, drop_p,
+                     dist, vis, coop):  # fmt: skip
+    """Per directed pair: can ``owner`` see ``other`` (visual, before line of sight) or hear it?
+
+    The same tests as :func:`observe_pairs`, for one direction; ``u`` holds one uniform per
+    pair for the cooperative dropout.
+    """
+    for p in range(owner.shape[0]):
+        a = owner[p]
+        b = other[p]
+        dx = pos[b, 0] - pos[a, 0]
+        dy = pos[b, 1] - pos[a, 1]
+        dh = max(math.hypot(dx, dy), 1e-9)
+        ca = (dx * cos_h[a] + dy * sin_h[a]) / dh
+        vis[p] = dist[p] < r_vis[a] and ca >= cos_fov[a]
+        coop[p] = dist[p] < r_coop[a] and tx[b] and u[p] >= drop_p[a]
+
+
 def warm_up() -> None:
     """Compile (or load from cache) the kernels of this module on tiny inputs."""
     pos = np.zeros((2, 3))
@@ -189,6 +287,11 @@ def warm_up() -> None:
     s = np.ones(1, np.int8)
     ptr, oth, src = directed_observations(2, i, j, np.ones(1), s, s, 4)
     k = 4
+    idx, dd = np.empty((2, 4), np.int64), np.empty((2, 4))
+    knn_within(pos, 100.0, 4, 50.0, idx, dd)
+    vb, cb = np.zeros(2, np.bool_), np.zeros(2, np.bool_)
+    observe_directed(pos, one2, z2, np.array([0, 1]), np.array([1, 0]), one2 * 100, -one2,
+                     one2 * 100, np.ones(2, np.bool_), np.ones(2), z2, one2 * 10, vb, cb)  # fmt: skip
     merge_tracks(0.0, ptr, oth, np.zeros((oth.size, 3)), np.zeros((oth.size, 3)), src,
                  np.ones(oth.size, np.bool_), np.zeros(oth.size, np.int8),
                  np.zeros(oth.size, np.int16), pos, one2, np.ones((2, k), np.bool_),

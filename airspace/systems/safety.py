@@ -20,6 +20,14 @@ from airspace.systems.resources import pair_key
 MIN_SEP_RANGE_M = 600.0  # agent.min_sep counts other agents within this 3-D range
 
 
+def _isin_sorted(x: np.ndarray, sorted_ref: np.ndarray) -> np.ndarray:
+    """``np.isin(x, sorted_ref)`` for a sorted reference, by binary search."""
+    if sorted_ref.size == 0:
+        return np.zeros(x.size, bool)
+    at = np.minimum(np.searchsorted(sorted_ref, x), sorted_ref.size - 1)
+    return sorted_ref[at] == x
+
+
 @system(Phase.DETECT, reads={"kinematics.pos"},
         writes={"agent.min_sep", "Events", "Encounters", "Monitor"})  # fmt: skip
 def monitor_separation(world) -> None:
@@ -53,16 +61,14 @@ def monitor_separation(world) -> None:
         order = np.argsort(key)
         key = key[order]
         old = getattr(mon, attr)
-        started = ~np.isin(key, old)
+        started = ~_isin_sorted(key, old)
         sel = np.flatnonzero(mask)[order][started]
         name = "los_start" if kind == "los" else "nmac"
         sim.events.add(t, name, lo[sel], hi[sel], d_h=dh[sel], d_v=dv[sel], pos=pos[i[sel]])
         if kind == "los":
-            ended = ~np.isin(old, key)
-            if ended.any():
-                ok = old[ended]
-                sim.events.add(t, "los_end", mon.los_a[np.isin(mon.los_keys, ok)],
-                               mon.los_b[np.isin(mon.los_keys, ok)])  # fmt: skip
+            ended = ~_isin_sorted(old, key)
+            if ended.any():  # mon.los_a/b are aligned with the sorted old keys
+                sim.events.add(t, "los_end", mon.los_a[ended], mon.los_b[ended])
             mon.los_a, mon.los_b = lo[mask][order], hi[mask][order]
         setattr(mon, attr, key)
     sim.encounters.touch(t, ea[los], eb[los], dh[los], dv[los], los[los], nmac[los])

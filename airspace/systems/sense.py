@@ -1,18 +1,21 @@
 """SENSE and DETECT on what agents know: sensors -> tracks -> predicted conflicts.
 
-Each sensing step finds every pair within the longest sensor range (cell list), then decides per
+Each sensing step finds, for every agent, the ``TRACK_K`` nearest aircraft within its longest
+sensor range (a k-nearest grid search: memory O(n K) whatever the density), then decides per
 direction (owner sees other) what each sensor delivers:
 
 * **visual**: within the owner's visual range (limited by the weather visibility), inside its
   field of view, and with a clear line of sight through the city (Embree, one batched call per
-  step for all candidate pairs; a pair's line of sight is symmetric, so it is cast once);
+  step for all candidates);
 * **cooperative** (transponder / ADS-B-like): the other has a working transponder, the owner a
   receiver, within range, and the observation survives a random dropout. Not blocked by
   buildings; carries the other's broadcast intent.
 
 Observations refresh tracks; tracks are dead-reckoned between observations and dropped after the
-owner type's ``track_timeout_s``. Each agent keeps the ``TRACK_K`` nearest in fixed slots
-(``components.Trk``), so tracks are compacted with the rest of the fleet table.
+owner type's ``track_timeout_s``. Each agent keeps up to ``TRACK_K`` tracks in fixed slots
+(``components.Trk``), so tracks are compacted with the rest of the fleet table: the candidates
+are the K nearest in range, and of those the ones some sensor observes are tracked (a nearer
+aircraft that no sensor observes still takes a candidate place: a capacity limit, documented).
 Guidance plugins see tracks only; the safety monitors (``systems.safety``) use the truth.
 """
 
@@ -24,7 +27,7 @@ from airspace.components import TRACK_K, Agent, Envelope, Kinematics, Trk
 from airspace.ecs.schedule import Phase, system
 from airspace.guidance.protocol import SOURCE_COOPERATIVE, SOURCE_VISUAL
 from airspace.kernels import sensing
-from airspace.kernels.api import conflicts_for_pairs, pairs_within
+from airspace.kernels.api import conflicts_for_pairs
 
 @system(Phase.SENSE, after=("announce_departures", "update_floor", "building_clearance"),
         reads={"kinematics.*", "agent.*", "City"}, writes={"trk.*", "Events"})  # fmt: skip
@@ -44,27 +47,31 @@ def sense_tracks(world) -> None:
     r_vis = np.where(ty.visual_on, ty.visual_range, 0.0)[act]
     r_coop = np.where(ty.coop_rx, ty.coop_range, 0.0)[act]
     r_max = float(max(r_vis.max(), r_coop.max(), 0.0))
+    nb_idx = np.empty((n, TRACK_K), np.int64)
+    nb_d = np.empty((n, TRACK_K))
     if n >= 2 and r_max > 0:
-        i, j = pairs_within(k.pos, r_max, horizontal=False)
+        span = np.ptp(k.pos[:, :2], axis=0).max() + 1.0
+        cell = float(np.clip(span / np.sqrt(n) * np.sqrt(TRACK_K) / 2, span / 2048, r_max))
+        sensing.knn_within(k.pos, r_max, TRACK_K, cell, nb_idx, nb_d)
     else:
-        i = j = np.zeros(0, np.int64)
-    p = i.size
-    vis_ij, vis_ji = np.empty(p, bool), np.empty(p, bool)
-    coop_ij, coop_ji = np.empty(p, bool), np.empty(p, bool)
-    dist = np.empty(p)
-    u = sim.stream("sense.dropout").random(2 * p)
-    sensing.observe_pairs(k.pos, np.cos(k.heading), np.sin(k.heading), i, j, r_vis, ty.visual_cos_half_fov[act], r_coop,
-                          np.ascontiguousarray(a.cooperative), u, ty.coop_dropout[act],
-                          vis_ij, vis_ji, coop_ij, coop_ji, dist)  # fmt: skip
+        nb_idx[:] = -1
+    owner, slot = np.nonzero(nb_idx >= 0)
+    other, dist = nb_idx[owner, slot], nb_d[owner, slot]
+    vis, coop = np.empty(owner.size, bool), np.empty(owner.size, bool)
+    u = sim.stream("sense.dropout").random(owner.size)
+    sensing.observe_directed(k.pos, np.cos(k.heading), np.sin(k.heading), owner, other, r_vis,
+                             ty.visual_cos_half_fov[act], r_coop,
+                             np.ascontiguousarray(a.cooperative), u, ty.coop_dropout[act], dist,
+                             vis, coop)  # fmt: skip
     if sim.city.building_count:
-        q = np.flatnonzero(vis_ij | vis_ji)
-        if q.size:  # line of sight is symmetric: one cast per unordered pair
-            clear = ~sim.city.occluded(k.pos[i[q]], k.pos[j[q]])
-            vis_ij[q] &= clear
-            vis_ji[q] &= clear
-    src_ij = (vis_ij * SOURCE_VISUAL | coop_ij * SOURCE_COOPERATIVE).astype(np.int8)
-    src_ji = (vis_ji * SOURCE_VISUAL | coop_ji * SOURCE_COOPERATIVE).astype(np.int8)
-    ptr, other, src = sensing.directed_observations(n, i, j, dist, src_ij, src_ji, TRACK_K)
+        q = np.flatnonzero(vis)
+        if q.size:
+            vis[q] &= ~sim.city.occluded(k.pos[owner[q]], k.pos[other[q]])
+    src = (vis * SOURCE_VISUAL | coop * SOURCE_COOPERATIVE).astype(np.int8)
+    seen = src > 0
+    owner, other, src = owner[seen], other[seen], src[seen]
+    ptr = np.zeros(n + 1, np.int64)
+    np.cumsum(np.bincount(owner, minlength=n), out=ptr[1:])
     coop_obs = (src & SOURCE_COOPERATIVE) != 0
     tk = f.view(Trk)
     alive = f.entities.alive(tk.other.ravel()).reshape(tk.other.shape)

@@ -98,3 +98,20 @@ def test_airborne_count_is_kept_by_replacement(small_city, tmp_path):
     counts = np.bincount(np.round(t).astype(int))
     assert s.arrivals > 0
     assert counts[1:].max() == 12 and counts[1:].min() >= 11  # a landing frees a slot one step
+
+
+def test_course_keeping_alone_never_flies_into_buildings(tmp_path):
+    # a dense procedural city with tall buildings; departures climb over their point, cruise
+    # above the rooftops along the route and descend over the destination
+    p = tmp_path / "dense.yaml"
+    p.write_text(
+        "city: {kind: procedural, seed: 11, extent_m: [2500, 2500],\n"
+        "       height: {distribution: uniform, min_m: 20, max_m: 150}}\n"
+        "run: {duration_s: 240, seed: 2, record_every_s: 5.0}\n"
+        "rates: {sense_every_s: 2.0, detect_every_s: 2.0}\n"
+        "fleets:\n  - name: t\n    count: 40\n"
+        "    routes: {kind: random, min_length_m: 500, max_length_m: 2500, warm_start: false}\n"
+    )
+    s = _run(p, tmp_path / "o")
+    assert s.arrivals > 10  # flights really took off, cruised and landed
+    assert s.collisions == 0
