@@ -249,7 +249,7 @@ def _plots(out: Path, rows, summary, guidance) -> list[str]:
         if ms:
             x = np.sort(ms)
             ax.step(x, np.arange(1, x.size + 1) / x.size, where="post", label=g)
-    ax.set_xlabel("per-flight minimum separation to any other aircraft [m] (within 600 m)")
+    ax.set_xlabel("per-flight minimum separation to any other aircraft [m] (within 1 km)")
     ax.set_ylabel("fraction of flights")
     ax.set_xlim(left=0)
     ax.legend()

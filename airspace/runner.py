@@ -55,7 +55,7 @@ def build_world(resolved: Resolved, *, backend: str = "embree") -> World:
         with_rate(sense.building_clearance, rates.clearance_every_s),
         with_rate(sense.detect_track_conflicts, rates.detect_every_s),
         with_rate(safety.monitor_separation, rates.monitor_every_s),
-        with_rate(safety.predict_encounters, rates.detect_every_s),
+        with_rate(safety.predict_encounters, rates.encounter_every_s),
         control.course_keeping,
         control.run_guidance,
         control.apply_envelope,

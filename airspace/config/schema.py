@@ -57,7 +57,8 @@ class Rates(Frozen):
     sense_every_s: PositiveFloat = 0.5  # sensors -> tracks
     detect_every_s: PositiveFloat = 0.5  # conflict detection on tracks, for guidance
     monitor_every_s: PositiveFloat | None = 0.2  # truth safety monitors; None: every step
-    clearance_every_s: PositiveFloat = 2.0  # python-fcl building clearance
+    encounter_every_s: PositiveFloat = 1.0  # truth conflict prediction for encounters.parquet
+    clearance_every_s: PositiveFloat = 2.0  # building clearance (exact distance / python-fcl)
 
 
 class Separation(Frozen):

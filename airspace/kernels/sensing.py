@@ -275,6 +275,16 @@ def observe_directed(pos, cos_h, sin_h, owner, other, r_vis, cos_fov, r_coop, tx
         coop[p] = dist[p] < r_coop[a] and tx[b] and u[p] >= drop_p[a]
 
 
+@nb.njit(cache=True)
+def pair_separation(pos, i, j, dh, dv):
+    """Horizontal and vertical distance of each pair ``(i[p], j[p])`` into ``dh``, ``dv``."""
+    for p in range(i.shape[0]):
+        a = i[p]
+        b = j[p]
+        dh[p] = math.hypot(pos[b, 0] - pos[a, 0], pos[b, 1] - pos[a, 1])
+        dv[p] = abs(pos[b, 2] - pos[a, 2])
+
+
 def warm_up() -> None:
     """Compile (or load from cache) the kernels of this module on tiny inputs."""
     pos = np.zeros((2, 3))
@@ -289,6 +299,7 @@ def warm_up() -> None:
     k = 4
     idx, dd = np.empty((2, 4), np.int64), np.empty((2, 4))
     knn_within(pos, 100.0, 4, 50.0, idx, dd)
+    pair_separation(pos, i, j, np.zeros(1), np.zeros(1))
     vb, cb = np.zeros(2, np.bool_), np.zeros(2, np.bool_)
     observe_directed(pos, one2, z2, np.array([0, 1]), np.array([1, 0]), one2 * 100, -one2,
                      one2 * 100, np.ones(2, np.bool_), np.ones(2), z2, one2 * 10, vb, cb)  # fmt: skip

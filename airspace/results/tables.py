@@ -72,7 +72,7 @@ AGENTS = pa.schema([
     field("delay_s", pa.float64(), "s", "flight time minus planned length / cruise speed"),
     field("time_avoiding_s", pa.float64(), "s", "time in a non-course guidance mode"),
     pa.field("min_separation_m", pa.float64(), metadata={"unit": "m", "doc":
-             "3-D distance to the nearest other agent (within 600 m; null if none came closer)"}),
+             "3-D distance to the nearest other agent (within 1 km; null if none came closer)"}),
     pa.field("min_clearance_m", pa.float64(), metadata={"unit": "m", "doc":
              "distance from the rotor disc to the nearest building (null if never measured)"}),
     field("arrived", pa.bool_()),

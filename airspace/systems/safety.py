@@ -14,10 +14,11 @@ import numpy as np
 
 from airspace.components import Agent, Kinematics
 from airspace.ecs.schedule import Phase, system
+from airspace.kernels import sensing
 from airspace.kernels.api import detect_conflicts, pairs_within
 from airspace.systems.resources import pair_key
 
-MIN_SEP_RANGE_M = 600.0  # agent.min_sep counts other agents within this 3-D range
+MIN_SEP_RANGE_M = 1000.0  # agent.min_sep counts other agents within this 3-D range
 
 
 def _isin_sorted(x: np.ndarray, sorted_ref: np.ndarray) -> np.ndarray:
@@ -39,19 +40,20 @@ def monitor_separation(world) -> None:
     t = world.clock.t_s
     sep = sim.scenario.separation
     mon = sim.monitor
+    pos = f.view(Kinematics).pos
     if f.n < 2:
         i = j = np.zeros(0, np.int64)
     else:
-        i, j = pairs_within(f.column("kinematics.pos"), max(MIN_SEP_RANGE_M, sep.horizontal_m),
-                            horizontal=False)  # fmt: skip
-    pos = f.view(Kinematics).pos
-    rel = pos[j] - pos[i]
-    dh = np.hypot(rel[:, 0], rel[:, 1])
-    dv = np.abs(rel[:, 2])
-    d3 = np.sqrt(dh * dh + dv * dv)
-    ms = f.view(Agent).min_sep
-    np.minimum.at(ms, i, d3)
-    np.minimum.at(ms, j, d3)
+        i, j = pairs_within(pos, sep.horizontal_m, horizontal=True)
+        # nearest neighbour of every agent (3-D) for its minimum separation: O(n)
+        nn_i, nn_d = np.empty((f.n, 1), np.int64), np.empty((f.n, 1))
+        span = float(np.ptp(pos[:, :2], axis=0).max()) + 1.0
+        cell = float(np.clip(span / np.sqrt(f.n), span / 2048, MIN_SEP_RANGE_M))
+        sensing.knn_within(pos, MIN_SEP_RANGE_M, 1, cell, nn_i, nn_d)
+        ms = f.view(Agent).min_sep
+        np.minimum(ms, nn_d[:, 0], out=ms)
+    dh, dv = np.empty(i.size), np.empty(i.size)
+    sensing.pair_separation(pos, i, j, dh, dv)
     los = (dh < sep.horizontal_m) & (dv < sep.vertical_m)
     nmac = (dh < sep.nmac_horizontal_m) & (dv < sep.nmac_vertical_m)
     ea, eb = f.eid[i], f.eid[j]
@@ -93,5 +95,5 @@ def predict_encounters(world) -> None:
         nmac = (dh < sep.nmac_horizontal_m) & (dv < sep.nmac_vertical_m)
         sim.encounters.touch(t, f.eid[c.i], f.eid[c.j], dh, dv, inside, nmac)
     enc = sim.encounters
-    gap = 1.5 * sim.scenario.rates.detect_every_s
+    gap = 1.5 * sim.scenario.rates.encounter_every_s
     enc.close(enc.t_last < t - gap + 1e-9)
