@@ -97,6 +97,7 @@ class CooperativeSensor(Frozen):
     transponder: bool = True  # this aircraft is visible to others' receivers
     receiver: bool = True  # this aircraft receives others' broadcasts
     range_m: PositiveFloat = 10_000.0
+    update_every_s: PositiveFloat = 1.0  # broadcast period of this aircraft's transponder
     dropout_p: float = Field(0.05, ge=0.0, le=1.0)  # per observation
 
 

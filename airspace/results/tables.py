@@ -74,7 +74,8 @@ AGENTS = pa.schema([
     pa.field("min_separation_m", pa.float64(), metadata={"unit": "m", "doc":
              "3-D distance to the nearest other agent (within 1 km; null if none came closer)"}),
     pa.field("min_clearance_m", pa.float64(), metadata={"unit": "m", "doc":
-             "distance from the rotor disc to the nearest building (null if never measured)"}),
+             "distance from the rotor disc to the nearest building, measured while within 100 m "
+             "above the rooftops within 50 m (null if never that low)"}),
     field("arrived", pa.bool_()),
     field("collided", pa.bool_()),
 ])  # fmt: skip

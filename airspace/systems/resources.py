@@ -40,6 +40,7 @@ class TypeTable:
     coop_rx: np.ndarray
     coop_range: np.ndarray
     coop_dropout: np.ndarray
+    coop_period: np.ndarray  # transponder broadcast period [s]
     track_timeout: np.ndarray
     envelope: dict[str, np.ndarray]  # envelope column -> (types,) values
 

@@ -7,9 +7,10 @@ direction (owner sees other) what each sensor delivers:
 * **visual**: within the owner's visual range (limited by the weather visibility), inside its
   field of view, and with a clear line of sight through the city (Embree, one batched call per
   step for all candidates);
-* **cooperative** (transponder / ADS-B-like): the other has a working transponder, the owner a
-  receiver, within range, and the observation survives a random dropout. Not blocked by
-  buildings; carries the other's broadcast intent.
+* **cooperative** (transponder / ADS-B-like): the other has a working transponder that
+  broadcast since the last sensing step (``update_every_s``, each aircraft at its own phase),
+  the owner a receiver, within range, and the observation survives a random dropout. Not
+  blocked by buildings; carries the other's broadcast intent.
 
 Observations refresh tracks; tracks are dead-reckoned between observations and dropped after the
 owner type's ``track_timeout_s``. Each agent keeps up to ``TRACK_K`` tracks in fixed slots
@@ -59,10 +60,17 @@ def sense_tracks(world) -> None:
     other, dist = nb_idx[owner, slot], nb_d[owner, slot]
     vis, coop = np.empty(owner.size, bool), np.empty(owner.size, bool)
     u = sim.stream("sense.dropout").random(owner.size)
+    # A transponder broadcasts once per period; each aircraft at its own phase (from its id),
+    # so a sensing step hears those whose broadcast fell within the last sensing interval.
+    period = ty.coop_period[act]
+    dt_sense = sim.scenario.rates.sense_every_s
+    phase = (f.eid.astype(np.uint64) * np.uint64(0x9E3779B97F4A7C15) >> np.uint64(11)).astype(
+        np.float64) / float(1 << 53) * period  # fmt: skip
+    since = np.mod(t - phase, period)
+    tx = a.cooperative & ((since < dt_sense) | (period <= dt_sense))
     sensing.observe_directed(k.pos, np.cos(k.heading), np.sin(k.heading), owner, other, r_vis,
-                             ty.visual_cos_half_fov[act], r_coop,
-                             np.ascontiguousarray(a.cooperative), u, ty.coop_dropout[act], dist,
-                             vis, coop)  # fmt: skip
+                             ty.visual_cos_half_fov[act], r_coop, np.ascontiguousarray(tx), u,
+                             ty.coop_dropout[act], dist, vis, coop)  # fmt: skip
     if sim.city.building_count:
         q = np.flatnonzero(vis)
         if q.size:
@@ -124,8 +132,11 @@ def update_floor(world) -> None:
         f.column("agent.floor")[:] = sim.city.height_grid.max_along(xy, xy, 50.0)  # upper bound
 
 
-@system(Phase.SENSE, reads={"kinematics.pos", "envelope.radius", "City"},
-        writes={"agent.min_clearance"})  # fmt: skip
+CLEARANCE_BAND_M = 100.0
+
+
+@system(Phase.SENSE, after=("update_floor",), reads={"kinematics.pos", "envelope.radius",
+        "agent.floor", "City"}, writes={"agent.min_clearance"})  # fmt: skip
 def building_clearance(world) -> None:
     """Distance from each rotor disc to the nearest building (python-fcl BVH), at a low rate."""
     from airspace.systems.sim import Sim
@@ -135,5 +146,10 @@ def building_clearance(world) -> None:
     if f.n == 0 or not sim.city.building_count:
         return
     k, a, e = f.view(Kinematics), f.view(Agent), f.view(Envelope)
-    d = sim.city.clearance(k.pos, 0.0) - e.radius
-    np.minimum(a.min_clearance, d, out=a.min_clearance)
+    # Only agents near rooftop level are measured: below CLEARANCE_BAND_M above the highest
+    # roof within 50 m (agent.floor, an upper bound). Others are farther than that from any
+    # building top close by, which is not a clearance worth recording.
+    rows = np.flatnonzero(k.pos[:, 2] - a.floor < CLEARANCE_BAND_M)
+    if rows.size:
+        d = sim.city.clearance(k.pos[rows], 0.0) - e.radius[rows]
+        a.min_clearance[rows] = np.minimum(a.min_clearance[rows], d)

@@ -92,6 +92,7 @@ def build_types(scn: Scenario) -> TypeTable:
         coop_rx=arr([t.sensors.cooperative.receiver for t in ts], bool),
         coop_range=arr([t.sensors.cooperative.range_m for t in ts], float),
         coop_dropout=arr([t.sensors.cooperative.dropout_p for t in ts], float),
+        coop_period=arr([t.sensors.cooperative.update_every_s for t in ts], float),
         track_timeout=arr([t.sensors.track_timeout_s for t in ts], float),
         envelope={
             "accel_max": arr([t.accel_max_mps2 for t in ts], float),
