@@ -266,6 +266,21 @@ def plot(
     typer.echo(str(png))
 
 
+@app.command()
+def export(
+    run_dir: Annotated[Path, typer.Argument(help="A results folder of `airspace run`.")],
+    out: Annotated[Path | None, typer.Option("--out", "-o", help="Parquet path "
+                   "[default: RUN_DIR/traffic.parquet].")] = None,
+    epoch: Annotated[str, typer.Option(help="UTC time of t = 0.")] = "2026-01-01T00:00:00Z",
+) -> None:
+    """Export trajectories with latitude/longitude in the traffic/OpenSky column conventions."""
+    from airspace.results.export import export_traffic
+
+    with user_errors():
+        path = export_traffic(run_dir, _city_of_run(run_dir), out, epoch)
+    typer.echo(str(path))
+
+
 def _city_of_run(run_dir: Path):
     from airspace.city.build import build_city
     from airspace.config.schema import Scenario
