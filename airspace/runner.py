@@ -62,7 +62,7 @@ def build_world(resolved: Resolved, *, backend: str = "embree") -> World:
         control.integrate_kinematics,
         traffic.check_collisions,
         traffic.advance_routes,
-        traffic.update_phase,
+        with_rate(traffic.update_phase, scn.run.record_every_s),  # only the records need it
         with_rate(record.record_trajectories, scn.run.record_every_s),
     ]
     missions = None
