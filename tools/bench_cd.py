@@ -2,7 +2,7 @@
 
 Compares :func:`airspace.detect_conflicts` with BlueSky 1.1.1's C++ ``CStateBased`` and numpy
 ``StateBased`` detection (``bluesky-simulator`` from PyPI, imported, never copied), for
-N = 200, 1,000 and 5,000 aircraft drawn as in ``shared/research/bluesky.md`` section 4: uniform in
+N = 200, 1,000 and 5,000 aircraft drawn as in the project's peer study of BlueSky: uniform in
 a 20 km x 20 km box, altitude U(150, 600) m, ground speed U(40, 70) m/s, random heading, level
 flight; look-ahead 60 s, rpz 150 m, hpz 30 m.
 

@@ -6,7 +6,7 @@ What it does, per decision, for all agents at once (no loop over agents or track
 interrogates transponders; it cannot see a non-cooperative aircraft). An agent whose own
 transponder is off (``batch.cooperative`` False) is in standby: no advisories, no intent.
 
-**Detection** (``shared/research/tcas.md`` 1.1-1.2, as NASA DAIDALUS ``TCAS3D``). The
+**Detection** (TCAS II v7.1 range and vertical tests, as NASA DAIDALUS ``TCAS3D``). The
 sensitivity level (SL) comes from the own altitude ``z`` (the city frame has the ground at
 ``z = 0``, so ``z`` stands for the radar altitude). With relative position ``s = p_own - p_int`` and
 velocity ``v``, range ``r = |s_h|``:

@@ -1,7 +1,7 @@
 """TCAS II v7.1 sensitivity levels and alarm thresholds, in SI.
 
 Source: FAA, *Introduction to TCAS II Version 7.1* (2011), as encoded in NASA DAIDALUS
-``TCASTable.java`` and ``PVS/TCASII/TCAS_tables.pvs`` (see ``shared/research/tcas.md`` section 1.1).
+``TCASTable.java`` and ``PVS/TCASII/TCAS_tables.pvs`` (DAIDALUS v2.0.4).
 Row ``i`` is sensitivity level ``i + 2``; SL2 (below 1000 ft AGL) issues TAs only, so its RA columns
 are NaN. The bounds follow DAIDALUS's ``alt <= upper`` convention.
 """
