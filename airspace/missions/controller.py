@@ -333,12 +333,14 @@ def approach_and_park(world) -> None:
     """Precision approach and pad hold of managed helicopters.
 
     The engine's course keeping turns with ``a_y = V k_psi (psi_R - psi)``, which cannot move a
-    hovering aircraft sideways, so a hover point it overshoots is never reached. Mission
-    helicopters inside ``APPROACH_RADIUS_M`` of the end of their leg (current waypoint past the
-    climb) and in course mode (their plugin is not avoiding) instead fly a damped position loop
-    to the pad, ``v_des = e_hat min(v_cruise, sqrt(2 a_b d), K_POS d)``,
+    hovering aircraft sideways, so a hover point it overshoots is never reached. Inside
+    ``APPROACH_RADIUS_M`` of the end of their leg (current waypoint past the climb), mission
+    helicopters whose horizontal command is still course keeping (the plugin left it alone:
+    course mode, or a vertical-only manoeuvre such as a TCAS RA) instead fly a damped position
+    loop to the pad, ``v_des = e_hat min(v_cruise, sqrt(2 a_b d), K_POS d)``,
     ``a = K_VEL (v_des - v)`` (``a_b`` the braking of course keeping), rotated into body axes;
-    the vertical command stays course keeping. Landed helicopters (on scene, at the hospital)
+    the vertical command is left as it is (course keeping or the plugin's). A plugin's own
+    horizontal manoeuvre is never overridden. Landed helicopters (on scene, at the hospital)
     always hold their pad this way and are kept in course mode: guidance cannot move them.
     """
     from airspace.systems.sim import Sim
@@ -357,8 +359,8 @@ def approach_and_park(world) -> None:
     e = last[:, :2] - k.pos[rows, :2]
     d = np.hypot(e[:, 0], e[:, 1])
     sim = world.resources[Sim]
-    mode_course = sim.mode_is_course[a.mode[rows]]
-    use = ground[rows] | ((r.idx[rows] >= 1) & (d < APPROACH_RADIUS_M) & mode_course)
+    ck_h = np.all(c.acc_cmd[rows, :2] == c.acc_ck[rows, :2], axis=1)
+    use = ground[rows] | ((r.idx[rows] >= 1) & (d < APPROACH_RADIUS_M) & ck_h)
     rows, e, d = rows[use], e[use], d[use]
     if rows.size == 0:
         return
@@ -371,8 +373,8 @@ def approach_and_park(world) -> None:
     ch, sh = np.cos(h), np.sin(h)
     c.acc_cmd[rows, 0] = aw[:, 0] * ch + aw[:, 1] * sh
     c.acc_cmd[rows, 1] = -aw[:, 0] * sh + aw[:, 1] * ch
-    c.acc_cmd[rows, 2] = c.acc_ck[rows, 2]
     g = rows[ground[rows]]
+    c.acc_cmd[g, 2] = c.acc_ck[g, 2]
     a.mode[g] = 0
 
 

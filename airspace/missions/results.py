@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from airspace.missions.controller import STATUS, TIMES, MissionState
+from airspace.missions.controller import AT_HOSPITAL, ON_SCENE, STATUS, TIMES, MissionState
 from airspace.results import tables
 
 _U = {"s": "s", "m": "m", "h": "h"}
@@ -111,6 +111,14 @@ def compute(sim, world) -> dict[str, np.ndarray]:
                 np.add.at(counts[key], mi, 1)
                 drone = ~coop(oth)
                 np.add.at(counts[key + "_drone"], mi[drone], 1)
+    avoid = ms.avoid_s.copy()
+    f = world.fleet
+    mis = f.column("missions.mission")
+    st = f.column("missions.stage")
+    live = np.flatnonzero((mis >= 0) & (st != ON_SCENE) & (st != AT_HOSPITAL))
+    if live.size:  # still airborne at the end: add the current leg's avoiding time
+        np.add.at(avoid, mis[live], f.column("agent.t_avoid")[live]
+                  - f.column("missions.avoid_mark")[live])  # fmt: skip
     resp = tt["t_on_scene_s"] - ms.t_dispatch
     fly = tt["t_on_scene_s"] - tt["t_liftoff_s"]
     return {
@@ -127,7 +135,7 @@ def compute(sim, world) -> dict[str, np.ndarray]:
         "nominal_to_scene_s": ms.nominal_to_scene_s.copy(),
         "delay_to_scene_s": fly - ms.nominal_to_scene_s,
         "distance_to_scene_m": ms.dist_to_scene_m.copy(),
-        "time_avoiding_s": ms.avoid_s.copy(),
+        "time_avoiding_s": avoid,
         "airborne_s": airborne,
         "los_events": counts["los"], "nmac_events": counts["nmac"],
         "los_drone_events": counts["los_drone"], "nmac_drone_events": counts["nmac_drone"],

@@ -39,7 +39,11 @@ ROOT = Path(__file__).resolve().parents[2]
 HERE = Path(__file__).resolve().parent
 WORLDS = {"city": ROOT / "worlds/doctor_heli_city.yaml",
           "helsinki": ROOT / "worlds/doctor_heli_helsinki.yaml"}  # fmt: skip
-PLUGINS = ["none", "avoidance", "iafb", "tcas", "mvp"]
+PLUGINS = ["none", "avoidance", "avoidance_vw60", "iafb", "tcas", "mvp"]
+#: Sweep labels that are a plugin with non-default parameters: label -> (plugin, params).
+#: ``avoidance_vw60``: the paper's avoidance ignoring tracks more than 60 m (the LoS half
+#: height) above or below (by default it reacts to traffic at any height difference).
+VARIANTS = {"avoidance_vw60": ("avoidance", {"vertical_window_m": 60.0})}
 FULL = {"densities": [0, 50, 150], "seeds": [1, 2], "duration_s": 480.0, "plugins": PLUGINS,
         "worlds": list(WORLDS), "extra": []}  # fmt: skip
 #: The quick mode adds one dispatch at t = 0 with a short lift-off delay, so that a mission
@@ -62,6 +66,13 @@ GUIDED = (0, 1, 3)
 PLUGIN_PARAMS = {"iafb": {"n_rays": 32}}  # fewer rays per fan than the default 128: cost
 
 
+def plugin_of(label: str) -> tuple[str, dict]:
+    """Plugin name and parameters of a sweep label."""
+    if label in VARIANTS:
+        return VARIANTS[label]
+    return label, PLUGIN_PARAMS.get(label, {})
+
+
 def split(n: int) -> tuple[int, int, int]:
     """Background density -> (helicopters, loops, drones)."""
     heli, loops = round(0.2 * n), round(0.1 * n)
@@ -74,9 +85,10 @@ def overrides(world: str, plugin: str, n: int, seed: int, duration_s: float,
     out = [*STUDY, *WORLD_STUDY[world], *extra, f"run.seed={seed}", f"run.duration_s={duration_s}",
            f"fleets.1.count={heli}", f"fleets.2.count={drones}",
            f"missions.loops.0.count={loops}"]  # fmt: skip
+    name, params = plugin_of(plugin)
     for fi in GUIDED:
-        out.append(f"fleets.{fi}.guidance={plugin}")
-        for k, v in PLUGIN_PARAMS.get(plugin, {}).items():
+        out.append(f"fleets.{fi}.guidance={name}")
+        for k, v in params.items():
             out.append(f"fleets.{fi}.guidance_params.{k}={v}")
     return out
 
@@ -118,6 +130,11 @@ def sweep(cfg: dict, out: Path, workers: int) -> None:
     if not jobs:
         return
     t0 = time.perf_counter()
+    if workers <= 1:  # in this process (tests, debugging)
+        for i, (_, w, ov, d) in enumerate(jobs, 1):
+            d, wall = _run_one(w, ov, d)
+            print(f"[{i}/{len(jobs)}] {wall:6.1f} s  {Path(d).relative_to(out)}", flush=True)
+        return
     with ProcessPoolExecutor(max_workers=workers) as pool:
         futs = [pool.submit(_run_one, w, ov, d) for _, w, ov, d in jobs]
         for i, fut in enumerate(as_completed(futs), 1):

@@ -218,3 +218,26 @@ def test_config_errors(tmp_path):
     bad = ONE_MISSION.replace("on_scene_s: 30", "on_scene_minutes: 30")
     with pytest.raises(ConfigError, match="on_scene_minutes"):
         schema.load(_write(tmp_path, bad, "c.yaml"))
+
+
+def test_study_quick_mode_end_to_end(tmp_path):
+    """The study's quick mode: 1 world, 2 plugins, densities 0 and 4, 1 seed, 150 s."""
+    import importlib.util
+
+    root = Path(__file__).resolve().parents[2]
+    spec = importlib.util.spec_from_file_location(
+        "doctor_heli_study", root / "experiments/doctor_heli/study.py")
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
+    assert study.main(["--quick", "--out", str(tmp_path), "--workers", "1"]) == 0
+    for name in ("runs.csv", "missions.csv", "summary.csv", "findings.md", "doctor_heli_sweep.png"):
+        assert (tmp_path / name).stat().st_size > 0, name
+    import pandas as pd
+
+    s = pd.read_csv(tmp_path / "summary.csv")
+    assert len(s) == 4 and set(s.plugin) == {"none", "mvp"} and set(s.density) == {0, 4}
+    assert {"los_per_fh", "los_per_fh_lo", "los_per_fh_hi", "response_time_mean_s",
+            "resp_vs_none_s"} <= set(s.columns)  # fmt: skip
+    assert (s.on_scene >= 1).all()  # the scheduled dispatch at t = 0 reaches its scene
+    # resumable: a second call finds every run complete and only re-summarises
+    assert study.main(["--quick", "--out", str(tmp_path), "--workers", "1"]) == 0
