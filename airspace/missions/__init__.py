@@ -23,7 +23,7 @@ __all__ = ["MissionsSpec", "setup", "summary", "systems", "write_results"]
 
 def systems(resolved) -> list:
     """The mission systems to schedule (the same three for every scenario with missions)."""
-    from airspace.missions.controller import dispatch_missions, mission_step, approach_and_park
+    from airspace.missions.controller import approach_and_park, dispatch_missions, mission_step
 
     return [dispatch_missions, approach_and_park, mission_step]
 

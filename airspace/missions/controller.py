@@ -229,8 +229,8 @@ def dispatch_missions(world) -> None:
         sim.events.add(t, "mission_dispatch", np.full(new.size, -1),
                        pos=np.column_stack([ms.site[new], ms.site_z[new]]))  # fmt: skip
     _assign(ms, t)
-    go = np.flatnonzero((ms.status == ASSIGNED)
-                        & (ms.times["t_assigned_s"] + spec.liftoff_delay_s <= t + 1e-9))  # fmt: skip
+    ready = ms.times["t_assigned_s"] + spec.liftoff_delay_s <= t + 1e-9
+    go = np.flatnonzero((ms.status == ASSIGNED) & ready)
     if go.size and spec.departure_separation_m > 0:
         go = _sequence(world, ms, go)
     if go.size == 0:
@@ -430,7 +430,8 @@ def mission_step(world) -> None:
         if lost.any():
             ms.status[m[lost]] = LOST
             ms.times["t_end_s"][m[lost]] = t
-            ms.avoid_s[m[lost]] += a.t_avoid[rows[lost]] - f.column("missions.avoid_mark")[rows[lost]]
+            rl = rows[lost]
+            ms.avoid_s[m[lost]] += a.t_avoid[rl] - f.column("missions.avoid_mark")[rl]
         ok = ~lost
         out = ok & (s <= DESCENT)
         if out.any():  # phases of the outbound leg from the route position

@@ -57,7 +57,7 @@ def plan_legs(city, spec, o_xy: F64, o_z: F64, d_xy: F64, d_z: F64):
 
 
 def vertical_time_s(dz: F64, v_max: float, k_z: float, dz_switch: float, a_z: float) -> F64:
-    """Time for the altitude loop ``vz_ref = clip(k_z dz, +-v_max)`` to close ``dz`` to ``dz_switch``.
+    """Time for the altitude loop ``vz_ref = clip(k_z dz, +-v_max)`` to close ``dz`` to the switch.
 
     Constant rate ``v_max`` while ``dz > v_max / k_z``, then the exponential tail
     ``ln((v_max/k_z) / dz_switch) / k_z``, plus ``v_max / (2 a_z)`` for the vertical acceleration.

@@ -208,8 +208,8 @@ def collect(cfg: dict, out: Path):
 def _paired(m, a: dict, b: dict, rng, col: str = "response_time_s"):
     """Mean paired difference of ``col`` (a - b) over missions both served, CI, pairs."""
     keys = ["world", "seed", "mission_id"]
-    sa = m[np.all([m[k] == v for k, v in a.items()], axis=0)][keys + [col]]
-    sb = m[np.all([m[k] == v for k, v in b.items()], axis=0)][keys + [col]]
+    sa = m[np.all([m[k] == v for k, v in a.items()], axis=0)][[*keys, col]]
+    sb = m[np.all([m[k] == v for k, v in b.items()], axis=0)][[*keys, col]]
     j = sa.merge(sb, on=keys, suffixes=("_a", "_b")).dropna()
     diff = (j[col + "_a"] - j[col + "_b"]).to_numpy()
     return (*boot_mean(diff, rng), int(diff.size))
@@ -229,7 +229,7 @@ def summarise(cfg: dict, out: Path):
         r = runs[(runs.world == world) & (runs.plugin == plugin) & (runs.density == n)]
         fh = float(r.dh_doctor_heli_flight_hours.sum())
         row = {"world": world, "plugin": plugin, "density": int(n), "runs": len(r),
-               "dispatched": int(len(g)), "on_scene": int(g.response_time_s.notna().sum()),
+               "dispatched": len(g), "on_scene": int(g.response_time_s.notna().sum()),
                "dh_flight_hours": fh, "dh_lost": int((g.status == "lost").sum()),
                "all_collisions": int(r.all_collisions.sum())}  # fmt: skip
         for key in ("response_time_s", "flight_to_scene_s", "delay_to_scene_s", "wait_s",

@@ -96,9 +96,11 @@ def test_phases_happen_in_order(one_mission):
     assert m.t_leave_hospital_s - m.t_at_hospital_s == pytest.approx(20.0, abs=0.11)
     # the landed helicopter stands on the site, 1 m above ground (pad clearance)
     on = traj[traj.phase == "dh_on_scene"]
-    assert np.abs(on.x_m.iloc[-1] - 1500) < 1.0 and np.abs(on.y_m.iloc[-1]) < 1.0
+    assert np.abs(on.x_m.iloc[-1] - 1500) < 1.0
+    assert np.abs(on.y_m.iloc[-1]) < 1.0
     assert on.z_m.iloc[-1] == pytest.approx(1.0, abs=0.5)
-    assert summary.missions["on_scene"] == 1 and summary.missions["completed"] == 1
+    assert summary.missions["on_scene"] == 1
+    assert summary.missions["completed"] == 1
 
 
 def test_response_time_by_hand(one_mission):
@@ -119,7 +121,8 @@ def test_response_time_by_hand(one_mission):
     assert m.response_time_s == pytest.approx(60.0 + flight, rel=0.1 * flight / (60 + flight))
     assert m.flight_to_scene_s == pytest.approx(m.nominal_to_scene_s, rel=0.1)
     assert m.distance_to_scene_m == pytest.approx(3000.0)
-    assert m.wait_s == 0.0 and m.time_avoiding_s == 0.0
+    assert m.wait_s == 0.0
+    assert m.time_avoiding_s == 0.0
 
 
 def test_metrics_columns_have_units(one_mission):
@@ -146,18 +149,20 @@ def test_poisson_dispatch_deterministic_and_mean():
     a = poisson_times(rng_stream(4, "missions", "dispatch"), 12.0, 3600.0)
     b = poisson_times(rng_stream(4, "missions", "dispatch"), 12.0, 3600.0)
     np.testing.assert_array_equal(a, b)
-    assert np.all(np.diff(a) >= 0) and (a.size == 0 or (a[0] >= 0 and a[-1] < 3600))
+    assert np.all(np.diff(a) >= 0)
+    assert (a.size == 0 or (a[0] >= 0 and a[-1] < 3600))
     counts = np.array([poisson_times(rng_stream(s, "missions", "dispatch"), 12.0, 3600.0).size
                        for s in range(2000)])  # fmt: skip
     # mean 12, sd of the mean sqrt(12 / 2000) = 0.077: 5 sd
     assert abs(counts.mean() - 12.0) < 5 * np.sqrt(12.0 / 2000)
     assert abs(counts.var() - 12.0) < 1.5  # Poisson: variance = mean
     gaps = np.diff(poisson_times(rng_stream(9, "missions", "dispatch"), 3600.0, 3600.0))
-    assert abs(gaps.mean() - 1.0) < 0.1  # exponential inter-arrival times, mean 1/rate
+    assert abs(gaps.mean() - 1.0) < 0.1  # exponential inter-arrival times, mean 1 / rate
 
 
 def test_world_dispatches_are_deterministic(tmp_path):
-    path = _write(tmp_path, ONE_MISSION.replace("dispatch_rate_per_h: 0", "dispatch_rate_per_h: 30"))
+    text = ONE_MISSION.replace("dispatch_rate_per_h: 0", "dispatch_rate_per_h: 30")
+    path = _write(tmp_path, text)
     s1 = build_world(schema.load(path)).resources[Sim].missions
     s2 = build_world(schema.load(path)).resources[Sim].missions
     np.testing.assert_array_equal(s1.t_dispatch, s2.t_dispatch)
@@ -187,11 +192,13 @@ def test_priority_is_carried_into_batches(tmp_path):
     for _ in range(40):
         world.step()
     own = np.concatenate(seen["own"])
-    assert own.size and np.all(own == 7)
+    assert own.size
+    assert np.all(own == 7)
     assert 7 in np.concatenate(seen["tracks"])  # the others see the Doctor-heli's priority
     pri = world.fleet.column("agent.priority")
     fleet = world.fleet.column("agent.fleet")
-    assert np.all(pri[fleet == 0] == 7) and np.all(pri[fleet != 0] == 0)
+    assert np.all(pri[fleet == 0] == 7)
+    assert np.all(pri[fleet != 0] == 0)
 
 
 def test_loops_keep_flying(tmp_path):
@@ -235,7 +242,9 @@ def test_study_quick_mode_end_to_end(tmp_path):
     import pandas as pd
 
     s = pd.read_csv(tmp_path / "summary.csv")
-    assert len(s) == 4 and set(s.plugin) == {"none", "mvp"} and set(s.density) == {0, 4}
+    assert len(s) == 4
+    assert set(s.plugin) == {"none", "mvp"}
+    assert set(s.density) == {0, 4}
     assert {"los_per_fh", "los_per_fh_lo", "los_per_fh_hi", "response_time_mean_s",
             "resp_vs_none_s"} <= set(s.columns)  # fmt: skip
     assert (s.on_scene >= 1).all()  # the scheduled dispatch at t = 0 reaches its scene
