@@ -163,6 +163,17 @@ class HeightGrid:
         )
         return out
 
+    def at(self, xy: F64) -> F64:
+        """Highest roof touching the cell of each point (k, 2) [m]: an upper bound at the point."""
+        q = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        ny, nx = self.heights.shape
+        i = np.floor((q[:, 0] - self.x0) / self.cell_m).astype(np.int64)
+        j = np.floor((q[:, 1] - self.y0) / self.cell_m).astype(np.int64)
+        ok = (i >= 0) & (i < nx) & (j >= 0) & (j < ny)
+        out = np.full(len(q), self.floor_z)
+        out[ok] = self.heights[j[ok], i[ok]]
+        return out
+
 
 def build_height_grid(
     triangles: F64, lo_xy: F64, hi_xy: F64, cell_m: float, floor_z: float, max_cells: int = 2**22

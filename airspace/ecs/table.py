@@ -23,6 +23,10 @@ class Table:
         self._eid = np.zeros(capacity, np.int64)
         self.spec: dict[str, Col] = {}
         self._data: dict[str, np.ndarray] = {}
+        # Live views are cached until the next structural change (spawn, despawn, growth):
+        # systems take many views per step, and building them is most of their Python cost.
+        self._version = 0
+        self._views: dict[str, tuple[int, object]] = {}
         for comp in components:
             self.add_columns(comp.__key__, comp.__columns__)
 
@@ -34,6 +38,7 @@ class Table:
                 raise KeyError(f"column {key!r} declared twice")
             self.spec[key] = spec
             self._data[key] = np.full((self._eid.size, *spec.shape), spec.default, spec.dtype)
+        self._version += 1
 
     @property
     def eid(self) -> np.ndarray:
@@ -42,11 +47,21 @@ class Table:
 
     def column(self, key: str) -> np.ndarray:
         """Live view ``[:n]`` of one column: writes go straight to storage."""
-        return self._data[key][: self.n]
+        hit = self._views.get(key)
+        if hit is not None and hit[0] == self._version:
+            return hit[1]
+        v = self._data[key][: self.n]
+        self._views[key] = (self._version, v)
+        return v
 
     def view(self, comp: type) -> SimpleNamespace:
-        """Live views of every column of a component."""
-        return SimpleNamespace(**{f: self.column(f"{comp.__key__}.{f}") for f in comp.__columns__})
+        """Live views of every column of a component (valid until the next sync point)."""
+        key = "@" + comp.__key__
+        hit = self._views.get(key)
+        if hit is None or hit[0] != self._version:
+            cols = {f: self.column(f"{comp.__key__}.{f}") for f in comp.__columns__}
+            hit = self._views[key] = (self._version, cols)
+        return SimpleNamespace(**hit[1])  # a fresh namespace: rebinding a name stays local
 
     def spawn(self, n: int, init: Mapping[str, np.ndarray]) -> np.ndarray:
         """Append ``n`` rows initialised from ``init`` (others get defaults); return their ids."""
@@ -61,6 +76,7 @@ class Table:
             self._data[key][lo:hi] = init[key] if key in init else spec.default
         self.entities.row[eids & INDEX] = np.arange(lo, hi)
         self.n = hi
+        self._version += 1
         return eids
 
     def despawn_rows(self, rows: np.ndarray) -> None:
@@ -76,12 +92,14 @@ class Table:
             arr[:m] = arr[: self.n][keep]
         self.entities.free(gone)
         self.n = m
+        self._version += 1
         self.entities.row[self._eid[:m] & INDEX] = np.arange(m)
 
     def _reserve(self, size: int) -> None:
         if size <= (cap := self._eid.size):
             return
         new = max(size, cap * 3 // 2)  # amortised growth, not a reallocation per spawn
+        self._version += 1
         self._eid = np.concatenate([self._eid, np.zeros(new - cap, np.int64)])
         for key, arr in self._data.items():
             pad = np.full((new - cap, *arr.shape[1:]), self.spec[key].default, arr.dtype)

@@ -269,7 +269,7 @@ def check_collisions(world) -> None:
     if sim.city.building_count:
         # the 2.5-D height grid (an upper bound) filters; the exact test runs on candidates only
         xy = k.pos[:, :2]
-        cand = np.flatnonzero(k.pos[:, 2] <= sim.city.height_grid.max_along(xy, xy, 0.0))
+        cand = np.flatnonzero(k.pos[:, 2] <= sim.city.height_grid.at(xy))
         if cand.size:
             building[cand] = sim.city.inside(k.pos[cand])
     ground = k.pos[:, 2] < sim.city.ground_z_m - 1.0

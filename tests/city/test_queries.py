@@ -172,3 +172,16 @@ def test_city_arrays_are_read_only(procedural_embree):
                 procedural_embree.helipads, procedural_embree.vertices):
         with pytest.raises(ValueError, match="read-only"):
             arr[0] = 0
+
+
+def test_height_grid_point_lookup_bounds_the_exact_roof(procedural_embree):
+    import numpy as np
+
+    rng = np.random.default_rng(5)
+    xy = rng.uniform(-2500, 2500, (5000, 2))
+    at = procedural_embree.height_grid.at(xy)
+    exact = procedural_embree.roof_height(xy)
+    assert (at >= exact - 1e-9).all()  # never below the roof at the point: a safe prefilter
+    np.testing.assert_array_equal(at, procedural_embree.height_grid.max_along(xy, xy, 0.0))
+    far = procedural_embree.height_grid.at(np.array([[1e7, 1e7]]))
+    assert far[0] == procedural_embree.ground_z_m
