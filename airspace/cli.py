@@ -29,9 +29,12 @@ app = typer.Typer(
 
 Overrides = Annotated[
     list[str] | None,
-    typer.Option("--set", help="Override any field: KEY=VALUE, e.g. --set run.seed=7 "
-                 "--set fleets.0.count=50 (value parsed as YAML)."),
-]  # fmt: skip
+    typer.Option(
+        "--set",
+        help="Override any field: KEY=VALUE, e.g. --set run.seed=7 "
+        "--set fleets.0.count=50 (value parsed as YAML).",
+    ),
+]
 
 
 @contextmanager
@@ -45,8 +48,13 @@ def user_errors():
         raise typer.Exit(exc.exit_code) from None
 
 
-def _overrides(overrides: list[str] | None, agents: int | None, duration: float | None,
-               seed: int | None, path: Path) -> list[str]:  # fmt: skip
+def _overrides(
+    overrides: list[str] | None,
+    agents: int | None,
+    duration: float | None,
+    seed: int | None,
+    path: Path,
+) -> list[str]:
     out = list(overrides or [])
     if seed is not None:
         out.append(f"run.seed={seed}")
@@ -58,8 +66,11 @@ def _overrides(overrides: list[str] | None, agents: int | None, duration: float 
         doc = yamlio.load_yaml(path)
         fleets = doc.data.get("fleets") or [{"name": "traffic", "count": 200}]
         counts = [int(f.get("count", 0) or 0) if isinstance(f, dict) else 0 for f in fleets]
-        scalable = [i for i, f in enumerate(fleets) if isinstance(f, dict) and
-                    (f.get("routes") or {}).get("kind", "random") == "random"]  # fmt: skip
+        scalable = [
+            i
+            for i, f in enumerate(fleets)
+            if isinstance(f, dict) and (f.get("routes") or {}).get("kind", "random") == "random"
+        ]
         if not scalable:
             from airspace.errors import ConfigError
 
@@ -76,15 +87,27 @@ def _overrides(overrides: list[str] | None, agents: int | None, duration: float 
 @app.command()
 def run(
     world: Annotated[Path, typer.Argument(help="Scenario YAML (city + traffic).")],
-    agents: Annotated[int | None, typer.Option("--agents", "-n", min=0,
-                      help="Aircraft kept airborne (scales the random-route fleets).")] = None,
-    duration: Annotated[float | None, typer.Option("--duration", min=0.0,
-                        help="Simulated seconds (run.duration_s).")] = None,
+    agents: Annotated[
+        int | None,
+        typer.Option(
+            "--agents", "-n", min=0, help="Aircraft kept airborne (scales the random-route fleets)."
+        ),
+    ] = None,
+    duration: Annotated[
+        float | None,
+        typer.Option("--duration", min=0.0, help="Simulated seconds (run.duration_s)."),
+    ] = None,
     seed: Annotated[int | None, typer.Option("--seed", help="Run seed (run.seed).")] = None,
-    out: Annotated[Path | None, typer.Option("--out", "-o", help="Results folder "
-                   "[default: results/<scenario>-<config sha12>].")] = None,
+    out: Annotated[
+        Path | None,
+        typer.Option(
+            "--out", "-o", help="Results folder [default: results/<scenario>-<config sha12>]."
+        ),
+    ] = None,
     overrides: Overrides = None,
-    json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
+    json_out: Annotated[
+        bool, typer.Option("--json", help="Print one JSON object on stdout.")
+    ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
     profile: Annotated[bool, typer.Option("--profile", help="Print wall time per system.")] = False,
     backend: Annotated[str, typer.Option(help="Ray backend: embree or numpy.")] = "embree",
@@ -101,8 +124,12 @@ def run(
         if show:
             from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
-            cols = (TextColumn("{task.description}"), BarColumn(), TextColumn("{task.fields[info]}"),
-                    TimeRemainingColumn())  # fmt: skip
+            cols = (
+                TextColumn("{task.description}"),
+                BarColumn(),
+                TextColumn("{task.fields[info]}"),
+                TimeRemainingColumn(),
+            )
             with Progress(*cols, transient=True, console=_stderr()) as bar:
                 task = bar.add_task(world.name, total=resolved.scenario.run.duration_s, info="")
 
@@ -191,17 +218,26 @@ def list_plugins(
 @app.command()
 def compare(
     world: Annotated[Path, typer.Argument(help="Scenario YAML (city + traffic).")],
-    guidance: Annotated[str, typer.Option("--guidance", "-g", help="Comma-separated plugins, "
-                        "e.g. iafb,avoidance,tcas,mvp,none.")] = "none",
+    guidance: Annotated[
+        str,
+        typer.Option(
+            "--guidance", "-g", help="Comma-separated plugins, e.g. iafb,avoidance,tcas,mvp,none."
+        ),
+    ] = "none",
     agents: Annotated[int | None, typer.Option("--agents", "-n", min=0)] = None,
     seeds: Annotated[int, typer.Option("--seeds", "-k", min=1, help="Seeds per plugin.")] = 3,
     duration: Annotated[float | None, typer.Option("--duration", min=0.0)] = None,
-    out: Annotated[Path | None, typer.Option("--out", "-o", help="Folder "
-                   "[default: results/compare-<world>].")] = None,
-    workers: Annotated[int | None, typer.Option("--workers", "-j", min=1,
-                       help="Worker processes [default: CPU count].")] = None,
+    out: Annotated[
+        Path | None, typer.Option("--out", "-o", help="Folder [default: results/compare-<world>].")
+    ] = None,
+    workers: Annotated[
+        int | None,
+        typer.Option("--workers", "-j", min=1, help="Worker processes [default: CPU count]."),
+    ] = None,
     overrides: Overrides = None,
-    json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
+    json_out: Annotated[
+        bool, typer.Option("--json", help="Print one JSON object on stdout.")
+    ] = False,
 ) -> None:
     """Run every plugin on the same traffic and seeds; report metrics with 95 % CIs.
 
@@ -220,9 +256,17 @@ def compare(
             typer.echo(f"  done {job.guidance} seed {job.seed}", err=True)
 
     with user_errors():
-        res = cmp.compare(world, names, seeds=seeds, agents=agents, duration_s=duration,
-                          out=out_dir, workers=workers or cmp.default_workers(),
-                          overrides=list(overrides or []), progress=progress)  # fmt: skip
+        res = cmp.compare(
+            world,
+            names,
+            seeds=seeds,
+            agents=agents,
+            duration_s=duration,
+            out=out_dir,
+            workers=workers or cmp.default_workers(),
+            overrides=list(overrides or []),
+            progress=progress,
+        )
     if json_out:
         typer.echo(json.dumps(res, default=float))
         return
@@ -253,8 +297,9 @@ def schema() -> None:
 @app.command()
 def plot(
     run_dir: Annotated[Path, typer.Argument(help="A results folder of `airspace run`.")],
-    out: Annotated[Path | None, typer.Option("--out", "-o", help="PNG path "
-                   "[default: RUN_DIR/plot.png].")] = None,
+    out: Annotated[
+        Path | None, typer.Option("--out", "-o", help="PNG path [default: RUN_DIR/plot.png].")
+    ] = None,
 ) -> None:
     """Draw a top-down PNG: buildings, trajectories, losses of separation and collisions."""
     from airspace.city.plot import plot_run
@@ -269,8 +314,10 @@ def plot(
 @app.command()
 def export(
     run_dir: Annotated[Path, typer.Argument(help="A results folder of `airspace run`.")],
-    out: Annotated[Path | None, typer.Option("--out", "-o", help="Parquet path "
-                   "[default: RUN_DIR/traffic.parquet].")] = None,
+    out: Annotated[
+        Path | None,
+        typer.Option("--out", "-o", help="Parquet path [default: RUN_DIR/traffic.parquet]."),
+    ] = None,
     epoch: Annotated[str, typer.Option(help="UTC time of t = 0.")] = "2026-01-01T00:00:00Z",
 ) -> None:
     """Export trajectories with latitude/longitude in the traffic/OpenSky column conventions."""
@@ -302,12 +349,19 @@ def _version(value: bool) -> None:
 
 @app.callback()
 def _main(
-    version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
-                       help="Print the version and exit.")] = False,
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", callback=_version, is_eager=True, help="Print the version and exit."
+        ),
+    ] = False,
     verbose: Annotated[bool, typer.Option("--verbose", "-v", help="Log to stderr.")] = False,
 ) -> None:
-    logging.basicConfig(level=logging.INFO if verbose else logging.WARNING, stream=sys.stderr,
-                        format="%(levelname)s %(name)s: %(message)s")  # fmt: skip
+    logging.basicConfig(
+        level=logging.INFO if verbose else logging.WARNING,
+        stream=sys.stderr,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
 
 
 def _mount_world() -> None:

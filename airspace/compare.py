@@ -57,8 +57,15 @@ class Job:
     out_dir: str
 
 
-def plan(world: Path, guidance: list[str], seeds: int, agents: int | None,
-         duration_s: float | None, out: Path, overrides: list[str]) -> list[Job]:  # fmt: skip
+def plan(
+    world: Path,
+    guidance: list[str],
+    seeds: int,
+    agents: int | None,
+    duration_s: float | None,
+    out: Path,
+    overrides: list[str],
+) -> list[Job]:
     """The jobs (validated up front: a bad plugin name fails before anything runs)."""
     from airspace.cli import _overrides
 
@@ -67,8 +74,11 @@ def plan(world: Path, guidance: list[str], seeds: int, agents: int | None,
     for item in base:
         yamlio.apply_override(doc, item)
     fleets = doc.data.get("fleets") or [{}]
-    switch = [i for i, f in enumerate(fleets)
-              if ((f or {}).get("routes") or {}).get("kind", "random") == "random"]  # fmt: skip
+    switch = [
+        i
+        for i, f in enumerate(fleets)
+        if ((f or {}).get("routes") or {}).get("kind", "random") == "random"
+    ]
     if not switch:
         raise ConfigError(f"{world}:1:1: fleets: no fleet with random routes to switch plugins on")
     jobs = []
@@ -174,18 +184,42 @@ def summarise(rows: list[dict[str, Any]], guidance: list[str]) -> list[dict[str,
             mean, lo, hi = bootstrap_ci(vals)
             d = dlo = dhi = float("nan")
             if "none" in guidance and g != "none":
-                diff = np.array([by[(g, s)][m] - by[("none", s)][m] for s in seeds
-                                 if (g, s) in by and ("none", s) in by])  # fmt: skip
+                diff = np.array(
+                    [
+                        by[(g, s)][m] - by[("none", s)][m]
+                        for s in seeds
+                        if (g, s) in by and ("none", s) in by
+                    ]
+                )
                 d, dlo, dhi = bootstrap_ci(diff)
-            out.append({"guidance": g, "metric": m, "mean": mean, "ci_low": lo, "ci_high": hi,
-                        "diff_vs_none": d, "diff_ci_low": dlo, "diff_ci_high": dhi,
-                        "seeds": int(np.isfinite(vals).sum())})  # fmt: skip
+            out.append(
+                {
+                    "guidance": g,
+                    "metric": m,
+                    "mean": mean,
+                    "ci_low": lo,
+                    "ci_high": hi,
+                    "diff_vs_none": d,
+                    "diff_ci_low": dlo,
+                    "diff_ci_high": dhi,
+                    "seeds": int(np.isfinite(vals).sum()),
+                }
+            )
     return out
 
 
-def compare(world: Path, guidance: list[str], *, seeds: int, agents: int | None,
-            duration_s: float | None, out: Path, workers: int, overrides: list[str],
-            progress=None) -> dict[str, Any]:  # fmt: skip
+def compare(
+    world: Path,
+    guidance: list[str],
+    *,
+    seeds: int,
+    agents: int | None,
+    duration_s: float | None,
+    out: Path,
+    workers: int,
+    overrides: list[str],
+    progress=None,
+) -> dict[str, Any]:
     """Plan, run (resumably) and analyse; write the comparison files; return the summary."""
     out.mkdir(parents=True, exist_ok=True)
     jobs = plan(world, guidance, seeds, agents, duration_s, out, overrides)
@@ -193,24 +227,59 @@ def compare(world: Path, guidance: list[str], *, seeds: int, agents: int | None,
     rows = []
     for j in jobs:
         man = json.loads((Path(j.out_dir) / "manifest.json").read_text())
-        rows.append({"guidance": j.guidance, "seed": j.seed, "run_dir": j.out_dir,
-                     "config_sha256": man["config_sha256"], **run_metrics(Path(j.out_dir))})  # fmt: skip
-    units = {"los_per_fh": "1/h", "nmac_per_fh": "1/h", "min_sep_p05_m": "m",
-             "min_sep_median_m": "m", "extra_distance_m": "m", "delay_s": "s",
-             "flight_hours": "h"}  # fmt: skip
+        rows.append(
+            {
+                "guidance": j.guidance,
+                "seed": j.seed,
+                "run_dir": j.out_dir,
+                "config_sha256": man["config_sha256"],
+                **run_metrics(Path(j.out_dir)),
+            }
+        )
+    units = {
+        "los_per_fh": "1/h",
+        "nmac_per_fh": "1/h",
+        "min_sep_p05_m": "m",
+        "min_sep_median_m": "m",
+        "extra_distance_m": "m",
+        "delay_s": "s",
+        "flight_hours": "h",
+    }
     cols = list(rows[0])
-    fields = [pa.field(c, pa.string() if c in ("guidance", "run_dir", "config_sha256")
-                       else pa.int64() if c == "seed" else pa.float64(),
-                       metadata={"unit": units[c]} if c in units else None) for c in cols]  # fmt: skip
+    fields = [
+        pa.field(
+            c,
+            pa.string()
+            if c in ("guidance", "run_dir", "config_sha256")
+            else pa.int64()
+            if c == "seed"
+            else pa.float64(),
+            metadata={"unit": units[c]} if c in units else None,
+        )
+        for c in cols
+    ]
     meta = {"world": str(world), "guidance": ",".join(guidance), "seeds": str(seeds)}
-    tables.write_table(out / "comparison.parquet", tables.with_meta(pa.schema(fields), meta),
-                       {c: [r[c] for r in rows] for c in cols})  # fmt: skip
+    tables.write_table(
+        out / "comparison.parquet",
+        tables.with_meta(pa.schema(fields), meta),
+        {c: [r[c] for r in rows] for c in cols},
+    )
     summary = summarise(rows, guidance)
     scols = list(summary[0])
-    sfields = [pa.field(c, pa.string() if c in ("guidance", "metric") else
-                        pa.int64() if c == "seeds" else pa.float64()) for c in scols]  # fmt: skip
-    tables.write_table(out / "summary.parquet", pa.schema(sfields),
-                       {c: [r[c] for r in summary] for c in scols})  # fmt: skip
+    sfields = [
+        pa.field(
+            c,
+            pa.string()
+            if c in ("guidance", "metric")
+            else pa.int64()
+            if c == "seeds"
+            else pa.float64(),
+        )
+        for c in scols
+    ]
+    tables.write_table(
+        out / "summary.parquet", pa.schema(sfields), {c: [r[c] for r in summary] for c in scols}
+    )
     pngs = _plots(out, rows, summary, guidance)
     _report(out, world, guidance, seeds, summary, pngs, len(ran), len(jobs))
     return {"out_dir": str(out), "runs": len(jobs), "ran": len(ran), "summary": summary}
@@ -223,13 +292,21 @@ def _plots(out: Path, rows, summary, guidance) -> list[str]:
     import matplotlib.pyplot as plt
 
     names = []
-    shown = ["los_per_fh", "nmac_per_fh", "collisions", "extra_distance_m", "delay_s",
-             "avoiding_fraction"]  # fmt: skip
+    shown = [
+        "los_per_fh",
+        "nmac_per_fh",
+        "collisions",
+        "extra_distance_m",
+        "delay_s",
+        "avoiding_fraction",
+    ]
     fig, axes = plt.subplots(2, 3, figsize=(13, 7))
     for ax, m in zip(axes.ravel(), shown, strict=True):
         s = [r for r in summary if r["metric"] == m]
         mean = np.array([r["mean"] for r in s])
-        err = np.array([[r["mean"] - r["ci_low"] for r in s], [r["ci_high"] - r["mean"] for r in s]])
+        err = np.array(
+            [[r["mean"] - r["ci_low"] for r in s], [r["ci_high"] - r["mean"] for r in s]]
+        )
         ax.bar(guidance, mean, yerr=np.nan_to_num(err), capsize=4, color="tab:blue", alpha=0.8)
         ax.set_title(METRICS[m][0], fontsize=9)
         ax.tick_params(axis="x", rotation=30)
@@ -243,8 +320,13 @@ def _plots(out: Path, rows, summary, guidance) -> list[str]:
         ms = []
         for r in rows:
             if r["guidance"] == g:
-                col = pq.read_table(Path(r["run_dir"]) / "agents.parquet",
-                                    columns=["min_separation_m"]).column(0).to_pylist()  # fmt: skip
+                col = (
+                    pq.read_table(
+                        Path(r["run_dir"]) / "agents.parquet", columns=["min_separation_m"]
+                    )
+                    .column(0)
+                    .to_pylist()
+                )
                 ms += [x for x in col if x is not None]
         if ms:
             x = np.sort(ms)
@@ -268,11 +350,15 @@ def _fmt(x: float) -> str:
 
 
 def _report(out: Path, world: Path, guidance, seeds, summary, pngs, ran, total) -> None:
-    lines = [f"# Guidance comparison: {world.name}", "",
-             f"{len(guidance)} plugins x {seeds} seeds, same traffic per seed ({ran} of {total} "
-             "runs executed now; the rest were already complete). Means over seeds with 95 % "
-             "percentile-bootstrap confidence intervals; paired differences are per seed against "
-             "`none` (course keeping only).", ""]  # fmt: skip
+    lines = [
+        f"# Guidance comparison: {world.name}",
+        "",
+        f"{len(guidance)} plugins x {seeds} seeds, same traffic per seed ({ran} of {total} "
+        "runs executed now; the rest were already complete). Means over seeds with 95 % "
+        "percentile-bootstrap confidence intervals; paired differences are per seed against "
+        "`none` (course keeping only).",
+        "",
+    ]
     head = "| metric | " + " | ".join(guidance) + " |"
     lines += [head, "|---|" + "---|" * len(guidance)]
     for m, (title, unit, _) in METRICS.items():
@@ -281,8 +367,10 @@ def _report(out: Path, world: Path, guidance, seeds, summary, pngs, ran, total) 
             r = next(x for x in summary if x["guidance"] == g and x["metric"] == m)
             cell = f"{_fmt(r['mean'])} [{_fmt(r['ci_low'])}, {_fmt(r['ci_high'])}]"
             if np.isfinite(r["diff_vs_none"]):
-                cell += f"<br>Δ {_fmt(r['diff_vs_none'])} [{_fmt(r['diff_ci_low'])}, " \
-                        f"{_fmt(r['diff_ci_high'])}]"  # fmt: skip
+                cell += (
+                    f"<br>Δ {_fmt(r['diff_vs_none'])} [{_fmt(r['diff_ci_low'])}, "
+                    f"{_fmt(r['diff_ci_high'])}]"
+                )
             cells.append(cell)
         lines.append(f"| {title}{f' [{unit}]' if unit else ''} | " + " | ".join(cells) + " |")
     lines += [""] + [f"![{p}]({p})" for p in pngs] + [""]

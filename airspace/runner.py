@@ -88,8 +88,9 @@ def build_world(resolved: Resolved, *, backend: str = "embree") -> World:
     sim.demand = traffic.build_demand(sim, world)
     if missions is not None:
         missions.setup(world, sim)
-    sim.recorder = record.Recorder(None, [f.name for f in scn.fleets], sim.guidance_names,
-                                   mode_names, sim.phase_names)  # fmt: skip
+    sim.recorder = record.Recorder(
+        None, [f.name for f in scn.fleets], sim.guidance_names, mode_names, sim.phase_names
+    )
     return world
 
 
@@ -145,10 +146,15 @@ def run(
             (out_dir / f"{stale}.parquet").unlink(missing_ok=True)
         manifest["status"] = "running"
         tables.write_json_atomic(out_dir / "manifest.json", manifest)
-        meta = {"config": resolved.to_json(), "config_sha256": resolved.sha256,
-                "seed": str(scn.run.seed), "version": __version__}  # fmt: skip
-        writer = tables.AtomicParquet(out_dir / "trajectories.parquet",
-                                      tables.with_meta(tables.TRAJECTORIES, meta))  # fmt: skip
+        meta = {
+            "config": resolved.to_json(),
+            "config_sha256": resolved.sha256,
+            "seed": str(scn.run.seed),
+            "version": __version__,
+        }
+        writer = tables.AtomicParquet(
+            out_dir / "trajectories.parquet", tables.with_meta(tables.TRAJECTORIES, meta)
+        )
         sim.recorder.writer = writer
     n_steps = round(scn.run.duration_s / scn.run.dt_s)
     status = "complete"
@@ -206,8 +212,12 @@ def run(
                 missions.write_results(out_dir, sim, world)
         else:
             writer.abort()  # the .partial file stays and is named as incomplete
-        manifest.update(status=status, wall_s=summary.wall_seconds, summary=summary.to_dict(),
-                        rows={"trajectories": sim.recorder.total_rows})  # fmt: skip
+        manifest.update(
+            status=status,
+            wall_s=summary.wall_seconds,
+            summary=summary.to_dict(),
+            rows={"trajectories": sim.recorder.total_rows},
+        )
         tables.write_json_atomic(out_dir / "manifest.json", manifest)
     else:
         sim.recorder.flush()
@@ -232,14 +242,23 @@ def _flight_hours(sim: Sim) -> float:
 
 
 def _write_tables(out_dir: Path, sim: Sim, resolved: Resolved) -> None:
-    meta = {"config": resolved.to_json(), "config_sha256": resolved.sha256,
-            "seed": str(resolved.scenario.run.seed), "version": __version__}  # fmt: skip
+    meta = {
+        "config": resolved.to_json(),
+        "config_sha256": resolved.sha256,
+        "seed": str(resolved.scenario.run.seed),
+        "version": __version__,
+    }
     ev = sim.events.columns()
-    ev_cols = {**ev, "kind": tables.dict_array(ev["kind"], sim.events.kinds),
-               "mode": tables.dict_array(ev["mode"], sim.events.modes)}  # fmt: skip
+    ev_cols = {
+        **ev,
+        "kind": tables.dict_array(ev["kind"], sim.events.kinds),
+        "mode": tables.dict_array(ev["mode"], sim.events.modes),
+    }
     order = np.lexsort((ev_cols["agent_b"], ev_cols["agent_a"], ev["kind"], ev["t_s"]))
-    ev_cols = {k: (v.take(order) if hasattr(v, "take") and not isinstance(v, np.ndarray)
-                   else v[order]) for k, v in ev_cols.items()}  # fmt: skip
+    ev_cols = {
+        k: (v.take(order) if hasattr(v, "take") and not isinstance(v, np.ndarray) else v[order])
+        for k, v in ev_cols.items()
+    }
     for k in ("d_h_m", "d_v_m", "x_m", "y_m", "z_m"):
         ev_cols[k] = _nan_to_null(ev_cols[k])  # not applicable: null, not NaN
     tables.write_table(out_dir / "events.parquet", tables.with_meta(tables.EVENTS, meta), ev_cols)
@@ -247,8 +266,11 @@ def _write_tables(out_dir: Path, sim: Sim, resolved: Resolved) -> None:
     if not sim.agents_done:
         import pyarrow as pa
 
-        tables.write_table(out_dir / "agents.parquet", tables.with_meta(tables.AGENTS, meta),
-                           {f.name: pa.array([], type=f.type) for f in tables.AGENTS})  # fmt: skip
+        tables.write_table(
+            out_dir / "agents.parquet",
+            tables.with_meta(tables.AGENTS, meta),
+            {f.name: pa.array([], type=f.type) for f in tables.AGENTS},
+        )
         ag = None
     else:
         ag = {k: np.concatenate(v) for k, v in sim.agents_done.items()}
@@ -265,12 +287,21 @@ def _write_tables(out_dir: Path, sim: Sim, resolved: Resolved) -> None:
     enc.close(np.ones(enc.key.size, bool))  # encounters still open at the end close here
     ec = enc.columns()
     order = np.lexsort((ec["b"], ec["a"], ec["t_start"]))
-    tables.write_table(out_dir / "encounters.parquet", tables.with_meta(tables.ENCOUNTERS, meta), {
-        "agent_a": ec["a"][order], "agent_b": ec["b"][order], "t_start_s": ec["t_start"][order],
-        "t_end_s": ec["t_last"][order], "min_h_sep_m": ec["min_dh"][order],
-        "min_v_sep_m": ec["min_dv"][order], "min_sep_m": ec["min_d3"][order],
-        "los": ec["los"][order], "nmac": ec["nmac"][order],
-    })  # fmt: skip
+    tables.write_table(
+        out_dir / "encounters.parquet",
+        tables.with_meta(tables.ENCOUNTERS, meta),
+        {
+            "agent_a": ec["a"][order],
+            "agent_b": ec["b"][order],
+            "t_start_s": ec["t_start"][order],
+            "t_end_s": ec["t_last"][order],
+            "min_h_sep_m": ec["min_dh"][order],
+            "min_v_sep_m": ec["min_dv"][order],
+            "min_sep_m": ec["min_d3"][order],
+            "los": ec["los"][order],
+            "nmac": ec["nmac"][order],
+        },
+    )
 
 
 def _nan_to_null(x: np.ndarray):
@@ -304,11 +335,22 @@ def _sha256(path: Path) -> str:
 
 def _git_commit() -> str | None:
     try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                             cwd=Path(__file__).parent, timeout=5, check=False)  # fmt: skip
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, cwd=Path(__file__).parent,
-                               timeout=5, check=False).stdout.strip()  # fmt: skip
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            cwd=Path(__file__).parent,
+            timeout=5,
+            check=False,
+        )
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            cwd=Path(__file__).parent,
+            timeout=5,
+            check=False,
+        ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return None
     if out.returncode != 0:
@@ -324,8 +366,20 @@ def _manifest(resolved: Resolved, sim: Sim, argv: list[str] | None) -> dict[str,
         if p.exists():
             inputs[str(p)] = _sha256(p)
     versions = {}
-    for dist in ("airspace", "numpy", "numba", "pyarrow", "pydantic", "trimesh", "embreex",
-                 "python-fcl", "rtree", "shapely", "pyyaml", "typer"):  # fmt: skip
+    for dist in (
+        "airspace",
+        "numpy",
+        "numba",
+        "pyarrow",
+        "pydantic",
+        "trimesh",
+        "embreex",
+        "python-fcl",
+        "rtree",
+        "shapely",
+        "pyyaml",
+        "typer",
+    ):
         try:
             versions[dist] = metadata.version(dist)
         except metadata.PackageNotFoundError:
@@ -335,13 +389,17 @@ def _manifest(resolved: Resolved, sim: Sim, argv: list[str] | None) -> dict[str,
         "config": json.loads(resolved.to_json()),
         "config_sha256": resolved.sha256,
         "seed": resolved.scenario.run.seed,
-        "seed_sequence": {"entropy": resolved.scenario.run.seed,
-                          "streams": "SeedSequence(seed, spawn_key=crc32(names))"},  # fmt: skip
+        "seed_sequence": {
+            "entropy": resolved.scenario.run.seed,
+            "streams": "SeedSequence(seed, spawn_key=crc32(names))",
+        },
         "scenario_file": str(resolved.path),
         "input_sha256": inputs,
-        "city": {"backend": getattr(sim.city, "backend", None),
-                 "content_sha256": getattr(sim.city, "content_hash", None),
-                 "buildings": getattr(sim.city, "building_count", None)},  # fmt: skip
+        "city": {
+            "backend": getattr(sim.city, "backend", None),
+            "content_sha256": getattr(sim.city, "content_hash", None),
+            "buildings": getattr(sim.city, "building_count", None),
+        },
         "plugins": {p.label: p.dist for p in sim.plugins},
         "versions": versions,
         "python": sys.version.split()[0],

@@ -24,7 +24,6 @@ headings counter-clockwise from +x, commands in body axes (along-track, lateral-
 
 from __future__ import annotations
 
-import inspect
 import logging
 import time
 import warnings
@@ -37,8 +36,8 @@ from pydantic import BaseModel
 
 from airspace.ecs.column import Col
 from airspace.errors import PluginError
+from airspace.guidance import registry
 from airspace.guidance.protocol import (
-    API_VERSION,
     SOURCE_COOPERATIVE,
     SOURCE_VISUAL,
     GuidanceBatch,
@@ -488,82 +487,6 @@ class CheckReport:
     timing_m: int | None
 
 
-def _class_problems(cls: Any) -> list[str]:
-    """Every class-side contract problem of ``cls`` (empty list: fine)."""
-    problems: list[str] = []
-
-    def has(attr: str) -> bool:
-        ok = hasattr(cls, attr)
-        if not ok:
-            problems.append(f"missing class attribute {attr!r}")
-        return ok
-
-    if not isinstance(cls, type):
-        return [f"the entry point must resolve to a class, got {type(cls).__name__}"]
-    if has("name") and (not isinstance(cls.name, str) or not cls.name):
-        problems.append(f"name must be a non-empty str (the entry-point name), got {cls.name!r}")
-    if has("api_version") and cls.api_version != API_VERSION:
-        problems.append(f"api_version={cls.api_version!r}; this airspace speaks {API_VERSION}")
-    if has("summary") and (
-        not isinstance(cls.summary, str) or not cls.summary.strip() or "\n" in cls.summary.strip()
-    ):
-        problems.append("summary must be one non-empty line of text")
-    if has("Params"):
-        p = cls.Params
-        if not (isinstance(p, type) and issubclass(p, BaseModel)):
-            problems.append("Params must be a pydantic BaseModel subclass")
-        else:
-            cfg = p.model_config
-            if not cfg.get("frozen", False) or cfg.get("extra") != "forbid":
-                problems.append(
-                    'Params needs model_config = ConfigDict(frozen=True, extra="forbid") '
-                    f"(has frozen={cfg.get('frozen', False)}, extra={cfg.get('extra')!r})"
-                )
-    if has("state_columns"):
-        sc = cls.state_columns
-        if not isinstance(sc, Mapping):
-            problems.append("state_columns must be a mapping of column name to Col")
-        else:
-            for key, spec in sc.items():
-                if not (isinstance(key, str) and key.isidentifier()):
-                    problems.append(f"state column name {key!r} is not an identifier")
-                if not isinstance(spec, Col):
-                    problems.append(
-                        f"state_columns[{key!r}] must be an airspace.ecs.column.Col "
-                        f"(use col(dtype, shape, default=..., unit=...)), got {type(spec).__name__}"
-                    )
-    if has("modes"):
-        modes = cls.modes
-        if not (isinstance(modes, tuple) and modes and all(isinstance(x, str) for x in modes)):
-            problems.append("modes must be a non-empty tuple of str")
-        else:
-            if modes[0] != "course":
-                problems.append(f'modes[0] must be "course" (course keeping), got {modes[0]!r}')
-            if len(set(modes)) != len(modes):
-                problems.append(f"modes has duplicate names: {modes}")
-            if len(modes) > 127:
-                problems.append(f"at most 127 modes fit in the int8 out.mode, got {len(modes)}")
-    if has("decide"):
-        if not callable(cls.decide):
-            problems.append("decide must be a method")
-        else:
-            try:
-                names = list(inspect.signature(cls.decide).parameters)
-            except (TypeError, ValueError):
-                names = ["?"]
-            if names != ["self", "batch", "out"]:
-                problems.append(
-                    f"decide must be decide(self, batch, out), not decide({', '.join(names)})"
-                )
-    try:
-        inspect.signature(cls).bind(object(), object())
-    except TypeError:
-        problems.append("the constructor must accept (params, ctx): __init__(self, params, ctx)")
-    except ValueError:
-        pass  # signature unavailable (builtins): let construction tell
-    return problems
-
-
 def _params(cls: Any, params: Any) -> BaseModel:
     if params is None:
         return cls.Params()
@@ -741,7 +664,7 @@ def check_guidance(
     def fail(problems: list[str]) -> PluginError:
         return PluginError(name, "fails the conformance suite:\n  - " + "\n  - ".join(problems))
 
-    problems = _class_problems(cls)
+    problems = registry.class_problems(cls)
     if problems:
         raise fail(problems)
     try:

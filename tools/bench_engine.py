@@ -36,10 +36,15 @@ CASES = {
 
 def _overrides(agents: int, rates, sim_s: float) -> list[str]:
     sense, detect, monitor, enc, clear = rates
-    return [f"fleets.0.count={agents}", f"run.duration_s={sim_s}",
-            f"rates.sense_every_s={sense}", f"rates.detect_every_s={detect}",
-            f"rates.monitor_every_s={monitor}", f"rates.encounter_every_s={enc}",
-            f"rates.clearance_every_s={clear}"]  # fmt: skip
+    return [
+        f"fleets.0.count={agents}",
+        f"run.duration_s={sim_s}",
+        f"rates.sense_every_s={sense}",
+        f"rates.detect_every_s={detect}",
+        f"rates.monitor_every_s={monitor}",
+        f"rates.encounter_every_s={enc}",
+        f"rates.clearance_every_s={clear}",
+    ]
 
 
 def child(agents: int, sim_s: float) -> None:
@@ -60,13 +65,21 @@ def child(agents: int, sim_s: float) -> None:
     t0 = time.perf_counter()
     s_base = runner.run(base, None)
     wall_base = time.perf_counter() - t0
-    print(json.dumps({
-        "agents": agents, "sim_s": sim_s, "rtf": s_full.realtime_factor,
-        "rtf_dynamics_only": s_base.realtime_factor, "wall_full_s": wall_full,
-        "wall_base_s": wall_base, "timings_s": s_full.timings_s,
-        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-        "los_events": s_full.los_events,
-    }))  # fmt: skip
+    print(
+        json.dumps(
+            {
+                "agents": agents,
+                "sim_s": sim_s,
+                "rtf": s_full.realtime_factor,
+                "rtf_dynamics_only": s_base.realtime_factor,
+                "wall_full_s": wall_full,
+                "wall_base_s": wall_base,
+                "timings_s": s_full.timings_s,
+                "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                "los_events": s_full.los_events,
+            }
+        )
+    )
 
 
 def main() -> None:
@@ -85,11 +98,15 @@ def main() -> None:
         out = subprocess.run(cmd, capture_output=True, text=True, check=True, cwd=ROOT)
         results.append(json.loads(out.stdout.strip().splitlines()[-1]))
         r = results[-1]
-        print(f"{n:>6} agents: {r['rtf']:.1f}x real time (dynamics only {r['rtf_dynamics_only']:.1f}x,"
-              f" ratio {r['rtf_dynamics_only'] / r['rtf']:.1f}), peak RSS {r['peak_rss_mb']:.0f} MB",
-              flush=True)  # fmt: skip
-    names = sorted({k for r in results for k in r["timings_s"]},
-                   key=lambda k: -max(r["timings_s"].get(k, 0) / r["sim_s"] for r in results))
+        print(
+            f"{n:>6} agents: {r['rtf']:.1f}x real time (dynamics only {r['rtf_dynamics_only']:.1f}x,"
+            f" ratio {r['rtf_dynamics_only'] / r['rtf']:.1f}), peak RSS {r['peak_rss_mb']:.0f} MB",
+            flush=True,
+        )
+    names = sorted(
+        {k for r in results for k in r["timings_s"]},
+        key=lambda k: -max(r["timings_s"].get(k, 0) / r["sim_s"] for r in results),
+    )
     head = "| system | " + " | ".join(f"{r['agents']:,} agents [ms/sim s]" for r in results) + " |"
     print()
     print(head)
@@ -100,11 +117,13 @@ def main() -> None:
     tot = [f"{1000 * sum(r['timings_s'].values()) / r['sim_s']:.1f}" for r in results]
     print("| **all systems** | " + " | ".join(tot) + " |")
     print("| **real-time factor** | " + " | ".join(f"{r['rtf']:.1f}x" for r in results) + " |")
-    print("| dynamics only | " + " | ".join(f"{r['rtf_dynamics_only']:.1f}x" for r in results)
-          + " |")  # fmt: skip
+    print(
+        "| dynamics only | " + " | ".join(f"{r['rtf_dynamics_only']:.1f}x" for r in results) + " |"
+    )
     print("| peak RSS | " + " | ".join(f"{r['peak_rss_mb']:.0f} MB" for r in results) + " |")
-    rates = " | ".join("sense {}/detect {}/monitor {} s".format(*CASES[r["agents"]][0][:3])
-                       for r in results)  # fmt: skip
+    rates = " | ".join(
+        "sense {}/detect {}/monitor {} s".format(*CASES[r["agents"]][0][:3]) for r in results
+    )
     print(f"| rates | {rates} |")
 
 

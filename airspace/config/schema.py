@@ -182,7 +182,9 @@ class ExplicitRoute(Frozen):
 
 
 Routes = Annotated[RandomRoutes | ExplicitRoute, Field(discriminator="kind")]
-yamlio.register_union_tags("random", "explicit", "procedural", "geojson", "mesh", "boxes", "none", "osm_pbf")
+yamlio.register_union_tags(
+    "random", "explicit", "procedural", "geojson", "mesh", "boxes", "none", "osm_pbf"
+)
 
 
 class GuidanceShare(Frozen):
@@ -310,8 +312,11 @@ def load(path: Path | str, overrides: list[str] | tuple[str, ...] = ()) -> Resol
                 cls = registry.load(share.plugin)
             except PluginError as exc:
                 raise ConfigError(f"{doc.where(at)}: {yamlio._dotted(at)}: {exc}") from None
-            ploc = ("fleets", i, "guidance_params") if single else ("fleets", i, "guidance", k,
-                                                                    "params")  # fmt: skip
+            ploc = (
+                ("fleets", i, "guidance_params")
+                if single
+                else ("fleets", i, "guidance", k, "params")
+            )
             try:
                 per.append(cls.Params.model_validate(share.params))
             except ValidationError as exc:

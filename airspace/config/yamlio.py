@@ -70,8 +70,9 @@ def _build(node: yaml.Node, loc: tuple, marks: dict, path: Path) -> Any:
             key = knode.value
             if key in out:
                 m = knode.start_mark
-                raise ConfigError(f"{path}:{m.line + 1}:{m.column + 1}: {_dotted(loc + (key,))}: "
-                                  "duplicate key")  # fmt: skip
+                raise ConfigError(
+                    f"{path}:{m.line + 1}:{m.column + 1}: {_dotted(loc + (key,))}: duplicate key"
+                )
             out[key] = _build(vnode, (*loc, key), marks, path)
             marks[(*loc, key)] = (knode.start_mark.line + 1, knode.start_mark.column + 1)
         return out

@@ -31,7 +31,9 @@ class Entities:
         k = n - reuse.size
         if self._next + k > self.generation.size:
             new = max(self._next + k, self.generation.size * 3 // 2)
-            self.generation = np.concatenate([self.generation, np.zeros(new - self.generation.size, np.int64)])
+            self.generation = np.concatenate(
+                [self.generation, np.zeros(new - self.generation.size, np.int64)]
+            )
             self.row = np.concatenate([self.row, np.full(new - self.row.size, -1, np.int64)])
         idx = np.concatenate([reuse, np.arange(self._next, self._next + k, dtype=np.int64)])
         self._next += k

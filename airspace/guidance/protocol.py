@@ -106,7 +106,7 @@ class GuidanceBatch:
 
 @dataclass(frozen=True, slots=True)
 class GuidanceOutput:
-    """Outputs, pre-filled with course keeping. Frozen: write in place (``out.acc_cmd[:] = ...``)."""
+    """Outputs, pre-filled with course keeping. Frozen: write in place (``out.acc_cmd[:] = x``)."""
 
     acc_cmd: F64  # (m, 3) body-axis acceleration command [m/s^2]
     mode: NDArray[np.int8]  # (m,) index into the plugin's ``modes``; pre-filled 0

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import difflib
 import inspect
+from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib.metadata import entry_points
 from typing import Any
@@ -47,14 +48,18 @@ def unregister(name: str) -> None:
 def available() -> dict[str, PluginInfo]:
     """Every installed plugin, from package metadata alone: nothing is imported."""
     found = {
-        n: PluginInfo(n, f"{c.__module__}:{c.__qualname__}", "(local)", "") for n, c in _local.items()
+        n: PluginInfo(n, f"{c.__module__}:{c.__qualname__}", "(local)", "")
+        for n, c in _local.items()
     }
     for ep in entry_points(group=GROUP):
         dist, ver = (ep.dist.name, ep.dist.version) if ep.dist else ("(unknown)", "")
         if ep.name in found and found[ep.name].target != ep.value:
             other = found[ep.name]
-            raise PluginError(ep.name, f"provided twice: by {other.dist} {other.version} and by "
-                              f"{dist} {ver}; uninstall one")  # fmt: skip
+            raise PluginError(
+                ep.name,
+                f"provided twice: by {other.dist} {other.version} and by "
+                f"{dist} {ver}; uninstall one",
+            )
         found[ep.name] = PluginInfo(ep.name, ep.value, dist, ver)
     return dict(sorted(found.items()))
 
@@ -84,6 +89,19 @@ def load(name: str) -> Any:
 
 def validate(cls: Any, name: str) -> None:
     """Check the class-side contract at load time and report every problem at once."""
+    problems = class_problems(cls)
+    if isinstance(cls, type) and isinstance(getattr(cls, "name", None), str) and cls.name != name:
+        problems.append(f"class says name={cls.name!r} but is registered as {name!r}")
+    if problems:
+        raise PluginError(name, "invalid plugin:\n  - " + "\n  - ".join(problems))
+
+
+def class_problems(cls: Any) -> list[str]:
+    """Every class-side contract problem of ``cls`` (empty list: fine).
+
+    Shared by :func:`validate` (at load time) and the conformance suite
+    (:func:`airspace.testing.check_guidance`).
+    """
     problems: list[str] = []
 
     def has(attr: str) -> bool:
@@ -92,25 +110,70 @@ def validate(cls: Any, name: str) -> None:
             problems.append(f"missing class attribute {attr!r}")
         return ok
 
-    if has("name") and cls.name != name:
-        problems.append(f"class says name={cls.name!r} but is registered as {name!r}")
+    if not isinstance(cls, type):
+        return [f"the entry point must resolve to a class, got {type(cls).__name__}"]
+    if has("name") and (not isinstance(cls.name, str) or not cls.name):
+        problems.append(f"name must be a non-empty str (the entry-point name), got {cls.name!r}")
     if has("api_version") and cls.api_version != API_VERSION:
-        problems.append(f"api_version={cls.api_version}; this airspace speaks {API_VERSION}")
-    has("summary")
-    if has("Params") and not (isinstance(cls.Params, type) and issubclass(cls.Params, BaseModel)):
-        problems.append("Params must be a pydantic BaseModel subclass")
-    if has("state_columns") and not all(isinstance(s, Col) for s in cls.state_columns.values()):
-        problems.append("state_columns values must be airspace.ecs.column.Col specs")
-    if has("modes") and (
-        not isinstance(cls.modes, tuple) or not cls.modes or not all(isinstance(m, str) for m in cls.modes)
+        problems.append(f"api_version={cls.api_version!r}; this airspace speaks {API_VERSION}")
+    if has("summary") and (
+        not isinstance(cls.summary, str) or not cls.summary.strip() or "\n" in cls.summary.strip()
     ):
-        problems.append("modes must be a non-empty tuple of str (modes[0] is course keeping)")
+        problems.append("summary must be one non-empty line of text")
+    if has("Params"):
+        p = cls.Params
+        if not (isinstance(p, type) and issubclass(p, BaseModel)):
+            problems.append("Params must be a pydantic BaseModel subclass")
+        else:
+            cfg = p.model_config
+            if not cfg.get("frozen", False) or cfg.get("extra") != "forbid":
+                problems.append(
+                    'Params needs model_config = ConfigDict(frozen=True, extra="forbid") '
+                    f"(has frozen={cfg.get('frozen', False)}, extra={cfg.get('extra')!r})"
+                )
+    if has("state_columns"):
+        sc = cls.state_columns
+        if not isinstance(sc, Mapping):
+            problems.append("state_columns must be a mapping of column name to Col")
+        else:
+            for key, spec in sc.items():
+                if not (isinstance(key, str) and key.isidentifier()):
+                    problems.append(f"state column name {key!r} is not an identifier")
+                if not isinstance(spec, Col):
+                    problems.append(
+                        f"state_columns[{key!r}] must be an airspace.ecs.column.Col "
+                        f"(use col(dtype, shape, default=..., unit=...)), got {type(spec).__name__}"
+                    )
+    if has("modes"):
+        modes = cls.modes
+        if not (isinstance(modes, tuple) and modes and all(isinstance(x, str) for x in modes)):
+            problems.append("modes must be a non-empty tuple of str")
+        else:
+            if modes[0] != "course":
+                problems.append(f'modes[0] must be "course" (course keeping), got {modes[0]!r}')
+            if len(set(modes)) != len(modes):
+                problems.append(f"modes has duplicate names: {modes}")
+            if len(modes) > 127:
+                problems.append(f"at most 127 modes fit in the int8 out.mode, got {len(modes)}")
     if has("decide"):
-        params = list(inspect.signature(cls.decide).parameters)
-        if params != ["self", "batch", "out"]:
-            problems.append(f"decide must be decide(self, batch, out), not decide({', '.join(params)})")
-    if problems:
-        raise PluginError(name, "invalid plugin:\n  - " + "\n  - ".join(problems))
+        if not callable(cls.decide):
+            problems.append("decide must be a method")
+        else:
+            try:
+                names = list(inspect.signature(cls.decide).parameters)
+            except (TypeError, ValueError):
+                names = ["?"]
+            if names != ["self", "batch", "out"]:
+                problems.append(
+                    f"decide must be decide(self, batch, out), not decide({', '.join(names)})"
+                )
+    try:
+        inspect.signature(cls).bind(object(), object())
+    except TypeError:
+        problems.append("the constructor must accept (params, ctx): __init__(self, params, ctx)")
+    except ValueError:
+        pass  # signature unavailable (builtins): let construction tell
+    return problems
 
 
 def describe(name: str) -> dict[str, Any]:

@@ -28,8 +28,26 @@ def _wrap(a):
 
 
 @nb.njit(cache=True)
-def course_keeping(pos, vel, heading, wp, idx, nwp, accel_max, climb_max, descent_max,
-                   k_v, k_psi, k_z, k_vz, decel_frac, hold_radius, acc_ck, psi_ref, v_ref):  # fmt: skip
+def course_keeping(
+    pos,
+    vel,
+    heading,
+    wp,
+    idx,
+    nwp,
+    accel_max,
+    climb_max,
+    descent_max,
+    k_v,
+    k_psi,
+    k_z,
+    k_vz,
+    decel_frac,
+    hold_radius,
+    acc_ck,
+    psi_ref,
+    v_ref,
+):
     """Eq. 13 of the paper plus an altitude loop: fill ``acc_ck`` (n, 3), ``psi_ref``, ``v_ref``.
 
     ``a_x = k_v (V_R - V)``, ``a_y = V k_psi (psi_R - psi)``, ``a_z = k_vz (clip(k_z dz) - vz)``.
@@ -65,8 +83,9 @@ def course_keeping(pos, vel, heading, wp, idx, nwp, accel_max, climb_max, descen
 
 
 @nb.njit(cache=True)
-def apply_envelope(acc_cmd, vel, accel_max, accel_box, v_min, v_max, vz_accel_max,
-                   turn_rate_max, dt, acc):  # fmt: skip
+def apply_envelope(
+    acc_cmd, vel, accel_max, accel_box, v_min, v_max, vz_accel_max, turn_rate_max, dt, acc
+):
     """Clip body-axis commands (n, 3) into the envelope; write the flown accelerations ``acc``.
 
     Order: horizontal acceleration limit (norm, or per component when ``accel_box``), then the
@@ -191,8 +210,26 @@ def warm_up() -> None:
     one, head = np.ones(n), np.zeros(n)
     wp = np.zeros((n, 2, 4))
     idx, nwp = np.zeros(n, np.int16), np.full(n, 2, np.int16)
-    course_keeping(pos, vel, head, wp, idx, nwp, one, one, one, 0.2, 0.2, 0.2, 1.0, 0.25, 60.0,
-                   acc, one.copy(), one.copy())  # fmt: skip
+    course_keeping(
+        pos,
+        vel,
+        head,
+        wp,
+        idx,
+        nwp,
+        one,
+        one,
+        one,
+        0.2,
+        0.2,
+        0.2,
+        1.0,
+        0.25,
+        60.0,
+        acc,
+        one.copy(),
+        one.copy(),
+    )
     apply_envelope(acc, vel, one, np.zeros(n, np.bool_), head, one, one, one, 0.1, acc.copy())
     integrate(pos, vel, head, acc, 0.1, one, one, one, head.copy())
     advance_routes(pos, wp, idx, nwp, 10.0, 10.0, 10.0, np.zeros(n, np.bool_))

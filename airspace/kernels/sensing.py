@@ -17,8 +17,24 @@ INDEX = 0xFFFFFFFF
 
 
 @nb.njit(cache=True)
-def observe_pairs(pos, cos_h, sin_h, i, j, r_vis, cos_fov, r_coop, tx, u, drop_p,
-                  vis_ij, vis_ji, coop_ij, coop_ji, dist):  # fmt: skip
+def observe_pairs(
+    pos,
+    cos_h,
+    sin_h,
+    i,
+    j,
+    r_vis,
+    cos_fov,
+    r_coop,
+    tx,
+    u,
+    drop_p,
+    vis_ij,
+    vis_ji,
+    coop_ij,
+    coop_ji,
+    dist,
+):
     """Per unordered pair ``(i[p], j[p])``: can ``i`` see ``j`` (and ``j`` see ``i``)?
 
     Visual: within the observer's range ``r_vis`` and field of view (``cos_fov`` = cosine of the
@@ -100,9 +116,29 @@ def directed_observations(n, i, j, dist, src_ij, src_ji, k_max):
 
 
 @nb.njit(cache=True)
-def merge_tracks(t, ptr, obs_eid, obs_pos, obs_vel, obs_src, obs_coop, obs_prio, obs_intent,
-                 own_pos, timeout, alive, tk_other, tk_pos, tk_vel, tk_t, tk_src, tk_coop,
-                 tk_prio, tk_intent, fresh):  # fmt: skip
+def merge_tracks(
+    t,
+    ptr,
+    obs_eid,
+    obs_pos,
+    obs_vel,
+    obs_src,
+    obs_coop,
+    obs_prio,
+    obs_intent,
+    own_pos,
+    timeout,
+    alive,
+    tk_other,
+    tk_pos,
+    tk_vel,
+    tk_t,
+    tk_src,
+    tk_coop,
+    tk_prio,
+    tk_intent,
+    fresh,
+):
     """Merge each row's new observations into its K track slots, in place.
 
     Old tracks survive if the tracked aircraft is ``alive`` and was observed within the row's
@@ -241,7 +277,9 @@ def knn_within(pos, r_max, k, cell, out_idx, out_d):
                             continue
                         # insertion into the sorted best list
                         pos_ = m if m < k else k - 1
-                        while pos_ > 0 and (bd[pos_ - 1] > d or (bd[pos_ - 1] == d and bi[pos_ - 1] > b)):
+                        while pos_ > 0 and (
+                            bd[pos_ - 1] > d or (bd[pos_ - 1] == d and bi[pos_ - 1] > b)
+                        ):
                             if pos_ < k:
                                 bd[pos_] = bd[pos_ - 1]
                                 bi[pos_] = bi[pos_ - 1]
@@ -257,8 +295,9 @@ def knn_within(pos, r_max, k, cell, out_idx, out_d):
 
 
 @nb.njit(cache=True)
-def observe_directed(pos, cos_h, sin_h, owner, other, r_vis, cos_fov, r_coop, tx, u, drop_p,
-                     dist, vis, coop):  # fmt: skip
+def observe_directed(
+    pos, cos_h, sin_h, owner, other, r_vis, cos_fov, r_coop, tx, u, drop_p, dist, vis, coop
+):
     """Per directed pair: can ``owner`` see ``other`` (visual, before line of sight) or hear it?
 
     The same tests as :func:`observe_pairs`, for one direction; ``u`` holds one uniform per
@@ -292,8 +331,24 @@ def warm_up() -> None:
     z2, one2 = np.zeros(2), np.ones(2)
     i, j = np.array([0], np.int64), np.array([1], np.int64)
     b = np.zeros(1, np.bool_)
-    observe_pairs(pos, one2, z2, i, j, one2 * 100, -one2, one2 * 100, np.ones(2, np.bool_),
-                  np.ones(2), z2, b, b.copy(), b.copy(), b.copy(), np.zeros(1))  # fmt: skip
+    observe_pairs(
+        pos,
+        one2,
+        z2,
+        i,
+        j,
+        one2 * 100,
+        -one2,
+        one2 * 100,
+        np.ones(2, np.bool_),
+        np.ones(2),
+        z2,
+        b,
+        b.copy(),
+        b.copy(),
+        b.copy(),
+        np.zeros(1),
+    )
     s = np.ones(1, np.int8)
     ptr, oth, src = directed_observations(2, i, j, np.ones(1), s, s, 4)
     k = 4
@@ -301,12 +356,42 @@ def warm_up() -> None:
     knn_within(pos, 100.0, 4, 50.0, idx, dd)
     pair_separation(pos, i, j, np.zeros(1), np.zeros(1))
     vb, cb = np.zeros(2, np.bool_), np.zeros(2, np.bool_)
-    observe_directed(pos, one2, z2, np.array([0, 1]), np.array([1, 0]), one2 * 100, -one2,
-                     one2 * 100, np.ones(2, np.bool_), np.ones(2), z2, one2 * 10, vb, cb)  # fmt: skip
-    merge_tracks(0.0, ptr, oth, np.zeros((oth.size, 3)), np.zeros((oth.size, 3)), src,
-                 np.ones(oth.size, np.bool_), np.zeros(oth.size, np.int8),
-                 np.zeros(oth.size, np.int16), pos, one2, np.ones((2, k), np.bool_),
-                 np.full((2, k), -1, np.int64), np.zeros((2, k, 3)), np.zeros((2, k, 3)),
-                 np.zeros((2, k)), np.zeros((2, k), np.int8), np.zeros((2, k), np.bool_),
-                 np.zeros((2, k), np.int8), np.zeros((2, k), np.int16),
-                 np.zeros(oth.size, np.bool_))  # fmt: skip
+    observe_directed(
+        pos,
+        one2,
+        z2,
+        np.array([0, 1]),
+        np.array([1, 0]),
+        one2 * 100,
+        -one2,
+        one2 * 100,
+        np.ones(2, np.bool_),
+        np.ones(2),
+        z2,
+        one2 * 10,
+        vb,
+        cb,
+    )
+    merge_tracks(
+        0.0,
+        ptr,
+        oth,
+        np.zeros((oth.size, 3)),
+        np.zeros((oth.size, 3)),
+        src,
+        np.ones(oth.size, np.bool_),
+        np.zeros(oth.size, np.int8),
+        np.zeros(oth.size, np.int16),
+        pos,
+        one2,
+        np.ones((2, k), np.bool_),
+        np.full((2, k), -1, np.int64),
+        np.zeros((2, k, 3)),
+        np.zeros((2, k, 3)),
+        np.zeros((2, k)),
+        np.zeros((2, k), np.int8),
+        np.zeros((2, k), np.bool_),
+        np.zeros((2, k), np.int8),
+        np.zeros((2, k), np.int16),
+        np.zeros(oth.size, np.bool_),
+    )

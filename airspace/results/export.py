@@ -24,7 +24,9 @@ from airspace.units import FPM, FT, KT
 EPOCH_DEFAULT = "2026-01-01T00:00:00Z"
 
 
-def export_traffic(run_dir: Path, city, out: Path | None = None, epoch_utc: str = EPOCH_DEFAULT) -> Path:
+def export_traffic(
+    run_dir: Path, city, out: Path | None = None, epoch_utc: str = EPOCH_DEFAULT
+) -> Path:
     """Write ``run_dir/traffic.parquet`` (or ``out``); return its path."""
     run_dir = Path(run_dir)
     src = run_dir / "trajectories.parquet"
@@ -41,29 +43,65 @@ def export_traffic(run_dir: Path, city, out: Path | None = None, epoch_utc: str 
     ts = epoch + (t.column("t_s").to_numpy() * 1e9).astype("timedelta64[ns]")
     icao = np.char.mod("%06x", (aid & 0xFFFFFF).astype(np.int64))
     fleet = pc.cast(t.column("fleet"), pa.string()).to_numpy(zero_copy_only=False)
-    callsign = np.char.add(np.char.upper(np.char.replace(fleet.astype(str), "_", "")),
-                           np.char.mod("%d", aid & 0xFFFFFFFF))  # fmt: skip
+    callsign = np.char.add(
+        np.char.upper(np.char.replace(fleet.astype(str), "_", "")),
+        np.char.mod("%d", aid & 0xFFFFFFFF),
+    )
     alt_ft = (z + h0) / FT
     cols = {
         "timestamp": pa.array(ts, pa.timestamp("ns", tz="UTC")),
-        "icao24": icao, "callsign": callsign, "flight_id": np.char.mod("%d", aid),
-        "latitude": ll[:, 0], "longitude": ll[:, 1], "altitude": alt_ft, "geoaltitude": alt_ft,
+        "icao24": icao,
+        "callsign": callsign,
+        "flight_id": np.char.mod("%d", aid),
+        "latitude": ll[:, 0],
+        "longitude": ll[:, 1],
+        "altitude": alt_ft,
+        "geoaltitude": alt_ft,
         "groundspeed": np.hypot(vx, vy) / KT,
         "track": np.mod(np.degrees(np.arctan2(vx, vy)), 360.0),
         "vertical_rate": vz / FPM,
-        "t_s": t.column("t_s"), "agent_id": t.column("agent_id"), "x_m": x, "y_m": y, "z_m": z,
-        "guidance": t.column("guidance"), "mode": t.column("mode"),
-    }  # fmt: skip
-    units = {"latitude": "deg", "longitude": "deg", "altitude": "ft", "geoaltitude": "ft",
-             "groundspeed": "kt", "track": "deg", "vertical_rate": "ft/min", "t_s": "s",
-             "x_m": "m", "y_m": "m", "z_m": "m"}  # fmt: skip
-    arrays = {k: v if isinstance(v, (pa.Array, pa.ChunkedArray)) else pa.array(v) for k, v in cols.items()}
-    schema = pa.schema([pa.field(k, a.type, metadata={"unit": units[k]} if k in units else None)
-                        for k, a in arrays.items()])  # fmt: skip
-    meta = {"source_run": str(run_dir), "epoch_utc": epoch_utc,
-            "config_sha256": man.get("config_sha256", "")}  # fmt: skip
+        "t_s": t.column("t_s"),
+        "agent_id": t.column("agent_id"),
+        "x_m": x,
+        "y_m": y,
+        "z_m": z,
+        "guidance": t.column("guidance"),
+        "mode": t.column("mode"),
+    }
+    units = {
+        "latitude": "deg",
+        "longitude": "deg",
+        "altitude": "ft",
+        "geoaltitude": "ft",
+        "groundspeed": "kt",
+        "track": "deg",
+        "vertical_rate": "ft/min",
+        "t_s": "s",
+        "x_m": "m",
+        "y_m": "m",
+        "z_m": "m",
+    }
+    arrays = {
+        k: v if isinstance(v, (pa.Array, pa.ChunkedArray)) else pa.array(v) for k, v in cols.items()
+    }
+    schema = pa.schema(
+        [
+            pa.field(k, a.type, metadata={"unit": units[k]} if k in units else None)
+            for k, a in arrays.items()
+        ]
+    )
+    meta = {
+        "source_run": str(run_dir),
+        "epoch_utc": epoch_utc,
+        "config_sha256": man.get("config_sha256", ""),
+    }
     path = Path(out) if out else run_dir / "traffic.parquet"
     w = tables.AtomicParquet(path, tables.with_meta(schema, meta))
-    w.write({k: (a.combine_chunks() if isinstance(a, pa.ChunkedArray) else a) for k, a in arrays.items()})
+    w.write(
+        {
+            k: (a.combine_chunks() if isinstance(a, pa.ChunkedArray) else a)
+            for k, a in arrays.items()
+        }
+    )
     w.close()
     return path

@@ -30,67 +30,93 @@ def field(name: str, typ: pa.DataType, unit: str = "", doc: str = "") -> pa.Fiel
 
 STR = pa.dictionary(pa.int16(), pa.string())
 
-TRAJECTORIES = pa.schema([
-    field("t_s", pa.float64(), "s"),
-    field("agent_id", pa.int64(), doc="generational entity id"),
-    field("fleet", STR),
-    *(field(f"{c}_m", pa.float32(), "m", f"{c} in the city frame") for c in "xyz"),
-    *(field(f"v{c}_mps", pa.float32(), "m/s") for c in "xyz"),
-    field("heading_deg", pa.float32(), "deg", "CCW from east"),
-    field("guidance", STR),
-    field("mode", STR, doc="guidance mode (course: course keeping)"),
-    field("phase", STR, doc="flight phase: climb, cruise, descent, or a mission phase"),
-])  # fmt: skip
+TRAJECTORIES = pa.schema(
+    [
+        field("t_s", pa.float64(), "s"),
+        field("agent_id", pa.int64(), doc="generational entity id"),
+        field("fleet", STR),
+        *(field(f"{c}_m", pa.float32(), "m", f"{c} in the city frame") for c in "xyz"),
+        *(field(f"v{c}_mps", pa.float32(), "m/s") for c in "xyz"),
+        field("heading_deg", pa.float32(), "deg", "CCW from east"),
+        field("guidance", STR),
+        field("mode", STR, doc="guidance mode (course: course keeping)"),
+        field("phase", STR, doc="flight phase: climb, cruise, descent, or a mission phase"),
+    ]
+)
 
-EVENTS = pa.schema([
-    field("t_s", pa.float64(), "s"),
-    field("kind", STR, doc="departure, arrival, los_start, los_end, nmac, collision, "
-          "ground_collision, detection, mode_change"),
-    field("agent_a", pa.int64()),
-    field("agent_b", pa.int64(), doc="-1 when the event involves one agent"),
-    pa.field("d_h_m", pa.float64(), metadata={"unit": "m", "doc": "horizontal distance"}),
-    pa.field("d_v_m", pa.float64(), metadata={"unit": "m", "doc": "vertical distance"}),
-    pa.field("x_m", pa.float64(), metadata={"unit": "m"}),
-    pa.field("y_m", pa.float64(), metadata={"unit": "m"}),
-    pa.field("z_m", pa.float64(), metadata={"unit": "m"}),
-    field("mode", STR, doc="new mode (mode_change events)"),
-])  # fmt: skip
+EVENTS = pa.schema(
+    [
+        field("t_s", pa.float64(), "s"),
+        field(
+            "kind",
+            STR,
+            doc="departure, arrival, los_start, los_end, nmac, collision, "
+            "ground_collision, detection, mode_change",
+        ),
+        field("agent_a", pa.int64()),
+        field("agent_b", pa.int64(), doc="-1 when the event involves one agent"),
+        pa.field("d_h_m", pa.float64(), metadata={"unit": "m", "doc": "horizontal distance"}),
+        pa.field("d_v_m", pa.float64(), metadata={"unit": "m", "doc": "vertical distance"}),
+        pa.field("x_m", pa.float64(), metadata={"unit": "m"}),
+        pa.field("y_m", pa.float64(), metadata={"unit": "m"}),
+        pa.field("z_m", pa.float64(), metadata={"unit": "m"}),
+        field("mode", STR, doc="new mode (mode_change events)"),
+    ]
+)
 
-AGENTS = pa.schema([
-    field("agent_id", pa.int64()),
-    field("fleet", STR),
-    field("aircraft", STR),
-    field("guidance", STR),
-    field("priority", pa.int8()),
-    field("cooperative", pa.bool_()),
-    field("t_departure_s", pa.float64(), "s"),
-    field("t_end_s", pa.float64(), "s"),
-    field("flight_time_s", pa.float64(), "s"),
-    field("route_length_m", pa.float64(), "m", "planned 3-D route length"),
-    field("flown_m", pa.float64(), "m", "3-D distance flown"),
-    field("extra_distance_m", pa.float64(), "m", "flown minus planned"),
-    field("delay_s", pa.float64(), "s", "flight time minus planned length / cruise speed"),
-    field("time_avoiding_s", pa.float64(), "s", "time in a non-course guidance mode"),
-    pa.field("min_separation_m", pa.float64(), metadata={"unit": "m", "doc":
-             "3-D distance to the nearest other agent (within 1 km; null if none came closer)"}),
-    pa.field("min_clearance_m", pa.float64(), metadata={"unit": "m", "doc":
-             "distance from the rotor disc to the nearest building, measured while within 100 m "
-             "above the rooftops within 50 m (null if never that low)"}),
-    field("arrived", pa.bool_()),
-    field("collided", pa.bool_()),
-])  # fmt: skip
+AGENTS = pa.schema(
+    [
+        field("agent_id", pa.int64()),
+        field("fleet", STR),
+        field("aircraft", STR),
+        field("guidance", STR),
+        field("priority", pa.int8()),
+        field("cooperative", pa.bool_()),
+        field("t_departure_s", pa.float64(), "s"),
+        field("t_end_s", pa.float64(), "s"),
+        field("flight_time_s", pa.float64(), "s"),
+        field("route_length_m", pa.float64(), "m", "planned 3-D route length"),
+        field("flown_m", pa.float64(), "m", "3-D distance flown"),
+        field("extra_distance_m", pa.float64(), "m", "flown minus planned"),
+        field("delay_s", pa.float64(), "s", "flight time minus planned length / cruise speed"),
+        field("time_avoiding_s", pa.float64(), "s", "time in a non-course guidance mode"),
+        pa.field(
+            "min_separation_m",
+            pa.float64(),
+            metadata={
+                "unit": "m",
+                "doc": "3-D distance to the nearest other agent "
+                "(within 1 km; null if none came closer)",
+            },
+        ),
+        pa.field(
+            "min_clearance_m",
+            pa.float64(),
+            metadata={
+                "unit": "m",
+                "doc": "distance from the rotor disc to the nearest building, "
+                "measured while within 100 m "
+                "above the rooftops within 50 m (null if never that low)",
+            },
+        ),
+        field("arrived", pa.bool_()),
+        field("collided", pa.bool_()),
+    ]
+)
 
-ENCOUNTERS = pa.schema([
-    field("agent_a", pa.int64()),
-    field("agent_b", pa.int64()),
-    field("t_start_s", pa.float64(), "s"),
-    field("t_end_s", pa.float64(), "s"),
-    field("min_h_sep_m", pa.float64(), "m", "minimum horizontal separation sampled"),
-    field("min_v_sep_m", pa.float64(), "m", "minimum vertical separation sampled"),
-    field("min_sep_m", pa.float64(), "m", "minimum 3-D separation sampled"),
-    field("los", pa.bool_(), doc="became a loss of separation"),
-    field("nmac", pa.bool_(), doc="became a near mid-air collision"),
-])  # fmt: skip
+ENCOUNTERS = pa.schema(
+    [
+        field("agent_a", pa.int64()),
+        field("agent_b", pa.int64()),
+        field("t_start_s", pa.float64(), "s"),
+        field("t_end_s", pa.float64(), "s"),
+        field("min_h_sep_m", pa.float64(), "m", "minimum horizontal separation sampled"),
+        field("min_v_sep_m", pa.float64(), "m", "minimum vertical separation sampled"),
+        field("min_sep_m", pa.float64(), "m", "minimum 3-D separation sampled"),
+        field("los", pa.bool_(), doc="became a loss of separation"),
+        field("nmac", pa.bool_(), doc="became a near mid-air collision"),
+    ]
+)
 
 
 def with_meta(schema: pa.Schema, meta: dict[str, str]) -> pa.Schema:
@@ -111,13 +137,20 @@ class AtomicParquet:
         self.tmp = self.path.with_name(self.path.name + ".partial")
         self.schema = schema
         self.rows = 0
-        self._w = pq.ParquetWriter(self.tmp, schema, compression="zstd",
-                                   use_byte_stream_split=_float_columns(schema))  # fmt: skip
+        self._w = pq.ParquetWriter(
+            self.tmp, schema, compression="zstd", use_byte_stream_split=_float_columns(schema)
+        )
 
     def write(self, columns: dict[str, Any]) -> None:
-        batch = pa.record_batch([pa.array(columns[f.name], type=f.type) if not isinstance(
-            columns[f.name], pa.Array) else columns[f.name] for f in self.schema],
-            schema=self.schema)  # fmt: skip
+        batch = pa.record_batch(
+            [
+                pa.array(columns[f.name], type=f.type)
+                if not isinstance(columns[f.name], pa.Array)
+                else columns[f.name]
+                for f in self.schema
+            ],
+            schema=self.schema,
+        )
         self._w.write_batch(batch)
         self.rows += batch.num_rows
 

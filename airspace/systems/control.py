@@ -16,8 +16,11 @@ from airspace.guidance.protocol import GuidanceBatch, GuidanceOutput, Tracks
 from airspace.kernels import dynamics
 
 
-@system(Phase.DECIDE, reads={"kinematics.*", "route.*", "envelope.*"},
-        writes={"control.acc_ck", "control.psi_ref", "control.v_ref"})  # fmt: skip
+@system(
+    Phase.DECIDE,
+    reads={"kinematics.*", "route.*", "envelope.*"},
+    writes={"control.acc_ck", "control.psi_ref", "control.v_ref"},
+)
 def course_keeping(world) -> None:
     """Eq. 13 toward the current waypoint, for every agent."""
     from airspace.systems.sim import Sim
@@ -25,17 +28,43 @@ def course_keeping(world) -> None:
     ck = world.resources[Sim].scenario.course_keeping
     f = world.fleet
     k, r, e, c = f.view(Kinematics), f.view(Route), f.view(Envelope), f.view(Control)
-    dynamics.course_keeping(k.pos, k.vel, k.heading, r.wp, r.idx, r.n, e.accel_max, e.climb_max,
-                            e.descent_max, ck.k_v_per_s, ck.k_psi_per_s, ck.k_z_per_s,
-                            ck.k_vz_per_s, ck.decel_fraction, 2.0 * ck.arrive_radius_m, c.acc_ck,
-                            c.psi_ref, c.v_ref)  # fmt: skip
+    dynamics.course_keeping(
+        k.pos,
+        k.vel,
+        k.heading,
+        r.wp,
+        r.idx,
+        r.n,
+        e.accel_max,
+        e.climb_max,
+        e.descent_max,
+        ck.k_v_per_s,
+        ck.k_psi_per_s,
+        ck.k_z_per_s,
+        ck.k_vz_per_s,
+        ck.decel_fraction,
+        2.0 * ck.arrive_radius_m,
+        c.acc_ck,
+        c.psi_ref,
+        c.v_ref,
+    )
 
 
-@system(Phase.DECIDE, after=("course_keeping",),
-        reads={"kinematics.*", "route.*", "envelope.*", "control.acc_ck", "control.psi_ref",
-               "control.v_ref", "agent.*", "trk.*"},
-        writes={"control.acc_cmd", "agent.mode", "agent.intent", "agent.t_avoid", "Events",
-                "plugin.*"})  # fmt: skip
+@system(
+    Phase.DECIDE,
+    after=("course_keeping",),
+    reads={
+        "kinematics.*",
+        "route.*",
+        "envelope.*",
+        "control.acc_ck",
+        "control.psi_ref",
+        "control.v_ref",
+        "agent.*",
+        "trk.*",
+    },
+    writes={"control.acc_cmd", "agent.mode", "agent.intent", "agent.t_avoid", "Events", "plugin.*"},
+)
 def run_guidance(world) -> None:
     """Gather each plugin's rows, call it once, check and scatter its outputs."""
     from airspace.systems.sim import Sim
@@ -60,8 +89,13 @@ def run_guidance(world) -> None:
     changed = a.mode != mode_before
     if changed.any():
         rows = np.flatnonzero(changed)
-        sim.events.add(world.clock.t_s, "mode_change", f.eid[rows],
-                       pos=f.column("kinematics.pos")[rows], mode=sim.mode_event_id[a.mode[rows]])  # fmt: skip
+        sim.events.add(
+            world.clock.t_s,
+            "mode_change",
+            f.eid[rows],
+            pos=f.column("kinematics.pos")[rows],
+            mode=sim.mode_event_id[a.mode[rows]],
+        )
     a.t_avoid[~sim.mode_is_course[a.mode]] += world.clock.dt_s
 
 
@@ -104,7 +138,9 @@ def _decide(world, sim, inst, rows: np.ndarray) -> None:
     except PluginError:
         raise
     except Exception as exc:  # a plugin's bug is reported with its name and the sim time
-        raise PluginError(inst.name, f"decide() raised at t={world.clock.t_s:.2f} s: {exc!r}") from exc
+        raise PluginError(
+            inst.name, f"decide() raised at t={world.clock.t_s:.2f} s: {exc!r}"
+        ) from exc
     if not (ok := np.isfinite(out.acc_cmd).all(axis=1)).all():
         bad = batch.eid[~ok][:5]
         raise PluginError(inst.name, f"non-finite acc_cmd at t={world.clock.t_s:.2f} s, eids {bad}")
@@ -157,21 +193,42 @@ def _ro(x: np.ndarray) -> np.ndarray:
     return x
 
 
-@system(Phase.ACT, reads={"control.acc_cmd", "kinematics.vel", "envelope.*"},
-        writes={"control.acc"})  # fmt: skip
+@system(
+    Phase.ACT, reads={"control.acc_cmd", "kinematics.vel", "envelope.*"}, writes={"control.acc"}
+)
 def apply_envelope(world) -> None:
     """Clip every command into its aircraft's flight envelope."""
     f = world.fleet
     k, e, c = f.view(Kinematics), f.view(Envelope), f.view(Control)
-    dynamics.apply_envelope(c.acc_cmd, k.vel, e.accel_max, e.accel_box, e.v_min, e.v_max,
-                            e.vz_accel_max, e.turn_rate_max, world.clock.dt_s, c.acc)  # fmt: skip
+    dynamics.apply_envelope(
+        c.acc_cmd,
+        k.vel,
+        e.accel_max,
+        e.accel_box,
+        e.v_min,
+        e.v_max,
+        e.vz_accel_max,
+        e.turn_rate_max,
+        world.clock.dt_s,
+        c.acc,
+    )
 
 
-@system(Phase.INTEGRATE, reads={"control.acc", "envelope.*"},
-        writes={"kinematics.*", "agent.flown"})  # fmt: skip
+@system(
+    Phase.INTEGRATE, reads={"control.acc", "envelope.*"}, writes={"kinematics.*", "agent.flown"}
+)
 def integrate_kinematics(world) -> None:
     """Advance every agent by one step under its held, clipped acceleration."""
     f = world.fleet
     k, e, c, a = f.view(Kinematics), f.view(Envelope), f.view(Control), f.view(Agent)
-    dynamics.integrate(k.pos, k.vel, k.heading, c.acc, world.clock.dt_s, e.v_max, e.climb_max,
-                       e.descent_max, a.flown)  # fmt: skip
+    dynamics.integrate(
+        k.pos,
+        k.vel,
+        k.heading,
+        c.acc,
+        world.clock.dt_s,
+        e.v_max,
+        e.climb_max,
+        e.descent_max,
+        a.flown,
+    )

@@ -12,7 +12,7 @@ import numpy as np
 
 from airspace.components import Agent, Kinematics, Route
 from airspace.ecs.schedule import Phase, system
-from airspace.results.tables import TRAJECTORIES, AtomicParquet, dict_array
+from airspace.results.tables import AtomicParquet, dict_array
 
 FLUSH_ROWS = 500_000
 
@@ -42,13 +42,25 @@ class Recorder:
             return
         cat = {k: np.concatenate(v) for k, v in self.chunks.items()}
         cols = {
-            **{k: cat[k] for k in ("t_s", "agent_id", "x_m", "y_m", "z_m", "vx_mps", "vy_mps",
-                                   "vz_mps", "heading_deg")},
+            **{
+                k: cat[k]
+                for k in (
+                    "t_s",
+                    "agent_id",
+                    "x_m",
+                    "y_m",
+                    "z_m",
+                    "vx_mps",
+                    "vy_mps",
+                    "vz_mps",
+                    "heading_deg",
+                )
+            },
             "fleet": dict_array(cat["fleet"], self.fleet_names),
             "guidance": dict_array(cat["guidance"], self.guidance_names),
             "mode": dict_array(cat["mode"], self.mode_names),
             "phase": dict_array(cat["phase"], self.phase_names),
-        }  # fmt: skip
+        }
         if self.writer is not None:
             self.writer.write(cols)
         self.total_rows += self.rows
@@ -67,19 +79,23 @@ def record_trajectories(world) -> None:
         return
     k, a = f.view(Kinematics), f.view(Agent)
     f32 = np.float32
-    sim.recorder.add({
-        "t_s": np.full(f.n, world.clock.t_s),
-        "agent_id": f.eid.copy(),
-        "fleet": a.fleet.astype(np.int16),
-        "x_m": k.pos[:, 0].astype(f32), "y_m": k.pos[:, 1].astype(f32),
-        "z_m": k.pos[:, 2].astype(f32),
-        "vx_mps": k.vel[:, 0].astype(f32), "vy_mps": k.vel[:, 1].astype(f32),
-        "vz_mps": k.vel[:, 2].astype(f32),
-        "heading_deg": np.rad2deg(k.heading).astype(f32),
-        "guidance": a.slot.astype(np.int16),
-        "mode": a.mode.astype(np.int16),
-        "phase": a.phase.astype(np.int16),
-    })  # fmt: skip
+    sim.recorder.add(
+        {
+            "t_s": np.full(f.n, world.clock.t_s),
+            "agent_id": f.eid.copy(),
+            "fleet": a.fleet.astype(np.int16),
+            "x_m": k.pos[:, 0].astype(f32),
+            "y_m": k.pos[:, 1].astype(f32),
+            "z_m": k.pos[:, 2].astype(f32),
+            "vx_mps": k.vel[:, 0].astype(f32),
+            "vy_mps": k.vel[:, 1].astype(f32),
+            "vz_mps": k.vel[:, 2].astype(f32),
+            "heading_deg": np.rad2deg(k.heading).astype(f32),
+            "guidance": a.slot.astype(np.int16),
+            "mode": a.mode.astype(np.int16),
+            "phase": a.phase.astype(np.int16),
+        }
+    )
 
 
 def agent_rows(world, sim, rows: np.ndarray, t_end: float) -> None:

@@ -1,7 +1,8 @@
 """Resources shared by the systems of one run (singletons stored in ``World.resources``).
 
 Everything per agent lives in the fleet table (tracks too: fixed slots per agent); these hold
-what is per *pair* (encounters) or per *run* (lookup tables, events, RNG streams). Pairs are keyed by one ``int64``:
+what is per *pair* (encounters) or per *run* (lookup tables, events, RNG streams). Pairs are
+keyed by one ``int64``:
 ``owner_index << 32 | other_index`` (entity indices, not rows), so merging the pairs of two
 steps is a sort, never a Python loop.
 """
@@ -50,8 +51,21 @@ class EventLog:
     """Events of the run as growing column chunks (one array per step, never a Python row)."""
 
     chunks: dict[str, list[np.ndarray]] = field(
-        default_factory=lambda: {k: [] for k in ("t_s", "kind", "agent_a", "agent_b", "d_h_m",
-                                                 "d_v_m", "x_m", "y_m", "z_m", "mode")}  # fmt: skip
+        default_factory=lambda: {
+            k: []
+            for k in (
+                "t_s",
+                "kind",
+                "agent_a",
+                "agent_b",
+                "d_h_m",
+                "d_v_m",
+                "x_m",
+                "y_m",
+                "z_m",
+                "mode",
+            )
+        }
     )
     kinds: list[str] = field(default_factory=list)
     modes: list[str] = field(default_factory=lambda: [""])
@@ -61,9 +75,17 @@ class EventLog:
             self.kinds.append(kind)
         return self.kinds.index(kind)
 
-    def add(self, t_s: float, kind: str, a: np.ndarray, b: np.ndarray | None = None,
-            d_h: np.ndarray | None = None, d_v: np.ndarray | None = None,
-            pos: np.ndarray | None = None, mode: np.ndarray | None = None) -> None:  # fmt: skip
+    def add(
+        self,
+        t_s: float,
+        kind: str,
+        a: np.ndarray,
+        b: np.ndarray | None = None,
+        d_h: np.ndarray | None = None,
+        d_v: np.ndarray | None = None,
+        pos: np.ndarray | None = None,
+        mode: np.ndarray | None = None,
+    ) -> None:
         """Append k events of one kind; missing columns are filled with -1 / NaN."""
         k = len(a)
         if k == 0:
@@ -116,8 +138,16 @@ class EncounterStore:
 
     FIELDS = ("key", "a", "b", "t_start", "t_last", "min_dh", "min_dv", "min_d3", "los", "nmac")
 
-    def touch(self, t: float, a: np.ndarray, b: np.ndarray, dh: np.ndarray, dv: np.ndarray,
-              los: np.ndarray, nmac: np.ndarray) -> None:  # fmt: skip
+    def touch(
+        self,
+        t: float,
+        a: np.ndarray,
+        b: np.ndarray,
+        dh: np.ndarray,
+        dv: np.ndarray,
+        los: np.ndarray,
+        nmac: np.ndarray,
+    ) -> None:
         """Open or update encounters of unordered pairs (a < b by eid)."""
         if a.size == 0:
             return
@@ -141,10 +171,17 @@ class EncounterStore:
         new = ~found
         if new.any():
             merged = {
-                "key": key[new], "a": lo[new], "b": hi[new], "t_start": np.full(new.sum(), t),
-                "t_last": np.full(new.sum(), t), "min_dh": dh[new], "min_dv": dv[new],
-                "min_d3": d3[new], "los": los[new], "nmac": nmac[new],
-            }  # fmt: skip
+                "key": key[new],
+                "a": lo[new],
+                "b": hi[new],
+                "t_start": np.full(new.sum(), t),
+                "t_last": np.full(new.sum(), t),
+                "min_dh": dh[new],
+                "min_dv": dv[new],
+                "min_d3": d3[new],
+                "los": los[new],
+                "nmac": nmac[new],
+            }
             allkey = np.concatenate([self.key, merged["key"]])
             order = np.argsort(allkey, kind="stable")
             for f in self.FIELDS:

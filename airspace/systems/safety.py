@@ -29,8 +29,11 @@ def _isin_sorted(x: np.ndarray, sorted_ref: np.ndarray) -> np.ndarray:
     return sorted_ref[at] == x
 
 
-@system(Phase.DETECT, reads={"kinematics.pos"},
-        writes={"agent.min_sep", "Events", "Encounters", "Monitor"})  # fmt: skip
+@system(
+    Phase.DETECT,
+    reads={"kinematics.pos"},
+    writes={"agent.min_sep", "Events", "Encounters", "Monitor"},
+)
 def monitor_separation(world) -> None:
     """LOS and NMAC start/end events and each agent's minimum separation."""
     from airspace.systems.sim import Sim
@@ -76,8 +79,7 @@ def monitor_separation(world) -> None:
     sim.encounters.touch(t, ea[los], eb[los], dh[los], dv[los], los[los], nmac[los])
 
 
-@system(Phase.DETECT, after=("monitor_separation",), reads={"kinematics.*"},
-        writes={"Encounters"})  # fmt: skip
+@system(Phase.DETECT, after=("monitor_separation",), reads={"kinematics.*"}, writes={"Encounters"})
 def predict_encounters(world) -> None:
     """Open or extend encounters of pairs predicted (truth) to lose separation; close the rest."""
     from airspace.systems.sim import Sim

@@ -30,8 +30,13 @@ from airspace.guidance.protocol import SOURCE_COOPERATIVE, SOURCE_VISUAL
 from airspace.kernels import sensing
 from airspace.kernels.api import conflicts_for_pairs
 
-@system(Phase.SENSE, after=("announce_departures", "update_floor", "building_clearance"),
-        reads={"kinematics.*", "agent.*", "City"}, writes={"trk.*", "Events"})  # fmt: skip
+
+@system(
+    Phase.SENSE,
+    after=("announce_departures", "update_floor", "building_clearance"),
+    reads={"kinematics.*", "agent.*", "City"},
+    writes={"trk.*", "Events"},
+)
 def sense_tracks(world) -> None:
     """Observe every pair in sensor range, then merge the observations into the track slots."""
     from airspace.systems.sim import Sim
@@ -64,13 +69,31 @@ def sense_tracks(world) -> None:
     # so a sensing step hears those whose broadcast fell within the last sensing interval.
     period = ty.coop_period[act]
     dt_sense = sim.scenario.rates.sense_every_s
-    phase = (f.eid.astype(np.uint64) * np.uint64(0x9E3779B97F4A7C15) >> np.uint64(11)).astype(
-        np.float64) / float(1 << 53) * period  # fmt: skip
+    phase = (
+        (f.eid.astype(np.uint64) * np.uint64(0x9E3779B97F4A7C15) >> np.uint64(11)).astype(
+            np.float64
+        )
+        / float(1 << 53)
+        * period
+    )
     since = np.mod(t - phase, period)
     tx = a.cooperative & ((since < dt_sense) | (period <= dt_sense))
-    sensing.observe_directed(k.pos, np.cos(k.heading), np.sin(k.heading), owner, other, r_vis,
-                             ty.visual_cos_half_fov[act], r_coop, np.ascontiguousarray(tx), u,
-                             ty.coop_dropout[act], dist, vis, coop)  # fmt: skip
+    sensing.observe_directed(
+        k.pos,
+        np.cos(k.heading),
+        np.sin(k.heading),
+        owner,
+        other,
+        r_vis,
+        ty.visual_cos_half_fov[act],
+        r_coop,
+        np.ascontiguousarray(tx),
+        u,
+        ty.coop_dropout[act],
+        dist,
+        vis,
+        coop,
+    )
     if sim.city.building_count:
         q = np.flatnonzero(vis)
         if q.size:
@@ -85,21 +108,48 @@ def sense_tracks(world) -> None:
     alive = f.entities.alive(tk.other.ravel()).reshape(tk.other.shape)
     fresh = np.zeros(other.size, bool)
     sensing.merge_tracks(
-        t, ptr, f.eid[other], k.pos[other], k.vel[other], src, a.cooperative[other],
-        a.priority[other], np.where(coop_obs, a.intent[other], 0).astype(np.int16), k.pos,
-        ty.track_timeout[act], alive, tk.other, tk.pos, tk.vel, tk.t_obs, tk.source, tk.coop,
-        tk.prio, tk.intent, fresh,
-    )  # fmt: skip
+        t,
+        ptr,
+        f.eid[other],
+        k.pos[other],
+        k.vel[other],
+        src,
+        a.cooperative[other],
+        a.priority[other],
+        np.where(coop_obs, a.intent[other], 0).astype(np.int16),
+        k.pos,
+        ty.track_timeout[act],
+        alive,
+        tk.other,
+        tk.pos,
+        tk.vel,
+        tk.t_obs,
+        tk.source,
+        tk.coop,
+        tk.prio,
+        tk.intent,
+        fresh,
+    )
     if fresh.any():
         owner = np.repeat(np.arange(n), np.diff(ptr))[fresh]
         oth = other[fresh]
         rel = k.pos[oth] - k.pos[owner]
-        sim.events.add(t, "detection", f.eid[owner], f.eid[oth], d_h=np.hypot(rel[:, 0], rel[:, 1]),
-                       d_v=np.abs(rel[:, 2]), pos=k.pos[owner])  # fmt: skip
+        sim.events.add(
+            t,
+            "detection",
+            f.eid[owner],
+            f.eid[oth],
+            d_h=np.hypot(rel[:, 0], rel[:, 1]),
+            d_v=np.abs(rel[:, 2]),
+            pos=k.pos[owner],
+        )
 
 
-@system(Phase.DETECT, reads={"trk.*", "kinematics.*"}, writes={"trk.conflict", "trk.t_in",
-        "trk.t_cpa", "trk.d_cpa_h"})  # fmt: skip
+@system(
+    Phase.DETECT,
+    reads={"trk.*", "kinematics.*"},
+    writes={"trk.conflict", "trk.t_in", "trk.t_cpa", "trk.d_cpa_h"},
+)
 def detect_track_conflicts(world) -> None:
     """Predict conflicts on every track (dead-reckoned) against the owner's own state."""
     from airspace.systems.sim import Sim
@@ -112,8 +162,15 @@ def detect_track_conflicts(world) -> None:
     sep = sim.scenario.separation
     r, s = np.nonzero(tk.other >= 0)
     age = world.clock.t_s - tk.t_obs[r, s]
-    res = conflicts_for_pairs(k.pos[r], k.vel[r], tk.pos[r, s] + tk.vel[r, s] * age[:, None],
-                              tk.vel[r, s], sep.horizontal_m, sep.vertical_m, sep.lookahead_s)  # fmt: skip
+    res = conflicts_for_pairs(
+        k.pos[r],
+        k.vel[r],
+        tk.pos[r, s] + tk.vel[r, s] * age[:, None],
+        tk.vel[r, s],
+        sep.horizontal_m,
+        sep.vertical_m,
+        sep.lookahead_s,
+    )
     tk.conflict[:] = False
     tk.t_in[:] = np.inf
     tk.conflict[r, s], tk.t_in[r, s] = res.conflict, res.t_in_s
@@ -135,8 +192,12 @@ def update_floor(world) -> None:
 CLEARANCE_BAND_M = 100.0
 
 
-@system(Phase.SENSE, after=("update_floor",), reads={"kinematics.pos", "envelope.radius",
-        "agent.floor", "City"}, writes={"agent.min_clearance"})  # fmt: skip
+@system(
+    Phase.SENSE,
+    after=("update_floor",),
+    reads={"kinematics.pos", "envelope.radius", "agent.floor", "City"},
+    writes={"agent.min_clearance"},
+)
 def building_clearance(world) -> None:
     """Distance from each rotor disc to the nearest building (python-fcl BVH), at a low rate."""
     from airspace.systems.sim import Sim

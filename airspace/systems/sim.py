@@ -116,8 +116,9 @@ def build_plugins(resolved: Resolved, city: Any, table) -> tuple[list[PluginInst
     plugins: list[PluginInstance] = []
     mode_names = ["course"]
     for fi, fleet in enumerate(scn.fleets):
-        for si, (share, params) in enumerate(zip(fleet.shares(), resolved.plugin_params[fi],
-                                                 strict=True)):  # fmt: skip
+        for si, (share, params) in enumerate(
+            zip(fleet.shares(), resolved.plugin_params[fi], strict=True)
+        ):
             cls = registry.load(share.plugin)
             label = f"{fleet.name}/{share.plugin}" + (f"#{si}" if len(fleet.shares()) > 1 else "")
             ctx = PluginContext(
@@ -144,12 +145,18 @@ def build_plugins(resolved: Resolved, city: Any, table) -> tuple[list[PluginInst
                     f"{fleet.decide_every_s} is not a multiple of run.dt_s={dt}"
                 )
             info = infos.get(share.plugin)
-            plugins.append(PluginInstance(
-                name=share.plugin, label=label, plugin=inst, modes=tuple(cls.modes),
-                mode_ids=np.asarray(ids, np.int16),
-                state_keys={k: f"{owner}.{k}" for k in cls.state_columns},
-                stride=stride, fleet=fi,
-                dist=f"{info.dist} {info.version}".strip() if info else "(local)",
-                uses_tracks=bool(getattr(cls, "uses_tracks", True)),
-            ))  # fmt: skip
+            plugins.append(
+                PluginInstance(
+                    name=share.plugin,
+                    label=label,
+                    plugin=inst,
+                    modes=tuple(cls.modes),
+                    mode_ids=np.asarray(ids, np.int16),
+                    state_keys={k: f"{owner}.{k}" for k in cls.state_columns},
+                    stride=stride,
+                    fleet=fi,
+                    dist=f"{info.dist} {info.version}".strip() if info else "(local)",
+                    uses_tracks=bool(getattr(cls, "uses_tracks", True)),
+                )
+            )
     return plugins, mode_names

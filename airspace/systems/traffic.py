@@ -98,8 +98,12 @@ def build_demand(sim, world) -> Demand:
                 pool = np.concatenate([free, np.repeat(pads, max(1, 512 // len(pads)), axis=0)])
         d.pools.append(pool)
         warm = isinstance(fleet.routes, RandomRoutes) and fleet.routes.warm_start
-        d.push(np.full(fleet.count, fi), np.arange(fleet.count), np.zeros(fleet.count),
-               np.full(fleet.count, warm))  # fmt: skip
+        d.push(
+            np.full(fleet.count, fi),
+            np.arange(fleet.count),
+            np.zeros(fleet.count),
+            np.full(fleet.count, warm),
+        )
     return d
 
 
@@ -145,8 +149,10 @@ def plan_random(sim, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.nda
         w = warm
         pos[w, :2] = o[w] + s[w, None] * leg[w]
         pos[w, 2] = z_c[w]
-        a_dec = scn.course_keeping.decel_fraction * sim.types.envelope["accel_max"][
-            list(scn.aircraft_types).index(fleet.aircraft)]
+        a_dec = (
+            scn.course_keeping.decel_fraction
+            * sim.types.envelope["accel_max"][list(scn.aircraft_types).index(fleet.aircraft)]
+        )
         v0 = np.minimum(v, np.sqrt(2.0 * a_dec * (1 - s) * lh))  # able to stop at the end
         vel[w, 0], vel[w, 1] = v0[w] * np.cos(heading[w]), v0[w] * np.sin(heading[w])
         idx[w] = 1
@@ -169,8 +175,15 @@ def plan_explicit(rt: ExplicitRoute, n: int):
     vel = np.tile([rt.start_speed_mps * np.cos(h), rt.start_speed_mps * np.sin(h), 0.0], (n, 1))
     pts = np.concatenate([start[None], wps[:, :3]])
     length = np.full(n, np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
-    return (pos, vel, np.full(n, h), wp, np.full(n, len(wps), np.int16), np.zeros(n, np.int16),
-            length)  # fmt: skip
+    return (
+        pos,
+        vel,
+        np.full(n, h),
+        wp,
+        np.full(n, len(wps), np.int16),
+        np.zeros(n, np.int16),
+        length,
+    )
 
 
 @system(Phase.SPAWN, reads={"Demand", "City"}, writes={"Commands", "Events"})
@@ -198,25 +211,40 @@ def spawn_flights(world) -> None:
         share = sim.demand.share_of_slot[fi][s] if fleet.count else np.zeros(n, np.int64)
         slot_base = sum(len(f.shares()) for f in scn.fleets[:fi])
         tx = sim.types.coop_tx[ti] if fleet.transponder is None else fleet.transponder
-        v_cruise = (fleet.routes.cruise_speed_mps if isinstance(fleet.routes, RandomRoutes)
-                    else max(float(np.max(wp[0, :, 3])), 1e-3))  # fmt: skip
+        v_cruise = (
+            fleet.routes.cruise_speed_mps
+            if isinstance(fleet.routes, RandomRoutes)
+            else max(float(np.max(wp[0, :, 3])), 1e-3)
+        )
         init = {
-            "kinematics.pos": pos, "kinematics.vel": vel, "kinematics.heading": heading,
-            "route.wp": wp, "route.idx": idx, "route.n": nwp, "route.length": length,
+            "kinematics.pos": pos,
+            "kinematics.vel": vel,
+            "kinematics.heading": heading,
+            "route.wp": wp,
+            "route.idx": idx,
+            "route.n": nwp,
+            "route.length": length,
             "route.v_cruise": np.full(n, v_cruise),
-            "agent.fleet": np.full(n, fi), "agent.actype": np.full(n, ti),
-            "agent.slot": slot_base + share, "agent.priority": np.full(n, fleet.priority),
-            "agent.cooperative": np.full(n, tx), "agent.t_spawn": np.full(n, t),
-            "agent.demand_slot": s, "agent.flight": k,
+            "agent.fleet": np.full(n, fi),
+            "agent.actype": np.full(n, ti),
+            "agent.slot": slot_base + share,
+            "agent.priority": np.full(n, fleet.priority),
+            "agent.cooperative": np.full(n, tx),
+            "agent.t_spawn": np.full(n, t),
+            "agent.demand_slot": s,
+            "agent.flight": k,
             **env,
-        }  # fmt: skip
+        }
         world.commands.spawn(n, init)
         sim.stats["departures"] = sim.stats.get("departures", 0) + n
 
 
-@system(Phase.INTEGRATE, after=("check_collisions",),
-        reads={"kinematics.pos", "agent.collided", "agent.managed"},
-        writes={"route.idx", "agent.arrived", "agent.leg_done", "Commands", "Events", "Demand"})  # fmt: skip
+@system(
+    Phase.INTEGRATE,
+    after=("check_collisions",),
+    reads={"kinematics.pos", "agent.collided", "agent.managed"},
+    writes={"route.idx", "agent.arrived", "agent.leg_done", "Commands", "Events", "Demand"},
+)
 def advance_routes(world) -> None:
     """Waypoint switching; arrivals end the flight (despawn) and queue the slot's next flight."""
     from airspace.systems.sim import Sim
@@ -228,8 +256,9 @@ def advance_routes(world) -> None:
     k, r, a = f.view(Kinematics), f.view(Route), f.view(Agent)
     ck = sim.scenario.course_keeping
     arrived = np.zeros(f.n, bool)
-    dynamics.advance_routes(k.pos, r.wp, r.idx, r.n, ck.switch_radius_m, ck.dz_switch_m,
-                            ck.arrive_radius_m, arrived)  # fmt: skip
+    dynamics.advance_routes(
+        k.pos, r.wp, r.idx, r.n, ck.switch_radius_m, ck.dz_switch_m, ck.arrive_radius_m, arrived
+    )
     arrived &= ~a.collided
     a.leg_done[:] = arrived & a.managed  # a mission controller decides what happens next
     arrived &= ~a.managed
@@ -246,16 +275,25 @@ def end_flights(world, sim, rows: np.ndarray) -> None:
     a = f.view(Agent)
     world.commands.despawn_rows(rows)
     fl = a.fleet[rows].astype(np.int64)
-    again = np.array([sim.scenario.fleets[i].replace_on_arrival for i in range(len(sim.scenario.fleets))])
+    again = np.array(
+        [sim.scenario.fleets[i].replace_on_arrival for i in range(len(sim.scenario.fleets))]
+    )
     keep = again[fl]
     if keep.any():
-        sim.demand.push(fl[keep], a.demand_slot[rows][keep], a.flight[rows][keep] + 1,
-                        np.zeros(int(keep.sum()), bool))  # fmt: skip
+        sim.demand.push(
+            fl[keep],
+            a.demand_slot[rows][keep],
+            a.flight[rows][keep] + 1,
+            np.zeros(int(keep.sum()), bool),
+        )
 
 
-@system(Phase.INTEGRATE, after=("integrate_kinematics",),
-        reads={"kinematics.pos", "envelope.radius", "City"},
-        writes={"agent.collided", "Commands", "Events", "Demand"})  # fmt: skip
+@system(
+    Phase.INTEGRATE,
+    after=("integrate_kinematics",),
+    reads={"kinematics.pos", "envelope.radius", "City"},
+    writes={"agent.collided", "Commands", "Events", "Demand"},
+)
 def check_collisions(world) -> None:
     """Building and ground collisions (truth). A collided aircraft is removed from the run."""
     from airspace.systems.sim import Sim
@@ -284,9 +322,9 @@ def check_collisions(world) -> None:
         end_flights(world, sim, rows)
 
 
-
-
-@system(Phase.SENSE, reads={"agent.t_spawn", "kinematics.pos"}, writes={"agent.announced", "Events"})
+@system(
+    Phase.SENSE, reads={"agent.t_spawn", "kinematics.pos"}, writes={"agent.announced", "Events"}
+)
 def announce_departures(world) -> None:
     """One departure event for every agent spawned this step (their ids exist only now)."""
     from airspace.systems.sim import Sim
@@ -296,15 +334,23 @@ def announce_departures(world) -> None:
     rows = np.flatnonzero(~a.announced)
     if rows.size:
         a.announced[rows] = True
-        sim.events.add(world.clock.t_s, "departure", world.fleet.eid[rows],
-                       pos=world.fleet.column("kinematics.pos")[rows])  # fmt: skip
+        sim.events.add(
+            world.clock.t_s,
+            "departure",
+            world.fleet.eid[rows],
+            pos=world.fleet.column("kinematics.pos")[rows],
+        )
 
 
 PHASES = ("climb", "cruise", "descent")  # ids 0, 1, 2; mission controllers append their own
 
 
-@system(Phase.INTEGRATE, after=("advance_routes",), reads={"kinematics.pos", "route.*",
-        "agent.managed"}, writes={"agent.phase"})  # fmt: skip
+@system(
+    Phase.INTEGRATE,
+    after=("advance_routes",),
+    reads={"kinematics.pos", "route.*", "agent.managed"},
+    writes={"agent.phase"},
+)
 def update_phase(world) -> None:
     """Flight phase of every agent not managed by a mission controller, from its current leg."""
     from airspace.systems.sim import Sim
@@ -316,8 +362,10 @@ def update_phase(world) -> None:
     k, r, a = f.view(Kinematics), f.view(Route), f.view(Agent)
     tgt = r.wp[np.arange(f.n), r.idx.astype(np.int64)]
     dz = tgt[:, 2] - k.pos[:, 2]
-    vertical = (np.hypot(tgt[:, 0] - k.pos[:, 0], tgt[:, 1] - k.pos[:, 1])
-                < 2.0 * sim.scenario.course_keeping.arrive_radius_m)  # fmt: skip
+    vertical = (
+        np.hypot(tgt[:, 0] - k.pos[:, 0], tgt[:, 1] - k.pos[:, 1])
+        < 2.0 * sim.scenario.course_keeping.arrive_radius_m
+    )
     vertical &= np.abs(dz) > sim.scenario.course_keeping.dz_switch_m
     phase = np.where(vertical, np.where(dz > 0, 0, 2), 1).astype(np.int8)
     free = ~a.managed

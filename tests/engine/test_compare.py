@@ -33,14 +33,16 @@ def test_compare_runs_same_traffic_and_resumes(small_city, tmp_path):
     assert {(r["guidance"], r["seed"]) for r in rows} == {
         (g, s) for g in ("none", "climb-away-example") for s in (0, 1)
     }
+
     # same seed, same traffic: the first departures are the same flights for both plugins
     def first_departures(g, s):
         t = pq.read_table(out / "runs" / f"guidance={g}" / f"seed={s}" / "trajectories.parquet")
         sel = np.asarray(t.column("t_s").to_numpy() == t.column("t_s").to_numpy().min())
         return np.sort(t.column("x_m").to_numpy()[sel])
 
-    np.testing.assert_array_equal(first_departures("none", 0),
-                                  first_departures("climb-away-example", 0))  # fmt: skip
+    np.testing.assert_array_equal(
+        first_departures("none", 0), first_departures("climb-away-example", 0)
+    )
     assert not np.array_equal(first_departures("none", 0), first_departures("none", 1))
     summary = pq.read_table(out / "summary.parquet").to_pylist()
     assert any(r["metric"] == "los_per_fh" and r["guidance"] == "none" for r in summary)
@@ -51,9 +53,14 @@ def test_compare_runs_same_traffic_and_resumes(small_city, tmp_path):
 
 
 def test_mixed_equipage_assigns_exact_fractions(small_city, tmp_path):
-    ov = ["fleets.0.count=10", "fleets.0.guidance.0.plugin=climb-away-example",
-          "fleets.0.guidance.0.fraction=0.7", "fleets.0.guidance.1.plugin=none",
-          "fleets.0.guidance.1.fraction=0.3", "run.duration_s=5"]  # fmt: skip
+    ov = [
+        "fleets.0.count=10",
+        "fleets.0.guidance.0.plugin=climb-away-example",
+        "fleets.0.guidance.0.fraction=0.7",
+        "fleets.0.guidance.1.plugin=none",
+        "fleets.0.guidance.1.fraction=0.3",
+        "run.duration_s=5",
+    ]
     s = runner.run(schema.load(small_city, ov), tmp_path / "mix")
     ag = pq.read_table(tmp_path / "mix" / "agents.parquet").to_pylist()
     first = [a for a in ag if a["t_departure_s"] == 0.0]

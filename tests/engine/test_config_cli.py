@@ -77,8 +77,12 @@ def test_set_override_is_marked(tmp_path):
 def test_cli_config_error_exits_2_without_traceback(tmp_path):
     p = tmp_path / "bad.yaml"
     p.write_text("run:\n  duration_z: 1\n")
-    proc = subprocess.run([sys.executable, "-m", "airspace.cli", "run", str(p)],
-                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-m", "airspace.cli", "run", str(p)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
     assert re.search(rf"{re.escape(str(p))}:2:3: run.duration_z: unknown key", proc.stderr)
@@ -88,12 +92,22 @@ def test_cli_config_error_exits_2_without_traceback(tmp_path):
 
 def test_cli_json_summary(head_on, tmp_path):
     out = tmp_path / "o"
-    r = CliRunner().invoke(app, ["run", str(head_on), "--duration", "20", "--out", str(out),
-                                 "--json"])  # fmt: skip
+    r = CliRunner().invoke(
+        app, ["run", str(head_on), "--duration", "20", "--out", str(out), "--json"]
+    )
     assert r.exit_code == 0, r.output
     doc = json.loads(r.stdout)
-    for key in ("out_dir", "agents", "flight_hours", "los_events", "nmac_events", "collisions",
-                "sim_seconds", "wall_seconds", "realtime_factor"):  # fmt: skip
+    for key in (
+        "out_dir",
+        "agents",
+        "flight_hours",
+        "los_events",
+        "nmac_events",
+        "collisions",
+        "sim_seconds",
+        "wall_seconds",
+        "realtime_factor",
+    ):
         assert key in doc
     assert doc["agents"] == 2 and doc["sim_seconds"] == pytest.approx(20.0)
     assert doc["flight_hours"] == pytest.approx(2 * 20.0 / 3600, rel=1e-6)
@@ -109,8 +123,18 @@ def test_cli_help_and_validate(head_on):
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
 def test_interrupted_run_leaves_no_complete_looking_table(head_on, tmp_path, sig):
     out = tmp_path / "o"
-    cmd = [sys.executable, "-m", "airspace.cli", "run", str(head_on), "--duration", "100000",
-           "--out", str(out), "--quiet"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "airspace.cli",
+        "run",
+        str(head_on),
+        "--duration",
+        "100000",
+        "--out",
+        str(out),
+        "--quiet",
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     deadline = time.time() + 120
     while not (out / "trajectories.parquet.partial").exists() and time.time() < deadline:

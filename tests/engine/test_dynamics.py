@@ -10,8 +10,15 @@ from airspace.kernels import dynamics
 
 
 def _env(n, **kw):
-    e = dict(accel_max=1.0, v_min=0.0, v_max=72.0, climb_max=7.6, descent_max=7.6,
-             vz_accel_max=2.0, turn_rate_max=np.deg2rad(20.0))  # fmt: skip
+    e = dict(
+        accel_max=1.0,
+        v_min=0.0,
+        v_max=72.0,
+        climb_max=7.6,
+        descent_max=7.6,
+        vz_accel_max=2.0,
+        turn_rate_max=np.deg2rad(20.0),
+    )
     e.update(kw)
     return {k: np.full(n, float(v)) for k, v in e.items()}
 
@@ -19,11 +26,22 @@ def _env(n, **kw):
 def _step(pos, vel, head, cmd, env, dt, box=False):
     acc = np.zeros_like(cmd)
     n = len(pos)
-    dynamics.apply_envelope(cmd, vel, env["accel_max"], np.full(n, box), env["v_min"],
-                            env["v_max"], env["vz_accel_max"], env["turn_rate_max"], dt, acc)  # fmt: skip
+    dynamics.apply_envelope(
+        cmd,
+        vel,
+        env["accel_max"],
+        np.full(n, box),
+        env["v_min"],
+        env["v_max"],
+        env["vz_accel_max"],
+        env["turn_rate_max"],
+        dt,
+        acc,
+    )
     flown = np.zeros(n)
-    dynamics.integrate(pos, vel, head, acc, dt, env["v_max"], env["climb_max"],
-                       env["descent_max"], flown)  # fmt: skip
+    dynamics.integrate(
+        pos, vel, head, acc, dt, env["v_max"], env["climb_max"], env["descent_max"], flown
+    )
     return acc
 
 
@@ -59,11 +77,31 @@ def test_box_limit_clips_components_and_norm_limit_scales():
     vel = np.array([[10.0, 0.0, 0.0]])
     env = _env(1, turn_rate_max=10.0)
     acc = np.zeros((1, 3))
-    dynamics.apply_envelope(cmd, vel, env["accel_max"], np.array([True]), env["v_min"],
-                            env["v_max"], env["vz_accel_max"], env["turn_rate_max"], 0.1, acc)  # fmt: skip
+    dynamics.apply_envelope(
+        cmd,
+        vel,
+        env["accel_max"],
+        np.array([True]),
+        env["v_min"],
+        env["v_max"],
+        env["vz_accel_max"],
+        env["turn_rate_max"],
+        0.1,
+        acc,
+    )
     np.testing.assert_allclose(acc[0], [1.0, -1.0, 2.0])
-    dynamics.apply_envelope(cmd, vel, env["accel_max"], np.array([False]), env["v_min"],
-                            env["v_max"], env["vz_accel_max"], env["turn_rate_max"], 0.1, acc)  # fmt: skip
+    dynamics.apply_envelope(
+        cmd,
+        vel,
+        env["accel_max"],
+        np.array([False]),
+        env["v_min"],
+        env["v_max"],
+        env["vz_accel_max"],
+        env["turn_rate_max"],
+        0.1,
+        acc,
+    )
     np.testing.assert_allclose(acc[0], [0.6, -0.8, 2.0])
 
 

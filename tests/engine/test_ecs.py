@@ -81,6 +81,8 @@ def test_schedule_rejects_races_cycles_unknown_edges_and_bad_rates():
     with pytest.raises(ScheduleError, match="not a multiple"):
         build_schedule([_sys("a", every_s=0.25)], 0.1)
     with pytest.raises(ScheduleError, match="later phase"):
-        build_schedule([_sys("a", phase=Phase.SENSE, after=("b",)), _sys("b", phase=Phase.ACT)], 0.1)
+        build_schedule(
+            [_sys("a", phase=Phase.SENSE, after=("b",)), _sys("b", phase=Phase.ACT)], 0.1
+        )
     plan = build_schedule([_sys("a", every_s=0.5)], 0.1)
     assert plan[Phase.SENSE][0][1] == 5
