@@ -80,10 +80,10 @@ def build_world(resolved: Resolved, *, backend: str = "embree") -> World:
         plugins=plugins,
         mode_names=mode_names,
         mode_is_course=np.array([m == "course" for m in mode_names]),
-        mode_event_id=np.arange(len(mode_names), dtype=np.int16),
+        mode_event_id=np.arange(1, len(mode_names) + 1, dtype=np.int16),  # 0: no mode
         guidance_names=[p.name for p in plugins],
     )
-    sim.events.modes = list(mode_names)
+    sim.events.modes = ["", *mode_names]  # events other than mode_change carry ""
     world.resources[Sim] = sim
     sim.demand = traffic.build_demand(sim, world)
     if missions is not None:

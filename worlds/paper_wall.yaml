@@ -38,6 +38,10 @@ aircraft_types:
       visual: {enabled: true, range_m: 3000.0, fov_deg: 180.0}   # forward half-plane (A-11)
       cooperative: {transponder: false, receiver: false}
       track_timeout_s: 0.03   # recognised only while seen (one sensing period)
+# The paper's scale: its risk radius R0 is 45 m, so a "loss of separation" is counted inside
+# 45 m (and 30 m vertically) and a near collision inside 15 m; the city defaults (300 m,
+# 500 ft NMAC) would flag the whole encounter.
+separation: {horizontal_m: 45, vertical_m: 30, lookahead_s: 30, nmac_horizontal_m: 15, nmac_vertical_m: 15}
 fleets:
   - name: evader
     count: 1
