@@ -76,7 +76,8 @@ class Agent:
     t_spawn = col(np.float64, unit="s")
     flown = col(np.float64, unit="m")  # 3-D distance flown
     min_sep = col(np.float64, default=np.inf, unit="m")  # 3-D, to any other agent (truth)
-    t_avoid = col(np.float64, unit="s")  # time spent in a non-course mode
+    t_avoid = col(np.float64, unit="s")  # time in a non-course mode with an overriding command
+    overriding = col(np.bool_)  # the last decision changed the course-keeping command
     collided = col(np.bool_)
     arrived = col(np.bool_)
     announced = col(np.bool_)  # its departure event was written

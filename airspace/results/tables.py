@@ -79,7 +79,12 @@ AGENTS = pa.schema(
         field("flown_m", pa.float64(), "m", "3-D distance flown"),
         field("extra_distance_m", pa.float64(), "m", "flown minus planned"),
         field("delay_s", pa.float64(), "s", "flight time minus planned length / cruise speed"),
-        field("time_avoiding_s", pa.float64(), "s", "time in a non-course guidance mode"),
+        field(
+            "time_avoiding_s",
+            pa.float64(),
+            "s",
+            "time in a non-course guidance mode whose command overrode course keeping",
+        ),
         pa.field(
             "min_separation_m",
             pa.float64(),

@@ -63,7 +63,15 @@ def course_keeping(world) -> None:
         "agent.*",
         "trk.*",
     },
-    writes={"control.acc_cmd", "agent.mode", "agent.intent", "agent.t_avoid", "Events", "plugin.*"},
+    writes={
+        "control.acc_cmd",
+        "agent.mode",
+        "agent.intent",
+        "agent.t_avoid",
+        "agent.overriding",
+        "Events",
+        "plugin.*",
+    },
 )
 def run_guidance(world) -> None:
     """Gather each plugin's rows, call it once, check and scatter its outputs."""
@@ -96,7 +104,9 @@ def run_guidance(world) -> None:
             pos=f.column("kinematics.pos")[rows],
             mode=sim.mode_event_id[a.mode[rows]],
         )
-    a.t_avoid[~sim.mode_is_course[a.mode]] += world.clock.dt_s
+    # avoiding: a plugin holds a non-course mode with a command of its own (a traffic advisory
+    # that leaves course keeping alone does not count)
+    a.t_avoid[a.overriding & ~sim.mode_is_course[a.mode]] += world.clock.dt_s
 
 
 def _decide(world, sim, inst, rows: np.ndarray) -> None:
@@ -147,6 +157,7 @@ def _decide(world, sim, inst, rows: np.ndarray) -> None:
     if m and (out.mode.min() < 0 or out.mode.max() >= len(inst.modes)):
         raise PluginError(inst.name, f"mode outside 0..{len(inst.modes) - 1}")
     c.acc_cmd[rows] = out.acc_cmd
+    a.overriding[rows] = np.any(np.abs(out.acc_cmd - batch.acc_ck) > 1e-9, axis=1)
     a.mode[rows] = inst.mode_ids[out.mode]
     a.intent[rows] = out.intent
     for name, key in inst.state_keys.items():  # state was gathered (a copy): scatter it back
