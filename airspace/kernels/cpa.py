@@ -103,6 +103,38 @@ def _pair_conflict(rx, ry, rz, vx, vy, vz, r_h, h, lookahead):
 
 
 @nb.njit(parallel=True, cache=True)
+def track_conflicts(pos, vel, other, tk_pos, tk_vel, tk_t, t, r_h, h, lookahead,
+                    conflict, t_in, t_cpa, d_cpa_h):  # fmt: skip
+    """Conflict test of every track slot ``(r, s)`` against its owner's own state, in place.
+
+    The track is dead-reckoned from its observation time ``tk_t`` to ``t``; empty slots
+    (``other < 0``) get no conflict. Each ``r`` writes only row ``r``.
+    """
+    n, k_max = other.shape
+    for r in nb.prange(n):
+        for s in range(k_max):
+            if other[r, s] < 0:
+                conflict[r, s] = False
+                t_in[r, s] = math.inf
+                t_cpa[r, s] = 0.0
+                d_cpa_h[r, s] = math.inf
+                continue
+            age = t - tk_t[r, s]
+            c, ti, _to, tc, dc = _pair_conflict(
+                tk_pos[r, s, 0] + tk_vel[r, s, 0] * age - pos[r, 0],
+                tk_pos[r, s, 1] + tk_vel[r, s, 1] * age - pos[r, 1],
+                tk_pos[r, s, 2] + tk_vel[r, s, 2] * age - pos[r, 2],
+                tk_vel[r, s, 0] - vel[r, 0],
+                tk_vel[r, s, 1] - vel[r, 1],
+                tk_vel[r, s, 2] - vel[r, 2],
+                r_h,
+                h,
+                lookahead,
+            )
+            conflict[r, s], t_in[r, s], t_cpa[r, s], d_cpa_h[r, s] = c, ti, tc, dc
+
+
+@nb.njit(parallel=True, cache=True)
 def cpa_states(p_own, v_own, p_intr, v_intr, t_h, d_h, t_3, d_3, dz_h):
     """Fill the (k,) outputs with the CPA of k explicit (own, intruder) state pairs."""
     for k in nb.prange(p_own.shape[0]):  # each k writes only slot k

@@ -27,8 +27,7 @@ import numpy as np
 from airspace.components import TRACK_K, Agent, Envelope, Kinematics, Trk
 from airspace.ecs.schedule import Phase, system
 from airspace.guidance.protocol import SOURCE_COOPERATIVE, SOURCE_VISUAL
-from airspace.kernels import sensing
-from airspace.kernels.api import conflicts_for_pairs
+from airspace.kernels import cpa, sensing
 
 
 @system(
@@ -160,21 +159,10 @@ def detect_track_conflicts(world) -> None:
         return
     k, tk = f.view(Kinematics), f.view(Trk)
     sep = sim.scenario.separation
-    r, s = np.nonzero(tk.other >= 0)
-    age = world.clock.t_s - tk.t_obs[r, s]
-    res = conflicts_for_pairs(
-        k.pos[r],
-        k.vel[r],
-        tk.pos[r, s] + tk.vel[r, s] * age[:, None],
-        tk.vel[r, s],
-        sep.horizontal_m,
-        sep.vertical_m,
-        sep.lookahead_s,
-    )
-    tk.conflict[:] = False
-    tk.t_in[:] = np.inf
-    tk.conflict[r, s], tk.t_in[r, s] = res.conflict, res.t_in_s
-    tk.t_cpa[r, s], tk.d_cpa_h[r, s] = res.t_cpa_s, res.d_cpa_h_m
+    # the same straight-line cylinder test as airspace.conflicts_for_pairs, on the slots
+    cpa.track_conflicts(k.pos, k.vel, tk.other, tk.pos, tk.vel, tk.t_obs, world.clock.t_s,
+                        sep.horizontal_m, sep.vertical_m, sep.lookahead_s, tk.conflict, tk.t_in,
+                        tk.t_cpa, tk.d_cpa_h)  # fmt: skip
 
 
 @system(Phase.SENSE, reads={"kinematics.pos", "City"}, writes={"agent.floor"})
