@@ -235,6 +235,15 @@ def compare(
         typer.Option("--workers", "-j", min=1, help="Worker processes [default: CPU count]."),
     ] = None,
     overrides: Overrides = None,
+    plugin_set: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--plugin-set",
+            "-P",
+            help="A plugin parameter for the runs of that plugin: PLUGIN.KEY=VALUE, "
+            "e.g. -P avoidance.r0_m=150 (others keep the plugin's defaults).",
+        ),
+    ] = None,
     json_out: Annotated[
         bool, typer.Option("--json", help="Print one JSON object on stdout.")
     ] = False,
@@ -266,6 +275,7 @@ def compare(
             workers=workers or cmp.default_workers(),
             overrides=list(overrides or []),
             progress=progress,
+            plugin_params=list(plugin_set or []),
         )
     if json_out:
         typer.echo(json.dumps(res, default=float))

@@ -65,6 +65,7 @@ def plan(
     duration_s: float | None,
     out: Path,
     overrides: list[str],
+    plugin_params: list[str] = (),
 ) -> list[Job]:
     """The jobs (validated up front: a bad plugin name fails before anything runs)."""
     from airspace.cli import _overrides
@@ -87,6 +88,8 @@ def plan(
             ov = [*base, f"run.seed={s}"]
             for i in switch:
                 ov += [f"fleets.{i}.guidance={g}", f"fleets.{i}.guidance_params={{}}"]
+                ov += [f"fleets.{i}.guidance_params.{kv.split('.', 1)[1]}"
+                       for kv in plugin_params if kv.split(".", 1)[0] == g]  # fmt: skip
             schema.load(world, ov)  # validates: plugin installed, parameters fine
             jobs.append(Job(g, s, tuple(ov), str(out / "runs" / f"guidance={g}" / f"seed={s}")))
     return jobs
@@ -219,10 +222,18 @@ def compare(
     workers: int,
     overrides: list[str],
     progress=None,
+    plugin_params: list[str] = (),
 ) -> dict[str, Any]:
-    """Plan, run (resumably) and analyse; write the comparison files; return the summary."""
+    """Plan, run (resumably) and analyse; write the comparison files; return the summary.
+
+    ``plugin_params`` items read ``plugin.key=value`` and set that plugin's parameter in every
+    switched fleet (all other parameters are the plugin's defaults).
+    """
     out.mkdir(parents=True, exist_ok=True)
-    jobs = plan(world, guidance, seeds, agents, duration_s, out, overrides)
+    bad = [kv for kv in plugin_params if "." not in kv.split("=", 1)[0] or "=" not in kv]
+    if bad:
+        raise ConfigError(f"--plugin-set {bad[0]!r}: expected PLUGIN.KEY=VALUE, e.g. iafb.r0_m=150")
+    jobs = plan(world, guidance, seeds, agents, duration_s, out, overrides, list(plugin_params))
     ran = run_all(world, jobs, workers, progress)
     rows = []
     for j in jobs:

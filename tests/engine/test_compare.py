@@ -77,3 +77,20 @@ def test_fractions_must_add_up(small_city):
     ov = ["fleets.0.guidance.0.plugin=none", "fleets.0.guidance.0.fraction=0.5"]
     with pytest.raises(ConfigError, match=r"fleets\.0\.guidance: .*add up to 1"):
         schema.load(small_city, ov)
+
+
+def test_plugin_set_reaches_only_that_plugin(small_city, tmp_path):
+    out = tmp_path / "cmp"
+    cmp.compare(small_city, ["none", "climb-away-example"], seeds=1, agents=4, duration_s=5.0,
+                out=out, workers=1, overrides=[],
+                plugin_params=["climb-away-example.radius_m=55"])  # fmt: skip
+    man = json.loads((out / "runs" / "guidance=climb-away-example" / "seed=0" /
+                      "manifest.json").read_text())  # fmt: skip
+    assert man["config"]["fleets"][0]["guidance_params"]["radius_m"] == 55
+    man = json.loads((out / "runs" / "guidance=none" / "seed=0" / "manifest.json").read_text())
+    assert man["config"]["fleets"][0]["guidance_params"] == {}
+    from airspace.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="PLUGIN.KEY=VALUE"):
+        cmp.compare(small_city, ["none"], seeds=1, agents=4, duration_s=5.0, out=out, workers=1,
+                    overrides=[], plugin_params=["radius_m=55"])  # fmt: skip

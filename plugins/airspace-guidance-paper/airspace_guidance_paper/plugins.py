@@ -34,6 +34,10 @@ class AvoidanceParams(BaseModel):
     multi_intruder: Literal["min_norm", "highest_risk"] = "min_norm"
     max_track_age_s: PositiveFloat = 1.0  # older tracks are no longer "recognised"
     vertical_window_m: PositiveFloat | None = None  # ignore tracks farther above/below (None: all)
+    # engage only for a closest approach within this time (None: any time ahead, as in the
+    # paper's two-aircraft encounter; in traffic, a horizon keeps far-future CPAs from taking
+    # over from course keeping)
+    tcpa_max_s: PositiveFloat | None = None
 
 
 class IafbParams(AvoidanceParams):
@@ -97,6 +101,8 @@ class _PaperGuidance:
             p.risk_form,
         )
         risky = recognised & (rc.phi > 0.5)
+        if p.tcpa_max_s is not None:
+            risky &= rc.tcpa <= p.tcpa_max_s
         active = risky & (rc.tcpa > rearm_threshold(hold, p.rearm_tcpa_s)[own])
         passed = np.zeros(m, dtype=bool)
         np.logical_or.at(passed, own, risky & (rc.tcpa <= 0.0))
