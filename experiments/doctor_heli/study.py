@@ -236,7 +236,9 @@ def summarise(cfg: dict, out: Path):
                     "time_avoiding_s"):  # fmt: skip
             v, lo, hi = boot_mean(g[key].to_numpy(), rng)
             row.update({key[:-2] + "_mean_s": v, key[:-2] + "_lo_s": lo, key[:-2] + "_hi_s": hi})
-        for key in ("los", "nmac", "los_drone", "nmac_drone"):
+        g = g.assign(los_heli_events=g.los_events - g.los_drone_events,
+                     nmac_heli_events=g.nmac_events - g.nmac_drone_events)  # fmt: skip
+        for key in ("los", "nmac", "los_drone", "nmac_drone", "los_heli", "nmac_heli"):
             k = int(g[f"{key}_events"].sum())
             v, lo, hi = poisson_rate(k, fh)
             row.update({f"{key}_events": k, f"{key}_per_fh": v, f"{key}_per_fh_lo": lo,
@@ -274,8 +276,10 @@ def plot(s, out: Path) -> None:
     panels = [("los_per_fh", "LoS with background / DH flight hour"),
               ("nmac_per_fh", "NMAC with background / DH flight hour"),
               ("response_time", "response time, dispatch to on scene [s]"),
-              ("fly_vs_empty", "flight time to scene vs no traffic [s]")]  # fmt: skip
-    fig, axes = plt.subplots(len(worlds), len(panels), figsize=(4.2 * len(panels),
+              ("nmac_heli_per_fh", "NMAC with helicopters / DH flight hour"),
+              ("fly_vs_empty", "flight time to scene vs no traffic [s]"),
+              ("on_scene", "missions on scene (of those dispatched)")]  # fmt: skip
+    fig, axes = plt.subplots(len(worlds), len(panels), figsize=(3.6 * len(panels),
                                                                  3.4 * len(worlds)),
                              squeeze=False)  # fmt: skip
     for wi, world in enumerate(worlds):
@@ -285,7 +289,9 @@ def plot(s, out: Path) -> None:
             for k, (plugin, g) in enumerate(sw.groupby("plugin", sort=False)):
                 g = g.sort_values("density")
                 x = g.density.to_numpy() + (k - 2) * 0.01 * max(1, g.density.max())
-                if key.endswith("_per_fh"):
+                if key == "on_scene":
+                    y = lo = hi = g.on_scene / g.dispatched
+                elif key.endswith("_per_fh"):
                     y, lo, hi = g[key], g[key + "_lo"], g[key + "_hi"]
                 else:
                     y, lo, hi = g[key + "_mean_s" if key == "response_time" else key + "_s"], \
@@ -320,14 +326,16 @@ def findings(s, runs, out: Path, cfg: dict, wall_s: float | None) -> None:
     for world in dict.fromkeys(s.world):
         lines += [f"## {world}", "",
                   "| density | plugin | missions on scene | DH flight h | LoS/FH | NMAC/FH | "
-                  "LoS with drones | response s | wait s | flight to scene s | flight vs none s | "
-                  "flight vs no traffic s | avoiding s/mission | DH lost | all collisions |",
+                  "NMAC with helicopters/FH | response s | wait s | flight to scene s | "
+                  "flight vs none s | flight vs no traffic s | avoiding s/mission | DH lost | "
+                  "all collisions |",
                   "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
         for _, r in s[s.world == world].iterrows():
             lines.append(
                 f"| {r.density} | {r.plugin} | {r.on_scene}/{r.dispatched} | "
                 f"{r.dh_flight_hours:.2f} | {ci(r.los_per_fh, r.los_per_fh_lo, r.los_per_fh_hi)} | "
-                f"{ci(r.nmac_per_fh, r.nmac_per_fh_lo, r.nmac_per_fh_hi)} | {r.los_drone_events} | "
+                f"{ci(r.nmac_per_fh, r.nmac_per_fh_lo, r.nmac_per_fh_hi)} | "
+                f"{ci(r.nmac_heli_per_fh, r.nmac_heli_per_fh_lo, r.nmac_heli_per_fh_hi)} | "
                 f"{ci(r.response_time_mean_s, r.response_time_lo_s, r.response_time_hi_s)} | "
                 f"{ci(r.wait_mean_s, r.wait_lo_s, r.wait_hi_s)} | "
                 f"{ci(r.flight_to_scene_mean_s, r.flight_to_scene_lo_s, r.flight_to_scene_hi_s)} | "
@@ -353,12 +361,14 @@ def main(argv: list[str] | None = None) -> int:
     if not args.summarise_only:
         sweep(cfg, out, args.workers)
     wall = time.perf_counter() - t0
+    if args.summarise_only and (out / "sweep.json").exists():  # keep the sweep's wall time
+        wall = json.loads((out / "sweep.json").read_text()).get("wall_s", wall)
     runs, s = summarise(cfg, out)
     if s is None or s.empty:
         print("no complete runs", file=sys.stderr)
         return 1
     plot(s, out)
-    findings(s, runs, out, cfg, None if args.summarise_only else wall)
+    findings(s, runs, out, cfg, wall if wall > 1 else None)
     (out / "sweep.json").write_text(json.dumps({**cfg, "wall_s": wall}, indent=2))
     print(f"wrote {out}/summary.csv, findings.md, doctor_heli_sweep.png ({wall:.0f} s)")
     return 0
