@@ -54,7 +54,8 @@ def course_keeping(
     ``V_R`` is the waypoint's speed, lowered so the aircraft can slow to the next waypoint's speed
     with ``decel_frac * accel_max`` (final approach, hover-climb and landing points). A vertical
     leg (climb or landing over one point) holds the previous altitude until the aircraft is
-    within ``hold_radius`` of the point.
+    within ``hold_radius`` of the point. Slow and within ``hold_radius`` of a stopping point, the
+    horizontal command steers the velocity vector straight at the point instead.
     """
     for r in range(pos.shape[0]):
         k = idx[r]
@@ -71,8 +72,18 @@ def course_keeping(
             vr = min(vr, math.sqrt(v_next * v_next + 2.0 * decel_frac * accel_max[r] * dh))
         psi_ref[r] = pr
         v_ref[r] = vr
-        acc_ck[r, 0] = k_v * (vr - speed)
-        acc_ck[r, 1] = speed * k_psi * _wrap(pr - psi)
+        if v_next < 1.0 and dh < hold_radius and speed < 0.5 * hold_radius * k_v + V_HOVER:
+            # Final approach to a stopping point, slow and close: steer the velocity vector at
+            # the point (the heading law alone circles a point it overshot at low speed).
+            vd = min(k_v * dh, math.sqrt(2.0 * decel_frac * accel_max[r] * dh))
+            ax_w = k_v * (vd * dx / max(dh, 1e-9) - vel[r, 0])
+            ay_w = k_v * (vd * dy / max(dh, 1e-9) - vel[r, 1])
+            c, s = math.cos(psi), math.sin(psi)
+            acc_ck[r, 0] = ax_w * c + ay_w * s
+            acc_ck[r, 1] = -ax_w * s + ay_w * c
+        else:
+            acc_ck[r, 0] = k_v * (vr - speed)
+            acc_ck[r, 1] = speed * k_psi * _wrap(pr - psi)
         if k > 0 and dh > hold_radius:
             # A vertical leg (hover climb or landing) starts only over its point: until then
             # hold the previous waypoint's altitude.

@@ -115,3 +115,21 @@ def test_course_keeping_alone_never_flies_into_buildings(tmp_path):
     s = _run(p, tmp_path / "o")
     assert s.arrivals > 10  # flights really took off, cruised and landed
     assert s.collisions == 0
+
+
+def test_an_overshot_stopping_point_is_still_reached(tmp_path):
+    # arrives 40 m past its landing point at 4 m/s, heading away: it must come back and land
+    p = tmp_path / "overshoot.yaml"
+    p.write_text(
+        "city: {kind: none}\n"
+        "run: {duration_s: 120, seed: 1}\n"
+        "fleets:\n  - name: a\n    count: 1\n    replace_on_arrival: false\n"
+        "    routes: {kind: explicit, start_m: [40, 0, 100], start_speed_mps: 4,\n"
+        "             start_heading_deg: 0, waypoints: [[0, 0, 100, 0], [0, 0, 0, 0]]}\n"
+    )
+    s = _run(p, tmp_path / "o")
+    assert s.arrivals == 1
+    ev = pq.read_table(tmp_path / "o" / "events.parquet").to_pylist()
+    arr = next(e for e in ev if e["kind"] == "arrival")
+    assert arr["t_s"] < 90.0
+    assert math.hypot(arr["x_m"], arr["y_m"]) < 30.0
