@@ -16,7 +16,7 @@ from typing import Annotated
 import typer
 
 from airspace import __version__
-from airspace.errors import AirspaceError
+from airspace.errors import AirspaceError, ConfigError
 
 app = typer.Typer(
     no_args_is_help=True,
@@ -43,9 +43,33 @@ def user_errors():
     try:
         yield
     except AirspaceError as exc:
+        located = isinstance(exc, ConfigError)
         for line in str(exc).splitlines():
-            typer.echo(line if line.startswith(("error", "  ")) else f"error: {line}", err=True)
+            plain = located or line.startswith(("error", "  "))
+            typer.echo(line if plain else f"error: {line}", err=True)
         raise typer.Exit(exc.exit_code) from None
+
+
+@contextmanager
+def located(resolved):
+    """Errors found while building the world (assets, names in the city) get a file position."""
+    import re
+
+    from airspace.errors import AssetError
+
+    try:
+        yield
+    except (ConfigError, AssetError) as exc:
+        msg = str(exc)
+        if re.match(r"^\S+:\d+:\d+: ", msg) or msg.startswith("--"):
+            raise
+        m = re.match(r"^([A-Za-z_]\w*(?:\.\w+)*): ", msg)
+        if m:
+            loc = tuple(int(p) if p.isdigit() else p for p in m[1].split("."))
+            raise ConfigError(f"{resolved.where(loc)}: {msg}") from None
+        if isinstance(exc, AssetError) and getattr(resolved.scenario.city, "path", None):
+            raise ConfigError(f"{resolved.where(('city', 'path'))}: city.path: {msg}") from None
+        raise
 
 
 def _overrides(
@@ -136,15 +160,18 @@ def run(
                 def progress(t: float, total: float, n: int) -> None:
                     bar.update(task, completed=t, info=f"t={t:,.0f} s  airborne={n}")
 
-                summary = runner.run(resolved, out_dir, progress=progress, backend=backend)
+                with located(resolved):
+                    summary = runner.run(resolved, out_dir, progress=progress, backend=backend)
         else:
-            summary = runner.run(resolved, out_dir, backend=backend)
+            with located(resolved):
+                summary = runner.run(resolved, out_dir, backend=backend)
     if json_out:
         typer.echo(json.dumps(summary.to_dict(), sort_keys=True))
     else:
         _print_summary(summary, profile)
     if summary.status != "complete":
-        raise typer.Exit(1)
+        # interrupted by a signal: the shell convention 128 + signal number (130, 143)
+        raise typer.Exit(128 + summary.signal if summary.signal else 1)
 
 
 def _stderr():
@@ -189,11 +216,15 @@ def validate(
     world: Annotated[Path, typer.Argument(help="Scenario YAML to check.")],
     overrides: Overrides = None,
 ) -> None:
-    """Check WORLD (core schema and every plugin's parameters) without running it."""
+    """Check WORLD without running it: schema, plugin parameters, city and mission references."""
     from airspace.config import schema
+
+    from airspace import runner
 
     with user_errors():
         resolved = schema.load(world, overrides or [])
+        with located(resolved):
+            runner.build_world(resolved)  # city, plugins and missions really build
     typer.echo(f"ok  {world}  config sha256 {resolved.sha256[:12]}")
 
 

@@ -118,6 +118,7 @@ class Summary:
     peak_airborne: int
     timings_s: dict[str, float] = field(default_factory=dict)
     missions: dict[str, Any] | None = None  # mission metrics, when the scenario has missions
+    signal: int | None = None  # the signal that interrupted the run
 
     def to_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -141,6 +142,10 @@ def run(
     writer = None
     if out_dir is not None:
         out_dir = Path(out_dir)
+        if out_dir.exists() and not out_dir.is_dir():
+            from airspace.errors import ConfigError
+
+            raise ConfigError(f"--out {out_dir}: is a file, not a folder; give a folder path")
         out_dir.mkdir(parents=True, exist_ok=True)
         for stale in ("trajectories", "events", "agents", "encounters"):
             (out_dir / f"{stale}.parquet").unlink(missing_ok=True)
@@ -158,6 +163,7 @@ def run(
         sim.recorder.writer = writer
     n_steps = round(scn.run.duration_s / scn.run.dt_s)
     status = "complete"
+    signal_num = None
     peak = 0
     old = _install_signal_handlers()
     t_run0 = time.perf_counter()
@@ -168,8 +174,12 @@ def run(
             peak = max(peak, world.fleet.n)
             if progress is not None and step % 50 == 0:
                 progress(world.clock.t_s, scn.run.duration_s, world.fleet.n)
-    except (Interrupted, KeyboardInterrupt):
+    except Interrupted:
         status = "interrupted"
+        signal_num = signal.SIGTERM
+    except KeyboardInterrupt:
+        status = "interrupted"
+        signal_num = signal.SIGINT
     except BaseException:
         status = "failed"
         if writer is not None:
@@ -200,7 +210,12 @@ def run(
         realtime_factor=sim_s / max(t_run, 1e-9),
         peak_airborne=peak,
         timings_s={k: round(v, 6) for k, v in sorted(world.timings.items())},
+        signal=int(signal_num) if signal_num is not None else None,
     )
+    if resolved.missions is not None and status == "complete":
+        from airspace import missions
+
+        summary.missions = missions.summary(sim, world)
     if out_dir is not None:
         if status == "complete":
             sim.recorder.flush()
@@ -216,18 +231,22 @@ def run(
             status=status,
             wall_s=summary.wall_seconds,
             summary=summary.to_dict(),
-            rows={"trajectories": sim.recorder.total_rows},
+            rows={
+                "trajectories": sim.recorder.total_rows,
+                "events": _rows(ev),
+                "agents": sum(len(x) for x in sim.agents_done.get("agent_id", [])),
+            },
         )
         tables.write_json_atomic(out_dir / "manifest.json", manifest)
     else:
         sim.recorder.flush()
-    if resolved.missions is not None and status == "complete":
-        from airspace import missions
-
-        summary.missions = missions.summary(sim, world)
     world.resources["summary"] = summary
     run.last_world = world  # for tests and notebooks: the World of the last run
     return summary
+
+
+def _rows(ev) -> int:
+    return int(sum(len(c) for c in ev.chunks["t_s"]))
 
 
 def _set_threads(n: int) -> None:
@@ -279,6 +298,8 @@ def _write_tables(out_dir: Path, sim: Sim, resolved: Resolved) -> None:
         ag = {k: v[order] for k, v in ag.items()}
         for k in ("min_separation_m", "min_clearance_m"):
             ag[k] = _nan_to_null(ag[k])
+        for k in ("extra_distance_m", "delay_s"):  # defined for completed flights only
+            ag[k] = _nan_to_null(np.where(ag["arrived"], ag[k], np.nan))
         ag["fleet"] = tables.dict_array(ag["fleet"], [f.name for f in scn.fleets])
         ag["aircraft"] = tables.dict_array(ag["aircraft"], sim.types.names)
         ag["guidance"] = tables.dict_array(ag["guidance"], sim.guidance_names)

@@ -36,7 +36,7 @@ SCHEMA_VERSION = 1
 class Frozen(BaseModel):
     """Base of every config model."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
 
 class Run(Frozen):
@@ -145,6 +145,7 @@ class CourseKeeping(Frozen):
     switch_radius_m: PositiveFloat = 60.0
     arrive_radius_m: PositiveFloat = 30.0
     dz_switch_m: PositiveFloat = 10.0
+    arrive_dz_m: PositiveFloat = 2.0  # a landing ends this close above the pad
 
 
 class RandomRoutes(Frozen):
@@ -243,19 +244,6 @@ class Scenario(Frozen):
     # Emergency missions (Doctor-heli): validated by airspace.missions.MissionsSpec (stage 2)
     missions: dict[str, Any] | None = None
 
-    @model_validator(mode="after")
-    def _references(self) -> Scenario:
-        names = [f.name for f in self.fleets]
-        if len(set(names)) != len(names):
-            raise ValueError(f"fleet names must be unique, got {names}")
-        for f in self.fleets:
-            if f.aircraft not in self.aircraft_types:
-                raise ValueError(
-                    f"fleet {f.name!r}: aircraft {f.aircraft!r} is not in aircraft_types "
-                    f"({', '.join(sorted(self.aircraft_types))})"
-                )
-        return self
-
 
 @dataclass(frozen=True)
 class Resolved:
@@ -265,6 +253,11 @@ class Resolved:
     scenario: Scenario
     plugin_params: tuple[tuple[BaseModel, ...], ...]  # [fleet][share]
     missions: BaseModel | None = None  # the validated ``missions:`` section
+    doc: yamlio.Located | None = None  # the parsed file, for error positions
+
+    def where(self, loc: tuple) -> str:
+        """``file:line:col`` of a dotted place in the scenario file."""
+        return self.doc.where(loc) if self.doc is not None else f"{self.path}:1:1"
 
     def to_dict(self) -> dict[str, Any]:
         """Every default spelled out, plugin parameters included."""
@@ -293,6 +286,57 @@ class Resolved:
         return self.path.parent
 
 
+def _cross_checks(scn: Scenario) -> list[tuple[tuple, str]]:
+    """What one field cannot check alone: references, rates, speeds. ``(loc, message)``."""
+    import difflib
+
+    out: list[tuple[tuple, str]] = []
+    dt = scn.run.dt_s
+
+    def multiple(x: float | None) -> bool:
+        return x is None or (round(x / dt) >= 1 and abs(round(x / dt) * dt - x) <= 1e-9 * max(1, x))
+
+    for name in ("record_every_s",):
+        v = getattr(scn.run, name)
+        if not multiple(v):
+            out.append((("run", name), f"{v} s is not a multiple of run.dt_s = {dt} s; use e.g. "
+                        f"{max(1, round(v / dt)) * dt:g}"))  # fmt: skip
+    for name in Rates.model_fields:
+        v = getattr(scn.rates, name)
+        if not multiple(v):
+            out.append((("rates", name), f"{v} s is not a multiple of run.dt_s = {dt} s; use e.g. "
+                        f"{max(1, round(v / dt)) * dt:g}"))  # fmt: skip
+    names = [f.name for f in scn.fleets]
+    for i, f in enumerate(scn.fleets):
+        if names.count(f.name) > 1:
+            out.append((("fleets", i, "name"), f"fleet name {f.name!r} is used twice; names must "
+                        "be unique"))  # fmt: skip
+        if f.aircraft not in scn.aircraft_types:
+            close = difflib.get_close_matches(f.aircraft, list(scn.aircraft_types), n=1)
+            hint = (
+                f"did you mean {close[0]!r}?"
+                if close
+                else f"define it under aircraft_types ({', '.join(sorted(scn.aircraft_types))})"
+            )
+            out.append((("fleets", i, "aircraft"), f"unknown aircraft type {f.aircraft!r}; {hint}"))
+            continue
+        if not multiple(f.decide_every_s):
+            out.append((("fleets", i, "decide_every_s"), f"{f.decide_every_s} s is not a multiple "
+                        f"of run.dt_s = {dt} s"))  # fmt: skip
+        vmax = scn.aircraft_types[f.aircraft].v_max_mps
+        if isinstance(f.routes, RandomRoutes) and f.routes.cruise_speed_mps > vmax:
+            out.append((("fleets", i, "routes", "cruise_speed_mps"),
+                        f"{f.routes.cruise_speed_mps} m/s exceeds the {f.aircraft!r} v_max_mps of "
+                        f"{vmax} m/s"))  # fmt: skip
+        if isinstance(f.routes, ExplicitRoute):
+            for k, w in enumerate(f.routes.waypoints):
+                if w[3] > vmax:
+                    out.append((("fleets", i, "routes", "waypoints", k),
+                                f"speed {w[3]} m/s exceeds the {f.aircraft!r} v_max_mps of "
+                                f"{vmax} m/s"))  # fmt: skip
+    return out
+
+
 def load(path: Path | str, overrides: list[str] | tuple[str, ...] = ()) -> Resolved:
     """YAML -> ``--set`` overrides -> core schema -> each plugin's ``Params``."""
     from airspace.guidance import registry
@@ -302,6 +346,10 @@ def load(path: Path | str, overrides: list[str] | tuple[str, ...] = ()) -> Resol
     for item in overrides:
         yamlio.apply_override(doc, item)
     scenario = yamlio.validate(Scenario, doc)
+    problems = _cross_checks(scenario)
+    if problems:
+        raise ConfigError("\n".join(f"{doc.where(loc)}: {yamlio._dotted(loc)}: {msg}"
+                                     for loc, msg in problems))  # fmt: skip
     params: list[tuple[BaseModel, ...]] = []
     for i, fleet in enumerate(scenario.fleets):
         per: list[BaseModel] = []
@@ -327,4 +375,4 @@ def load(path: Path | str, overrides: list[str] | tuple[str, ...] = ()) -> Resol
         from airspace.missions import MissionsSpec
 
         missions = yamlio.validate(MissionsSpec, doc, scenario.missions, prefix=("missions",))
-    return Resolved(path, scenario, tuple(params), missions)
+    return Resolved(path, scenario, tuple(params), missions, doc)

@@ -26,13 +26,17 @@ class Located:
     data: Any
     marks: dict[tuple, tuple[int, int]] = field(default_factory=dict)  # path -> (line, col) 1-based
     overridden: set[tuple] = field(default_factory=set)
+    labels: dict[tuple, str] = field(default_factory=dict)  # override -> CLI option that made it
 
     def where(self, loc: tuple) -> str:
         """``file:line:col`` of the longest known prefix of ``loc``."""
+        loc = tuple(loc)
+        for o in self.overridden:  # the override created or replaced this place
+            if o[: len(loc)] == loc or loc[: len(o)] == o:
+                if loc not in self.marks or loc[: len(o)] == o:
+                    return self.labels.get(o, "--set")
         for k in range(len(loc), -1, -1):
             key = tuple(loc[:k])
-            if key in self.overridden:
-                return "--set"
             if key in self.marks:
                 line, col = self.marks[key]
                 return f"{self.path}:{line}:{col}"
@@ -56,7 +60,12 @@ def load_yaml(path: Path) -> Located:
         where = f"{path}:{m.line + 1}:{m.column + 1}" if m else f"{path}:1:1"
         raise ConfigError(f"{where}: YAML syntax: {exc.problem}") from None
     doc = Located(Path(path), None)
-    doc.data = {} if node is None else _build(node, (), doc.marks, path)
+    if node is None:
+        raise ConfigError(
+            f"{path}:1:1: (top): the file is empty; a scenario needs at least a "
+            "city: section (see worlds/city.yaml)"
+        )
+    doc.data = _build(node, (), doc.marks, path)
     if not isinstance(doc.data, dict):
         raise ConfigError(f"{path}:1:1: the file must be a mapping of sections (city:, run:, ...)")
     return doc
@@ -89,8 +98,11 @@ def _dotted(loc: tuple) -> str:
     return ".".join(str(p) for p in loc) or "(top)"
 
 
-def apply_override(doc: Located, item: str) -> None:
-    """Apply ``a.b.0.c=value`` (value parsed as YAML) to ``doc`` in place."""
+def apply_override(doc: Located, item: str, label: str = "--set") -> None:
+    """Apply ``a.b.0.c=value`` (value parsed as YAML) to ``doc`` in place.
+
+    ``label`` names the command-line option the override came from, for error messages.
+    """
     if "=" not in item:
         raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. run.seed=7")
     key, raw = item.split("=", 1)
@@ -123,25 +135,39 @@ def apply_override(doc: Located, item: str) -> None:
     else:
         node[last] = value
     doc.overridden.add(tuple(parts))
+    doc.labels[tuple(parts)] = label
 
 
 def validate(model: type[BaseModel], doc: Located, data: Any = None, prefix: tuple = ()) -> Any:
     """Validate ``data`` (default: the whole document) against ``model``; errors name the place."""
+    root = doc.data if data is None else data
     try:
-        return model.model_validate(doc.data if data is None else data)
+        return model.model_validate(root)
     except ValidationError as exc:
-        raise ConfigError(explain(doc, exc, model, prefix)) from None
+        raise ConfigError(explain(doc, exc, model, prefix, root)) from None
 
 
-def explain(doc: Located, exc: ValidationError, model: type[BaseModel], prefix: tuple = ()) -> str:
+def explain(doc: Located, exc: ValidationError, model: type[BaseModel], prefix: tuple = (),
+            root: Any = None) -> str:  # fmt: skip
     """One ``file:line:col: dotted.path: message`` line per pydantic error."""
     lines = []
+    root = doc.data if root is None else root
     for err in exc.errors(include_url=False):
         loc = prefix + tuple(p for p in err["loc"] if not _is_tag(p))
         msg = err["msg"]
         if err["type"] == "extra_forbidden":
-            hint = _did_you_mean(model, loc[len(prefix) :], doc)
+            hint = _did_you_mean(model, loc[len(prefix) :], root)
             msg = f"unknown key{hint}"
+        elif err["type"] == "union_tag_invalid":
+            tags = [
+                t.strip(" '") for t in str(err.get("ctx", {}).get("expected_tags", "")).split(",")
+            ]
+            got = str(err.get("ctx", {}).get("tag", ""))
+            close = difflib.get_close_matches(got, tags, n=1, cutoff=0.4)
+            loc = (*loc, err.get("ctx", {}).get("discriminator", "kind").strip("'"))
+            msg = f"unknown kind {got!r}" + (
+                f"; did you mean {close[0]!r}?" if close else f"; use one of {', '.join(tags)}"
+            )
         elif err["type"] == "missing":
             msg = "required field is missing; add it"
         lines.append(f"{doc.where(loc)}: {_dotted(loc)}: {msg}")
@@ -161,8 +187,8 @@ def register_union_tags(*tags: str) -> None:
     _TAGS.update(tags)
 
 
-def _did_you_mean(model: type[BaseModel], loc: tuple, doc: Located) -> str:
-    fields = _fields_at(model, loc[:-1])
+def _did_you_mean(model: type[BaseModel], loc: tuple, root: Any) -> str:
+    fields = _fields_at(model, loc[:-1], root)
     if not fields:
         return ""
     close = difflib.get_close_matches(str(loc[-1]), fields, n=1, cutoff=0.5)
@@ -171,13 +197,22 @@ def _did_you_mean(model: type[BaseModel], loc: tuple, doc: Located) -> str:
     return f"; allowed: {', '.join(sorted(fields))}"
 
 
-def _fields_at(model: Any, loc: tuple) -> list[str]:
-    """Field names of the model reached by following ``loc`` through annotations."""
+def _fields_at(model: Any, loc: tuple, root: Any = None) -> list[str]:
+    """Field names of the model reached by following ``loc`` through annotations.
+
+    A union of models (``city:`` kinds, ``routes:`` kinds) is resolved by the ``kind`` the
+    document gives at that place.
+    """
     import typing
 
     cur: Any = model
+    node = root
     for p in loc:
-        cur = _unwrap(cur)
+        cur = _pick(_unwrap(cur), node)
+        try:
+            node = node[p]
+        except (KeyError, IndexError, TypeError):
+            node = None
         if isinstance(p, int):
             args = typing.get_args(cur)
             if not args:
@@ -190,10 +225,25 @@ def _fields_at(model: Any, loc: tuple) -> list[str]:
             cur = typing.get_args(cur)[1]
         else:
             return []
-    cur = _unwrap(cur)
+    cur = _pick(_unwrap(cur), node)
     if isinstance(cur, type) and issubclass(cur, BaseModel):
         return list(cur.model_fields)
     return []
+
+
+def _pick(t: Any, node: Any) -> Any:
+    """The member of a union of models whose ``kind`` default equals ``node['kind']``."""
+    import types
+    import typing
+
+    if typing.get_origin(t) not in (typing.Union, types.UnionType) or not isinstance(node, dict):
+        return t
+    for a in typing.get_args(t):
+        a = _unwrap(a)
+        if isinstance(a, type) and issubclass(a, BaseModel) and "kind" in a.model_fields:
+            if a.model_fields["kind"].default == node.get("kind", a.model_fields["kind"].default):
+                return a
+    return t
 
 
 def _unwrap(t: Any) -> Any:

@@ -54,8 +54,8 @@ def course_keeping(
     ``V_R`` is the waypoint's speed, lowered so the aircraft can slow to the next waypoint's speed
     with ``decel_frac * accel_max`` (final approach, hover-climb and landing points). A vertical
     leg (climb or landing over one point) holds the previous altitude until the aircraft is
-    within ``hold_radius`` of the point. Slow and within ``hold_radius`` of a stopping point, the
-    horizontal command steers the velocity vector straight at the point instead.
+    within ``hold_radius`` of the point. Slow and within ``3 hold_radius`` of a stopping point,
+    the horizontal command steers the velocity vector straight at the point instead.
     """
     for r in range(pos.shape[0]):
         k = idx[r]
@@ -72,7 +72,7 @@ def course_keeping(
             vr = min(vr, math.sqrt(v_next * v_next + 2.0 * decel_frac * accel_max[r] * dh))
         psi_ref[r] = pr
         v_ref[r] = vr
-        if v_next < 1.0 and dh < hold_radius and speed < 0.5 * hold_radius * k_v + V_HOVER:
+        if v_next < 1.0 and dh < 3.0 * hold_radius and speed < 1.5 * hold_radius * k_v + V_HOVER:
             # Final approach to a stopping point, slow and close: steer the velocity vector at
             # the point (the heading law alone circles a point it overshot at low speed).
             vd = min(k_v * dh, math.sqrt(2.0 * decel_frac * accel_max[r] * dh))
@@ -178,13 +178,14 @@ def integrate(pos, vel, heading, acc, dt, v_max, climb_max, descent_max, flown):
 
 
 @nb.njit(cache=True)
-def advance_routes(pos, wp, idx, nwp, switch_m, dz_switch_m, arrive_m, arrived):
+def advance_routes(pos, wp, idx, nwp, switch_m, dz_switch_m, arrive_m, arrive_dz_m, arrived):
     """Move to the next waypoint when the current one is reached; flag arrivals at the last.
 
     A fly-by waypoint is reached within ``switch_m`` horizontally, or when it is passed (behind
     the aircraft relative to the leg from the previous waypoint). The first waypoint, hover
     points (the next leg is vertical) and the last waypoint also need the altitude within
-    ``dz_switch_m``; hover points and the last one are reached within ``arrive_m``.
+    ``dz_switch_m``; hover points and the last one are reached within ``arrive_m``, and the last
+    one within ``arrive_dz_m`` vertically (a landing ends on the pad, not above it).
     """
     for r in range(pos.shape[0]):
         arrived[r] = False
@@ -201,7 +202,7 @@ def advance_routes(pos, wp, idx, nwp, switch_m, dz_switch_m, arrive_m, arrived):
         # The first waypoint (often a climb over the departure point), hover points and the
         # last waypoint need their altitude; a fly-by waypoint is reached horizontally.
         need_dz = k == 0 or radius == arrive_m
-        reached = dh < radius and (dz < dz_switch_m or not need_dz)
+        reached = dh < radius and (dz < (arrive_dz_m if last else dz_switch_m) or not need_dz)
         if not last and not reached and not need_dz:
             lx = wp[r, k, 0] - wp[r, k - 1, 0]
             ly = wp[r, k, 1] - wp[r, k - 1, 1]
@@ -243,4 +244,4 @@ def warm_up() -> None:
     )
     apply_envelope(acc, vel, one, np.zeros(n, np.bool_), head, one, one, one, 0.1, acc.copy())
     integrate(pos, vel, head, acc, 0.1, one, one, one, head.copy())
-    advance_routes(pos, wp, idx, nwp, 10.0, 10.0, 10.0, np.zeros(n, np.bool_))
+    advance_routes(pos, wp, idx, nwp, 10.0, 10.0, 10.0, 2.0, np.zeros(n, np.bool_))

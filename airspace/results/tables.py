@@ -77,8 +77,19 @@ AGENTS = pa.schema(
         field("flight_time_s", pa.float64(), "s"),
         field("route_length_m", pa.float64(), "m", "planned 3-D route length"),
         field("flown_m", pa.float64(), "m", "3-D distance flown"),
-        field("extra_distance_m", pa.float64(), "m", "flown minus planned"),
-        field("delay_s", pa.float64(), "s", "flight time minus planned length / cruise speed"),
+        pa.field(
+            "extra_distance_m",
+            pa.float64(),
+            metadata={"unit": "m", "doc": "flown minus planned; null unless the flight arrived"},
+        ),
+        pa.field(
+            "delay_s",
+            pa.float64(),
+            metadata={
+                "unit": "s",
+                "doc": "flight time minus planned length / cruise speed; null unless it arrived",
+            },
+        ),
         field(
             "time_avoiding_s",
             pa.float64(),

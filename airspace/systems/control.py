@@ -43,7 +43,7 @@ def course_keeping(world) -> None:
         ck.k_z_per_s,
         ck.k_vz_per_s,
         ck.decel_fraction,
-        2.0 * ck.arrive_radius_m,
+        ck.arrive_radius_m,
         c.acc_ck,
         c.psi_ref,
         c.v_ref,

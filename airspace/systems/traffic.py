@@ -257,7 +257,15 @@ def advance_routes(world) -> None:
     ck = sim.scenario.course_keeping
     arrived = np.zeros(f.n, bool)
     dynamics.advance_routes(
-        k.pos, r.wp, r.idx, r.n, ck.switch_radius_m, ck.dz_switch_m, ck.arrive_radius_m, arrived
+        k.pos,
+        r.wp,
+        r.idx,
+        r.n,
+        ck.switch_radius_m,
+        ck.dz_switch_m,
+        ck.arrive_radius_m,
+        ck.arrive_dz_m,
+        arrived,
     )
     arrived &= ~a.collided
     a.leg_done[:] = arrived & a.managed  # a mission controller decides what happens next
@@ -315,6 +323,7 @@ def check_collisions(world) -> None:
     rows = np.flatnonzero(hit)
     if rows.size:
         a.collided[rows] = True
+        a.min_clearance[rows] = np.minimum(a.min_clearance[rows], 0.0)  # it touched a building
         kind_b = rows[building[rows]]
         kind_g = rows[~building[rows]]
         sim.events.add(world.clock.t_s, "collision", f.eid[kind_b], pos=k.pos[kind_b])

@@ -18,7 +18,7 @@ from airspace.cli import app
 from airspace.config import schema
 from airspace.errors import ConfigError
 
-LINE = re.compile(r"^(?P<file>[^:]+):(?P<line>\d+):(?P<col>\d+): (?P<path>[\w.]+): (?P<msg>.+)$")
+LINE = re.compile(r"^(?P<file>[^:]+):(?P<line>\d+):(?P<col>\d+): (?P<path>[\w.()]+): (?P<msg>.+)$")
 
 
 def _error(tmp_path: Path, text: str, overrides=()) -> re.Match:
@@ -146,7 +146,52 @@ def test_interrupted_run_leaves_no_complete_looking_table(head_on, tmp_path, sig
     assert not (out / "events.parquet").exists()
     man = json.loads((out / "manifest.json").read_text())
     if sig == signal.SIGTERM:
-        assert proc.returncode == 1
+        assert proc.returncode == 128 + signal.SIGTERM  # 143, the shell convention
         assert man["status"] == "interrupted"
     else:
         assert man["status"] == "running"  # the manifest never claims completion
+
+
+@pytest.mark.parametrize(
+    ("text", "line", "path", "msg"),
+    [
+        ("run: {duration_s: 1e400}\n", "1", "run.duration_s", "finite number"),
+        ("separation: {horizontal_m: .inf}\n", "1", "separation.horizontal_m", "finite"),
+        ("run: {dt_s: 0.3, record_every_s: 0.9}\nrates: {sense_every_s: 0.5}\n", "2",
+         "rates.sense_every_s", "not a multiple of run.dt_s"),
+        ("fleets:\n  - name: a\n    aircraft: ec13\n", "3", "fleets.0.aircraft",
+         "did you mean 'ec135'"),
+        ("fleets:\n  - name: a\n    routes: {kind: random, cruise_speed_mps: 500}\n", "3",
+         "fleets.0.routes.cruise_speed_mps", "exceeds"),
+        ("city: {kind: procedurall}\n", "1", "city.kind", "did you mean 'procedural'"),
+        ("city:\n  kind: procedural\n  hospitls: 5\n", "3", "city.hospitls",
+         "did you mean 'hospitals'"),
+        ("", "1", "(top)", "the file is empty"),
+    ],
+)  # fmt: skip
+def test_config_errors_found_before_running(tmp_path, text, line, path, msg):
+    p = tmp_path / "bad.yaml"
+    p.write_text(text)
+    r = CliRunner().invoke(app, ["validate", str(p)])
+    assert r.exit_code == 2
+    first = r.output.strip().splitlines()[0]
+    m = LINE.match(first)
+    assert m, first
+    assert (m["line"], m["path"]) == (line, path), first
+    assert msg in m["msg"]
+
+
+def test_validate_builds_the_world_and_locates_a_missing_asset(tmp_path):
+    p = tmp_path / "w.yaml"
+    p.write_text("city: {kind: geojson, path: nothere.geojson}\n")
+    r = CliRunner().invoke(app, ["validate", str(p)])
+    assert r.exit_code == 2
+    assert re.match(rf"{re.escape(str(p))}:1:\d+: city.path: .*not found", r.output.strip())
+
+
+def test_out_must_be_a_folder(head_on, tmp_path):
+    f = tmp_path / "afile"
+    f.write_text("x")
+    r = CliRunner().invoke(app, ["run", str(head_on), "--out", str(f), "--quiet"])
+    assert r.exit_code == 2
+    assert "is a file" in r.output
