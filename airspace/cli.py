@@ -233,17 +233,29 @@ def list_plugins(
     json_out: Annotated[bool, typer.Option("--json", help="JSON on stdout.")] = False,
 ) -> None:
     """List installed guidance plugins: name, version, distribution, summary, parameters."""
+    from airspace.errors import PluginError
     from airspace.guidance import registry
 
     with user_errors():
-        rows = [registry.describe(name) for name in registry.available()]
+        names = list(registry.available())
+    rows, broken = [], []
+    for name in names:  # one broken plugin must not hide the others
+        try:
+            rows.append(registry.describe(name))
+        except PluginError as exc:
+            broken.append({"name": name, "error": str(exc)})
     if json_out:
-        typer.echo(json.dumps(rows, indent=2))
-        return
-    for r in rows:
-        typer.echo(f"{r['name']:<20} {r['distribution']} {r['version']}  {r['summary']}")
-        for k, v in r["params"].items():
-            typer.echo(f"    {k} = {v['default']}")
+        typer.echo(json.dumps(rows + broken, indent=2))
+    else:
+        for r in rows:
+            typer.echo(f"{r['name']:<20} {r['distribution']} {r['version']}  {r['summary']}")
+            for k, v in r["params"].items():
+                unit = f" [{v['unit']}]" if v.get("unit") else ""
+                typer.echo(f"    {k} = {json.dumps(v['default'])}{unit}")
+        for b in broken:
+            typer.echo(f"{b['name']:<20} BROKEN: {b['error']}", err=True)
+    if broken:
+        raise typer.Exit(2)
 
 
 @app.command()
@@ -266,6 +278,14 @@ def compare(
         typer.Option("--workers", "-j", min=1, help="Worker processes [default: CPU count]."),
     ] = None,
     overrides: Overrides = None,
+    fleet: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--fleet",
+            "-f",
+            help="Fleet to switch plugins on (repeatable) [default: the random-route fleets].",
+        ),
+    ] = None,
     plugin_set: Annotated[
         list[str] | None,
         typer.Option(
@@ -287,6 +307,9 @@ def compare(
     from airspace import compare as cmp
 
     names = [g.strip() for g in guidance.split(",") if g.strip()]
+    if seeds < 5 and not json_out:
+        typer.echo(f"note: {seeds} seeds give rough intervals; use --seeds 10 or more for "
+                   "conclusions (finished runs are reused)", err=True)  # fmt: skip
     out_dir = out or Path("results") / f"compare-{world.stem}"
     done = []
 
@@ -307,6 +330,7 @@ def compare(
             overrides=list(overrides or []),
             progress=progress,
             plugin_params=list(plugin_set or []),
+            fleets=list(fleet or []),
         )
     if json_out:
         typer.echo(json.dumps(res, default=float))

@@ -27,6 +27,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from airspace import __version__
 from airspace.config import schema, yamlio
 from airspace.errors import ConfigError
 from airspace.results import tables
@@ -66,6 +67,7 @@ def plan(
     out: Path,
     overrides: list[str],
     plugin_params: list[str] = (),
+    fleets: list[str] = (),
 ) -> list[Job]:
     """The jobs (validated up front: a bad plugin name fails before anything runs)."""
     from airspace.cli import _overrides
@@ -74,14 +76,26 @@ def plan(
     doc = yamlio.load_yaml(world)
     for item in base:
         yamlio.apply_override(doc, item)
-    fleets = doc.data.get("fleets") or [{}]
-    switch = [
-        i
-        for i, f in enumerate(fleets)
-        if ((f or {}).get("routes") or {}).get("kind", "random") == "random"
-    ]
+    all_fleets = doc.data.get("fleets") or [{}]
+    names = [(f or {}).get("name", "") for f in all_fleets]
+    if fleets:
+        unknown = [n for n in fleets if n not in names]
+        if unknown:
+            raise ConfigError(f"{world}: --fleet {unknown[0]!r}: no such fleet; fleets: "
+                              f"{', '.join(names)}")  # fmt: skip
+        switch = [names.index(n) for n in fleets]
+    else:
+        switch = [
+            i
+            for i, f in enumerate(all_fleets)
+            if ((f or {}).get("routes") or {}).get("kind", "random") == "random"
+        ]
     if not switch:
-        raise ConfigError(f"{world}:1:1: fleets: no fleet with random routes to switch plugins on")
+        raise ConfigError(
+            f"{world}:1:1: fleets: no fleet with random routes to switch plugins on; name the "
+            f"fleets to switch with --fleet (fleets: {', '.join(names)})"
+        )
+
     jobs = []
     for g in guidance:
         for s in range(seeds):
@@ -101,7 +115,10 @@ def _done(job: Job, world: Path) -> bool:
         return False
     doc = json.loads(man.read_text())
     sha = schema.load(world, list(job.overrides)).sha256
-    return doc.get("status") == "complete" and doc.get("config_sha256") == sha
+    from airspace.runner import _git_commit
+
+    same_code = doc.get("git_commit") == _git_commit() and doc.get("airspace_version") == __version__
+    return doc.get("status") == "complete" and doc.get("config_sha256") == sha and same_code
 
 
 def _run_job(world: str, job: Job) -> dict[str, Any]:
@@ -223,6 +240,7 @@ def compare(
     overrides: list[str],
     progress=None,
     plugin_params: list[str] = (),
+    fleets: list[str] = (),
 ) -> dict[str, Any]:
     """Plan, run (resumably) and analyse; write the comparison files; return the summary.
 
@@ -233,7 +251,8 @@ def compare(
     bad = [kv for kv in plugin_params if "." not in kv.split("=", 1)[0] or "=" not in kv]
     if bad:
         raise ConfigError(f"--plugin-set {bad[0]!r}: expected PLUGIN.KEY=VALUE, e.g. iafb.r0_m=150")
-    jobs = plan(world, guidance, seeds, agents, duration_s, out, overrides, list(plugin_params))
+    jobs = plan(world, guidance, seeds, agents, duration_s, out, overrides, list(plugin_params),
+                list(fleets))  # fmt: skip
     ran = run_all(world, jobs, workers, progress)
     rows = []
     for j in jobs:
@@ -370,6 +389,13 @@ def _report(out: Path, world: Path, guidance, seeds, summary, pngs, ran, total) 
         "`none` (course keeping only).",
         "",
     ]
+    if seeds < 5:
+        lines += [
+            f"**Only {seeds} seeds:** a percentile bootstrap over so few values is close to "
+            "their [min, max] and under-covers; rerun with `--seeds 10` or more before "
+            "drawing conclusions (finished runs are reused).",
+            "",
+        ]
     head = "| metric | " + " | ".join(guidance) + " |"
     lines += [head, "|---|" + "---|" * len(guidance)]
     for m, (title, unit, _) in METRICS.items():

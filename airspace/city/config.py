@@ -156,7 +156,9 @@ class ProceduralCity(_CityBase):
     height: HeightDist = HeightDist()
     built_fraction: float = Field(0.54, ge=0.0, le=1.0)
     #: Hospitals, or a count of automatically placed ones ("Hospital A", "Hospital B", ...).
-    hospitals: list[HospitalSpec] = Field(default_factory=_default_hospitals)
+    # a list of hospitals, or a count placed automatically (the validator turns it into a list;
+    # the int is in the annotation so the published JSON Schema accepts it too)
+    hospitals: list[HospitalSpec] | int = Field(default_factory=_default_hospitals)
 
     @field_validator("hospitals", mode="before")
     @classmethod

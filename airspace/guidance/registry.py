@@ -180,10 +180,18 @@ def describe(name: str) -> dict[str, Any]:
     """Name, version, distribution, summary and parameters (with defaults) of one plugin."""
     info = available()[name]
     cls = load(name)
-    params = {
-        k: {"type": str(f.annotation), "default": None if f.is_required() else repr(f.default)}
-        for k, f in cls.Params.model_fields.items()
-    }
+    props = cls.Params.model_json_schema().get("properties", {})
+    params = {}
+    for k, f in cls.Params.model_fields.items():
+        p = props.get(k, {})
+        unit = next((u for suf, u in _UNITS if k.endswith(suf)), "")
+        params[k] = {
+            "type": p.get("type") or [a.get("type") for a in p.get("anyOf", []) if "type" in a],
+            "default": None if f.is_required() else _json(f.default),
+            "required": f.is_required(),
+            "unit": unit,
+            "description": f.description or "",
+        }
     return {
         "name": name,
         "version": info.version,
@@ -193,3 +201,18 @@ def describe(name: str) -> dict[str, Any]:
         "modes": list(cls.modes),
         "params": params,
     }
+
+
+_UNITS = (("_mps2", "m/s^2"), ("_mps", "m/s"), ("_per_s", "1/s"), ("_fpm", "ft/min"),
+          ("_deg", "deg"), ("_m", "m"), ("_s", "s"), ("_g", "g"))  # fmt: skip
+
+
+def _json(v: Any) -> Any:
+    """A JSON-ready default value."""
+    import json
+
+    try:
+        json.dumps(v)
+        return v
+    except TypeError:
+        return list(v) if isinstance(v, tuple) else repr(v)
