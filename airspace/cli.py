@@ -81,9 +81,9 @@ def _overrides(
 ) -> list[str]:
     out = list(overrides or [])
     if seed is not None:
-        out.append(f"run.seed={seed}")
+        out.append((f"run.seed={seed}", "--seed"))
     if duration is not None:
-        out.append(f"run.duration_s={duration}")
+        out.append((f"run.duration_s={duration}", "--duration"))
     if agents is not None:
         from airspace.config import yamlio
 
@@ -103,8 +103,10 @@ def _overrides(
         new = [round(agents * (counts[i] or 1) / total) for i in scalable]
         new[0] += agents - sum(new)
         if "fleets" not in doc.data:
-            out.insert(0, "fleets.0.name=traffic")
-        out.extend(f"fleets.{i}.count={n}" for i, n in zip(scalable, new, strict=True))
+            out.insert(0, ("fleets.0.name=traffic", "--agents"))
+        out.extend(
+            (f"fleets.{i}.count={n}", "--agents") for i, n in zip(scalable, new, strict=True)
+        )
     return out
 
 
@@ -119,7 +121,7 @@ def run(
     ] = None,
     duration: Annotated[
         float | None,
-        typer.Option("--duration", min=0.0, help="Simulated seconds (run.duration_s)."),
+        typer.Option("--duration", help="Simulated seconds (run.duration_s), > 0."),
     ] = None,
     seed: Annotated[int | None, typer.Option("--seed", help="Run seed (run.seed).")] = None,
     out: Annotated[
@@ -269,7 +271,9 @@ def compare(
     ] = "none",
     agents: Annotated[int | None, typer.Option("--agents", "-n", min=0)] = None,
     seeds: Annotated[int, typer.Option("--seeds", "-k", min=1, help="Seeds per plugin.")] = 3,
-    duration: Annotated[float | None, typer.Option("--duration", min=0.0)] = None,
+    duration: Annotated[
+        float | None, typer.Option("--duration", help="Simulated seconds, > 0.")
+    ] = None,
     out: Annotated[
         Path | None, typer.Option("--out", "-o", help="Folder [default: results/compare-<world>].")
     ] = None,

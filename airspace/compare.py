@@ -75,7 +75,7 @@ def plan(
     base = _overrides(overrides, agents, duration_s, None, world)
     doc = yamlio.load_yaml(world)
     for item in base:
-        yamlio.apply_override(doc, item)
+        yamlio.apply_override(doc, *(item if isinstance(item, tuple) else (item,)))
     all_fleets = doc.data.get("fleets") or [{}]
     names = [(f or {}).get("name", "") for f in all_fleets]
     if fleets:
@@ -99,10 +99,11 @@ def plan(
     jobs = []
     for g in guidance:
         for s in range(seeds):
-            ov = [*base, f"run.seed={s}"]
+            ov = [*base, (f"run.seed={s}", "--seeds")]
             for i in switch:
-                ov += [f"fleets.{i}.guidance={g}", f"fleets.{i}.guidance_params={{}}"]
-                ov += [f"fleets.{i}.guidance_params.{kv.split('.', 1)[1]}"
+                ov += [(f"fleets.{i}.guidance={g}", "--guidance"),
+                       (f"fleets.{i}.guidance_params={{}}", "--guidance")]  # fmt: skip
+                ov += [(f"fleets.{i}.guidance_params.{kv.split('.', 1)[1]}", "--plugin-set")
                        for kv in plugin_params if kv.split(".", 1)[0] == g]  # fmt: skip
             schema.load(world, ov)  # validates: plugin installed, parameters fine
             jobs.append(Job(g, s, tuple(ov), str(out / "runs" / f"guidance={g}" / f"seed={s}")))
@@ -117,7 +118,9 @@ def _done(job: Job, world: Path) -> bool:
     sha = schema.load(world, list(job.overrides)).sha256
     from airspace.runner import _git_commit
 
-    same_code = doc.get("git_commit") == _git_commit() and doc.get("airspace_version") == __version__
+    same_code = (
+        doc.get("git_commit") == _git_commit() and doc.get("airspace_version") == __version__
+    )
     return doc.get("status") == "complete" and doc.get("config_sha256") == sha and same_code
 
 

@@ -379,8 +379,20 @@ def _git_commit() -> str | None:
     return out.stdout.strip() + ("-dirty" if dirty else "")
 
 
+def _git_diff_sha() -> str | None:
+    """sha256 of ``git diff HEAD`` when the work tree is dirty (so a dirty run is identifiable)."""
+    try:
+        out = subprocess.run(["git", "diff", "HEAD"], capture_output=True, cwd=Path(__file__).parent,
+                             timeout=10, check=False)  # fmt: skip
+    except (OSError, subprocess.SubprocessError):
+        return None
+    if out.returncode != 0 or not out.stdout:
+        return None
+    return hashlib.sha256(out.stdout).hexdigest()
+
+
 def _manifest(resolved: Resolved, sim: Sim, argv: list[str] | None) -> dict[str, Any]:
-    inputs = {str(resolved.path): _sha256(resolved.path)}
+    inputs = {str(Path(resolved.path).resolve()): _sha256(resolved.path)}
     city_path = getattr(resolved.scenario.city, "path", None)
     if city_path:
         p = (resolved.base_dir / city_path).resolve()
@@ -427,5 +439,6 @@ def _manifest(resolved: Resolved, sim: Sim, argv: list[str] | None) -> dict[str,
         "platform": platform.platform(),
         "argv": argv if argv is not None else sys.argv,
         "git_commit": _git_commit(),
+        "git_diff_sha256": _git_diff_sha(),
         "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }

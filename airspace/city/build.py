@@ -321,8 +321,12 @@ def _geojson(spec: GeoJsonCity, base_dir: Path) -> dict[str, Any]:
             top.append(spec.ground_z_m + h)
             names.append(str(p.get("name") or ""))
     if defaults:
-        log.info("%s: default height %.1f m applied to %d buildings", path, spec.default_height_m,
-                 defaults)
+        log.info(
+            "%s: default height %.1f m applied to %d buildings",
+            path,
+            spec.default_height_m,
+            defaults,
+        )
     return _extruded_polygons(
         spec, polys, np.array(base), np.array(top), names, str(path), defaults
     )
@@ -355,9 +359,7 @@ def _mesh(spec: MeshCity, base_dir: Path) -> dict[str, Any]:
     vlabel = np.full(len(v), -1, dtype=np.int64)
     vlabel[faces.ravel()] = np.repeat(labels, 3)
     used = vlabel >= 0
-    hulls = shapely.convex_hull(
-        shapely.multipoints(v[used, :2], indices=vlabel[used])
-    )
+    hulls = shapely.convex_hull(shapely.multipoints(v[used, :2], indices=vlabel[used]))
     return {
         "source": str(path),
         "vertices": v,

@@ -113,8 +113,15 @@ class City:
         self.backend: str = self._rays.name
         self._tree = shapely.STRtree(np.asarray(self.footprints, dtype=object))
         # Shared with guidance plugins: read-only so nobody edits the city by accident.
-        for arr in (self.bounds, self.helipads, self.heights_m, self.base_m, data.vertices,
-                    data.faces, data.face_building):
+        for arr in (
+            self.bounds,
+            self.helipads,
+            self.heights_m,
+            self.base_m,
+            data.vertices,
+            data.faces,
+            data.face_building,
+        ):
             arr.flags.writeable = False
         self._fcl: FclClearance | None = None
 

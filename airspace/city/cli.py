@@ -55,9 +55,7 @@ def export_glb(city: City, out: Path, *, y_up: bool = True) -> int:
         v = np.column_stack([v[:, 0], v[:, 2], -v[:, 1]])
     scene = trimesh.Scene()
     if len(city.faces):
-        scene.add_geometry(
-            trimesh.Trimesh(v, city.faces, process=False), geom_name="buildings"
-        )
+        scene.add_geometry(trimesh.Trimesh(v, city.faces, process=False), geom_name="buildings")
     lat, lon, h = city.origin
     scene.metadata["airspace"] = {
         "frame": "transverse Mercator centred on the origin (x east, y north), z height [m]",

@@ -124,9 +124,7 @@ def prisms_mesh(polygons: list[shapely.Polygon], base: F64, top: F64) -> tuple[F
         k = np.arange(m)
         ring_id = np.searchsorted(ends, k, side="right")
         nxt = np.where(k + 1 == ends[ring_id], starts[ring_id], k + 1)
-        walls = np.concatenate(
-            [np.stack([k, nxt, nxt + m], 1), np.stack([k, nxt + m, k + m], 1)]
-        )
+        walls = np.concatenate([np.stack([k, nxt, nxt + m], 1), np.stack([k, nxt + m, k + m], 1)])
         f = np.concatenate([tri[:, ::-1], tri + m, walls]) + offset
         all_v.append(v)
         all_f.append(f)

@@ -26,10 +26,8 @@ _RECT_A = WGS84_A / (1.0 + _N) * (1.0 + _N2 / 4.0 + _N4 / 64.0 + _N6 / 256.0)
 
 _ALPHA = np.array(
     [
-        _N / 2 - 2 * _N2 / 3 + 5 * _N3 / 16 + 41 * _N4 / 180 - 127 * _N5 / 288
-        + 7891 * _N6 / 37800,
-        13 * _N2 / 48 - 3 * _N3 / 5 + 557 * _N4 / 1440 + 281 * _N5 / 630
-        - 1983433 * _N6 / 1935360,
+        _N / 2 - 2 * _N2 / 3 + 5 * _N3 / 16 + 41 * _N4 / 180 - 127 * _N5 / 288 + 7891 * _N6 / 37800,
+        13 * _N2 / 48 - 3 * _N3 / 5 + 557 * _N4 / 1440 + 281 * _N5 / 630 - 1983433 * _N6 / 1935360,
         61 * _N3 / 240 - 103 * _N4 / 140 + 15061 * _N5 / 26880 + 167603 * _N6 / 181440,
         49561 * _N4 / 161280 - 179 * _N5 / 168 + 6601661 * _N6 / 7257600,
         34729 * _N5 / 80640 - 3418889 * _N6 / 1995840,
@@ -83,10 +81,7 @@ def _tm_inverse(easting: NDArray[np.float64], northing: NDArray[np.float64]):
     for _ in range(5):
         tp = _tau_prime(tau)
         dtau = (
-            (tau_p0 - tp)
-            / np.hypot(1.0, tp)
-            * (1.0 + e2m * tau * tau)
-            / (e2m * np.hypot(1.0, tau))
+            (tau_p0 - tp) / np.hypot(1.0, tp) * (1.0 + e2m * tau * tau) / (e2m * np.hypot(1.0, tau))
         )
         tau = tau + dtau
     return np.arctan(tau), dlon
@@ -104,9 +99,7 @@ class LocalProjection:
     def __init__(self, lat0_deg: float, lon0_deg: float) -> None:
         self.lat0_deg = float(lat0_deg)
         self.lon0_deg = float(lon0_deg)
-        _, self._northing0 = _tm_forward(
-            np.array([np.radians(self.lat0_deg)]), np.array([0.0])
-        )
+        _, self._northing0 = _tm_forward(np.array([np.radians(self.lat0_deg)]), np.array([0.0]))
 
     def from_latlon(self, lat_deg: ArrayLike, lon_deg: ArrayLike) -> NDArray[np.float64]:
         """Project geographic coordinates into the city frame.

@@ -80,8 +80,15 @@ def plot_run(run_dir: Path, out_png: Path, city: City | None = None, *, dpi: int
         )
         ax.add_collection(pc)
         if len(city.helipads):
-            ax.scatter(city.helipads[:, 0], city.helipads[:, 1], marker="P", c="tab:green",
-                       s=40, zorder=4, label="helipad")
+            ax.scatter(
+                city.helipads[:, 0],
+                city.helipads[:, 1],
+                marker="P",
+                c="tab:green",
+                s=40,
+                zorder=4,
+                label="helipad",
+            )
 
     # One polyline per agent: sort by (agent, t) once, split where the agent changes.
     order = np.lexsort((tr["t_s"], tr["agent_id"]))
@@ -91,8 +98,9 @@ def plot_run(run_dir: Path, out_png: Path, city: City | None = None, *, dpi: int
         cuts = np.flatnonzero(aid[1:] != aid[:-1]) + 1
         lines = [s for s in np.split(xy, cuts) if len(s) > 1]
         cmap = plt.get_cmap("tab20")
-        lc = LineCollection(lines, colors=[cmap(i % 20) for i in range(len(lines))],
-                            linewidths=0.8, zorder=2)
+        lc = LineCollection(
+            lines, colors=[cmap(i % 20) for i in range(len(lines))], linewidths=0.8, zorder=2
+        )
         ax.add_collection(lc)
 
     ev_path = run_dir / "events.parquet"

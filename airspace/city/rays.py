@@ -150,7 +150,9 @@ class NumpyRays:
         pad = 1e-6
         self._tree = shapely.STRtree(
             shapely.box(
-                self._lo[:, 0] - pad, self._lo[:, 1] - pad, self._hi[:, 0] + pad,
+                self._lo[:, 0] - pad,
+                self._lo[:, 1] - pad,
+                self._hi[:, 0] + pad,
                 self._hi[:, 1] + pad,
             )
         )
@@ -170,8 +172,9 @@ class NumpyRays:
         counts = self._count[bld]
         csum = np.cumsum(counts)
         # Split pair lists so that each chunk expands to at most max_pairs triangles.
-        cuts = np.searchsorted(csum, np.arange(self._max_pairs, csum[-1] if len(csum) else 0,
-                                               self._max_pairs))
+        cuts = np.searchsorted(
+            csum, np.arange(self._max_pairs, csum[-1] if len(csum) else 0, self._max_pairs)
+        )
         bounds = np.concatenate([[0], cuts + 1, [len(seg)]]).astype(np.int64)
         bounds = np.unique(np.clip(bounds, 0, len(seg)))
         for s0, s1 in zip(bounds[:-1], bounds[1:], strict=True):

@@ -343,8 +343,11 @@ def load(path: Path | str, overrides: list[str] | tuple[str, ...] = ()) -> Resol
 
     path = Path(path)
     doc = yamlio.load_yaml(path)
-    for item in overrides:
-        yamlio.apply_override(doc, item)
+    for item in overrides:  # "key=value", or ("key=value", "--option") from a CLI option
+        if isinstance(item, tuple):
+            yamlio.apply_override(doc, item[0], item[1])
+        else:
+            yamlio.apply_override(doc, item)
     scenario = yamlio.validate(Scenario, doc)
     problems = _cross_checks(scenario)
     if problems:

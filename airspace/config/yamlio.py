@@ -153,8 +153,11 @@ def explain(doc: Located, exc: ValidationError, model: type[BaseModel], prefix: 
     lines = []
     root = doc.data if root is None else root
     for err in exc.errors(include_url=False):
-        loc = prefix + tuple(p for p in err["loc"] if not _is_tag(p))
+        member = any(isinstance(p, str) and p in _MEMBER_TAGS for p in err["loc"])
+        loc = prefix + tuple(p for p in err["loc"] if not _is_tag(p) and p not in _MEMBER_TAGS)
         msg = err["msg"]
+        if member and loc and loc[-1] in UNION_HINTS:  # str-or-list fields: one clear message
+            msg = UNION_HINTS[loc[-1]]
         if err["type"] == "extra_forbidden":
             hint = _did_you_mean(model, loc[len(prefix) :], root)
             msg = f"unknown key{hint}"
@@ -180,6 +183,13 @@ def _is_tag(p: Any) -> bool:
 
 
 _TAGS: set[str] = set()
+#: pydantic's labels of the members of a plain (non-discriminated) union, e.g. ``str``
+_MEMBER_TAGS = {"str", "list[GuidanceShare]"}
+#: a fix for fields that take one of several shapes
+UNION_HINTS = {
+    "guidance": "give one plugin name (e.g. none), or a list of {plugin, fraction, params} "
+    "whose fractions add up to 1",
+}
 
 
 def register_union_tags(*tags: str) -> None:

@@ -41,12 +41,16 @@ def export_traffic(
     aid = t.column("agent_id").to_numpy()
     epoch = np.datetime64(epoch_utc.rstrip("Z"), "ns")
     ts = epoch + (t.column("t_s").to_numpy() * 1e9).astype("timedelta64[ns]")
-    icao = np.char.mod("%06x", (aid & 0xFFFFFF).astype(np.int64))
+    # one ICAO address and callsign per flight (entity id, generation included)
+    with np.errstate(over="ignore"):
+        h = ((aid.astype(np.uint64) + np.uint64(1)) * np.uint64(0x9E3779B97F4A7C15)) >> np.uint64(
+            40
+        )
+    icao = np.char.mod("%06x", h.astype(np.int64))
     fleet = pc.cast(t.column("fleet"), pa.string()).to_numpy(zero_copy_only=False)
-    callsign = np.char.add(
-        np.char.upper(np.char.replace(fleet.astype(str), "_", "")),
-        np.char.mod("%d", aid & 0xFFFFFFFF),
-    )
+    prefix = np.char.upper(np.char.replace(fleet.astype(str), "_", ""))
+    callsign = np.char.add(np.char.ljust(np.char.ljust(prefix, 3).astype("<U3"), 3),
+                           np.char.mod("%04d", (h % np.uint64(10000)).astype(np.int64)))  # fmt: skip
     alt_ft = (z + h0) / FT
     cols = {
         "timestamp": pa.array(ts, pa.timestamp("ns", tz="UTC")),

@@ -81,7 +81,7 @@ def test_results_carry_units_config_and_manifest(small_city, tmp_path):
     man = json.loads((tmp_path / "r" / "manifest.json").read_text())
     assert man["status"] == "complete"
     assert man["seed"] == 5
-    assert str(small_city) in man["input_sha256"]
+    assert str(small_city.resolve()) in man["input_sha256"]
     assert man["versions"]["numpy"]
     assert man["config_sha256"] == traj.schema.metadata[b"airspace.config_sha256"].decode()
     ag = pq.read_table(tmp_path / "r" / "agents.parquet")
