@@ -27,7 +27,10 @@ world_app = typer.Typer(
 
 
 def _fail(exc: AirspaceError) -> typer.Exit:
-    typer.echo(f"error: {exc}", err=True)
+    from airspace.errors import ConfigError
+
+    msg = str(exc)
+    typer.echo(msg if isinstance(exc, ConfigError) else f"error: {msg}", err=True)
     return typer.Exit(code=exc.exit_code)
 
 

@@ -57,19 +57,19 @@ def load_city_spec(path: Path | str) -> tuple[CitySpec, Path]:
     base_dir : Path
         The file's folder, against which the spec's relative paths resolve.
     """
+    from airspace.config import yamlio
+
     p = Path(path)
+    doc = yamlio.load_yaml(p)  # file:line:col errors for syntax, like every other command
+    if "city" not in doc.data:
+        raise ConfigError(f"{p}:1:1: city: missing section (add `city: {{kind: procedural}}`)")
+    from airspace.config.schema import Scenario
+
+    part = {"city": doc.data["city"]}
     try:
-        doc = yaml.safe_load(p.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ConfigError(f"{p}: cannot read: {exc.strerror or exc}") from exc
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{p}: not valid YAML: {exc}") from exc
-    if not isinstance(doc, dict) or "city" not in doc:
-        raise ConfigError(f"{p}: city: missing section (add `city: {{kind: procedural}}`)")
-    try:
-        spec = parse_city(doc["city"])
+        spec = Scenario.model_validate(part).city
     except ValidationError as exc:
-        raise spec_error(p, exc) from exc
+        raise ConfigError(yamlio.explain(doc, exc, Scenario, (), part)) from None
     return spec, p.resolve().parent
 
 

@@ -154,7 +154,7 @@ def explain(doc: Located, exc: ValidationError, model: type[BaseModel], prefix: 
     root = doc.data if root is None else root
     for err in exc.errors(include_url=False):
         member = any(isinstance(p, str) and p in _MEMBER_TAGS for p in err["loc"])
-        loc = prefix + tuple(p for p in err["loc"] if not _is_tag(p) and p not in _MEMBER_TAGS)
+        loc = prefix + _strip_tags(err["loc"], root)
         msg = err["msg"]
         if member and loc and loc[-1] in UNION_HINTS:  # str-or-list fields: one clear message
             msg = UNION_HINTS[loc[-1]]
@@ -175,6 +175,33 @@ def explain(doc: Located, exc: ValidationError, model: type[BaseModel], prefix: 
             msg = "required field is missing; add it"
         lines.append(f"{doc.where(loc)}: {_dotted(loc)}: {msg}")
     return "\n".join(dict.fromkeys(lines))
+
+
+def _strip_tags(raw: tuple, root: Any) -> tuple:
+    """Drop pydantic's union labels from an error location, keeping real keys.
+
+    A discriminated union inserts its tag (``procedural``) after the field; a plain union its
+    member label (``str``). A tag is recognised at most once per place, where the document's
+    ``kind`` there equals it, so a field that happens to share the tag's name survives.
+    """
+    out: list = []
+    node = root
+    tagged = False
+    for p in raw:
+        if isinstance(p, str) and not tagged:
+            if p in _MEMBER_TAGS or p.startswith("function-"):
+                tagged = True
+                continue
+            if p in _TAGS and isinstance(node, dict) and node.get("kind", p) == p:
+                tagged = True
+                continue
+        tagged = False
+        out.append(p)
+        try:
+            node = node[p]
+        except (KeyError, IndexError, TypeError):
+            node = None
+    return tuple(out)
 
 
 def _is_tag(p: Any) -> bool:

@@ -45,10 +45,17 @@ def test_procedural_options():
         "seed": 2,
         "extent_m": [1500, 1000],
         "built_fraction": 1.0,
-        "height": {"distribution": "lognormal", "median_m": 25, "min_m": 6, "max_m": 90,
-                   "centre_weight": 1.0},
-        "hospitals": [{"name": "Meilahti", "center_m": [300, 200], "height_m": 50},
-                      {"name": "Auto"}],
+        "height": {
+            "distribution": "lognormal",
+            "median_m": 25,
+            "min_m": 6,
+            "max_m": 90,
+            "centre_weight": 1.0,
+        },
+        "hospitals": [
+            {"name": "Meilahti", "center_m": [300, 200], "height_m": 50},
+            {"name": "Auto"},
+        ],
     }
     c = build_city(parse_city(spec))
     assert c.heights_m.min() >= 6 and c.heights_m.max() <= 90
@@ -59,25 +66,40 @@ def test_procedural_options():
     r = np.hypot(ctr[:, 0], ctr[:, 1])
     assert np.corrcoef(r, c.heights_m)[0, 1] < -0.2
     with pytest.raises(ConfigError, match="overlap"):
-        build_city(parse_city({"kind": "procedural", "hospitals": [
-            {"name": "A", "center_m": [0, 0]}, {"name": "B", "center_m": [10, 0]}]}))
+        build_city(
+            parse_city(
+                {
+                    "kind": "procedural",
+                    "hospitals": [
+                        {"name": "A", "center_m": [0, 0]},
+                        {"name": "B", "center_m": [10, 0]},
+                    ],
+                }
+            )
+        )
 
 
 def test_wall_world():
     """The paper's wall: x = 0, 0 <= y <= 1000 m, 0.2 m thick, 100 m tall."""
-    spec = parse_city({"kind": "boxes", "boxes": [
-        {"center_m": [0, 500], "size_m": [0.2, 1000], "height_m": 100}]})
+    spec = parse_city(
+        {"kind": "boxes", "boxes": [{"center_m": [0, 500], "size_m": [0.2, 1000], "height_m": 100}]}
+    )
     c = build_city(spec)
     a = np.array([[-10, 500, 50], [-10, 1001, 50], [-10, -1, 50], [-10, 500, 101], [-10, 0.5, 99]])
     b = a * np.array([-1, 1, 1])
     np.testing.assert_array_equal(c.occluded(a, b), [True, False, False, False, True])
-    np.testing.assert_allclose(c.ray_distance(a[:1], np.array([[1.0, 0, 0]]), 100.0), [9.9],
-                               atol=1e-4)
+    np.testing.assert_allclose(
+        c.ray_distance(a[:1], np.array([[1.0, 0, 0]]), 100.0), [9.9], atol=1e-4
+    )
 
 
 def test_rotated_box():
-    spec = parse_city({"kind": "boxes", "boxes": [
-        {"center_m": [0, 0], "size_m": [40, 2], "height_m": 10, "yaw_deg": 45}]})
+    spec = parse_city(
+        {
+            "kind": "boxes",
+            "boxes": [{"center_m": [0, 0], "size_m": [40, 2], "height_m": 10, "yaw_deg": 45}],
+        }
+    )
     c = build_city(spec)
     np.testing.assert_allclose(c.footprints[0].area, 80.0)
     assert c.inside(np.array([[10.0, 10.0, 5.0], [10.0, -10.0, 5.0]])).tolist() == [True, False]
@@ -89,8 +111,11 @@ def write_geojson(path, features):
 
 def square(lon, lat, d=0.001, props=None):
     ring = [[lon, lat], [lon + d, lat], [lon + d, lat + d], [lon, lat + d], [lon, lat]]
-    return {"type": "Feature", "properties": props or {},
-            "geometry": {"type": "Polygon", "coordinates": [ring]}}
+    return {
+        "type": "Feature",
+        "properties": props or {},
+        "geometry": {"type": "Polygon", "coordinates": [ring]},
+    }
 
 
 def test_geojson_loader_counts_defaults(tmp_path):
@@ -101,13 +126,21 @@ def test_geojson_loader_counts_defaults(tmp_path):
         square(lon0 + 0.004, lat0, props={"height_m": "15 m", "min_height_m": 3}),
         square(lon0 + 0.006, lat0, props={}),  # default
         square(lon0, lat0 + 0.002, props={"kind": "building:part", "height_m": 99}),  # filtered
-        {"type": "Feature", "properties": {}, "geometry": {"type": "Point",
-                                                           "coordinates": [lon0, lat0]}},
+        {
+            "type": "Feature",
+            "properties": {},
+            "geometry": {"type": "Point", "coordinates": [lon0, lat0]},
+        },
     ]
     write_geojson(tmp_path / "b.geojson", feats)
-    spec = parse_city({"kind": "geojson", "path": "b.geojson",
-                       "origin": {"lat_deg": lat0, "lon_deg": lon0, "h_m": 0},
-                       "default_height_m": 12})
+    spec = parse_city(
+        {
+            "kind": "geojson",
+            "path": "b.geojson",
+            "origin": {"lat_deg": lat0, "lon_deg": lon0, "h_m": 0},
+            "default_height_m": 12,
+        }
+    )
     c = build_city(spec, tmp_path)
     assert c.building_count == 4
     assert c.defaults_applied == 2
@@ -124,13 +157,25 @@ def test_geojson_loader_counts_defaults(tmp_path):
 
 def test_geojson_polygon_with_hole(tmp_path):
     outer = [[25.0, 60.0], [25.002, 60.0], [25.002, 60.001], [25.0, 60.001], [25.0, 60.0]]
-    hole = [[25.0005, 60.0003], [25.0005, 60.0007], [25.0015, 60.0007], [25.0015, 60.0003],
-            [25.0005, 60.0003]]
-    feat = {"type": "Feature", "properties": {"height_m": 10},
-            "geometry": {"type": "Polygon", "coordinates": [outer, hole]}}
+    hole = [
+        [25.0005, 60.0003],
+        [25.0005, 60.0007],
+        [25.0015, 60.0007],
+        [25.0015, 60.0003],
+        [25.0005, 60.0003],
+    ]
+    feat = {
+        "type": "Feature",
+        "properties": {"height_m": 10},
+        "geometry": {"type": "Polygon", "coordinates": [outer, hole]},
+    }
     write_geojson(tmp_path / "h.geojson", [feat])
-    c = build_city(parse_city({"kind": "geojson", "path": "h.geojson",
-                               "origin": {"lat_deg": 60.0, "lon_deg": 25.0}}), tmp_path)
+    c = build_city(
+        parse_city(
+            {"kind": "geojson", "path": "h.geojson", "origin": {"lat_deg": 60.0, "lon_deg": 25.0}}
+        ),
+        tmp_path,
+    )
     assert c.mesh.is_watertight
     np.testing.assert_allclose(c.mesh.volume, c.footprints[0].area * 10, rtol=1e-9)
     mid = np.array(c.footprints[0].interiors[0].centroid.coords[0])
@@ -173,8 +218,10 @@ def test_mesh_units_and_offset(tmp_path):
     import trimesh
 
     trimesh.creation.box((10, 20, 30)).export(tmp_path / "b.stl")  # centred on 0
-    c = build_city(parse_city({"kind": "mesh", "path": "b.stl", "units": 0.5,
-                               "offset_m": [100, 0, 7.5]}), tmp_path)
+    c = build_city(
+        parse_city({"kind": "mesh", "path": "b.stl", "units": 0.5, "offset_m": [100, 0, 7.5]}),
+        tmp_path,
+    )
     np.testing.assert_allclose(c.mesh.bounds, [[97.5, -5, 0], [102.5, 5, 15]])
     assert c.inside(np.array([[100.0, 0, 1]]))[0]
     assert c.building_count == 1
@@ -192,8 +239,13 @@ def test_osm_pbf_matches_the_geojson_extract(helsinki):
     pytest.importorskip("osmium")
     from .conftest import WORLDS
 
-    spec = parse_city({"kind": "osm_pbf", "path": "data/helsinki_center.osm.pbf",
-                       "origin": {"lat_deg": 60.1716, "lon_deg": 24.9443}})
+    spec = parse_city(
+        {
+            "kind": "osm_pbf",
+            "path": "data/helsinki_center.osm.pbf",
+            "origin": {"lat_deg": 60.1716, "lon_deg": 24.9443},
+        }
+    )
     c = build_city(spec, WORLDS)
     assert c.building_count == 446
     assert c.defaults_applied == helsinki.defaults_applied == 279
@@ -222,7 +274,8 @@ def test_loader_errors_name_file_and_path(tmp_path):
     with pytest.raises(ConfigError) as ei:
         load_city_spec(f)
     msg = str(ei.value)
-    assert f"{f}: city.seed:" in msg and f"{f}: city.blok_m:" in msg
+    assert f"{f}:3:3: city.seed:" in msg
+    assert f"{f}:4:3: city.blok_m: unknown key; did you mean 'block_m'?" in msg
     f.write_text("run: {}\n")
     with pytest.raises(ConfigError, match="city: missing"):
         load_city_spec(f)
