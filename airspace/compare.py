@@ -44,6 +44,7 @@ METRICS: dict[str, tuple[str, str, bool]] = {
     "extra_distance_m": ("mean extra distance per flight", "m", False),
     "delay_s": ("mean delay per flight", "s", False),
     "avoiding_fraction": ("fraction of flight time spent avoiding", "", False),
+    "arrivals_per_fh": ("completed flights per flight hour (throughput)", "1/h", True),
     "flight_hours": ("flight hours", "h", True),
 }
 
@@ -179,6 +180,8 @@ def run_metrics(run_dir: Path) -> dict[str, float]:
         "delay_s": float(delay.mean()) if delay.size else float("nan"),
         "avoiding_fraction": avoid / (fh * 3600.0) if fh else float("nan"),
         "flights": float(len(ag["agent_id"])),
+        # delay and extra distance count completed flights only: read them with this
+        "arrivals_per_fh": float(done.sum()) / fh if fh else float("nan"),
     }
 
 
@@ -277,6 +280,7 @@ def compare(
         "extra_distance_m": "m",
         "delay_s": "s",
         "flight_hours": "h",
+        "arrivals_per_fh": "1/h",
     }
     cols = list(rows[0])
     fields = [
