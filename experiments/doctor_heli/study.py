@@ -44,7 +44,7 @@ PLUGINS = ["none", "avoidance", "avoidance_vw60", "iafb", "tcas", "mvp"]
 #: ``avoidance_vw60``: the paper's avoidance ignoring tracks more than 60 m (the LoS half
 #: height) above or below (by default it reacts to traffic at any height difference).
 VARIANTS = {"avoidance_vw60": ("avoidance", {"vertical_window_m": 60.0})}
-FULL = {"densities": [0, 50, 150], "seeds": [1, 2], "duration_s": 480.0, "plugins": PLUGINS,
+FULL = {"densities": [0, 50, 150, 500], "seeds": [1, 2], "duration_s": 480.0, "plugins": PLUGINS,
         "worlds": list(WORLDS), "extra": []}  # fmt: skip
 #: The quick mode adds one dispatch at t = 0 with a short lift-off delay, so that a mission
 #: reaches the scene within its 150 s.
