@@ -7,12 +7,12 @@ through the city), and steers with a pluggable guidance law.
 from __future__ import annotations
 
 __version__ = "0.1.0"
-__all__ = ["__version__", "cpa", "detect_conflicts"]
+__all__ = ["__version__", "conflicts_for_pairs", "cpa", "detect_conflicts", "pairs_within"]
 
 
 def __getattr__(name: str):
     # Lazy: importing airspace must not compile numba kernels.
-    if name in ("cpa", "detect_conflicts"):
+    if name in ("cpa", "detect_conflicts", "conflicts_for_pairs", "pairs_within"):
         from airspace.kernels import api
 
         return getattr(api, name)

@@ -231,37 +231,11 @@ def predict_conflicts(
         none; 0 if lost now), ``t_cpa_s`` (c,) horizontal closest-approach time >= 0 and
         ``d_cpa_h_m`` (c,) horizontal distance then.
     """
-    d = np.asarray(pos, np.float64) - own_pos
-    v = np.asarray(vel, np.float64) - own_vel
-    vv = v[:, 0] ** 2 + v[:, 1] ** 2
-    dv = d[:, 0] * v[:, 0] + d[:, 1] * v[:, 1]
-    dd = d[:, 0] ** 2 + d[:, 1] ** 2
-    moving = vv > 1e-12
-    t_cpa = np.where(moving, -dv / np.where(moving, vv, 1.0), 0.0)
-    d2_cpa = np.maximum(dd - t_cpa**2 * vv, 0.0)
-    half = np.sqrt(np.maximum(r_h_m**2 - d2_cpa, 0.0)) / np.sqrt(np.where(moving, vv, 1.0))
-    inside_h = dd < r_h_m**2
-    t_in_h = np.where(moving, np.where(d2_cpa < r_h_m**2, t_cpa - half, np.inf),
-                      np.where(inside_h, -np.inf, np.inf))  # fmt: skip
-    t_out_h = np.where(moving, np.where(d2_cpa < r_h_m**2, t_cpa + half, -np.inf),
-                       np.where(inside_h, np.inf, -np.inf))  # fmt: skip
-    vz = v[:, 2]
-    moving_z = np.abs(vz) > 1e-9
-    safe_vz = np.where(moving_z, vz, 1.0)
-    t1, t2 = (-h_half_m - d[:, 2]) / safe_vz, (h_half_m - d[:, 2]) / safe_vz
-    inside_v = np.abs(d[:, 2]) < h_half_m
-    t_in_v = np.where(moving_z, np.minimum(t1, t2), np.where(inside_v, -np.inf, np.inf))
-    t_out_v = np.where(moving_z, np.maximum(t1, t2), np.where(inside_v, np.inf, -np.inf))
-    t_in, t_out = np.maximum(t_in_h, t_in_v), np.minimum(t_out_h, t_out_v)
-    conflict = (t_in < t_out) & (t_in < lookahead_s) & (t_out > 0.0)
-    t_cpa = np.maximum(t_cpa, 0.0)
-    d_cpa = np.hypot(d[:, 0] + v[:, 0] * t_cpa, d[:, 1] + v[:, 1] * t_cpa)
-    return {
-        "conflict": conflict,
-        "t_in_s": np.where(conflict, np.maximum(t_in, 0.0), np.inf),
-        "t_cpa_s": t_cpa,
-        "d_cpa_h_m": d_cpa,
-    }
+    from airspace.kernels.api import conflicts_for_pairs
+
+    c = conflicts_for_pairs(own_pos, own_vel, pos, vel, r_h_m, h_half_m, lookahead_s)
+    return {"conflict": c.conflict, "t_in_s": c.t_in_s, "t_cpa_s": c.t_cpa_s,
+            "d_cpa_h_m": c.d_cpa_h_m}  # fmt: skip
 
 
 def make_batch(

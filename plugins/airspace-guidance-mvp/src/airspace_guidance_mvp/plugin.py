@@ -63,6 +63,7 @@ from typing import ClassVar
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from airspace import conflicts_for_pairs
 from airspace.ecs.column import Col, col
 from airspace.guidance.protocol import (
     SOURCE_COOPERATIVE,
@@ -268,36 +269,22 @@ class Mvp:
 
 
 def _detect(d: np.ndarray, vr: np.ndarray, r: float, h: float, lookahead: float) -> dict:
-    """State-based conflict detection per entry (c,): conflict, t_in, t_cpa, r2, closing."""
+    """State-based conflict detection per entry (c,): conflict, t_in, t_cpa, r2, closing.
+
+    The cylinder test is airspace's own (:func:`airspace.conflicts_for_pairs`); ``t_cpa`` here
+    is not clamped, so a negative value says the closest point is behind.
+    """
+    zero = np.zeros_like(d)
+    c = conflicts_for_pairs(zero, zero, d, vr, r, h, lookahead)
     vv = vr[:, 0] ** 2 + vr[:, 1] ** 2
     dv = d[:, 0] * vr[:, 0] + d[:, 1] * vr[:, 1]
-    r2 = d[:, 0] ** 2 + d[:, 1] ** 2
     moving = vv > 1e-12
-    safe_vv = np.where(moving, vv, 1.0)
-    t_cpa = np.where(moving, -dv / safe_vv, 0.0)
-    dcpa2 = np.maximum(r2 - t_cpa**2 * vv, 0.0)
-    half = np.sqrt(np.maximum(r**2 - dcpa2, 0.0) / safe_vv)
-    hit_h = dcpa2 < r**2
-    inside_h = r2 < r**2
-    t_in_h = np.where(
-        moving, np.where(hit_h, t_cpa - half, np.inf), np.where(inside_h, -np.inf, np.inf)
-    )
-    t_out_h = np.where(moving, np.where(hit_h, t_cpa + half, -np.inf),
-                       np.where(inside_h, np.inf, -np.inf))  # fmt: skip
-    vz = vr[:, 2]
-    moving_z = np.abs(vz) > 1e-9
-    safe_vz = np.where(moving_z, vz, 1.0)
-    t1, t2 = (-h - d[:, 2]) / safe_vz, (h - d[:, 2]) / safe_vz
-    inside_v = np.abs(d[:, 2]) < h
-    t_in_v = np.where(moving_z, np.minimum(t1, t2), np.where(inside_v, -np.inf, np.inf))
-    t_out_v = np.where(moving_z, np.maximum(t1, t2), np.where(inside_v, np.inf, -np.inf))
-    t_in, t_out = np.maximum(t_in_h, t_in_v), np.minimum(t_out_h, t_out_v)
-    conflict = (t_in < t_out) & (t_in < lookahead) & (t_out > 0.0)
+    t_cpa = np.where(moving, -dv / np.where(moving, vv, 1.0), 0.0)
     return {
-        "conflict": conflict,
-        "t_in": np.where(conflict, np.maximum(t_in, 0.0), np.inf),
+        "conflict": c.conflict,
+        "t_in": c.t_in_s,
         "t_cpa": t_cpa,
-        "r2": r2,
+        "r2": d[:, 0] ** 2 + d[:, 1] ** 2,
         "closing": dv < 0.0,
     }
 
