@@ -75,9 +75,9 @@ def plot_run(run_dir: Path, out_png: Path, city: City | None = None, *, dpi: int
         polys = [np.asarray(p.exterior.coords)[:, :2] for p in city.footprints]
         h = city.heights_m - city.ground_z_m
         shade = 0.85 - 0.6 * (h - h.min()) / max(float(np.ptp(h)), 1e-9)
-        pc = PolyCollection(
-            polys, facecolors=np.repeat(shade[:, None], 3, axis=1), edgecolors="none", zorder=1
-        )
+        # a thin edge in the fill colour keeps slender buildings (a wall) visible at any zoom
+        rgb = np.repeat(shade[:, None], 3, axis=1)
+        pc = PolyCollection(polys, facecolors=rgb, edgecolors=rgb, linewidths=0.6, zorder=1)
         ax.add_collection(pc)
         if len(city.helipads):
             ax.scatter(
@@ -114,11 +114,14 @@ def plot_run(run_dir: Path, out_png: Path, city: City | None = None, *, dpi: int
 
     pts = [xy] if len(xy) else []
     if city is not None:
-        pts.append(city.bounds[:, :2])
+        span_city = float(np.max(np.ptp(city.bounds[:, :2], axis=0)))
+        span_traj = float(np.max(np.ptp(xy, axis=0))) if len(xy) else 0.0
+        if not len(xy) or span_traj > 0.25 * span_city:  # else zoom to where the traffic was
+            pts.append(city.bounds[:, :2])
     if pts:
         allp = np.concatenate(pts)
         lo, hi = allp.min(axis=0), allp.max(axis=0)
-        pad = 0.02 * float(np.max(hi - lo) or 1.0)
+        pad = (0.02 if len(pts) > 1 else 0.15) * float(np.max(hi - lo) or 1.0)
         ax.set_xlim(lo[0] - pad, hi[0] + pad)
         ax.set_ylim(lo[1] - pad, hi[1] + pad)
     ax.set_aspect("equal")
