@@ -226,7 +226,12 @@ def run(
 
                 missions.write_results(out_dir, sim, world)
         else:
-            writer.abort()  # the .partial file stays and is named as incomplete
+            # everything computed so far is kept, but only under .partial names
+            sim.recorder.flush()
+            writer.abort()
+            if status == "interrupted":
+                record.agent_rows(world, sim, np.arange(world.fleet.n), sim_s)
+                _write_tables(out_dir, sim, resolved, final=False)
         manifest.update(
             status=status,
             wall_s=summary.wall_seconds,
@@ -260,7 +265,7 @@ def _flight_hours(sim: Sim) -> float:
     return float(sum(p.sum() for p in parts)) / 3600.0
 
 
-def _write_tables(out_dir: Path, sim: Sim, resolved: Resolved) -> None:
+def _write_tables(out_dir: Path, sim: Sim, resolved: Resolved, final: bool = True) -> None:
     meta = {
         "config": resolved.to_json(),
         "config_sha256": resolved.sha256,
@@ -280,7 +285,9 @@ def _write_tables(out_dir: Path, sim: Sim, resolved: Resolved) -> None:
     }
     for k in ("d_h_m", "d_v_m", "x_m", "y_m", "z_m"):
         ev_cols[k] = _nan_to_null(ev_cols[k])  # not applicable: null, not NaN
-    tables.write_table(out_dir / "events.parquet", tables.with_meta(tables.EVENTS, meta), ev_cols)
+    tables.write_table(
+        out_dir / "events.parquet", tables.with_meta(tables.EVENTS, meta), ev_cols, final=final
+    )
     scn = resolved.scenario
     if not sim.agents_done:
         import pyarrow as pa
@@ -289,6 +296,7 @@ def _write_tables(out_dir: Path, sim: Sim, resolved: Resolved) -> None:
             out_dir / "agents.parquet",
             tables.with_meta(tables.AGENTS, meta),
             {f.name: pa.array([], type=f.type) for f in tables.AGENTS},
+            final=final,
         )
         ag = None
     else:
@@ -303,7 +311,9 @@ def _write_tables(out_dir: Path, sim: Sim, resolved: Resolved) -> None:
         ag["fleet"] = tables.dict_array(ag["fleet"], [f.name for f in scn.fleets])
         ag["aircraft"] = tables.dict_array(ag["aircraft"], sim.types.names)
         ag["guidance"] = tables.dict_array(ag["guidance"], sim.guidance_names)
-        tables.write_table(out_dir / "agents.parquet", tables.with_meta(tables.AGENTS, meta), ag)
+        tables.write_table(
+            out_dir / "agents.parquet", tables.with_meta(tables.AGENTS, meta), ag, final=final
+        )
     enc = sim.encounters
     enc.close(np.ones(enc.key.size, bool))  # encounters still open at the end close here
     ec = enc.columns()
@@ -322,6 +332,7 @@ def _write_tables(out_dir: Path, sim: Sim, resolved: Resolved) -> None:
             "los": ec["los"][order],
             "nmac": ec["nmac"][order],
         },
+        final=final,
     )
 
 

@@ -184,11 +184,20 @@ def _float_columns(schema: pa.Schema) -> list[str]:
     return [f.name for f in schema if pa.types.is_floating(f.type)]
 
 
-def write_table(path: Path, schema: pa.Schema, columns: dict[str, Any]) -> int:
-    """Write one whole table atomically; return its row count."""
+def write_table(
+    path: Path, schema: pa.Schema, columns: dict[str, Any], *, final: bool = True
+) -> int:
+    """Write one whole table atomically; return its row count.
+
+    ``final=False`` leaves it as ``name.parquet.partial``: the data of an interrupted run, kept
+    but never under a name that looks complete.
+    """
     w = AtomicParquet(path, schema)
     w.write(columns)
-    w.close()
+    if final:
+        w.close()
+    else:
+        w.abort()
     return w.rows
 
 

@@ -148,6 +148,9 @@ def test_interrupted_run_leaves_no_complete_looking_table(head_on, tmp_path, sig
     if sig == signal.SIGTERM:
         assert proc.returncode == 128 + signal.SIGTERM  # 143, the shell convention
         assert man["status"] == "interrupted"
+        # what was computed is kept, under names that cannot pass for complete tables
+        for name in ("trajectories", "events", "agents", "encounters"):
+            assert (out / f"{name}.parquet.partial").exists(), name
     else:
         assert man["status"] == "running"  # the manifest never claims completion
 
