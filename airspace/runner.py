@@ -245,8 +245,6 @@ def run(
         tables.write_json_atomic(out_dir / "manifest.json", manifest)
     else:
         sim.recorder.flush()
-    world.resources["summary"] = summary
-    run.last_world = world  # for tests and notebooks: the World of the last run
     return summary
 
 
