@@ -80,7 +80,6 @@ def build_world(resolved: Resolved, *, backend: str = "embree") -> World:
         plugins=plugins,
         mode_names=mode_names,
         mode_is_course=np.array([m == "course" for m in mode_names]),
-        mode_event_id=np.arange(1, len(mode_names) + 1, dtype=np.int16),  # 0: no mode
         guidance_names=[p.name for p in plugins],
     )
     sim.events.modes = ["", *mode_names]  # events other than mode_change carry ""

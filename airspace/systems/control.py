@@ -102,7 +102,7 @@ def run_guidance(world) -> None:
             "mode_change",
             f.eid[rows],
             pos=f.column("kinematics.pos")[rows],
-            mode=sim.mode_event_id[a.mode[rows]],
+            mode=a.mode[rows] + 1,  # events.modes[0] is the empty mode
         )
     # avoiding: a plugin holds a non-course mode with a command of its own (a traffic advisory
     # that leaves course keeping alone does not count)

@@ -57,7 +57,6 @@ class Sim:
     plugins: list[PluginInstance]
     mode_names: list[str]  # global mode id -> name ("course" is 0)
     mode_is_course: np.ndarray  # (modes,) bool
-    mode_event_id: np.ndarray  # (modes,) int16 index into events.modes
     guidance_names: list[str]  # slot -> plugin name
     events: EventLog = field(default_factory=EventLog)
     encounters: EncounterStore = field(default_factory=EncounterStore)
