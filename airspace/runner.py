@@ -390,8 +390,9 @@ def _git_commit() -> str | None:
 def _git_diff_sha() -> str | None:
     """sha256 of ``git diff HEAD`` when the work tree is dirty (so a dirty run is identifiable)."""
     try:
-        out = subprocess.run(["git", "diff", "HEAD"], capture_output=True, cwd=Path(__file__).parent,
-                             timeout=10, check=False)  # fmt: skip
+        here = Path(__file__).parent
+        out = subprocess.run(["git", "diff", "HEAD"], capture_output=True, cwd=here, timeout=10,
+                             check=False)  # fmt: skip
     except (OSError, subprocess.SubprocessError):
         return None
     if out.returncode != 0 or not out.stdout:
