@@ -12,6 +12,8 @@ import sys
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, settings
+from hypothesis import strategies as st
 
 R_H, H, LOOK = 150.0, 30.0, 60.0
 
@@ -27,6 +29,10 @@ PAIR_KINDS = (
     "vertical",
     "huge",
 )
+
+#: Hypothesis settings and the (pair kind, seed) strategy shared by the kernel property tests.
+SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+kinds_and_seeds = st.tuples(st.sampled_from(PAIR_KINDS), st.integers(0, 2**32 - 1))
 
 
 def draw_pairs(rng: np.random.Generator, kind: str, k: int = 64):

@@ -2,31 +2,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import airspace
 from airspace.kernels.api import conflicts_for_pairs
 
-R_H, H, LOOK = 150.0, 30.0, 60.0
-SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-kinds_and_seeds = st.tuples(
-    st.sampled_from(
-        (
-            "random",
-            "integer",
-            "identical",
-            "tangent",
-            "parallel",
-            "static",
-            "inside",
-            "diverging",
-            "vertical",
-            "huge",
-        )
-    ),
-    st.integers(0, 2**32 - 1),
-)
+from .conftest import LOOK, R_H, SETTINGS, H, kinds_and_seeds
 
 
 def one(p_o, v_o, p_i, v_i, r_h=100.0, h=30.0, look=60.0):

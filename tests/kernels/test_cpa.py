@@ -2,30 +2,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
+from hypothesis import given, settings
 
 import airspace
 from airspace.kernels.api import cpa
 
-SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-kinds_and_seeds = st.tuples(
-    st.sampled_from(
-        (
-            "random",
-            "integer",
-            "identical",
-            "tangent",
-            "parallel",
-            "static",
-            "inside",
-            "diverging",
-            "vertical",
-            "huge",
-        )
-    ),
-    st.integers(0, 2**32 - 1),
-)
+from .conftest import SETTINGS, kinds_and_seeds
 
 
 def test_golden_head_on():
