@@ -295,41 +295,46 @@ def _geojson(spec: GeoJsonCity, base_dir: Path) -> dict[str, Any]:
         except shapely.errors.GEOSException as exc:
             raise AssetError(f"{path}: features[{i}]: bad geometry: {exc}") from exc
         props.append(p)
-    # Project every coordinate at once: GeoJSON is lon, lat.
+    heights = [_as_float(p.get(spec.height_property)) for p in props]
+    mins = [
+        (_as_float(p.get(spec.min_height_property)) if spec.min_height_property else None) or 0.0
+        for p in props
+    ]
+    names = [str(p.get("name") or "") for p in props]
+    return _lonlat_prisms(spec, proj, geoms, heights, mins, names, path)
+
+
+def _lonlat_prisms(spec, proj, geoms, heights, mins, names, path) -> dict[str, Any]:
+    """Extrude lon/lat footprints into the city frame, with the default height where unknown.
+
+    ``heights`` entries that are None or <= 0 get ``spec.default_height_m`` (counted per
+    polygon part); a minimum height is used only when it is below the building's top.
+    """
+    # Project every coordinate at once: footprints are lon, lat.
     projected = shapely.transform(
         np.asarray(geoms, dtype=object), lambda c: proj.from_latlon(c[:, 1], c[:, 0])
     )
     polys: list[shapely.Polygon] = []
     base: list[float] = []
     top: list[float] = []
-    names: list[str] = []
+    nm: list[str] = []
     defaults = 0
-    for g, p in zip(projected, props, strict=True):
-        h = _as_float(p.get(spec.height_property))
+    for g, h, mh, name in zip(projected, heights, mins, names, strict=True):
         used_default = h is None or h <= 0
-        if used_default:
-            h = spec.default_height_m
-        mh = _as_float(p.get(spec.min_height_property)) if spec.min_height_property else None
-        mh = mh if mh is not None and 0 <= mh < h else 0.0
+        hh = spec.default_height_m if used_default else float(h)
         parts = _explode_valid(g)
         if not parts:
             continue
         defaults += int(used_default) * len(parts)
         for poly in parts:
             polys.append(poly)
-            base.append(spec.ground_z_m + mh)
-            top.append(spec.ground_z_m + h)
-            names.append(str(p.get("name") or ""))
+            base.append(spec.ground_z_m + (mh if 0 <= mh < hh else 0.0))
+            top.append(spec.ground_z_m + hh)
+            nm.append(name)
     if defaults:
-        log.info(
-            "%s: default height %.1f m applied to %d buildings",
-            path,
-            spec.default_height_m,
-            defaults,
-        )
-    return _extruded_polygons(
-        spec, polys, np.array(base), np.array(top), names, str(path), defaults
-    )
+        log.info("%s: default height %.1f m applied to %d buildings", path,
+                 spec.default_height_m, defaults)  # fmt: skip
+    return _extruded_polygons(spec, polys, np.array(base), np.array(top), nm, str(path), defaults)
 
 
 def _mesh(spec: MeshCity, base_dir: Path) -> dict[str, Any]:
@@ -441,24 +446,4 @@ def _osm_pbf(spec: OsmPbfCity, base_dir: Path) -> dict[str, Any]:
         for k, i in enumerate(missing):
             if best[k] > 0:
                 hs[i] = float(best[k])
-    projected = shapely.transform(
-        np.asarray(geoms, dtype=object), lambda c: proj.from_latlon(c[:, 1], c[:, 0])
-    )
-    polys: list[shapely.Polygon] = []
-    base: list[float] = []
-    top: list[float] = []
-    nm: list[str] = []
-    defaults = 0
-    for g, h, mh, name in zip(projected, hs, mins, names, strict=True):
-        used_default = h is None or h <= 0
-        hh = spec.default_height_m if used_default else float(h)
-        parts = _explode_valid(g)
-        if not parts:
-            continue
-        defaults += int(used_default) * len(parts)
-        for poly in parts:
-            polys.append(poly)
-            base.append(spec.ground_z_m + (mh if 0 <= mh < hh else 0.0))
-            top.append(spec.ground_z_m + hh)
-            nm.append(name)
-    return _extruded_polygons(spec, polys, np.array(base), np.array(top), nm, str(path), defaults)
+    return _lonlat_prisms(spec, proj, geoms, hs, mins, names, path)
