@@ -181,20 +181,16 @@ def setup(world, sim) -> None:
 # ---------------------------------------------------------------------------- spawning
 
 
-def _init(sim, ms: MissionState, n: int, t: float, fleet: int, actype: int, slot: int,
-          priority: int, tx: bool, env: dict[str, float], pos, vel, heading, wp, nwp, idx, length,
-          v_cruise: float) -> dict:  # fmt: skip
-    """Spawn columns of managed agents (the same columns as ``traffic.spawn_flights``)."""
-    return {
-        "kinematics.pos": pos, "kinematics.vel": vel, "kinematics.heading": heading,
-        "route.wp": wp, "route.idx": idx, "route.n": nwp, "route.length": length,
-        "route.v_cruise": np.full(n, v_cruise),
-        "agent.fleet": np.full(n, fleet), "agent.actype": np.full(n, actype),
-        "agent.slot": np.full(n, slot), "agent.priority": np.full(n, priority),
-        "agent.cooperative": np.full(n, tx), "agent.t_spawn": np.full(n, t),
-        "agent.managed": np.ones(n, bool),
-        **{f"envelope.{c}": np.full(n, v) for c, v in env.items()},
-    }  # fmt: skip
+def _init(sim, n: int, t: float, fleet: int, actype: int, slot: int, priority: int, tx: bool,
+          pos, vel, heading, wp, nwp, idx, length, v_cruise: float) -> dict:  # fmt: skip
+    """Spawn columns of managed agents: the engine's own, plus ``agent.managed``."""
+    from airspace.systems.traffic import spawn_columns
+
+    init = spawn_columns(sim, n, t, fleet=fleet, actype=actype, slot=slot, priority=priority,
+                         transponder=tx, pos=pos, vel=vel, heading=heading, wp=wp, nwp=nwp,
+                         idx=idx, length=length, v_cruise=v_cruise)  # fmt: skip
+    init["agent.managed"] = np.ones(n, bool)
+    return init
 
 
 def _assign(ms: MissionState, t: float) -> None:
@@ -245,8 +241,8 @@ def dispatch_missions(world) -> None:
                                               ms.envelope, sim.scenario.course_keeping,
                                               spec.cruise_speed_mps)  # fmt: skip
     leg = ms.site[go] - o[:, :2]
-    init = _init(sim, ms, n, t, ms.fleet, ms.actype, ms.slot, ms.priority, ms.transponder,
-                 ms.envelope, np.column_stack([o[:, :2], o_z]), np.zeros((n, 3)),
+    init = _init(sim, n, t, ms.fleet, ms.actype, ms.slot, ms.priority, ms.transponder,
+                 np.column_stack([o[:, :2], o_z]), np.zeros((n, 3)),
                  np.arctan2(leg[:, 1], leg[:, 0]), wp, np.full(n, 3, np.int16),
                  np.zeros(n, np.int16), length, spec.cruise_speed_mps)  # fmt: skip
     init.update({"missions.mission": go, "missions.stage": np.full(n, LIFTOFF, np.int8),
@@ -304,9 +300,8 @@ def _spawn_loops(world, sim, ms: MissionState) -> None:
         ti = list(scn.aircraft_types).index(fleet.aircraft)
         slot = sum(len(f.shares()) for f in scn.fleets[:fi])
         tx = bool(sim.types.coop_tx[ti] if fleet.transponder is None else fleet.transponder)
-        env = {k: float(v[ti]) for k, v in sim.types.envelope.items()}
         length = np.full(n, float(np.linalg.norm(chord, axis=1).mean()) * ROUTE_K)
-        init = _init(sim, ms, n, 0.0, fi, ti, slot, int(fleet.priority), tx, env, pos, vel,
+        init = _init(sim, n, 0.0, fi, ti, slot, int(fleet.priority), tx, pos, vel,
                      heading, wp, np.full(n, ROUTE_K, np.int16), np.ones(n, np.int16), length,
                      lp.speed_mps)  # fmt: skip
         init.update({"missions.loop": ms.loop_count + np.arange(n),

@@ -186,6 +186,25 @@ def plan_explicit(rt: ExplicitRoute, n: int):
     )
 
 
+def spawn_columns(sim, n: int, t: float, *, fleet, actype, slot, priority, transponder, pos, vel,
+                  heading, wp, nwp, idx, length, v_cruise) -> dict[str, np.ndarray]:  # fmt: skip
+    """The spawn columns of ``n`` new agents: state, route, labels and the type's envelope.
+
+    Shared by every system that spawns aircraft (demand flights here, mission helicopters in
+    ``airspace.missions``); scalars are broadcast to ``(n,)``.
+    """
+    full = np.full
+    return {
+        "kinematics.pos": pos, "kinematics.vel": vel, "kinematics.heading": heading,
+        "route.wp": wp, "route.idx": idx, "route.n": nwp, "route.length": length,
+        "route.v_cruise": full(n, v_cruise),
+        "agent.fleet": full(n, fleet), "agent.actype": full(n, actype),
+        "agent.slot": np.broadcast_to(slot, (n,)).copy(), "agent.priority": full(n, priority),
+        "agent.cooperative": full(n, transponder), "agent.t_spawn": full(n, t),
+        **{f"envelope.{c}": full(n, v[actype]) for c, v in sim.types.envelope.items()},
+    }  # fmt: skip
+
+
 @system(Phase.SPAWN, reads={"Demand", "City"}, writes={"Commands", "Events"})
 def spawn_flights(world) -> None:
     """Turn pending departures into spawn commands (one batch per fleet)."""
@@ -207,7 +226,6 @@ def spawn_flights(world) -> None:
         else:
             pos, vel, heading, wp, nwp, idx, length = plan_explicit(fleet.routes, n)
         ti = list(scn.aircraft_types).index(fleet.aircraft)
-        env = {f"envelope.{c}": np.full(n, v[ti]) for c, v in sim.types.envelope.items()}
         share = sim.demand.share_of_slot[fi][s] if fleet.count else np.zeros(n, np.int64)
         slot_base = sum(len(f.shares()) for f in scn.fleets[:fi])
         tx = sim.types.coop_tx[ti] if fleet.transponder is None else fleet.transponder
@@ -216,25 +234,11 @@ def spawn_flights(world) -> None:
             if isinstance(fleet.routes, RandomRoutes)
             else max(float(np.max(wp[0, :, 3])), 1e-3)
         )
-        init = {
-            "kinematics.pos": pos,
-            "kinematics.vel": vel,
-            "kinematics.heading": heading,
-            "route.wp": wp,
-            "route.idx": idx,
-            "route.n": nwp,
-            "route.length": length,
-            "route.v_cruise": np.full(n, v_cruise),
-            "agent.fleet": np.full(n, fi),
-            "agent.actype": np.full(n, ti),
-            "agent.slot": slot_base + share,
-            "agent.priority": np.full(n, fleet.priority),
-            "agent.cooperative": np.full(n, tx),
-            "agent.t_spawn": np.full(n, t),
-            "agent.demand_slot": s,
-            "agent.flight": k,
-            **env,
-        }
+        init = spawn_columns(sim, n, t, fleet=fi, actype=ti, slot=slot_base + share,
+                             priority=fleet.priority, transponder=tx, pos=pos, vel=vel,
+                             heading=heading, wp=wp, nwp=nwp, idx=idx, length=length,
+                             v_cruise=v_cruise)  # fmt: skip
+        init["agent.demand_slot"], init["agent.flight"] = s, k
         world.commands.spawn(n, init)
         sim.stats["departures"] = sim.stats.get("departures", 0) + n
 
