@@ -98,10 +98,18 @@ class Trk:
     pos = col(np.float64, (TRACK_K, 3), unit="m")  # observed position, at t_obs
     vel = col(np.float64, (TRACK_K, 3), unit="m/s")
     t_obs = col(np.float64, (TRACK_K,), unit="s")
-    source = col(np.int8, (TRACK_K,))  # SOURCE_* bits of the last observation
+    source = col(np.int8, (TRACK_K,))  # SOURCE_* bits of the sources still alive
     coop = col(np.bool_, (TRACK_K,))  # the tracked aircraft transmits
     prio = col(np.int8, (TRACK_K,))
-    intent = col(np.int16, (TRACK_K,))
+    intent = col(np.int16, (TRACK_K,))  # the cooperative source's, while it is alive (else 0)
+    # Per source (index 0 visual, 1 cooperative): when it last observed the aircraft (-inf:
+    # never, or lost after its timeout) and what that observation said. pos, vel, t_obs, prio
+    # above are those of the freshest source still alive.
+    t_src = col(np.float64, (TRACK_K, 2), default=-np.inf, unit="s")
+    pos_src = col(np.float64, (TRACK_K, 2, 3), unit="m")
+    vel_src = col(np.float64, (TRACK_K, 2, 3), unit="m/s")
+    prio_src = col(np.int8, (TRACK_K, 2))
+    intent_src = col(np.int16, (TRACK_K, 2))
     conflict = col(np.bool_, (TRACK_K,))  # DETECT on the track
     t_in = col(np.float64, (TRACK_K,), default=np.inf, unit="s")
     t_cpa = col(np.float64, (TRACK_K,), unit="s")

@@ -89,6 +89,8 @@ class VisualSensor(Frozen):
     enabled: bool = True
     range_m: PositiveFloat = 3000.0
     fov_deg: float = Field(240.0, gt=0.0, le=360.0)  # centred on the heading
+    # a track keeps this source this long after its last sighting (None: sensors.track_timeout_s)
+    track_timeout_s: PositiveFloat | None = None
 
 
 class CooperativeSensor(Frozen):
@@ -99,10 +101,17 @@ class CooperativeSensor(Frozen):
     range_m: PositiveFloat = 10_000.0
     update_every_s: PositiveFloat = 1.0  # broadcast period of this aircraft's transponder
     dropout_p: float = Field(0.05, ge=0.0, le=1.0)  # per observation
+    # a track keeps this source (and its intent) this long after the last message heard
+    # (None: sensors.track_timeout_s)
+    track_timeout_s: PositiveFloat | None = None
 
 
 class Sensors(Frozen):
-    """An aircraft type's sensors and how long a track survives without observations."""
+    """An aircraft type's sensors and how long a track survives without observations.
+
+    A track keeps each source (visual, cooperative) until that source's own timeout; the track
+    is dropped when no source is left.
+    """
 
     visual: VisualSensor = VisualSensor()
     cooperative: CooperativeSensor = CooperativeSensor()

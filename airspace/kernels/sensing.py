@@ -115,6 +115,10 @@ def directed_observations(n, i, j, dist, src_ij, src_ji, k_max):
     return optr, oo, os_
 
 
+#: Sources of a track, in the order of the per-source columns: bit ``1 << b`` of the source flags.
+N_SOURCES = 2
+
+
 @nb.njit(cache=True)
 def merge_tracks(
     t,
@@ -137,36 +141,60 @@ def merge_tracks(
     tk_coop,
     tk_prio,
     tk_intent,
+    tk_t_src,
+    tk_pos_src,
+    tk_vel_src,
+    tk_prio_src,
+    tk_intent_src,
     fresh,
 ):
     """Merge each row's new observations into its K track slots, in place.
 
-    Old tracks survive if the tracked aircraft is ``alive`` and was observed within the row's
-    ``timeout``; an observation refreshes the track of the same aircraft or opens a new one
-    (``fresh[o] = True``). When more than K remain, the K nearest (dead-reckoned) are kept.
-    Slots end up ordered by the tracked aircraft's entity index; empty slots have ``other = -1``.
+    A track keeps, per source ``b`` (bit ``1 << b`` of the source flags: 0 visual,
+    1 cooperative), when that source last observed the aircraft (``tk_t_src``, -inf: not
+    alive) and what it said (``tk_pos_src``, ``tk_vel_src``, ``tk_prio_src``,
+    ``tk_intent_src``). A source is lost once it has not observed the aircraft for the row's
+    ``timeout[r, b]``; a track survives while its aircraft is ``alive`` and one source is left.
+    An observation refreshes the sources it carries (``obs_src`` bits) on the track of the same
+    aircraft, or opens a new track (``fresh[o] = True``).
+
+    The fused columns describe the sources still alive: ``tk_src`` their bits; ``tk_pos``,
+    ``tk_vel``, ``tk_t``, ``tk_prio`` those of the freshest (the cooperative one on a tie);
+    ``tk_intent`` the cooperative source's intent while it is alive, else 0; ``tk_coop`` the
+    latest observation's. When more than K tracks remain, the K nearest (dead-reckoned) are
+    kept. Slots end up ordered by the tracked aircraft's entity index; empty slots have
+    ``other = -1``.
     """
     n, k_max = tk_other.shape
+    ns = N_SOURCES
     cap = k_max + (ptr[1:] - ptr[:-1]).max() if n else k_max
     c_eid = np.empty(cap, np.int64)
-    c_pos = np.empty((cap, 3))
-    c_vel = np.empty((cap, 3))
-    c_t = np.empty(cap)
-    c_src = np.empty(cap, np.int8)
+    c_ts = np.empty((cap, ns))
+    c_ps = np.empty((cap, ns, 3))
+    c_vs = np.empty((cap, ns, 3))
+    c_prs = np.empty((cap, ns), np.int8)
+    c_is = np.empty((cap, ns), np.int16)
     c_coop = np.empty(cap, np.bool_)
-    c_prio = np.empty(cap, np.int8)
-    c_int = np.empty(cap, np.int16)
+    c_best = np.empty(cap, np.int64)
     c_d = np.empty(cap)
     for r in range(n):
         m = 0
         for s in range(k_max):
-            if tk_other[r, s] >= 0 and alive[r, s] and t - tk_t[r, s] <= timeout[r]:
-                c_eid[m] = tk_other[r, s]
+            if tk_other[r, s] < 0 or not alive[r, s]:
+                continue
+            any_alive = False
+            for b in range(ns):
+                c_ts[m, b] = tk_t_src[r, s, b]
+                if t - c_ts[m, b] > timeout[r, b]:
+                    c_ts[m, b] = -np.inf  # this source is lost (also: never observed)
+                else:
+                    any_alive = True
                 for x in range(3):
-                    c_pos[m, x] = tk_pos[r, s, x]
-                    c_vel[m, x] = tk_vel[r, s, x]
-                c_t[m], c_src[m], c_coop[m] = tk_t[r, s], tk_src[r, s], tk_coop[r, s]
-                c_prio[m], c_int[m] = tk_prio[r, s], tk_intent[r, s]
+                    c_ps[m, b, x] = tk_pos_src[r, s, b, x]
+                    c_vs[m, b, x] = tk_vel_src[r, s, b, x]
+                c_prs[m, b], c_is[m, b] = tk_prio_src[r, s, b], tk_intent_src[r, s, b]
+            if any_alive:
+                c_eid[m], c_coop[m] = tk_other[r, s], tk_coop[r, s]
                 m += 1
         n_old = m
         for o in range(ptr[r], ptr[r + 1]):
@@ -179,18 +207,34 @@ def merge_tracks(
             if q < 0:
                 q = m
                 m += 1
-            c_eid[q] = obs_eid[o]
-            for x in range(3):
-                c_pos[q, x] = obs_pos[o, x]
-                c_vel[q, x] = obs_vel[o, x]
-            c_t[q], c_src[q], c_coop[q] = t, obs_src[o], obs_coop[o]
-            c_prio[q], c_int[q] = obs_prio[o], obs_intent[o]
+                for b in range(ns):
+                    c_ts[q, b] = -np.inf
+                    for x in range(3):
+                        c_ps[q, b, x] = 0.0
+                        c_vs[q, b, x] = 0.0
+                    c_prs[q, b], c_is[q, b] = 0, 0
+            c_eid[q], c_coop[q] = obs_eid[o], obs_coop[o]
+            for b in range(ns):
+                if obs_src[o] & (1 << b):
+                    c_ts[q, b] = t
+                    for x in range(3):
+                        c_ps[q, b, x] = obs_pos[o, x]
+                        c_vs[q, b, x] = obs_vel[o, x]
+                    c_prs[q, b] = obs_prio[o]
+                    c_is[q, b] = obs_intent[o] if b == 1 else 0  # only the link carries intent
+        for c in range(m):  # the freshest source alive; the later index (cooperative) on a tie
+            best = 0
+            for b in range(1, ns):
+                if c_ts[c, b] >= c_ts[c, best]:
+                    best = b
+            c_best[c] = best
         if m > k_max:  # keep the nearest, dead-reckoned to now
             for c in range(m):
-                age = t - c_t[c]
+                bb = c_best[c]
+                age = t - c_ts[c, bb]
                 s2 = 0.0
                 for x in range(3):
-                    e = c_pos[c, x] + c_vel[c, x] * age - own_pos[r, x]
+                    e = c_ps[c, bb, x] + c_vs[c, bb, x] * age - own_pos[r, x]
                     s2 += e * e
                 c_d[c] = s2
             keep = np.argsort(c_d[:m], kind="mergesort")[:k_max]
@@ -203,12 +247,23 @@ def merge_tracks(
         for s in range(k_max):
             if s < order.size:
                 c = order[s]
+                bb = c_best[c]
                 tk_other[r, s] = c_eid[c]
+                src = 0
+                for b in range(ns):
+                    tk_t_src[r, s, b] = c_ts[c, b]
+                    for x in range(3):
+                        tk_pos_src[r, s, b, x] = c_ps[c, b, x]
+                        tk_vel_src[r, s, b, x] = c_vs[c, b, x]
+                    tk_prio_src[r, s, b], tk_intent_src[r, s, b] = c_prs[c, b], c_is[c, b]
+                    if c_ts[c, b] > -np.inf:
+                        src |= 1 << b
                 for x in range(3):
-                    tk_pos[r, s, x] = c_pos[c, x]
-                    tk_vel[r, s, x] = c_vel[c, x]
-                tk_t[r, s], tk_src[r, s], tk_coop[r, s] = c_t[c], c_src[c], c_coop[c]
-                tk_prio[r, s], tk_intent[r, s] = c_prio[c], c_int[c]
+                    tk_pos[r, s, x] = c_ps[c, bb, x]
+                    tk_vel[r, s, x] = c_vs[c, bb, x]
+                tk_t[r, s], tk_src[r, s], tk_coop[r, s] = c_ts[c, bb], src, c_coop[c]
+                tk_prio[r, s] = c_prs[c, bb]
+                tk_intent[r, s] = c_is[c, 1] if src & 2 else 0
             else:
                 tk_other[r, s] = -1
 
@@ -383,7 +438,7 @@ def warm_up() -> None:
         np.zeros(oth.size, np.int8),
         np.zeros(oth.size, np.int16),
         pos,
-        one2,
+        np.ones((2, N_SOURCES)),
         np.ones((2, k), np.bool_),
         np.full((2, k), -1, np.int64),
         np.zeros((2, k, 3)),
@@ -393,5 +448,10 @@ def warm_up() -> None:
         np.zeros((2, k), np.bool_),
         np.zeros((2, k), np.int8),
         np.zeros((2, k), np.int16),
+        np.full((2, k, N_SOURCES), -np.inf),
+        np.zeros((2, k, N_SOURCES, 3)),
+        np.zeros((2, k, N_SOURCES, 3)),
+        np.zeros((2, k, N_SOURCES), np.int8),
+        np.zeros((2, k, N_SOURCES), np.int16),
         np.zeros(oth.size, np.bool_),
     )

@@ -42,7 +42,7 @@ class TypeTable:
     coop_range: np.ndarray
     coop_dropout: np.ndarray
     coop_period: np.ndarray  # transponder broadcast period [s]
-    track_timeout: np.ndarray
+    track_timeout: np.ndarray  # (types, 2) per source: visual, cooperative [s]
     envelope: dict[str, np.ndarray]  # envelope column -> (types,) values
 
 

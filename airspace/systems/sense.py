@@ -12,8 +12,13 @@ direction (owner sees other) what each sensor delivers:
   the owner a receiver, within range, and the observation survives a random dropout. Not
   blocked by buildings; carries the other's broadcast intent.
 
-Observations refresh tracks; tracks are dead-reckoned between observations and dropped after the
-owner type's ``track_timeout_s``. Each agent keeps up to ``TRACK_K`` tracks in fixed slots
+Observations refresh tracks; a track keeps, per source, when that source last observed the aircraft
+and what it said (position, velocity, priority, intent), and loses the source after that
+source's ``track_timeout_s`` (the owner type's visual or cooperative one, by default its
+``sensors.track_timeout_s``). So a transponder heard at 1 Hz and a visual sighting at every
+0.5 s sensing step make one track that stays cooperative, with its intent, between messages.
+The track's source bits are the sources still alive; its state is the freshest of them,
+dead-reckoned between observations; it is dropped when no source is left. Each agent keeps up to ``TRACK_K`` tracks in fixed slots
 (``components.Trk``), so tracks are compacted with the rest of the fleet table: the candidates
 are the K nearest in range, and of those the ones some sensor observes are tracked (a nearer
 aircraft that no sensor observes still takes a candidate place: a capacity limit, documented).
@@ -117,7 +122,7 @@ def sense_tracks(world) -> None:
         a.priority[other],
         np.where(coop_obs, a.intent[other], 0).astype(np.int16),
         k.pos,
-        ty.track_timeout[act],
+        np.ascontiguousarray(ty.track_timeout[act]),
         alive,
         tk.other,
         tk.pos,
@@ -127,6 +132,11 @@ def sense_tracks(world) -> None:
         tk.coop,
         tk.prio,
         tk.intent,
+        tk.t_src,
+        tk.pos_src,
+        tk.vel_src,
+        tk.prio_src,
+        tk.intent_src,
         fresh,
     )
     if fresh.any():

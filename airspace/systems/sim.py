@@ -92,7 +92,16 @@ def build_types(scn: Scenario) -> TypeTable:
         coop_range=arr([t.sensors.cooperative.range_m for t in ts], float),
         coop_dropout=arr([t.sensors.cooperative.dropout_p for t in ts], float),
         coop_period=arr([t.sensors.cooperative.update_every_s for t in ts], float),
-        track_timeout=arr([t.sensors.track_timeout_s for t in ts], float),
+        track_timeout=arr(
+            [
+                [
+                    t.sensors.visual.track_timeout_s or t.sensors.track_timeout_s,
+                    t.sensors.cooperative.track_timeout_s or t.sensors.track_timeout_s,
+                ]
+                for t in ts
+            ],
+            float,
+        ).reshape(len(ts), 2),
         envelope={
             "accel_max": arr([t.accel_max_mps2 for t in ts], float),
             "accel_box": arr([t.accel_limit == "box" for t in ts], bool),

@@ -59,24 +59,41 @@ def test_track_conflicts_equal_the_public_pair_test():
     assert not out[0][other < 0].any()
 
 
-def _merge(t, obs_eid, obs_pos, k=3, old=None, timeout=5.0):
-    """Merge one owner's observations; returns the slots and the fresh flags."""
-    n = 1
-    tk = old or {
+COLS = ("other", "pos", "vel", "t", "src", "coop", "prio", "intent", "t_src", "pos_src",
+        "vel_src", "prio_src", "intent_src")  # fmt: skip
+
+
+def _slots(n, k):
+    """Empty track slots of ``n`` owners, ``k`` each, as the fleet table initialises them."""
+    return {
         "other": np.full((n, k), -1, np.int64), "pos": np.zeros((n, k, 3)),
         "vel": np.zeros((n, k, 3)), "t": np.zeros((n, k)), "src": np.zeros((n, k), np.int8),
         "coop": np.zeros((n, k), bool), "prio": np.zeros((n, k), np.int8),
-        "intent": np.zeros((n, k), np.int16),
+        "intent": np.zeros((n, k), np.int16), "t_src": np.full((n, k, 2), -np.inf),
+        "pos_src": np.zeros((n, k, 2, 3)), "vel_src": np.zeros((n, k, 2, 3)),
+        "prio_src": np.zeros((n, k, 2), np.int8), "intent_src": np.zeros((n, k, 2), np.int16),
     }  # fmt: skip
-    m = len(obs_eid)
-    ptr = np.array([0, m])
+
+
+def _merge_rows(t, tk, ptr, eid, pos, vel, src, prio, intent, own, timeout, alive):
+    """Call the kernel on prepared arrays (in place on ``tk``); returns the fresh flags."""
+    m = eid.size
     fresh = np.zeros(m, bool)
-    alive = np.ones((n, k), bool)
-    sensing.merge_tracks(t, ptr, np.asarray(obs_eid, np.int64), np.asarray(obs_pos, float),
-                         np.zeros((m, 3)), np.ones(m, np.int8), np.ones(m, bool),
-                         np.zeros(m, np.int8), np.zeros(m, np.int16), np.zeros((n, 3)),
-                         np.full(n, timeout), alive, tk["other"], tk["pos"], tk["vel"], tk["t"],
-                         tk["src"], tk["coop"], tk["prio"], tk["intent"], fresh)  # fmt: skip
+    sensing.merge_tracks(t, ptr, eid, pos, vel, src, np.ones(m, bool), prio, intent, own,
+                         timeout, alive, *(tk[c] for c in COLS), fresh)  # fmt: skip
+    return fresh
+
+
+def _merge(t, obs_eid, obs_pos, k=3, old=None, timeout=5.0, src=1, intent=0):
+    """Merge one owner's observations; returns the slots and the fresh flags."""
+    tk = old or _slots(1, k)
+    m = len(obs_eid)
+    fresh = _merge_rows(t, tk, np.array([0, m]), np.asarray(obs_eid, np.int64),
+                        np.asarray(obs_pos, float).reshape(m, 3), np.zeros((m, 3)),
+                        np.full(m, src, np.int8), np.zeros(m, np.int8),
+                        np.full(m, intent, np.int16), np.zeros((1, 3)),
+                        np.broadcast_to(np.asarray(timeout, float), (1, 2)).copy(),
+                        np.ones((1, k), bool))  # fmt: skip
     return tk, fresh
 
 
@@ -92,6 +109,142 @@ def test_merge_refreshes_keeps_nearest_and_expires():
     assert tk["t"][0].tolist() == [0.0, 1.0, 1.0]
     tk, _ = _merge(5.5, [], np.zeros((0, 3)), old=tk)  # 3 was last seen at t = 0: expired
     assert tk["other"][0].tolist() == [5, 7, -1]
+
+
+def test_a_visual_sighting_keeps_what_the_transponder_said():
+    # 2 Hz sensing, a transponder heard at 1 Hz, seen visually at every step: the track stays
+    # cooperative with its intent between messages, and its state is the freshest sighting.
+    tk, _ = _merge(0.0, [4], [[100, 0, 0]], src=3, intent=0x5401)
+    for i in range(1, 9):
+        t = 0.5 * i
+        coop = i % 2 == 0
+        tk, _ = _merge(t, [4], [[100 + t, 0, 0]], old=tk, src=3 if coop else 1,
+                       intent=0x5401 if coop else 0)  # fmt: skip
+        assert tk["src"][0, 0] == 3
+        assert tk["intent"][0, 0] == 0x5401
+        assert tk["t"][0, 0] == t
+        np.testing.assert_allclose(tk["pos"][0, 0], [100 + t, 0, 0])
+    # The transponder falls silent at t = 4: the cooperative source (timeout 2 s) lasts until
+    # t = 6 while the visual one keeps the track; then the track is visual only, without intent.
+    timeout = [10.0, 2.0]
+    for t in (4.5, 5.0, 5.5, 6.0):
+        tk, _ = _merge(t, [4], [[100 + t, 0, 0]], old=tk, timeout=timeout)
+        assert (tk["src"][0, 0], tk["intent"][0, 0]) == (3, 0x5401)
+    tk, _ = _merge(6.5, [4], [[106.5, 0, 0]], old=tk, timeout=timeout)
+    assert (tk["src"][0, 0], tk["intent"][0, 0]) == (1, 0)
+    assert tk["t_src"][0, 0].tolist() == [6.5, -np.inf]
+    # Now seen only by the transponder: the visual source goes after its own timeout (10 s).
+    tk, _ = _merge(7.0, [4], [[107.0, 0, 0]], old=tk, timeout=timeout, src=2, intent=0x5402)
+    assert (tk["src"][0, 0], tk["intent"][0, 0], tk["t"][0, 0]) == (3, 0x5402, 7.0)
+    tk, _ = _merge(16.5, [4], [[116.5, 0, 0]], old=tk, timeout=timeout, src=2, intent=0x5402)
+    assert (tk["src"][0, 0], tk["t_src"][0, 0, 0]) == (3, 6.5)
+    tk, _ = _merge(16.6, [], np.zeros((0, 3)), old=tk, timeout=timeout)
+    assert tk["src"][0, 0] == 2  # visual lost after 10.1 s
+    tk, _ = _merge(18.5, [], np.zeros((0, 3)), old=tk, timeout=timeout)
+    assert tk["other"][0, 0] == 4  # 2 s after the last message: not yet
+    np.testing.assert_allclose(tk["pos"][0, 0], [116.5, 0, 0])  # the freshest alive source's
+    tk, _ = _merge(18.6, [], np.zeros((0, 3)), old=tk, timeout=timeout)
+    assert tk["other"][0, 0] == -1  # no source left
+
+
+def _merge_reference(steps, n, k, timeout):
+    """Track merging straight from its definition, with dicts, for :func:`test_merge_oracle`.
+
+    ``steps`` is a list of ``(t, dead, obs)`` with ``obs`` a list of
+    ``(owner, eid, pos, vel, src, prio, intent)``. Returns the final slots as :func:`_slots`.
+    """
+    tracks = [{} for _ in range(n)]  # eid -> per-source dict
+    for t, dead, obs in steps:
+        for r in range(n):
+            cand = {}
+            for e, tr in tracks[r].items():  # slot order = entity-index order
+                if e in dead:
+                    continue
+                srcs = {b: v for b, v in tr["s"].items() if t - v["t"] <= timeout[r, b]}
+                if srcs:
+                    cand[e] = {"s": srcs, "coop": tr["coop"]}
+            for owner, e, pos, vel, src, prio, intent in obs:
+                if owner != r:
+                    continue
+                tr = cand.setdefault(e, {"s": {}})
+                tr["coop"] = True
+                for b in (0, 1):
+                    if src >> b & 1:
+                        tr["s"][b] = {"t": t, "pos": pos, "vel": vel, "prio": prio,
+                                      "intent": intent if b == 1 else 0}  # fmt: skip
+            if len(cand) > k:
+                def dist(item, r=r, t=t):
+                    best = item[1]["s"][max(item[1]["s"], key=lambda b: (item[1]["s"][b]["t"], b))]
+                    return float(np.sum((best["pos"] + best["vel"] * (t - best["t"]) - own[r]) ** 2))
+
+                cand = dict(sorted(cand.items(), key=dist)[:k])
+            tracks[r] = dict(sorted(cand.items(), key=lambda it: it[0] & 0xFFFFFFFF))
+    out = _slots(n, k)
+    for r in range(n):
+        for s, (e, tr) in enumerate(tracks[r].items()):
+            b = max(tr["s"], key=lambda b: (tr["s"][b]["t"], b))
+            best = tr["s"][b]
+            out["other"][r, s] = e
+            out["pos"][r, s], out["vel"][r, s], out["t"][r, s] = best["pos"], best["vel"], best["t"]
+            out["prio"][r, s] = best["prio"]
+            out["src"][r, s] = sum(1 << b for b in tr["s"])
+            out["coop"][r, s] = tr["coop"]
+            out["intent"][r, s] = tr["s"][1]["intent"] if 1 in tr["s"] else 0
+            for b, v in tr["s"].items():
+                out["t_src"][r, s, b] = v["t"]
+                out["pos_src"][r, s, b], out["vel_src"][r, s, b] = v["pos"], v["vel"]
+                out["prio_src"][r, s, b], out["intent_src"][r, s, b] = v["prio"], v["intent"]
+    return out
+
+
+own = None  # owner positions of the oracle test (set per example)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(1, 5), k=st.integers(1, 6),
+       steps=st.integers(1, 12))  # fmt: skip
+def test_merge_oracle(seed, n, k, steps):
+    """Several sensing steps of random observations: the kernel equals the dict reference."""
+    global own
+    rng = np.random.default_rng(seed)
+    own = rng.uniform(-500, 500, (n, 3))
+    timeout = rng.choice([0.4, 1.0, 2.5, 5.0], (n, 2))
+    eids = rng.choice(50, 12, replace=False) + (rng.integers(0, 3, 12) << 32)  # generations
+    tk = _slots(n, k)
+    script = []
+    for i in range(steps):
+        t = 0.5 * i
+        dead = set(eids[rng.random(eids.size) < 0.05].tolist())
+        obs = []
+        for r in range(n):
+            for e in rng.choice(eids, rng.integers(0, 7), replace=False):
+                if e in dead:
+                    continue
+                obs.append((r, int(e), rng.uniform(-2000, 2000, 3), rng.normal(0, 30, 3),
+                            int(rng.integers(1, 4)), int(rng.integers(0, 3)),
+                            int(rng.integers(0, 0x7FFF))))  # fmt: skip
+        script.append((t, dead, obs))
+        ptr = np.zeros(n + 1, np.int64)
+        np.cumsum(np.bincount([o[0] for o in obs], minlength=n), out=ptr[1:])
+        m = len(obs)
+        col = [np.array([o[c] for o in obs]) for c in range(1, 7)]
+        alive = ~np.isin(tk["other"], list(dead)) if dead else np.ones((n, k), bool)
+        _merge_rows(t, tk, ptr, col[0].astype(np.int64).reshape(m),
+                    col[1].astype(float).reshape(m, 3), col[2].astype(float).reshape(m, 3),
+                    col[3].astype(np.int8).reshape(m), col[4].astype(np.int8).reshape(m),
+                    col[5].astype(np.int16).reshape(m), own, timeout, alive)  # fmt: skip
+    ref = _merge_reference(script, n, k, timeout)
+    for c in COLS:
+        valid = ref["other"] >= 0
+        if c == "other":
+            np.testing.assert_array_equal(tk[c], ref[c])
+        elif c.endswith("_src"):
+            live = valid[..., None] & (ref["t_src"] > -np.inf)
+            np.testing.assert_array_equal(tk[c][live], ref[c][live], err_msg=c)
+            if c == "t_src":
+                np.testing.assert_array_equal(tk[c][valid], ref[c][valid])
+        else:
+            np.testing.assert_array_equal(tk[c][valid], ref[c][valid], err_msg=c)
 
 
 WALL = """\
