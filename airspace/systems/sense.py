@@ -12,16 +12,17 @@ direction (owner sees other) what each sensor delivers:
   the owner a receiver, within range, and the observation survives a random dropout. Not
   blocked by buildings; carries the other's broadcast intent.
 
-Observations refresh tracks; a track keeps, per source, when that source last observed the aircraft
-and what it said (position, velocity, priority, intent), and loses the source after that
-source's ``track_timeout_s`` (the owner type's visual or cooperative one, by default its
+Observations refresh tracks; a track keeps, per source, when that source last observed the
+aircraft and what it said (position, velocity, priority, intent), and loses the source after
+that source's ``track_timeout_s`` (the owner type's visual or cooperative one, by default its
 ``sensors.track_timeout_s``). So a transponder heard at 1 Hz and a visual sighting at every
 0.5 s sensing step make one track that stays cooperative, with its intent, between messages.
 The track's source bits are the sources still alive; its state is the freshest of them,
-dead-reckoned between observations; it is dropped when no source is left. Each agent keeps up to ``TRACK_K`` tracks in fixed slots
-(``components.Trk``), so tracks are compacted with the rest of the fleet table: the candidates
-are the K nearest in range, and of those the ones some sensor observes are tracked (a nearer
-aircraft that no sensor observes still takes a candidate place: a capacity limit, documented).
+dead-reckoned between observations; it is dropped when no source is left. Each agent keeps up
+to ``TRACK_K`` tracks in fixed slots (``components.Trk``), so tracks are compacted with the
+rest of the fleet table: the candidates are the K nearest in range, and of those the ones some
+sensor observes are tracked (a nearer aircraft that no sensor observes still takes a candidate
+place: a capacity limit, documented).
 Guidance plugins see tracks only; the safety monitors (``systems.safety``) use the truth.
 """
 

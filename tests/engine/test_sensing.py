@@ -147,7 +147,12 @@ def test_a_visual_sighting_keeps_what_the_transponder_said():
     assert tk["other"][0, 0] == -1  # no source left
 
 
-def _merge_reference(steps, n, k, timeout):
+def _freshest(srcs):
+    """The source of ``srcs`` (source index -> observation) seen last; cooperative on a tie."""
+    return srcs[max(srcs, key=lambda b: (srcs[b]["t"], b))]
+
+
+def _merge_reference(steps, n, k, timeout, own):
     """Track merging straight from its definition, with dicts, for :func:`test_merge_oracle`.
 
     ``steps`` is a list of ``(t, dead, obs)`` with ``obs`` a list of
@@ -172,18 +177,17 @@ def _merge_reference(steps, n, k, timeout):
                     if src >> b & 1:
                         tr["s"][b] = {"t": t, "pos": pos, "vel": vel, "prio": prio,
                                       "intent": intent if b == 1 else 0}  # fmt: skip
-            if len(cand) > k:
-                def dist(item, r=r, t=t):
-                    best = item[1]["s"][max(item[1]["s"], key=lambda b: (item[1]["s"][b]["t"], b))]
-                    return float(np.sum((best["pos"] + best["vel"] * (t - best["t"]) - own[r]) ** 2))
-
-                cand = dict(sorted(cand.items(), key=dist)[:k])
+            if len(cand) > k:  # the k nearest, dead-reckoned from their freshest source
+                d = {}
+                for e, tr in cand.items():
+                    best = _freshest(tr["s"])
+                    d[e] = np.sum((best["pos"] + best["vel"] * (t - best["t"]) - own[r]) ** 2)
+                cand = dict(sorted(cand.items(), key=lambda it: d[it[0]])[:k])
             tracks[r] = dict(sorted(cand.items(), key=lambda it: it[0] & 0xFFFFFFFF))
     out = _slots(n, k)
     for r in range(n):
         for s, (e, tr) in enumerate(tracks[r].items()):
-            b = max(tr["s"], key=lambda b: (tr["s"][b]["t"], b))
-            best = tr["s"][b]
+            best = _freshest(tr["s"])
             out["other"][r, s] = e
             out["pos"][r, s], out["vel"][r, s], out["t"][r, s] = best["pos"], best["vel"], best["t"]
             out["prio"][r, s] = best["prio"]
@@ -197,15 +201,11 @@ def _merge_reference(steps, n, k, timeout):
     return out
 
 
-own = None  # owner positions of the oracle test (set per example)
-
-
 @settings(max_examples=30, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1), n=st.integers(1, 5), k=st.integers(1, 6),
        steps=st.integers(1, 12))  # fmt: skip
 def test_merge_oracle(seed, n, k, steps):
     """Several sensing steps of random observations: the kernel equals the dict reference."""
-    global own
     rng = np.random.default_rng(seed)
     own = rng.uniform(-500, 500, (n, 3))
     timeout = rng.choice([0.4, 1.0, 2.5, 5.0], (n, 2))
@@ -233,7 +233,7 @@ def test_merge_oracle(seed, n, k, steps):
                     col[1].astype(float).reshape(m, 3), col[2].astype(float).reshape(m, 3),
                     col[3].astype(np.int8).reshape(m), col[4].astype(np.int8).reshape(m),
                     col[5].astype(np.int16).reshape(m), own, timeout, alive)  # fmt: skip
-    ref = _merge_reference(script, n, k, timeout)
+    ref = _merge_reference(script, n, k, timeout, own)
     for c in COLS:
         valid = ref["other"] >= 0
         if c == "other":

@@ -23,6 +23,14 @@ RA_DMOD_SL3 = 0.20 * NM
 DT = 0.5
 
 
+STANDARD = {"sensitivity": "standard"}  # these encounters check the TCAS II levels
+
+
+def _sim(params=None, **kw):
+    """simulate() with the standard TCAS II sensitivity levels (plus ``params``)."""
+    return simulate(Tcas, {**STANDARD, **(params or {})}, **kw)
+
+
 def _pair(z0=300.0, z1=300.0, v0=(40.0, 0.0, 0.0), v1=(-40.0, 0.0, 0.0), x1=3000.0, y1=0.0):
     pos = np.array([[0.0, 0.0, z0], [x1, y1, z1]])
     return pos, np.array([v0, v1], dtype=float)
@@ -62,7 +70,7 @@ def test_conformance_variants(params):
 @pytest.mark.parametrize("weaken", [True, False])
 def test_head_on_fires_at_ra_tau_with_complementary_senses_and_reaches_alim(weaken):
     pos, vel = _pair()
-    traj = simulate(Tcas, {"weaken": weaken}, pos=pos, vel=vel, duration_s=80.0, dt_s=DT)
+    traj = _sim({"weaken": weaken}, pos=pos, vel=vel, duration_s=80.0, dt_s=DT)
     k0, k1 = _first_ra(traj, 0), _first_ra(traj, 1)
     assert k0 is not None
     assert k0 == k1
@@ -83,7 +91,7 @@ def test_head_on_fires_at_ra_tau_with_complementary_senses_and_reaches_alim(weak
 
 def test_pilot_response_delay_and_acceleration():
     pos, vel = _pair()
-    traj = simulate(Tcas, pos=pos, vel=vel, duration_s=60.0, dt_s=DT)
+    traj = _sim(pos=pos, vel=vel, duration_s=60.0, dt_s=DT)
     k0 = _first_ra(traj, 0)
     delay = round(5.0 / DT)
     assert np.allclose(traj.vel[: k0 + delay + 1, :, 2], 0.0)  # nothing happens for 5 s
@@ -99,7 +107,7 @@ def test_pilot_response_delay_and_acceleration():
 def test_crossing_picks_non_crossing_senses():
     pos = np.array([[-1600.0, 0.0, 300.0], [0.0, -1600.0, 330.0]])
     vel = np.array([[40.0, 0.0, 0.0], [0.0, 40.0, 0.0]])
-    traj = simulate(Tcas, pos=pos, vel=vel, duration_s=70.0, dt_s=DT)
+    traj = _sim(pos=pos, vel=vel, duration_s=70.0, dt_s=DT)
     k0 = _first_ra(traj, 0)
     assert k0 is not None
     assert traj.state["ra_sense"][k0 + 1].tolist() == [-1, 1]  # lower descends, upper climbs
@@ -109,7 +117,7 @@ def test_crossing_picks_non_crossing_senses():
 
 def test_overtaking():
     pos, vel = _pair(z0=290.0, z1=300.0, v0=(60.0, 0.0, 0.0), v1=(25.0, 0.0, 0.0), x1=1500.0)
-    traj = simulate(Tcas, pos=pos, vel=vel, duration_s=90.0, dt_s=DT)
+    traj = _sim(pos=pos, vel=vel, duration_s=90.0, dt_s=DT)
     k0 = _first_ra(traj, 0)
     assert k0 is not None
     assert _first_ra(traj, 1) is not None
@@ -123,7 +131,7 @@ def test_vertical_chase_levels_off_the_climbing_intruder():
     pos = np.array([[0.0, 0.0, 450.0], [0.0, 100.0, 250.0]])
     vel = np.array([[40.0, 0.0, 0.0], [40.0, 0.0, 5.0]])
     target = np.array([[1e5, 0.0, 450.0], [1e5, 100.0, 700.0]])  # the intruder wants to climb
-    traj = simulate(Tcas, pos=pos, vel=vel, duration_s=60.0, dt_s=DT, target=target,
+    traj = _sim(pos=pos, vel=vel, duration_s=60.0, dt_s=DT, target=target,
                     envelope={"climb_max": 5.0})  # fmt: skip
     k0 = _first_ra(traj, 1)
     assert k0 is not None
@@ -143,7 +151,7 @@ def test_reversal_against_a_manoeuvring_unequipped_intruder():
         a[1, 2] = 0.35 * G0 if t >= 24.0 and vel[1, 2] < 10.0 else 0.0
         return a
 
-    traj = simulate(Tcas, pos=pos, vel=vel, duration_s=60.0, dt_s=DT,
+    traj = _sim(pos=pos, vel=vel, duration_s=60.0, dt_s=DT,
                     steered=np.array([True, False]), unsteered_acc=intruder)  # fmt: skip
     modes = traj.mode[:, 0]
     assert (traj.intent[:, 1] == 0).all()  # the unequipped intruder says nothing
@@ -158,14 +166,14 @@ def test_reversal_against_a_manoeuvring_unequipped_intruder():
 
 def test_ta_only_below_1000ft_without_the_deviation():
     pos, vel = _pair(z0=200.0, z1=200.0)
-    traj = simulate(Tcas, {"ra_below_1000ft_agl": False}, pos=pos, vel=vel, duration_s=50.0,
+    traj = _sim({"ra_below_1000ft_agl": False}, pos=pos, vel=vel, duration_s=50.0,
                     dt_s=DT)  # fmt: skip
     assert (traj.mode == MODES["ta"]).any()
     assert not np.isin(traj.mode, RA_MODES).any()
     assert np.allclose(traj.pos[:, :, 2], 200.0)
     # Above 1000 ft AGL the same encounter does get RAs.
     pos, vel = _pair(z0=400.0, z1=400.0)
-    traj = simulate(Tcas, {"ra_below_1000ft_agl": False}, pos=pos, vel=vel, duration_s=50.0,
+    traj = _sim({"ra_below_1000ft_agl": False}, pos=pos, vel=vel, duration_s=50.0,
                     dt_s=DT)  # fmt: skip
     assert np.isin(traj.mode, RA_MODES).any()
 
@@ -174,7 +182,7 @@ def test_never_descends_into_rooftops():
     # Co-altitude head-on at 150 m; the slave (eid 2) has rooftops 110 m high below it.
     pos, vel = _pair(z0=150.0, z1=150.0)
     floor = np.array([0.0, 110.0])
-    traj = simulate(Tcas, pos=pos, vel=vel, duration_s=60.0, dt_s=DT, floor_m=floor)
+    traj = _sim(pos=pos, vel=vel, duration_s=60.0, dt_s=DT, floor_m=floor)
     k0 = _first_ra(traj, 1)
     assert traj.state["ra_sense"][k0].tolist() == [1, -1]
     assert traj.mode[k0, 1] == MODES["ra_level_off"]  # downward sense, but no descent
@@ -187,7 +195,7 @@ def test_floor_limited_master_climbs_and_the_slave_follows():
     # The master (eid 1) is below and would descend, but cannot: it climbs, the slave descends.
     pos, vel = _pair(z0=150.0, z1=165.0)
     floor = np.array([100.0, 0.0])
-    traj = simulate(Tcas, pos=pos, vel=vel, duration_s=60.0, dt_s=DT, floor_m=floor)
+    traj = _sim(pos=pos, vel=vel, duration_s=60.0, dt_s=DT, floor_m=floor)
     sense = traj.state["ra_sense"]
     k0 = _first_ra(traj, 0)
     assert (sense[k0 + 2 :, 0] >= 0).all()
@@ -203,7 +211,7 @@ def test_floor_limited_master_climbs_and_the_slave_follows():
 ])  # fmt: skip
 def test_priority_flight_is_the_coordination_master(priority, priority_first, climber):
     pos, vel = _pair()
-    traj = simulate(Tcas, {"priority_first": priority_first}, pos=pos, vel=vel, duration_s=40.0,
+    traj = _sim({"priority_first": priority_first}, pos=pos, vel=vel, duration_s=40.0,
                     dt_s=DT, priority=np.array(priority))  # fmt: skip
     k0 = _first_ra(traj, 0)
     assert traj.state["ra_sense"][k0 + 1, climber] == 1
@@ -212,7 +220,7 @@ def test_priority_flight_is_the_coordination_master(priority, priority_first, cl
 
 def test_uses_cooperative_tracks_only():
     pos, vel = _pair()
-    traj = simulate(Tcas, pos=pos, vel=vel, duration_s=50.0, dt_s=DT,
+    traj = _sim(pos=pos, vel=vel, duration_s=50.0, dt_s=DT,
                     cooperative=np.array([True, False]))  # fmt: skip
     # Row 0 sees the intruder only visually: no advisory. Row 1's transponder is off: standby.
     assert (traj.mode == MODES["course"]).all()
@@ -249,7 +257,7 @@ def test_coordination_never_same_sense_in_random_encounters():
             floor.append(rng.choice([0.0, rng.uniform(0.0, center[2] - 170.0)]))
             prio.append(int(rng.random() < 0.2))
     eid = rng.permutation(2 * n_pairs) + 1
-    traj = simulate(Tcas, pos=np.array(pos), vel=np.array(vel), duration_s=90.0, dt_s=DT,
+    traj = _sim(pos=np.array(pos), vel=np.array(vel), duration_s=90.0, dt_s=DT,
                     eid=eid, floor_m=np.array(floor), priority=np.array(prio))  # fmt: skip
     sense = traj.state["ra_sense"].reshape(-1, n_pairs, 2)
     both = (sense[..., 0] != 0) & (sense[..., 1] != 0)
@@ -282,7 +290,7 @@ def test_no_descent_into_the_buildings_ahead_with_a_city():
     pos, vel = _pair(z0=150.0, z1=150.0)
     block = BoxCity([[400.0, -50.0, 1300.0, 50.0, 120.0]])
     for city, hits in ((None, True), (block, False)):
-        traj = simulate(Tcas, pos=pos, vel=vel, duration_s=60.0, dt_s=DT, city=city)
+        traj = _sim(pos=pos, vel=vel, duration_s=60.0, dt_s=DT, city=city)
         roof = block.roof_height(traj.pos[:, 1, :2])
         assert (traj.pos[:, 1, 2] < roof).any() == hits
     assert traj.state["ra_sense"][_first_ra(traj, 1), 1] == -1  # still the coordinated sense

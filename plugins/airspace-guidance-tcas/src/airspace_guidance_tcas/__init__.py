@@ -9,13 +9,14 @@ from airspace_guidance_tcas.plugin import (
     Tcas,
     decode_intent,
 )
-from airspace_guidance_tcas.tables import SL_TABLE, thresholds
+from airspace_guidance_tcas.tables import SL_TABLE, URBAN, thresholds
 
 __all__ = [
     "INTENT_EQUIPPED",
     "INTENT_RA_DOWN",
     "INTENT_RA_UP",
     "SL_TABLE",
+    "URBAN",
     "Tcas",
     "decode_intent",
     "thresholds",

@@ -6,30 +6,44 @@ What it does, per decision, for all agents at once (no loop over agents or track
 interrogates transponders; it cannot see a non-cooperative aircraft). An agent whose own
 transponder is off (``batch.cooperative`` False) is in standby: no advisories, no intent.
 
-**Detection** (TCAS II v7.1 range and vertical tests, as NASA DAIDALUS ``TCAS3D``). The
-sensitivity level (SL) comes from the own altitude ``z`` (the city frame has the ground at
-``z = 0``, so ``z`` stands for the radar altitude). With relative position ``s = p_own - p_int`` and
-velocity ``v``, range ``r = |s_h|``:
+**Detection** (TCAS II v7.1 range and vertical tests, as NASA DAIDALUS ``TCAS3D``). The thresholds
+are those of ``sensitivity``: ``"urban"`` (default) is this plugin's own level for layered urban
+traffic (:data:`airspace_guidance_tcas.tables.URBAN`, justified there and in the README: RA ZTHR
+60 m below the 75 m cruise-layer step, ALIM 40 m, RA tau 15 s, DMOD and HMD 200 m), the same at
+every altitude; ``"standard"`` gives the TCAS II sensitivity levels (SL) from the own altitude
+``z`` (the city frame has the ground at ``z = 0``, so ``z`` stands for the radar altitude). With
+relative position ``s = p_own - p_int`` and velocity ``v``, range ``r = |s_h|``:
 
 * horizontal test: ``r <= DMOD`` or (closing and ``tau_mod <= TAU``), with the modified tau
   ``tau_mod = (DMOD^2 - r^2) / (s_h . v_h)``;
 * vertical test: ``|dz| <= ZTHR`` or ``0 <= tcoa <= TAU`` with ``tcoa = -dz / dvz``;
 * TA = both tests with the TA thresholds; RA = both tests with the RA thresholds, the HMD filter
-  (straight-line horizontal miss distance <= HMD) and an intruder vertical rate below 10 000 ft/min.
+  (straight-line horizontal miss distance <= HMD) and an intruder vertical rate below 10 000 ft/min;
+  not a threat either: an intruder moving apart in range (past CPA), or a slow closure whose
+  horizontal CPA lies beyond the RA tau while the aircraft are already ALIM apart and not
+  converging vertically within tau (a tail chase inside DMOD that is resolved).
 
 **Resolution.** A new RA is chosen against the most urgent threat (smallest time to horizontal
-CPA; multi-threat logic is not modelled). The sense is the non-crossing one if it achieves ALIM at
-CPA, else the one with the larger predicted vertical separation, both modelled with the standard
-response (5 s, 0.25 g, 1500 ft/min) against a straight-line intruder. The strength is the least
+CPA; multi-threat logic is not modelled). Both senses are modelled with the standard response
+(5 s, 0.25 g, 1500 ft/min) against a straight-line intruder. Off co-altitude the non-crossing sense
+is chosen, unless it misses ALIM at CPA and the crossing sense predicts ``crossing_bias_alim`` x
+ALIM more (the non-crossing bias: a crossing RA for a marginal gain is never issued, and an exact
+tie never crosses); at co-altitude the sense with the larger predicted separation, an exact tie
+climbing (the master's choice; an unequipped intruder gets the climb too). The strength is the least
 disruptive that achieves ALIM: "level off" (vertical rate 0; v7.1's replacement of "adjust vertical
 speed"), else climb / descend at 1500 ft/min. While the RA is on, once the response has started,
-the predicted separation is re-checked every decision: an RA that no longer achieves ALIM is
-strengthened (level off -> climb/descend -> increase to 2500 ft/min, 2.5 s and 0.35 g) and, at
-full strength, reversed (``max_reversals``, 1500 ft/min, 2.5 s, 0.35 g) if the opposite sense
-predicts more separation; a corrective RA whose level-off would still keep
+the predicted separation is re-checked every decision, each prediction flying the demand being
+flown (its target rate at its acceleration, also through the pilot delay of a new demand): an
+RA that no longer achieves ALIM is strengthened (level off -> climb/descend -> increase to
+2500 ft/min, 2.5 s and 0.35 g) and, at full strength, reversed (``max_reversals``, 1500 ft/min,
+2.5 s, 0.35 g) only if the current sense misses ALIM, the reversed one ends on the right side
+with at least ``reversal_min_gain_alim`` x ALIM more separation, and CPA is at least
+``reversal_min_time_s`` away; a corrective RA whose level-off would still keep
 ``weaken_alim_factor`` x ALIM is weakened to "level off" (``weaken``; 2.5 s, 0.35 g). The RA
-ends ("clear of conflict") when no track meets the RA test and the threat is diverging
-horizontally and outside DMOD.
+ends ("clear of conflict") as soon as its threat, still tracked, no longer meets the RA test
+above (tau or DMOD, ZTHR or time to co-altitude, HMD; moving apart in range; a resolved slow
+closure) and no other track does. A threat missing from the tracks (or that lost its cooperative
+source) is coasted for ``coast_s``: the RA is flown on unchanged, then cleared.
 
 **Response.** Until the delay of the current demand has passed, the pilot keeps flying the
 previous demand (or course keeping, for the initial RA); then the vertical command is
@@ -67,9 +81,10 @@ The RA modes name the sense and strength being flown (``"ra_level_off"`` for bot
 
 **Deviations for urban helicopters** (TCAS gives only TAs below 1000 ft AGL, where they fly):
 
-* ``ra_below_1000ft_agl`` (default True): below 1000 ft the RA thresholds of SL3 are used (RA tau
-  15 s, DMOD 0.20 NM, ZTHR 600 ft, ALIM 300 ft, HMD 1215 ft), TA thresholds stay SL2's. False gives
-  real TCAS behaviour there: TAs only.
+* the urban sensitivity level (above), the default;
+* with ``sensitivity="standard"``, ``ra_below_1000ft_agl`` (default True): below 1000 ft the RA
+  thresholds of SL3 are used (RA tau 15 s, DMOD 0.20 NM, ZTHR 600 ft, ALIM 300 ft, HMD 1215 ft),
+  TA thresholds stay SL2's. False gives real TCAS behaviour there: TAs only.
 * Rooftop clearance instead of the 1100 ft / 1450 ft AGL descend inhibits. The *roof* is
   ``floor_m`` (highest rooftop within the aircraft's clearance radius, from the engine) and, when
   the plugin has a city (``ctx.city.max_height_along``), the highest rooftop within
@@ -87,7 +102,7 @@ The RA modes name the sense and strength being flown (``"ra_level_off"`` for bot
 
 from __future__ import annotations
 
-from typing import ClassVar
+from typing import ClassVar, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
@@ -109,6 +124,9 @@ __all__ = ["INTENT_EQUIPPED", "INTENT_RA_DOWN", "INTENT_RA_UP", "Tcas", "decode_
 INTENT_EQUIPPED = 0x5400
 INTENT_RA_UP = 0x5401
 INTENT_RA_DOWN = 0x5402
+
+#: Below this horizontal relative speed the pair is in a vertical chase: no horizontal CPA.
+MIN_REL_SPEED_MPS = 0.5
 
 # RA strengths (state column ``ra_strength``).
 NONE, LEVEL_OFF, CORRECTIVE, INCREASE = 0, 1, 2, 3
@@ -137,6 +155,7 @@ class Tcas:
         "ra_strength": col(np.int8, default=0, unit="1"),  # 1 level off, 2 climb/descend, 3 incr.
         "ra_t0_s": col(np.float64, default=np.nan, unit="s"),  # RA start
         "threat_eid": col(np.int64, default=-1, unit="1"),  # eid of the threat (-1: none)
+        "threat_seen_s": col(np.float64, default=np.nan, unit="s"),  # threat last on a track
         "reversals": col(np.int8, default=0, unit="1"),
         "resp_t0_s": col(np.float64, default=np.nan, unit="s"),  # current demand issued at
         "resp_delay_s": col(np.float64, default=0.0, unit="s"),  # its pilot delay
@@ -152,8 +171,13 @@ class Tcas:
 
         model_config = ConfigDict(frozen=True, extra="forbid")
 
+        sensitivity: Literal["urban", "standard"] = Field(
+            "urban",
+            description="thresholds: 'urban' (one level for layered urban traffic, see the "
+            "README) or 'standard' (the TCAS II sensitivity levels by altitude)",
+        )
         ra_below_1000ft_agl: bool = Field(
-            True, description="deviation: issue RAs below 1000 ft with SL3 thresholds"
+            True, description="standard levels: issue RAs below 1000 ft with SL3 thresholds"
         )
         delay_s: float = Field(5.0, ge=0.0, description="pilot delay, initial RA [s]")
         accel_g: float = Field(0.25, gt=0.0, description="response acceleration, initial RA [g]")
@@ -162,6 +186,21 @@ class Tcas:
         accel_strengthen_g: float = Field(0.35, gt=0.0, description="accel., increase/reversal [g]")
         rate_increase_fpm: float = Field(2500.0, gt=0.0, description="increase RA rate [ft/min]")
         max_reversals: int = Field(1, ge=0, description="sense reversals per RA")
+        reversal_min_gain_alim: float = Field(
+            0.5, ge=0.0, description="a reversal must gain this multiple of ALIM at CPA"
+        )
+        reversal_min_time_s: float = Field(
+            6.0, ge=0.0, description="no reversal with less time than this to CPA [s]"
+        )
+        crossing_bias_alim: float = Field(
+            0.5,
+            ge=0.0,
+            description="non-crossing bias: a crossing sense is chosen only if the non-crossing "
+            "one misses ALIM and the crossing one gains this multiple of ALIM more",
+        )
+        coast_s: float = Field(
+            3.0, ge=0.0, description="an RA is kept this long while its threat is not tracked [s]"
+        )
         max_intruder_vz_fpm: float = Field(
             10000.0, gt=0.0, description="no RA against intruders climbing/descending faster"
         )
@@ -229,7 +268,7 @@ class Tcas:
         tr = batch.tracks
         o = tr.owner
         z = batch.pos[:, 2]
-        th = thresholds(z, ra_below_1000ft_agl=p.ra_below_1000ft_agl)
+        th = thresholds(z, ra_below_1000ft_agl=p.ra_below_1000ft_agl, sensitivity=p.sensitivity)
         active = batch.cooperative.astype(bool)  # own transponder off: standby
 
         # ---- per-entry detection -------------------------------------------------------------
@@ -252,7 +291,7 @@ class Tcas:
             return horiz & vert
 
         ta_e = use & hit(th["ta_tau_s"][o], th["ta_dmod_m"][o], th["ta_zthr_m"][o])
-        moving = vv > 1e-12
+        moving = vv > MIN_REL_SPEED_MPS**2  # else no horizontal closure: judged at the RA tau
         t_cpa = np.where(closing & moving, -sv / np.where(moving, vv, 1.0), 0.0)  # (c,) [s]
         hmd = np.sqrt(np.maximum(r2 - t_cpa**2 * vv, 0.0))
         ra_on = th["ra_enabled"][o]
@@ -264,30 +303,47 @@ class Tcas:
                 & (hmd <= th["hmd_m"][o])
                 & (np.abs(tr.vel[:, 2]) <= p.max_intruder_vz_fpm * FPM)
             )
-        # Time at which the vertical separation is judged: horizontal CPA, or the RA tau if
-        # the aircraft are not closing horizontally (vertical chase inside DMOD).
-        t_eval = np.where(closing & moving, t_cpa, th["ra_tau_s"][o])
+            # Slow closure inside DMOD (horizontal CPA beyond the RA tau) with ALIM already
+            # there and no vertical convergence within tau: not a threat (ends a tail-chase RA
+            # once it has separated the aircraft, instead of holding it while range < DMOD).
+            ra_tau = th["ra_tau_s"][o]
+            resolved = (
+                (t_cpa > ra_tau)
+                & (np.abs(dz) >= th["alim_m"][o])
+                & ~((tcoa >= 0.0) & (tcoa <= ra_tau))
+            )
+        ra_e &= ~resolved
+        # Past the horizontal CPA (moving apart): not a threat, clear of conflict.
+        ra_e &= ~(moving & (sv > 0.0))
+        # Time at which the vertical separation is judged: horizontal CPA (now, at CPA), or the
+        # RA tau if the aircraft hardly move horizontally relative to each other (vertical chase).
+        t_eval = np.where(moving, t_cpa, th["ra_tau_s"][o])
         t_eval = np.clip(np.nan_to_num(t_eval, nan=0.0), 0.0, p.lookahead_s)
 
         any_ta = np.zeros(m, bool)
         np.logical_or.at(any_ta, o, ta_e)
 
         # ---- threat per row ------------------------------------------------------------------
+        # The threat of an RA stays the threat while it still meets the RA test and closes in
+        # range; it is clear of conflict when it fails the test (tau, DMOD, ZTHR, HMD) or the
+        # range diverges. A threat missing from the tracks (or without its cooperative source)
+        # is coasted for coast_s: the RA is flown on, unchanged.
+        t = batch.t_s
         sense = st["ra_sense"]
         in_ra = sense != 0
-        keep_e = (
-            use
-            & (tr.eid == st["threat_eid"][o])
-            & (closing | (r2 <= np.nan_to_num(th["ra_dmod_m"][o], nan=0.0) ** 2))
-        )
-        kept = _first_per_owner(keep_e & in_ra[o], t_eval, tr.eid, o, m)
+        same = use & (tr.eid == st["threat_eid"][o]) & in_ra[o]
+        present = np.zeros(m, bool)
+        np.logical_or.at(present, o, same)
+        kept = _first_per_owner(same & ra_e, t_eval, tr.eid, o, m)
         newest = _first_per_owner(ra_e, t_eval, tr.eid, o, m)
         threat = np.where(kept >= 0, kept, newest)  # (m,) entry index, -1: none
 
-        cleared = in_ra & (threat < 0)
+        coasting = in_ra & ~present & (threat < 0) & (t - st["threat_seen_s"] <= p.coast_s)
+        cleared = in_ra & (threat < 0) & ~coasting
         _reset(st, cleared)
         new = ~in_ra & (threat >= 0)
         cont = in_ra & (threat >= 0)
+        st["threat_seen_s"][threat >= 0] = t
 
         rows = np.flatnonzero(threat >= 0)
         if rows.size:
@@ -353,11 +409,14 @@ class Tcas:
         # ---- new RAs -------------------------------------------------------------------------
         if new.any():
             k = np.flatnonzero(new)
+            # The own choice is made by a master or against an unequipped intruder: it climbs on
+            # an exact tie at co-altitude; the slave predicts the master's choice.
+            bias = p.crossing_bias_alim
             own_choice = _choose_sense(z[k], vz[k], zi[k], vzi[k], te[k], alim[k], desc_ok[k],
-                                       master[k], rate, *init)  # fmt: skip
+                                       np.ones(k.size, bool), rate, *init, bias)  # fmt: skip
             master_choice = _choose_sense(zi[k], vzi[k], z[k], vz[k], te[k], alim[k],
                                           np.ones(k.size, bool), np.ones(k.size, bool), rate,
-                                          *init)  # fmt: skip
+                                          *init, bias)  # fmt: skip
             sn = np.where(
                 int_sense[k] != 0,
                 -int_sense[k],
@@ -392,12 +451,15 @@ class Tcas:
                                                                      rate_inc, rate))  # fmt: skip
             # A coordinated intruder (complementary RA) is modelled flying its own RA.
             coord = equipped[k] & (int_sense[k] == -sn)
+            # Predictions fly the demand being flown (its target at its acceleration) now, and
+            # through the pilot delay of any new demand.
+            flown = (_goal(vz[k], st["vz_target_mps"][r], sn), st["resp_accel_mps2"][r])
             sep_cur = _separation(sn, z[k], vz[k], zi[k], vzi[k], te[k], cur_rate, 0.0,
                                   st["resp_accel_mps2"][r], coord, rate_i[k], init[1])  # fmt: skip
             short = check & (sep_cur < alim[k])
             can_inc = (sn > 0) | inc_desc_ok[k]
             sep_cor = _separation(sn, z[k], vz[k], zi[k], vzi[k], te[k], rate, *quick, coord,
-                                  rate_i[k], init[1])  # fmt: skip
+                                  rate_i[k], init[1], first=flown)  # fmt: skip
             to_cor = short & (strength == LEVEL_OFF)
             to_inc = short & (strength == CORRECTIVE) & can_inc
             to_inc |= to_cor & (sep_cor < alim[k]) & can_inc
@@ -405,13 +467,21 @@ class Tcas:
             may_reverse = short & ((strength == INCREASE) | ((strength == CORRECTIVE) & ~can_inc))
             may_reverse &= (st["reversals"][r] < p.max_reversals) & (master[k] | ~equipped[k])
             may_reverse &= (sn < 0) | desc_ok[k]  # reversing an up sense means descending
-            sep_rev = _separation(-sn, z[k], vz[k], zi[k], vzi[k], te[k], rate, *quick)
-            reverse = may_reverse & (sep_rev > sep_cur)
+            may_reverse &= te[k] >= p.reversal_min_time_s  # not too late before CPA (t_eval)
+            sep_rev = _separation(-sn, z[k], vz[k], zi[k], vzi[k], te[k], rate, *quick,
+                                  first=flown)  # fmt: skip
+            # Only for a real gain: the current sense misses ALIM (short) and the reversed one
+            # is predicted to end on the right side with reversal_min_gain_alim x ALIM more.
+            reverse = (
+                may_reverse
+                & (sep_rev > 0.0)
+                & (sep_rev - sep_cur >= p.reversal_min_gain_alim * alim[k])
+            )
 
             # Weaken to level off once that still keeps ALIM with margin (the coordinated
             # intruder assumed to level off too; an unequipped one keeps its vertical rate).
             sep_lvl = _separation(sn, z[k], vz[k], zi[k], vzi[k], te[k], 0.0, quick[0], init[1],
-                                  coord, 0.0, init[1])  # fmt: skip
+                                  coord, 0.0, init[1], first=flown)  # fmt: skip
             weaken = (
                 p.weaken
                 & check
@@ -520,35 +590,66 @@ def _goal(vz: np.ndarray, target: np.ndarray, sense: np.ndarray) -> np.ndarray:
     return np.where(target == 0.0, 0.0, keep)
 
 
+def _ramp(v0: np.ndarray, goal: np.ndarray, acc, t) -> tuple[np.ndarray, np.ndarray]:
+    """Displacement [m] and final rate [m/s] after ``t`` changing rate ``v0`` toward ``goal``
+    at ``acc`` (then held). All arrays (k,)."""
+    dv = goal - v0
+    ta = np.minimum(t, np.abs(dv) / acc)
+    step = np.sign(dv) * acc * ta
+    return v0 * ta + 0.5 * step * ta + goal * (t - ta), v0 + step
+
+
 def _climb(
-    vz0: np.ndarray, target: np.ndarray, sense: np.ndarray, delay: float, acc: float, t: np.ndarray
+    vz0: np.ndarray,
+    target: np.ndarray,
+    sense: np.ndarray,
+    delay: float,
+    acc: float,
+    t: np.ndarray,
+    first: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
     """Own vertical displacement after ``t`` [m] flying the standard response.
 
-    Vertical rate ``vz0`` is kept for ``delay``, then changed at ``acc`` toward ``max(vz0,
-    target)`` (upward sense) or ``min(vz0, target)`` (downward), or exactly 0 for a zero target
-    (level off), and held. All arrays (k,).
+    During the pilot ``delay`` the rate ``vz0`` is kept, or, with ``first = (goal, acc)``, the
+    demand being flown goes on (rate toward ``goal`` at that acceleration); then the rate changes
+    at ``acc`` toward ``max(v, target)`` (upward sense) or ``min(v, target)`` (downward), ``v``
+    the rate at the end of the delay, or exactly 0 for a zero target (level off), and is held.
+    All arrays (k,).
     """
-    goal = _goal(vz0, target, sense)
     t1 = np.minimum(t, delay)
-    tau = np.maximum(t - delay, 0.0)
-    dv = goal - vz0
-    t_acc = np.abs(dv) / acc
-    ta = np.minimum(tau, t_acc)
-    return vz0 * t1 + vz0 * ta + 0.5 * np.sign(dv) * acc * ta**2 + goal * (tau - ta)
+    if first is None:
+        d1, v1 = vz0 * t1, vz0
+    else:
+        d1, _ = _ramp(vz0, first[0], first[1], t1)
+        _, v1 = _ramp(vz0, first[0], first[1], delay)
+    d2, _ = _ramp(v1, _goal(v1, target, sense), acc, np.maximum(t - delay, 0.0))
+    return d1 + d2
 
 
 def _separation(
-    sense, z, vz, zi, vzi, t, rate, delay, acc, coordinated=None, rate_i=0.0, acc_i=1.0
+    sense,
+    z,
+    vz,
+    zi,
+    vzi,
+    t,
+    rate,
+    delay,
+    acc,
+    coordinated=None,
+    rate_i=0.0,
+    acc_i=1.0,
+    first=None,
 ) -> np.ndarray:
     """Predicted vertical separation at ``t`` in the direction of ``sense`` [m] (k,).
 
-    The own aircraft flies the response (``rate``, ``delay``, ``acc``); the intruder keeps its
-    vertical rate, or, where ``coordinated``, flies the complementary RA (the strength it
-    broadcasts: target rate ``rate_i``) at ``acc_i`` from now.
+    The own aircraft flies the response (``rate``, ``delay``, ``acc``; ``first``: the demand
+    flown during the delay, see :func:`_climb`); the intruder keeps its vertical rate, or, where
+    ``coordinated``, flies the complementary RA (the strength it broadcasts: target rate
+    ``rate_i``) at ``acc_i`` from now.
     """
     sense = np.asarray(sense, dtype=np.float64)
-    own = z + _climb(vz, sense * rate, sense, delay, acc, t)
+    own = z + _climb(vz, sense * rate, sense, delay, acc, t, first)
     intruder = zi + vzi * t
     if coordinated is not None and np.any(coordinated):
         resp = zi + _climb(vzi, -sense * rate_i, -sense, 0.0, acc_i, t)
@@ -556,8 +657,15 @@ def _separation(
     return sense * (own - intruder)
 
 
-def _choose_sense(z, vz, zi, vzi, t, alim, desc_ok, climbs_on_tie, rate, delay, acc) -> np.ndarray:
-    """Geometric sense choice (k,) int8: +1 up, -1 down (see the module docstring)."""
+def _choose_sense(
+    z, vz, zi, vzi, t, alim, desc_ok, climbs_on_tie, rate, delay, acc, bias=0.5
+) -> np.ndarray:
+    """Geometric sense choice (k,) int8: +1 up, -1 down (see the module docstring).
+
+    Off co-altitude the non-crossing sense (up when above the intruder) is kept unless it misses
+    ALIM and the crossing one predicts at least ``bias`` x ALIM more; at co-altitude the sense
+    with the larger predicted separation, ``climbs_on_tie`` deciding exact ties.
+    """
     k = np.shape(z)[0]
     up, down = np.ones(k), -np.ones(k)
     sep_up = _separation(up, z, vz, zi, vzi, t, rate, delay, acc)
@@ -565,9 +673,11 @@ def _choose_sense(z, vz, zi, vzi, t, alim, desc_ok, climbs_on_tie, rate, delay, 
     dz = z - zi
     nc = np.where(dz > 0.5, 1, np.where(dz < -0.5, -1, 0))
     sep_nc = np.where(nc > 0, sep_up, sep_dn)
+    sep_cx = np.where(nc > 0, sep_dn, sep_up)
+    cross = (sep_nc < alim) & (sep_cx >= sep_nc + bias * alim)
     best = np.where(np.abs(sep_up - sep_dn) < 1e-6, np.where(climbs_on_tie, 1, -1),
                     np.where(sep_up > sep_dn, 1, -1))  # fmt: skip
-    sense = np.where((nc != 0) & (sep_nc >= alim), nc, best)
+    sense = np.where(nc != 0, np.where(cross, -nc, nc), best)
     return np.where(desc_ok, sense, 1).astype(np.int8)
 
 

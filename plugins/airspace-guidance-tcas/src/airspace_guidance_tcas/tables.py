@@ -44,19 +44,56 @@ SL_TABLE = SensitivityTable(
 )
 
 
+#: The urban sensitivity level (this plugin's own, not a TCAS II level), SI. One level at every
+#: altitude, chosen against the cruise-layer structure of urban traffic (layers 75 m apart by
+#: direction of flight, ``routes.layer_step_m``) and the NMAC cylinder (152.4 m, 30.48 m):
+#:
+#: * RA ZTHR 60 m < 75 m: level traffic in adjacent layers (75 m apart, less 15 m of
+#:   altitude-keeping error) never meets the vertical test; only aircraft converging on the same
+#:   level (time to co-altitude within tau) or sharing it do. SL3's 600 ft (183 m) takes in two
+#:   layers on either side.
+#: * ALIM 40 m: the vertical separation an RA aims for at CPA, 1.3 x the NMAC height (30.48 m),
+#:   and short of the next layer: an aircraft that climbs or descends ALIM from its layer stays
+#:   35 m from the one beyond (SL3's 300 ft = 91 m pushes it past the next layer).
+#: * RA tau 15 s (as SL3): the standard response (5 s delay, 0.25 g, 1500 ft/min, and the
+#:   helicopter's 2 m/s^2 vertical acceleration) reaches 40 m in about 12 s alone, 9 s when both
+#:   aircraft manoeuvre; TA tau 20 s (as SL2).
+#: * RA DMOD and HMD 200 m (SL3: 370 m): 1.3 x the NMAC radius, so slow closures and near
+#:   misses inside it alarm, and traffic passing 200 m or more apart on parallel or crossing
+#:   tracks (the street-grid spacing) does not. TA DMOD 300 m, TA ZTHR 100 m.
+URBAN = {
+    "ta_tau_s": 20.0,
+    "ra_tau_s": 15.0,
+    "ta_dmod_m": 300.0,
+    "ra_dmod_m": 200.0,
+    "ta_zthr_m": 100.0,
+    "ra_zthr_m": 60.0,
+    "alim_m": 40.0,
+    "hmd_m": 200.0,
+}
+
+
 def sensitivity_index(alt_m: np.ndarray) -> np.ndarray:
     """Row of :data:`SL_TABLE` (0 = SL2) for own altitudes ``alt_m`` (m,) [m]."""
     return np.searchsorted(SL_TABLE.upper_m, np.asarray(alt_m, dtype=np.float64), side="left")
 
 
-def thresholds(alt_m: np.ndarray, *, ra_below_1000ft_agl: bool) -> dict[str, np.ndarray]:
+def thresholds(
+    alt_m: np.ndarray, *, ra_below_1000ft_agl: bool, sensitivity: str = "standard"
+) -> dict[str, np.ndarray]:
     """TA and RA thresholds for own altitudes ``alt_m`` (m,) [m].
 
-    Returns a dict of (m,) arrays: ``sl`` (2..8), ``ta_tau_s``, ``ta_dmod_m``, ``ta_zthr_m``,
-    ``ra_enabled`` (bool), ``ra_tau_s``, ``ra_dmod_m``, ``ra_zthr_m``, ``alim_m``, ``hmd_m``. With
-    ``ra_below_1000ft_agl`` the RA columns of SL2 are those of SL3 (the deviation for helicopters);
-    without it they are NaN and ``ra_enabled`` is False there.
+    Returns a dict of (m,) arrays: ``sl`` (2..8; 0 for the urban level), ``ta_tau_s``,
+    ``ta_dmod_m``, ``ta_zthr_m``, ``ra_enabled`` (bool), ``ra_tau_s``, ``ra_dmod_m``,
+    ``ra_zthr_m``, ``alim_m``, ``hmd_m``. ``sensitivity="urban"``: :data:`URBAN` everywhere.
+    ``"standard"``: the TCAS II level of the altitude; with ``ra_below_1000ft_agl`` the RA
+    columns of SL2 are those of SL3 (the deviation for helicopters); without it they are NaN and
+    ``ra_enabled`` is False there.
     """
+    if sensitivity == "urban":
+        shape = np.shape(alt_m)
+        out = {k: np.full(shape, v) for k, v in URBAN.items()}
+        return {"sl": np.zeros(shape, np.int64), "ra_enabled": np.ones(shape, bool), **out}
     i = sensitivity_index(alt_m)
     t = SL_TABLE
     j = np.maximum(i, 1) if ra_below_1000ft_agl else i
