@@ -3,7 +3,11 @@
 # sees the intruder only when the line of sight clears the wall and the intruder is ahead.
 #   airspace run worlds/paper_wall.yaml
 #   airspace run worlds/paper_wall.yaml --set fleets.0.routes.start_m=[-150,-30,50]
-#   airspace run worlds/paper_wall.yaml --set fleets.0.guidance=avoidance   (the paper's w/o IAFB)
+#   airspace run worlds/paper_wall.yaml --set fleets.0.guidance=avoidance \
+#     --set 'fleets.0.guidance_params={defaults: paper, max_track_age_s: 0.03}'   (w/o IAFB)
+# `defaults: paper` gives the paper's values to every parameter left unset (R0 = 45 m, no
+# vertical window, no TCPA horizon, Eq. 22 as printed); without it the plugins would size
+# themselves from this file's `separation:` section, as in every other scenario.
 # Parameters: plugins/airspace-guidance-paper and experiments/higuchi2011/README.md. The intruder
 # flies at 2.5 m/s, not the printed 10 m/s (doubt D1); set fleets.1.routes.start_speed_mps=10
 # and fleets.1.routes.waypoints=[[40,-100000,50,10]] for the literal case.
@@ -48,6 +52,7 @@ fleets:
     aircraft: paper
     guidance: iafb
     guidance_params:
+      defaults: paper          # the paper's R0 = 45 m, no vertical window, no TCPA horizon, Eq. 22
       info_model: wall_corner
       wall_corner_m: [0.0, 0.0]
       wall_dir: [0.0, 1.0]

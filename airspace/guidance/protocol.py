@@ -113,6 +113,26 @@ class GuidanceOutput:
     intent: NDArray[np.int16]  # (m,) broadcast on the cooperative link; pre-filled 0
 
 
+_FT = 0.3048
+
+
+@dataclass(frozen=True, slots=True)
+class SeparationContext:
+    """The scenario's separation standards (its ``separation:`` section), as plugins see them.
+
+    One source of truth for plugins that size a protected zone, a risk radius or a horizon:
+    take them from here rather than copying numbers. The defaults are the scenario schema's
+    defaults, so a hand-built context (tests, other tools) sees what a scenario without a
+    ``separation:`` section would give.
+    """
+
+    horizontal_m: float = 300.0  # loss of separation: horizontal distance below this [m]
+    vertical_m: float = 60.0  # ... and vertical distance below this (half height) [m]
+    nmac_horizontal_m: float = 500 * _FT  # near mid-air collision cylinder radius [m]
+    nmac_vertical_m: float = 100 * _FT  # ... and its half height [m]
+    lookahead_s: float = 60.0  # conflict-prediction look-ahead of the DETECT phase [s]
+
+
 @dataclass(frozen=True, slots=True)
 class PluginContext:
     """What a plugin instance gets once, at construction."""
@@ -121,6 +141,8 @@ class PluginContext:
     city: Any  # read-only geometry service (airspace.city.City) or None
     log: logging.Logger
     dt_s: float  # engine time step [s]
+    # the scenario's separation cylinders and look-ahead (defaults: the schema's defaults)
+    separation: SeparationContext = SeparationContext()
 
 
 class Guidance(Protocol):

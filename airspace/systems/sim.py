@@ -14,7 +14,7 @@ import numpy as np
 
 from airspace.config.schema import Resolved, Scenario
 from airspace.guidance import registry
-from airspace.guidance.protocol import PluginContext
+from airspace.guidance.protocol import PluginContext, SeparationContext
 from airspace.systems.resources import EncounterStore, EventLog, TypeTable, rng_stream
 
 log = logging.getLogger(__name__)
@@ -114,6 +114,12 @@ def build_plugins(resolved: Resolved, city: Any, table) -> tuple[list[PluginInst
     infos = registry.available()
     plugins: list[PluginInstance] = []
     mode_names = ["course"]
+    sep = scn.separation
+    separation = SeparationContext(
+        horizontal_m=sep.horizontal_m, vertical_m=sep.vertical_m,
+        nmac_horizontal_m=sep.nmac_horizontal_m, nmac_vertical_m=sep.nmac_vertical_m,
+        lookahead_s=sep.lookahead_s,
+    )  # fmt: skip
     for fi, fleet in enumerate(scn.fleets):
         for si, (share, params) in enumerate(
             zip(fleet.shares(), resolved.plugin_params[fi], strict=True)
@@ -125,6 +131,7 @@ def build_plugins(resolved: Resolved, city: Any, table) -> tuple[list[PluginInst
                 city=city,
                 log=logging.getLogger(f"airspace.plugin.{share.plugin}"),
                 dt_s=dt,
+                separation=separation,
             )
             inst = cls(params, ctx)
             ids = []

@@ -172,9 +172,13 @@ def _ranges(first: I64, count: I64) -> tuple[I64, I64]:
 
 
 def min_norm_command(
-    owner: I64, c: F64, d: F64, phi: F64, tcpa: F64, m: int
+    owner: I64, c: F64, d: F64, phi: F64, tcpa: F64, m: int, a0: F64 | None = None
 ) -> tuple[F64, NDArray[np.bool_]]:
     """Minimum-norm input meeting ``c_i . a <= d_i`` for all active tracks of each owner.
+
+    With a reference input ``a0`` (one row per batch row) the result is instead the input
+    *closest to* ``a0`` meeting the same constraints (the minimum-norm change ``a - a0``); it
+    is ``a0`` itself where ``a0`` already meets them. ``a0 = None`` is Eq. 22 (reference 0).
 
     Parameters
     ----------
@@ -188,6 +192,8 @@ def min_norm_command(
         Risk and TCPA [s], for the fallback order.
     m : int
         Batch size.
+    a0 : (m, 2) float64, optional
+        Reference input per batch row [m/s^2] (the progress-keeping variant: course keeping).
 
     Returns
     -------
@@ -204,10 +210,16 @@ def min_norm_command(
     has[owner] = True
     _start, end = _groups(owner)
     idx = np.arange(k)
+    if a0 is not None:  # shift to b = a - a0: c . b <= d - c . a0; the origin may be feasible
+        d = d - (c * a0[owner]).sum(1)
 
     # Candidates: one per track (projection on its line) and one per pair (line intersection).
     cand = [single_command(c, d)]
     cand_owner = [owner]
+    if a0 is not None:
+        firsts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
+        cand.append(np.zeros((firsts.size, 2)))
+        cand_owner.append(owner[firsts])
     j, i = _ranges(idx + 1, end - idx - 1)  # all pairs i < j of the same owner
     if i.size:
         det = c[i, 0] * c[j, 1] - c[i, 1] * c[j, 0]
@@ -239,5 +251,8 @@ def min_norm_command(
         pick = np.lexsort((idx, tcpa, -phi, owner))
         top = pick[np.r_[True, owner[pick][1:] != owner[pick][:-1]]]
         lost = np.isin(owner[top], rows[~feasible])
-        acc[owner[top[lost]]] = single_command(c[top[lost]], d[top[lost]])
+        d_top = d[top[lost]] if a0 is None else np.minimum(d[top[lost]], 0.0)
+        acc[owner[top[lost]]] = single_command(c[top[lost]], d_top)
+    if a0 is not None:
+        acc[has] += a0[has]
     return acc, has

@@ -10,13 +10,19 @@ Each decides for all of its agents in one vectorised call. They share one implem
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt
 
 from airspace.ecs.column import Col, col
-from airspace.guidance.protocol import GuidanceBatch, GuidanceOutput, PluginContext
+from airspace.guidance.protocol import (
+    GuidanceBatch,
+    GuidanceOutput,
+    PluginContext,
+    SeparationContext,
+)
 
 from .avoidance import min_norm_command, risk_constraints, single_command
 from .iafb import iafb_command, next_hold, rearm_threshold
@@ -24,20 +30,71 @@ from .information import InfoRate, ray_fan_info, wall_corner_info, world_to_body
 
 
 class AvoidanceParams(BaseModel):
-    """Collision avoidance (Eqs. 16-25); defaults from ``equations.md`` Section 5."""
+    """Collision avoidance (Eqs. 16-25).
+
+    ``defaults`` says where the parameters left unset (``None``) take their values:
+
+    * ``scenario`` (the default): from the scenario's separation standards in the plugin
+      context (``ctx.separation``): R0 = the loss-of-separation radius, the vertical window =
+      its half height, the TCPA horizon = the conflict look-ahead; avoid mode keeps progress
+      along the route (``avoid_command: progress``).
+    * ``paper``: the values of the paper's two-aircraft encounter (``equations.md`` Section 5):
+      R0 = 45 m, no vertical window, no TCPA horizon, Eq. 22 as printed
+      (``avoid_command: paper``). ``worlds/paper_wall.yaml`` and the reference simulator set it.
+
+    A value given explicitly always wins over either source.
+    """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
-    r0_m: PositiveFloat = 45.0  # safety range R0: phi(R0) = 1/2 (D3)
+    defaults: Literal["scenario", "paper"] = "scenario"
+    r0_m: PositiveFloat | None = None  # safety range R0: phi(R0) = 1/2 (D3) [m]
     risk_form: Literal["exponential", "gaussian", "cauchy"] = "exponential"
     rearm_tcpa_s: float = Field(1.0, ge=0.0)  # A-10: re-engage after a pass only if TCPA > this
     multi_intruder: Literal["min_norm", "highest_risk"] = "min_norm"
     max_track_age_s: PositiveFloat = 1.0  # older tracks are no longer "recognised"
-    vertical_window_m: PositiveFloat | None = None  # ignore tracks farther above/below (None: all)
-    # engage only for a closest approach within this time (None: any time ahead, as in the
-    # paper's two-aircraft encounter; in traffic, a horizon keeps far-future CPAs from taking
-    # over from course keeping)
+    # ignore tracks farther above/below than this [m] (give a large number for "all heights")
+    vertical_window_m: PositiveFloat | None = None
+    # engage only for a closest approach within this time [s] (a large number: any time ahead)
     tcpa_max_s: PositiveFloat | None = None
+    # "paper": Eq. 22, the minimum-norm input; "progress": the input closest to course keeping
+    # that meets the same risk-rate constraints, with a speed floor (see the README)
+    avoid_command: Literal["paper", "progress"] | None = None
+    # "progress" only: avoid mode does not slow below this fraction of the reference speed
+    # (nor below the aircraft's v_min)
+    progress_speed_ratio: float = Field(0.5, ge=0.0, le=1.0)
+
+
+#: The paper encounter's values of the parameters that ``defaults`` fills in.
+PAPER_DEFAULTS = {"r0_m": 45.0, "vertical_window_m": None, "tcpa_max_s": None,
+                  "avoid_command": "paper"}  # fmt: skip
+#: Gain pulling the speed back up to the progress floor in avoid mode [1/s].
+FLOOR_GAIN_PER_S = 0.5
+
+
+@dataclass(frozen=True, slots=True)
+class Effective:
+    """The parameters a plugin instance runs with, after ``defaults`` filled the gaps."""
+
+    r0_m: float  # [m]
+    vertical_window_m: float | None  # None: any height [m]
+    tcpa_max_s: float | None  # None: any time ahead [s]
+    avoid_command: str  # "paper" or "progress"
+
+    @classmethod
+    def resolve(cls, p: AvoidanceParams, ctx: PluginContext | None) -> Effective:
+        """Explicit params, else the paper's values or the scenario's separation."""
+        if p.defaults == "paper":
+            base = dict(PAPER_DEFAULTS)
+        else:
+            sep = getattr(ctx, "separation", None) or SeparationContext()
+            base = {"r0_m": sep.horizontal_m, "vertical_window_m": sep.vertical_m,
+                    "tcpa_max_s": sep.lookahead_s, "avoid_command": "progress"}  # fmt: skip
+        for k in base:
+            v = getattr(p, k)
+            if v is not None:
+                base[k] = v
+        return cls(**base)
 
 
 class IafbParams(AvoidanceParams):
@@ -82,27 +139,31 @@ class _PaperGuidance:
     def __init__(self, params: Any, ctx: PluginContext) -> None:
         self.p = params
         self.city = ctx.city
+        self.eff = Effective.resolve(params, ctx)
+        log = getattr(ctx, "log", None)
+        if log is not None:
+            log.debug("%s runs with %s (defaults: %s)", self.name, self.eff, params.defaults)
         self._avoid_code = self.modes.index("avoid")
         self._iafb_code = self.modes.index("iafb") if self.uses_iafb else -1
 
     # ---------------------------------------------------------------------------------------
     def _avoidance(self, batch: GuidanceBatch, psi: np.ndarray, hold: np.ndarray):
         """Risk of every track and the avoidance command per row (Eqs. 16-25)."""
-        p, tr, m = self.p, batch.tracks, batch.pos.shape[0]
+        p, e, tr, m = self.p, self.eff, batch.tracks, batch.pos.shape[0]
         own = tr.owner
         rel = tr.pos - batch.pos[own]
         recognised = tr.age_s <= p.max_track_age_s
-        if p.vertical_window_m is not None:
-            recognised &= np.abs(rel[:, 2]) <= p.vertical_window_m
+        if e.vertical_window_m is not None:
+            recognised &= np.abs(rel[:, 2]) <= e.vertical_window_m
         rc = risk_constraints(
             world_to_body(rel[:, :2], psi[own]),
             world_to_body(tr.vel[:, :2] - batch.vel[own, :2], psi[own]),
-            p.r0_m,
+            e.r0_m,
             p.risk_form,
         )
         risky = recognised & (rc.phi > 0.5)
-        if p.tcpa_max_s is not None:
-            risky &= rc.tcpa <= p.tcpa_max_s
+        if e.tcpa_max_s is not None:
+            risky &= rc.tcpa <= e.tcpa_max_s
         active = risky & (rc.tcpa > rearm_threshold(hold, p.rearm_tcpa_s)[own])
         passed = np.zeros(m, dtype=bool)
         np.logical_or.at(passed, own, risky & (rc.tcpa <= 0.0))
@@ -116,17 +177,28 @@ class _PaperGuidance:
         tcpa_row[own[first]] = np.where(perceived[first] > 0.0, rc.tcpa[first], 0.0)
 
         a = np.flatnonzero(active)
+        progress = e.avoid_command == "progress"
+        a0 = batch.acc_ck[:, :2] if progress else None  # reference input: course keeping
         if p.multi_intruder == "min_norm":
             acc, avoiding = min_norm_command(
-                own[a], rc.c[a], rc.d[a], rc.phi[a], rc.tcpa[a], m
+                own[a], rc.c[a], rc.d[a], rc.phi[a], rc.tcpa[a], m, a0
             )
         else:  # highest risk first: serve only the riskiest active track
             o = own[a]
             pick = np.lexsort((a, rc.tcpa[a], -rc.phi[a], o))
             top = a[pick[np.r_[True, o[pick][1:] != o[pick][:-1]]]] if a.size else a
             acc, avoiding = np.zeros((m, 2)), np.zeros(m, dtype=bool)
-            acc[own[top]] = single_command(rc.c[top], rc.d[top])
+            if progress:
+                ref = a0[own[top]]
+                d_ref = np.minimum(rc.d[top] - (rc.c[top] * ref).sum(1), 0.0)
+                acc[own[top]] = ref + single_command(rc.c[top], d_ref)
+            else:
+                acc[own[top]] = single_command(rc.c[top], rc.d[top])
             avoiding[own[top]] = True
+        if progress:  # never slow below the progress floor while avoiding
+            v0 = np.hypot(batch.vel[:, 0], batch.vel[:, 1])
+            floor = np.maximum(batch.v_min, p.progress_speed_ratio * batch.v_ref_mps)
+            acc[:, 0] = np.maximum(acc[:, 0], FLOOR_GAIN_PER_S * (floor - v0))
         return acc, avoiding, passed, risk_row, tcpa_row
 
     def _information(self, batch: GuidanceBatch, psi: np.ndarray, v0: np.ndarray) -> InfoRate:

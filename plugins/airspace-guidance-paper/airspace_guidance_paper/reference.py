@@ -116,8 +116,9 @@ def simulate(guidance: str, params: dict | None = None, scenario: Scenario | Non
     guidance : {"iafb", "avoidance", "none"}
         Plugin name.
     params : dict, optional
-        Plugin parameters (validated by the plugin's ``Params``); for ``iafb`` the default
-        information model here is the paper's ``wall_corner`` trapezoid.
+        Plugin parameters (validated by the plugin's ``Params``); unless given, ``defaults`` is
+        ``paper`` (the paper's R0, no vertical window, no TCPA horizon, Eq. 22) and, for
+        ``iafb``, the information model is the paper's ``wall_corner`` trapezoid.
     scenario : Scenario, optional
         Defaults to the paper's (with the 2.5 m/s intruder, D1).
 
@@ -128,6 +129,8 @@ def simulate(guidance: str, params: dict | None = None, scenario: Scenario | Non
     sc = scenario or Scenario()
     cls = PLUGINS[guidance]
     kw = dict(params or {})
+    if guidance != "none":  # the paper's values, not a scenario's separation
+        kw.setdefault("defaults", "paper")
     if guidance == "iafb":
         kw.setdefault("info_model", "wall_corner")
     plugin_params = cls.Params(**kw)

@@ -7,7 +7,7 @@ from importlib.metadata import entry_points
 
 import numpy as np
 import pytest
-from airspace_guidance_paper.avoidance import cpa
+from airspace_guidance_paper.avoidance import cpa, risk_constraints
 from airspace_guidance_paper.iafb import iafb_command
 from airspace_guidance_paper.information import wall_corner_info
 from airspace_guidance_paper.plugins import AvoidanceGuidance, IafbGuidance, NoGuidance
@@ -19,6 +19,7 @@ from airspace.guidance.protocol import (
     GuidanceBatch,
     GuidanceOutput,
     PluginContext,
+    SeparationContext,
     Tracks,
 )
 
@@ -71,8 +72,12 @@ def fresh_state(cls, m):
     return {k: np.full(m, c.default, dtype=c.dtype) for k, c in cls.state_columns.items()}
 
 
-def make(cls, city=None, **params):
-    ctx = PluginContext(np.random.default_rng(0), city, logging.getLogger("test"), 0.02)
+def make(cls, city=None, ctx_separation=None, **params):
+    """A plugin instance; the paper laws get ``defaults: paper`` unless told otherwise."""
+    extra = {} if ctx_separation is None else {"separation": ctx_separation}
+    ctx = PluginContext(np.random.default_rng(0), city, logging.getLogger("test"), 0.02, **extra)
+    if cls is not NoGuidance:
+        params.setdefault("defaults", "paper")
     return cls(cls.Params(**params), ctx)
 
 
@@ -100,9 +105,13 @@ def test_entry_points_resolve_to_the_classes():
 
 def test_params_defaults_are_the_specification_and_strict():
     p = IafbGuidance.Params()
-    assert (p.i_r, p.k_e_per_s, p.focus_time_s, p.theta_p_deg, p.r0_m) == (0.9, 0.5, 12, 45, 45)
+    assert (p.i_r, p.k_e_per_s, p.focus_time_s, p.theta_p_deg) == (0.9, 0.5, 12, 45)
     assert p.risk_form == "exponential"
     assert p.info_model == "rays"
+    assert p.defaults == "scenario"
+    paper = make(IafbGuidance).eff  # defaults: paper -> the paper's values
+    assert (paper.r0_m, paper.vertical_window_m, paper.tcpa_max_s) == (45.0, None, None)
+    assert paper.avoid_command == "paper"
     with pytest.raises(ValidationError):
         IafbGuidance.Params(k_e=0.5)  # unknown key
     with pytest.raises(ValidationError):
@@ -257,3 +266,71 @@ def test_engine_conformance_suite(name, params):
     testing = pytest.importorskip("airspace.testing")
     report = testing.check_guidance(CLASSES[name], params, sizes=(0, 1, 300), timing_m=None)
     assert report is not None
+
+
+def test_scenario_defaults_come_from_the_context_and_explicit_params_win():
+    sep = SeparationContext(horizontal_m=250.0, vertical_m=40.0, lookahead_s=35.0)
+    for cls in (IafbGuidance, AvoidanceGuidance):
+        e = make(cls, ctx_separation=sep, defaults="scenario").eff
+        assert (e.r0_m, e.vertical_window_m, e.tcpa_max_s) == (250.0, 40.0, 35.0)
+        assert e.avoid_command == "progress"
+        e = make(cls, ctx_separation=sep, defaults="scenario", r0_m=80.0, tcpa_max_s=9.0,
+                 avoid_command="paper").eff
+        assert (e.r0_m, e.vertical_window_m, e.tcpa_max_s) == (80.0, 40.0, 9.0)
+        assert e.avoid_command == "paper"
+        e = make(cls, defaults="paper", vertical_window_m=20.0).eff
+        assert (e.r0_m, e.vertical_window_m, e.tcpa_max_s) == (45.0, 20.0, None)
+    # a hand-built context without a separation sees the schema's defaults
+    e = make(AvoidanceGuidance, defaults="scenario").eff
+    assert (e.r0_m, e.vertical_window_m, e.tcpa_max_s) == (300.0, 60.0, 60.0)
+
+
+def test_progress_command_is_the_closest_input_to_course_keeping_meeting_the_risk_rate():
+    # one intruder ahead, slightly left, head-on: Eq. 22 (reference 0) against the progress
+    # variant (reference: course keeping); both meet c . a <= d, the latter at least change
+    ck = np.array([[0.3, -0.2, 0.0]])
+    args = ([[0, 0, 50.0]], [[10.0, 0, 0]], [0], [[150.0, 10.0, 50.0]], [[-10.0, 0, 0]])
+    b, o = make_batch(*args, state_cols=fresh_state(AvoidanceGuidance, 1), acc_ck=ck)
+    make(AvoidanceGuidance, avoid_command="paper").decide(b, o)
+    paper = o.acc_cmd[0, :2].copy()
+    b, o = make_batch(*args, state_cols=fresh_state(AvoidanceGuidance, 1), acc_ck=ck)
+    make(AvoidanceGuidance, avoid_command="progress", progress_speed_ratio=0.0).decide(b, o)
+    prog = o.acc_cmd[0, :2].copy()
+    assert AvoidanceGuidance.modes[o.mode[0]] == "avoid"
+    rc = risk_constraints(np.array([[150.0, 10.0]]), np.array([[-20.0, 0.0]]), 45.0)
+    c, d = rc.c[0], rc.d[0]
+    assert c @ paper == pytest.approx(d, rel=1e-9)  # Eq. 22 meets it with equality
+    assert c @ prog == pytest.approx(d, rel=1e-9)  # course keeping alone does not meet it
+    assert c @ ck[0, :2] > d
+    # the change from course keeping is along c (the minimum-norm change), of the least size
+    delta = prog - ck[0, :2]
+    assert abs(delta[0] * c[1] - delta[1] * c[0]) < 1e-12 * np.linalg.norm(c) * np.linalg.norm(delta)
+    assert np.linalg.norm(delta) == pytest.approx((c @ ck[0, :2] - d) / np.linalg.norm(c))
+    # with a course-keeping command of zero the two variants are the same (Eq. 22)
+    b, o = make_batch(*args, state_cols=fresh_state(AvoidanceGuidance, 1), acc_ck=np.zeros((1, 3)))
+    make(AvoidanceGuidance, avoid_command="progress", progress_speed_ratio=0.0).decide(b, o)
+    np.testing.assert_allclose(o.acc_cmd[0, :2], paper, rtol=1e-12)
+
+
+def test_progress_command_keeps_course_keeping_when_it_already_lowers_the_risk_enough():
+    # course keeping already turns hard away from the CPA point: nothing to add
+    args = ([[0, 0, 50.0]], [[10.0, 0, 0]], [0], [[150.0, 10.0, 50.0]], [[-10.0, 0, 0]])
+    rc = risk_constraints(np.array([[150.0, 10.0]]), np.array([[-20.0, 0.0]]), 45.0)
+    ck = np.zeros((1, 3))
+    ck[0, :2] = 3.0 * rc.d[0] / (rc.c[0] @ rc.c[0]) * rc.c[0]  # three times the needed rate
+    b, o = make_batch(*args, state_cols=fresh_state(AvoidanceGuidance, 1), acc_ck=ck)
+    make(AvoidanceGuidance, avoid_command="progress", progress_speed_ratio=0.0).decide(b, o)
+    np.testing.assert_allclose(o.acc_cmd[0, :2], ck[0, :2], rtol=1e-12)
+    assert AvoidanceGuidance.modes[o.mode[0]] == "avoid"
+
+
+def test_progress_floor_stops_deceleration_below_the_ratio_of_the_reference_speed():
+    # an intruder ahead, to the right, slower: Eq. 22 decelerates (pass behind); at 4 m/s with
+    # a 10 m/s reference and ratio 0.5 the floor (5 m/s) asks for +0.5 m/s^2 instead
+    args = ([[0, 0, 50.0]], [[4.0, 0, 0]], [0], [[60.0, -10.0, 50.0]], [[-1.0, 3.0, 0]])
+    b, o = make_batch(*args, state_cols=fresh_state(AvoidanceGuidance, 1), acc_ck=np.zeros((1, 3)))
+    make(AvoidanceGuidance, avoid_command="paper").decide(b, o)
+    assert o.acc_cmd[0, 0] < 0.0 and o.mode[0] == 1
+    b, o = make_batch(*args, state_cols=fresh_state(AvoidanceGuidance, 1), acc_ck=np.zeros((1, 3)))
+    make(AvoidanceGuidance, avoid_command="progress", progress_speed_ratio=0.5).decide(b, o)
+    assert o.acc_cmd[0, 0] == pytest.approx(0.5 * (5.0 - 4.0))
