@@ -6,11 +6,13 @@ import numpy as np
 import pytest
 from airspace_guidance_mvp import Mvp, mvp_velocity_change
 
-from airspace.guidance.protocol import SOURCE_COOPERATIVE
+from airspace.guidance.protocol import SOURCE_COOPERATIVE, SeparationContext
 from airspace.testing import BoxCity, batch_from_states, check_guidance, simulate
 
 COURSE, RESOLVE, HOLD = (Mvp.modes.index(m) for m in ("course", "resolve", "hold"))
-R_H, H_HALF = Mvp.Params().r_h_m, Mvp.Params().h_half_m
+# the zone defaults to the scenario's separation; a hand-built context has the schema defaults
+R_H, H_HALF = SeparationContext().horizontal_m, SeparationContext().vertical_m
+VERTICAL_ONLY = {"horizontal": False, "vertical": True}
 
 
 def _head_on(z0=300.0, z1=300.0, y1=0.0, speed=40.0, gap=4000.0):
@@ -31,13 +33,13 @@ def test_conformance_default():
 
 @pytest.mark.parametrize(
     "params",
-    [{"vertical": False}, {"horizontal": False}, {"priority_rules": False, "sources": 2}],
+    [{"vertical": True}, VERTICAL_ONLY, {"priority_rules": False, "sources": 2}],
 )
 def test_conformance_variants(params):
     check_guidance(Mvp, params, timing_m=None)
 
 
-@pytest.mark.parametrize("params", [{"vertical": False}, {}])
+@pytest.mark.parametrize("params", [{}, {"vertical": True}])
 def test_head_on_is_resolved_to_the_protected_radius(params):
     pos, vel = _head_on()
     traj = simulate(Mvp, params, pos=pos, vel=vel, duration_s=100.0, dt_s=0.5)
@@ -49,7 +51,7 @@ def test_head_on_is_resolved_to_the_protected_radius(params):
 
 def test_vertical_only_resolution_reaches_the_half_height():
     pos, vel = _head_on()
-    traj = simulate(Mvp, {"horizontal": False}, pos=pos, vel=vel, duration_s=100.0, dt_s=0.5)
+    traj = simulate(Mvp, VERTICAL_ONLY, pos=pos, vel=vel, duration_s=100.0, dt_s=0.5)
     dh, dz = _separations(traj)
     assert np.allclose(traj.pos[:, :, 1], 0.0)  # no lateral manoeuvre
     assert dz[dh.argmin()] >= H_HALF
@@ -58,7 +60,7 @@ def test_vertical_only_resolution_reaches_the_half_height():
 
 def test_symmetric_pair_gets_symmetric_manoeuvres():
     pos, vel = _head_on(gap=3000.0)
-    traj = simulate(Mvp, pos=pos, vel=vel, duration_s=60.0, dt_s=0.5)
+    traj = simulate(Mvp, {"vertical": True}, pos=pos, vel=vel, duration_s=60.0, dt_s=0.5)
     centre = pos.mean(axis=0)
     a, b = traj.pos[:, 0] - centre, traj.pos[:, 1] - centre
     assert np.allclose(a[:, :2], -b[:, :2], atol=1e-6)  # point symmetric in the plane
@@ -99,7 +101,7 @@ def test_priority_flight_keeps_course_and_the_other_gives_way():
 
 def test_no_downward_resolution_near_rooftops():
     pos, vel = _head_on(z0=100.0, z1=105.0)
-    traj = simulate(Mvp, {"horizontal": False}, pos=pos, vel=vel, duration_s=60.0, dt_s=0.5,
+    traj = simulate(Mvp, VERTICAL_ONLY, pos=pos, vel=vel, duration_s=60.0, dt_s=0.5,
                     floor_m=np.array([70.0, 0.0]))  # fmt: skip
     # Row 0 is below and would be pushed down, but it is only 30 m above the rooftops: it
     # climbs to keep min_clearance_m (50 m) instead, and the pair still separates vertically.
@@ -177,7 +179,7 @@ def test_entry_point_resolves_to_the_class():
     assert load("mvp") is Mvp
 
 
-@pytest.mark.parametrize("params", [{"vertical": False}, {}])
+@pytest.mark.parametrize("params", [{}, {"vertical": True}])
 def test_eight_aircraft_superconflict_has_no_loss_of_separation(params):
     n = 8
     ang = np.arange(n) * 2.0 * np.pi / n
@@ -192,14 +194,17 @@ def test_eight_aircraft_superconflict_has_no_loss_of_separation(params):
     assert (traj.mode[-1] == COURSE).all()  # everyone resumed
 
 
-def test_dense_random_traffic_loses_far_fewer_separations():
+@pytest.mark.parametrize(
+    ("params", "share"), [({}, 0.15), ({"vertical": True}, 0.1)]  # BlueSky's / with vertical
+)
+def test_dense_random_traffic_loses_far_fewer_separations(params, share):
     rng = np.random.default_rng(3)
     n = 40
     psi, speed = rng.uniform(-np.pi, np.pi, n), rng.uniform(20.0, 60.0, n)
     vel = np.column_stack([speed * np.cos(psi), speed * np.sin(psi), np.zeros(n)])
     centre = np.column_stack([rng.uniform(-500.0, 500.0, (n, 2)), rng.uniform(280.0, 320.0, n)])
     pos = centre - vel * rng.uniform(30.0, 90.0, n)[:, None]  # all cross a 1 km core
-    traj = simulate(Mvp, pos=pos, vel=vel, duration_s=180.0, dt_s=0.5)
+    traj = simulate(Mvp, params, pos=pos, vel=vel, duration_s=180.0, dt_s=0.5, v_ref_mps=speed)
     i, j = np.triu_indices(n, 1)
 
     def lost(p):
@@ -208,7 +213,9 @@ def test_dense_random_traffic_loses_far_fewer_separations():
 
     straight = pos[None] + vel[None] * traj.t_s[:, None, None]  # unmitigated: straight lines
     assert lost(straight) > 50
-    assert lost(traj.pos) <= 0.1 * lost(straight)
+    assert lost(traj.pos) <= share * lost(straight)
+    # nobody is slowed below the resolution speed floor (15 m/s; every v_ref is above it)
+    assert np.hypot(traj.vel[..., 0], traj.vel[..., 1]).min() >= 15.0 - 1e-6
 
 
 def test_conformance_with_a_city():

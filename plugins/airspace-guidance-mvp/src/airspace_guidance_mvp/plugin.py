@@ -1,4 +1,13 @@
-"""``mvp``: Modified Voltage Potential conflict resolution (BlueSky's default), vectorised.
+"""``mvp``: Modified Voltage Potential conflict resolution, vectorised.
+
+Two variants, chosen by the ``horizontal`` / ``vertical`` parameters:
+
+* ``horizontal: true, vertical: false`` (the **default**) is **BlueSky's default MVP**: it
+  resolves with heading and speed changes only (BlueSky's ``RMETHH BOTH``, ``RMETHV NONE``);
+  the altitude is left to course keeping (except the rooftop floor, item 6 below).
+* ``vertical: true`` adds this plugin's **own vertical law** (item 2 below; not BlueSky's
+  vertical MVP): the predicted relative altitude at CPA is pushed to the zone's half height.
+  ``horizontal: false, vertical: true`` resolves vertically only.
 
 Method (Hoekstra, Ruigrok & van Gent, *Free flight in a crowded airspace?*, 2000; Hoekstra's
 MVP as described in the BlueSky documentation and papers), written from that description, one
@@ -21,7 +30,11 @@ term per track entry, summed per owner with ``np.add.at``:
    vertical-only conflicts, at least ``tcpa_min_s``.
 3. **Sum** the velocity changes of all conflicts of an aircraft (the "voltage potential"
    superposition), switch off the axes not enabled (``horizontal`` / ``vertical``), then clip the
-   target velocity ``v + dv`` into the speed, climb and descent limits of the batch.
+   target velocity ``v + dv`` into the climb and descent limits and its horizontal speed into
+   ``[max(v_min, min(min_speed_mps, v_ref)), v_max]``: the aircraft's envelope and a minimum
+   resolution speed (never above the route's own reference speed ``v_ref_mps``, so an aircraft
+   slowing for its landing is not pushed faster). Without that floor the superposition of
+   several conflicts can cancel the velocity and leave a rotorcraft hovering in the conflict.
 4. **Command**: ``a = dv / tau_response_s`` in the city frame, rotated into body axes
    (along-track, lateral-left, up); the engine clips it into the envelope.
 5. **Resume** (after BlueSky's ``PastCPA``): the intruders of the conflicts being resolved are
@@ -51,6 +64,10 @@ Doctor-heli (priority > 0), the Doctor-heli ignores conflicts with lower-priorit
 its course, and equal priorities share the resolution. Without ``priority_rules`` everyone
 resolves every conflict.
 
+**Zone and look-ahead.** Unless given, ``r_h_m``, ``h_half_m`` and ``lookahead_s`` are the
+scenario's loss-of-separation radius, half height and look-ahead (``ctx.separation``), so the
+plugin protects the same cylinder the results count.
+
 **Surveillance.** Tracks whose ``source`` has a bit of ``sources`` are used (default: visual and
 cooperative); the conflict prediction is the plugin's own (its zone and look-ahead), not the
 engine's ``tracks.conflict``.
@@ -71,6 +88,7 @@ from airspace.guidance.protocol import (
     GuidanceBatch,
     GuidanceOutput,
     PluginContext,
+    SeparationContext,
 )
 
 __all__ = ["MAX_RESO", "Mvp", "mvp_velocity_change"]
@@ -86,7 +104,7 @@ class Mvp:
 
     name = "mvp"
     api_version = 1
-    summary = "Modified Voltage Potential conflict resolution (BlueSky's default), vectorised"
+    summary = "Modified Voltage Potential conflict resolution (BlueSky's MVP), vectorised"
     modes = ("course", "resolve", "hold", "recover")
     state_columns: ClassVar[dict[str, Col]] = {
         "reso_eids": col(np.int64, (MAX_RESO,), default=-1, unit="1"),  # -1: empty slot
@@ -96,23 +114,33 @@ class Mvp:
     class Params(BaseModel):
         """Parameters of :class:`Mvp`; defaults sized for helicopters in a city.
 
-        The protected zone defaults to the engine's default loss-of-separation cylinder (300 m x
-        +-60 m, about twice the NMAC cylinder of 500 ft x +-100 ft: MVP puts the CPA on the zone
-        edge, so a zone equal to the NMAC cylinder would graze it), a look-ahead of 60 s (the
-        engine's; a head-on at 2 x 70 m/s closes 8.4 km in that time) and BlueSky's resolution
-        factor 1.05. Set ``r_h_m`` / ``h_half_m`` to the scenario's ``separation`` if it differs.
+        The protected zone and look-ahead default to the scenario's ``separation`` (given in
+        the plugin context: the loss-of-separation cylinder, 300 m x +-60 m and 60 s unless the
+        scenario says otherwise; about twice the NMAC cylinder, since MVP puts the CPA on the
+        zone edge); BlueSky's resolution factor 1.05; BlueSky's horizontal-only resolution.
         """
 
         model_config = ConfigDict(frozen=True, extra="forbid")
 
-        r_h_m: float = Field(300.0, gt=0.0, description="protected-zone radius [m]")
-        h_half_m: float = Field(60.0, gt=0.0, description="protected-zone half height [m]")
-        lookahead_s: float = Field(60.0, gt=0.0, description="conflict look-ahead [s]")
+        r_h_m: float | None = Field(
+            None, gt=0.0, description="protected-zone radius [m] (None: the scenario's)"
+        )
+        h_half_m: float | None = Field(
+            None, gt=0.0, description="protected-zone half height [m] (None: the scenario's)"
+        )
+        lookahead_s: float | None = Field(
+            None, gt=0.0, description="conflict look-ahead [s] (None: the scenario's)"
+        )
         resolution_factor: float = Field(
             1.05, ge=1.0, description="zone enlargement for the resolution (BlueSky RFACH/RFACV)"
         )
         horizontal: bool = Field(True, description="resolve with speed and heading changes")
-        vertical: bool = Field(True, description="resolve with vertical-rate changes")
+        vertical: bool = Field(
+            False, description="also resolve with this plugin's vertical law (not BlueSky's)"
+        )
+        min_speed_mps: float = Field(
+            15.0, ge=0.0, description="resolved horizontal speed floor (capped at v_ref) [m/s]"
+        )
         tau_response_s: float = Field(3.0, gt=0.0, description="time to reach the new velocity [s]")
         tcpa_min_s: float = Field(1.0, gt=0.0, description="floor of the time left to CPA [s]")
         dcpa_min_m: float = Field(10.0, gt=0.0, description="below this miss: head-on rule [m]")
@@ -134,6 +162,10 @@ class Mvp:
         )
 
     def __init__(self, params: Params, ctx: PluginContext | None) -> None:
+        sep = getattr(ctx, "separation", None) or SeparationContext()
+        self.r_h_m = params.r_h_m if params.r_h_m is not None else sep.horizontal_m
+        self.h_half_m = params.h_half_m if params.h_half_m is not None else sep.vertical_m
+        self.lookahead_s = params.lookahead_s if params.lookahead_s is not None else sep.lookahead_s
         self.p = params
         city = getattr(ctx, "city", None)
         self._roof_along = getattr(city, "max_height_along", None)  # None: floor_m only
@@ -149,6 +181,7 @@ class Mvp:
             ``acc_cmd`` (m, 3) body-axis [m/s^2] pre-filled with course keeping, ``mode`` (m,).
         """
         p = self.p
+        r_h, h_half, lookahead = self.r_h_m, self.h_half_m, self.lookahead_s
         m = batch.eid.shape[0]
         if m == 0:
             return
@@ -159,7 +192,7 @@ class Mvp:
             use &= tr.priority >= batch.priority[o]
         d = tr.pos - batch.pos[o]  # (c, 3) intruder relative to own [m]
         vr = tr.vel - batch.vel[o]  # (c, 3) [m/s]
-        det = _detect(d, vr, p.r_h_m, p.h_half_m, p.lookahead_s)
+        det = _detect(d, vr, r_h, h_half, lookahead)
         conf = use & det["conflict"]
 
         # ---- resolution: one velocity change per conflict, summed per owner ------------------
@@ -169,7 +202,7 @@ class Mvp:
             own_climbs = batch.eid[o[k]] < tr.eid[k]
             dv_e = mvp_velocity_change(
                 d[k], vr[k], det["t_cpa"][k], det["t_in"][k],
-                r_m=p.r_h_m * p.resolution_factor, h_m=p.h_half_m * p.resolution_factor,
+                r_m=r_h * p.resolution_factor, h_m=h_half * p.resolution_factor,
                 tcpa_min_s=p.tcpa_min_s, dcpa_min_m=p.dcpa_min_m, own_climbs_on_tie=own_climbs,
             )  # fmt: skip
             np.add.at(dv, o[k], dv_e)
@@ -181,15 +214,21 @@ class Mvp:
             dv[:, 2] = 0.0
         v_t = batch.vel + dv
         speed = np.hypot(v_t[:, 0], v_t[:, 1])
-        lim = np.clip(speed, batch.v_min, batch.v_max)
-        v_t[:, :2] *= np.divide(lim, speed, out=np.ones(m), where=speed > 1e-9)[:, None]
+        v_lo = np.minimum(np.maximum(batch.v_min, np.minimum(p.min_speed_mps, batch.v_ref_mps)),
+                          batch.v_max)  # fmt: skip
+        lim = np.clip(speed, v_lo, batch.v_max)
+        stopped = speed <= 1e-9  # a cancelled velocity keeps the heading's direction
+        v_t[stopped, 0] = np.cos(batch.heading_rad[stopped])
+        v_t[stopped, 1] = np.sin(batch.heading_rad[stopped])
+        speed = np.where(stopped, 1.0, speed)
+        v_t[:, :2] *= (lim / speed)[:, None]
         v_t[:, 2] = np.clip(v_t[:, 2], -batch.descent_max, batch.climb_max)
         a_w = (v_t - batch.vel) / p.tau_response_s  # (m, 3) city frame [m/s^2]
 
         # ---- resume after CPA ----------------------------------------------------------------
         reso = batch.state["reso_eids"]  # (m, MAX_RESO)
         remembered = (tr.eid[:, None] == reso[o]).any(axis=1) & use
-        inside = (det["r2"] < p.r_h_m**2) & (np.abs(d[:, 2]) < p.h_half_m)
+        inside = (det["r2"] < r_h**2) & (np.abs(d[:, 2]) < h_half)
         not_past = (det["closing"] & (det["t_cpa"] > 0.0)) | inside
         # Resume as soon as flying the route again would not bring the conflict back.
         r = np.flatnonzero(remembered & not_past & ~conf)
@@ -200,8 +239,8 @@ class Mvp:
             d_route = d[r].copy()
             d_route[:, 2] = tr.pos[r, 2] - batch.target[o[r], 2]  # back at the route altitude
             f = p.resolution_factor  # the resolution zone: no bounce back into the conflict
-            det_r = _detect(d_route, tr.vel[r] - v_route, p.r_h_m * f, p.h_half_m * f,
-                            p.lookahead_s)  # fmt: skip
+            det_r = _detect(d_route, tr.vel[r] - v_route, r_h * f, h_half * f,
+                            lookahead)  # fmt: skip
             back[r] = det_r["conflict"]
         active = conf | back
         hold = np.zeros(m, bool)
@@ -215,7 +254,12 @@ class Mvp:
             c, s = np.cos(batch.heading_rad[steer]), np.sin(batch.heading_rad[steer])
             a_h = np.where(hold[steer, None], 0.0, a_w[steer, :2])  # hold: keep the velocity
             if p.horizontal:
-                out.acc_cmd[steer, 0] = a_h[:, 0] * c + a_h[:, 1] * s
+                # along-track: no deceleration below the speed floor on the way to the target
+                # velocity either (a turn through a large angle would otherwise pass through
+                # low speed); the heading change is left to the lateral axis
+                v_h = np.hypot(batch.vel[steer, 0], batch.vel[steer, 1])
+                a_floor = (v_lo[steer] - v_h) / p.tau_response_s
+                out.acc_cmd[steer, 0] = np.maximum(a_h[:, 0] * c + a_h[:, 1] * s, a_floor)
                 out.acc_cmd[steer, 1] = -a_h[:, 0] * s + a_h[:, 1] * c
             # Vertical: the resolved rate, level at the resolved altitude while holding, and
             # never below the rooftops ahead (on every axis setting: a safety floor).
