@@ -216,6 +216,10 @@ def test_dense_random_traffic_loses_far_fewer_separations(params, share):
     assert lost(traj.pos) <= share * lost(straight)
     # nobody is slowed below the resolution speed floor (15 m/s; every v_ref is above it)
     assert np.hypot(traj.vel[..., 0], traj.vel[..., 1]).min() >= 15.0 - 1e-6
+    # the control: without the floor the superposition slows some aircraft far below it
+    traj = simulate(Mvp, {**params, "min_speed_mps": 0.0}, pos=pos, vel=vel, duration_s=180.0,
+                    dt_s=0.5, v_ref_mps=speed)  # fmt: skip
+    assert np.hypot(traj.vel[..., 0], traj.vel[..., 1]).min() < 12.0
 
 
 def test_conformance_with_a_city():
