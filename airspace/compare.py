@@ -10,8 +10,14 @@ Runs go to worker processes (``concurrent.futures``) and land in
 ``OUT/runs/guidance=<name>/seed=<k>/``; a rerun skips every run whose manifest says
 ``complete`` for the same resolved config (resumable). The comparison is
 ``OUT/comparison.parquet`` (one row per run), ``OUT/summary.parquet`` (one row per plugin and
-metric: mean, 95 % bootstrap CI over seeds, paired difference to ``none``), ``OUT/report.md``
-and PNG plots.
+metric: mean, 95 % Student-t interval over seeds, paired difference to ``none``; null where a
+value is undefined), ``OUT/report.md`` and PNG plots (units on every axis, per-seed points).
+
+Metrics count every flight. Losses of separation and NMACs are counted per *encounter* (one
+pair's episodes less than ``systems.safety.ENCOUNTER_GAP_S`` apart merge), raw entries beside
+them; completion (arrival fraction, completed flights per flight hour) stands beside the time
+metrics; flight time is estimated with unfinished flights censored at the run end
+(``results.survival``: restricted mean and Kaplan-Meier median).
 """
 
 from __future__ import annotations
@@ -32,22 +38,36 @@ from airspace.config import schema, yamlio
 from airspace.errors import ConfigError
 from airspace.results import tables
 
-#: metric -> (column title, unit, higher is better)
+#: metric -> (column title, unit, higher is better). Rates per flight hour count encounters
+#: (a pair's loss-of-separation episodes less than ``ENCOUNTER_GAP_S`` apart merge into one);
+#: the raw re-entry counts are the ``*_events`` rows.
 METRICS: dict[str, tuple[str, str, bool]] = {
-    "los_per_fh": ("losses of separation per flight hour", "1/h", False),
-    "nmac_per_fh": ("NMACs per flight hour", "1/h", False),
-    "los": ("losses of separation", "", False),
-    "nmac": ("NMACs", "", False),
+    "los_per_fh": ("loss-of-separation encounters per flight hour", "1/h", False),
+    "nmac_per_fh": ("NMAC encounters per flight hour", "1/h", False),
+    "los": ("loss-of-separation encounters", "", False),
+    "nmac": ("NMAC encounters", "", False),
+    "los_events": ("loss-of-separation entries (raw, re-entries counted)", "", False),
+    "nmac_events": ("NMAC entries (raw, re-entries counted)", "", False),
     "collisions": ("building and ground collisions", "", False),
     "min_sep_p05_m": ("5th percentile of per-flight minimum separation", "m", True),
     "min_sep_median_m": ("median per-flight minimum separation", "m", True),
-    "extra_distance_m": ("mean extra distance per flight", "m", False),
-    "delay_s": ("mean delay per flight", "s", False),
-    "avoiding_fraction": ("fraction of flight time spent avoiding", "", False),
+    "arrival_fraction": ("completion: fraction of flights that arrived", "", True),
     "arrivals_per_fh": ("completed flights per flight hour (throughput)", "1/h", True),
+    "flight_time_rmst_s": ("restricted mean flight time (unfinished censored)", "s", False),
+    "flight_time_km_median_s": ("Kaplan-Meier median flight time (unfinished censored)", "s",
+                                False),  # fmt: skip
+    "delay_s": ("mean delay per arrived flight (vs. unimpeded)", "s", False),
+    "extra_distance_m": ("mean extra distance per arrived flight (vs. unimpeded)", "m", False),
+    "resolution_fraction": ("fraction of flight time in avoidance/resolution modes", "", False),
+    "information_fraction": ("fraction of flight time in information-gathering modes", "", False),
+    "advisory_fraction": ("fraction of flight time in advisory modes", "", False),
+    "avoiding_fraction": ("fraction of flight time avoiding (overriding course keeping)", "",
+                          False),  # fmt: skip
     "flight_hours": ("flight hours", "h", True),
 }
 
+#: Time metrics and the completion metrics that must be read beside them.
+TIME_METRICS = ("flight_time_rmst_s", "flight_time_km_median_s", "delay_s", "extra_distance_m")
 
 @dataclass(frozen=True)
 class Job:
@@ -155,59 +175,105 @@ def run_all(world: Path, jobs: list[Job], workers: int, progress=None) -> list[J
 
 
 def run_metrics(run_dir: Path) -> dict[str, float]:
-    """Per-run metrics from a results folder."""
+    """Per-run metrics from a results folder.
+
+    Every flight counts: one that had not arrived when the run ended (or that collided) is
+    censored in the flight-time estimators and lowers the completion; delay and extra distance
+    are means over arrived flights and are read with the completion beside them.
+    """
+    from airspace.results import survival
+    from airspace.systems.safety import count_encounters
+
     ag = pq.read_table(run_dir / "agents.parquet").to_pydict()
-    ev = pq.read_table(run_dir / "events.parquet", columns=["kind"]).column("kind").to_pylist()
-    fh = float(np.sum(ag["flight_time_s"])) / 3600.0
-    los, nmac = ev.count("los_start"), ev.count("nmac")
-    coll = ev.count("collision") + ev.count("ground_collision")
+    ev = pq.read_table(
+        run_dir / "events.parquet", columns=["t_s", "kind", "agent_a", "agent_b"]
+    ).to_pydict()
+    man = json.loads((run_dir / "manifest.json").read_text())
+    duration = float(man["config"]["run"]["duration_s"])
+    ft = np.asarray(ag["flight_time_s"], float)
+    fh = float(ft.sum()) / 3600.0
+    enc = count_encounters({k: np.asarray(v) for k, v in ev.items()})
+    kinds = ev["kind"]
+    coll = kinds.count("collision") + kinds.count("ground_collision")
     ms = np.array([x for x in ag["min_separation_m"] if x is not None], float)
     done = np.asarray(ag["arrived"], bool)
-    extra = np.asarray(ag["extra_distance_m"], float)[done]
-    delay = np.asarray(ag["delay_s"], float)[done]
-    avoid = float(np.sum(ag["time_avoiding_s"]))
+
+    def arrived_mean(col: str) -> float:
+        x = np.array([v for v, d in zip(ag[col], done, strict=True) if d and v is not None], float)
+        return float(x.mean()) if x.size else float("nan")
+
+    def per_fh(x: float) -> float:
+        return x / fh if fh else float("nan")
+
+    def frac(col: str) -> float:
+        if col not in ag or not fh:
+            return float("nan")
+        return float(np.sum(ag[col])) / (fh * 3600.0)
+
+    n = ft.size
     return {
         "flight_hours": fh,
-        "los": float(los),
-        "nmac": float(nmac),
+        "flights": float(n),
+        "arrivals": float(done.sum()),
+        "los": float(enc["los_encounters"]),
+        "nmac": float(enc["nmac_encounters"]),
+        "los_events": float(enc["los_events"]),
+        "nmac_events": float(enc["nmac_events"]),
         "collisions": float(coll),
-        "los_per_fh": los / fh if fh else float("nan"),
-        "nmac_per_fh": nmac / fh if fh else float("nan"),
+        "los_per_fh": per_fh(enc["los_encounters"]),
+        "nmac_per_fh": per_fh(enc["nmac_encounters"]),
+        "los_events_per_fh": per_fh(enc["los_events"]),
+        "nmac_events_per_fh": per_fh(enc["nmac_events"]),
         # flights that never came within range of anyone count as far apart
         "min_sep_p05_m": float(np.percentile(ms, 5)) if ms.size else float("nan"),
         "min_sep_median_m": float(np.median(ms)) if ms.size else float("nan"),
-        "extra_distance_m": float(extra.mean()) if extra.size else float("nan"),
-        "delay_s": float(delay.mean()) if delay.size else float("nan"),
-        "avoiding_fraction": avoid / (fh * 3600.0) if fh else float("nan"),
-        "flights": float(len(ag["agent_id"])),
-        # delay and extra distance count completed flights only: read them with this
-        "arrivals_per_fh": float(done.sum()) / fh if fh else float("nan"),
+        "arrival_fraction": float(done.sum()) / n if n else float("nan"),
+        "arrivals_per_fh": per_fh(float(done.sum())),
+        "flight_time_rmst_s": survival.restricted_mean(ft, done, duration),
+        "flight_time_km_median_s": survival.km_median(ft, done),
+        "delay_s": arrived_mean("delay_s"),
+        "extra_distance_m": arrived_mean("extra_distance_m"),
+        "resolution_fraction": frac("time_resolution_s"),
+        "information_fraction": frac("time_information_s"),
+        "advisory_fraction": frac("time_advisory_s"),
+        "avoiding_fraction": frac("time_avoiding_s"),
+        "rmst_horizon_s": duration,
     }
 
 
-def bootstrap_ci(x: np.ndarray, n_boot: int = 4000, seed: int = 0) -> tuple[float, float, float]:
-    """Mean and 95 % percentile-bootstrap interval of ``x`` (NaNs dropped)."""
+def t_interval(x: np.ndarray, level: float = 0.95) -> tuple[float, float, float]:
+    """Mean and Student-t confidence interval of the mean of ``x`` (NaNs dropped).
+
+    ``mean -+ t_{(1+level)/2, n-1} * s / sqrt(n)``: with the handful of seeds a comparison
+    has, a percentile bootstrap is close to ``[min, max]`` and under-covers; the t interval is
+    exact for normal data and conservative enough for few seeds. One value: no interval (NaN);
+    all values equal: a zero-width interval.
+    """
+    from scipy import stats
+
     x = np.asarray(x, float)
     x = x[np.isfinite(x)]
     if x.size == 0:
         return float("nan"), float("nan"), float("nan")
+    m = float(x.mean())
     if x.size == 1:
-        return float(x[0]), float(x[0]), float(x[0])
-    rng = np.random.default_rng(seed)
-    means = x[rng.integers(0, x.size, (n_boot, x.size))].mean(axis=1)
-    lo, hi = np.percentile(means, [2.5, 97.5])
-    return float(x.mean()), float(lo), float(hi)
+        return m, float("nan"), float("nan")
+    half = float(stats.t.ppf(0.5 + level / 2, x.size - 1) * x.std(ddof=1) / np.sqrt(x.size))
+    return m, m - half, m + half
+
+
+CI_METHOD = "Student-t 95 % interval over seeds"
 
 
 def summarise(rows: list[dict[str, Any]], guidance: list[str]) -> list[dict[str, Any]]:
-    """One row per plugin and metric: mean, CI, and the paired difference to ``none``."""
+    """One row per plugin and metric: mean, t interval, and the paired difference to ``none``."""
     by = {(r["guidance"], r["seed"]): r for r in rows}
     seeds = sorted({r["seed"] for r in rows})
     out = []
     for g in guidance:
         for m in METRICS:
-            vals = np.array([by[(g, s)][m] for s in seeds if (g, s) in by])
-            mean, lo, hi = bootstrap_ci(vals)
+            vals = np.array([by[(g, s)][m] for s in seeds if (g, s) in by], float)
+            mean, lo, hi = t_interval(vals)
             d = dlo = dhi = float("nan")
             if "none" in guidance and g != "none":
                 diff = np.array(
@@ -215,9 +281,10 @@ def summarise(rows: list[dict[str, Any]], guidance: list[str]) -> list[dict[str,
                         by[(g, s)][m] - by[("none", s)][m]
                         for s in seeds
                         if (g, s) in by and ("none", s) in by
-                    ]
+                    ],
+                    float,
                 )
-                d, dlo, dhi = bootstrap_ci(diff)
+                d, dlo, dhi = t_interval(diff)
             out.append(
                 {
                     "guidance": g,
@@ -232,6 +299,14 @@ def summarise(rows: list[dict[str, Any]], guidance: list[str]) -> list[dict[str,
                 }
             )
     return out
+
+
+def _column(values: list, typ: pa.DataType) -> pa.Array:
+    """A column with null (not NaN) where a value is missing or undefined."""
+    if pa.types.is_floating(typ):
+        x = np.array([np.nan if v is None else v for v in values], float)
+        return pa.array(x, mask=~np.isfinite(x), type=typ)
+    return pa.array(values, type=typ)
 
 
 def compare(
@@ -272,87 +347,95 @@ def compare(
                 **run_metrics(Path(j.out_dir)),
             }
         )
-    units = {
-        "los_per_fh": "1/h",
-        "nmac_per_fh": "1/h",
-        "min_sep_p05_m": "m",
-        "min_sep_median_m": "m",
-        "extra_distance_m": "m",
-        "delay_s": "s",
-        "flight_hours": "h",
-        "arrivals_per_fh": "1/h",
-    }
+    units = {m: u for m, (_, u, _) in METRICS.items() if u}
+    units.update(los_events_per_fh="1/h", nmac_events_per_fh="1/h", rmst_horizon_s="s")
     cols = list(rows[0])
-    fields = [
-        pa.field(
-            c,
-            pa.string()
-            if c in ("guidance", "run_dir", "config_sha256")
-            else pa.int64()
-            if c == "seed"
-            else pa.float64(),
-            metadata={"unit": units[c]} if c in units else None,
-        )
-        for c in cols
-    ]
-    meta = {"world": str(world), "guidance": ",".join(guidance), "seeds": str(seeds)}
+
+    def typ(c: str) -> pa.DataType:
+        if c in ("guidance", "run_dir", "config_sha256"):
+            return pa.string()
+        return pa.int64() if c == "seed" else pa.float64()
+
+    fields = [pa.field(c, typ(c), metadata={"unit": units[c]} if c in units else None)
+              for c in cols]  # fmt: skip
+    meta = {"world": str(world), "guidance": ",".join(guidance), "seeds": str(seeds),
+            "ci": CI_METHOD}  # fmt: skip
     tables.write_table(
         out / "comparison.parquet",
         tables.with_meta(pa.schema(fields), meta),
-        {c: [r[c] for r in rows] for c in cols},
+        {c: _column([r[c] for r in rows], typ(c)) for c in cols},
     )
     summary = summarise(rows, guidance)
     scols = list(summary[0])
-    sfields = [
-        pa.field(
-            c,
-            pa.string()
-            if c in ("guidance", "metric")
-            else pa.int64()
-            if c == "seeds"
-            else pa.float64(),
-        )
-        for c in scols
-    ]
+
+    def styp(c: str) -> pa.DataType:
+        if c in ("guidance", "metric"):
+            return pa.string()
+        return pa.int64() if c == "seeds" else pa.float64()
+
     tables.write_table(
-        out / "summary.parquet", pa.schema(sfields), {c: [r[c] for r in summary] for c in scols}
+        out / "summary.parquet",
+        tables.with_meta(pa.schema([pa.field(c, styp(c)) for c in scols]), meta),
+        {c: _column([r[c] for r in summary], styp(c)) for c in scols},
     )
-    pngs = _plots(out, rows, summary, guidance)
+    sep = json.loads((Path(jobs[0].out_dir) / "manifest.json").read_text())["config"]["separation"]
+    pngs = _plots(out, rows, summary, guidance, sep)
     _report(out, world, guidance, seeds, summary, pngs, len(ran), len(jobs))
     return {"out_dir": str(out), "runs": len(jobs), "ran": len(ran), "summary": summary}
 
 
-def _plots(out: Path, rows, summary, guidance) -> list[str]:
+PLOTTED = (
+    "los_per_fh",
+    "nmac_per_fh",
+    "collisions",
+    "arrival_fraction",
+    "arrivals_per_fh",
+    "flight_time_rmst_s",
+    "delay_s",
+    "extra_distance_m",
+    "resolution_fraction",
+)
+
+
+def _axis_label(m: str) -> str:
+    title, unit, _ = METRICS[m]
+    return f"[{unit}]" if unit else "[1] (fraction or count)"
+
+
+def _plots(out: Path, rows, summary, guidance, sep: dict[str, float]) -> list[str]:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     names = []
-    shown = [
-        "los_per_fh",
-        "nmac_per_fh",
-        "collisions",
-        "extra_distance_m",
-        "delay_s",
-        "avoiding_fraction",
-    ]
-    fig, axes = plt.subplots(2, 3, figsize=(13, 7))
-    for ax, m in zip(axes.ravel(), shown, strict=True):
-        s = [r for r in summary if r["metric"] == m]
-        mean = np.array([r["mean"] for r in s])
-        err = np.array(
-            [[r["mean"] - r["ci_low"] for r in s], [r["ci_high"] - r["mean"] for r in s]]
-        )
-        ax.bar(guidance, mean, yerr=np.nan_to_num(err), capsize=4, color="tab:blue", alpha=0.8)
+    fig, axes = plt.subplots(3, 3, figsize=(14, 11))
+    x = np.arange(len(guidance))
+    for ax, m in zip(axes.ravel(), PLOTTED, strict=True):
+        s = {r["guidance"]: r for r in summary if r["metric"] == m}
+        mean = np.array([s[g]["mean"] for g in guidance], float)
+        lo = np.array([s[g]["ci_low"] for g in guidance], float)
+        hi = np.array([s[g]["ci_high"] for g in guidance], float)
+        err = np.nan_to_num(np.vstack([mean - lo, hi - mean]))
+        ax.bar(x, np.nan_to_num(mean), yerr=err, capsize=4, color="tab:blue", alpha=0.55,
+               label="mean, 95 % t interval")  # fmt: skip
+        for gi, g in enumerate(guidance):  # per-seed points (loops over plugins, not agents)
+            v = np.array([r[m] for r in rows if r["guidance"] == g], float)
+            jit = (np.arange(v.size) - (v.size - 1) / 2) * (0.5 / max(v.size, 1))
+            ax.plot(gi + jit, v, "o", ms=3.5, color="black", alpha=0.7,
+                    label="one seed" if gi == 0 else None)  # fmt: skip
+        ax.set_xticks(x, guidance, rotation=30)
         ax.set_title(METRICS[m][0], fontsize=9)
-        ax.tick_params(axis="x", rotation=30)
-    fig.suptitle("mean over seeds with 95 % bootstrap CI")
+        ax.set_ylabel(_axis_label(m))
+        ax.set_xlabel("guidance plugin")
+        ax.grid(axis="y", alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle("per plugin: mean over seeds (bars, 95 % Student-t interval) and each seed (dots)")
     fig.tight_layout()
     fig.savefig(out / "metrics.png", dpi=110)
     plt.close(fig)
     names.append("metrics.png")
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig, ax = plt.subplots(figsize=(8, 5))
     for g in guidance:
         ms = []
         for r in rows:
@@ -364,12 +447,24 @@ def _plots(out: Path, rows, summary, guidance) -> list[str]:
                     .column(0)
                     .to_pylist()
                 )
-                ms += [x for x in col if x is not None]
+                ms += [v for v in col if v is not None]
         if ms:
-            x = np.sort(ms)
-            ax.step(x, np.arange(1, x.size + 1) / x.size, where="post", label=g)
-    ax.set_xlabel("per-flight minimum separation to any other aircraft [m] (within 1 km)")
-    ax.set_ylabel("fraction of flights")
+            v = np.sort(ms)
+            ax.step(v, np.arange(1, v.size + 1) / v.size, where="post", label=g)
+    lines = (
+        (sep["nmac_vertical_m"], "NMAC half-height", ":"),
+        (sep["vertical_m"], "LoS half-height", "-."),
+        (sep["nmac_horizontal_m"], "NMAC radius", "--"),
+        (sep["horizontal_m"], "LoS radius", "-"),
+    )
+    for d, label, ls in lines:
+        ax.axvline(d, color="grey", ls=ls, lw=1)
+        ax.annotate(f"{label} {d:.0f} m", (d, 0.02), rotation=90, fontsize=7, color="dimgrey",
+                    xytext=(2, 0), textcoords="offset points", va="bottom")  # fmt: skip
+    ax.set_xlabel("per-flight minimum 3-D separation to any other aircraft [m] (within 1 km)")
+    ax.set_ylabel("fraction of flights [1]")
+    ax.set_title("ECDF of minimum separation; below a half-height every pair is inside that "
+                 "cylinder, above a radius none is", fontsize=8)  # fmt: skip
     ax.set_xlim(left=0)
     ax.legend()
     ax.grid(alpha=0.3)
@@ -380,43 +475,65 @@ def _plots(out: Path, rows, summary, guidance) -> list[str]:
     return names
 
 
-def _fmt(x: float) -> str:
-    if not np.isfinite(x):
+def _fmt(x: float | None) -> str:
+    if x is None or not np.isfinite(x):
         return "n/a"
+    if abs(x) < 1e-9:  # float noise of a difference of equal sums
+        return "0"
     return f"{x:.3g}" if abs(x) < 1000 else f"{x:,.0f}"
 
 
 def _report(out: Path, world: Path, guidance, seeds, summary, pngs, ran, total) -> None:
+    from airspace.systems.safety import ENCOUNTER_GAP_S
+
     lines = [
         f"# Guidance comparison: {world.name}",
         "",
         f"{len(guidance)} plugins x {seeds} seeds, same traffic per seed ({ran} of {total} "
-        "runs executed now; the rest were already complete). Means over seeds with 95 % "
-        "percentile-bootstrap confidence intervals; paired differences are per seed against "
-        "`none` (course keeping only).",
+        f"runs executed now; the rest were already complete). Means over seeds with a {CI_METHOD} "
+        "(mean -+ t(0.975, seeds - 1) s / sqrt(seeds)); Δ rows are paired per-seed differences "
+        "against `none` (course keeping only), with the same interval.",
+        "",
+        f"Losses of separation and NMACs count **encounters**: the episodes of one pair less "
+        f"than {ENCOUNTER_GAP_S:.0f} s apart are one encounter, and an NMAC encounter is an "
+        "encounter with an NMAC; the raw entries (every re-entry counted) are their own rows. "
+        "Every flight counts: flights still airborne at the end (or collided) are censored in "
+        "the flight-time estimators (restricted mean to the run duration, Kaplan-Meier median), "
+        "and delay and extra distance (against the same route flown alone with course keeping) "
+        "are means over arrived flights, to be read with the completion beside them.",
         "",
     ]
     if seeds < 5:
         lines += [
-            f"**Only {seeds} seeds:** a percentile bootstrap over so few values is close to "
-            "their [min, max] and under-covers; rerun with `--seeds 10` or more before "
-            "drawing conclusions (finished runs are reused).",
+            f"**Only {seeds} seeds:** the intervals are wide (or undefined for one seed); rerun "
+            "with `--seeds 10` or more before drawing conclusions (finished runs are reused).",
             "",
         ]
     head = "| metric | " + " | ".join(guidance) + " |"
     lines += [head, "|---|" + "---|" * len(guidance)]
+    seen: dict[tuple[str, ...], str] = {}
+    omitted = []
     for m, (title, unit, _) in METRICS.items():
         cells = []
         for g in guidance:
             r = next(x for x in summary if x["guidance"] == g and x["metric"] == m)
-            cell = f"{_fmt(r['mean'])} [{_fmt(r['ci_low'])}, {_fmt(r['ci_high'])}]"
+            cell = _fmt(r["mean"])
+            if np.isfinite(r["ci_low"]):
+                cell += f" [{_fmt(r['ci_low'])}, {_fmt(r['ci_high'])}]"
             if np.isfinite(r["diff_vs_none"]):
-                cell += (
-                    f"<br>Δ {_fmt(r['diff_vs_none'])} [{_fmt(r['diff_ci_low'])}, "
-                    f"{_fmt(r['diff_ci_high'])}]"
-                )
+                cell += f"<br>Δ {_fmt(r['diff_vs_none'])}"
+                if np.isfinite(r["diff_ci_low"]):
+                    cell += f" [{_fmt(r['diff_ci_low'])}, {_fmt(r['diff_ci_high'])}]"
             cells.append(cell)
-        lines.append(f"| {title}{f' [{unit}]' if unit else ''} | " + " | ".join(cells) + " |")
+        label = f"{title}{f' [{unit}]' if unit else ''}"
+        if tuple(cells) in seen:  # e.g. a count and its rate when flight hours = 1
+            omitted.append(f"{label} (equal to: {seen[tuple(cells)]})")
+            continue
+        seen[tuple(cells)] = label
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    if omitted:
+        lines += ["", "Rows equal to another row in every cell are not repeated: "
+                  + "; ".join(omitted) + "."]  # fmt: skip
     lines += [""] + [f"![{p}]({p})" for p in pngs] + [""]
     (out / "report.md").write_text("\n".join(lines))
 

@@ -99,3 +99,87 @@ def predict_encounters(world) -> None:
     enc = sim.encounters
     gap = 1.5 * sim.scenario.rates.encounter_every_s
     enc.close(enc.t_last < t - gap + 1e-9)
+
+
+#: Two loss-of-separation episodes of the same pair closer in time than this are one encounter.
+ENCOUNTER_GAP_S = 30.0
+
+
+def episode_encounters(
+    start_pair: np.ndarray,
+    start_t: np.ndarray,
+    end_pair: np.ndarray,
+    end_t: np.ndarray,
+    gap_s: float = ENCOUNTER_GAP_S,
+) -> np.ndarray:
+    """Encounter id of every loss-of-separation episode (``los_start`` event).
+
+    An episode is one ``los_start`` of a pair and its ``los_end`` (the k-th end of a pair closes
+    its k-th start; a pair still inside at the end of the run has no last end). Episodes of one
+    pair whose gap (next start minus previous end) is shorter than ``gap_s`` merge into one
+    encounter: a pair that leaves the cylinder for a moment and re-enters is the same encounter
+    counted once. Returns ``(k,)`` int64 ids in the order of the inputs, ``0..n_encounters-1``.
+
+    ``start_pair`` and ``end_pair`` are integer pair ids (the same id for the same pair).
+    """
+    sp, st = np.asarray(start_pair, np.int64), np.asarray(start_t, float)
+    ep, et = np.asarray(end_pair, np.int64), np.asarray(end_t, float)
+    k = sp.size
+    if k == 0:
+        return np.zeros(0, np.int64)
+    so = np.lexsort((st, sp))
+    eo = np.lexsort((et, ep))
+    sps, sts = sp[so], st[so]
+    eps, ets = ep[eo], et[eo]
+    first = np.concatenate([[True], sps[1:] != sps[:-1]])
+    grp_start = np.maximum.accumulate(np.where(first, np.arange(k), 0))
+    rank = np.arange(k) - grp_start  # episode number within the pair
+    # the previous episode's end: the (rank - 1)-th end of the same pair
+    e_first = np.searchsorted(eps, sps, side="left")
+    prev = e_first + rank - 1
+    has_prev = (rank > 0) & (prev < eps.size)
+    prev_c = np.clip(prev, 0, max(eps.size - 1, 0))
+    same = has_prev & (eps[prev_c] == sps) if eps.size else np.zeros(k, bool)
+    gap = np.where(same, sts - (ets[prev_c] if eps.size else 0.0), np.inf)
+    new = first | (gap >= gap_s)
+    ids_sorted = np.cumsum(new) - 1
+    out = np.empty(k, np.int64)
+    out[so] = ids_sorted
+    return out
+
+
+def count_encounters(ev: dict[str, np.ndarray], gap_s: float = ENCOUNTER_GAP_S) -> dict[str, int]:
+    """LoS and NMAC encounters and raw re-entry counts from an events table (numpy columns).
+
+    ``ev`` holds ``kind`` (strings), ``t_s``, ``agent_a``, ``agent_b``. An NMAC encounter is a
+    loss-of-separation encounter (see :func:`episode_encounters`) with at least one ``nmac``
+    event (the NMAC cylinder lies inside the loss-of-separation cylinder).
+    """
+    kind = np.asarray(ev["kind"]).astype(str)
+    t = np.asarray(ev["t_s"], float)
+    a, b = np.asarray(ev["agent_a"], np.int64), np.asarray(ev["agent_b"], np.int64)
+    s_m, e_m, n_m = kind == "los_start", kind == "los_end", kind == "nmac"
+    pairs = np.stack([np.minimum(a, b), np.maximum(a, b)], axis=1)
+    sel = s_m | e_m | n_m
+    pid = np.full(t.size, -1, np.int64)
+    if sel.any():
+        _, inv = np.unique(pairs[sel], axis=0, return_inverse=True)
+        pid[sel] = inv.ravel()
+    enc = episode_encounters(pid[s_m], t[s_m], pid[e_m], t[e_m], gap_s)
+    n_enc = int(enc.max()) + 1 if enc.size else 0
+    nmac_enc = 0
+    if n_m.any() and enc.size:
+        # the episode of the same pair that started last at or before the NMAC
+        span = float(max(t.max(), 0.0)) + 1.0
+        key_s = pid[s_m] * span + t[s_m]
+        order = np.argsort(key_s, kind="stable")
+        at = np.searchsorted(key_s[order], pid[n_m] * span + t[n_m], side="right") - 1
+        ok = at >= 0
+        ok[ok] &= pid[s_m][order][at[ok]] == pid[n_m][ok]
+        nmac_enc = int(np.unique(enc[order][at[ok]]).size) + int((~ok).sum())
+    return {
+        "los_encounters": n_enc,
+        "nmac_encounters": nmac_enc,
+        "los_events": int(s_m.sum()),
+        "nmac_events": int(n_m.sum()),
+    }

@@ -13,15 +13,35 @@ from airspace import runner
 from airspace.config import schema
 
 
-def test_bootstrap_ci_brackets_the_mean_and_degenerates_for_one_value():
-    rng = np.random.default_rng(1)
-    x = rng.normal(10.0, 2.0, 40)
-    mean, lo, hi = cmp.bootstrap_ci(x)
-    assert lo < mean < hi
-    assert mean == pytest.approx(x.mean())
-    se = x.std(ddof=1) / np.sqrt(x.size)
-    assert hi - lo == pytest.approx(2 * 1.96 * se, rel=0.25)  # the normal-theory width
-    assert cmp.bootstrap_ci(np.array([3.0])) == (3.0, 3.0, 3.0)
+def test_t_interval_matches_the_textbook_value():
+    x = np.array([1.0, 2.0, 3.0, 4.0])
+    mean, lo, hi = cmp.t_interval(x)
+    # s = sqrt(5/3), t(0.975, 3) = 3.182446: half width 3.182446 * 1.290994 / 2 = 2.05426
+    assert mean == 2.5
+    assert (lo, hi) == (pytest.approx(2.5 - 2.05426, abs=1e-5),
+                        pytest.approx(2.5 + 2.05426, abs=1e-5))  # fmt: skip
+    m1, lo1, hi1 = cmp.t_interval(np.array([3.0, np.nan]))
+    assert m1 == 3.0 and np.isnan(lo1) and np.isnan(hi1)  # one seed: no interval
+    assert cmp.t_interval(np.array([2.0, 2.0, 2.0])) == (2.0, 2.0, 2.0)
+
+
+def test_report_has_no_float_noise_and_no_duplicate_rows(tmp_path):
+    from pathlib import Path
+
+    assert cmp._fmt(-3.7e-17) == "0" and cmp._fmt(float("nan")) == "n/a"
+    summary = []
+    for m in cmp.METRICS:
+        v = 2.0 if m in ("los", "los_per_fh") else 0.1
+        summary.append({"guidance": "none", "metric": m, "mean": v, "ci_low": v - 1e-18,
+                        "ci_high": v, "diff_vs_none": float("nan"),
+                        "diff_ci_low": float("nan"), "diff_ci_high": float("nan"),
+                        "seeds": 3})  # fmt: skip
+    cmp._report(tmp_path, Path("w.yaml"), ["none"], 3, summary, [], 3, 3)
+    text = (tmp_path / "report.md").read_text()
+    rows = [ln for ln in text.splitlines() if ln.startswith("| ") and "metric" not in ln]
+    assert len({ln.split(" | ", 1)[1] for ln in rows}) == len(rows)  # no row repeats another
+    assert "e-1" not in text and "nan" not in text.lower().replace("n/a", "")
+    assert "equal to: loss-of-separation encounters per flight hour" in text
 
 
 def test_compare_runs_same_traffic_and_resumes(small_city, tmp_path):
@@ -48,6 +68,15 @@ def test_compare_runs_same_traffic_and_resumes(small_city, tmp_path):
     assert any(r["metric"] == "los_per_fh" and r["guidance"] == "none" for r in summary)
     assert (out / "report.md").read_text().startswith("# Guidance comparison")
     assert (out / "metrics.png").exists() and (out / "min_separation.png").exists()
+    comp = pq.read_table(out / "comparison.parquet")
+    for r in comp.to_pylist():  # every flight counted: completion and censored flight time
+        assert 0.0 <= r["arrival_fraction"] <= 1.0
+        assert 0.0 < r["flight_time_rmst_s"] <= 20.0
+        assert r["los"] <= r["los_events"] and r["nmac"] <= r["nmac_events"]
+    assert comp.schema.field("arrivals_per_fh").metadata[b"unit"] == b"1/h"
+    st = pq.read_table(out / "summary.parquet")
+    assert not any(np.isnan(v) for v in st.column("diff_vs_none").drop_null().to_pylist())
+    assert st.column("diff_vs_none").null_count > 0  # none vs none: null, not NaN
     again = cmp.compare(small_city, ["none", "climb-away-example"], **kw)
     assert again["ran"] == 0  # resumable: nothing re-run
 
