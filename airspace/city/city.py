@@ -440,25 +440,28 @@ class City:
             self._fcl = FclClearance(self._data.vertices, self._data.faces)
         return self._fcl
 
-    def _prism_distance(self, p: F64) -> F64:
+    def _prism_distance(self, p: F64, disc_r: F64 | float = 0.0) -> F64:
         """Exact distance from points (k, 3) to the nearest extruded building -> (k,) [m].
 
         The distance to a prism ``P x [base, top]`` is ``hypot(d_2d(xy, P), d_1d(z, [base,
         top]))``. The 2-D nearest footprint gives an upper bound; every building closer in 3-D
         is closer in 2-D too, so a ``dwithin`` query at that bound finds the exact minimum.
+        With ``disc_r`` (per point), from horizontal discs of that radius around the points:
+        the problem separates, ``hypot(max(d_2d - r, 0), d_1d)``.
         """
         pts = shapely.points(p[:, :2])
         fps = np.asarray(self.footprints, dtype=object)
+        rad = np.broadcast_to(np.asarray(disc_r, dtype=np.float64), (len(p),))
 
         def d3(rows: NDArray[np.int64], bld: NDArray[np.int64]) -> F64:
-            d2 = shapely.distance(pts[rows], fps[bld])
+            d2 = np.maximum(shapely.distance(pts[rows], fps[bld]) - rad[rows], 0.0)
             z = p[rows, 2]
             dz = np.maximum(np.maximum(self.base_m[bld] - z, 0.0), z - self.heights_m[bld])
             return np.hypot(d2, dz)
 
         rows = np.arange(len(p))
         bound = d3(rows, self._tree.nearest(pts))
-        qi, bi = self._tree.query(pts, predicate="dwithin", distance=bound + 1e-9)
+        qi, bi = self._tree.query(pts, predicate="dwithin", distance=bound + rad + 1e-9)
         np.minimum.at(bound, qi, d3(qi, bi))
         return bound
 
@@ -523,6 +526,44 @@ class City:
         if self.extruded and method == "auto":
             return self._prism_distance(p) <= float(radius_m)
         return self._fcl_model().collides(p, radius_m) | self.inside(p)
+
+    def disc_clearance(
+        self, points: F64, radius_m: float | F64, *, method: Literal["auto", "fcl"] = "auto"
+    ) -> F64:
+        """Distance from horizontal (rotor) discs to the nearest building, (k, 3) -> (k,) [m].
+
+        A disc of radius ``radius_m`` (one value, or one per point) centred at each point, in
+        the horizontal plane: 0 where it touches or cuts a building, ``inf`` without buildings.
+        Unlike a sphere of that radius, a disc hovering just above a flat roof does not touch
+        it. Extruded worlds: exact (STRtree); mesh worlds or ``method="fcl"``: python-fcl with a
+        1 mm thick disc (per point, low rates only).
+        """
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        if self.building_count == 0 or len(p) == 0:
+            return np.full(len(p), np.inf)
+        if self.extruded and method == "auto":
+            return self._prism_distance(p, radius_m)
+        out = self._fcl_model().clearance(p, radius_m, disc=True)
+        out[self.inside(p)] = 0.0
+        return out
+
+    def disc_collides(
+        self, points: F64, radius_m: float | F64, *, method: Literal["auto", "fcl"] = "auto"
+    ) -> BOOL:
+        """Whether horizontal (rotor) discs around points touch a building, (k, 3) -> (k,).
+
+        The disc touches when its distance (:meth:`disc_clearance`) is 0: a rotor tip at a
+        wall, or a disc cutting a roof edge. As in :meth:`inside`, roofs do not belong to the
+        building: a disc exactly at roof height, over the roof, rests on it (the test is made
+        1 mm higher, which a 1 mm thick disc needs on mesh worlds anyway).
+        """
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        if self.building_count == 0 or len(p) == 0:
+            return np.zeros(len(p), dtype=bool)
+        up = p + np.array([0.0, 0.0, 1e-3])
+        if self.extruded and method == "auto":
+            return self._prism_distance(up, radius_m) <= 0.0
+        return self._fcl_model().collides(up, radius_m, disc=True) | self.inside(p)
 
     # ------------------------------------------------------------------ reporting
     def info(self) -> dict[str, Any]:

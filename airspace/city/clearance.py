@@ -43,16 +43,19 @@ class FclClearance:
         self._city_manager.registerObjects([self._city])
         self._city_manager.setup()
 
-    def clearance(self, points: F64, radius_m: float) -> F64:
+    def clearance(self, points: F64, radius_m: float | F64, *, disc: bool = False) -> F64:
         """Surface distance from spheres to the mesh, (k, 3) -> (k,) [m]; 0 when touching.
 
-        One ``fcl.distance`` call per point (python-fcl has no batched distance).
+        ``disc=True``: from horizontal discs (rotor discs, a cylinder 1 mm thick) instead of
+        spheres. ``radius_m`` may be one value per point. One ``fcl.distance`` call per point
+        (python-fcl has no batched distance).
         """
         out = np.empty(len(points))
         req = fcl.DistanceRequest()
-        r = float(radius_m)
+        radii = np.broadcast_to(np.asarray(radius_m, dtype=np.float64), (len(points),))
         for i, p in enumerate(np.asarray(points, dtype=np.float64)):  # fcl API is per object
-            geom = fcl.Sphere(r) if r > 0 else fcl.Sphere(1e-9)
+            r = max(float(radii[i]), 1e-9)
+            geom = fcl.Cylinder(r, 1e-3) if disc else fcl.Sphere(r)
             obj = fcl.CollisionObject(geom, fcl.Transform(p))
             res = fcl.DistanceResult()
             out[i] = fcl.distance(obj, self._city, req, res)
@@ -60,11 +63,14 @@ class FclClearance:
         out[out < 1e-9] = 0.0
         return out
 
-    def collides(self, points: F64, radius_m: float) -> NDArray[np.bool_]:
-        """Whether spheres touch the mesh surface, (k, 3) -> (k,); one manager query."""
-        r = max(float(radius_m), 1e-9)
+    def collides(
+        self, points: F64, radius_m: float | F64, *, disc: bool = False
+    ) -> NDArray[np.bool_]:
+        """Whether spheres (``disc=True``: horizontal discs) touch the mesh surface, (k, 3) ->
+        (k,); one manager query. ``radius_m`` may be one value per point."""
         pts = np.asarray(points, dtype=np.float64)
-        geoms = [fcl.Sphere(r) for _ in range(len(pts))]
+        radii = np.maximum(np.broadcast_to(np.asarray(radius_m, np.float64), (len(pts),)), 1e-9)
+        geoms = [fcl.Cylinder(r, 1e-3) if disc else fcl.Sphere(r) for r in radii.tolist()]
         objs = [fcl.CollisionObject(g, fcl.Transform(p)) for g, p in zip(geoms, pts, strict=True)]
         manager = fcl.DynamicAABBTreeCollisionManager()
         manager.registerObjects(objs)

@@ -110,8 +110,8 @@ AGENTS = pa.schema(
             pa.float64(),
             metadata={
                 "unit": "m",
-                "doc": "distance from the rotor disc to the nearest building, "
-                "measured while within 100 m "
+                "doc": "distance from the rotor disc (radius_m, horizontal) to the nearest "
+                "building, 0 when it touched one (a collision), measured while within 100 m "
                 "above the rooftops within 50 m (null if never that low)",
             },
         ),

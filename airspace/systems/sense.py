@@ -200,5 +200,5 @@ def building_clearance(world) -> None:
     # building top close by, which is not a clearance worth recording.
     rows = np.flatnonzero(k.pos[:, 2] - a.floor < CLEARANCE_BAND_M)
     if rows.size:
-        d = sim.city.clearance(k.pos[rows], 0.0) - e.radius[rows]
+        d = sim.city.disc_clearance(k.pos[rows], e.radius[rows])  # 0: the disc touches
         a.min_clearance[rows] = np.minimum(a.min_clearance[rows], d)

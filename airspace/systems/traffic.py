@@ -307,7 +307,13 @@ def end_flights(world, sim, rows: np.ndarray) -> None:
     writes={"agent.collided", "Commands", "Events", "Demand"},
 )
 def check_collisions(world) -> None:
-    """Building and ground collisions (truth). A collided aircraft is removed from the run."""
+    """Building and ground collisions (truth). A collided aircraft is removed from the run.
+
+    A building collision is the rotor disc (``radius_m`` of the aircraft type, horizontal,
+    centred on the aircraft) touching a building: a rotor tip at a wall counts, not only the
+    centre inside. Roofs are not part of the building (an aircraft may stand on a rooftop pad).
+    """
+    from airspace.components import Envelope
     from airspace.systems.sim import Sim
 
     sim: Sim = world.resources[Sim]
@@ -317,11 +323,14 @@ def check_collisions(world) -> None:
     k, a = f.view(Kinematics), f.view(Agent)
     building = np.zeros(f.n, bool)
     if sim.city.building_count:
-        # the 2.5-D height grid (an upper bound) filters; the exact test runs on candidates only
+        # the 2.5-D height grid (an upper bound of the roofs within the largest disc) filters;
+        # the exact disc test runs on candidates only
         xy = k.pos[:, :2]
-        cand = np.flatnonzero(k.pos[:, 2] <= sim.city.height_grid.at(xy))
+        radius = f.view(Envelope).radius
+        top = sim.city.height_grid.max_along(xy, xy, float(radius.max()))
+        cand = np.flatnonzero(k.pos[:, 2] <= top)
         if cand.size:
-            building[cand] = sim.city.inside(k.pos[cand])
+            building[cand] = sim.city.disc_collides(k.pos[cand], radius[cand])
     ground = k.pos[:, 2] < sim.city.ground_z_m - 1.0
     hit = (building | ground) & ~a.collided
     rows = np.flatnonzero(hit)
