@@ -107,9 +107,16 @@ def build_demand(sim, world) -> Demand:
     return d
 
 
-def plan_random(sim, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.ndarray):
+#: Warm-start positions tried along the leg before a flight of the initial traffic waits.
+WARM_DRAWS = 8
+
+
+def plan_random(sim, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.ndarray,
+                draw: np.ndarray | None = None):  # fmt: skip
     """Routes for new flights of a random-route fleet, all at once.
 
+    ``draw`` (per flight, ``0..WARM_DRAWS-1``) picks which of the flight's warm-start
+    positions along its leg is used (0: the first; others when it would start in conflict).
     Returns ``(pos, vel, heading, wp, nwp, idx, length)``.
     """
     scn = sim.scenario
@@ -117,7 +124,10 @@ def plan_random(sim, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.nda
     rt: RandomRoutes = fleet.routes
     pool = sim.demand.pools[fi]
     n = slot.size
-    u = uniforms(scn.run.seed, fleet.name, slot, flight, 12)
+    u = uniforms(scn.run.seed, fleet.name, slot, flight, 11 + WARM_DRAWS)
+    if draw is not None:  # column 9 is the first draw, 12.. the others (10, 11 are spare)
+        col = np.where(draw == 0, 9, 11 + draw)
+        u[:, 9] = u[np.arange(n), col]
     o = pool[(u[:, 0] * len(pool)).astype(np.int64)]
     cand = pool[(u[:, 1:9] * len(pool)).astype(np.int64)]  # (n, 8, 2)
     length = np.linalg.norm(cand - o[:, None, :], axis=2)
@@ -205,9 +215,47 @@ def spawn_columns(sim, n: int, t: float, *, fleet, actype, slot, priority, trans
     }  # fmt: skip
 
 
-@system(Phase.SPAWN, reads={"Demand", "City"}, writes={"Commands", "Events"})
+def spawn_conflicts(existing: np.ndarray, new: np.ndarray, horizontal_m: float,
+                    vertical_m: float) -> np.ndarray:  # fmt: skip
+    """Which of ``new`` (m, 3) would start inside a loss of separation, (m,) bool.
+
+    A new aircraft conflicts when it is inside the separation cylinder (horizontal distance
+    below ``horizontal_m`` and vertical below ``vertical_m``) of an existing aircraft or of a
+    new one earlier in ``new`` (so of two new aircraft too close to each other the first may
+    go). Vectorised: only existing aircraft within the new ones' bounding box (plus the
+    radius) enter one cell-list pair search.
+    """
+    from airspace.kernels.api import pairs_within
+
+    m = len(new)
+    out = np.zeros(m, bool)
+    if m == 0:
+        return out
+    lo = new[:, :2].min(axis=0) - horizontal_m
+    hi = new[:, :2].max(axis=0) + horizontal_m
+    near = existing[np.all((existing[:, :2] >= lo) & (existing[:, :2] <= hi), axis=1)]
+    pos = np.ascontiguousarray(np.concatenate([new, near]), dtype=np.float64)
+    if len(pos) < 2:
+        return out
+    i, j = pairs_within(pos, horizontal_m, horizontal=True)
+    close = np.abs(pos[i, 2] - pos[j, 2]) < vertical_m
+    i, j = i[close], j[close]
+    a, b = np.minimum(i, j), np.maximum(i, j)
+    # b is new (b < m): it conflicts with a new aircraft before it or, if a >= m, an existing one
+    out[b[b < m]] = True
+    out[a[(a < m) & (b >= m)]] = True
+    return out
+
+
+@system(Phase.SPAWN, reads={"Demand", "City", "kinematics.pos"}, writes={"Commands", "Events"})
 def spawn_flights(world) -> None:
-    """Turn pending departures into spawn commands (one batch per fleet)."""
+    """Turn pending departures into spawn commands (one batch per fleet).
+
+    Departures are conflict-free: a flight that would start inside the separation cylinder of
+    an aircraft already flying (or of another flight departing in the same step) waits, and is
+    tried again at the next step (``stats["spawn_waits"]`` counts these flight-steps). So no
+    run starts with a loss of separation or an NMAC made by its own spawning.
+    """
     from airspace.systems.sim import Sim
 
     sim: Sim = world.resources[Sim]
@@ -216,15 +264,52 @@ def spawn_flights(world) -> None:
         return
     scn = sim.scenario
     t = world.clock.t_s
+    plans = []
     for fi in np.unique(fl):  # loops over fleets, never agents
         sel = fl == fi
         fleet = scn.fleets[fi]
         s, k, w = slot[sel], flight[sel], warm[sel]
         n = s.size
         if isinstance(fleet.routes, RandomRoutes):
-            pos, vel, heading, wp, nwp, idx, length = plan_random(sim, fi, s, k, w)
+            plan = plan_random(sim, fi, s, k, w)
         else:
-            pos, vel, heading, wp, nwp, idx, length = plan_explicit(fleet.routes, n)
+            plan = plan_explicit(fleet.routes, n)
+        plans.append((fi, s, k, w, plan))
+    sep = scn.separation
+    here = world.fleet.column("kinematics.pos")
+    wait = spawn_conflicts(here, np.concatenate([p[4][0] for p in plans]), sep.horizontal_m,
+                           sep.vertical_m)  # fmt: skip
+    offs = np.cumsum([0] + [p[1].size for p in plans])
+    for d in range(1, WARM_DRAWS):  # initial traffic: other positions along the leg
+        retry = [np.flatnonzero(wait[offs[q] : offs[q + 1]] & p[3]) for q, p in enumerate(plans)]
+        if not sum(r.size for r in retry):
+            break
+        flying = np.concatenate([here] + [p[4][0][~wait[offs[q] : offs[q + 1]]]
+                                          for q, p in enumerate(plans)])  # fmt: skip
+        alt = [plan_random(sim, p[0], p[1][r], p[2][r], p[3][r], np.full(r.size, d))
+               if r.size else None for p, r in zip(plans, retry, strict=True)]  # fmt: skip
+        cand = np.concatenate([a[0] for a in alt if a is not None])
+        still = spawn_conflicts(flying, cand, sep.horizontal_m, sep.vertical_m)
+        at = 0
+        for q, (r, a) in enumerate(zip(retry, alt, strict=True)):
+            if a is None:
+                continue
+            ok = ~still[at : at + r.size]
+            at += r.size
+            for x, y in zip(plans[q][4], a, strict=True):
+                x[r[ok]] = y[ok]
+            wait[offs[q] + r[ok]] = False
+    for q, (fi, s, k, w, plan) in enumerate(plans):
+        go = ~wait[offs[q] : offs[q + 1]]
+        if not go.all():
+            sim.demand.push(np.full(int((~go).sum()), fi), s[~go], k[~go], w[~go])
+            sim.stats["spawn_waits"] = sim.stats.get("spawn_waits", 0) + int((~go).sum())
+        if not go.any():
+            continue
+        fleet = scn.fleets[fi]
+        s, k = s[go], k[go]
+        pos, vel, heading, wp, nwp, idx, length = (x[go] for x in plan)
+        n = s.size
         ti = list(scn.aircraft_types).index(fleet.aircraft)
         share = sim.demand.share_of_slot[fi][s] if fleet.count else np.zeros(n, np.int64)
         slot_base = sum(len(f.shares()) for f in scn.fleets[:fi])

@@ -97,7 +97,10 @@ def test_airborne_count_is_kept_by_replacement(small_city, tmp_path):
     t = traj.column("t_s").to_numpy()
     counts = np.bincount(np.round(t).astype(int))
     assert s.arrivals > 0
-    assert counts[1:].max() == 12 and counts[1:].min() >= 11  # a landing frees a slot one step
+    # a landing frees a slot for one step; a replacement that would depart inside another
+    # aircraft's separation cylinder waits until it is clear (conflict-free spawning)
+    assert counts[1:].max() == 12 and counts[1:].min() >= 9
+    assert np.mean(counts[1:] == 12) > 0.8
 
 
 def test_course_keeping_alone_never_flies_into_buildings(tmp_path):

@@ -1,0 +1,57 @@
+"""Conflict-free spawning: no flight starts inside another aircraft's separation cylinder."""
+
+from __future__ import annotations
+
+import numpy as np
+import pyarrow.parquet as pq
+
+from airspace import runner
+from airspace.config import schema
+from airspace.systems.traffic import spawn_conflicts
+
+
+def test_spawn_conflicts_by_hand():
+    existing = np.array([[0.0, 0.0, 100.0], [1000.0, 0.0, 100.0]])
+    new = np.array([
+        [200.0, 0.0, 130.0],  # 200 m / 30 m from the first: inside 300 m x 60 m -> waits
+        [200.0, 0.0, 200.0],  # 100 m above the first existing one, 70 m above the first new
+        [1000.0, 290.0, 40.0],  # 290 m beside the second but 60 m below (not < 60): clear
+        [500.0, 0.0, 100.0],  # clear of existing aircraft (500 m)
+        [510.0, 0.0, 100.0],  # 10 m from the previous new one -> waits, the earlier goes
+        [3000.0, 0.0, 0.0],  # far from everything
+    ])  # fmt: skip
+    got = spawn_conflicts(existing, new, 300.0, 60.0)
+    np.testing.assert_array_equal(got, [True, False, False, False, True, False])
+    assert not spawn_conflicts(np.zeros((0, 3)), new[:1], 300.0, 60.0).any()
+
+
+def test_dense_initial_traffic_starts_without_losses_of_separation(tmp_path):
+    # 30 aircraft already cruising in one layer over 4 km x 4 km: their first random warm-start
+    # positions put several pairs inside 300 m x 60 m (8 LoS/NMAC entries in the first step
+    # before spawning was conflict-free); spawning picks other points along their legs instead
+    p = tmp_path / "dense.yaml"
+    p.write_text(
+        "city: {kind: none, extent_m: [4000, 4000]}\n"
+        "run: {duration_s: 2, seed: 4, record_every_s: 0.1}\n"
+        "rates: {monitor_every_s: 0.1}\n"
+        "fleets:\n  - name: t\n    count: 30\n"
+        "    routes: {kind: random, min_length_m: 400, max_length_m: 3000, cruise_speed_mps: 20,\n"
+        "             cruise_alt_min_m: 100, layer_step_m: 0}\n"
+    )
+    s = runner.run(schema.load(p), tmp_path / "o")
+    ev = pq.read_table(tmp_path / "o" / "events.parquet").to_pylist()
+    first = [e for e in ev if e["kind"] in ("los_start", "nmac") and e["t_s"] <= 0.15]
+    assert not first
+    ag = pq.read_table(tmp_path / "o" / "agents.parquet").to_pylist()
+    dep0 = [a for a in ag if a["t_departure_s"] == 0.0]
+    # nearly all find a clear start along their legs at once; the others wait a few steps
+    assert len(dep0) >= 27 and s.agents == len(ag) == 30
+    # the flights that started at t = 0 are pairwise clear of the separation cylinder
+    traj = pq.read_table(tmp_path / "o" / "trajectories.parquet").to_pandas()
+    t0 = traj[traj.t_s == traj.t_s.min()]
+    xyz = t0[["x_m", "y_m", "z_m"]].to_numpy(float)
+    dh = np.hypot(*(xyz[:, None, :2] - xyz[None, :, :2]).transpose(2, 0, 1))
+    dv = np.abs(xyz[:, None, 2] - xyz[None, :, 2])
+    inside = (dh < 300 - 2 * 2.0) & (dv < 60 - 2 * 0.5)  # one step of motion each
+    np.fill_diagonal(inside, False)
+    assert not inside.any()
