@@ -303,8 +303,17 @@ def _write_tables(out_dir: Path, sim: Sim, resolved: Resolved, final: bool = Tru
         ag = {k: v[order] for k, v in ag.items()}
         for k in ("min_separation_m", "min_clearance_m"):
             ag[k] = _nan_to_null(ag[k])
-        for k in ("extra_distance_m", "delay_s"):  # defined for completed flights only
-            ag[k] = _nan_to_null(np.where(ag["arrived"], ag[k], np.nan))
+        # delay and extra distance against the same route flown alone (arrived flights only)
+        done = np.flatnonzero(ag["arrived"])
+        t_u, d_u = np.full(ag["arrived"].size, np.nan), np.full(ag["arrived"].size, np.nan)
+        if done.size:
+            horizon = 2.0 * float(ag["flight_time_s"][done].max()) + 60.0
+            t_u[done], d_u[done] = traffic.unimpeded_flights(sim, ag["agent_id"][done], horizon)
+        ag["unimpeded_time_s"], ag["unimpeded_distance_m"] = t_u, d_u
+        ag["delay_s"] = ag["flight_time_s"] - t_u
+        ag["extra_distance_m"] = ag["flown_m"] - d_u
+        for k in ("extra_distance_m", "delay_s", "unimpeded_time_s", "unimpeded_distance_m"):
+            ag[k] = _nan_to_null(ag[k])
         ag["fleet"] = tables.dict_array(ag["fleet"], [f.name for f in scn.fleets])
         ag["aircraft"] = tables.dict_array(ag["aircraft"], sim.types.names)
         ag["guidance"] = tables.dict_array(ag["guidance"], sim.guidance_names)

@@ -78,16 +78,36 @@ AGENTS = pa.schema(
         field("route_length_m", pa.float64(), "m", "planned 3-D route length"),
         field("flown_m", pa.float64(), "m", "3-D distance flown"),
         pa.field(
+            "unimpeded_time_s",
+            pa.float64(),
+            metadata={
+                "unit": "s",
+                "doc": "flight time of the same route flown alone by the same aircraft type "
+                "with course keeping only, from the same first state (climb, cruise, descent, "
+                "approach); null unless the flight arrived, or for mission helicopters",
+            },
+        ),
+        pa.field(
+            "unimpeded_distance_m",
+            pa.float64(),
+            metadata={"unit": "m", "doc": "3-D distance of that unimpeded flight; null as above"},
+        ),
+        pa.field(
             "extra_distance_m",
             pa.float64(),
-            metadata={"unit": "m", "doc": "flown minus planned; null unless the flight arrived"},
+            metadata={
+                "unit": "m",
+                "doc": "flown minus unimpeded_distance_m: the distance the traffic and the "
+                "guidance cost; 0 for course keeping in empty airspace; null unless it arrived",
+            },
         ),
         pa.field(
             "delay_s",
             pa.float64(),
             metadata={
                 "unit": "s",
-                "doc": "flight time minus planned length / cruise speed; null unless it arrived",
+                "doc": "flight time minus unimpeded_time_s: the time the traffic and the "
+                "guidance cost; 0 for course keeping in empty airspace; null unless it arrived",
             },
         ),
         field(

@@ -103,7 +103,6 @@ def agent_rows(world, sim, rows: np.ndarray, t_end: float) -> None:
     f = world.fleet
     a, r = f.view(Agent), f.view(Route)
     flight = t_end - a.t_spawn[rows]
-    nominal = r.length[rows] / np.maximum(r.v_cruise[rows], 1e-9)
     cols = {
         "agent_id": f.eid[rows].copy(),
         "fleet": a.fleet[rows].astype(np.int16),
@@ -116,8 +115,10 @@ def agent_rows(world, sim, rows: np.ndarray, t_end: float) -> None:
         "flight_time_s": flight,
         "route_length_m": r.length[rows].copy(),
         "flown_m": a.flown[rows].copy(),
-        "extra_distance_m": a.flown[rows] - r.length[rows],
-        "delay_s": flight - nominal,
+        # against the unimpeded flight, computed for all arrived flights at once when the
+        # tables are written (runner._write_tables, traffic.unimpeded_flights)
+        "extra_distance_m": np.full(rows.size, np.nan),
+        "delay_s": np.full(rows.size, np.nan),
         "time_avoiding_s": a.t_avoid[rows].copy(),
         "min_separation_m": a.min_sep[rows].copy(),
         "min_clearance_m": a.min_clearance[rows].copy(),

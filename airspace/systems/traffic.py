@@ -51,6 +51,9 @@ class Demand:
     warm: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
     share_of_slot: list[np.ndarray] = field(default_factory=list)  # per fleet: slot -> plugin
     pools: list[np.ndarray] = field(default_factory=list)  # per fleet: (P, 2) endpoints
+    # first state of every flight not managed by a mission controller (for unimpeded_flights):
+    # column -> list of per-step chunks (eid, pos, vel, heading, wp, idx, n, and the envelope)
+    first_states: dict[str, list[np.ndarray]] = field(default_factory=dict)
 
     def push(self, fleet, slot, flight, warm) -> None:
         self.fleet = np.concatenate([self.fleet, np.asarray(fleet, np.int64)])
@@ -447,6 +450,84 @@ def announce_departures(world) -> None:
             world.fleet.eid[rows],
             pos=world.fleet.column("kinematics.pos")[rows],
         )
+        own = rows[~a.managed[rows]]  # a mission controller re-plans its routes: no baseline
+        f = world.fleet
+        store = sim.demand.first_states
+        for key in FIRST_STATE:
+            store.setdefault(key, []).append(
+                f.eid[own].copy() if key == "eid" else f.column(key)[own].copy()
+            )
+
+
+#: Columns of a flight's first state that define its unimpeded flight.
+FIRST_STATE = ("eid", "kinematics.pos", "kinematics.vel", "kinematics.heading", "route.wp",
+               "route.idx", "route.n", *(f"envelope.{c}" for c in (
+                   "accel_max", "accel_box", "v_min", "v_max", "climb_max", "descent_max",
+                   "vz_accel_max", "turn_rate_max")))  # fmt: skip
+
+
+def unimpeded_flights(sim, eids: np.ndarray, max_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Time and 3-D distance of each flight's route flown alone, with course keeping only.
+
+    The baseline of ``delay_s`` and ``extra_distance_m``: the same first state, route and
+    aircraft type, flown through the engine's own course-keeping, envelope, integration and
+    waypoint kernels at the run's time step, with no other traffic and no guidance, until it
+    arrives (so climb, cruise, deceleration, descent and approach are all included, and a
+    ``none`` flight in empty airspace has a delay and extra distance of 0). All flights are
+    flown together as one batch (vectorised over flights; a loop over time steps only), and
+    a flight leaves the batch when it arrives. NaN for flights that were not recorded at
+    departure (mission helicopters) or that do not arrive within ``max_s``.
+    """
+    eids = np.asarray(eids, np.int64)
+    t_out, d_out = np.full(eids.size, np.nan), np.full(eids.size, np.nan)
+    store = sim.demand.first_states if sim.demand is not None else {}
+    if not eids.size or not store.get("eid"):
+        return t_out, d_out
+    st = {k: np.concatenate(v) for k, v in store.items()}
+    if not st["eid"].size:
+        return t_out, d_out
+    order = np.argsort(st["eid"])
+    at = np.minimum(np.searchsorted(st["eid"], eids, sorter=order), order.size - 1)
+    found = st["eid"][order[at]] == eids
+    src = order[at[found]]
+    dest = np.flatnonzero(found)
+    c = {k: np.ascontiguousarray(v[src]) for k, v in st.items()}
+    ck = sim.scenario.course_keeping
+    dt = sim.scenario.run.dt_s
+    m = dest.size
+    flown = np.zeros(m)
+    acc_ck, acc = np.zeros((m, 3)), np.zeros((m, 3))
+    psi_ref, v_ref = np.zeros(m), np.zeros(m)
+    live = np.arange(m)  # positions in dest of the flights still flying
+    pos, vel, hd = c["kinematics.pos"], c["kinematics.vel"], c["kinematics.heading"]
+    wp, idx, nwp = c["route.wp"], c["route.idx"], c["route.n"]
+    env = {k.split(".")[1]: v for k, v in c.items() if k.startswith("envelope.")}
+    for step in range(1, int(np.ceil(max_s / dt)) + 1):  # over time steps, not flights
+        if live.size == 0:
+            break
+        dynamics.course_keeping(pos, vel, hd, wp, idx, nwp, env["accel_max"], env["climb_max"],
+                                env["descent_max"], ck.k_v_per_s, ck.k_psi_per_s, ck.k_z_per_s,
+                                ck.k_vz_per_s, ck.decel_fraction, ck.arrive_radius_m, acc_ck,
+                                psi_ref, v_ref)  # fmt: skip
+        dynamics.apply_envelope(acc_ck, vel, env["accel_max"], env["accel_box"], env["v_min"],
+                                env["v_max"], env["vz_accel_max"], env["turn_rate_max"], dt,
+                                acc)  # fmt: skip
+        dynamics.integrate(pos, vel, hd, acc, dt, env["v_max"], env["climb_max"],
+                           env["descent_max"], flown)  # fmt: skip
+        arrived = np.zeros(live.size, bool)
+        dynamics.advance_routes(pos, wp, idx, nwp, ck.switch_radius_m, ck.dz_switch_m,
+                                ck.arrive_radius_m, ck.arrive_dz_m, arrived)  # fmt: skip
+        if arrived.any():
+            t_out[dest[live[arrived]]] = step * dt
+            d_out[dest[live[arrived]]] = flown[arrived]
+            keep = ~arrived
+            live = live[keep]
+            pos, vel, hd, wp, idx, nwp, flown, acc_ck, acc, psi_ref, v_ref = (
+                np.ascontiguousarray(x[keep])
+                for x in (pos, vel, hd, wp, idx, nwp, flown, acc_ck, acc, psi_ref, v_ref)
+            )
+            env = {k: np.ascontiguousarray(v[keep]) for k, v in env.items()}
+    return t_out, d_out
 
 
 PHASES = ("climb", "cruise", "descent")  # ids 0, 1, 2; mission controllers append their own
