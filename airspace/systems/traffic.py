@@ -51,6 +51,9 @@ class Demand:
     warm: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
     share_of_slot: list[np.ndarray] = field(default_factory=list)  # per fleet: slot -> plugin
     pools: list[np.ndarray] = field(default_factory=list)  # per fleet: (P, 2) endpoints
+    # first state of every flight not managed by a mission controller (for unimpeded_flights):
+    # column -> list of per-step chunks (eid, pos, vel, heading, wp, idx, n, and the envelope)
+    first_states: dict[str, list[np.ndarray]] = field(default_factory=dict)
 
     def push(self, fleet, slot, flight, warm) -> None:
         self.fleet = np.concatenate([self.fleet, np.asarray(fleet, np.int64)])
@@ -107,9 +110,16 @@ def build_demand(sim, world) -> Demand:
     return d
 
 
-def plan_random(sim, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.ndarray):
+#: Warm-start positions tried along the leg before a flight of the initial traffic waits.
+WARM_DRAWS = 8
+
+
+def plan_random(sim, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.ndarray,
+                draw: np.ndarray | None = None):  # fmt: skip
     """Routes for new flights of a random-route fleet, all at once.
 
+    ``draw`` (per flight, ``0..WARM_DRAWS-1``) picks which of the flight's warm-start
+    positions along its leg is used (0: the first; others when it would start in conflict).
     Returns ``(pos, vel, heading, wp, nwp, idx, length)``.
     """
     scn = sim.scenario
@@ -117,7 +127,10 @@ def plan_random(sim, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.nda
     rt: RandomRoutes = fleet.routes
     pool = sim.demand.pools[fi]
     n = slot.size
-    u = uniforms(scn.run.seed, fleet.name, slot, flight, 12)
+    u = uniforms(scn.run.seed, fleet.name, slot, flight, 11 + WARM_DRAWS)
+    if draw is not None:  # column 9 is the first draw, 12.. the others (10, 11 are spare)
+        col = np.where(draw == 0, 9, 11 + draw)
+        u[:, 9] = u[np.arange(n), col]
     o = pool[(u[:, 0] * len(pool)).astype(np.int64)]
     cand = pool[(u[:, 1:9] * len(pool)).astype(np.int64)]  # (n, 8, 2)
     length = np.linalg.norm(cand - o[:, None, :], axis=2)
@@ -205,9 +218,47 @@ def spawn_columns(sim, n: int, t: float, *, fleet, actype, slot, priority, trans
     }  # fmt: skip
 
 
-@system(Phase.SPAWN, reads={"Demand", "City"}, writes={"Commands", "Events"})
+def spawn_conflicts(existing: np.ndarray, new: np.ndarray, horizontal_m: float,
+                    vertical_m: float) -> np.ndarray:  # fmt: skip
+    """Which of ``new`` (m, 3) would start inside a loss of separation, (m,) bool.
+
+    A new aircraft conflicts when it is inside the separation cylinder (horizontal distance
+    below ``horizontal_m`` and vertical below ``vertical_m``) of an existing aircraft or of a
+    new one earlier in ``new`` (so of two new aircraft too close to each other the first may
+    go). Vectorised: only existing aircraft within the new ones' bounding box (plus the
+    radius) enter one cell-list pair search.
+    """
+    from airspace.kernels.api import pairs_within
+
+    m = len(new)
+    out = np.zeros(m, bool)
+    if m == 0:
+        return out
+    lo = new[:, :2].min(axis=0) - horizontal_m
+    hi = new[:, :2].max(axis=0) + horizontal_m
+    near = existing[np.all((existing[:, :2] >= lo) & (existing[:, :2] <= hi), axis=1)]
+    pos = np.ascontiguousarray(np.concatenate([new, near]), dtype=np.float64)
+    if len(pos) < 2:
+        return out
+    i, j = pairs_within(pos, horizontal_m, horizontal=True)
+    close = np.abs(pos[i, 2] - pos[j, 2]) < vertical_m
+    i, j = i[close], j[close]
+    a, b = np.minimum(i, j), np.maximum(i, j)
+    # b is new (b < m): it conflicts with a new aircraft before it or, if a >= m, an existing one
+    out[b[b < m]] = True
+    out[a[(a < m) & (b >= m)]] = True
+    return out
+
+
+@system(Phase.SPAWN, reads={"Demand", "City", "kinematics.pos"}, writes={"Commands", "Events"})
 def spawn_flights(world) -> None:
-    """Turn pending departures into spawn commands (one batch per fleet)."""
+    """Turn pending departures into spawn commands (one batch per fleet).
+
+    Departures are conflict-free: a flight that would start inside the separation cylinder of
+    an aircraft already flying (or of another flight departing in the same step) waits, and is
+    tried again at the next step (``stats["spawn_waits"]`` counts these flight-steps). So no
+    run starts with a loss of separation or an NMAC made by its own spawning.
+    """
     from airspace.systems.sim import Sim
 
     sim: Sim = world.resources[Sim]
@@ -216,15 +267,52 @@ def spawn_flights(world) -> None:
         return
     scn = sim.scenario
     t = world.clock.t_s
+    plans = []
     for fi in np.unique(fl):  # loops over fleets, never agents
         sel = fl == fi
         fleet = scn.fleets[fi]
         s, k, w = slot[sel], flight[sel], warm[sel]
         n = s.size
         if isinstance(fleet.routes, RandomRoutes):
-            pos, vel, heading, wp, nwp, idx, length = plan_random(sim, fi, s, k, w)
+            plan = plan_random(sim, fi, s, k, w)
         else:
-            pos, vel, heading, wp, nwp, idx, length = plan_explicit(fleet.routes, n)
+            plan = plan_explicit(fleet.routes, n)
+        plans.append((fi, s, k, w, plan))
+    sep = scn.separation
+    here = world.fleet.column("kinematics.pos")
+    wait = spawn_conflicts(here, np.concatenate([p[4][0] for p in plans]), sep.horizontal_m,
+                           sep.vertical_m)  # fmt: skip
+    offs = np.cumsum([0] + [p[1].size for p in plans])
+    for d in range(1, WARM_DRAWS):  # initial traffic: other positions along the leg
+        retry = [np.flatnonzero(wait[offs[q] : offs[q + 1]] & p[3]) for q, p in enumerate(plans)]
+        if not sum(r.size for r in retry):
+            break
+        flying = np.concatenate([here] + [p[4][0][~wait[offs[q] : offs[q + 1]]]
+                                          for q, p in enumerate(plans)])  # fmt: skip
+        alt = [plan_random(sim, p[0], p[1][r], p[2][r], p[3][r], np.full(r.size, d))
+               if r.size else None for p, r in zip(plans, retry, strict=True)]  # fmt: skip
+        cand = np.concatenate([a[0] for a in alt if a is not None])
+        still = spawn_conflicts(flying, cand, sep.horizontal_m, sep.vertical_m)
+        at = 0
+        for q, (r, a) in enumerate(zip(retry, alt, strict=True)):
+            if a is None:
+                continue
+            ok = ~still[at : at + r.size]
+            at += r.size
+            for x, y in zip(plans[q][4], a, strict=True):
+                x[r[ok]] = y[ok]
+            wait[offs[q] + r[ok]] = False
+    for q, (fi, s, k, w, plan) in enumerate(plans):
+        go = ~wait[offs[q] : offs[q + 1]]
+        if not go.all():
+            sim.demand.push(np.full(int((~go).sum()), fi), s[~go], k[~go], w[~go])
+            sim.stats["spawn_waits"] = sim.stats.get("spawn_waits", 0) + int((~go).sum())
+        if not go.any():
+            continue
+        fleet = scn.fleets[fi]
+        s, k = s[go], k[go]
+        pos, vel, heading, wp, nwp, idx, length = (x[go] for x in plan)
+        n = s.size
         ti = list(scn.aircraft_types).index(fleet.aircraft)
         share = sim.demand.share_of_slot[fi][s] if fleet.count else np.zeros(n, np.int64)
         slot_base = sum(len(f.shares()) for f in scn.fleets[:fi])
@@ -307,7 +395,13 @@ def end_flights(world, sim, rows: np.ndarray) -> None:
     writes={"agent.collided", "Commands", "Events", "Demand"},
 )
 def check_collisions(world) -> None:
-    """Building and ground collisions (truth). A collided aircraft is removed from the run."""
+    """Building and ground collisions (truth). A collided aircraft is removed from the run.
+
+    A building collision is the rotor disc (``radius_m`` of the aircraft type, horizontal,
+    centred on the aircraft) touching a building: a rotor tip at a wall counts, not only the
+    centre inside. Roofs are not part of the building (an aircraft may stand on a rooftop pad).
+    """
+    from airspace.components import Envelope
     from airspace.systems.sim import Sim
 
     sim: Sim = world.resources[Sim]
@@ -317,11 +411,14 @@ def check_collisions(world) -> None:
     k, a = f.view(Kinematics), f.view(Agent)
     building = np.zeros(f.n, bool)
     if sim.city.building_count:
-        # the 2.5-D height grid (an upper bound) filters; the exact test runs on candidates only
+        # the 2.5-D height grid (an upper bound of the roofs within the largest disc) filters;
+        # the exact disc test runs on candidates only
         xy = k.pos[:, :2]
-        cand = np.flatnonzero(k.pos[:, 2] <= sim.city.height_grid.at(xy))
+        radius = f.view(Envelope).radius
+        top = sim.city.height_grid.max_along(xy, xy, float(radius.max()))
+        cand = np.flatnonzero(k.pos[:, 2] <= top)
         if cand.size:
-            building[cand] = sim.city.inside(k.pos[cand])
+            building[cand] = sim.city.disc_collides(k.pos[cand], radius[cand])
     ground = k.pos[:, 2] < sim.city.ground_z_m - 1.0
     hit = (building | ground) & ~a.collided
     rows = np.flatnonzero(hit)
@@ -353,6 +450,84 @@ def announce_departures(world) -> None:
             world.fleet.eid[rows],
             pos=world.fleet.column("kinematics.pos")[rows],
         )
+        own = rows[~a.managed[rows]]  # a mission controller re-plans its routes: no baseline
+        f = world.fleet
+        store = sim.demand.first_states
+        for key in FIRST_STATE:
+            store.setdefault(key, []).append(
+                f.eid[own].copy() if key == "eid" else f.column(key)[own].copy()
+            )
+
+
+#: Columns of a flight's first state that define its unimpeded flight.
+FIRST_STATE = ("eid", "kinematics.pos", "kinematics.vel", "kinematics.heading", "route.wp",
+               "route.idx", "route.n", *(f"envelope.{c}" for c in (
+                   "accel_max", "accel_box", "v_min", "v_max", "climb_max", "descent_max",
+                   "vz_accel_max", "turn_rate_max")))  # fmt: skip
+
+
+def unimpeded_flights(sim, eids: np.ndarray, max_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Time and 3-D distance of each flight's route flown alone, with course keeping only.
+
+    The baseline of ``delay_s`` and ``extra_distance_m``: the same first state, route and
+    aircraft type, flown through the engine's own course-keeping, envelope, integration and
+    waypoint kernels at the run's time step, with no other traffic and no guidance, until it
+    arrives (so climb, cruise, deceleration, descent and approach are all included, and a
+    ``none`` flight in empty airspace has a delay and extra distance of 0). All flights are
+    flown together as one batch (vectorised over flights; a loop over time steps only), and
+    a flight leaves the batch when it arrives. NaN for flights that were not recorded at
+    departure (mission helicopters) or that do not arrive within ``max_s``.
+    """
+    eids = np.asarray(eids, np.int64)
+    t_out, d_out = np.full(eids.size, np.nan), np.full(eids.size, np.nan)
+    store = sim.demand.first_states if sim.demand is not None else {}
+    if not eids.size or not store.get("eid"):
+        return t_out, d_out
+    st = {k: np.concatenate(v) for k, v in store.items()}
+    if not st["eid"].size:
+        return t_out, d_out
+    order = np.argsort(st["eid"])
+    at = np.minimum(np.searchsorted(st["eid"], eids, sorter=order), order.size - 1)
+    found = st["eid"][order[at]] == eids
+    src = order[at[found]]
+    dest = np.flatnonzero(found)
+    c = {k: np.ascontiguousarray(v[src]) for k, v in st.items()}
+    ck = sim.scenario.course_keeping
+    dt = sim.scenario.run.dt_s
+    m = dest.size
+    flown = np.zeros(m)
+    acc_ck, acc = np.zeros((m, 3)), np.zeros((m, 3))
+    psi_ref, v_ref = np.zeros(m), np.zeros(m)
+    live = np.arange(m)  # positions in dest of the flights still flying
+    pos, vel, hd = c["kinematics.pos"], c["kinematics.vel"], c["kinematics.heading"]
+    wp, idx, nwp = c["route.wp"], c["route.idx"], c["route.n"]
+    env = {k.split(".")[1]: v for k, v in c.items() if k.startswith("envelope.")}
+    for step in range(1, int(np.ceil(max_s / dt)) + 1):  # over time steps, not flights
+        if live.size == 0:
+            break
+        dynamics.course_keeping(pos, vel, hd, wp, idx, nwp, env["accel_max"], env["climb_max"],
+                                env["descent_max"], ck.k_v_per_s, ck.k_psi_per_s, ck.k_z_per_s,
+                                ck.k_vz_per_s, ck.decel_fraction, ck.arrive_radius_m, acc_ck,
+                                psi_ref, v_ref)  # fmt: skip
+        dynamics.apply_envelope(acc_ck, vel, env["accel_max"], env["accel_box"], env["v_min"],
+                                env["v_max"], env["vz_accel_max"], env["turn_rate_max"], dt,
+                                acc)  # fmt: skip
+        dynamics.integrate(pos, vel, hd, acc, dt, env["v_max"], env["climb_max"],
+                           env["descent_max"], flown)  # fmt: skip
+        arrived = np.zeros(live.size, bool)
+        dynamics.advance_routes(pos, wp, idx, nwp, ck.switch_radius_m, ck.dz_switch_m,
+                                ck.arrive_radius_m, ck.arrive_dz_m, arrived)  # fmt: skip
+        if arrived.any():
+            t_out[dest[live[arrived]]] = step * dt
+            d_out[dest[live[arrived]]] = flown[arrived]
+            keep = ~arrived
+            live = live[keep]
+            pos, vel, hd, wp, idx, nwp, flown, acc_ck, acc, psi_ref, v_ref = (
+                np.ascontiguousarray(x[keep])
+                for x in (pos, vel, hd, wp, idx, nwp, flown, acc_ck, acc, psi_ref, v_ref)
+            )
+            env = {k: np.ascontiguousarray(v[keep]) for k, v in env.items()}
+    return t_out, d_out
 
 
 PHASES = ("climb", "cruise", "descent")  # ids 0, 1, 2; mission controllers append their own
