@@ -27,7 +27,12 @@ from airspace_guidance_paper.reference import Run, Scenario, literal, simulate
 HERE = Path(__file__).resolve().parent
 CSV_COLUMNS = ["y0_m", "guidance", "min_distance_m", "group", "t_detect_s", "min_il_before_detect"]
 Y0S = (0.0, -10.0, -20.0, -30.0, -40.0)
-COLORS = dict(zip(Y0S, plt.cm.viridis(np.linspace(0, 0.9, 5)), strict=True))
+#: One colour per initial position, from the colour-blind-safe Okabe-Ito palette.
+COLORS = dict(zip(Y0S, ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00"), strict=True))
+#: ``group`` of a case in which avoidance never engaged (the paper's groups A and B are the two
+#: avoidance manoeuvres; without a manoeuvre there is no group).
+NO_AVOIDANCE = "no avoidance"
+IL_LABEL = "information of localization I_L\n(visible share of the focused area)"
 
 
 def _write_csv(path: Path, runs: list[Run]) -> None:
@@ -81,29 +86,92 @@ def _wall(ax) -> None:
     ax.plot([0, 0], [0, 1000], color="k", lw=4, solid_capstyle="butt", label="obstacle (wall)")
 
 
+def _label_groups(run: Run) -> Run:
+    """Group A/B only where avoidance engaged; the paper's groups are avoidance manoeuvres."""
+    for r in run.summary:
+        if r["avoid_time_s"] == 0.0:
+            r["group"] = NO_AVOIDANCE
+    return run
+
+
+def _group_text(group: str) -> str:
+    return {"A": "A: passes behind", "B": "B: passes in front"}.get(group, group)
+
+
+def _spread(values: list[float], gap: float) -> list[float]:
+    """Move sorted label positions apart by at least ``gap``, keeping their mean."""
+    order = np.argsort(values)
+    pos = np.array(values, dtype=float)[order]
+    for i in range(1, pos.size):
+        pos[i] = max(pos[i], pos[i - 1] + gap)
+    pos += np.mean(np.array(values)[order]) - pos.mean()
+    out = np.empty_like(pos)
+    out[order] = pos
+    return list(out)
+
+
 def fig_trajectories(run: Run, path: Path, title: str) -> None:
-    """Figs. 7 and 10: plan view, diamonds every second, red markers at the minimum distance."""
-    fig, ax = plt.subplots(figsize=(7.5, 6))
+    """Figs. 7 and 10: plan view with time marks, detection and closest-approach markers."""
+    fig, ax = plt.subplots(figsize=(8, 6.6))
     _wall(ax)
-    step = round(1.0 / run.scenario.dt_s)
+    mark = round(2.0 / run.scenario.dt_s)  # a time mark every 2 s on every track
     d = np.linalg.norm(run.pos - run.intruder, axis=2)
+    xlim = (-160.0, 100.0)
+    inside = (run.pos[..., 0] >= xlim[0]) & (run.pos[..., 0] <= xlim[1])
+    k_cpa = d.argmin(0)
+    at_cpa = run.intruder[k_cpa, np.arange(k_cpa.size), 1]
+    ys = np.r_[run.pos[..., 1][inside], at_cpa, run.intruder[0, 0, 1], 0.0]
+    ylim = (ys.min() - 12.0, ys.max() + 12.0)
+    ends, labels = [], []
     for r, y0 in enumerate(run.scenario.y0_m):
         c = COLORS.get(y0, "C0")
-        ax.plot(run.pos[:, r, 0], run.pos[:, r, 1], color=c, lw=1.2, label=f"evader y(0)={y0:g} m")
-        ax.plot(run.pos[::step, r, 0], run.pos[::step, r, 1], "D", ms=2.5, color=c)
-        k = d[:, r].argmin()
-        ax.plot(*run.pos[k, r], "o", mfc="none", mec="r", ms=7)
-        ax.plot(*run.intruder[k, r], "o", color="r", ms=5)
         grp = run.summary[r]["group"]
-        ax.annotate(grp, run.pos[k, r], xytext=(4, 4), textcoords="offset points", fontsize=8)
-    ax.plot(run.intruder[:, 0, 0], run.intruder[:, 0, 1], "k--", lw=1, label="intruder")
-    ax.plot(run.intruder[::step, 0, 0], run.intruder[::step, 0, 1], "kD", ms=2)
-    ax.set(xlim=(-160, 90), ylim=(-120, 70), xlabel="x [m]", ylabel="y [m]", aspect="equal")
-    ax.set_title(title, fontsize=10)
-    ax.legend(fontsize=7, loc="lower left")
+        ax.plot(run.pos[:, r, 0], run.pos[:, r, 1], "-o", color=c, lw=1.4, ms=2.5,
+                markevery=mark, label=f"y(0) = {y0:g} m, {_group_text(grp)}")  # fmt: skip
+        k = d[:, r].argmin()
+        ax.plot(*np.c_[run.pos[k, r], run.intruder[k, r]], ":", color=c, lw=1.0)
+        ax.plot(*run.pos[k, r], "o", mfc=c, mec="k", ms=7, zorder=4)
+        ax.plot(*run.intruder[k, r], "s", mfc=c, mec="k", ms=6, zorder=4)
+        if run.visible[:, r].any():
+            kd = run.visible[:, r].argmax()
+            ax.plot(*run.pos[kd, r], "*", mfc=c, mec="k", ms=12, zorder=5)
+        j = np.flatnonzero(inside[:, r])[-1]  # where the track leaves the frame or ends
+        ends.append(run.pos[j, r])
+        labels.append((grp if grp in ("A", "B") else "no avoid.", c))
+    # Group labels: beside the right edge for tracks that leave the frame there, above-left of
+    # the end point for tracks that end inside it; each set spread apart vertically.
+    gap = 0.05 * (ylim[1] - ylim[0])
+    at_edge = [e[0] > xlim[1] - 5.0 for e in ends]
+    for edge in (True, False):
+        idx = [i for i, a in enumerate(at_edge) if a == edge]
+        if not idx:
+            continue
+        ys_lab = _spread([ends[i][1] for i in idx], gap)
+        x_in = min(ends[i][0] for i in idx) - 0.12 * (xlim[1] - xlim[0])
+        for i, y in zip(idx, ys_lab, strict=True):
+            text, c = labels[i]
+            style = {"fontsize": 9, "color": c, "fontweight": "bold", "va": "center"}
+            if edge:
+                ax.annotate(text, (xlim[1], y), xytext=(4, 0), textcoords="offset points",
+                            annotation_clip=False, **style)  # fmt: skip
+            else:  # label up and to the left, a thin arrow to the end of the track
+                ax.annotate(text, ends[i], xytext=(x_in, y + 2.5 * gap), ha="right",
+                            arrowprops={"arrowstyle": "-", "color": c, "lw": 0.7}, **style)
+    vi = run.scenario.intruder_speed_mps
+    ax.plot(run.intruder[:, 0, 0], run.intruder[:, 0, 1], "--^", color="0.45", lw=1, ms=2.5,
+            markevery=mark, label=f"intruder ({vi:g} m/s towards -y)")  # fmt: skip
+    proxy = {"ls": "none", "mfc": "w", "mec": "k"}
+    ax.plot([], [], "*", ms=11, label="helicopter first detects the intruder", **proxy)
+    ax.plot([], [], "o", ms=7, label="helicopter at the closest approach", **proxy)
+    ax.plot([], [], "s", ms=6, label="intruder at that time (dotted: the distance)", **proxy)
+    ax.set(xlim=xlim, ylim=ylim, xlabel="x [m]", ylabel="y [m]")
+    ax.set_aspect("equal", adjustable="box")
+    ax.set_title(title + "\nmarks every 2 s on every track; colour = initial position y(0)",
+                 fontsize=10)  # fmt: skip
+    ax.legend(fontsize=7.5, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2, frameon=False)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=130)
+    fig.savefig(path, dpi=130, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -117,8 +185,8 @@ def fig_inputs(run: Run, path: Path) -> None:
         kd = run.visible[:, r].argmax()
         for ax in axes:
             ax.axvline(run.t[kd], color=COLORS[y0], lw=0.8, ls=":")
-    axes[0].set_ylabel("a_x [m/s$^2$]")
-    axes[1].set_ylabel("a_y [m/s$^2$]")
+    axes[0].set_ylabel("along-track input a_x [m/s$^2$]")
+    axes[1].set_ylabel("lateral input a_y (+ left) [m/s$^2$]")
     axes[1].set_xlabel("time [s]")
     axes[0].set_title("Fig. 6 analogue: inputs with IAFB (dotted: intruder detected)", fontsize=10)
     for ax in axes:
@@ -126,7 +194,7 @@ def fig_inputs(run: Run, path: Path) -> None:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=130)
+    fig.savefig(path, dpi=130, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -135,17 +203,22 @@ def fig_series(run: Run, key: str, path: Path, ylabel: str, title: str, ylim=Non
     fig, ax = plt.subplots(figsize=(7, 4))
     data = getattr(run, key)
     for r, y0 in enumerate(run.scenario.y0_m):
-        ax.plot(run.t, data[:, r], color=COLORS.get(y0, "C0"), label=f"y(0)={y0:g} m")
+        c = COLORS.get(y0, "C0")
+        ax.plot(run.t, data[:, r], color=c, label=f"y(0) = {y0:g} m")
+        if run.visible[:, r].any():
+            kd = run.visible[:, r].argmax()
+            ax.plot(run.t[kd], data[kd, r], "*", mfc=c, mec="k", ms=11, zorder=4)
+    ax.plot([], [], "*", ls="none", mfc="w", mec="k", ms=11, label="intruder first detected")
     if key == "il":
-        ax.axhline(0.9, color="k", lw=0.8, ls=":", label="I_R = 0.9")
+        ax.axhline(0.9, color="k", lw=0.8, ls=":", label="reference I_R = 0.9")
     ax.set(xlabel="time [s]", ylabel=ylabel)
     if ylim:
         ax.set_ylim(*ylim)
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper right" if key == "risk" else "lower left")
     fig.tight_layout()
-    fig.savefig(path, dpi=130)
+    fig.savefig(path, dpi=130, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -169,7 +242,7 @@ def fig_min_distance(iafb: Run, avoid: Run, path: Path, title: str, extra: Run |
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=130)
+    fig.savefig(path, dpi=130, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -181,10 +254,11 @@ def speed_scan(sc: Scenario, out: Path, figs: Path) -> None:
     rows = []
     for v in SCAN_MPS:
         for g in ("iafb", "avoidance"):
-            run = simulate(g, scenario=replace(sc, intruder_speed_mps=v))
+            run = _label_groups(simulate(g, scenario=replace(sc, intruder_speed_mps=v)))
             rows.append({
                 "intruder_speed_mps": v, "guidance": g,
-                "groups": "".join(r["group"] for r in run.summary),
+                "groups": "".join(r["group"] if r["group"] in ("A", "B") else "-"
+                                  for r in run.summary),
                 "cases_avoiding": sum(r["avoid_time_s"] > 0 for r in run.summary),
                 "min_distance_m": min(r["min_distance_m"] for r in run.summary),
                 "max_min_distance_m": max(r["min_distance_m"] for r in run.summary),
@@ -207,18 +281,19 @@ def speed_scan(sc: Scenario, out: Path, figs: Path) -> None:
                 label=f"{name}: y(0) = 0 (band: all y(0))", **style)
         if g == "iafb":
             for r in rr:
-                ax.annotate(r["groups"], (r["intruder_speed_mps"], r["max_min_distance_m"]),
-                            xytext=(0, 4), textcoords="offset points", ha="center", fontsize=6,
-                            rotation=90)
+                xy = (r["intruder_speed_mps"], r["max_min_distance_m"])
+                ax.annotate(r["groups"].replace("-", "\u00b7"), xy, xytext=(0, 4),
+                            textcoords="offset points", ha="center", fontsize=7, rotation=90,
+                            family="monospace")  # fmt: skip
     ax.axhline(45.0, color="C3", lw=0.8, ls=":", label="R0 = 45 m")
     ax.set(xlabel="intruder speed [m/s]", ylabel="minimum distance [m]", ylim=(0, 135))
     ax.set_xticks(range(1, 11))
-    ax.set_title("D1: minimum distance vs intruder speed (labels: IAFB groups for y(0)=0..-40)",
-                 fontsize=9)
+    ax.set_title("D1: minimum distance vs intruder speed\n(labels: IAFB groups for "
+                 "y(0) = 0 ... -40; \u00b7: avoidance never engaged)", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
-    fig.savefig(figs / "fig12_intruder_speed_scan.png", dpi=130)
+    fig.savefig(figs / "fig12_intruder_speed_scan.png", dpi=130, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -233,9 +308,9 @@ def main(argv: list[str] | None = None) -> int:
     figs.mkdir(parents=True, exist_ok=True)
 
     sc = Scenario()
-    runs = {g: simulate(g, scenario=sc) for g in ("iafb", "avoidance")}
-    lit = {g: simulate(g, scenario=literal(sc)) for g in ("iafb", "avoidance")}
-    rays = None if args.no_rays else simulate("iafb", {"info_model": "rays"}, sc)
+    runs = {g: _label_groups(simulate(g, scenario=sc)) for g in ("iafb", "avoidance")}
+    lit = {g: _label_groups(simulate(g, scenario=literal(sc))) for g in ("iafb", "avoidance")}
+    rays = None if args.no_rays else _label_groups(simulate("iafb", {"info_model": "rays"}, sc))
 
     _write_csv(out / "results.csv", [runs["iafb"], runs["avoidance"]])
     _write_csv(out / "results_literal.csv", [lit["iafb"], lit["avoidance"]])
@@ -255,14 +330,15 @@ def main(argv: list[str] | None = None) -> int:
     fig_inputs(runs["iafb"], figs / "fig06_inputs.png")
     fig_trajectories(
         runs["iafb"], figs / "fig07_trajectories_iafb.png",
-        f"Fig. 7 analogue: with IAFB (intruder {v:g} m/s; red: positions at minimum distance)",
+        f"Fig. 7 analogue: with IAFB (intruder {v:g} m/s)",
     )
-    fig_series(runs["iafb"], "risk", figs / "fig08_risk.png", "perceived risk phi",
+    fig_series(runs["iafb"], "risk", figs / "fig08_risk.png", "perceived risk phi = 2^(-RCPA/R0)",
                "Fig. 8 analogue: perceived risk with IAFB (0 while not recognised)", (0, 1.05))
-    fig_series(runs["iafb"], "il", figs / "fig09_il.png", "I_L",
+    fig_series(runs["iafb"], "il", figs / "fig09_il.png", IL_LABEL,
                "Fig. 9 analogue: information of localization with IAFB", (0.4, 1.01))
-    fig_series(runs["avoidance"], "il", figs / "fig09b_il_without_iafb.png", "I_L (analytic)",
-               "I_L along the paths flown without IAFB", (0.4, 1.01))
+    fig_series(runs["avoidance"], "il", figs / "fig09b_il_without_iafb.png", IL_LABEL,
+               "I_L along the paths flown without IAFB (analytic trapezoid, diagnostic only)",
+               (0.4, 1.01))
     fig_trajectories(runs["avoidance"], figs / "fig10_trajectories_without_iafb.png",
                      f"Fig. 10 analogue: without IAFB (intruder {v:g} m/s)")
     fig_min_distance(runs["iafb"], runs["avoidance"], figs / "fig11_min_distance.png",
@@ -274,7 +350,8 @@ def main(argv: list[str] | None = None) -> int:
     if rays is not None:
         fig_trajectories(rays, figs / "fig07_rays_trajectories_iafb.png",
                          "With IAFB, I_L from the ray fan (exact shadow), intruder 2.5 m/s")
-        fig_series(rays, "il", figs / "fig09_rays_il.png", "I_L (ray fan)",
+        fig_series(rays, "il", figs / "fig09_rays_il.png",
+                   IL_LABEL.replace("area", "area (ray fan)"),
                    "I_L with IAFB driven by the ray-fan model", (0.4, 1.01))
 
     if not args.no_scan:
