@@ -2,7 +2,7 @@
 
 Usage::
 
-    python experiments/higuchi2011/engine_check.py          # 15 engine runs, ~4 min
+    python experiments/higuchi2011/engine_check.py          # 15 engine runs, ~6 min (shared 2 cores)
 
 For every y0 and guidance (``iafb``, ``avoidance``, and ``iafb`` with ``info_model: rays``
 against the engine's Embree mesh of the wall) it runs the engine on the paper world (the

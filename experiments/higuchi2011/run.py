@@ -2,8 +2,10 @@
 
 Usage::
 
-    python experiments/higuchi2011/run.py            # ~40 s: figures/, results*.csv, summary.json
-    python experiments/higuchi2011/run.py --no-rays --no-scan  # the paper's cases only (~5 s)
+    python experiments/higuchi2011/run.py            # 1-3 min: figures/, results*.csv, summary.json
+    python experiments/higuchi2011/run.py --no-rays --no-scan  # the paper's cases only (~15 s)
+
+(times on a shared 2-core machine; the README gives the measurements)
 
 Everything is computed here by the reference simulator (``airspace_guidance_paper.reference``),
 which drives the plugin classes through the plugin contract. Nothing is typed in.
