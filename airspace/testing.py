@@ -9,9 +9,10 @@ Everything here is public and stable within ``api_version`` 1:
   ``check_env`` is to environments). It validates the class-side contract, then runs batches of
   several sizes and checks output shapes, dtypes, finiteness, mode range, no mutation of inputs, no
   references kept to batch arrays, determinism under a seed (outputs and state) and row-permutation
-  equivariance. It reports the time per agent at m = 10 000 as a :class:`GuidanceTimingWarning`,
-  never as a failure. Every problem found is reported at once in one
-  :class:`~airspace.errors.PluginError`.
+  equivariance. Every problem found is reported at once in one
+  :class:`~airspace.errors.PluginError`. On request (``timing_m``) it also times ``decide``; the
+  time goes into the report, and a :class:`GuidanceTimingWarning` is raised only when it exceeds
+  a budget the caller gives (``budget_us_per_agent``), never a failure.
 * :func:`permute_batch` shuffles batch rows and remaps the CSR tracks consistently.
 * :func:`batch_from_states`, :func:`course_keeping` and :func:`simulate` form a tiny closed-loop
   point-mass simulator (perfect cooperative surveillance, every aircraft tracks every other) for
@@ -88,7 +89,10 @@ def _replace_batch(batch: GuidanceBatch, **changes: Any) -> GuidanceBatch:
 
 
 class GuidanceTimingWarning(UserWarning):
-    """The time per agent :func:`check_guidance` measured (information, not a failure)."""
+    """``decide`` took longer per agent than the budget given to :func:`check_guidance`.
+
+    A warning, not a failure: timings on a shared machine vary too much for a pass/fail test
+    (speed is measured by the benchmarks in ``tools/``)."""
 
 
 # --------------------------------------------------------------------------------------------
@@ -578,7 +582,8 @@ def check_guidance(
     sizes: Sequence[int] = (0, 1, 1000),
     seed: int = 0,
     steps: int = 3,
-    timing_m: int | None = 10_000,
+    timing_m: int | None = None,
+    budget_us_per_agent: float | None = None,
     city: Any = None,
 ) -> CheckReport:
     """Run the guidance-plugin conformance suite on ``cls``.
@@ -600,9 +605,11 @@ def check_guidance(
     4. row-permutation equivariance: a third instance given the rows shuffled (tracks remapped
        consistently) gives the same outputs and state, shuffled the same way.
 
-    Finally it times ``decide`` at ``m = timing_m`` and reports microseconds per agent as a
-    :class:`GuidanceTimingWarning` (not a failure). A plugin with ``uses_tracks = False`` gets
-    batches with empty tracks, as the engine gives it.
+    Finally, if ``timing_m`` is given, it times ``decide`` at ``m = timing_m`` (best of three
+    calls) and returns the microseconds per agent in the report; if ``budget_us_per_agent`` is
+    given too and the time exceeds it, it warns with a :class:`GuidanceTimingWarning` (never a
+    failure). A plugin with ``uses_tracks = False`` gets batches with empty tracks, as the
+    engine gives it.
 
     Parameters
     ----------
@@ -617,7 +624,13 @@ def check_guidance(
     steps : int
         Consecutive decisions per size (exercises per-agent state).
     timing_m : int or None
-        Batch size for the timing warning; None skips timing.
+        Batch size at which to time ``decide``; None (the default) skips timing.
+    budget_us_per_agent : float or None
+        The plugin's time budget per agent and decision [us]; warn when ``decide`` is slower.
+        None: no warning (the time is still in the report). For scale: with ``worlds/city.yaml``
+        at 2,000 aircraft a whole engine step (every system, 10 Hz dynamics) costs about 5 us
+        per aircraft on the 2-core development machine (9.4x real time), so a plugin that
+        decides every step at 5 us per agent roughly doubles the run time.
     city : object, optional
         ``ctx.city`` for the plugin instances (e.g. a :class:`BoxCity`); default None, as
         in a run without a city.
@@ -655,10 +668,11 @@ def check_guidance(
     us = None
     if timing_m:
         us = _time_per_agent(cls, p, timing_m, seed, name, city)
-        if us is not None:
+        if us is not None and budget_us_per_agent is not None and us > budget_us_per_agent:
             warnings.warn(
                 f"plugin {name!r}: decide takes {us:.2f} us per agent at m={timing_m} "
-                f"({us * timing_m / 1e3:.1f} ms per call)",
+                f"({us * timing_m / 1e3:.1f} ms per call), over the budget of "
+                f"{budget_us_per_agent:g} us per agent",
                 GuidanceTimingWarning,
                 stacklevel=2,
             )

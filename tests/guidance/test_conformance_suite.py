@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from typing import ClassVar
 
 import numpy as np
@@ -67,11 +68,22 @@ def _check(cls, **kw):
 
 
 def test_good_plugin_passes_and_reports_timing():
-    with pytest.warns(GuidanceTimingWarning, match=r"us per agent at m=2000"):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no budget given: the time is reported, nothing warns
         report = check_guidance(Good, sizes=(0, 1, 1000), timing_m=2000)
     assert isinstance(report, CheckReport)
     assert report.us_per_agent is not None
     assert report.us_per_agent > 0
+    assert check_guidance(Good, sizes=(0, 1)).us_per_agent is None  # timing is off by default
+
+
+def test_timing_warns_only_over_the_budget():
+    with pytest.warns(GuidanceTimingWarning, match=r"m=2000 .*over the budget of 1e-06 us"):
+        check_guidance(Good, sizes=(0, 1), timing_m=2000, budget_us_per_agent=1e-6)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        report = check_guidance(Good, sizes=(0, 1), timing_m=2000, budget_us_per_agent=1e9)
+    assert 0 < report.us_per_agent < 1e9
 
 
 def test_params_as_mapping_and_bad_params():
