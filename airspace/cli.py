@@ -388,12 +388,46 @@ def export(
         typer.Option("--out", "-o", help="Parquet path [default: RUN_DIR/traffic.parquet]."),
     ] = None,
     epoch: Annotated[str, typer.Option(help="UTC time of t = 0.")] = "2026-01-01T00:00:00Z",
+    fmt: Annotated[
+        str,
+        typer.Option("--format", "-f", help="traffic (Parquet), czml, kml, geojson or scn."),
+    ] = "traffic",
+    crs: Annotated[
+        str | None,
+        typer.Option("--crs", help="geojson/traffic: also a projected frame, e.g. EPSG:3067."),
+    ] = None,
+    every: Annotated[
+        float, typer.Option("--every", help="scn: seconds between ADDWPT points.", min=0.01)
+    ] = 10.0,
 ) -> None:
-    """Export trajectories with latitude/longitude in the traffic/OpenSky column conventions."""
-    from airspace.results.export import export_traffic
+    """Export trajectories: traffic/OpenSky Parquet, CZML, KML, GeoJSON or a BlueSky scenario."""
+    from airspace.results.export import export_run
 
     with user_errors():
-        path = export_traffic(run_dir, _city_of_run(run_dir), out, epoch)
+        path = export_run(run_dir, fmt, out, epoch=epoch, crs=crs, every_s=every,
+                          city=_city_of_run)  # fmt: skip
+    typer.echo(str(path))
+
+
+@app.command("import-scn")
+def import_scn(
+    scn_file: Annotated[Path, typer.Argument(help="A BlueSky scenario (.scn).")],
+    out: Annotated[
+        Path | None,
+        typer.Option("--out", "-o", help="Scenario YAML [default: SCN_FILE with .yaml]."),
+    ] = None,
+    strict: Annotated[
+        bool, typer.Option("--strict", help="Anything not understood is an error (exit 2).")
+    ] = False,
+    duration: Annotated[
+        float | None, typer.Option("--duration", help="run.duration_s [default: HOLD or plan].")
+    ] = None,
+) -> None:
+    """Convert a BlueSky scenario into an airspace scenario with explicit timed flights."""
+    from airspace.interop.scn_cli import import_scn as do_import
+
+    with user_errors():
+        path = do_import(scn_file, out, strict=strict, duration_s=duration)
     typer.echo(str(path))
 
 

@@ -70,7 +70,13 @@ def build_world(resolved: Resolved, *, backend: str = "embree") -> World:
         from airspace import missions
 
         systems += missions.systems(resolved)
+    from airspace.interop import timed
+
+    if timed.has_timed(scn):  # explicit flights with departure times, replayed recordings
+        systems.append(timed.timed_traffic)
     world = World(COMPONENTS, systems, scn.run.dt_s, on_despawn=_on_despawn)
+    if timed.has_timed(scn):
+        world.fleet.add_columns("plan", timed.PLAN_COLUMNS)
     plugins, mode_names = build_plugins(resolved, city, world.fleet)
     sim = Sim(
         resolved=resolved,
@@ -85,6 +91,8 @@ def build_world(resolved: Resolved, *, backend: str = "embree") -> World:
     sim.events.modes = ["", *mode_names]  # events other than mode_change carry ""
     world.resources[Sim] = sim
     sim.demand = traffic.build_demand(sim, world)
+    if timed.has_timed(scn):
+        timed.setup(world, sim)
     if missions is not None:
         missions.setup(world, sim)
     sim.recorder = record.Recorder(

@@ -143,3 +143,16 @@ class LocalProjection:
         )
         lon = (np.degrees(dlon) + self.lon0_deg + 180.0) % 360.0 - 180.0
         return np.stack([np.degrees(lat), lon], axis=-1).reshape(shape + (2,))
+
+    def convergence_deg(self, x: ArrayLike, y: ArrayLike) -> NDArray[np.float64]:
+        """Meridian convergence [deg] at city-frame points: true azimuth = grid azimuth + this.
+
+        The grid azimuth of true north is found by projecting a 1e-6 deg step north; the
+        convergence is its negative (checked against PROJ's ``meridian_convergence`` in tests).
+        """
+        ll = self.to_latlon(x, y)
+        p0 = self.from_latlon(ll[..., 0], ll[..., 1])
+        p1 = self.from_latlon(ll[..., 0] + 1e-6, ll[..., 1])
+        d = p1 - p0
+        return -np.degrees(np.arctan2(d[..., 0], d[..., 1]))
+

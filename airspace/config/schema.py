@@ -182,10 +182,50 @@ class ExplicitRoute(Frozen):
     waypoints: list[tuple[float, float, float, NonNegativeFloat]] = Field(min_length=1)
 
 
-Routes = Annotated[RandomRoutes | ExplicitRoute, Field(discriminator="kind")]
+class PlannedFlight(Frozen):
+    """One flight of a ``flights`` list: departure time, start state, waypoints, optional end."""
+
+    id: str = ""  # a callsign, kept in agents.parquet order (BlueSky's aircraft id)
+    t_departure_s: NonNegativeFloat = 0.0
+    t_end_s: PositiveFloat | None = None  # removed at this time (BlueSky DEL); None: on arrival
+    start_m: tuple[float, float, float]
+    start_speed_mps: NonNegativeFloat = 0.0
+    start_heading_deg: float = 0.0  # counter-clockwise from east, like the trajectories
+    # [x_m, y_m, z_m, v_mps]: any number (the engine pages them into its route window)
+    waypoints: list[tuple[float, float, float, NonNegativeFloat]] = Field(min_length=1)
+
+
+class FlightList(Frozen):
+    """Explicit flights, each with its own departure time and waypoints (``import-scn``)."""
+
+    kind: Literal["flights"] = "flights"
+    flights: list[PlannedFlight] = Field(min_length=1)
+
+
+class ReplayRoutes(Frozen):
+    """Recorded trajectories replayed as background traffic: seen by sensors, never steered.
+
+    ``path`` is a Parquet or CSV file in the ``traffic``/OpenSky columns (``timestamp``,
+    ``icao24`` or ``flight_id``, ``latitude``, ``longitude``, ``altitude`` or ``geoaltitude``)
+    or an airspace ``trajectories.parquet`` (``t_s``, ``agent_id``, ``x_m``, ``y_m``, ``z_m``).
+    """
+
+    kind: Literal["replay"] = "replay"
+    path: str
+    altitude_column: Literal["auto", "altitude", "geoaltitude", "baroaltitude"] = "auto"
+    altitude_unit: Literal["ft", "m"] = "ft"  # traffic writes feet; raw OpenSky state vectors m
+    start_utc: str | None = None  # recorded time of t = 0; None: the file's first timestamp
+    time_offset_s: float = 0.0  # added to the recorded times
+    max_gap_s: PositiveFloat = 60.0  # a longer gap between two samples splits the track
+
+
+Routes = Annotated[
+    RandomRoutes | ExplicitRoute | FlightList | ReplayRoutes, Field(discriminator="kind")
+]
 yamlio.register_union_tags(
-    "random", "explicit", "procedural", "geojson", "mesh", "boxes", "none", "osm_pbf"
-)
+    "random", "explicit", "procedural", "geojson", "mesh", "boxes", "none", "osm_pbf",
+    "flights", "replay",
+)  # fmt: skip
 
 
 class GuidanceShare(Frozen):
@@ -328,6 +368,18 @@ def _cross_checks(scn: Scenario) -> list[tuple[tuple, str]]:
             out.append((("fleets", i, "routes", "cruise_speed_mps"),
                         f"{f.routes.cruise_speed_mps} m/s exceeds the {f.aircraft!r} v_max_mps of "
                         f"{vmax} m/s"))  # fmt: skip
+        if isinstance(f.routes, FlightList | ReplayRoutes):
+            n = len(f.routes.flights) if isinstance(f.routes, FlightList) else 0
+            if f.count not in (0, n):
+                out.append((("fleets", i, "count"), f"a {f.routes.kind!r} fleet flies its listed "
+                            f"flights once; leave count out (or give {n})"))  # fmt: skip
+        if isinstance(f.routes, FlightList):
+            for j, fl in enumerate(f.routes.flights):
+                for k, w in enumerate(fl.waypoints):
+                    if w[3] > vmax:
+                        out.append((("fleets", i, "routes", "flights", j, "waypoints", k),
+                                    f"speed {w[3]} m/s exceeds the {f.aircraft!r} v_max_mps of "
+                                    f"{vmax} m/s"))  # fmt: skip
         if isinstance(f.routes, ExplicitRoute):
             for k, w in enumerate(f.routes.waypoints):
                 if w[3] > vmax:

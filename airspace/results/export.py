@@ -109,3 +109,56 @@ def export_traffic(
     )
     w.close()
     return path
+
+
+FORMATS = {"traffic": "traffic.parquet", "czml": "traffic.czml", "kml": "traffic.kml",
+           "geojson": "traffic.geojson", "scn": "traffic.scn"}  # fmt: skip
+
+
+def export_run(run_dir: Path, fmt: str, out: Path | None = None, *, epoch: str = EPOCH_DEFAULT,
+               crs: str | None = None, every_s: float = 10.0, city=None) -> Path:  # fmt: skip
+    """Write one export format of ``run_dir`` (default file ``RUN_DIR/traffic.<ext>``).
+
+    ``city`` is the run's city, or a callable ``run_dir -> city`` (built only when needed).
+    """
+    from airspace.errors import ConfigError
+
+    fmt = fmt.lower()
+    if fmt not in FORMATS:
+        raise ConfigError(f"--format: {fmt!r} is not one of {', '.join(FORMATS)}")
+    run_dir = Path(run_dir)
+    path = Path(out) if out else run_dir / FORMATS[fmt]
+    if fmt == "traffic":
+        c = city(run_dir) if callable(city) else city
+        p = export_traffic(run_dir, c, path, epoch)
+        if crs:
+            _add_crs_columns(p, crs)
+        return p
+    from airspace.interop import geo
+
+    d = geo.load_run(run_dir, epoch)
+    if fmt == "czml":
+        return geo.export_czml(d, path)
+    if fmt == "kml":
+        return geo.export_kml(d, path)
+    if fmt == "geojson":
+        return geo.export_geojson(d, path, crs)
+    return geo.export_scn(d, path, every_s)
+
+
+def _add_crs_columns(path: Path, crs: str) -> None:
+    """Add ``easting_m``/``northing_m`` in ``crs`` to an exported traffic table."""
+    from airspace.interop.geo import Frame
+
+    t = pq.read_table(path)
+    lat = t.column("latitude").to_numpy()
+    lon = t.column("longitude").to_numpy()
+    e, n = Frame(0.0, 0.0, 0.0).to_crs(crs, lat, lon)
+    t = t.append_column(pa.field("easting_m", pa.float64(), metadata={"unit": "m", "crs": crs}),
+                        pa.array(e))  # fmt: skip
+    t = t.append_column(pa.field("northing_m", pa.float64(), metadata={"unit": "m", "crs": crs}),
+                        pa.array(n))  # fmt: skip
+    w = tables.AtomicParquet(path, t.schema)
+    w.write({k: t.column(k).combine_chunks() for k in t.column_names})
+    w.close()
+

@@ -98,12 +98,8 @@ def build_demand(sim, world) -> Demand:
                 pool = np.concatenate([free, np.repeat(pads, max(1, 512 // len(pads)), axis=0)])
         d.pools.append(pool)
         warm = isinstance(fleet.routes, RandomRoutes) and fleet.routes.warm_start
-        d.push(
-            np.full(fleet.count, fi),
-            np.arange(fleet.count),
-            np.zeros(fleet.count),
-            np.full(fleet.count, warm),
-        )
+        n0 = 0 if fleet.routes.kind in ("flights", "replay") else fleet.count  # released by time
+        d.push(np.full(n0, fi), np.arange(n0), np.zeros(n0), np.full(n0, warm))
     return d
 
 
@@ -211,6 +207,10 @@ def spawn_flights(world) -> None:
     from airspace.systems.sim import Sim
 
     sim: Sim = world.resources[Sim]
+    from airspace.interop import timed
+
+    if (tt := world.resources.get(timed.TimedTraffic)) is not None:
+        tt.release_due(sim.demand, world.clock.t_s)  # flights and replays depart by time
     fl, slot, flight, warm = sim.demand.pop()
     if fl.size == 0:
         return
@@ -221,8 +221,11 @@ def spawn_flights(world) -> None:
         fleet = scn.fleets[fi]
         s, k, w = slot[sel], flight[sel], warm[sel]
         n = s.size
+        extra = {}
         if isinstance(fleet.routes, RandomRoutes):
             pos, vel, heading, wp, nwp, idx, length = plan_random(sim, fi, s, k, w)
+        elif fleet.routes.kind in ("flights", "replay"):
+            pos, vel, heading, wp, nwp, idx, length, extra = timed.plan(world, sim, fi, s, t)
         else:
             pos, vel, heading, wp, nwp, idx, length = plan_explicit(fleet.routes, n)
         ti = list(scn.aircraft_types).index(fleet.aircraft)
@@ -239,6 +242,7 @@ def spawn_flights(world) -> None:
                              heading=heading, wp=wp, nwp=nwp, idx=idx, length=length,
                              v_cruise=v_cruise)  # fmt: skip
         init["agent.demand_slot"], init["agent.flight"] = s, k
+        init.update(extra)
         world.commands.spawn(n, init)
         sim.stats["departures"] = sim.stats.get("departures", 0) + n
 
@@ -288,8 +292,9 @@ def end_flights(world, sim, rows: np.ndarray) -> None:
     world.commands.despawn_rows(rows)
     fl = a.fleet[rows].astype(np.int64)
     again = np.array(
-        [sim.scenario.fleets[i].replace_on_arrival for i in range(len(sim.scenario.fleets))]
-    )
+        [f.replace_on_arrival and f.routes.kind not in ("flights", "replay")
+         for f in sim.scenario.fleets]
+    )  # fmt: skip
     keep = again[fl]
     if keep.any():
         sim.demand.push(
@@ -323,7 +328,9 @@ def check_collisions(world) -> None:
         if cand.size:
             building[cand] = sim.city.inside(k.pos[cand])
     ground = k.pos[:, 2] < sim.city.ground_z_m - 1.0
-    hit = (building | ground) & ~a.collided
+    from airspace.interop.timed import ghosts
+
+    hit = (building | ground) & ~a.collided & ~ghosts(world, a.fleet)  # replays never collide
     rows = np.flatnonzero(hit)
     if rows.size:
         a.collided[rows] = True
