@@ -325,13 +325,13 @@ class Imported:
 
 
 def _grid_heading(city_proj, lat, lon, true_deg):
-    """Counter-clockwise-from-east grid heading [deg] of a true compass heading at a point."""
-    d = 1e-5
-    b = math.radians(true_deg)
-    lat2 = lat + d * math.cos(b)
-    lon2 = lon + d * math.sin(b) / math.cos(math.radians(lat))
-    p = city_proj.from_latlon(np.array([lat, lat2]), np.array([lon, lon2]))
-    return math.degrees(math.atan2(p[1, 1] - p[0, 1], p[1, 0] - p[0, 0]))
+    """Counter-clockwise-from-east grid heading [deg] of a true compass heading at a point.
+
+    The projection is conformal: grid azimuth = true azimuth - meridian convergence.
+    """
+    xy = city_proj.from_latlon(np.array([lat]), np.array([lon]))[0]
+    conv = float(city_proj.convergence_deg(np.array([xy[0]]), np.array([xy[1]]))[0])
+    return 90.0 - (true_deg - conv)
 
 
 def to_scenario(path: Path, *, duration_s: float | None = None) -> Imported:
@@ -518,15 +518,16 @@ def to_scenario(path: Path, *, duration_s: float | None = None) -> Imported:
         tname = (key or p.actype).lower()
         wps = _finish(px, horizon)
         vmax_here = max([p.spd] + [w[3] for w in wps])
-        if key is not None:
+        if key is not None:  # a faster created speed than the table's widens the envelope
             env = dict(TYPES[key])
             env["v_max_mps"] = max(env["v_max_mps"], round(vmax_here + 1e-3, 3))
         else:
             env = fixed_wing(vmax_here)
-            old = types.get(tname)
-            if old is not None:  # one envelope per type: the widest speed range
+        old = types.get(tname)
+        if old is not None:  # one envelope per type: the widest speed range
+            env["v_max_mps"] = max(env["v_max_mps"], old["v_max_mps"])
+            if "v_min_mps" in env:
                 env["v_min_mps"] = min(env["v_min_mps"], old["v_min_mps"])
-                env["v_max_mps"] = max(env["v_max_mps"], old["v_max_mps"])
         types[tname] = env
         fl = {"id": p.acid, "t_departure_s": round(p.t0, 3),
               "start_m": [round(v, 3) for v in px["start"]],
