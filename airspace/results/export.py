@@ -2,7 +2,7 @@
 
 ``traffic.core.Flight`` reads the result directly: ``timestamp`` (UTC), ``icao24``, ``callsign``,
 ``flight_id``, ``latitude``/``longitude`` (WGS84 degrees), ``altitude`` and ``geoaltitude`` [ft],
-``groundspeed`` [kt], ``track`` [deg from north, clockwise], ``vertical_rate`` [ft/min]. The SI
+``groundspeed`` [kt], ``track`` [deg from true north, clockwise], ``vertical_rate`` [ft/min]. The SI
 simulation columns (``t_s``, ``x_m`` ...) are kept alongside. Heights are above the city frame's
 origin height (``city.origin.h_m`` is added), not above the geoid.
 """
@@ -22,6 +22,14 @@ from airspace.results import tables
 from airspace.units import FPM, FT, KT
 
 EPOCH_DEFAULT = "2026-01-01T00:00:00Z"
+
+
+def _true_track(man: dict, x, y, vx, vy) -> np.ndarray:
+    """Compass track [deg] from true north: grid azimuth plus the meridian convergence."""
+    from airspace.interop.geo import Frame
+
+    org = man["config"]["city"]["origin"]
+    return Frame(float(org["lat_deg"]), float(org["lon_deg"]), 0.0).true_track_deg(x, y, vx, vy)
 
 
 def export_traffic(
@@ -62,7 +70,7 @@ def export_traffic(
         "altitude": alt_ft,
         "geoaltitude": alt_ft,
         "groundspeed": np.hypot(vx, vy) / KT,
-        "track": np.mod(np.degrees(np.arctan2(vx, vy)), 360.0),
+        "track": _true_track(man, x, y, vx, vy),
         "vertical_rate": vz / FPM,
         "t_s": t.column("t_s"),
         "agent_id": t.column("agent_id"),

@@ -26,6 +26,7 @@ def test_export_round_trips_positions_and_converts_units(head_on, tmp_path):
     track = t.column("track").to_numpy()
     fid = t.column("flight_id").to_pylist()
     east = np.array([f == fid[0] for f in fid])
-    assert np.allclose(track[east], 90.0, atol=1e-3) or np.allclose(track[~east], 90.0, atol=1e-3)
+    # true north: within 1 km of the central meridian at 60 N the convergence is < 0.02 deg
+    assert np.allclose(track[east], 90.0, atol=0.02) or np.allclose(track[~east], 90.0, atol=0.02)
     assert t.schema.field("altitude").metadata[b"unit"] == b"ft"
     assert str(t.schema.field("timestamp").type) == "timestamp[ns, tz=UTC]"
