@@ -432,16 +432,9 @@ def import_scn(
 
 
 def _city_of_run(run_dir: Path):
-    from airspace.city.build import build_city
-    from airspace.config.schema import Scenario
-    from airspace.errors import AssetError
+    from airspace.results.export import city_of_run
 
-    mpath = run_dir / "manifest.json"
-    if not mpath.exists():
-        raise AssetError(f"{run_dir}: no manifest.json; is this an `airspace run` folder?")
-    man = json.loads(mpath.read_text())
-    scn = Scenario.model_validate(man["config"])
-    return build_city(scn.city, Path(man["scenario_file"]).parent)
+    return city_of_run(run_dir)
 
 
 def _version(value: bool) -> None:

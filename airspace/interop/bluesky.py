@@ -86,8 +86,11 @@ def parse_alt(s: str) -> float:
         raise ArgError(f"altitude {s!r} is not FLnnn or feet") from None
 
 
-def parse_spd(s: str, h_m: float) -> float:
-    """kt CAS or Mach (``M0.8``, or 0.1 <= value < 1) -> true airspeed [m/s]."""
+def parse_spd(s: str, h_m: float, mach_below: float = 1.0) -> float:
+    """kt CAS or Mach (``M0.8``, or 0.1 <= value < ``mach_below``) -> true airspeed [m/s].
+
+    ``mach_below`` is 0 after ``CASMACHTHR 0`` (every plain number is then knots).
+    """
     u = s.upper()
     try:
         if u.startswith("M"):
@@ -95,7 +98,7 @@ def parse_spd(s: str, h_m: float) -> float:
         v = float(u)
     except ValueError:
         raise ArgError(f"speed {s!r} is not kt or a Mach number") from None
-    if 0.1 <= v < 1.0:
+    if 0.1 <= v < mach_below:
         return mach_to_tas(v, h_m)
     if v < 0:
         raise ArgError(f"speed {s!r} is negative")
@@ -156,15 +159,15 @@ _TS = re.compile(r"^\s*(\d+(?::\d+){0,2}(?:\.\d*)?)\s*>(.*)$")
 _SEP = re.compile(r"\s*,\s*|\s+")
 
 NOOPS = {"OP", "FF", "LNAV", "VNAV", "PAN", "ZOOM", "SWRAD", "ECHO", "TRAIL", "SCEN", "PLUGINS",
-         "PLUGIN", "CASMACHTHR", "SYMBOL", "FILTERALT", "LABEL", "MCRE", "POS", "NOISE", "SAVEIC",
+         "PLUGIN", "SYMBOL", "FILTERALT", "LABEL", "MCRE", "POS", "NOISE", "SAVEIC",
          "CRELOG", "COLOR", "RTF", "IMPLEMENTATION", "IMPL", "PRIORULES", "RMETHH", "RMETHV",
          "RESOOFF", "NORESO", "MAP", "SSD", "DUMPRTE", "LISTRTE", "SHOWTRAIL", "TIME", "DATE",
          "SETDATE", "RESET", "STOP", "QUIT", "EXIT", "CD", "DOC", "HELP", "PAUSE"}  # fmt: skip
 KNOWN = {"CRE", "DEL", "DEST", "ORIG", "ADDWPT", "DEFWPT", "ALT", "SPD", "HDG", "VS", "DT",
          "HOLD", "PCALL", "ASAS", "CDMETHOD", "RESO", "ZONER", "ZONEDH", "DTLOOK", "SEED",
-         "CRECONFS", "IC"} | NOOPS  # fmt: skip
+         "CRECONFS", "IC", "CASMACHTHR"} | NOOPS  # fmt: skip
 # no effect on a batch run: they steer the display, logs, or the realtime pace
-QUIET = NOOPS - {"MCRE", "CRELOG", "SAVEIC", "NOISE", "CASMACHTHR", "PRIORULES", "RMETHH",
+QUIET = NOOPS - {"MCRE", "CRELOG", "SAVEIC", "NOISE", "PRIORULES", "RMETHH",
                  "RMETHV", "IMPLEMENTATION", "IMPL"}  # fmt: skip
 
 
@@ -347,6 +350,7 @@ def to_scenario(path: Path, *, duration_s: float | None = None) -> Imported:
     sep: dict = {}
     reso: str | None = None
     hold: float | None = None
+    mach_below = 1.0  # CASMACHTHR
 
     def bad(c: Command, msg: str) -> None:
         report.append(f"{c.where}: {c.name}: {msg}")
@@ -381,7 +385,7 @@ def to_scenario(path: Path, *, duration_s: float | None = None) -> Imported:
                 lat, lon = parse_coord(args[2], "S"), parse_coord(args[3], "W")
                 hdg = parse_hdg(args[4]) if len(args) > 4 and args[4] else 0.0
                 alt = parse_alt(args[5]) if len(args) > 5 and args[5] else 0.0
-                spd = parse_spd(args[6], alt) if len(args) > 6 and args[6] else 0.0
+                spd = parse_spd(args[6], alt, mach_below) if len(args) > 6 and args[6] else 0.0
                 p = Plan(acid, args[1].upper(), c.t_s, lat, lon, hdg, alt, spd, c.where)
                 if acid in plans:  # created again after a DEL: a new flight
                     acid_new = f"{acid}#{sum(q.acid.split('#')[0] == acid for q in order)}"
@@ -412,7 +416,7 @@ def to_scenario(path: Path, *, duration_s: float | None = None) -> Imported:
                         continue
                     if name == "DEST":
                         rest = args[1 + used:]
-                        v = parse_spd(rest[0], p.alt) if rest and rest[0] else None
+                        v = parse_spd(rest[0], p.alt, mach_below) if rest and rest[0] else None
                         p.dest = (pos[0], pos[1], v, c.t_s)
                         p.cmds.append((c.t_s, "dest", p.dest, c.where))
                     # ORIG names the departure point: BlueSky does not move the aircraft
@@ -424,7 +428,7 @@ def to_scenario(path: Path, *, duration_s: float | None = None) -> Imported:
                         continue
                     rest = args[1 + used:]
                     alt = parse_alt(rest[0]) if rest and rest[0] else None
-                    spd = parse_spd(rest[1], alt if alt is not None else p.alt) if (
+                    spd = parse_spd(rest[1], alt if alt is not None else p.alt, mach_below) if (
                         len(rest) > 1 and rest[1]) else None  # fmt: skip
                     if len(rest) > 2 and any(rest[2:]):
                         bad(c, "afterwp/beforewp are not supported; appended at the end")
@@ -437,7 +441,7 @@ def to_scenario(path: Path, *, duration_s: float | None = None) -> Imported:
                     if len(args) > 2 and args[2]:
                         p.cmds.append((c.t_s, "vs", abs(float(args[2])) * FPM, c.where))
                 elif name == "SPD":
-                    p.cmds.append((c.t_s, "spd", args[1], c.where))
+                    p.cmds.append((c.t_s, "spd", (args[1], mach_below), c.where))
                 elif name == "HDG":
                     if args[1].upper().endswith("M"):
                         bad(c, "magnetic heading taken as true (no declination model)")
@@ -479,6 +483,8 @@ def to_scenario(path: Path, *, duration_s: float | None = None) -> Imported:
                 sep["vertical_m"] = float(args[0]) * FT
             elif name == "DTLOOK":
                 sep["lookahead_s"] = parse_time(args[0])
+            elif name == "CASMACHTHR":
+                mach_below = min(float(args[0]), 1.0) if args else 1.0
             elif name == "SEED":
                 run["seed"] = int(args[0])
             elif name in QUIET:
@@ -632,7 +638,7 @@ def _resolve(p: Plan, proj) -> dict:
             state["z"] = zs
             state["wps"] = [*done, *split, *ramp, *rest]
         elif kind == "spd":
-            vnew = parse_spd(val, float(at[2]))
+            vnew = parse_spd(val[0], float(z_now), val[1])
             for w in rest:
                 if w[3] > 0:
                     w[3] = vnew

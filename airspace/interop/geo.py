@@ -58,7 +58,7 @@ class Frame:
     def convergence_deg(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         if self.pyproj:
             lat, lon = self.latlon(x, y)
-            return -np.asarray(self._proj.get_factors(lon, lat).meridian_convergence)
+            return np.asarray(self._proj.get_factors(lon, lat).meridian_convergence)
         return self.fallback.convergence_deg(x, y)
 
     def true_track_deg(self, x, y, vx, vy) -> np.ndarray:

@@ -137,7 +137,7 @@ def export_run(run_dir: Path, fmt: str, out: Path | None = None, *, epoch: str =
     run_dir = Path(run_dir)
     path = Path(out) if out else run_dir / FORMATS[fmt]
     if fmt == "traffic":
-        c = city(run_dir) if callable(city) else city
+        c = city(run_dir) if callable(city) else (city or city_of_run(run_dir))
         p = export_traffic(run_dir, c, path, epoch)
         if crs:
             _add_crs_columns(p, crs)
@@ -169,4 +169,17 @@ def _add_crs_columns(path: Path, crs: str) -> None:
     w = tables.AtomicParquet(path, t.schema)
     w.write({k: t.column(k).combine_chunks() for k in t.column_names})
     w.close()
+
+
+def city_of_run(run_dir: Path):
+    """The city of a results folder, rebuilt from its manifest."""
+    from airspace.city.build import build_city
+    from airspace.config.schema import Scenario
+
+    mpath = Path(run_dir) / "manifest.json"
+    if not mpath.exists():
+        raise AssetError(f"{run_dir}: no manifest.json; is this an `airspace run` folder?")
+    man = json.loads(mpath.read_text())
+    scn = Scenario.model_validate(man["config"])
+    return build_city(scn.city, Path(man["scenario_file"]).parent)
 

@@ -149,32 +149,40 @@ def _deg(v: str) -> float:
     return float(v)
 
 
-def _states_after_one_step(yaml_path: Path, overrides=()):
-    """Build the imported world and run its SPAWN phase: {flight id: (pos, vel, city)}.
+def _states_after_one_step(yaml_path: Path, overrides=(), until_s: float = 0.0):
+    """Build the imported world and fly it; {flight id: (pos, vel, city)} as spawned.
 
-    The spawned state is read before guidance and integration change it; a full step after
-    that must run too.
+    Each flight's state is read right after the SPAWN phase of the step it departs in, before
+    guidance and integration change it; the steps run in full, as ``World.step`` does.
     """
     from airspace.ecs.schedule import Phase
+    from airspace.systems.sim import Sim
 
     res = schema.load(yaml_path, list(overrides))
     world = build_world(res)
-    for spec, _ in world.plan[Phase.SPAWN]:
-        spec.fn(world)
-    world.commands.apply_spawns(world.fleet)
-    f = world.fleet
-    k, a = f.view(Kinematics), f.view(Agent)
-    ids = [[fl.id for fl in fleet.routes.flights] for fleet in res.scenario.fleets]
-    out = {}
-    from airspace.systems.sim import Sim
-
     city = world.resources[Sim].city
-    for row in range(f.n):
-        fid = ids[a.fleet[row]][a.demand_slot[row]]
-        out[fid] = (k.pos[row].copy(), k.vel[row].copy(), city)
-    world.step()  # the rest of the first step runs on this state
-    assert np.isfinite(world.fleet.column("kinematics.pos")).all()
-    return out
+    ids = [[fl.id for fl in fleet.routes.flights] for fleet in res.scenario.fleets]
+    out: dict = {}
+    seen: set = set()
+    while True:
+        for phase in Phase:
+            for spec, stride in world.plan[phase]:
+                if world.clock.step % stride == 0:
+                    spec.fn(world)
+            if phase is Phase.SPAWN:
+                world.commands.apply_spawns(world.fleet)
+                f = world.fleet
+                k, a = f.view(Kinematics), f.view(Agent)
+                for row in np.flatnonzero(~np.isin(f.eid, list(seen))):
+                    seen.add(int(f.eid[row]))
+                    fid = ids[a.fleet[row]][a.demand_slot[row]]
+                    out[fid] = (k.pos[row].copy(), k.vel[row].copy(), city)
+            elif phase is Phase.INTEGRATE:
+                world.clock.step += 1
+        world.commands.apply_despawns(world.fleet)
+        assert np.isfinite(world.fleet.column("kinematics.pos")).all()
+        if world.clock.t_s > until_s:
+            return out
 
 
 def _check_states(states, cre):
