@@ -399,13 +399,16 @@ def export(
     every: Annotated[
         float, typer.Option("--every", help="scn: seconds between ADDWPT points.", min=0.01)
     ] = 10.0,
+    plan: Annotated[
+        bool, typer.Option("--plan", help="scn: the initial plan instead of the flown tracks.")
+    ] = False,
 ) -> None:
     """Export trajectories: traffic/OpenSky Parquet, CZML, KML, GeoJSON or a BlueSky scenario."""
     from airspace.results.export import export_run
 
     with user_errors():
         path = export_run(run_dir, fmt, out, epoch=epoch, crs=crs, every_s=every,
-                          city=_city_of_run)  # fmt: skip
+                          city=_city_of_run, plan=plan)  # fmt: skip
     typer.echo(str(path))
 
 

@@ -54,14 +54,14 @@ def isa(h_m: np.ndarray | float):
 
 def cas_to_tas(cas: float | np.ndarray, h_m: float | np.ndarray) -> np.ndarray:
     """Calibrated to true airspeed [m/s] (compressible, ISA)."""
-    temp, p, rho = isa(h_m)
+    _, p, rho = isa(h_m)
     qdyn = _P0 * ((1 + _RHO0 * np.asarray(cas, float) ** 2 / (7 * _P0)) ** 3.5 - 1)
     return np.sqrt(7 * p / rho * ((1 + qdyn / p) ** (1 / 3.5) - 1))
 
 
 def tas_to_cas(tas: float | np.ndarray, h_m: float | np.ndarray) -> np.ndarray:
     """True to calibrated airspeed [m/s] (compressible, ISA)."""
-    temp, p, rho = isa(h_m)
+    _, p, rho = isa(h_m)
     qdyn = p * ((1 + rho * np.asarray(tas, float) ** 2 / (7 * p)) ** 3.5 - 1)
     return np.sqrt(7 * _P0 / _RHO0 * ((1 + qdyn / _P0) ** (1 / 3.5) - 1))
 
@@ -415,7 +415,7 @@ def to_scenario(path: Path, *, duration_s: float | None = None) -> Imported:
                                "lat,lon or a DEFWPT name); ignored")  # fmt: skip
                         continue
                     if name == "DEST":
-                        rest = args[1 + used:]
+                        rest = args[1 + used :]
                         v = parse_spd(rest[0], p.alt, mach_below) if rest and rest[0] else None
                         p.dest = (pos[0], pos[1], v, c.t_s)
                         p.cmds.append((c.t_s, "dest", p.dest, c.where))
@@ -426,7 +426,7 @@ def to_scenario(path: Path, *, duration_s: float | None = None) -> Imported:
                         bad(c, f"cannot resolve the waypoint {' '.join(args[1:])!r} (give "
                                "lat,lon or a DEFWPT name); ignored")  # fmt: skip
                         continue
-                    rest = args[1 + used:]
+                    rest = args[1 + used :]
                     alt = parse_alt(rest[0]) if rest and rest[0] else None
                     spd = parse_spd(rest[1], alt if alt is not None else p.alt, mach_below) if (
                         len(rest) > 1 and rest[1]) else None  # fmt: skip
@@ -560,18 +560,20 @@ def to_scenario(path: Path, *, duration_s: float | None = None) -> Imported:
              {"sense_every_s": 0.5, "detect_every_s": 0.5, "monitor_every_s": 0.2,
               "encounter_every_s": 1.0, "clearance_every_s": 2.0}.items()}  # fmt: skip
     rec = max(1, round(1.0 / dt)) * dt
+    # fmt: off
     doc: dict = {
         "description": f"imported from the BlueSky scenario {Path(path).name}",
         "city": {"kind": "none", "origin": {"lat_deg": round(lat0, 9), "lon_deg": round(lon0, 9),
                  "h_m": 0.0}, "extent_m": [float(round(ext[0])), float(round(ext[1]))],
-                 "ceiling_m": float(round(max(zmax + 300.0, 600.0)))},  # fmt: skip
+                 "ceiling_m": float(round(max(zmax + 300.0, 600.0)))},
         "run": {"duration_s": round(dur, 3), "dt_s": dt, "record_every_s": rec,
-                **({"seed": run["seed"]} if "seed" in run else {})},  # fmt: skip
+                **({"seed": run["seed"]} if "seed" in run else {})},
         "rates": rates,
         "aircraft_types": types,
         "fleets": [{"name": n, "aircraft": n, "guidance": guidance,
                     "routes": {"kind": "flights", "flights": f}} for n, f in fleets.items()],
-    }  # fmt: skip
+    }
+    # fmt: on
     if sep:
         s = {"horizontal_m": 300.0, "vertical_m": 60.0, **sep}
         s["nmac_horizontal_m"] = round(min(500 * FT, s["horizontal_m"]), 3)
@@ -589,6 +591,7 @@ def _resolve(p: Plan, proj) -> dict:
     Returns ``{"start", "heading", "wps": [[x, y, z, v, fixed_alt]], "open", "t_plan_end"}``
     where ``open`` says the route ends in a heading to keep (no destination).
     """
+
     def xy(lat, lon):
         return proj.from_latlon(np.array([lat]), np.array([lon]))[0]
 
@@ -596,8 +599,15 @@ def _resolve(p: Plan, proj) -> dict:
     heading = _grid_heading(proj, p.lat, p.lon, p.hdg)
     # waypoints [x, y, z, v, fixed_alt, tag]; tag "dest"/"land": the destination (over it,
     # then down to the ground), always last, as in BlueSky where ADDWPT inserts before it
-    state = {"start": start, "heading": heading, "wps": [], "open": True,
-             "hdg": heading, "v": p.spd, "z": p.alt}
+    state = {
+        "start": start,
+        "heading": heading,
+        "wps": [],
+        "open": True,
+        "hdg": heading,
+        "v": p.spd,
+        "z": p.alt,
+    }
     vs = None
     # timed commands: split the route at the predicted position, then change what follows
     for t, kind, val, _where in sorted(p.cmds, key=lambda c: (c[0], c[1] != "vs")):
@@ -615,7 +625,8 @@ def _resolve(p: Plan, proj) -> dict:
         here = [at[0], at[1], z_now, cur_v, False]
         prev = np.asarray(done[-1][:2] if done else state["start"][:2], float)
         near = np.hypot(*(np.asarray(at[:2]) - prev)) < 1.0 or (
-            bool(rest) and np.hypot(rest[0][0] - at[0], rest[0][1] - at[1]) < 1.0)
+            bool(rest) and np.hypot(rest[0][0] - at[0], rest[0][1] - at[1]) < 1.0
+        )
         split = [] if near else [here]  # no zero-length leg (it would be a hover point)
         if kind == "alt":
             zs = val
@@ -705,10 +716,8 @@ def _predict(state, dt: float):
     for i in range(1, len(pts)):
         seg = np.linalg.norm(pts[i][:2] - pts[i - 1][:2])
         v = max(vs[i - 1], 1e-6)
-        if seg < 1e-6:  # a vertical leg (landing): time from the vertical speed
-            tl = abs(pts[i][2] - pts[i - 1][2]) / 5.0
-        else:
-            tl = seg / v
+        # a vertical leg (landing) takes its time from a 5 m/s vertical speed
+        tl = abs(pts[i][2] - pts[i - 1][2]) / 5.0 if seg < 1e-6 else seg / v
         if t + tl >= dt:
             s = (dt - t) / tl if tl > 0 else 1.0
             return pts[i - 1] + s * (pts[i] - pts[i - 1]), i - 1

@@ -75,7 +75,9 @@ class Frame:
         try:
             tr = Transformer.from_crs("EPSG:4326", CRS.from_user_input(crs), always_xy=True)
         except CRSError as exc:
-            raise ConfigError(f"--crs: {crs!r} is not a coordinate reference system ({exc})")
+            raise ConfigError(
+                f"--crs: {crs!r} is not a coordinate reference system ({exc})"
+            ) from None
         e, n = tr.transform(lon, lat)
         return np.asarray(e), np.asarray(n)
 
@@ -158,14 +160,22 @@ def _groups(d: RunData):
 
 def export_czml(d: RunData, out: Path) -> Path:
     """CesiumJS: one packet per flight with time-tagged cartographic positions; buildings."""
+    from datetime import UTC, datetime, timedelta
+
     from czml3 import CZML_VERSION, Document, Packet
     from czml3.properties import (
-        Clock, Color, Material, Path as CPath, Point, Polygon, PositionList,
-        PolylineMaterial, Position, SolidColorMaterial,
+        Clock,
+        Color,
+        Material,
+        Point,
+        Polygon,
+        PolylineMaterial,
+        Position,
+        PositionList,
+        SolidColorMaterial,
     )  # fmt: skip
+    from czml3.properties import Path as CPath
     from czml3.types import IntervalValue, TimeInterval
-
-    from datetime import UTC, datetime, timedelta
 
     t0 = datetime.fromisoformat(str(d.epoch.astype("datetime64[us]"))).replace(tzinfo=UTC)
     start = t0 + timedelta(seconds=float(d.t_s.min()) if len(d.t_s) else 0.0)
@@ -173,7 +183,8 @@ def export_czml(d: RunData, out: Path) -> Path:
     packets = [Packet(id="document", name=d.manifest.get("scenario_file", "airspace run"),
                       version=CZML_VERSION,
                       clock=IntervalValue(start=start, end=end,
-                                          value=Clock(currentTime=start, multiplier=10)))]  # fmt: skip
+                                          value=Clock(currentTime=start,
+                                                      multiplier=10)))]  # fmt: skip
     for aid, sl in _groups(d):
         ts = d.t_s[sl]
         flat = np.column_stack([ts, d.lon[sl], d.lat[sl], d.h_m[sl]]).ravel().tolist()
@@ -209,7 +220,7 @@ def _building_rings(d: RunData, limit: int = 20000):
         if scn.city.kind == "none":
             return []
         city = build_city(scn.city, Path(d.manifest["scenario_file"]).parent)
-    except Exception:  # noqa: BLE001 - buildings are decoration; a missing asset is no error
+    except Exception:
         return []
     out = []
     for fp, top in list(zip(city.footprints, city.heights_m, strict=True))[:limit]:
@@ -297,7 +308,7 @@ def export_geojson(d: RunData, out: Path, crs: str | None = None) -> Path:
 def export_scn(d: RunData, out: Path, every_s: float = 10.0) -> Path:
     """A BlueSky scenario of the flown trajectories: CRE at the first sample, then an ADDWPT
     per sample every ``every_s`` seconds (and the last), with altitude and speed."""
-    from airspace.interop.bluesky import ALIASES, write_scn
+    from airspace.interop.bluesky import write_scn
 
     aircraft = {}
     if d.agents:
@@ -318,4 +329,59 @@ def export_scn(d: RunData, out: Path, every_s: float = 10.0) -> Path:
                         "t_end_s": float(ts[-1]) + 1e-3})  # fmt: skip
     sep = d.manifest["config"].get("separation")
     return write_scn(out, flights, header=f"airspace run {d.manifest.get('scenario_file', '')}: "
-                     "flown trajectories", separation=sep)  # fmt: skip
+                     "flown trajectories", separation=sep,
+                     guidance=_bluesky_guidance(d.manifest))  # fmt: skip
+
+
+def _bluesky_guidance(man: dict) -> str:
+    """``mvp`` when every fleet flies BlueSky's MVP (BlueSky's RESO is global), else none."""
+    g = [f.get("guidance") for f in man["config"].get("fleets", [])]
+    return "mvp" if g and all(x == "mvp" for x in g) else "none"
+
+
+def export_plan_scn(run_dir: Path, out: Path) -> Path:
+    """A BlueSky scenario of the initial plan: CRE at each planned start, ADDWPT per waypoint.
+
+    Only fixed plans can be written (``flights`` and ``explicit`` routes); random routes are
+    drawn during the run, so their flown trajectories are the plan (``--format scn``).
+    """
+    from airspace.config.schema import ExplicitRoute, FlightList, Scenario
+    from airspace.interop.bluesky import write_scn
+
+    run_dir = Path(run_dir)
+    mpath = run_dir / "manifest.json"
+    if not mpath.exists():
+        raise AssetError(f"{run_dir}: no manifest.json; is this an `airspace run` folder?")
+    man = json.loads(mpath.read_text())
+    scn = Scenario.model_validate(man["config"])
+    org = scn.city.origin
+    frame = Frame(org.lat_deg, org.lon_deg, org.h_m)
+    flights = []
+    for fleet in scn.fleets:
+        rt = fleet.routes
+        if isinstance(rt, FlightList):
+            items = [(f.id, f.t_departure_s, f.start_m, f.start_speed_mps, f.start_heading_deg,
+                      f.waypoints, f.t_end_s) for f in rt.flights]  # fmt: skip
+        elif isinstance(rt, ExplicitRoute):
+            items = [(f"{i}", 0.0, rt.start_m, rt.start_speed_mps, rt.start_heading_deg,
+                      rt.waypoints, None) for i in range(fleet.count)]  # fmt: skip
+        else:
+            raise ConfigError(f"--plan: fleet {fleet.name!r} has {rt.kind} routes, which are "
+                              "not a fixed plan; export the flown trajectories (without "
+                              "--plan)")  # fmt: skip
+        for fid, t0, start, v0, h0, wps, t_end in items:
+            w = np.asarray(wps, float)
+            x = np.r_[start[0], w[:, 0]]
+            y = np.r_[start[1], w[:, 1]]
+            z = np.r_[start[2], w[:, 2]]
+            v = np.r_[v0, w[:, 3]]
+            lat, lon = frame.latlon(x, y)
+            h = np.radians(h0)
+            trk = frame.true_track_deg(x[:1], y[:1], np.cos([h]), np.sin([h]))[0]
+            acid = f"{fleet.name.upper()[:4]}{fid}".replace(" ", "")
+            flights.append({"acid": acid, "actype": fleet.aircraft.upper(), "t0_s": t0,
+                            "lat": lat, "lon": lon, "alt_m": z + org.h_m, "tas_mps": v,
+                            "hdg_deg": float(trk), "t_end_s": t_end})  # fmt: skip
+    return write_scn(out, flights, header=f"airspace plan of {man.get('scenario_file', '')}",
+                     separation=man["config"].get("separation"),
+                     guidance=_bluesky_guidance(man))  # fmt: skip

@@ -101,7 +101,7 @@ def load_tracks(rt, city, city_spec, base_dir: Path) -> list[tuple[np.ndarray, n
     keys = pc.cast(tid, pa.string()).to_numpy(zero_copy_only=False).astype(str)
     good = np.isfinite(xyz).all(axis=1) & np.isfinite(ts)
     keys, ts, xyz = keys[good], ts[good], xyz[good]
-    uniq, inv = np.unique(keys, return_inverse=True)
+    _, inv = np.unique(keys, return_inverse=True)
     order = np.lexsort((ts, inv))
     inv, ts, xyz = inv[order], ts[order], xyz[order]
     # drop repeated times within a track (keep the first), then split at gaps and id changes

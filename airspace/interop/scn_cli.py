@@ -26,8 +26,9 @@ def import_scn(scn: Path, out: Path | None, *, strict: bool = False,
         raise ConfigError(f"{scn}:1:1: --strict: {len(imp.report)} command(s) not understood "
                           "(listed above); nothing written")  # fmt: skip
     out = Path(out) if out else Path(scn).with_suffix(".yaml")
-    text = (f"# {imp.scenario['description']}: {imp.n_aircraft} aircraft\n"
-            + yaml.safe_dump(imp.scenario, sort_keys=False, default_flow_style=None, width=100))
+    text = f"# {imp.scenario['description']}: {imp.n_aircraft} aircraft\n" + yaml.safe_dump(
+        imp.scenario, sort_keys=False, default_flow_style=None, width=100
+    )
     tmp = out.with_name(out.name + ".check.yaml")
     atomic_write_text(tmp, text)
     try:

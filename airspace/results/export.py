@@ -124,7 +124,8 @@ FORMATS = {"traffic": "traffic.parquet", "czml": "traffic.czml", "kml": "traffic
 
 
 def export_run(run_dir: Path, fmt: str, out: Path | None = None, *, epoch: str = EPOCH_DEFAULT,
-               crs: str | None = None, every_s: float = 10.0, city=None) -> Path:  # fmt: skip
+               crs: str | None = None, every_s: float = 10.0, city=None,
+               plan: bool = False) -> Path:  # fmt: skip
     """Write one export format of ``run_dir`` (default file ``RUN_DIR/traffic.<ext>``).
 
     ``city`` is the run's city, or a callable ``run_dir -> city`` (built only when needed).
@@ -144,6 +145,10 @@ def export_run(run_dir: Path, fmt: str, out: Path | None = None, *, epoch: str =
         return p
     from airspace.interop import geo
 
+    if plan:
+        if fmt != "scn":
+            raise ConfigError("--plan: only with --format scn")
+        return geo.export_plan_scn(run_dir, path)
     d = geo.load_run(run_dir, epoch)
     if fmt == "czml":
         return geo.export_czml(d, path)

@@ -175,7 +175,7 @@ def test_geojson_in_etrs_tm35fin(shared_run, tmp_path):
 def test_traffic_library_reads_the_default_export(shared_run, tmp_path):
     try:
         from traffic.core import Traffic
-    except Exception as exc:  # noqa: BLE001 - heavy optional dependency, may not import
+    except Exception as exc:
         pytest.skip(f"traffic does not import here: {exc}")
     _, run_dir = shared_run
     path = export_run(run_dir, "traffic", tmp_path / "t.parquet")
@@ -233,3 +233,35 @@ def test_scn_round_trip_initial_states(shared_run, tmp_path):
         got = Frame(city.origin[0], city.origin[1], 0.0, use_pyproj=False).true_track_deg(
             pos[0], pos[1], vel[0], vel[1])  # fmt: skip
         assert abs((got - want + 180) % 360 - 180) < 0.01
+
+
+def test_scn_plan_export_round_trip(tmp_path):
+    from .test_scn_import import DATA, _check_states, _cre_lines, _states_after_one_step
+
+    y = tmp_path / "h.yaml"
+    assert _cli("import-scn", str(DATA / "headon.scn"), "-o", str(y)).returncode == 0
+    from airspace import runner
+    from airspace.config import schema
+
+    runner.run(schema.load(y, ["run.duration_s=2"]), tmp_path / "run")
+    scn = tmp_path / "plan.scn"
+    p = _cli("export", str(tmp_path / "run"), "--format", "scn", "--plan", "-o", str(scn))
+    assert p.returncode == 0, p.stderr
+    assert "RESO MVP" in scn.read_text()  # the guidance goes out too
+    back = tmp_path / "back.yaml"
+    p = _cli("import-scn", str(scn), "-o", str(back), "--strict")
+    assert p.returncode == 0, p.stderr
+    cre = {"EC35HEL1" if k == "HEL1" else "H145HEL2": v for k, v in
+           _cre_lines(DATA / "headon.scn").items()}  # fmt: skip
+    _check_states(_states_after_one_step(back), cre)
+    # the planned waypoints come back at the same places
+    a = schema.load(y).scenario.fleets
+    b = schema.load(back).scenario.fleets
+    wa = np.asarray(a[0].routes.flights[0].waypoints)[0]
+    wb = np.asarray(b[0].routes.flights[0].waypoints)[0]
+    pa = LocalProjection(*[getattr(schema.load(y).scenario.city.origin, k)
+                           for k in ("lat_deg", "lon_deg")]).to_latlon(wa[:1], wa[1:2])  # fmt: skip
+    pb = LocalProjection(*[getattr(schema.load(back).scenario.city.origin, k)
+                           for k in ("lat_deg", "lon_deg")]).to_latlon(wb[:1], wb[1:2])  # fmt: skip
+    np.testing.assert_allclose(pa, pb, atol=1e-7)
+    assert wb[2] == pytest.approx(wa[2], abs=0.05) and wb[3] == pytest.approx(wa[3], abs=0.01)

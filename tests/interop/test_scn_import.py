@@ -190,7 +190,7 @@ def _check_states(states, cre):
 
     assert set(states) == set(cre)
     for fid, (pos, vel, city) in states.items():
-        t, lat, lon, hdg, alt, spd = cre[fid]
+        _, lat, lon, hdg, alt, spd = cre[fid]
         ll = city.to_latlon(pos[:1], pos[1:2])[0]
         # position: metres on the ground from the CRE latitude/longitude
         dn = (ll[0] - lat) * 111_000.0
@@ -284,7 +284,7 @@ def test_timed_commands_reach_the_engine(tmp_path):
     run(res, tmp_path / "run")
     tr = pq.read_table(tmp_path / "run" / "trajectories.parquet").to_pandas()
     ag = pq.read_table(tmp_path / "run" / "agents.parquet").to_pandas()
-    by = {f: g for f, g in tr.groupby("fleet")}
+    by = dict(tuple(tr.groupby("fleet")))
     # AB14 (a drone) is deleted at 20 s; the airliner AB15 is created at 40 s
     assert ag[ag.fleet == "mavic"].t_end_s.iloc[0] == pytest.approx(20.0, abs=0.11)
     assert ag[ag.fleet == "b738"].t_departure_s.iloc[0] == pytest.approx(40.0, abs=0.11)

@@ -81,7 +81,7 @@ def test_replay_is_seen_by_the_other_aircraft(tmp_path):
 
 def test_replay_of_a_previous_run(shared_run, tmp_path):
     """A run's own trajectories.parquet as background traffic reproduces its positions."""
-    world, run_dir = shared_run
+    _, run_dir = shared_run
     doc = f"""\
 city: {{kind: none, origin: {{lat_deg: 60.1699, lon_deg: 24.9384, h_m: 12.0}},
         extent_m: [4000, 4000]}}
@@ -108,7 +108,7 @@ def test_replay_input_errors(tmp_path):
     y = tmp_path / "w.yaml"
     y.write_text("city: {kind: none, extent_m: [1000, 1000]}\n"
                  "fleets: [{name: r, routes: {kind: replay, path: missing.csv}}]\n")  # fmt: skip
-    with pytest.raises(Exception, match="missing.csv: no such file"):
+    with pytest.raises(Exception, match=r"missing\.csv: no such file"):
         runner.build_world(schema.load(y))
     (tmp_path / "bad.csv").write_text("timestamp,latitude\n1,60\n")
     y.write_text("city: {kind: none, extent_m: [1000, 1000]}\n"
@@ -118,5 +118,5 @@ def test_replay_input_errors(tmp_path):
     y.write_text("city: {kind: none, extent_m: [1000, 1000]}\n"
                  "fleets: [{name: f, count: 3, routes: {kind: flights, flights: "
                  "[{start_m: [0, 0, 100], waypoints: [[100, 0, 100, 10]]}]}}]\n")  # fmt: skip
-    with pytest.raises(ConfigError, match="fleets.0.count: a 'flights' fleet flies"):
+    with pytest.raises(ConfigError, match=r"fleets\.0\.count: a 'flights' fleet flies"):
         schema.load(y)
