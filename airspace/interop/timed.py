@@ -27,6 +27,7 @@ from airspace.components import ROUTE_K, Agent, Kinematics, Route
 from airspace.config.schema import FlightList, ReplayRoutes
 from airspace.ecs.column import col
 from airspace.ecs.schedule import Phase, system
+from airspace.errors import AssetError
 
 TIMED_KINDS = ("flights", "replay")
 FAR_M = 1.0e8  # a replay agent's only waypoint: never reached, so it never "arrives"
@@ -129,7 +130,10 @@ def setup(world, sim) -> None:
                 fe.append(np.inf if f.t_end_s is None else f.t_end_s)
         elif isinstance(rt, ReplayRoutes):
             tt.base[fi] = len(tracks)
-            got = load_tracks(rt, sim.city, scn.city, sim.resolved.base_dir)
+            try:
+                got = load_tracks(rt, sim.city, scn.city, sim.resolved.base_dir)
+            except AssetError as exc:  # located by the CLI at fleets.<i>.routes.path
+                raise AssetError(f"fleets.{fi}.{exc}") from None
             tracks.extend(got)
             t_dep = np.array([tr[0][0] for tr in got])
         else:
