@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -28,8 +26,9 @@ def _traj(run_dir):
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "airspace", *args], capture_output=True,
-                          text=True)  # fmt: skip
+    from .test_scn_import import cli
+
+    return cli(*args)
 
 
 # ------------------------------------------------------------------ projections

@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from typer.testing import CliRunner
 
+from airspace.cli import app
 from airspace.components import Agent, Kinematics
 from airspace.config import schema
 from airspace.interop import bluesky as bs
@@ -21,9 +22,23 @@ DATA = Path(__file__).parent / "data"
 G = 9.80665
 
 
-def _import(scn: Path, out: Path, *extra: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "airspace", "import-scn", str(scn), "-o",
-                           str(out), *extra], capture_output=True, text=True)  # fmt: skip
+@dataclass
+class Done:
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+def cli(*args: str) -> Done:
+    """The ``airspace`` command in this process (exit code, stdout, stderr)."""
+    r = CliRunner().invoke(app, list(args))
+    if r.exception is not None and not isinstance(r.exception, SystemExit):
+        raise r.exception
+    return Done(r.exit_code, r.stdout, r.stderr)
+
+
+def _import(scn: Path, out: Path, *extra: str) -> Done:
+    return cli("import-scn", str(scn), "-o", str(out), *extra)
 
 
 # ------------------------------------------------------------------ units

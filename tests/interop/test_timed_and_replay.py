@@ -120,3 +120,29 @@ def test_replay_input_errors(tmp_path):
                  "[{start_m: [0, 0, 100], waypoints: [[100, 0, 100, 10]]}]}}]\n")  # fmt: skip
     with pytest.raises(ConfigError, match=r"fleets\.0\.count: a 'flights' fleet flies"):
         schema.load(y)
+
+
+def test_replay_of_a_traffic_export(shared_run, tmp_path):
+    """The traffic/OpenSky Parquet export (feet, UTC timestamps) replays at the same places."""
+    from airspace.results.export import export_run
+
+    _, run_dir = shared_run
+    src = export_run(run_dir, "traffic", tmp_path / "traffic.parquet")
+    y = tmp_path / "w.yaml"
+    y.write_text(f"""\
+city: {{kind: none, origin: {{lat_deg: 60.1699, lon_deg: 24.9384, h_m: 12.0}},
+        extent_m: [4000, 4000]}}
+run: {{duration_s: 30, dt_s: 0.1, record_every_s: 1.0}}
+fleets:
+  - name: rec
+    routes: {{kind: replay, path: {src}, start_utc: "2026-01-01T00:00:00Z"}}
+""")
+    runner.run(schema.load(y), tmp_path / "o")
+    old = pq.read_table(run_dir / "trajectories.parquet").to_pandas()
+    new = pq.read_table(tmp_path / "o" / "trajectories.parquet").to_pandas()
+    for t in (5.0, 20.0):
+        o = old[old.t_s == t][["x_m", "y_m", "z_m"]].to_numpy(float)
+        n = new[new.t_s == t][["x_m", "y_m", "z_m"]].to_numpy(float)
+        assert len(o) == len(n) > 0
+        d = np.linalg.norm(o[:, None, :] - n[None, :, :], axis=2).min(axis=1)
+        assert d.max() < 0.05
