@@ -284,7 +284,7 @@ def test_circle_of_converging_aircraft_loses_separation_without_resolution(tmp_p
     out = tmp_path / "circle.yaml"
     assert _import(scn, out).returncode == 0
     _check_states(_states_after_one_step(out), _cre_lines(scn))
-    res = schema.load(out)
+    res = schema.load(out, ["run.duration_s=45"])
     s = run(res, tmp_path / "run")
     assert s.los_events >= n  # everyone meets in the centre (2.2 km away, about 43 s)
     ev = pq.read_table(tmp_path / "run" / "events.parquet").to_pandas()
@@ -295,7 +295,7 @@ def test_circle_of_converging_aircraft_loses_separation_without_resolution(tmp_p
 def test_timed_commands_reach_the_engine(tmp_path):
     out = tmp_path / "mixed.yaml"
     assert _import(DATA / "mixed.scn", out).returncode == 0
-    res = schema.load(out, ["run.dt_s=0.1"])
+    res = schema.load(out, ["run.dt_s=0.1", "run.duration_s=60"])
     run(res, tmp_path / "run")
     tr = pq.read_table(tmp_path / "run" / "trajectories.parquet").to_pandas()
     ag = pq.read_table(tmp_path / "run" / "agents.parquet").to_pandas()
@@ -319,11 +319,11 @@ def test_timed_commands_reach_the_engine(tmp_path):
 def test_head_on_conflict_with_and_without_mvp(tmp_path):
     out = tmp_path / "h.yaml"
     assert _import(DATA / "headon.scn", out).returncode == 0
-    res = schema.load(out, ["run.duration_s=60", "run.dt_s=0.1"])
+    res = schema.load(out, ["run.duration_s=40", "run.dt_s=0.1"])
     assert {f.guidance for f in res.scenario.fleets} == {"mvp"}
     assert res.scenario.separation.horizontal_m == pytest.approx(0.16 * 1852)
     assert res.scenario.separation.vertical_m == pytest.approx(200 * FT)
-    none = run(schema.load(out, ["run.duration_s=60", "run.dt_s=0.1",
+    none = run(schema.load(out, ["run.duration_s=40", "run.dt_s=0.1",
                                  "fleets.0.guidance=none", "fleets.1.guidance=none"]),
                tmp_path / "none")  # fmt: skip
     assert none.los_events == 1 and none.nmac_events == 1  # straight through each other
