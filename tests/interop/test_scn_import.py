@@ -327,6 +327,27 @@ def test_head_on_conflict_with_and_without_mvp(tmp_path):
                                  "fleets.0.guidance=none", "fleets.1.guidance=none"]),
                tmp_path / "none")  # fmt: skip
     assert none.los_events == 1 and none.nmac_events == 1  # straight through each other
+    # the NMAC goes to Google Earth as a time-stamped placemark where it happened
+    etree = pytest.importorskip("lxml.etree")
+    assert cli("export", str(tmp_path / "none"), "--format", "kml").returncode == 0
+    ns = {"k": "http://www.opengis.net/kml/2.2"}
+    pm = [p for p in etree.parse(str(tmp_path / "none" / "traffic.kml")).findall(".//k:Placemark",
+                                                                               ns)
+          if (p.findtext("k:name", namespaces=ns) or "").startswith("nmac")]  # fmt: skip
+    assert len(pm) == 1
+    ev = pq.read_table(tmp_path / "none" / "events.parquet").to_pandas()
+    nmac = ev[ev.kind == "nmac"].iloc[0]
+    lon, lat, h = (float(v) for v in pm[0].findtext(".//k:coordinates", namespaces=ns).split(","))
+    city = schema.load(out).scenario.city
+    from airspace.city.geodesy import LocalProjection
+
+    want = LocalProjection(city.origin.lat_deg, city.origin.lon_deg).to_latlon(
+        np.array([nmac.x_m]), np.array([nmac.y_m]))[0]  # fmt: skip
+    assert (lat, lon) == pytest.approx(tuple(want), abs=1e-7)
+    assert h == pytest.approx(nmac.z_m, abs=0.01)
+    when = pm[0].findtext(".//k:when", namespaces=ns)
+    assert np.datetime64(when.rstrip("Z"), "ms") == np.datetime64("2026-01-01T00:00:00", "ms") + (
+        np.timedelta64(int(round(nmac.t_s * 1000)), "ms"))  # fmt: skip
     mvp = run(res, tmp_path / "mvp")
     a_none = pq.read_table(tmp_path / "none" / "agents.parquet").to_pandas()
     a_mvp = pq.read_table(tmp_path / "mvp" / "agents.parquet").to_pandas()
