@@ -58,6 +58,7 @@ class TimedTraffic:
     fhead: np.ndarray = field(default_factory=lambda: np.zeros(0))
     flen: np.ndarray = field(default_factory=lambda: np.zeros(0))
     fend: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    fvmax: np.ndarray = field(default_factory=lambda: np.zeros(0))  # fastest planned speed
     # replay samples, global over all replay fleets, sorted by (track, t)
     rptr: np.ndarray = field(default_factory=lambda: np.zeros(1, np.int64))
     rkey: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -149,6 +150,7 @@ def setup(world, sim) -> None:
         tt.fwp = np.concatenate(fw)
         tt.fstart, tt.fvel = np.asarray(fs), np.asarray(fv)
         tt.fhead, tt.flen, tt.fend = np.asarray(fh), np.asarray(fl), np.asarray(fe)
+        tt.fvmax = np.maximum.reduceat(tt.fwp[:, 3], tt.fptr[:-1])
     if tracks:
         lens = np.array([len(t) for t, _ in tracks])
         tt.rptr = np.concatenate([[0], np.cumsum(lens)]).astype(np.int64)
@@ -189,7 +191,8 @@ def plan(world, sim, fi: int, slot: np.ndarray, t: float):
         take = lo[:, None] + np.minimum(k[None, :], cnt[:, None] - 1)
         wp[:] = tt.fwp[take]
         nwp = np.minimum(cnt, ROUTE_K).astype(np.int16)
-        extra = {"plan.base": np.zeros(n, np.int64), "plan.t_end": tt.fend[g]}
+        extra = {"plan.base": np.zeros(n, np.int64), "plan.t_end": tt.fend[g],
+                 "route.v_cruise": np.maximum(tt.fvmax[g], 1e-3)}  # fmt: skip
         return (tt.fstart[g].copy(), tt.fvel[g].copy(), tt.fhead[g].copy(), wp, nwp,
                 np.zeros(n, np.int16), tt.flen[g].copy(), extra)  # fmt: skip
     pos, vel, _, _ = tt.replay_state(g, t)
@@ -200,6 +203,10 @@ def plan(world, sim, fi: int, slot: np.ndarray, t: float):
     extra = {
         "plan.base": np.zeros(n, np.int64),
         "plan.t_end": np.full(n, np.inf),  # a replay ends (arrives) with its recording
+        # its mean speed: a replay has no delay
+        "route.v_cruise": np.maximum(
+            tt.rdist[hi] / np.maximum(tt.rt[hi] - tt.rt[tt.rptr[g]], 1e-9), 1e-3
+        ),
         # no acceleration, no limits that bite: the recorded motion is imposed each step
         "envelope.accel_max": np.zeros(n),
         "envelope.vz_accel_max": np.zeros(n),

@@ -353,3 +353,19 @@ def test_head_on_conflict_with_and_without_mvp(tmp_path):
     a_mvp = pq.read_table(tmp_path / "mvp" / "agents.parquet").to_pandas()
     assert a_mvp.min_separation_m.min() > a_none.min_separation_m.min() + 50.0
     assert mvp.nmac_events == 0
+
+
+def test_vertical_speed_sets_the_climb_rate(tmp_path):
+    """ALT with VS 500 ft/min climbs 1,000 ft in about two minutes; without VS much faster."""
+    times = {}
+    for vs in ("", "; VS A 500"):
+        f = tmp_path / "vs.scn"
+        f.write_text(f"00:00:00.00>CRE A,EC35,60.17,24.94,90,1000,100\n"
+                     f"00:00:00.00>ALT A,2000 {vs}\n00:03:00.00>HOLD\n")  # fmt: skip
+        y = tmp_path / "vs.yaml"
+        assert _import(f, y, "--strict").returncode == 0
+        run(schema.load(y, ["run.duration_s=160"]), tmp_path / "r")
+        tr = pq.read_table(tmp_path / "r" / "trajectories.parquet").to_pandas()
+        times[vs] = float(tr[tr.z_m > 1950 * FT].t_s.min())
+    assert times[""] < 60.0  # the envelope's 7.6 m/s, after the course-keeping lag
+    assert times["; VS A 500"] == pytest.approx(120.0, abs=15.0)
