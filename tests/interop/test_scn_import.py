@@ -347,7 +347,7 @@ def test_head_on_conflict_with_and_without_mvp(tmp_path):
     assert h == pytest.approx(nmac.z_m, abs=0.01)
     when = pm[0].findtext(".//k:when", namespaces=ns)
     assert np.datetime64(when.rstrip("Z"), "ms") == np.datetime64("2026-01-01T00:00:00", "ms") + (
-        np.timedelta64(int(round(nmac.t_s * 1000)), "ms"))  # fmt: skip
+        np.timedelta64(round(nmac.t_s * 1000), "ms"))  # fmt: skip
     mvp = run(res, tmp_path / "mvp")
     a_none = pq.read_table(tmp_path / "none" / "agents.parquet").to_pandas()
     a_mvp = pq.read_table(tmp_path / "mvp" / "agents.parquet").to_pandas()
