@@ -2,7 +2,7 @@
 
 ``traffic.core.Flight`` reads the result directly: ``timestamp`` (UTC), ``icao24``, ``callsign``,
 ``flight_id``, ``latitude``/``longitude`` (WGS84 degrees), ``altitude`` and ``geoaltitude`` [ft],
-``groundspeed`` [kt], ``track`` [deg from north, clockwise], ``vertical_rate`` [ft/min]. The SI
+``groundspeed`` [kt], ``track`` [deg from true north, clockwise], ``vertical_rate`` [ft/min]. The SI
 simulation columns (``t_s``, ``x_m`` ...) are kept alongside. Heights are above the city frame's
 origin height (``city.origin.h_m`` is added), not above the geoid.
 """
@@ -22,6 +22,14 @@ from airspace.results import tables
 from airspace.units import FPM, FT, KT
 
 EPOCH_DEFAULT = "2026-01-01T00:00:00Z"
+
+
+def _true_track(man: dict, x, y, vx, vy) -> np.ndarray:
+    """Compass track [deg] from true north: grid azimuth plus the meridian convergence."""
+    from airspace.interop.geo import Frame
+
+    org = man["config"]["city"]["origin"]
+    return Frame(float(org["lat_deg"]), float(org["lon_deg"]), 0.0).true_track_deg(x, y, vx, vy)
 
 
 def export_traffic(
@@ -62,7 +70,7 @@ def export_traffic(
         "altitude": alt_ft,
         "geoaltitude": alt_ft,
         "groundspeed": np.hypot(vx, vy) / KT,
-        "track": np.mod(np.degrees(np.arctan2(vx, vy)), 360.0),
+        "track": _true_track(man, x, y, vx, vy),
         "vertical_rate": vz / FPM,
         "t_s": t.column("t_s"),
         "agent_id": t.column("agent_id"),
@@ -109,3 +117,74 @@ def export_traffic(
     )
     w.close()
     return path
+
+
+FORMATS = {"traffic": "traffic.parquet", "czml": "traffic.czml", "kml": "traffic.kml",
+           "geojson": "traffic.geojson", "scn": "traffic.scn"}  # fmt: skip
+
+
+def export_run(run_dir: Path, fmt: str, out: Path | None = None, *, epoch: str = EPOCH_DEFAULT,
+               crs: str | None = None, every_s: float = 10.0, city=None,
+               plan: bool = False) -> Path:  # fmt: skip
+    """Write one export format of ``run_dir`` (default file ``RUN_DIR/traffic.<ext>``).
+
+    ``city`` is the run's city, or a callable ``run_dir -> city`` (built only when needed).
+    """
+    from airspace.errors import ConfigError
+
+    fmt = fmt.lower()
+    if fmt not in FORMATS:
+        raise ConfigError(f"--format: {fmt!r} is not one of {', '.join(FORMATS)}")
+    run_dir = Path(run_dir)
+    path = Path(out) if out else run_dir / FORMATS[fmt]
+    if fmt == "traffic":
+        c = city(run_dir) if callable(city) else (city or city_of_run(run_dir))
+        p = export_traffic(run_dir, c, path, epoch)
+        if crs:
+            _add_crs_columns(p, crs)
+        return p
+    from airspace.interop import geo
+
+    if plan:
+        if fmt != "scn":
+            raise ConfigError("--plan: only with --format scn")
+        return geo.export_plan_scn(run_dir, path)
+    d = geo.load_run(run_dir, epoch)
+    if fmt == "czml":
+        return geo.export_czml(d, path)
+    if fmt == "kml":
+        return geo.export_kml(d, path)
+    if fmt == "geojson":
+        return geo.export_geojson(d, path, crs)
+    return geo.export_scn(d, path, every_s)
+
+
+def _add_crs_columns(path: Path, crs: str) -> None:
+    """Add ``easting_m``/``northing_m`` in ``crs`` to an exported traffic table."""
+    from airspace.interop.geo import Frame
+
+    t = pq.read_table(path)
+    lat = t.column("latitude").to_numpy()
+    lon = t.column("longitude").to_numpy()
+    e, n = Frame(0.0, 0.0, 0.0).to_crs(crs, lat, lon)
+    t = t.append_column(pa.field("easting_m", pa.float64(), metadata={"unit": "m", "crs": crs}),
+                        pa.array(e))  # fmt: skip
+    t = t.append_column(pa.field("northing_m", pa.float64(), metadata={"unit": "m", "crs": crs}),
+                        pa.array(n))  # fmt: skip
+    w = tables.AtomicParquet(path, t.schema)
+    w.write({k: t.column(k).combine_chunks() for k in t.column_names})
+    w.close()
+
+
+def city_of_run(run_dir: Path):
+    """The city of a results folder, rebuilt from its manifest."""
+    from airspace.city.build import build_city
+    from airspace.config.schema import Scenario
+
+    mpath = Path(run_dir) / "manifest.json"
+    if not mpath.exists():
+        raise AssetError(f"{run_dir}: no manifest.json; is this an `airspace run` folder?")
+    man = json.loads(mpath.read_text())
+    scn = Scenario.model_validate(man["config"])
+    return build_city(scn.city, Path(man["scenario_file"]).parent)
+

@@ -101,12 +101,8 @@ def build_demand(sim, world) -> Demand:
                 pool = np.concatenate([free, np.repeat(pads, max(1, 512 // len(pads)), axis=0)])
         d.pools.append(pool)
         warm = isinstance(fleet.routes, RandomRoutes) and fleet.routes.warm_start
-        d.push(
-            np.full(fleet.count, fi),
-            np.arange(fleet.count),
-            np.zeros(fleet.count),
-            np.full(fleet.count, warm),
-        )
+        n0 = 0 if fleet.routes.kind in ("flights", "replay") else fleet.count  # released by time
+        d.push(np.full(n0, fi), np.arange(n0), np.zeros(n0), np.full(n0, warm))
     return d
 
 
@@ -262,6 +258,10 @@ def spawn_flights(world) -> None:
     from airspace.systems.sim import Sim
 
     sim: Sim = world.resources[Sim]
+    from airspace.interop import timed
+
+    if (tt := world.resources.get(timed.TimedTraffic)) is not None:
+        tt.release_due(sim.demand, world.clock.t_s)  # flights and replays depart by time
     fl, slot, flight, warm = sim.demand.pop()
     if fl.size == 0:
         return
@@ -273,16 +273,22 @@ def spawn_flights(world) -> None:
         fleet = scn.fleets[fi]
         s, k, w = slot[sel], flight[sel], warm[sel]
         n = s.size
+        extra = {}
         if isinstance(fleet.routes, RandomRoutes):
             plan = plan_random(sim, fi, s, k, w)
+        elif fleet.routes.kind in ("flights", "replay"):
+            *plan, extra = timed.plan(world, sim, fi, s, t)
         else:
             plan = plan_explicit(fleet.routes, n)
-        plans.append((fi, s, k, w, plan))
+        plans.append((fi, s, k, w, plan, extra))
     sep = scn.separation
     here = world.fleet.column("kinematics.pos")
     wait = spawn_conflicts(here, np.concatenate([p[4][0] for p in plans]), sep.horizontal_m,
                            sep.vertical_m)  # fmt: skip
     offs = np.cumsum([0] + [p[1].size for p in plans])
+    for q, p in enumerate(plans):  # timed flights and replays keep their recorded start
+        if scn.fleets[p[0]].routes.kind in ("flights", "replay"):
+            wait[offs[q] : offs[q + 1]] = False
     for d in range(1, WARM_DRAWS):  # initial traffic: other positions along the leg
         retry = [np.flatnonzero(wait[offs[q] : offs[q + 1]] & p[3]) for q, p in enumerate(plans)]
         if not sum(r.size for r in retry):
@@ -302,7 +308,7 @@ def spawn_flights(world) -> None:
             for x, y in zip(plans[q][4], a, strict=True):
                 x[r[ok]] = y[ok]
             wait[offs[q] + r[ok]] = False
-    for q, (fi, s, k, w, plan) in enumerate(plans):
+    for q, (fi, s, k, w, plan, extra) in enumerate(plans):
         go = ~wait[offs[q] : offs[q + 1]]
         if not go.all():
             sim.demand.push(np.full(int((~go).sum()), fi), s[~go], k[~go], w[~go])
@@ -312,6 +318,7 @@ def spawn_flights(world) -> None:
         fleet = scn.fleets[fi]
         s, k = s[go], k[go]
         pos, vel, heading, wp, nwp, idx, length = (x[go] for x in plan)
+        extra = {c: v[go] for c, v in extra.items()}
         n = s.size
         ti = list(scn.aircraft_types).index(fleet.aircraft)
         share = sim.demand.share_of_slot[fi][s] if fleet.count else np.zeros(n, np.int64)
@@ -327,6 +334,7 @@ def spawn_flights(world) -> None:
                              heading=heading, wp=wp, nwp=nwp, idx=idx, length=length,
                              v_cruise=v_cruise)  # fmt: skip
         init["agent.demand_slot"], init["agent.flight"] = s, k
+        init.update(extra)
         world.commands.spawn(n, init)
         sim.stats["departures"] = sim.stats.get("departures", 0) + n
 
@@ -376,8 +384,9 @@ def end_flights(world, sim, rows: np.ndarray) -> None:
     world.commands.despawn_rows(rows)
     fl = a.fleet[rows].astype(np.int64)
     again = np.array(
-        [sim.scenario.fleets[i].replace_on_arrival for i in range(len(sim.scenario.fleets))]
-    )
+        [f.replace_on_arrival and f.routes.kind not in ("flights", "replay")
+         for f in sim.scenario.fleets]
+    )  # fmt: skip
     keep = again[fl]
     if keep.any():
         sim.demand.push(
@@ -420,7 +429,9 @@ def check_collisions(world) -> None:
         if cand.size:
             building[cand] = sim.city.disc_collides(k.pos[cand], radius[cand])
     ground = k.pos[:, 2] < sim.city.ground_z_m - 1.0
-    hit = (building | ground) & ~a.collided
+    from airspace.interop.timed import ghosts
+
+    hit = (building | ground) & ~a.collided & ~ghosts(world, a.fleet)  # replays never collide
     rows = np.flatnonzero(hit)
     if rows.size:
         a.collided[rows] = True
