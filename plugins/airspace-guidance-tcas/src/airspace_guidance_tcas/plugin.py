@@ -19,13 +19,15 @@ relative position ``s = p_own - p_int`` and velocity ``v``, range ``r = |s_h|``:
 * vertical test: ``|dz| <= ZTHR`` or ``0 <= tcoa <= TAU`` with ``tcoa = -dz / dvz``;
 * TA = both tests with the TA thresholds; RA = both tests with the RA thresholds, the HMD filter
   (straight-line horizontal miss distance <= HMD) and an intruder vertical rate below 10 000 ft/min;
-  not a threat either: an intruder moving apart in range (past CPA), or a slow closure whose
-  horizontal CPA lies beyond the RA tau while the aircraft are already ALIM apart and not
-  converging vertically within tau (a tail chase inside DMOD that is resolved).
+  moving apart in range, an intruder stays a threat only inside DMOD (as DAIDALUS's
+  ``horizontal_RA``).
 
 **Resolution.** A new RA is chosen against the most urgent threat (smallest time to horizontal
 CPA; multi-threat logic is not modelled). Both senses are modelled with the standard response
-(5 s, 0.25 g, 1500 ft/min) against a straight-line intruder. Off co-altitude the non-crossing sense
+(5 s, 0.25 g, 1500 ft/min) against a straight-line intruder, the separation judged at the
+horizontal CPA, or, in a vertical chase (horizontal relative speed below ``MIN_REL_SPEED_MPS``),
+as the smallest over the next RA tau (a sense that crosses the intruder's altitude on the way
+counts as crossing). Off co-altitude the non-crossing sense
 is chosen, unless it misses ALIM at CPA and the crossing sense predicts ``crossing_bias_alim`` x
 ALIM more (the non-crossing bias: a crossing RA for a marginal gain is never issued, and an exact
 tie never crosses); at co-altitude the sense with the larger predicted separation, an exact tie
@@ -41,9 +43,17 @@ with at least ``reversal_min_gain_alim`` x ALIM more separation, and CPA is at l
 ``reversal_min_time_s`` away; a corrective RA whose level-off would still keep
 ``weaken_alim_factor`` x ALIM is weakened to "level off" (``weaken``; 2.5 s, 0.35 g). The RA
 ends ("clear of conflict") as soon as its threat, still tracked, no longer meets the RA test
-above (tau or DMOD, ZTHR or time to co-altitude, HMD; moving apart in range; a resolved slow
-closure) and no other track does. A threat missing from the tracks (or that lost its cooperative
-source) is coasted for ``coast_s``: the RA is flown on unchanged, then cleared.
+above (closing within tau or inside DMOD, within ZTHR or co-altitude within tau, HMD) and no
+other track does, the vertical test taking ZTHR + ALIM for the threat of an RA in progress
+(hysteresis: the RA opens the gap itself, and clearing at ZTHR before CPA would let course
+keeping return to its altitude onto the intruder): after CPA once the range is beyond DMOD, and
+at any time once the aircraft are more than ZTHR + ALIM apart and not converging vertically
+(not, as a range-only test would, while they merely keep closing or stay inside DMOD at any
+vertical separation). Inside DMOD a diverging intruder stays a threat: clearing there lets
+course keeping return to its altitude onto an intruder that is still close horizontally (in a
+slow tail chase that gave an NMAC after CPA); by then the RA has weakened to "level off". A
+threat missing from the tracks (or that lost its cooperative source) is coasted for
+``coast_s``: the RA is flown on unchanged, then cleared.
 
 **Response.** Until the delay of the current demand has passed, the pilot keeps flying the
 previous demand (or course keeping, for the initial RA); then the vertical command is
@@ -296,25 +306,18 @@ class Tcas:
         hmd = np.sqrt(np.maximum(r2 - t_cpa**2 * vv, 0.0))
         ra_on = th["ra_enabled"][o]
         with np.errstate(invalid="ignore"):  # NaN thresholds where RAs are disabled
-            ra_e = (
+            gate = (
                 use
                 & ra_on
-                & hit(th["ra_tau_s"][o], th["ra_dmod_m"][o], th["ra_zthr_m"][o])
                 & (hmd <= th["hmd_m"][o])
                 & (np.abs(tr.vel[:, 2]) <= p.max_intruder_vz_fpm * FPM)
             )
-            # Slow closure inside DMOD (horizontal CPA beyond the RA tau) with ALIM already
-            # there and no vertical convergence within tau: not a threat (ends a tail-chase RA
-            # once it has separated the aircraft, instead of holding it while range < DMOD).
-            ra_tau = th["ra_tau_s"][o]
-            resolved = (
-                (t_cpa > ra_tau)
-                & (np.abs(dz) >= th["alim_m"][o])
-                & ~((tcoa >= 0.0) & (tcoa <= ra_tau))
-            )
-        ra_e &= ~resolved
-        # Past the horizontal CPA (moving apart): not a threat, clear of conflict.
-        ra_e &= ~(moving & (sv > 0.0))
+            ra_e = gate & hit(th["ra_tau_s"][o], th["ra_dmod_m"][o], th["ra_zthr_m"][o])
+            # The threat of an RA in progress keeps it while within ZTHR + ALIM (hysteresis: the
+            # RA itself opens the vertical gap; clearing at ZTHR before CPA would let course
+            # keeping return to its altitude onto the intruder).
+            ra_cont = gate & hit(th["ra_tau_s"][o], th["ra_dmod_m"][o],
+                                 th["ra_zthr_m"][o] + th["alim_m"][o])  # fmt: skip
         # Time at which the vertical separation is judged: horizontal CPA (now, at CPA), or the
         # RA tau if the aircraft hardly move horizontally relative to each other (vertical chase).
         t_eval = np.where(moving, t_cpa, th["ra_tau_s"][o])
@@ -334,7 +337,7 @@ class Tcas:
         same = use & (tr.eid == st["threat_eid"][o]) & in_ra[o]
         present = np.zeros(m, bool)
         np.logical_or.at(present, o, same)
-        kept = _first_per_owner(same & ra_e, t_eval, tr.eid, o, m)
+        kept = _first_per_owner(same & ra_cont, t_eval, tr.eid, o, m)
         newest = _first_per_owner(ra_e, t_eval, tr.eid, o, m)
         threat = np.where(kept >= 0, kept, newest)  # (m,) entry index, -1: none
 
@@ -347,7 +350,7 @@ class Tcas:
 
         rows = np.flatnonzero(threat >= 0)
         if rows.size:
-            self._resolve(batch, rows, threat[rows], new[rows], cont[rows], t_eval, th)
+            self._resolve(batch, rows, threat[rows], new[rows], cont[rows], t_eval, ~moving, th)
 
         # ---- commands, modes, intents --------------------------------------------------------
         sense = st["ra_sense"]
@@ -380,6 +383,7 @@ class Tcas:
         new: np.ndarray,
         cont: np.ndarray,
         t_eval_all: np.ndarray,
+        chase_all: np.ndarray,
         th: dict[str, np.ndarray],
     ) -> None:
         """Choose, coordinate, strengthen or reverse the RA of ``rows`` against threats ``e``."""
@@ -387,6 +391,7 @@ class Tcas:
         z, vz = batch.pos[rows, 2], batch.vel[rows, 2]
         zi, vzi = tr.pos[e, 2], tr.vel[e, 2]
         te = t_eval_all[e]
+        ch = chase_all[e]  # vertical chase: separations are the minimum over the horizon
         alim = th["alim_m"][rows]
         clearance = z - self._roofs(batch, rows)
         desc_ok = clearance >= p.descend_inhibit_clearance_m
@@ -413,16 +418,18 @@ class Tcas:
             # an exact tie at co-altitude; the slave predicts the master's choice.
             bias = p.crossing_bias_alim
             own_choice = _choose_sense(z[k], vz[k], zi[k], vzi[k], te[k], alim[k], desc_ok[k],
-                                       np.ones(k.size, bool), rate, *init, bias)  # fmt: skip
+                                       np.ones(k.size, bool), rate, *init, bias,
+                                       ch[k])  # fmt: skip
             master_choice = _choose_sense(zi[k], vzi[k], z[k], vz[k], te[k], alim[k],
                                           np.ones(k.size, bool), np.ones(k.size, bool), rate,
-                                          *init, bias)  # fmt: skip
+                                          *init, bias, ch[k])  # fmt: skip
             sn = np.where(
                 int_sense[k] != 0,
                 -int_sense[k],
                 np.where(equipped[k] & ~master[k], -master_choice, own_choice),
             ).astype(np.int8)
-            strength = _choose_strength(sn, z[k], vz[k], zi[k], vzi[k], te[k], alim[k], rate, *init)
+            strength = _choose_strength(sn, z[k], vz[k], zi[k], vzi[k], te[k], alim[k], rate, *init,
+                                        ch[k])  # fmt: skip
             strength = np.where((sn < 0) & ~desc_ok[k], LEVEL_OFF, strength)
             r = rows[k]
             st["ra_sense"][r] = sn
@@ -455,11 +462,12 @@ class Tcas:
             # through the pilot delay of any new demand.
             flown = (_goal(vz[k], st["vz_target_mps"][r], sn), st["resp_accel_mps2"][r])
             sep_cur = _separation(sn, z[k], vz[k], zi[k], vzi[k], te[k], cur_rate, 0.0,
-                                  st["resp_accel_mps2"][r], coord, rate_i[k], init[1])  # fmt: skip
+                                  st["resp_accel_mps2"][r], coord, rate_i[k], init[1],
+                                  chase=ch[k])  # fmt: skip
             short = check & (sep_cur < alim[k])
             can_inc = (sn > 0) | inc_desc_ok[k]
             sep_cor = _separation(sn, z[k], vz[k], zi[k], vzi[k], te[k], rate, *quick, coord,
-                                  rate_i[k], init[1], first=flown)  # fmt: skip
+                                  rate_i[k], init[1], first=flown, chase=ch[k])  # fmt: skip
             to_cor = short & (strength == LEVEL_OFF)
             to_inc = short & (strength == CORRECTIVE) & can_inc
             to_inc |= to_cor & (sep_cor < alim[k]) & can_inc
@@ -469,7 +477,7 @@ class Tcas:
             may_reverse &= (sn < 0) | desc_ok[k]  # reversing an up sense means descending
             may_reverse &= te[k] >= p.reversal_min_time_s  # not too late before CPA (t_eval)
             sep_rev = _separation(-sn, z[k], vz[k], zi[k], vzi[k], te[k], rate, *quick,
-                                  first=flown)  # fmt: skip
+                                  first=flown, chase=ch[k])  # fmt: skip
             # Only for a real gain: the current sense misses ALIM (short) and the reversed one
             # is predicted to end on the right side with reversal_min_gain_alim x ALIM more.
             reverse = (
@@ -481,7 +489,7 @@ class Tcas:
             # Weaken to level off once that still keeps ALIM with margin (the coordinated
             # intruder assumed to level off too; an unequipped one keeps its vertical rate).
             sep_lvl = _separation(sn, z[k], vz[k], zi[k], vzi[k], te[k], 0.0, quick[0], init[1],
-                                  coord, 0.0, init[1], first=flown)  # fmt: skip
+                                  coord, 0.0, init[1], first=flown, chase=ch[k])  # fmt: skip
             weaken = (
                 p.weaken
                 & check
@@ -496,7 +504,8 @@ class Tcas:
             if flip.any():
                 kf = np.flatnonzero(flip)
                 s_f = _choose_strength(-sn[kf], z[k][kf], vz[k][kf], zi[k][kf], vzi[k][kf],
-                                       te[k][kf], alim[k][kf], rate, *init)  # fmt: skip
+                                       te[k][kf], alim[k][kf], rate, *init,
+                                       ch[k][kf])  # fmt: skip
                 new_strength[kf] = s_f
             new_strength = np.where(reverse, CORRECTIVE, new_strength)
             new_strength = np.where((new_sense < 0) & ~desc_ok[k] & (flip | reverse), LEVEL_OFF,
@@ -640,8 +649,13 @@ def _separation(
     rate_i=0.0,
     acc_i=1.0,
     first=None,
+    chase=None,
 ) -> np.ndarray:
     """Predicted vertical separation at ``t`` in the direction of ``sense`` [m] (k,).
+
+    Where ``chase`` (a vertical chase: no horizontal closure, the aircraft stay close
+    horizontally), the smallest separation over ``(0, t]`` instead (sampled at ``t / 8``
+    steps), so that a sense crossing the intruder's altitude on the way counts as crossing.
 
     The own aircraft flies the response (``rate``, ``delay``, ``acc``; ``first``: the demand
     flown during the delay, see :func:`_climb`); the intruder keeps its vertical rate, or, where
@@ -649,16 +663,24 @@ def _separation(
     ``rate_i``) at ``acc_i`` from now.
     """
     sense = np.asarray(sense, dtype=np.float64)
-    own = z + _climb(vz, sense * rate, sense, delay, acc, t, first)
-    intruder = zi + vzi * t
-    if coordinated is not None and np.any(coordinated):
-        resp = zi + _climb(vzi, -sense * rate_i, -sense, 0.0, acc_i, t)
-        intruder = np.where(coordinated, resp, intruder)
-    return sense * (own - intruder)
+
+    def at(tt):
+        own = z + _climb(vz, sense * rate, sense, delay, acc, tt, first)
+        intruder = zi + vzi * tt
+        if coordinated is not None and np.any(coordinated):
+            resp = zi + _climb(vzi, -sense * rate_i, -sense, 0.0, acc_i, tt)
+            intruder = np.where(coordinated, resp, intruder)
+        return sense * (own - intruder)
+
+    sep = at(t)
+    if chase is not None and np.any(chase):
+        for f in (0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875):  # samples in time, not agents
+            sep = np.where(chase, np.minimum(sep, at(t * f)), sep)
+    return sep
 
 
 def _choose_sense(
-    z, vz, zi, vzi, t, alim, desc_ok, climbs_on_tie, rate, delay, acc, bias=0.5
+    z, vz, zi, vzi, t, alim, desc_ok, climbs_on_tie, rate, delay, acc, bias=0.5, chase=None
 ) -> np.ndarray:
     """Geometric sense choice (k,) int8: +1 up, -1 down (see the module docstring).
 
@@ -668,8 +690,8 @@ def _choose_sense(
     """
     k = np.shape(z)[0]
     up, down = np.ones(k), -np.ones(k)
-    sep_up = _separation(up, z, vz, zi, vzi, t, rate, delay, acc)
-    sep_dn = _separation(down, z, vz, zi, vzi, t, rate, delay, acc)
+    sep_up = _separation(up, z, vz, zi, vzi, t, rate, delay, acc, chase=chase)
+    sep_dn = _separation(down, z, vz, zi, vzi, t, rate, delay, acc, chase=chase)
     dz = z - zi
     nc = np.where(dz > 0.5, 1, np.where(dz < -0.5, -1, 0))
     sep_nc = np.where(nc > 0, sep_up, sep_dn)
@@ -681,9 +703,9 @@ def _choose_sense(
     return np.where(desc_ok, sense, 1).astype(np.int8)
 
 
-def _choose_strength(sense, z, vz, zi, vzi, t, alim, rate, delay, acc) -> np.ndarray:
+def _choose_strength(sense, z, vz, zi, vzi, t, alim, rate, delay, acc, chase=None) -> np.ndarray:
     """Least disruptive strength achieving ALIM (k,): level off, else climb/descend."""
-    sep_lvl = _separation(sense, z, vz, zi, vzi, t, 0.0, delay, acc)
+    sep_lvl = _separation(sense, z, vz, zi, vzi, t, 0.0, delay, acc, chase=chase)
     return np.where(sep_lvl >= alim, LEVEL_OFF, CORRECTIVE).astype(np.int8)
 
 
