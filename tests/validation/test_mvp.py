@@ -80,3 +80,30 @@ def test_conflicts_are_resolved_and_the_speed_stays_above_the_floor(tmp_path, st
     speed = np.hypot(traj["vx_mps"], traj["vy_mps"])
     assert speed[traj["mode"] != "course"].min() >= FLOOR_MPS - 1e-3
     assert all(a["arrived"] for a in agents)  # 4 km at 40 m/s and the approach: within 120 s
+
+
+def test_aircraft_pushed_off_its_landing_point_flies_back_and_lands():
+    # What a resolution during the landing leaves behind: the aircraft hovers at cruise height
+    # 500 m from its landing point, already on the vertical (landing) leg, whose own speed is 0.
+    # Course keeping must bring it back (at most the previous leg's 40 m/s, slowing to stop
+    # over the point), then land it: about 500 m / 24 m/s + the stop + 300 m / 7.6 m/s.
+    from airspace.kernels import dynamics
+
+    wp = np.zeros((1, 4, 4))
+    wp[0, :3] = [[0.0, 0.0, 300.0, 0.0], [0.0, 0.0, 300.0, 40.0], [0.0, 0.0, 0.0, 0.0]]
+    idx, nwp = np.array([2], np.int16), np.array([3], np.int16)
+    pos, vel, head = np.array([[500.0, 0.0, 300.0]]), np.zeros((1, 3)), np.array([0.3])
+    one = np.ones(1)
+    acc_ck, psi_ref, v_ref, acc = np.zeros((1, 3)), np.zeros(1), np.zeros(1), np.zeros((1, 3))
+    arrived, flown = np.zeros(1, bool), np.zeros(1)
+    dt, t = 0.1, 0.0
+    while not arrived[0] and t < 300.0:
+        dynamics.course_keeping(pos, vel, head, wp, idx, nwp, one, 7.6 * one, 7.6 * one, 0.2,
+                                0.2, 0.2, 1.0, 0.6, 30.0, acc_ck, psi_ref, v_ref)  # fmt: skip
+        dynamics.apply_envelope(acc_ck, vel, one, np.zeros(1, bool), 0 * one, 72 * one,
+                                2 * one, np.deg2rad(20) * one, dt, acc)  # fmt: skip
+        dynamics.integrate(pos, vel, head, acc, dt, 72 * one, 7.6 * one, 7.6 * one, flown)
+        dynamics.advance_routes(pos, wp, idx, nwp, 60.0, 10.0, 30.0, 2.0, arrived)
+        t += dt
+    assert arrived[0], f"still at {pos[0]} after {t:.0f} s"
+    assert t < 150.0
