@@ -72,7 +72,8 @@ def test_plugins_command_lists_versions_summaries_and_parameters():
     rows = {x["name"]: x for x in json.loads(r.stdout)}
     assert rows["tcas"]["distribution"] == "airspace-guidance-tcas"
     assert rows["tcas"]["version"]
-    assert rows["iafb"]["params"]["r0_m"]["default"] == 45.0
+    assert rows["iafb"]["params"]["r0_m"]["default"] is None  # from the scenario's separation
+    assert rows["iafb"]["params"]["i_r"]["default"] == 0.9
     assert rows["iafb"]["params"]["r0_m"]["unit"] == "m"
     assert rows["none"]["summary"]
     assert "course" in rows["mvp"]["modes"]
