@@ -29,6 +29,7 @@ from airspace.components import COMPONENTS
 from airspace.config.schema import Resolved
 from airspace.ecs.schedule import with_rate
 from airspace.ecs.world import World
+from airspace.guidance.protocol import MODE_KINDS
 from airspace.results import tables
 from airspace.systems import control, record, safety, sense, traffic
 from airspace.systems.sim import Sim, build_plugins, build_types
@@ -314,6 +315,14 @@ def _write_tables(out_dir: Path, sim: Sim, resolved: Resolved, final: bool = Tru
         ag["extra_distance_m"] = ag["flown_m"] - d_u
         for k in ("extra_distance_m", "delay_s", "unimpeded_time_s", "unimpeded_distance_m"):
             ag[k] = _nan_to_null(ag[k])
+        mc = sim.events.kind_id("mode_change") if "mode_change" in sim.events.kinds else -1
+        is_mc = ev["kind"] == mc
+        per_kind = record.time_per_mode_kind(
+            ev["agent_a"][is_mc], ev["t_s"][is_mc], ev["mode"][is_mc].astype(np.int64) - 1,
+            ag["agent_id"], ag["guidance"], ag["t_departure_s"], ag["t_end_s"], sim.mode_kind,
+        )  # fmt: skip
+        for i, kind in enumerate(MODE_KINDS[1:], start=1):
+            ag[f"time_{kind}_s"] = per_kind[:, i]
         ag["fleet"] = tables.dict_array(ag["fleet"], [f.name for f in scn.fleets])
         ag["aircraft"] = tables.dict_array(ag["aircraft"], sim.types.names)
         ag["guidance"] = tables.dict_array(ag["guidance"], sim.guidance_names)

@@ -39,6 +39,13 @@ from airspace.ecs.column import Col
 API_VERSION = 1
 F64 = NDArray[np.float64]
 
+#: Kinds of guidance modes (``GuidanceClass.mode_kinds``), in the order of the results columns:
+#: course keeping; gathering information (e.g. IAFB's manoeuvre to see round a corner);
+#: resolution (avoiding or resolving a conflict: an avoidance manoeuvre, a TCAS RA, an MVP
+#: resolution, holding or recovering from it); advisory (traffic information without a
+#: manoeuvre of its own, e.g. a TCAS TA).
+MODE_KINDS = ("course", "information", "resolution", "advisory")
+
 #: Track sources (bit flags in ``Tracks.source``).
 SOURCE_VISUAL = 1
 SOURCE_COOPERATIVE = 2
@@ -136,6 +143,15 @@ class GuidanceClass(Protocol):
     ``"course"``: course keeping). Mode names appear in the results tables. An optional class
     attribute ``uses_tracks = False`` tells the engine not to gather tracks for the plugin (its
     batches then carry empty tracks).
+
+    An optional class attribute ``mode_kinds`` maps mode names to one of :data:`MODE_KINDS`,
+    e.g. ``{"course": "course", "iafb": "information", "avoid": "resolution"}`` or, for a TCAS,
+    ``{"ta": "advisory", "ra_climb": "resolution", ...}``. The results report the time each
+    flight spends in each kind (``agents.parquet``: ``time_information_s``,
+    ``time_resolution_s``, ``time_advisory_s``; ``time_avoiding_s`` counts resolution modes
+    whose command overrode course keeping), so that gathering information or showing an
+    advisory is not counted as avoiding. Modes it leaves out: ``modes[0]`` is ``"course"``,
+    every other mode ``"resolution"`` (the default for plugins that do not declare kinds).
     """
 
     name: ClassVar[str]  # equals the entry-point name, e.g. "iafb"
@@ -144,5 +160,6 @@ class GuidanceClass(Protocol):
     Params: ClassVar[type[BaseModel]]  # validates the fleet's ``guidance_params``
     state_columns: ClassVar[Mapping[str, Col]]  # per-agent state the engine stores for it
     modes: ClassVar[tuple[str, ...]]
+    # optional: mode_kinds: ClassVar[Mapping[str, str]] (see above)
 
     def __call__(self, params: BaseModel, ctx: PluginContext) -> Guidance: ...

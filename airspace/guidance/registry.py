@@ -155,6 +155,7 @@ def class_problems(cls: Any) -> list[str]:
                 problems.append(f"modes has duplicate names: {modes}")
             if len(modes) > 127:
                 problems.append(f"at most 127 modes fit in the int8 out.mode, got {len(modes)}")
+            problems += _mode_kind_problems(cls, modes)
     if has("decide"):
         if not callable(cls.decide):
             problems.append("decide must be a method")
@@ -216,3 +217,32 @@ def _json(v: Any) -> Any:
         return v
     except TypeError:
         return list(v) if isinstance(v, tuple) else repr(v)
+
+
+def _mode_kind_problems(cls: Any, modes: tuple[str, ...]) -> list[str]:
+    from collections.abc import Mapping
+
+    from airspace.guidance.protocol import MODE_KINDS
+
+    kinds = getattr(cls, "mode_kinds", None)
+    if kinds is None:
+        return []
+    if not isinstance(kinds, Mapping):
+        return [f"mode_kinds must be a mapping of mode name to kind, got {type(kinds).__name__}"]
+    out = [f"mode_kinds[{m!r}]: not one of modes {modes}" for m in kinds if m not in modes]
+    out += [f"mode_kinds[{m!r}]: unknown kind {k!r}; kinds: {', '.join(MODE_KINDS)}"
+            for m, k in kinds.items() if k not in MODE_KINDS]  # fmt: skip
+    if kinds.get(modes[0], "course") != "course":
+        out.append(f"mode_kinds[{modes[0]!r}]: modes[0] is course keeping, kind 'course'")
+    return out
+
+
+def mode_kinds(cls: Any) -> tuple[str, ...]:
+    """The kind (:data:`~airspace.guidance.protocol.MODE_KINDS`) of each of ``cls.modes``.
+
+    Undeclared modes: ``modes[0]`` is ``"course"``, every other one ``"resolution"``.
+    """
+    declared = getattr(cls, "mode_kinds", None) or {}
+    return tuple(
+        declared.get(m, "course" if i == 0 else "resolution") for i, m in enumerate(cls.modes)
+    )

@@ -48,7 +48,8 @@ MISSIONS = pa.schema([
     _f("nominal_to_scene_s", F64, "s", "traffic-free flight time of the same leg (model)"),
     _f("delay_to_scene_s", F64, "s", "flight_to_scene_s - nominal_to_scene_s"),
     _f("distance_to_scene_m", F64, "m", "horizontal distance base pad to site"),
-    _f("time_avoiding_s", F64, "s", "airborne time in a guidance mode other than course"),
+    _f("time_avoiding_s", F64, "s", "airborne time in a resolution-kind guidance mode "
+       "overriding course keeping (agents.parquet time_avoiding_s)"),
     _f("airborne_s", F64, "s", "airborne time (to the end of the run if still flying)"),
     _f("los_events", I64, doc="losses of separation involving it while airborne"),
     _f("nmac_events", I64, doc="NMACs involving it while airborne"),

@@ -114,8 +114,16 @@ AGENTS = pa.schema(
             "time_avoiding_s",
             pa.float64(),
             "s",
-            "time in a non-course guidance mode whose command overrode course keeping",
+            "time in a guidance mode of kind resolution (avoidance or conflict resolution, as "
+            "the plugin declares) whose command overrode course keeping",
         ),
+        field("time_information_s", pa.float64(), "s",
+              "time in modes of kind information (gathering information, e.g. IAFB)"),
+        field("time_resolution_s", pa.float64(), "s",
+              "time in modes of kind resolution (avoiding or resolving a conflict), whether "
+              "or not the command differed from course keeping"),
+        field("time_advisory_s", pa.float64(), "s",
+              "time in modes of kind advisory (traffic advisories without a manoeuvre)"),
         pa.field(
             "min_separation_m",
             pa.float64(),

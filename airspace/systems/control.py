@@ -104,9 +104,9 @@ def run_guidance(world) -> None:
             pos=f.column("kinematics.pos")[rows],
             mode=a.mode[rows] + 1,  # events.modes[0] is the empty mode
         )
-    # avoiding: a plugin holds a non-course mode with a command of its own (a traffic advisory
-    # that leaves course keeping alone does not count)
-    a.t_avoid[a.overriding & ~sim.mode_is_course[a.mode]] += world.clock.dt_s
+    # avoiding: a plugin holds a mode of kind "resolution" with a command of its own (a traffic
+    # advisory or information gathering does not count; see protocol.MODE_KINDS)
+    a.t_avoid[a.overriding & (sim.mode_kind[a.slot, a.mode] == 2)] += world.clock.dt_s
 
 
 def _decide(world, sim, inst, rows: np.ndarray) -> None:

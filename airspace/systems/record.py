@@ -127,3 +127,42 @@ def agent_rows(world, sim, rows: np.ndarray, t_end: float) -> None:
     }
     for k, v in cols.items():
         sim.agents_done.setdefault(k, []).append(v)
+
+
+def time_per_mode_kind(
+    ev_agent: np.ndarray,
+    ev_t: np.ndarray,
+    ev_mode: np.ndarray,
+    agent_id: np.ndarray,
+    slot: np.ndarray,
+    t_departure: np.ndarray,
+    t_end: np.ndarray,
+    mode_kind: np.ndarray,
+) -> np.ndarray:
+    """Time each flight spent in each mode kind, (flights, len(MODE_KINDS)) [s].
+
+    From the ``mode_change`` events (``ev_*``: agent id, time, new global mode id): every flight
+    starts in course keeping at departure and holds a mode until its next change or its end.
+    ``mode_kind`` is ``Sim.mode_kind`` (plugin instance x global mode -> kind index); ``slot``
+    is each flight's plugin instance. Vectorised: one sort, no loop over flights.
+    """
+    n, nk = agent_id.size, mode_kind.shape[1] if mode_kind.ndim == 2 else 1
+    from airspace.guidance.protocol import MODE_KINDS
+
+    out = np.zeros((n, len(MODE_KINDS)))
+    if n == 0:
+        return out
+    order = np.argsort(agent_id)
+    at = np.minimum(np.searchsorted(agent_id, ev_agent, sorter=order), n - 1)
+    ok = agent_id[order[at]] == ev_agent
+    row = np.concatenate([np.arange(n), order[at[ok]]])
+    t = np.concatenate([t_departure, np.asarray(ev_t, float)[ok]])
+    mode = np.concatenate([np.zeros(n, np.int64), np.asarray(ev_mode, np.int64)[ok]])
+    first = np.concatenate([np.zeros(n, np.int8), np.ones(int(ok.sum()), np.int8)])
+    o = np.lexsort((first, t, row))  # by flight, then time; the departure before a change
+    row, t, mode = row[o], t[o], mode[o]
+    last = np.concatenate([row[1:] != row[:-1], [True]])
+    nxt = np.where(last, t_end[row], np.concatenate([t[1:], [0.0]]))
+    kind = mode_kind[slot[row].astype(np.int64), np.clip(mode, 0, nk - 1)]
+    np.add.at(out, (row, kind.astype(np.int64)), np.maximum(nxt - t, 0.0))
+    return out

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -34,6 +35,7 @@ class PluginInstance:
     fleet: int
     dist: str  # "distribution version", for provenance
     uses_tracks: bool = True  # the plugin class may say False (course keeping only)
+    kinds: tuple[str, ...] = ()  # kind of each of ``modes`` (protocol.MODE_KINDS)
 
 
 @dataclass
@@ -68,6 +70,18 @@ class Sim:
     phase_names: list[str] = field(default_factory=lambda: ["climb", "cruise", "descent"])
     missions: Any = None  # the mission controller's state (airspace.missions), if any
     recorder: Any = None
+
+    @cached_property
+    def mode_kind(self) -> np.ndarray:
+        """(plugin instances, global modes) int8: index into ``MODE_KINDS`` of each plugin's
+        modes (0, course, where a plugin has no such mode)."""
+        from airspace.guidance.protocol import MODE_KINDS
+
+        out = np.zeros((max(len(self.plugins), 1), len(self.mode_names)), np.int8)
+        for si, p in enumerate(self.plugins):  # plugin instances, not agents
+            kinds = p.kinds or ("course",) + ("resolution",) * (len(p.modes) - 1)
+            out[si, p.mode_ids] = [MODE_KINDS.index(k) for k in kinds]
+        return out
 
     def stream(self, name: str) -> np.random.Generator:
         """The RNG stream of one system, created on first use from the run seed."""
@@ -156,6 +170,7 @@ def build_plugins(resolved: Resolved, city: Any, table) -> tuple[list[PluginInst
                     fleet=fi,
                     dist=f"{info.dist} {info.version}".strip() if info else "(local)",
                     uses_tracks=bool(getattr(cls, "uses_tracks", True)),
+                    kinds=registry.mode_kinds(cls),
                 )
             )
     return plugins, mode_names

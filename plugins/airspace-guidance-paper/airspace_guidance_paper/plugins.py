@@ -188,6 +188,7 @@ class IafbGuidance(_PaperGuidance):
         "il_rate_ck": col(np.float64, default=0.0, unit="1/s"),  # dI_L/dt under course keeping
     }
     modes: ClassVar[tuple[str, ...]] = ("course", "iafb", "avoid")
+    mode_kinds: ClassVar[dict[str, str]] = {"iafb": "information", "avoid": "resolution"}
     uses_iafb: ClassVar[bool] = True
 
 
@@ -199,6 +200,7 @@ class AvoidanceGuidance(_PaperGuidance):
     Params: ClassVar[type[BaseModel]] = AvoidanceParams
     state_columns: ClassVar[dict[str, Col]] = dict(_AVOID_STATE)
     modes: ClassVar[tuple[str, ...]] = ("course", "avoid")
+    mode_kinds: ClassVar[dict[str, str]] = {"avoid": "resolution"}
     uses_iafb: ClassVar[bool] = False
 
 
@@ -211,6 +213,7 @@ class NoGuidance:
     Params: ClassVar[type[BaseModel]] = NoParams
     state_columns: ClassVar[dict[str, Col]] = {}
     modes: ClassVar[tuple[str, ...]] = ("course",)
+    mode_kinds: ClassVar[dict[str, str]] = {"course": "course"}
     uses_tracks: ClassVar[bool] = False  # the engine need not gather tracks for it
 
     def __init__(self, params: NoParams, ctx: PluginContext) -> None:

@@ -35,6 +35,7 @@ class ClimbAway:
     api_version = 1
     summary = "example plugin: climb away from cooperative traffic closer than radius_m"
     modes = ("course", "climb")
+    mode_kinds: ClassVar[dict[str, str]] = {"climb": "resolution"}  # see protocol.MODE_KINDS
     state_columns: ClassVar[dict[str, Col]] = {
         "climb_since_s": col(np.float64, default=np.nan, unit="s"),  # start of the current climb
     }

@@ -88,6 +88,7 @@ class Mvp:
     api_version = 1
     summary = "Modified Voltage Potential conflict resolution (BlueSky's default), vectorised"
     modes = ("course", "resolve", "hold", "recover")
+    mode_kinds: ClassVar[dict[str, str]] = {"resolve": "resolution", "hold": "resolution", "recover": "resolution"}  # noqa: E501
     state_columns: ClassVar[dict[str, Col]] = {
         "reso_eids": col(np.int64, (MAX_RESO,), default=-1, unit="1"),  # -1: empty slot
         "recover_until_s": col(np.float64, default=-np.inf, unit="s"),  # rooftop guard until

@@ -132,6 +132,7 @@ class Tcas:
     api_version = 1
     summary = "TCAS II v7.1-like TA/RA logic with coordinated vertical RAs (helicopter deviation)"
     modes = _MODES
+    mode_kinds: ClassVar[dict[str, str]] = {m: "advisory" if m == "ta" else "resolution" for m in _MODES[1:]}  # noqa: E501
     state_columns: ClassVar[dict[str, Col]] = {
         "ra_sense": col(np.int8, default=0, unit="1"),  # +1 up, -1 down, 0 no RA
         "ra_strength": col(np.int8, default=0, unit="1"),  # 1 level off, 2 climb/descend, 3 incr.
