@@ -54,20 +54,25 @@ METRICS: dict[str, tuple[str, str, bool]] = {
     "arrival_fraction": ("completion: fraction of flights that arrived", "", True),
     "arrivals_per_fh": ("completed flights per flight hour (throughput)", "1/h", True),
     "flight_time_rmst_s": ("restricted mean flight time (unfinished censored)", "s", False),
-    "flight_time_km_median_s": ("Kaplan-Meier median flight time (unfinished censored)", "s",
-                                False),  # fmt: skip
+    "flight_time_km_median_s": ("Kaplan-Meier median flight time (censored)", "s", False),
     "delay_s": ("mean delay per arrived flight (vs. unimpeded)", "s", False),
     "extra_distance_m": ("mean extra distance per arrived flight (vs. unimpeded)", "m", False),
     "resolution_fraction": ("fraction of flight time in avoidance/resolution modes", "", False),
     "information_fraction": ("fraction of flight time in information-gathering modes", "", False),
     "advisory_fraction": ("fraction of flight time in advisory modes", "", False),
-    "avoiding_fraction": ("fraction of flight time avoiding (overriding course keeping)", "",
-                          False),  # fmt: skip
+    "avoiding_fraction": ("fraction of flight time avoiding (overriding course)", "", False),
     "flight_hours": ("flight hours", "h", True),
 }
 
+#: Count rows and the rate row they equal when a run has exactly one flight hour.
+RATE_OF = {"los": "los_per_fh", "nmac": "nmac_per_fh"}
+#: Metrics that may be negative (every other one is >= 0; fractions are <= 1): a t interval
+#: is clipped to the metric's range.
+SIGNED = {"delay_s", "extra_distance_m"}
+
 #: Time metrics and the completion metrics that must be read beside them.
 TIME_METRICS = ("flight_time_rmst_s", "flight_time_km_median_s", "delay_s", "extra_distance_m")
+
 
 @dataclass(frozen=True)
 class Job:
@@ -244,7 +249,8 @@ def run_metrics(run_dir: Path) -> dict[str, float]:
 def t_interval(x: np.ndarray, level: float = 0.95) -> tuple[float, float, float]:
     """Mean and Student-t confidence interval of the mean of ``x`` (NaNs dropped).
 
-    ``mean -+ t_{(1+level)/2, n-1} * s / sqrt(n)``: with the handful of seeds a comparison
+    ``mean -+ t_{(1+level)/2, n-1} * s / sqrt(n)`` (:func:`summarise` clips it to the metric's
+    range, e.g. a count's lower end at 0): with the handful of seeds a comparison
     has, a percentile bootstrap is close to ``[min, max]`` and under-covers; the t interval is
     exact for normal data and conservative enough for few seeds. One value: no interval (NaN);
     all values equal: a zero-width interval.
@@ -274,6 +280,9 @@ def summarise(rows: list[dict[str, Any]], guidance: list[str]) -> list[dict[str,
         for m in METRICS:
             vals = np.array([by[(g, s)][m] for s in seeds if (g, s) in by], float)
             mean, lo, hi = t_interval(vals)
+            if m not in SIGNED and np.isfinite(lo):  # a count or a rate is never negative
+                lo = max(lo, 0.0)
+                hi = min(hi, 1.0) if m.endswith("fraction") else hi
             d = dlo = dhi = float("nan")
             if "none" in guidance and g != "none":
                 diff = np.array(
@@ -398,8 +407,11 @@ PLOTTED = (
 
 
 def _axis_label(m: str) -> str:
-    title, unit, _ = METRICS[m]
-    return f"[{unit}]" if unit else "[1] (fraction or count)"
+    unit = METRICS[m][1]
+    if unit:
+        return {"1/h": "per flight hour [1/h]", "s": "time [s]", "m": "distance [m]",
+                "h": "flight hours [h]"}.get(unit, f"[{unit}]")  # fmt: skip
+    return "fraction [1]" if m.endswith("fraction") else "count per run [1]"
 
 
 def _plots(out: Path, rows, summary, guidance, sep: dict[str, float]) -> list[str]:
@@ -458,15 +470,13 @@ def _plots(out: Path, rows, summary, guidance, sep: dict[str, float]) -> list[st
         (sep["horizontal_m"], "LoS radius", "-"),
     )
     for d, label, ls in lines:
-        ax.axvline(d, color="grey", ls=ls, lw=1)
-        ax.annotate(f"{label} {d:.0f} m", (d, 0.02), rotation=90, fontsize=7, color="dimgrey",
-                    xytext=(2, 0), textcoords="offset points", va="bottom")  # fmt: skip
+        ax.axvline(d, color="grey", ls=ls, lw=1, label=f"{label} {d:.0f} m")
     ax.set_xlabel("per-flight minimum 3-D separation to any other aircraft [m] (within 1 km)")
     ax.set_ylabel("fraction of flights [1]")
     ax.set_title("ECDF of minimum separation; below a half-height every pair is inside that "
                  "cylinder, above a radius none is", fontsize=8)  # fmt: skip
     ax.set_xlim(left=0)
-    ax.legend()
+    ax.legend(fontsize=8, loc="lower right")
     ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(out / "min_separation.png", dpi=110)
@@ -491,8 +501,9 @@ def _report(out: Path, world: Path, guidance, seeds, summary, pngs, ran, total) 
         "",
         f"{len(guidance)} plugins x {seeds} seeds, same traffic per seed ({ran} of {total} "
         f"runs executed now; the rest were already complete). Means over seeds with a {CI_METHOD} "
-        "(mean -+ t(0.975, seeds - 1) s / sqrt(seeds)); Δ rows are paired per-seed differences "
-        "against `none` (course keeping only), with the same interval.",
+        "(mean -+ t(0.975, seeds - 1) s / sqrt(seeds), clipped to the metric's range: counts "
+        "and rates >= 0, fractions <= 1); Δ rows are paired per-seed differences against "
+        "`none` (course keeping only), with the same interval.",
         "",
         f"Losses of separation and NMACs count **encounters**: the episodes of one pair less "
         f"than {ENCOUNTER_GAP_S:.0f} s apart are one encounter, and an NMAC encounter is an "
@@ -511,7 +522,7 @@ def _report(out: Path, world: Path, guidance, seeds, summary, pngs, ran, total) 
         ]
     head = "| metric | " + " | ".join(guidance) + " |"
     lines += [head, "|---|" + "---|" * len(guidance)]
-    seen: dict[tuple[str, ...], str] = {}
+    seen: dict[str, tuple[str, ...]] = {}
     omitted = []
     for m, (title, unit, _) in METRICS.items():
         cells = []
@@ -524,15 +535,21 @@ def _report(out: Path, world: Path, guidance, seeds, summary, pngs, ran, total) 
                 cell += f"<br>Δ {_fmt(r['diff_vs_none'])}"
                 if np.isfinite(r["diff_ci_low"]):
                     cell += f" [{_fmt(r['diff_ci_low'])}, {_fmt(r['diff_ci_high'])}]"
+            if m in TIME_METRICS:  # a time means little without the share that finished
+                c = next(x for x in summary
+                         if x["guidance"] == g and x["metric"] == "arrival_fraction")  # fmt: skip
+                if np.isfinite(c["mean"]):
+                    cell += f"<br>({100 * c['mean']:.0f} % of flights arrived)"
             cells.append(cell)
         label = f"{title}{f' [{unit}]' if unit else ''}"
-        if tuple(cells) in seen:  # e.g. a count and its rate when flight hours = 1
-            omitted.append(f"{label} (equal to: {seen[tuple(cells)]})")
+        twin = RATE_OF.get(m)
+        if twin is not None and seen.get(twin) == tuple(cells):  # flight hours = 1
+            omitted.append(f"{label} (equal to the rate: {METRICS[twin][0]})")
             continue
-        seen[tuple(cells)] = label
+        seen[m] = tuple(cells)
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     if omitted:
-        lines += ["", "Rows equal to another row in every cell are not repeated: "
+        lines += ["", "Counts equal to their rate in every cell are not repeated: "
                   + "; ".join(omitted) + "."]  # fmt: skip
     lines += [""] + [f"![{p}]({p})" for p in pngs] + [""]
     (out / "report.md").write_text("\n".join(lines))

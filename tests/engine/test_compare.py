@@ -23,6 +23,13 @@ def test_t_interval_matches_the_textbook_value():
     m1, lo1, hi1 = cmp.t_interval(np.array([3.0, np.nan]))
     assert m1 == 3.0 and np.isnan(lo1) and np.isnan(hi1)  # one seed: no interval
     assert cmp.t_interval(np.array([2.0, 2.0, 2.0])) == (2.0, 2.0, 2.0)
+    # summarise clips a count's interval at 0 (a t interval of [0, 0, 3] goes below 0)
+    rows = [{"guidance": "none", "seed": k, **dict.fromkeys(cmp.METRICS, v)}
+            for k, v in enumerate([0.0, 0.0, 3.0])]  # fmt: skip
+    s = {r["metric"]: r for r in cmp.summarise(rows, ["none"])}
+    assert s["nmac"]["ci_low"] == 0.0 and s["nmac"]["ci_high"] > 3.0
+    assert s["delay_s"]["ci_low"] < 0.0  # a delay may be negative: not clipped
+    assert s["arrival_fraction"]["ci_high"] == 1.0
 
 
 def test_report_has_no_float_noise_and_no_duplicate_rows(tmp_path):
@@ -30,8 +37,8 @@ def test_report_has_no_float_noise_and_no_duplicate_rows(tmp_path):
 
     assert cmp._fmt(-3.7e-17) == "0" and cmp._fmt(float("nan")) == "n/a"
     summary = []
-    for m in cmp.METRICS:
-        v = 2.0 if m in ("los", "los_per_fh") else 0.1
+    for i, m in enumerate(cmp.METRICS):
+        v = 2.0 if m in ("los", "los_per_fh") else 0.1 + i  # flight hours = 1: count = rate
         summary.append({"guidance": "none", "metric": m, "mean": v, "ci_low": v - 1e-18,
                         "ci_high": v, "diff_vs_none": float("nan"),
                         "diff_ci_low": float("nan"), "diff_ci_high": float("nan"),
@@ -41,7 +48,8 @@ def test_report_has_no_float_noise_and_no_duplicate_rows(tmp_path):
     rows = [ln for ln in text.splitlines() if ln.startswith("| ") and "metric" not in ln]
     assert len({ln.split(" | ", 1)[1] for ln in rows}) == len(rows)  # no row repeats another
     assert "e-1" not in text and "nan" not in text.lower().replace("n/a", "")
-    assert "equal to: loss-of-separation encounters per flight hour" in text
+    assert "equal to the rate: loss-of-separation encounters per flight hour" in text
+    assert "| loss-of-separation encounters per flight hour [1/h] | 2 [2, 2] |" in text
 
 
 def test_compare_runs_same_traffic_and_resumes(small_city, tmp_path):
