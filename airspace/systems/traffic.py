@@ -240,7 +240,12 @@ def spawn_conflicts(existing: np.ndarray, new: np.ndarray, horizontal_m: float,
     pos = np.ascontiguousarray(np.concatenate([new, near]), dtype=np.float64)
     if len(pos) < 2:
         return out
-    i, j = pairs_within(pos, horizontal_m, horizontal=True)
+    if m * len(pos) <= 100_000:  # a few departures: all their pairs directly
+        i, j = np.nonzero(np.arange(len(pos))[None, :] > np.arange(m)[:, None])
+        d = np.hypot(pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1])
+        i, j = i[d < horizontal_m], j[d < horizontal_m]
+    else:
+        i, j = pairs_within(pos, horizontal_m, horizontal=True)
     close = np.abs(pos[i, 2] - pos[j, 2]) < vertical_m
     i, j = i[close], j[close]
     a, b = np.minimum(i, j), np.maximum(i, j)
