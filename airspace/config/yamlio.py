@@ -43,55 +43,221 @@ class Located:
         return f"{self.path}:1:1"
 
 
-class _Loader(yaml.SafeLoader):
-    pass
+#: Limits on what a scenario file may ask of the loader (a real scenario is a few kB; the
+#: limits stop alias bombs, runaway nesting and huge files before they cost time or memory).
+MAX_BYTES = 8 * 2**20  # input file size
+MAX_DEPTH = 64  # nesting of mappings and sequences
+MAX_NODES = 200_000  # values after alias expansion
+MAX_INT_DIGITS = 30  # an integer longer than this is no physical quantity
+
+_STD = "tag:yaml.org,2002:"
+#: the tags a scenario may use; others (python objects, !!binary, !!set, custom) are refused
+ALLOWED_TAGS = {_STD + t for t in ("str", "int", "float", "bool", "null", "seq", "map")}
+
+
+class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # type: ignore[misc]
+    """Safe loader without the timestamp resolver: a date-like scalar stays a string."""
+
+    yaml_implicit_resolvers = {
+        k: [(tag, rx) for tag, rx in v if tag != _STD + "timestamp"]
+        for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()
+    }
+
+
+class _LoaderPy(yaml.SafeLoader):
+    yaml_implicit_resolvers = _Loader.yaml_implicit_resolvers
+
+
+def _at(path: Any, mark: Any) -> str:
+    if mark is None:
+        return f"{path}:1:1"
+    return f"{path}:{mark.line + 1}:{mark.column + 1}"
+
+
+def _pos(raw: bytes, offset: int) -> str:
+    """``line:col`` (1-based) of byte ``offset``."""
+    line = raw.count(b"\n", 0, offset) + 1
+    col = offset - (raw.rfind(b"\n", 0, offset) + 1) + 1
+    return f"{line}:{col}"
+
+
+def read_text(path: Path) -> str:
+    """The file's text, UTF-8 only, size-limited; every problem is a located ``ConfigError``."""
+    try:
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_BYTES + 1)
+    except IsADirectoryError:
+        raise ConfigError(f"{path}:1:1: is a folder, not a scenario file") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}:1:1: cannot read the file: {exc.strerror}") from None
+    if len(raw) > MAX_BYTES:
+        raise ConfigError(f"{path}:1:1: the file is larger than {MAX_BYTES // 2**20} MiB; a "
+                          "scenario is a few kB (put large data in a city file)")  # fmt: skip
+    if raw.startswith((b"\xff\xfe", b"\xfe\xff")):
+        raise ConfigError(f"{path}:1:1: the file is UTF-16; save it as UTF-8")
+    if raw.startswith(b"\xef\xbb\xbf"):
+        raw = raw[3:]
+    nul = raw.find(b"\x00")
+    if nul >= 0:
+        raise ConfigError(f"{path}:{_pos(raw, nul)}: a NUL byte: this is not a text file")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}:{_pos(raw, exc.start)}: byte 0x{raw[exc.start]:02x} is not "
+                          "UTF-8; save the file as UTF-8")  # fmt: skip
+
+
+def _syntax(path: Any, text: str, exc: yaml.YAMLError) -> ConfigError:
+    if isinstance(exc, yaml.MarkedYAMLError):
+        m = exc.problem_mark or exc.context_mark
+        return ConfigError(f"{_at(path, m)}: YAML syntax: {exc.problem or exc.context}")
+    if isinstance(exc, yaml.reader.ReaderError):
+        line = text.count("\n", 0, exc.position) + 1
+        col = exc.position - (text.rfind("\n", 0, exc.position) + 1) + 1
+        return ConfigError(f"{path}:{line}:{col}: character {exc.character!r} is not allowed "
+                           "in YAML")  # fmt: skip
+    return ConfigError(f"{path}:1:1: YAML syntax: {exc}")
+
+
+def _check_events(text: str, path: Any) -> None:
+    """Walk the event stream (no recursion): nesting depth and tags, before composing."""
+    depth = 0
+    try:
+        for ev in yaml.parse(text, Loader=_Loader):
+            if isinstance(ev, yaml.CollectionStartEvent):
+                depth += 1
+                if depth > MAX_DEPTH:
+                    raise ConfigError(f"{_at(path, ev.start_mark)}: nesting deeper than "
+                                      f"{MAX_DEPTH} levels")  # fmt: skip
+            elif isinstance(ev, yaml.CollectionEndEvent):
+                depth -= 1
+            tag = getattr(ev, "tag", None)
+            if tag not in (None, "!") and tag not in ALLOWED_TAGS:
+                raise ConfigError(f"{_at(path, ev.start_mark)}: tag {_short(tag)!r} is not "
+                                  "allowed; a scenario holds plain values")  # fmt: skip
+            if isinstance(ev, yaml.DocumentStartEvent) and ev.explicit and ev.version:
+                pass
+    except yaml.YAMLError as exc:
+        raise _syntax(path, text, exc) from None
+
+
+def _short(tag: str) -> str:
+    return "!!" + tag[len(_STD) :] if tag.startswith(_STD) else tag
 
 
 def load_yaml(path: Path) -> Located:
     """Parse ``path``; syntax errors become :class:`ConfigError` at the offending position."""
-    try:
-        text = Path(path).read_text()
-    except OSError as exc:
-        raise ConfigError(f"{path}:1:1: cannot read the file: {exc.strerror}") from None
+    text = read_text(Path(path))
+    return load_text(text, path)
+
+
+def load_text(text: str, path: Any) -> Located:
+    """Parse YAML ``text`` (named ``path`` in errors) into a :class:`Located` mapping."""
+    _check_events(text, path)
     try:
         node = yaml.compose(text, Loader=_Loader)
-    except yaml.MarkedYAMLError as exc:
-        m = exc.problem_mark
-        where = f"{path}:{m.line + 1}:{m.column + 1}" if m else f"{path}:1:1"
-        raise ConfigError(f"{where}: YAML syntax: {exc.problem}") from None
+    except yaml.YAMLError as exc:
+        raise _syntax(path, text, exc) from None
+    except RecursionError:  # pragma: no cover - the depth check runs first
+        raise ConfigError(f"{path}:1:1: nesting too deep") from None
     doc = Located(Path(path), None)
     if node is None:
         raise ConfigError(
             f"{path}:1:1: (top): the file is empty; a scenario needs at least a "
             "city: section (see worlds/city.yaml)"
         )
-    doc.data = _build(node, (), doc.marks, path)
+    doc.data = _Builder(doc.marks, path).build(node, ())
     if not isinstance(doc.data, dict):
         raise ConfigError(f"{path}:1:1: the file must be a mapping of sections (city:, run:, ...)")
     return doc
 
 
-def _build(node: yaml.Node, loc: tuple, marks: dict, path: Path) -> Any:
-    marks[loc] = (node.start_mark.line + 1, node.start_mark.column + 1)
-    if isinstance(node, yaml.MappingNode):
+def parse_value(raw: str, label: str) -> Any:
+    """One ``--set`` value: a YAML scalar or flow collection, under the file's limits."""
+    if not raw.strip():
+        return ""
+    try:
+        _check_events(raw, label)
+        node = yaml.compose(raw, Loader=_Loader)
+    except (ConfigError, yaml.YAMLError):
+        return raw  # not YAML: the text itself
+    if node is None:
+        return None
+    try:
+        return _Builder({}, label).build(node, ())
+    except ConfigError as exc:
+        msg = str(exc).split(": ", 1)[-1]
+        raise ConfigError(f"{label}: {msg}") from None
+
+
+class _Builder:
+    """Plain values from composed nodes, with the position of each and an alias budget."""
+
+    def __init__(self, marks: dict, path: Any) -> None:
+        self.marks = marks
+        self.path = path
+        self.nodes = 0
+        self.open: set[int] = set()  # nodes being built: an alias to one of them is a cycle
+
+    def fail(self, node: yaml.Node, loc: tuple, msg: str) -> ConfigError:
+        return ConfigError(f"{_at(self.path, node.start_mark)}: {_dotted(loc)}: {msg}")
+
+    def build(self, node: yaml.Node, loc: tuple) -> Any:
+        self.nodes += 1
+        if self.nodes > MAX_NODES:
+            raise self.fail(node, loc, f"more than {MAX_NODES:,} values (after expanding "
+                            "aliases); is this an alias bomb?")  # fmt: skip
+        if len(loc) > MAX_DEPTH:
+            raise self.fail(node, loc, f"nesting deeper than {MAX_DEPTH} levels")
+        self.marks[loc] = (node.start_mark.line + 1, node.start_mark.column + 1)
+        if node.tag not in ALLOWED_TAGS:
+            raise self.fail(node, loc, f"tag {_short(node.tag)!r} is not allowed; a scenario "
+                            "holds plain values")  # fmt: skip
+        if isinstance(node, yaml.ScalarNode):
+            return self.scalar(node, loc)
+        if id(node) in self.open:
+            raise self.fail(node, loc, "an alias refers to the collection that contains it")
+        self.open.add(id(node))
+        try:
+            if isinstance(node, yaml.MappingNode):
+                return self.mapping(node, loc)
+            return [self.build(v, (*loc, i)) for i, v in enumerate(node.value)]
+        finally:
+            self.open.discard(id(node))
+
+    def mapping(self, node: yaml.MappingNode, loc: tuple) -> dict[str, Any]:
         out: dict[str, Any] = {}
         for knode, vnode in node.value:
-            key = knode.value
+            if knode.tag == _STD + "merge":
+                raise self.fail(knode, loc, "merge keys (<<) are not supported; write the "
+                                "keys out")  # fmt: skip
+            if not isinstance(knode, yaml.ScalarNode):
+                raise self.fail(knode, loc, "a key must be a plain name, not a "
+                                f"{'list' if isinstance(knode, yaml.SequenceNode) else 'mapping'}")
+            key = self.scalar(knode, loc)
+            if not isinstance(key, str | int) or isinstance(key, bool):
+                key = knode.value  # yes/null/1.5 as a key: the text as written
             if key in out:
-                m = knode.start_mark
-                raise ConfigError(
-                    f"{path}:{m.line + 1}:{m.column + 1}: {_dotted(loc + (key,))}: duplicate key"
-                )
-            out[key] = _build(vnode, (*loc, key), marks, path)
-            marks[(*loc, key)] = (knode.start_mark.line + 1, knode.start_mark.column + 1)
+                raise self.fail(knode, (*loc, key), "duplicate key")
+            out[key] = self.build(vnode, (*loc, key))
+            self.marks[(*loc, key)] = (knode.start_mark.line + 1, knode.start_mark.column + 1)
         return out
-    if isinstance(node, yaml.SequenceNode):
-        return [_build(v, (*loc, i), marks, path) for i, v in enumerate(node.value)]
-    loader = _Loader("")
-    try:
-        return loader.construct_object(node, deep=True)
-    finally:
-        loader.dispose()
+
+    def scalar(self, node: yaml.ScalarNode, loc: tuple) -> Any:
+        if node.tag == _STD + "int":
+            digits = node.value.lstrip("+-").replace("_", "")
+            if len(digits) > MAX_INT_DIGITS:
+                raise self.fail(node, loc, f"an integer of {len(digits)} digits; no field takes "
+                                "one that large")  # fmt: skip
+        loader = _LoaderPy("")
+        try:
+            return loader.construct_object(node, deep=True)
+        except (yaml.YAMLError, ValueError, TypeError, OverflowError) as exc:
+            what = _short(node.tag)[2:]
+            raise self.fail(node, loc, f"{node.value[:40]!r} is not a valid {what}"
+                            f" ({str(exc).splitlines()[0][:80]})") from None
+        finally:
+            loader.dispose()
 
 
 def _dotted(loc: tuple) -> str:
@@ -104,30 +270,36 @@ def apply_override(doc: Located, item: str, label: str = "--set") -> None:
     ``label`` names the command-line option the override came from, for error messages.
     """
     if "=" not in item:
-        raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. run.seed=7")
+        raise ConfigError(f"{label} {item!r}: expected KEY=VALUE, e.g. run.seed=7")
     key, raw = item.split("=", 1)
     parts: list[Any] = [int(p) if p.isdigit() else p for p in key.strip().split(".")]
-    try:
-        value = yaml.safe_load(raw) if raw.strip() else ""
-    except yaml.YAMLError:
-        value = raw
+    if any(p == "" for p in parts):
+        raise ConfigError(f"{label} {item!r}: the key needs names between the dots, e.g. "
+                          "run.seed=7")  # fmt: skip
+    if len(parts) > MAX_DEPTH:
+        raise ConfigError(f"{label} {item!r}: the key is nested deeper than {MAX_DEPTH} levels")
+    value = parse_value(raw, label)
     node = doc.data
     for i, p in enumerate(parts[:-1]):
         nxt = parts[i + 1]
+        here = _dotted(tuple(parts[: i + 1]))
         if isinstance(node, list):
             if isinstance(p, int) and p == len(node):  # one past the end appends an item
                 node.append([] if isinstance(nxt, int) else {})
             if not isinstance(p, int) or p >= len(node):
-                raise ConfigError(f"--set: {_dotted(tuple(parts[: i + 1]))}: no such list item")
+                raise ConfigError(f"{label}: {here}: no such list item")
             node = node[p]
-        else:
+        elif isinstance(node, dict):
             if p not in node or node[p] is None:
                 node[p] = [] if isinstance(nxt, int) else {}
             node = node[p]
+        if not isinstance(node, dict | list):
+            raise ConfigError(f"{label}: {here}: holds the value {node!r}, not a mapping or "
+                              f"list, so {_dotted(tuple(parts))} cannot be set")  # fmt: skip
     last = parts[-1]
     if isinstance(node, list):
         if not isinstance(last, int) or last > len(node):
-            raise ConfigError(f"--set: {_dotted(tuple(parts))}: no such list item")
+            raise ConfigError(f"{label}: {_dotted(tuple(parts))}: no such list item")
         if last == len(node):
             node.append(value)
         else:
