@@ -89,11 +89,15 @@ def _overrides(
 
         doc = yamlio.load_yaml(path)
         fleets = doc.data.get("fleets") or [{"name": "traffic", "count": 200}]
-        counts = [int(f.get("count", 0) or 0) if isinstance(f, dict) else 0 for f in fleets]
+        if not isinstance(fleets, list):
+            fleets = []
+        counts = [_count(f.get("count")) if isinstance(f, dict) else 0 for f in fleets]
         scalable = [
             i
             for i, f in enumerate(fleets)
-            if isinstance(f, dict) and (f.get("routes") or {}).get("kind", "random") == "random"
+            if isinstance(f, dict)
+            and isinstance(f.get("routes") or {}, dict)
+            and (f.get("routes") or {}).get("kind", "random") == "random"
         ]
         if not scalable:
             from airspace.errors import ConfigError
@@ -108,6 +112,23 @@ def _overrides(
             (f"fleets.{i}.count={n}", "--agents") for i, n in zip(scalable, new, strict=True)
         )
     return out
+
+
+def _count(v: object) -> int:
+    """A fleet count for scaling by --agents; the schema reports a bad one later."""
+    if isinstance(v, bool) or not isinstance(v, int | float) or not 0 <= v <= 1e9:
+        return 0
+    return int(v)
+
+
+ForceLarge = Annotated[
+    bool,
+    typer.Option(
+        "--force-large",
+        help="Run even when the estimated cost (aircraft x steps, buildings, memory) exceeds "
+        "the limits (same as --set run.allow_large=true).",
+    ),
+]
 
 
 @app.command()
@@ -137,13 +158,17 @@ def run(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
     profile: Annotated[bool, typer.Option("--profile", help="Print wall time per system.")] = False,
     backend: Annotated[str, typer.Option(help="Ray backend: embree or numpy.")] = "embree",
+    force_large: ForceLarge = False,
 ) -> None:
     """Run WORLD and write Parquet results (trajectories, events, agents, encounters)."""
     from airspace import runner
     from airspace.config import schema
 
     with user_errors():
-        resolved = schema.load(world, _overrides(overrides, agents, duration, seed, world))
+        ov = _overrides(overrides, agents, duration, seed, world)
+        if force_large:
+            ov.append(("run.allow_large=true", "--force-large"))
+        resolved = schema.load(world, ov)
     out_dir = out or Path("results") / f"{world.stem}-{resolved.sha256[:12]}"
     show = not (quiet or json_out) and sys.stderr.isatty()
     with user_errors():
@@ -217,6 +242,7 @@ def _print_summary(s, profile: bool) -> None:
 def validate(
     world: Annotated[Path, typer.Argument(help="Scenario YAML to check.")],
     overrides: Overrides = None,
+    force_large: ForceLarge = False,
 ) -> None:
     """Check WORLD without running it: schema, plugin parameters, city and mission references."""
     from airspace.config import schema
@@ -224,7 +250,10 @@ def validate(
     from airspace import runner
 
     with user_errors():
-        resolved = schema.load(world, overrides or [])
+        ov = list(overrides or [])
+        if force_large:
+            ov.append(("run.allow_large=true", "--force-large"))
+        resolved = schema.load(world, ov)
         with located(resolved):
             runner.build_world(resolved)  # city, plugins and missions really build
     typer.echo(f"ok  {world}  config sha256 {resolved.sha256[:12]}")
@@ -311,6 +340,9 @@ def compare(
     from airspace import compare as cmp
 
     names = [g.strip() for g in guidance.split(",") if g.strip()]
+    if not names:
+        typer.echo(f"--guidance: {guidance!r} names no plugin; give e.g. iafb,none", err=True)
+        raise typer.Exit(2)
     if seeds < 5 and not json_out:
         typer.echo(f"note: {seeds} seeds give rough intervals; use --seeds 10 or more for "
                    "conclusions (finished runs are reused)", err=True)  # fmt: skip
@@ -374,9 +406,13 @@ def plot(
     from airspace.city.plot import plot_run
 
     with user_errors():
-        city = _city_of_run(run_dir)
         png = out or run_dir / "plot.png"
-        plot_run(run_dir, png, city)
+        if png.is_dir():  # a folder: the default file name inside it
+            png = png / "plot.png"
+        elif png.suffix.lower() != ".png":
+            raise ConfigError(f"--out {png}: give a .png file or a folder")
+        city = _city_of_run(run_dir)
+        png = plot_run(run_dir, png, city)
     typer.echo(str(png))
 
 
@@ -392,6 +428,17 @@ def export(
     """Export trajectories with latitude/longitude in the traffic/OpenSky column conventions."""
     from airspace.results.export import export_traffic
 
+    import numpy as np
+
+    try:
+        np.datetime64(epoch.rstrip("Z"), "ns")
+    except ValueError:
+        typer.echo(f"--epoch: {epoch!r} is not a UTC time; give e.g. 2026-01-01T00:00:00Z",
+                   err=True)  # fmt: skip
+        raise typer.Exit(2) from None
+    if out is not None and out.is_dir():
+        typer.echo(f"--out: {out} is a folder; give a .parquet file path", err=True)
+        raise typer.Exit(2)
     with user_errors():
         path = export_traffic(run_dir, _city_of_run(run_dir), out, epoch)
     typer.echo(str(path))
@@ -402,12 +449,30 @@ def _city_of_run(run_dir: Path):
     from airspace.config.schema import Scenario
     from airspace.errors import AssetError
 
+    from pydantic import ValidationError
+
+    from airspace.runner import manifest_status
+
     mpath = run_dir / "manifest.json"
-    if not mpath.exists():
+    if not mpath.is_file():
         raise AssetError(f"{run_dir}: no manifest.json; is this an `airspace run` folder?")
-    man = json.loads(mpath.read_text())
-    scn = Scenario.model_validate(man["config"])
-    return build_city(scn.city, Path(man["scenario_file"]).parent)
+    try:
+        man = json.loads(mpath.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise AssetError(f"{mpath}: not a readable JSON manifest ({exc})") from None
+    if not isinstance(man, dict) or not isinstance(man.get("config"), dict):
+        raise AssetError(f"{mpath}: not a run manifest (no config); is this an `airspace run` "
+                         "folder?")  # fmt: skip
+    status = manifest_status(run_dir)
+    if status != "complete":
+        raise AssetError(f"{mpath}: the run is {status}, not complete; its tables are missing "
+                         "or partial")  # fmt: skip
+    try:
+        scn = Scenario.model_validate(man["config"])
+    except ValidationError as exc:
+        raise AssetError(f"{mpath}: the config in the manifest does not validate "
+                         f"({exc.error_count()} errors); was it edited?") from None
+    return build_city(scn.city, Path(str(man.get("scenario_file", "."))).parent)
 
 
 def _version(value: bool) -> None:
@@ -444,8 +509,51 @@ def _mount_world() -> None:
 _mount_world()
 
 
+def _click():
+    """The click that typer uses (recent typer vendors its own copy)."""
+    try:
+        from typer import _click as click  # type: ignore[attr-defined]
+    except ImportError:  # pragma: no cover - typer on the public click
+        import click
+    return click
+
+
+def _usage_line(self, file=None) -> None:
+    """A command-line usage error as one ``--option: message`` line (no usage banner)."""
+    click = _click()
+
+    param = getattr(self, "param", None)
+    msg = self.format_message()
+    if isinstance(self, click.exceptions.NoSuchOption):
+        name, msg = self.option_name, msg.replace(f"No such option: {self.option_name}", "no such "
+                                                   "option").strip()  # fmt: skip
+    elif param is not None and getattr(param, "opts", None):
+        name = param.opts[0] if param.param_type_name == "option" else str(param.name).upper()
+        msg = msg.split(": ", 1)[-1] if msg.startswith("Invalid value") else msg
+    else:
+        name = "usage"
+        cmd = self.ctx.command_path if self.ctx is not None else "airspace"
+        msg = f"{cmd}: {msg} (see {cmd} --help)"
+    click.echo(f"{name}: {msg}", err=True)
+
+
 def main() -> None:
     """Console-script entry point."""
+    click = _click()
+
+    if not getattr(click.exceptions.UsageError, "_airspace", False):
+        show = click.exceptions.UsageError.show
+
+        def one_line(self, file=None):
+            if type(self).__name__ == "NoArgsIsHelpError":  # a bare command prints its help
+                return show(self, file)
+            try:
+                return _usage_line(self, file)
+            except Exception:  # noqa: BLE001 - never hide the error itself
+                return show(self, file)
+
+        click.exceptions.UsageError.show = one_line
+        click.exceptions.UsageError._airspace = True
     app()
 
 

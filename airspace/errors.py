@@ -46,3 +46,7 @@ class AssetError(AirspaceError):
 
 class CapacityError(AirspaceError):
     """A fixed-capacity kernel buffer kept overflowing after regrowth."""
+
+
+class RunFailed(AirspaceError):
+    """A run could not finish (e.g. its results could not be written); the manifest says so."""

@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+import os
 import platform
 import signal
 import subprocess
@@ -37,7 +38,11 @@ log = logging.getLogger(__name__)
 
 
 class Interrupted(Exception):  # noqa: N818 - a signal, not an error
-    """SIGTERM/SIGINT arrived; the run stops at the end of the current step."""
+    """SIGTERM/SIGINT arrived; the run stops and writes what it has under partial names."""
+
+    def __init__(self, signum: int = signal.SIGTERM) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
 
 
 def build_world(resolved: Resolved, *, backend: str = "embree") -> World:
@@ -123,6 +128,10 @@ class Summary:
         return dict(self.__dict__)
 
 
+#: tables a run writes (missions adds missions.parquet); their final names mean complete
+TABLES = ("trajectories", "events", "agents", "encounters")
+
+
 def run(
     resolved: Resolved,
     out_dir: Path | None,
@@ -131,108 +140,126 @@ def run(
     backend: str = "embree",
     argv: list[str] | None = None,
 ) -> Summary:
-    """Run ``resolved`` and write its results to ``out_dir`` (no files when ``None``)."""
-    t_wall0 = time.perf_counter()
-    _set_threads(resolved.scenario.run.threads)
-    world = build_world(resolved, backend=backend)
-    sim: Sim = world.resources[Sim]
-    scn = resolved.scenario
-    manifest = _manifest(resolved, sim, argv)
-    writer = None
-    if out_dir is not None:
-        out_dir = Path(out_dir)
-        if out_dir.exists() and not out_dir.is_dir():
-            from airspace.errors import ConfigError
+    """Run ``resolved`` and write its results to ``out_dir`` (no files when ``None``).
 
-            raise ConfigError(f"--out {out_dir}: is a file, not a folder; give a folder path")
-        out_dir.mkdir(parents=True, exist_ok=True)
-        for stale in ("trajectories", "events", "agents", "encounters"):
-            (out_dir / f"{stale}.parquet").unlink(missing_ok=True)
-        manifest["status"] = "running"
-        tables.write_json_atomic(out_dir / "manifest.json", manifest)
-        meta = {
-            "config": resolved.to_json(),
-            "config_sha256": resolved.sha256,
-            "seed": str(scn.run.seed),
-            "version": __version__,
-        }
-        writer = tables.AtomicParquet(
-            out_dir / "trajectories.parquet", tables.with_meta(tables.TRAJECTORIES, meta)
-        )
-        sim.recorder.writer = writer
-    n_steps = round(scn.run.duration_s / scn.run.dt_s)
-    status = "complete"
-    signal_num = None
-    peak = 0
-    old = _install_signal_handlers()
-    t_run0 = time.perf_counter()
+    The folder is checked and locked before the world is built (a second run into a busy
+    folder raises :class:`~airspace.errors.ConfigError`). ``manifest.json`` is rewritten at each
+    stage (``building``, ``running``, ``writing``) and always ends ``complete``, ``interrupted``
+    (SIGINT/SIGTERM, with the complete tables listed) or ``failed`` (with the reason). A signal
+    during the final write is held until the tables are written. After SIGKILL the manifest
+    keeps its last stage; :func:`manifest_status` reports such a folder as ``abandoned``.
+    """
+    out = _OutFolder(Path(out_dir)) if out_dir is not None else None
+    sig = _Signals()
+    old = sig.install()
     try:
-        world.step()  # t = 0 spawns the initial traffic; its state at t = dt is recorded
-        for step in range(1, n_steps):
-            world.step()
-            peak = max(peak, world.fleet.n)
-            if progress is not None and step % 50 == 0:
-                progress(world.clock.t_s, scn.run.duration_s, world.fleet.n)
-    except Interrupted:
-        status = "interrupted"
-        signal_num = signal.SIGTERM
-    except KeyboardInterrupt:
-        status = "interrupted"
-        signal_num = signal.SIGINT
-    except BaseException:
-        status = "failed"
-        if writer is not None:
-            writer.abort()
-            manifest.update(status=status, wall_s=time.perf_counter() - t_wall0)
-            tables.write_json_atomic(out_dir / "manifest.json", manifest)
-        raise
+        return _run(resolved, out, sig, progress, backend, argv)
     finally:
-        _restore_signal_handlers(old)
-    t_run = time.perf_counter() - t_run0
-    sim_s = world.clock.t_s
-    if status == "complete":
-        live = np.arange(world.fleet.n)
-        record.agent_rows(world, sim, live, sim_s)
-    ev = sim.events
-    summary = Summary(
-        out_dir=str(out_dir) if out_dir is not None else "",
-        status=status,
-        agents=int(sim.stats.get("departures", 0)),
-        flight_hours=_flight_hours(sim),
-        los_events=ev.count("los_start"),
-        nmac_events=ev.count("nmac"),
-        collisions=ev.count("collision") + ev.count("ground_collision"),
-        arrivals=ev.count("arrival"),
-        departures=ev.count("departure"),
-        sim_seconds=sim_s,
-        wall_seconds=time.perf_counter() - t_wall0,
-        realtime_factor=sim_s / max(t_run, 1e-9),
-        peak_airborne=peak,
-        timings_s={k: round(v, 6) for k, v in sorted(world.timings.items())},
-        signal=int(signal_num) if signal_num is not None else None,
-    )
-    if resolved.missions is not None and status == "complete":
-        from airspace import missions
+        sig.restore(old)
+        if out is not None:
+            out.release()
 
-        summary.missions = missions.summary(sim, world)
-    if out_dir is not None:
+
+def _run(resolved, out, sig, progress, backend, argv) -> Summary:
+    from airspace.errors import AirspaceError, RunFailed
+
+    t_wall0 = time.perf_counter()
+    scn = resolved.scenario
+    manifest: dict[str, Any] = {
+        "airspace_version": __version__,
+        "config_sha256": resolved.sha256,
+        "scenario_file": str(resolved.path),
+        "seed": scn.run.seed,
+        "argv": argv if argv is not None else sys.argv,
+        "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "pid": os.getpid(),
+    }
+    stage = "building"
+    writer = None
+    sim = None
+    world = None
+
+    def mark(status: str, **extra: Any) -> None:
+        if out is not None:
+            manifest.update(status=status, **extra)
+            out.write_manifest(manifest)
+
+    def final_listing() -> dict[str, Any]:
+        return {"tables": out.complete_tables(), "partial_tables": out.partial_tables()}
+
+    try:
+        mark("building")
+        _set_threads(scn.run.threads)
+        world = build_world(resolved, backend=backend)
+        sim = world.resources[Sim]
+        manifest = {**_manifest(resolved, sim, manifest["argv"]), **manifest}
+        if out is not None:
+            meta = {
+                "config": resolved.to_json(),
+                "config_sha256": resolved.sha256,
+                "seed": str(scn.run.seed),
+                "version": __version__,
+            }
+            writer = tables.AtomicParquet(
+                out.path / "trajectories.parquet", tables.with_meta(tables.TRAJECTORIES, meta)
+            )
+            sim.recorder.writer = writer
+        stage = "running"
+        mark("running")
+        n_steps = round(scn.run.duration_s / scn.run.dt_s)
+        peak = 0
+        t_run0 = time.perf_counter()
+        status = "complete"
+        try:
+            world.step()  # t = 0 spawns the initial traffic; its state at t = dt is recorded
+            for step in range(1, n_steps):
+                world.step()
+                peak = max(peak, world.fleet.n)
+                if progress is not None and step % 50 == 0:
+                    progress(world.clock.t_s, scn.run.duration_s, world.fleet.n)
+        except Interrupted:
+            status = "interrupted"
+        t_run = time.perf_counter() - t_run0
+        stage = "writing"
+        sig.defer = True  # the first signal from here on waits until the tables are written
+        if sig.pending is None and status == "interrupted":
+            sig.pending = sig.last
+        sim_s = world.clock.t_s
         if status == "complete":
+            record.agent_rows(world, sim, np.arange(world.fleet.n), sim_s)
+        summary = _summary(out, status, sim, world, sim_s, peak, t_run, t_wall0)
+        if resolved.missions is not None and status == "complete":
+            from airspace import missions
+
+            summary.missions = missions.summary(sim, world)
+        if out is None:
             sim.recorder.flush()
+            return summary
+        mark("writing")
+        sim.recorder.flush()
+        if status == "complete":
             writer.close()
-            _write_tables(out_dir, sim, resolved)
+            writer = None
+            _write_tables(out.path, sim, resolved)
             if resolved.missions is not None:
                 from airspace import missions
 
-                missions.write_results(out_dir, sim, world)
+                missions.write_results(out.path, sim, world)
         else:
             # everything computed so far is kept, but only under .partial names
-            sim.recorder.flush()
             writer.abort()
-            if status == "interrupted":
-                record.agent_rows(world, sim, np.arange(world.fleet.n), sim_s)
-                _write_tables(out_dir, sim, resolved, final=False)
-        manifest.update(
-            status=status,
+            writer = None
+            record.agent_rows(world, sim, np.arange(world.fleet.n), sim_s)
+            _write_tables(out.path, sim, resolved, final=False)
+        summary.wall_seconds = time.perf_counter() - t_wall0
+        if sig.pending is not None:
+            summary.signal = int(sig.pending)
+            if status == "complete":
+                log.warning("%s arrived during the final write; the write was finished first",
+                            signal.Signals(sig.pending).name)  # fmt: skip
+        ev = sim.events
+        mark(
+            status,
             wall_s=summary.wall_seconds,
             summary=summary.to_dict(),
             rows={
@@ -240,11 +267,168 @@ def run(
                 "events": _rows(ev),
                 "agents": sum(len(x) for x in sim.agents_done.get("agent_id", [])),
             },
+            **({"signal": signal.Signals(sig.pending).name} if sig.pending else {}),
+            **final_listing(),
         )
-        tables.write_json_atomic(out_dir / "manifest.json", manifest)
-    else:
-        sim.recorder.flush()
-    return summary
+        return summary
+    except Interrupted as exc:  # during the world build, or a second signal while writing
+        if writer is not None:
+            writer.abort()
+        if out is not None:
+            mark("interrupted", stage=stage, signal=signal.Signals(exc.signum).name,
+                 wall_s=time.perf_counter() - t_wall0, **final_listing())  # fmt: skip
+        return _summary(out, "interrupted", sim, world, world.clock.t_s if world else 0.0, 0,
+                        0.0, t_wall0, signum=exc.signum)  # fmt: skip
+    except BaseException as exc:
+        if writer is not None:
+            writer.discard()
+        reason = _reason(exc)
+        if out is not None:
+            try:
+                mark("failed", stage=stage, error=reason, wall_s=time.perf_counter() - t_wall0,
+                     **final_listing())  # fmt: skip
+            except OSError as exc2:  # the disk is full even for the manifest
+                log.error("cannot record the failure in %s: %s", out.path, exc2)
+        if isinstance(exc, OSError) and out is not None:
+            raise RunFailed(f"cannot write the results in {out.path} (while {stage}): {reason}; "
+                            "manifest.json says failed") from None
+        if isinstance(exc, AirspaceError | KeyboardInterrupt):
+            raise
+        raise
+
+
+def _reason(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and exc.strerror:
+        where = f" ({exc.filename})" if exc.filename else ""
+        return f"{exc.strerror}{where}"
+    return f"{type(exc).__name__}: {exc}".splitlines()[0][:300]
+
+
+def _summary(out, status, sim, world, sim_s, peak, t_run, t_wall0, signum=None) -> Summary:
+    ev = sim.events if sim is not None else None
+    return Summary(
+        out_dir=str(out.path) if out is not None else "",
+        status=status,
+        agents=int(sim.stats.get("departures", 0)) if sim is not None else 0,
+        flight_hours=_flight_hours(sim) if sim is not None else 0.0,
+        los_events=ev.count("los_start") if ev else 0,
+        nmac_events=ev.count("nmac") if ev else 0,
+        collisions=ev.count("collision") + ev.count("ground_collision") if ev else 0,
+        arrivals=ev.count("arrival") if ev else 0,
+        departures=ev.count("departure") if ev else 0,
+        sim_seconds=sim_s,
+        wall_seconds=time.perf_counter() - t_wall0,
+        realtime_factor=sim_s / max(t_run, 1e-9),
+        peak_airborne=peak,
+        timings_s={k: round(v, 6) for k, v in sorted(world.timings.items())} if world else {},
+        signal=int(signum) if signum is not None else None,
+    )
+
+
+class _Signals:
+    """SIGTERM and SIGINT become :class:`Interrupted`; while ``defer`` is set (the final
+    write), the first one is only noted in ``pending`` and a second one interrupts."""
+
+    def __init__(self) -> None:
+        self.defer = False
+        self.pending: int | None = None
+        self.last: int | None = None
+
+    def handler(self, signum, frame) -> None:
+        self.last = signum
+        if self.defer and self.pending is None:
+            self.pending = signum  # noted; the run logs it after the write
+            return
+        raise Interrupted(signum)
+
+    def install(self):
+        try:
+            return {s: signal.signal(s, self.handler) for s in (signal.SIGTERM, signal.SIGINT)}
+        except ValueError:  # not the main thread (e.g. a worker thread): leave signals alone
+            return None
+
+    def restore(self, old) -> None:
+        if old is not None:
+            for s, h in old.items():
+                signal.signal(s, h)
+
+
+class _OutFolder:
+    """A results folder: checked, created and locked (``flock``) for one run at a time."""
+
+    LOCK = ".airspace.lock"
+
+    def __init__(self, path: Path) -> None:
+        import fcntl
+
+        from airspace.errors import ConfigError
+
+        self.path = path
+        if path.exists() and not path.is_dir():
+            raise ConfigError(f"--out {path}: is a file, not a folder; give a folder path")
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+            self._fd = os.open(path / self.LOCK, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise ConfigError(f"--out {path}: cannot create or write the folder: "
+                              f"{exc.strerror or exc}")  # fmt: skip
+        try:
+            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            other = os.pread(self._fd, 32, 0).decode(errors="replace").strip() or "?"
+            os.close(self._fd)
+            raise ConfigError(f"--out {path}: another run (pid {other}) is writing into this "
+                              "folder; wait for it or give another --out") from None
+        os.ftruncate(self._fd, 0)
+        os.pwrite(self._fd, str(os.getpid()).encode(), 0)
+        # the folder is ours: results of an earlier run go, so no stale table survives
+        (path / "manifest.json").unlink(missing_ok=True)
+        for name in os.listdir(path):
+            stale = name.endswith((".parquet", ".parquet.partial")) or (
+                name.startswith(".") and name.endswith(".tmp")
+            )
+            if stale or name == "missions_summary.json":
+                (path / name).unlink(missing_ok=True)
+
+    def write_manifest(self, doc: dict[str, Any]) -> None:
+        tables.write_json_atomic(self.path / "manifest.json", doc)
+
+    def complete_tables(self) -> list[str]:
+        return sorted(p.name for p in self.path.glob("*.parquet"))
+
+    def partial_tables(self) -> list[str]:
+        return sorted(p.name for p in self.path.glob("*.parquet.partial"))
+
+    def release(self) -> None:
+        os.close(self._fd)  # closing drops the lock
+
+
+def manifest_status(run_dir: Path) -> str:
+    """How the run in ``run_dir`` ended, as far as the folder can tell.
+
+    The manifest's status, except that a run still marked ``building``/``running``/``writing``
+    whose lock is free was killed (SIGKILL, power loss): ``abandoned``. ``missing`` without a
+    readable manifest.
+    """
+    import fcntl
+
+    try:
+        status = json.loads((Path(run_dir) / "manifest.json").read_text()).get("status")
+    except (OSError, ValueError, AttributeError):
+        return "missing"
+    if status not in ("building", "running", "writing"):
+        return str(status)
+    try:
+        fd = os.open(Path(run_dir) / _OutFolder.LOCK, os.O_RDWR)
+    except OSError:
+        return "abandoned"
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        return "abandoned"
+    except OSError:
+        return str(status)  # the run is alive
+    finally:
+        os.close(fd)
 
 
 def _rows(ev) -> int:
@@ -337,21 +521,6 @@ def _nan_to_null(x: np.ndarray):
     import pyarrow as pa
 
     return pa.array(np.where(np.isfinite(x), x, np.nan), mask=~np.isfinite(x), type=pa.float64())
-
-
-def _install_signal_handlers():
-    def handler(signum, frame):
-        raise Interrupted(signal.Signals(signum).name)
-
-    try:
-        return signal.signal(signal.SIGTERM, handler)
-    except ValueError:  # not the main thread (e.g. a worker thread): leave signals alone
-        return None
-
-
-def _restore_signal_handlers(old) -> None:
-    if old is not None:
-        signal.signal(signal.SIGTERM, old)
 
 
 def _sha256(path: Path) -> str:

@@ -37,7 +37,16 @@ __all__ = [
     "parse_city",
 ]
 
-XY = tuple[float, float]
+#: positions within 1,000 km of the origin; sizes up to 200 km; heights up to 20 km [m]
+L_MAX_M = 1e6
+Coord = Annotated[float, Field(ge=-L_MAX_M, le=L_MAX_M)]
+XY = tuple[Coord, Coord]
+Size = Annotated[float, Field(gt=0.0, le=2e5)]
+Height = Annotated[float, Field(gt=0.0, le=2e4)]
+Z = Annotated[float, Field(ge=-1e4, le=2e4)]
+
+
+MAX_HOSPITALS = 1000
 
 
 class _Model(BaseModel):
@@ -50,7 +59,7 @@ class GeoOrigin(_Model):
     lat_deg: float = Field(60.1716, ge=-89.0, le=89.0)
     lon_deg: float = Field(24.9443, ge=-180.0, le=180.0)
     #: Ellipsoidal height of z = 0 [m].
-    h_m: float = 0.0
+    h_m: float = Field(0.0, ge=-1e4, le=1e5)
 
 
 class HelipadSpec(_Model):
@@ -61,9 +70,9 @@ class HelipadSpec(_Model):
 
     name: str
     xy_m: XY | None = None
-    lat_deg: float | None = None
-    lon_deg: float | None = None
-    z_m: float | None = None
+    lat_deg: float | None = Field(None, ge=-90.0, le=90.0)
+    lon_deg: float | None = Field(None, ge=-180.0, le=180.0)
+    z_m: Z | None = None
 
     @model_validator(mode="after")
     def _one_position(self) -> HelipadSpec:
@@ -78,28 +87,28 @@ class HelipadSpec(_Model):
 
 class _CityBase(_Model):
     origin: GeoOrigin = GeoOrigin()
-    helipads: list[HelipadSpec] = []
-    ground_z_m: float = 0.0
+    helipads: list[HelipadSpec] = Field([], max_length=10_000)
+    ground_z_m: float = Field(0.0, ge=-1e4, le=1e4)
     #: Optional (x, y) size of the world extent centred on the origin [m]; by default the
     #: buildings' bounding box plus ``margin_m`` (procedural: its own ``extent_m``).
-    extent_m: XY | None = None
-    margin_m: float = Field(200.0, ge=0.0)
+    extent_m: tuple[Size, Size] | None = None
+    margin_m: float = Field(200.0, ge=0.0, le=1e5)
     #: Top of the world's extent above ``ground_z_m`` [m].
-    ceiling_m: PositiveFloat = 600.0
+    ceiling_m: float = Field(600.0, gt=0.0, le=2e4)
     #: Cell size of the rooftop height grid used by ``max_height_along`` [m].
-    height_grid_cell_m: PositiveFloat = 5.0
+    height_grid_cell_m: float = Field(5.0, ge=0.1, le=1e4)
 
 
 class HeightDist(_Model):
     """Building height distribution of a procedural city."""
 
     distribution: Literal["uniform", "lognormal"] = "uniform"
-    min_m: PositiveFloat = 10.0
-    max_m: PositiveFloat = 150.0
+    min_m: float = Field(10.0, gt=0.0, le=2000.0)
+    max_m: float = Field(150.0, gt=0.0, le=2000.0)
     #: Median of the lognormal [m] (ignored for uniform).
-    median_m: PositiveFloat = 30.0
+    median_m: float = Field(30.0, gt=0.0, le=2000.0)
     #: Shape of the lognormal (sigma of log height).
-    sigma: PositiveFloat = 0.6
+    sigma: float = Field(0.6, gt=0.0, le=5.0)
     #: 0: no trend; 1: heights fall linearly from the drawn value at the centre to ``min_m``
     #: at the corners (taller buildings towards the centre).
     centre_weight: float = Field(0.0, ge=0.0, le=1.0)
@@ -114,8 +123,8 @@ class HeightDist(_Model):
 class FootprintDist(_Model):
     """Side lengths of procedural footprints, uniform in [min_m, max_m] per side."""
 
-    min_m: PositiveFloat = 20.0
-    max_m: PositiveFloat = 45.0
+    min_m: float = Field(20.0, gt=0.0, le=1e4)
+    max_m: float = Field(45.0, gt=0.0, le=1e4)
 
     @model_validator(mode="after")
     def _ordered(self) -> FootprintDist:
@@ -129,8 +138,8 @@ class HospitalSpec(_Model):
 
     name: str
     center_m: XY | None = None
-    size_m: tuple[PositiveFloat, PositiveFloat] = (60.0, 45.0)
-    height_m: PositiveFloat = 35.0
+    size_m: tuple[Size, Size] = (60.0, 45.0)
+    height_m: Height = 35.0
     helipad: bool = True
 
 
@@ -148,17 +157,19 @@ class ProceduralCity(_CityBase):
     """
 
     kind: Literal["procedural"] = "procedural"
-    seed: int = 0
-    extent_m: XY = (4000.0, 4000.0)
-    block_m: PositiveFloat = 45.0
-    street_m: PositiveFloat = 20.0
+    seed: int = Field(0, ge=0, lt=2**63)
+    extent_m: tuple[Size, Size] = (4000.0, 4000.0)
+    block_m: float = Field(45.0, ge=1.0, le=1e4)
+    street_m: float = Field(20.0, gt=0.0, le=1e4)
     footprint: FootprintDist = FootprintDist()
     height: HeightDist = HeightDist()
     built_fraction: float = Field(0.54, ge=0.0, le=1.0)
     #: Hospitals, or a count of automatically placed ones ("Hospital A", "Hospital B", ...).
     # a list of hospitals, or a count placed automatically (the validator turns it into a list;
     # the int is in the annotation so the published JSON Schema accepts it too)
-    hospitals: list[HospitalSpec] | int = Field(default_factory=_default_hospitals)
+    hospitals: list[HospitalSpec] | int = Field(
+        default_factory=_default_hospitals, max_length=MAX_HOSPITALS
+    )
 
     @field_validator("hospitals", mode="before")
     @classmethod
@@ -166,6 +177,8 @@ class ProceduralCity(_CityBase):
         if isinstance(v, int) and not isinstance(v, bool):
             if v < 0:
                 raise ValueError("hospital count must be >= 0")
+            if v > MAX_HOSPITALS:
+                raise ValueError(f"hospital count must be <= {MAX_HOSPITALS}")
             return [{"name": f"Hospital {i + 1}"} for i in range(v)]
         return v
 
@@ -175,7 +188,7 @@ class GeoJsonCity(_CityBase):
 
     kind: Literal["geojson"] = "geojson"
     path: str
-    default_height_m: PositiveFloat = 12.0
+    default_height_m: Height = 12.0
     height_property: str = "height_m"
     min_height_property: str | None = "min_height_m"
     #: Keep only features whose ``kind_property`` is in ``kinds`` (features without the
@@ -192,26 +205,26 @@ class MeshCity(_CityBase):
     path: str
     up_axis: Literal["z", "y"] = "z"
     #: Multiply file coordinates by this to get metres.
-    units: PositiveFloat = 1.0
+    units: float = Field(1.0, ge=1e-6, le=1e4)
     #: Added after scaling and axis swap [m].
-    offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    offset_m: tuple[Coord, Coord, Z] = (0.0, 0.0, 0.0)
 
 
 class BoxSpec(_Model):
     """One extruded box: centre and size in the ground plane, height, yaw (from x towards y)."""
 
     center_m: XY
-    size_m: tuple[PositiveFloat, PositiveFloat]
-    height_m: PositiveFloat
-    yaw_deg: float = 0.0
-    base_m: float = 0.0
+    size_m: tuple[Size, Size]
+    height_m: Height
+    yaw_deg: float = Field(0.0, ge=-3600.0, le=3600.0)
+    base_m: Z = 0.0
 
 
 class BoxesCity(_CityBase):
     """An explicit list of boxes (test worlds, the wall world)."""
 
     kind: Literal["boxes"] = "boxes"
-    boxes: list[BoxSpec]
+    boxes: list[BoxSpec] = Field(max_length=1_000_000)
 
 
 class NoneCity(_CityBase):
@@ -225,9 +238,9 @@ class OsmPbfCity(_CityBase):
 
     kind: Literal["osm_pbf"] = "osm_pbf"
     path: str
-    default_height_m: PositiveFloat = 12.0
+    default_height_m: Height = 12.0
     #: Metres per storey for ``building:levels``.
-    level_height_m: PositiveFloat = 3.0
+    level_height_m: float = Field(3.0, gt=0.0, le=100.0)
 
 
 CitySpec = Annotated[

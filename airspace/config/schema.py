@@ -32,6 +32,16 @@ from airspace.units import FT
 
 SCHEMA_VERSION = 1
 
+#: physical bounds shared by many fields: positions within 1,000 km of the origin, heights up to
+#: 20 km, speeds up to 500 m/s, at most a million aircraft in a fleet
+L_MAX_M = 1e6
+Z_MAX_M = 2e4
+V_MAX_MPS = 500.0
+MAX_FLEET = 1_000_000
+Coord = Annotated[float, Field(ge=-L_MAX_M, le=L_MAX_M)]
+Alt = Annotated[float, Field(ge=-1e4, le=Z_MAX_M)]
+Speed = Annotated[float, Field(ge=0.0, le=V_MAX_MPS)]
+
 
 class Frozen(BaseModel):
     """Base of every config model."""
@@ -42,31 +52,34 @@ class Frozen(BaseModel):
 class Run(Frozen):
     """``run:`` time step, duration, seed, recording rate."""
 
-    duration_s: PositiveFloat = 600.0
-    dt_s: PositiveFloat = 0.1
-    seed: int = 0
-    record_every_s: PositiveFloat = 1.0
+    duration_s: float = Field(600.0, gt=0.0, le=1e7)  # 1e7 s: four months
+    dt_s: float = Field(0.1, ge=1e-3, le=10.0)
+    seed: int = Field(0, ge=0, lt=2**63)
+    record_every_s: float = Field(1.0, gt=0.0, le=1e5)
     # numba threads for the kernels; 1 is fastest on small or shared machines (a parallel
     # kernel's threads compete with everything else); results never depend on it
     threads: int = Field(1, ge=1, le=256)
+    # a run whose estimated cost (agent-steps, steps, buildings, memory) exceeds the limits
+    # of airspace.config.schema.COST_LIMITS is refused unless this is true (or --force-large)
+    allow_large: bool = False
 
 
 class Rates(Frozen):
     """``rates:`` how often the periodic systems run (multiples of ``run.dt_s``)."""
 
-    sense_every_s: PositiveFloat = 0.5  # sensors -> tracks
-    detect_every_s: PositiveFloat = 0.5  # conflict detection on tracks, for guidance
-    monitor_every_s: PositiveFloat | None = 0.2  # truth safety monitors; None: every step
-    encounter_every_s: PositiveFloat = 1.0  # truth conflict prediction for encounters.parquet
-    clearance_every_s: PositiveFloat = 2.0  # building clearance (exact distance / python-fcl)
+    sense_every_s: float = Field(0.5, gt=0.0, le=3600.0)  # sensors -> tracks
+    detect_every_s: float = Field(0.5, gt=0.0, le=3600.0)  # conflict detection on tracks, for guidance
+    monitor_every_s: Annotated[float, Field(gt=0.0, le=3600.0)] | None = 0.2  # truth safety monitors; None: every step
+    encounter_every_s: float = Field(1.0, gt=0.0, le=3600.0)  # truth conflict prediction for encounters.parquet
+    clearance_every_s: float = Field(2.0, gt=0.0, le=3600.0)  # building clearance (exact distance / python-fcl)
 
 
 class Separation(Frozen):
     """``separation:`` loss-of-separation cylinder, NMAC cylinder and look-ahead."""
 
-    horizontal_m: PositiveFloat = 300.0
-    vertical_m: PositiveFloat = 60.0  # half-height: |dz| < vertical_m
-    lookahead_s: PositiveFloat = 60.0
+    horizontal_m: float = Field(300.0, gt=0.0, le=1e5)
+    vertical_m: float = Field(60.0, gt=0.0, le=1e4)  # half-height: |dz| < vertical_m
+    lookahead_s: float = Field(60.0, gt=0.0, le=600.0)
     nmac_horizontal_m: PositiveFloat = 500 * FT
     nmac_vertical_m: PositiveFloat = 100 * FT
 
@@ -80,14 +93,14 @@ class Separation(Frozen):
 class Weather(Frozen):
     """``weather:`` meteorological visibility limits every visual sensor."""
 
-    visibility_m: PositiveFloat = 10_000.0
+    visibility_m: float = Field(10_000.0, gt=0.0, le=1e6)
 
 
 class VisualSensor(Frozen):
     """See-and-avoid: blocked by buildings, limited by range, visibility and field of view."""
 
     enabled: bool = True
-    range_m: PositiveFloat = 3000.0
+    range_m: float = Field(3000.0, gt=0.0, le=1e5)
     fov_deg: float = Field(240.0, gt=0.0, le=360.0)  # centred on the heading
 
 
@@ -96,8 +109,8 @@ class CooperativeSensor(Frozen):
 
     transponder: bool = True  # this aircraft is visible to others' receivers
     receiver: bool = True  # this aircraft receives others' broadcasts
-    range_m: PositiveFloat = 10_000.0
-    update_every_s: PositiveFloat = 1.0  # broadcast period of this aircraft's transponder
+    range_m: float = Field(10_000.0, gt=0.0, le=1e6)
+    update_every_s: float = Field(1.0, gt=0.0, le=3600.0)  # broadcast period of this aircraft's transponder
     dropout_p: float = Field(0.05, ge=0.0, le=1.0)  # per observation
 
 
@@ -106,21 +119,21 @@ class Sensors(Frozen):
 
     visual: VisualSensor = VisualSensor()
     cooperative: CooperativeSensor = CooperativeSensor()
-    track_timeout_s: PositiveFloat = 5.0
+    track_timeout_s: float = Field(5.0, gt=0.0, le=3600.0)
 
 
 class AircraftType(Frozen):
     """A flight envelope (defaults: an EC135-like light twin helicopter)."""
 
-    accel_max_mps2: PositiveFloat = 1.0  # horizontal, as in the paper
+    accel_max_mps2: float = Field(1.0, gt=0.0, le=100.0)  # horizontal, as in the paper
     accel_limit: Literal["norm", "box"] = "norm"  # box: clip a_x, a_y separately (the paper)
-    v_min_mps: NonNegativeFloat = 0.0  # 0: hover allowed
-    v_max_mps: PositiveFloat = 72.0
-    climb_max_mps: PositiveFloat = 7.6
-    descent_max_mps: PositiveFloat = 7.6
-    vz_accel_max_mps2: PositiveFloat = 2.0
-    turn_rate_max_dps: PositiveFloat = 20.0
-    radius_m: PositiveFloat = 6.0  # rotor radius, for building clearance
+    v_min_mps: float = Field(0.0, ge=0.0, le=V_MAX_MPS)  # 0: hover allowed
+    v_max_mps: float = Field(72.0, gt=0.0, le=V_MAX_MPS)
+    climb_max_mps: float = Field(7.6, gt=0.0, le=200.0)
+    descent_max_mps: float = Field(7.6, gt=0.0, le=200.0)
+    vz_accel_max_mps2: float = Field(2.0, gt=0.0, le=100.0)
+    turn_rate_max_dps: float = Field(20.0, gt=0.0, le=720.0)
+    radius_m: float = Field(6.0, gt=0.0, le=500.0)  # rotor radius, for building clearance
     sensors: Sensors = Sensors()
 
     @model_validator(mode="after")
@@ -153,16 +166,16 @@ class RandomRoutes(Frozen):
 
     kind: Literal["random"] = "random"
     endpoints: Literal["free", "helipads", "mixed"] = "free"
-    min_length_m: PositiveFloat = 1000.0
-    max_length_m: PositiveFloat = 4000.0
-    cruise_speed_mps: PositiveFloat = 50.0
-    cruise_clearance_m: PositiveFloat = 60.0  # above the highest rooftop near the route
-    clearance_radius_m: NonNegativeFloat = 60.0  # how far from the route rooftops count
-    cruise_alt_min_m: NonNegativeFloat = 150.0
-    cruise_alt_max_m: PositiveFloat = 600.0
+    min_length_m: float = Field(1000.0, gt=0.0, le=L_MAX_M)
+    max_length_m: float = Field(4000.0, gt=0.0, le=L_MAX_M)
+    cruise_speed_mps: float = Field(50.0, gt=0.0, le=V_MAX_MPS)
+    cruise_clearance_m: float = Field(60.0, gt=0.0, le=Z_MAX_M)  # above the highest rooftop near the route
+    clearance_radius_m: float = Field(60.0, ge=0.0, le=1e4)  # how far from the route rooftops count
+    cruise_alt_min_m: float = Field(150.0, ge=0.0, le=Z_MAX_M)
+    cruise_alt_max_m: float = Field(600.0, gt=0.0, le=Z_MAX_M)
     # Quadrantal rule: cruise altitude rises by this step per 90 deg quadrant of the course,
     # so crossing and head-on traffic is vertically layered (0 disables).
-    layer_step_m: NonNegativeFloat = 75.0
+    layer_step_m: float = Field(75.0, ge=0.0, le=Z_MAX_M)
     warm_start: bool = True  # initial flights start mid-cruise, not on the ground
 
     @model_validator(mode="after")
@@ -176,10 +189,10 @@ class ExplicitRoute(Frozen):
     """One fixed flight: start state and waypoints ``[x_m, y_m, z_m, v_mps]``."""
 
     kind: Literal["explicit"] = "explicit"
-    start_m: tuple[float, float, float]
-    start_speed_mps: NonNegativeFloat = 0.0
-    start_heading_deg: float = 0.0
-    waypoints: list[tuple[float, float, float, NonNegativeFloat]] = Field(min_length=1)
+    start_m: tuple[Coord, Coord, Alt]
+    start_speed_mps: float = Field(0.0, ge=0.0, le=V_MAX_MPS)
+    start_heading_deg: float = Field(0.0, ge=-3600.0, le=3600.0)
+    waypoints: list[tuple[Coord, Coord, Alt, Speed]] = Field(min_length=1, max_length=100_000)
 
 
 Routes = Annotated[RandomRoutes | ExplicitRoute, Field(discriminator="kind")]
@@ -200,11 +213,11 @@ class Fleet(Frozen):
     """``fleets:`` a group of aircraft of one type with one demand model."""
 
     name: str
-    count: NonNegativeInt = 0  # kept airborne (replace_on_arrival) or flown once
+    count: int = Field(0, ge=0, le=MAX_FLEET)  # kept airborne (replace_on_arrival) or flown once
     aircraft: str = "ec135"
     guidance: str | list[GuidanceShare] = "none"
     guidance_params: dict[str, Any] = {}  # for a single plugin; checked by its Params
-    decide_every_s: PositiveFloat | None = None  # None: every step
+    decide_every_s: Annotated[float, Field(gt=0.0, le=3600.0)] | None = None  # None: every step
     priority: int = Field(0, ge=0, le=100)
     transponder: bool | None = None  # None: as the aircraft type says
     routes: Routes = RandomRoutes()
@@ -239,8 +252,10 @@ class Scenario(Frozen):
     separation: Separation = Separation()
     weather: Weather = Weather()
     course_keeping: CourseKeeping = CourseKeeping()
-    aircraft_types: dict[str, AircraftType] = Field(default_factory=_default_types)
-    fleets: list[Fleet] = Field(default_factory=lambda: [Fleet(name="traffic", count=200)])
+    aircraft_types: dict[str, AircraftType] = Field(default_factory=_default_types, max_length=1000)
+    fleets: list[Fleet] = Field(
+        default_factory=lambda: [Fleet(name="traffic", count=200)], max_length=1000
+    )
     # Emergency missions (Doctor-heli): validated by airspace.missions.MissionsSpec (stage 2)
     missions: dict[str, Any] | None = None
 
@@ -337,6 +352,99 @@ def _cross_checks(scn: Scenario) -> list[tuple[tuple, str]]:
     return out
 
 
+#: what one run may cost before it needs ``run.allow_large: true`` (or ``--force-large``)
+COST_LIMITS = {
+    "agent_steps": 1e9,  # aircraft x steps: ~1e4-1e5 agent-steps/s per core, so about a day
+    "steps": 1e8,  # run.duration_s / run.dt_s
+    "buildings": 2e6,  # procedural lots that get a building
+    "trajectory_rows": 2e9,  # aircraft x duration / record_every_s (~30 B per row on disk)
+    "memory_fraction": 0.5,  # of the machine's RAM for the estimated working set
+}
+#: no number in a scenario (plugin parameters and missions included) is this large, except seeds
+MAX_MAGNITUDE = 1e9
+
+
+def _ram_bytes() -> float:
+    import os
+
+    try:
+        return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - not POSIX
+        return 8e9
+
+
+def estimate_cost(scn: Scenario) -> dict[str, float]:
+    """Rough cost of a run: steps, aircraft, agent-steps, buildings, rows, memory [bytes]."""
+    steps = scn.run.duration_s / scn.run.dt_s
+    agents = float(sum(f.count for f in scn.fleets))
+    city = scn.city
+    buildings = 0.0
+    if isinstance(city, ProceduralCity):
+        pitch = city.block_m + city.street_m
+        lots = (city.extent_m[0] // pitch + 1) * (city.extent_m[1] // pitch + 1)
+        buildings = lots * city.built_fraction
+    elif getattr(city, "boxes", None) is not None:
+        buildings = float(len(city.boxes))
+    rows = agents * scn.run.duration_s / scn.run.record_every_s
+    # per aircraft: ECS rows, tracks, buffers; per building: mesh, footprint, index entries
+    memory = agents * 20e3 + buildings * 3e3 + 64e6
+    return {"steps": steps, "agents": agents, "agent_steps": agents * steps,
+            "buildings": buildings, "trajectory_rows": rows, "memory_bytes": memory}  # fmt: skip
+
+
+def _cost_checks(scn: Scenario) -> list[tuple[tuple, str]]:
+    """Refuse what this machine cannot do in reasonable time or memory (``run.allow_large``)."""
+    if scn.run.allow_large:
+        return []
+    c = estimate_cost(scn)
+    lim = COST_LIMITS
+    big = max(range(len(scn.fleets)), key=lambda i: scn.fleets[i].count, default=None)
+    fleet_loc = ("fleets", big, "count") if big is not None else ("fleets",)
+    hint = "; lower it, or set run.allow_large: true (or --force-large) if you mean it"
+    out: list[tuple[tuple, str]] = []
+    if c["steps"] > lim["steps"]:
+        out.append((("run", "dt_s"), f"{c['steps']:.3g} steps (run.duration_s / run.dt_s) "
+                    f"exceed the limit of {lim['steps']:.0e}{hint}"))  # fmt: skip
+    elif c["agent_steps"] > lim["agent_steps"]:
+        out.append((fleet_loc, f"{c['agents']:,.0f} aircraft x {c['steps']:,.0f} steps = "
+                    f"{c['agent_steps']:.3g} agent-steps exceed the limit of "
+                    f"{lim['agent_steps']:.0e} (about a day of computing){hint}"))  # fmt: skip
+    elif c["trajectory_rows"] > lim["trajectory_rows"]:
+        out.append((("run", "record_every_s"), f"{c['trajectory_rows']:.3g} trajectory rows "
+                    f"exceed the limit of {lim['trajectory_rows']:.0e}{hint}"))  # fmt: skip
+    if c["buildings"] > lim["buildings"]:
+        out.append((("city", "block_m"), f"about {c['buildings']:.3g} buildings (city.extent_m / "
+                    f"(block_m + street_m), squared) exceed the limit of "
+                    f"{lim['buildings']:.0e}{hint}"))  # fmt: skip
+    ram = _ram_bytes()
+    if c["memory_bytes"] > lim["memory_fraction"] * ram:
+        out.append((fleet_loc, f"the run needs about {c['memory_bytes'] / 2**30:.1f} GiB of "
+                    f"memory, more than half of this machine's {ram / 2**30:.1f} GiB{hint}"))
+    return out
+
+
+def _number_checks(data: Any, loc: tuple = ()) -> list[tuple[tuple, str]]:
+    """Every number in the document is finite and of a physical size (seeds excepted)."""
+    import math
+
+    out: list[tuple[tuple, str]] = []
+    stack = [(data, loc)]
+    while stack:
+        node, at = stack.pop()
+        if isinstance(node, dict):
+            stack.extend((v, (*at, k)) for k, v in node.items())
+        elif isinstance(node, list):
+            stack.extend((v, (*at, i)) for i, v in enumerate(node))
+        elif isinstance(node, float) and not math.isfinite(node):
+            out.append((at, f"{node} is not a finite number"))
+        elif isinstance(node, int | float) and not isinstance(node, bool):
+            seed = bool(at) and str(at[-1]).endswith("seed")
+            if abs(node) > (2**63 if seed else MAX_MAGNITUDE):
+                out.append((at, f"{node:.3g} is larger than any quantity a scenario takes "
+                            f"(|x| <= {2**63 if seed else MAX_MAGNITUDE:.0e})"))  # fmt: skip
+    return sorted(out, key=lambda p: tuple(map(str, p[0])))
+
+
 def load(path: Path | str, overrides: list[str] | tuple[str, ...] = ()) -> Resolved:
     """YAML -> ``--set`` overrides -> core schema -> each plugin's ``Params``."""
     from airspace.guidance import registry
@@ -348,8 +456,12 @@ def load(path: Path | str, overrides: list[str] | tuple[str, ...] = ()) -> Resol
             yamlio.apply_override(doc, item[0], item[1])
         else:
             yamlio.apply_override(doc, item)
+    numbers = _number_checks(doc.data)
+    if numbers:
+        raise ConfigError("\n".join(f"{doc.where(loc)}: {yamlio._dotted(loc)}: {msg}"
+                                     for loc, msg in numbers[:20]))  # fmt: skip
     scenario = yamlio.validate(Scenario, doc)
-    problems = _cross_checks(scenario)
+    problems = _cross_checks(scenario) or _cost_checks(scenario)
     if problems:
         raise ConfigError("\n".join(f"{doc.where(loc)}: {yamlio._dotted(loc)}: {msg}"
                                      for loc, msg in problems))  # fmt: skip

@@ -2,14 +2,16 @@
 
 Every table carries units in its column names (``x_m``) and in field metadata (``unit``), and the
 resolved config in its schema metadata. Files are written under a temporary name
-(``name.parquet.partial``) and renamed only when complete, so an interrupted run never leaves a
-table that looks complete; the manifest says how the run ended.
+unique to the writer (``.name.parquet.<pid>-<token>.tmp``), fsynced and renamed only when
+complete, so an interrupted run never leaves a table that looks complete; the data of an
+interrupted run is kept as ``name.parquet.partial``; the manifest says how the run ended.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import secrets
 from pathlib import Path
 from typing import Any
 
@@ -145,14 +147,29 @@ def dict_array(codes: np.ndarray, names: list[str]) -> pa.DictionaryArray:
     return pa.DictionaryArray.from_arrays(pa.array(np.asarray(codes, np.int16)), pa.array(names))
 
 
+def temp_name(path: Path) -> Path:
+    """A temporary name next to ``path``, unique to this writer (process and call)."""
+    path = Path(path)
+    return path.with_name(f".{path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp")
+
+
+def _fsync(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
 class AtomicParquet:
-    """A Parquet writer to ``path.partial``, renamed to ``path`` by :meth:`close`."""
+    """A Parquet writer to a unique temporary file, renamed to ``path`` by :meth:`close`."""
 
     def __init__(self, path: Path, schema: pa.Schema) -> None:
         self.path = Path(path)
-        self.tmp = self.path.with_name(self.path.name + ".partial")
+        self.tmp = temp_name(self.path)
         self.schema = schema
         self.rows = 0
+        self._open = True
         self._w = pq.ParquetWriter(
             self.tmp, schema, compression="zstd", use_byte_stream_split=_float_columns(schema)
         )
@@ -170,14 +187,40 @@ class AtomicParquet:
         self._w.write_batch(batch)
         self.rows += batch.num_rows
 
-    def close(self) -> None:
-        """Finish the file and move it into place (atomic on POSIX)."""
-        self._w.close()
-        os.replace(self.tmp, self.path)
+    def _finish(self) -> None:
+        if self._open:
+            self._open = False
+            self._w.close()
 
-    def abort(self) -> None:
-        """Close without renaming: the ``.partial`` file stays, visibly incomplete."""
-        self._w.close()
+    def close(self) -> None:
+        """Finish the file, fsync it and move it into place (atomic on POSIX)."""
+        try:
+            self._finish()
+            _fsync(self.tmp)
+            os.replace(self.tmp, self.path)
+        except BaseException:
+            self.discard()
+            raise
+
+    def abort(self) -> Path | None:
+        """Close without completing: the data stays as ``name.parquet.partial``, visibly
+        incomplete. Returns that path (None when even closing failed, e.g. a full disk)."""
+        try:
+            self._finish()
+            partial = self.path.with_name(self.path.name + ".partial")
+            os.replace(self.tmp, partial)
+            return partial
+        except OSError:
+            self.discard()
+            return None
+
+    def discard(self) -> None:
+        """Close and delete the temporary file (after a write error: free the space)."""
+        try:
+            self._finish()
+        except Exception:  # noqa: BLE001 - the file is deleted anyway
+            pass
+        Path(self.tmp).unlink(missing_ok=True)
 
 
 def _float_columns(schema: pa.Schema) -> list[str]:
@@ -193,7 +236,11 @@ def write_table(
     but never under a name that looks complete.
     """
     w = AtomicParquet(path, schema)
-    w.write(columns)
+    try:
+        w.write(columns)
+    except BaseException:
+        w.discard()
+        raise
     if final:
         w.close()
     else:
@@ -202,10 +249,14 @@ def write_table(
 
 
 def write_json_atomic(path: Path, doc: dict[str, Any]) -> None:
-    """``json.dump`` to ``path.partial``, fsync, rename."""
-    tmp = Path(path).with_name(Path(path).name + ".partial")
-    with open(tmp, "w") as fh:
-        json.dump(doc, fh, indent=2, sort_keys=True, default=str)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    """``json.dump`` to a unique temporary file, fsync, rename."""
+    tmp = temp_name(Path(path))
+    try:
+        with open(tmp, "w") as fh:
+            json.dump(doc, fh, indent=2, sort_keys=True, default=str)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise

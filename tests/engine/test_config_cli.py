@@ -120,6 +120,13 @@ def test_cli_help_and_validate(head_on):
     assert r.exit_code == 0 and "config sha256" in r.stdout
 
 
+def _running(out: Path) -> bool:
+    try:
+        return json.loads((out / "manifest.json").read_text())["status"] == "running"
+    except (OSError, ValueError, KeyError):
+        return False
+
+
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
 def test_interrupted_run_leaves_no_complete_looking_table(head_on, tmp_path, sig):
     out = tmp_path / "o"
@@ -137,7 +144,7 @@ def test_interrupted_run_leaves_no_complete_looking_table(head_on, tmp_path, sig
     ]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     deadline = time.time() + 120
-    while not (out / "trajectories.parquet.partial").exists() and time.time() < deadline:
+    while not _running(out) and time.time() < deadline:
         time.sleep(0.2)
     time.sleep(1.0)
     os.kill(proc.pid, sig)
