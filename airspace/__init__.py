@@ -6,7 +6,10 @@ through the city), and steers with a pluggable guidance law.
 
 from __future__ import annotations
 
+from airspace import _numba_cache
+
 __version__ = "0.1.0"
+_numba_cache.ensure()  # before any kernel module asks numba for a cache
 __all__ = ["__version__", "conflicts_for_pairs", "cpa", "detect_conflicts", "pairs_within"]
 
 

@@ -263,10 +263,65 @@ def _extruded_polygons(
     }
 
 
+#: a footprint farther than this from the city origin is not part of the city [m]
+MAX_FOOTPRINT_DISTANCE_M = 1e6
+
+
+def _polygon_rings(gj: dict) -> list[list] | None:
+    """The rings of a GeoJSON (Multi)Polygon as lists, or None when malformed."""
+    coords = gj.get("coordinates")
+    if not isinstance(coords, list):
+        return None
+    polys = [coords] if gj.get("type") == "Polygon" else coords
+    rings = []
+    for poly in polys:
+        if not isinstance(poly, list):
+            return None
+        rings.extend(poly)
+    return rings
+
+
+def _check_feature(gj: dict, i: int, path: Path, proj: LocalProjection) -> str | None:
+    """Why feature ``i`` is skipped (None: keep it); coordinates off the globe raise."""
+    rings = _polygon_rings(gj)
+    if rings is None:
+        return "malformed coordinates"
+    if not rings:
+        return "empty polygon"
+    pts = []
+    for ring in rings:
+        try:
+            a = np.asarray(ring, dtype=np.float64)
+        except (TypeError, ValueError):
+            return "malformed coordinates"
+        if a.ndim != 2 or a.shape[0] == 0 or a.shape[1] not in (2, 3):
+            return "empty ring" if a.size == 0 else "malformed coordinates"
+        if a.shape[0] < 4:
+            return "a ring of fewer than 4 positions"
+        pts.append(a[:, :2])
+    ll = np.concatenate(pts)
+    if not np.isfinite(ll).all():
+        raise AssetError(f"{path}: features[{i}]: coordinates are not finite numbers")
+    bad_lon = np.abs(ll[:, 0]) > 180.0
+    bad_lat = np.abs(ll[:, 1]) > 90.0
+    if bad_lon.any() or bad_lat.any():
+        k = int(np.flatnonzero(bad_lon | bad_lat)[0])
+        raise AssetError(f"{path}: features[{i}]: position [{ll[k, 0]:g}, {ll[k, 1]:g}] is not "
+                         "[longitude, latitude] in degrees (|lon| <= 180, |lat| <= 90)")
+    if np.ptp(ll[:, 0]) > 180.0:
+        return "spans more than half the globe"
+    xy = proj.from_latlon(ll[:, 1], ll[:, 0])
+    if not np.isfinite(xy).all() or np.abs(xy).max() > MAX_FOOTPRINT_DISTANCE_M:
+        return f"farther than {MAX_FOOTPRINT_DISTANCE_M / 1e3:.0f} km from the city origin"
+    return None
+
+
 def _geojson(spec: GeoJsonCity, base_dir: Path) -> dict[str, Any]:
     path = _resolve(spec.path, base_dir, "GeoJSON")
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
+    except RecursionError:
+        raise AssetError(f"{path}: not readable as GeoJSON: nested too deeply") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise AssetError(f"{path}: not readable as GeoJSON: {exc}") from exc
     if not isinstance(doc, dict):
@@ -282,19 +337,35 @@ def _geojson(spec: GeoJsonCity, base_dir: Path) -> dict[str, Any]:
     proj = LocalProjection(spec.origin.lat_deg, spec.origin.lon_deg)
     geoms: list[shapely.Geometry] = []
     props: list[dict[str, Any]] = []
+    skipped: dict[str, int] = {}
+    noted: dict[str, int] = {}
     for i, feat in enumerate(features):  # per feature: parse and filter (build time only)
         gj = feat.get("geometry") if isinstance(feat, dict) else None
         if not isinstance(gj, dict) or gj.get("type") not in ("Polygon", "MultiPolygon"):
             continue
         p = feat.get("properties") or {}
+        if not isinstance(p, dict):  # kept, without properties (default height)
+            noted["properties not an object"] = noted.get("properties not an object", 0) + 1
+            p = {}
         kind = p.get(spec.kind_property) if spec.kind_property is not None else None
         if kind is not None and kind not in spec.kinds:
             continue
+        why = _check_feature(gj, i, path, proj)
+        if why is not None:
+            skipped[why] = skipped.get(why, 0) + 1
+            continue
         try:
             geoms.append(shapely.from_geojson(json.dumps(gj)))
-        except shapely.errors.GEOSException as exc:
-            raise AssetError(f"{path}: features[{i}]: bad geometry: {exc}") from exc
+        except (shapely.errors.GEOSException, ValueError, TypeError):
+            skipped["bad geometry"] = skipped.get("bad geometry", 0) + 1
+            continue
         props.append(p)
+    if skipped:
+        log.warning("%s: skipped %d features: %s", path, sum(skipped.values()),
+                    ", ".join(f"{n} {why}" for why, n in sorted(skipped.items())))  # fmt: skip
+    if noted:
+        log.warning("%s: %s (used without properties)", path,
+                    ", ".join(f"{n} with {why}" for why, n in sorted(noted.items())))  # fmt: skip
     heights = [_as_float(p.get(spec.height_property)) for p in props]
     mins = [
         (_as_float(p.get(spec.min_height_property)) if spec.min_height_property else None) or 0.0
@@ -320,7 +391,7 @@ def _lonlat_prisms(spec, proj, geoms, heights, mins, names, path) -> dict[str, A
     nm: list[str] = []
     defaults = 0
     for g, h, mh, name in zip(projected, heights, mins, names, strict=True):
-        used_default = h is None or h <= 0
+        used_default = h is None or h <= 0 or h > 2e4  # no building is 20 km tall
         hh = spec.default_height_m if used_default else float(h)
         parts = _explode_valid(g)
         if not parts:
@@ -350,7 +421,13 @@ def _mesh(spec: MeshCity, base_dir: Path) -> dict[str, Any]:
     v = np.asarray(mesh.vertices, dtype=np.float64)
     if spec.up_axis == "y":  # glTF convention: y up, -z north
         v = np.column_stack([v[:, 0], -v[:, 2], v[:, 1]])
+    if not np.isfinite(v).all():
+        raise AssetError(f"{path}: vertex coordinates are not finite numbers")
     v = v * spec.units + np.asarray(spec.offset_m) + np.array([0.0, 0.0, spec.ground_z_m])
+    far = float(np.abs(v).max()) if len(v) else 0.0
+    if far > MAX_FOOTPRINT_DISTANCE_M:
+        raise AssetError(f"{path}: a vertex lies {far:.3g} m from the origin (after units and "
+                         f"offset_m), beyond {MAX_FOOTPRINT_DISTANCE_M:.0e} m; check city.units")
     faces = np.asarray(mesh.faces, dtype=np.int64)
     labels = trimesh.graph.connected_component_labels(mesh.face_adjacency, node_count=len(faces))
     order = np.argsort(labels, kind="stable")

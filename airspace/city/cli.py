@@ -75,9 +75,18 @@ def export_glb(city: City, out: Path, *, y_up: bool = True) -> int:
         if city.kind in ("geojson", "osm_pbf")
         else "",
     }
+    import os
+
+    from airspace.results.tables import temp_name
+
     data = scene.export(file_type="glb")
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_bytes(data)
+    tmp = temp_name(out)
+    try:
+        tmp.write_bytes(data)
+        os.replace(tmp, out)
+    finally:
+        tmp.unlink(missing_ok=True)
     return len(data)
 
 
@@ -137,9 +146,17 @@ def export(
     """Export the city mesh as GLB (origin lat/lon in the scene extras)."""
     from airspace.city.loader import load_city
 
+    if glb.is_dir():
+        typer.echo(f"--glb: {glb} is a folder; give a file path such as {glb / 'city.glb'}",
+                   err=True)  # fmt: skip
+        raise typer.Exit(2)
     try:
         city = load_city(file)
     except AirspaceError as exc:
         raise _fail(exc) from None
-    n = export_glb(city, glb, y_up=not z_up)
+    try:
+        n = export_glb(city, glb, y_up=not z_up)
+    except OSError as exc:
+        typer.echo(f"--glb: cannot write {glb}: {exc.strerror or exc}", err=True)
+        raise typer.Exit(1) from None
     typer.echo(f"wrote {glb} ({n} bytes, {city.triangle_count} triangles)", err=True)

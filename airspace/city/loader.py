@@ -74,6 +74,25 @@ def load_city_spec(path: Path | str) -> tuple[CitySpec, Path]:
 
 
 def load_city(path: Path | str, backend: Backend = "embree") -> City:
-    """Build the city of a scenario file (see :func:`airspace.city.build.build_city`)."""
+    """Build the city of a scenario file (see :func:`airspace.city.build.build_city`).
+
+    Errors in the city's own files (GeoJSON, meshes) are located at ``city.path``.
+    """
+    import re
+
+    from airspace.config import yamlio
+    from airspace.errors import AssetError
+
     spec, base = load_city_spec(path)
-    return build_city(spec, base, backend=backend)
+    try:
+        return build_city(spec, base, backend=backend)
+    except (AssetError, ConfigError) as exc:
+        msg = str(exc)
+        if re.match(r"^\S+:\d+:\d+: ", msg):
+            raise
+        doc = yamlio.load_yaml(Path(path))
+        m = re.match(r"^([A-Za-z_]\w*(?:\.\w+)*): ", msg)
+        if m:
+            loc = tuple(int(p) if p.isdigit() else p for p in m[1].split("."))
+            raise ConfigError(f"{doc.where(loc)}: {msg}") from None
+        raise ConfigError(f"{doc.where(('city', 'path'))}: city.path: {msg}") from None
