@@ -43,9 +43,11 @@ def user_errors():
     try:
         yield
     except AirspaceError as exc:
+        import re
+
         located = isinstance(exc, ConfigError)
         for line in str(exc).splitlines():
-            plain = located or line.startswith(("error", "  "))
+            plain = located or line.startswith(("error", "  ")) or re.match(r"^\S+:\d+:\d+: ", line)
             typer.echo(line if plain else f"error: {line}", err=True)
         raise typer.Exit(exc.exit_code) from None
 
@@ -455,23 +457,30 @@ def _city_of_run(run_dir: Path):
 
     mpath = run_dir / "manifest.json"
     if not mpath.is_file():
-        raise AssetError(f"{run_dir}: no manifest.json; is this an `airspace run` folder?")
+        raise AssetError(f"{mpath}:1:1: (file): not found; is {run_dir} an `airspace run` "
+                         "folder?")  # fmt: skip
     try:
         man = json.loads(mpath.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise AssetError(f"{mpath}: not a readable JSON manifest ({exc})") from None
-    if not isinstance(man, dict) or not isinstance(man.get("config"), dict):
-        raise AssetError(f"{mpath}: not a run manifest (no config); is this an `airspace run` "
-                         "folder?")  # fmt: skip
+    except json.JSONDecodeError as exc:
+        raise AssetError(f"{mpath}:{exc.lineno}:{exc.colno}: (top): not JSON: {exc.msg}") from None
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
+        raise AssetError(f"{mpath}:1:1: (top): not a readable JSON manifest "
+                         f"({type(exc).__name__})") from None  # fmt: skip
+    if not isinstance(man, dict) or "status" not in man:
+        raise AssetError(f"{mpath}:1:1: status: missing; this is not the manifest of an "
+                         "`airspace run` folder")  # fmt: skip
     status = manifest_status(run_dir)
     if status != "complete":
-        raise AssetError(f"{mpath}: the run is {status}, not complete; its tables are missing "
-                         "or partial")  # fmt: skip
+        raise AssetError(f"{mpath}:1:1: status: the run is {status}, not complete; its tables "
+                         "are missing or partial")  # fmt: skip
+    if not isinstance(man, dict) or not isinstance(man.get("config"), dict):
+        raise AssetError(f"{mpath}:1:1: config: missing; this is not the manifest of an "
+                         "`airspace run` folder")  # fmt: skip
     try:
         scn = Scenario.model_validate(man["config"])
     except ValidationError as exc:
-        raise AssetError(f"{mpath}: the config in the manifest does not validate "
-                         f"({exc.error_count()} errors); was it edited?") from None
+        raise AssetError(f"{mpath}:1:1: config: does not validate ({exc.error_count()} "
+                         "errors); was the manifest edited?") from None  # fmt: skip
     return build_city(scn.city, Path(str(man.get("scenario_file", "."))).parent)
 
 

@@ -37,7 +37,7 @@ from airspace.systems.sim import Sim, build_plugins, build_types
 log = logging.getLogger(__name__)
 
 
-class Interrupted(Exception):  # noqa: N818 - a signal, not an error
+class Interrupted(BaseException):  # noqa: N818 - a signal, not an error (like KeyboardInterrupt)
     """SIGTERM/SIGINT arrived; the run stops and writes what it has under partial names."""
 
     def __init__(self, signum: int = signal.SIGTERM) -> None:
@@ -168,6 +168,7 @@ def _run(resolved, out, sig, progress, backend, argv) -> Summary:
     manifest: dict[str, Any] = {
         "airspace_version": __version__,
         "config_sha256": resolved.sha256,
+        "config": json.loads(resolved.to_json()),
         "scenario_file": str(resolved.path),
         "seed": scn.run.seed,
         "argv": argv if argv is not None else sys.argv,
@@ -283,15 +284,21 @@ def _run(resolved, out, sig, progress, backend, argv) -> Summary:
         if writer is not None:
             writer.discard()
         reason = _reason(exc)
+        recorded = "manifest.json says failed"
         if out is not None:
             try:
                 mark("failed", stage=stage, error=reason, wall_s=time.perf_counter() - t_wall0,
                      **final_listing())  # fmt: skip
-            except OSError as exc2:  # the disk is full even for the manifest
-                log.error("cannot record the failure in %s: %s", out.path, exc2)
+            except OSError:  # the disk is full even for the manifest: try a minimal one
+                try:
+                    out.write_manifest({"status": "failed", "stage": stage, "error": reason,
+                                        "config_sha256": resolved.sha256, **final_listing()})
+                except OSError:
+                    recorded = ("manifest.json could not be updated either; the folder reads as "
+                                "abandoned")  # fmt: skip
         if isinstance(exc, OSError) and out is not None:
             raise RunFailed(f"cannot write the results in {out.path} (while {stage}): {reason}; "
-                            "manifest.json says failed") from None
+                            f"{recorded}") from None
         if isinstance(exc, AirspaceError | KeyboardInterrupt):
             raise
         raise

@@ -32,10 +32,11 @@ def _read_table(path: Path, columns: list[str]):
     try:
         table = pq.read_table(path)
     except (OSError, ValueError) as exc:
-        raise AssetError(f"{path}: not readable as Parquet: {exc}") from exc
+        raise AssetError(f"{path}:1:1: (file): not readable as Parquet: "
+                         f"{str(exc).splitlines()[0][:200]}") from None  # fmt: skip
     missing = [c for c in columns if c not in table.column_names]
     if missing:
-        raise AssetError(f"{path}: missing columns {missing}")
+        raise AssetError(f"{path}:1:1: (file): missing columns {missing}")
     return {c: table.column(c).to_numpy(zero_copy_only=False) for c in columns}
 
 
@@ -67,7 +68,7 @@ def plot_run(run_dir: Path, out_png: Path, city: City | None = None, *, dpi: int
     run_dir = Path(run_dir)
     traj_path = run_dir / "trajectories.parquet"
     if not traj_path.is_file():
-        raise AssetError(f"{traj_path}: not found (is {run_dir} a run folder?)")
+        raise AssetError(f"{traj_path}:1:1: (file): not found (is {run_dir} a run folder?)")
     tr = _read_table(traj_path, ["t_s", "agent_id", "x_m", "y_m"])
 
     fig, ax = plt.subplots(figsize=(8, 8), layout="constrained")

@@ -8,6 +8,7 @@ exact place in the file. ``--set`` overrides are parsed as YAML scalars and mark
 from __future__ import annotations
 
 import difflib
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -62,6 +63,14 @@ class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # type: ignore[mi
         k: [(tag, rx) for tag, rx in v if tag != _STD + "timestamp"]
         for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()
     }
+
+
+# YAML 1.2 floats too: ``1e9`` and ``1.0e9`` (YAML 1.1 wants ``1.0e+9``) are numbers, not text
+_Loader.add_implicit_resolver(
+    _STD + "float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."),
+)
 
 
 class _LoaderPy(yaml.SafeLoader):
@@ -190,6 +199,15 @@ def parse_value(raw: str, label: str) -> Any:
         raise ConfigError(f"{label}: {msg}") from None
 
 
+_CTOR = yaml.constructor.SafeConstructor()
+_SCALARS = {
+    _STD + "int": yaml.constructor.SafeConstructor.construct_yaml_int,
+    _STD + "float": yaml.constructor.SafeConstructor.construct_yaml_float,
+    _STD + "bool": yaml.constructor.SafeConstructor.construct_yaml_bool,
+    _STD + "null": yaml.constructor.SafeConstructor.construct_yaml_null,
+}
+
+
 class _Builder:
     """Plain values from composed nodes, with the position of each and an alias budget."""
 
@@ -249,19 +267,19 @@ class _Builder:
             if len(digits) > MAX_INT_DIGITS:
                 raise self.fail(node, loc, f"an integer of {len(digits)} digits; no field takes "
                                 "one that large")  # fmt: skip
-        loader = _LoaderPy("")
+        if node.tag == _STD + "str":
+            return node.value
         try:
-            return loader.construct_object(node, deep=True)
+            return _SCALARS[node.tag](_CTOR, node)
         except (yaml.YAMLError, ValueError, TypeError, OverflowError) as exc:
             what = _short(node.tag)[2:]
             raise self.fail(node, loc, f"{node.value[:40]!r} is not a valid {what}"
                             f" ({str(exc).splitlines()[0][:80]})") from None
-        finally:
-            loader.dispose()
 
 
 def _dotted(loc: tuple) -> str:
-    return ".".join(str(p) for p in loc) or "(top)"
+    # a key with control or line-separator characters is quoted, so a message stays one line
+    return ".".join(str(p) if str(p).isprintable() else repr(str(p)) for p in loc) or "(top)"
 
 
 def apply_override(doc: Located, item: str, label: str = "--set") -> None:

@@ -31,8 +31,12 @@ def export_traffic(
     run_dir = Path(run_dir)
     src = run_dir / "trajectories.parquet"
     if not src.exists():
-        raise AssetError(f"{run_dir}: no trajectories.parquet (was the run complete?)")
-    t = pq.read_table(src)
+        raise AssetError(f"{src}:1:1: (file): not found (was the run complete?)")
+    try:
+        t = pq.read_table(src)
+    except (OSError, ValueError) as exc:  # truncated or not Parquet (pyarrow's ArrowInvalid)
+        raise AssetError(f"{src}:1:1: (file): not readable as Parquet: "
+                         f"{str(exc).splitlines()[0][:200]}") from None  # fmt: skip
     man = json.loads((run_dir / "manifest.json").read_text())
     h0 = float(man["config"]["city"]["origin"]["h_m"])
     x, y, z = (t.column(c).to_numpy().astype(np.float64) for c in ("x_m", "y_m", "z_m"))
