@@ -533,16 +533,18 @@ def _usage_line(self, file=None) -> None:
 
     param = getattr(self, "param", None)
     msg = self.format_message()
-    if isinstance(self, click.exceptions.NoSuchOption):
-        name, msg = self.option_name, msg.replace(f"No such option: {self.option_name}", "no such "
-                                                   "option").strip()  # fmt: skip
+    option = getattr(self, "option_name", None)  # NoSuchOption, BadOptionUsage
+    if option:
+        name = option
+        msg = msg.replace(f"No such option: {option}", "no such option")
+        msg = msg.replace(f"Option '{option}' requires", "requires").strip()
     elif param is not None and getattr(param, "opts", None):
         name = param.opts[0] if param.param_type_name == "option" else str(param.name).upper()
         msg = msg.split(": ", 1)[-1] if msg.startswith("Invalid value") else msg
-    else:
-        name = "usage"
+    else:  # an unknown command or a stray argument: named like a positional argument
+        name = "COMMAND" if msg.startswith("No such command") else "ARGS"
         cmd = self.ctx.command_path if self.ctx is not None else "airspace"
-        msg = f"{cmd}: {msg} (see {cmd} --help)"
+        msg = f"{msg[0].lower()}{msg[1:].rstrip('.')} (see {cmd} --help)"
     click.echo(f"{name}: {msg}", err=True)
 
 

@@ -167,13 +167,15 @@ class ProceduralCity(_CityBase):
     #: Hospitals, or a count of automatically placed ones ("Hospital A", "Hospital B", ...).
     # a list of hospitals, or a count placed automatically (the validator turns it into a list;
     # the int is in the annotation so the published JSON Schema accepts it too)
-    hospitals: list[HospitalSpec] | int = Field(
-        default_factory=_default_hospitals, max_length=MAX_HOSPITALS
-    )
+    hospitals: list[HospitalSpec] | int = Field(default_factory=_default_hospitals)
 
     @field_validator("hospitals", mode="before")
     @classmethod
     def _count_to_list(cls, v: object) -> object:
+        if isinstance(v, float) and v.is_integer():
+            v = int(v)
+        if isinstance(v, list) and len(v) > MAX_HOSPITALS:
+            raise ValueError(f"at most {MAX_HOSPITALS} hospitals")
         if isinstance(v, int) and not isinstance(v, bool):
             if v < 0:
                 raise ValueError("hospital count must be >= 0")

@@ -288,14 +288,14 @@ def apply_override(doc: Located, item: str, label: str = "--set") -> None:
     ``label`` names the command-line option the override came from, for error messages.
     """
     if "=" not in item:
-        raise ConfigError(f"{label} {item!r}: expected KEY=VALUE, e.g. run.seed=7")
+        raise ConfigError(f"{label}: {item!r}: expected KEY=VALUE, e.g. run.seed=7")
     key, raw = item.split("=", 1)
     parts: list[Any] = [int(p) if p.isdigit() else p for p in key.strip().split(".")]
     if any(p == "" for p in parts):
-        raise ConfigError(f"{label} {item!r}: the key needs names between the dots, e.g. "
+        raise ConfigError(f"{label}: {item!r}: the key needs names between the dots, e.g. "
                           "run.seed=7")  # fmt: skip
     if len(parts) > MAX_DEPTH:
-        raise ConfigError(f"{label} {item!r}: the key is nested deeper than {MAX_DEPTH} levels")
+        raise ConfigError(f"{label}: {item!r}: the key is nested deeper than {MAX_DEPTH} levels")
     value = parse_value(raw, label)
     node = doc.data
     for i, p in enumerate(parts[:-1]):
@@ -312,7 +312,7 @@ def apply_override(doc: Located, item: str, label: str = "--set") -> None:
                 node[p] = [] if isinstance(nxt, int) else {}
             node = node[p]
         if not isinstance(node, dict | list):
-            raise ConfigError(f"{label}: {here}: holds the value {node!r}, not a mapping or "
+            raise ConfigError(f"{label}: {here}: holds the value {node!r:.60}, not a mapping or "
                               f"list, so {_dotted(tuple(parts))} cannot be set")  # fmt: skip
     last = parts[-1]
     if isinstance(node, list):

@@ -29,7 +29,7 @@ from hypothesis import strategies as st
 ROOT = Path(__file__).resolve().parents[2]
 
 #: one located error line
-LINE = re.compile(r"^(?:\S+:\d+:\d+: \S.*|--[a-z][\w-]*(?: \S+)?: \S.*|[A-Z][A-Z_]*: \S.*)$")
+LINE = re.compile(r"^(?:\S+:\d+:\d+: \S.*|--?[a-zA-Z][\w-]*(?: \S+)?: \S.*|[A-Z][A-Z_]*: \S.*)$")
 #: a run-failure line (exit 1)
 FAIL_LINE = re.compile(r"^error: \S.*$")
 
