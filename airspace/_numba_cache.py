@@ -33,7 +33,8 @@ def writable(folder: Path | str) -> bool:
 def _fallbacks() -> list[Path]:
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     uid = os.getuid() if hasattr(os, "getuid") else "user"
-    return [Path(base) / "airspace" / "numba", Path(tempfile.gettempdir()) / f"airspace-numba-{uid}"]
+    tmp = Path(tempfile.gettempdir()) / f"airspace-numba-{uid}"
+    return [Path(base) / "airspace" / "numba", tmp]
 
 
 def ensure() -> str | None:

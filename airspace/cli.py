@@ -247,9 +247,8 @@ def validate(
     force_large: ForceLarge = False,
 ) -> None:
     """Check WORLD without running it: schema, plugin parameters, city and mission references."""
-    from airspace.config import schema
-
     from airspace import runner
+    from airspace.config import schema
 
     with user_errors():
         ov = list(overrides or [])
@@ -428,9 +427,9 @@ def export(
     epoch: Annotated[str, typer.Option(help="UTC time of t = 0.")] = "2026-01-01T00:00:00Z",
 ) -> None:
     """Export trajectories with latitude/longitude in the traffic/OpenSky column conventions."""
-    from airspace.results.export import export_traffic
-
     import numpy as np
+
+    from airspace.results.export import export_traffic
 
     try:
         np.datetime64(epoch.rstrip("Z"), "ns")
@@ -447,12 +446,11 @@ def export(
 
 
 def _city_of_run(run_dir: Path):
+    from pydantic import ValidationError
+
     from airspace.city.build import build_city
     from airspace.config.schema import Scenario
     from airspace.errors import AssetError
-
-    from pydantic import ValidationError
-
     from airspace.runner import manifest_status
 
     mpath = run_dir / "manifest.json"
@@ -560,7 +558,7 @@ def main() -> None:
                 return show(self, file)
             try:
                 return _usage_line(self, file)
-            except Exception:  # noqa: BLE001 - never hide the error itself
+            except Exception:
                 return show(self, file)
 
         click.exceptions.UsageError.show = one_line

@@ -115,7 +115,12 @@ def _done(job: Job, world: Path) -> bool:
     man = Path(job.out_dir) / "manifest.json"
     if not man.exists():
         return False
-    doc = json.loads(man.read_text())
+    try:
+        doc = json.loads(man.read_text())
+    except (OSError, ValueError):  # unreadable or corrupt: run it again
+        return False
+    if not isinstance(doc, dict):
+        return False
     sha = schema.load(world, list(job.overrides)).sha256
     from airspace.runner import _git_commit
 

@@ -37,7 +37,7 @@ from airspace.systems.sim import Sim, build_plugins, build_types
 log = logging.getLogger(__name__)
 
 
-class Interrupted(BaseException):  # noqa: N818 - a signal, not an error (like KeyboardInterrupt)
+class Interrupted(BaseException):
     """SIGTERM/SIGINT arrived; the run stops and writes what it has under partial names."""
 
     def __init__(self, signum: int = signal.SIGTERM) -> None:
@@ -378,7 +378,7 @@ class _OutFolder:
             self._fd = os.open(path / self.LOCK, os.O_RDWR | os.O_CREAT, 0o644)
         except OSError as exc:
             raise ConfigError(f"--out {path}: cannot create or write the folder: "
-                              f"{exc.strerror or exc}")  # fmt: skip
+                              f"{exc.strerror or exc}") from None  # fmt: skip
         try:
             fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
@@ -389,12 +389,13 @@ class _OutFolder:
         os.ftruncate(self._fd, 0)
         os.pwrite(self._fd, str(os.getpid()).encode(), 0)
         # the folder is ours: results of an earlier run go, so no stale table survives
+        # (the manifest first, so no moment shows an old manifest next to missing tables)
         (path / "manifest.json").unlink(missing_ok=True)
+        ours = {f"{t}.parquet" for t in (*TABLES, "missions", "traffic")}
+        ours |= {"manifest.json", "missions_summary.json"}
         for name in os.listdir(path):
-            stale = name.endswith((".parquet", ".parquet.partial")) or (
-                name.startswith(".") and name.endswith(".tmp")
-            )
-            if stale or name == "missions_summary.json":
+            dead_tmp = name.endswith(".tmp") and any(name.startswith(f".{o}.") for o in ours)
+            if name in ours or name.removesuffix(".partial") in ours or dead_tmp:
                 (path / name).unlink(missing_ok=True)
 
     def write_manifest(self, doc: dict[str, Any]) -> None:

@@ -63,7 +63,7 @@ def _load_case(cls: str, path: Path, overrides=()) -> str | None:
     except AssertionError as exc:
         _record(cls, "bad", str(exc))
         return None
-    except BaseException as exc:  # noqa: BLE001 - the finding
+    except BaseException as exc:
         _record(cls, "bad", f"{path.read_bytes()[:300]!r}\n{traceback.format_exc()[-1500:]}")
         del exc
         return None
@@ -161,10 +161,12 @@ def fuzz_cli(n: int, tmp: Path) -> None:
         (bad_dir / "manifest.json").write_text(manifest_text)
         try:
             code, err = _cli_inprocess(args)
-        except BaseException:  # noqa: BLE001 - the finding
+        except BaseException:
             _record("cli", "bad", f"{args}: {traceback.format_exc()[-1500:]}")
             return
-        if code == 2:
+        if code == 2 and err.startswith("Usage: ") and args in (["world"],):
+            _record("cli", "help")  # a bare command group prints its help
+        elif code == 2:
             bad = fuzzlib.error_lines_ok(err)
             _record("cli", "bad" if bad else "error", f"{args}: {bad} {err[:500]}")
         elif code in (0,) and "Traceback" not in err:
@@ -233,7 +235,7 @@ def fuzz_run(n: int, tmp: Path) -> None:
         p.write_text(text)
         try:
             c = schema.estimate_cost(schema.load(p).scenario)
-        except Exception:  # noqa: BLE001 - rejected scenarios are the schema class's business
+        except Exception:
             continue
         if c["buildings"] > 50_000 or c["agents"] > 2_000:
             _record("run", "skipped (large)")

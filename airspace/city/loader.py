@@ -8,12 +8,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import yaml
 from pydantic import ValidationError
 
 from airspace.city.build import build_city
 from airspace.city.city import Backend, City
-from airspace.city.config import CitySpec, parse_city
+from airspace.city.config import CitySpec
 from airspace.errors import ConfigError
 
 __all__ = ["load_city", "load_city_spec", "spec_error"]

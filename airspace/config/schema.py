@@ -17,8 +17,6 @@ from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
-    NonNegativeFloat,
-    NonNegativeInt,
     PositiveFloat,
     ValidationError,
     field_validator,
@@ -67,11 +65,16 @@ class Run(Frozen):
 class Rates(Frozen):
     """``rates:`` how often the periodic systems run (multiples of ``run.dt_s``)."""
 
-    sense_every_s: float = Field(0.5, gt=0.0, le=3600.0)  # sensors -> tracks
-    detect_every_s: float = Field(0.5, gt=0.0, le=3600.0)  # conflict detection on tracks, for guidance
-    monitor_every_s: Annotated[float, Field(gt=0.0, le=3600.0)] | None = 0.2  # truth safety monitors; None: every step
-    encounter_every_s: float = Field(1.0, gt=0.0, le=3600.0)  # truth conflict prediction for encounters.parquet
-    clearance_every_s: float = Field(2.0, gt=0.0, le=3600.0)  # building clearance (exact distance / python-fcl)
+    # sensors -> tracks
+    sense_every_s: float = Field(0.5, gt=0.0, le=3600.0)
+    # conflict detection on tracks, for guidance
+    detect_every_s: float = Field(0.5, gt=0.0, le=3600.0)
+    # truth safety monitors; None: every step
+    monitor_every_s: Annotated[float, Field(gt=0.0, le=3600.0)] | None = 0.2
+    # truth conflict prediction for encounters.parquet
+    encounter_every_s: float = Field(1.0, gt=0.0, le=3600.0)
+    # building clearance (exact distance / python-fcl)
+    clearance_every_s: float = Field(2.0, gt=0.0, le=3600.0)
 
 
 class Separation(Frozen):
@@ -110,7 +113,8 @@ class CooperativeSensor(Frozen):
     transponder: bool = True  # this aircraft is visible to others' receivers
     receiver: bool = True  # this aircraft receives others' broadcasts
     range_m: float = Field(10_000.0, gt=0.0, le=1e6)
-    update_every_s: float = Field(1.0, gt=0.0, le=3600.0)  # broadcast period of this aircraft's transponder
+    # broadcast period of this aircraft's transponder
+    update_every_s: float = Field(1.0, gt=0.0, le=3600.0)
     dropout_p: float = Field(0.05, ge=0.0, le=1.0)  # per observation
 
 
@@ -169,7 +173,8 @@ class RandomRoutes(Frozen):
     min_length_m: float = Field(1000.0, gt=0.0, le=L_MAX_M)
     max_length_m: float = Field(4000.0, gt=0.0, le=L_MAX_M)
     cruise_speed_mps: float = Field(50.0, gt=0.0, le=V_MAX_MPS)
-    cruise_clearance_m: float = Field(60.0, gt=0.0, le=Z_MAX_M)  # above the highest rooftop near the route
+    # above the highest rooftop near the route
+    cruise_clearance_m: float = Field(60.0, gt=0.0, le=Z_MAX_M)
     clearance_radius_m: float = Field(60.0, ge=0.0, le=1e4)  # how far from the route rooftops count
     cruise_alt_min_m: float = Field(150.0, ge=0.0, le=Z_MAX_M)
     cruise_alt_max_m: float = Field(600.0, gt=0.0, le=Z_MAX_M)
@@ -356,7 +361,7 @@ def _cross_checks(scn: Scenario) -> list[tuple[tuple, str]]:
 COST_LIMITS = {
     "agent_steps": 1e9,  # aircraft x steps: ~1e4-1e5 agent-steps/s per core, so about a day
     "steps": 1e8,  # run.duration_s / run.dt_s
-    "buildings": 2e6,  # procedural lots that get a building
+    "buildings": 5e5,  # procedural lots that get a building (~1 min and ~1 GB to build)
     "trajectory_rows": 2e9,  # aircraft x duration / record_every_s (~30 B per row on disk)
     "memory_fraction": 0.5,  # of the machine's RAM for the estimated working set
 }

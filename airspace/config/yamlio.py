@@ -113,7 +113,7 @@ def read_text(path: Path) -> str:
         return raw.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ConfigError(f"{path}:{_pos(raw, exc.start)}: byte 0x{raw[exc.start]:02x} is not "
-                          "UTF-8; save the file as UTF-8")  # fmt: skip
+                          "UTF-8; save the file as UTF-8") from None  # fmt: skip
 
 
 def _syntax(path: Any, text: str, exc: yaml.YAMLError) -> ConfigError:

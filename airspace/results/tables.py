@@ -218,7 +218,7 @@ class AtomicParquet:
         """Close and delete the temporary file (after a write error: free the space)."""
         try:
             self._finish()
-        except Exception:  # noqa: BLE001 - the file is deleted anyway
+        except Exception:
             pass
         Path(self.tmp).unlink(missing_ok=True)
 

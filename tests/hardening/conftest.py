@@ -9,7 +9,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from fuzzlib import BASES  # noqa: E402
+from fuzzlib import BASES
 
 
 @pytest.fixture

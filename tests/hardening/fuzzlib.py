@@ -117,7 +117,7 @@ def tables_ok(out: Path) -> list[str]:
         try:
             meta = pq.read_metadata(p)
             t = pq.read_table(p)
-        except Exception as exc:  # noqa: BLE001 - any failure to read is the finding
+        except Exception as exc:
             problems.append(f"{p.name}: does not read back: {exc}")
             continue
         if t.num_rows != meta.num_rows:

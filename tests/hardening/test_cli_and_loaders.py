@@ -7,10 +7,10 @@ import os
 import sys
 from pathlib import Path
 
+import fuzzlib
 import pytest
 from typer.testing import CliRunner
 
-import fuzzlib
 from airspace import runner
 from airspace.cli import app
 from airspace.config import schema

@@ -16,9 +16,9 @@ import subprocess
 import sys
 import time
 
+import fuzzlib
 import pytest
 
-import fuzzlib
 from airspace import runner
 from airspace.config import schema
 from airspace.ecs.world import World
@@ -330,3 +330,20 @@ def test_signal_exit_codes_and_deferred_write(scenario, tmp_path):
     assert not fuzzlib.truthful(out, {"interrupted"})
     assert fuzzlib.manifest(out)["tables"] == ["agents.parquet", "events.parquet",
                                                "trajectories.parquet"]  # fmt: skip
+
+
+def test_a_new_run_removes_only_the_stale_results(resolved, tmp_path):
+    out = tmp_path / "o"
+    out.mkdir()
+    stale = ["events.parquet", "agents.parquet.partial", ".events.parquet.99-dead.tmp",
+             "manifest.json", ".manifest.json.99-dead.tmp", "traffic.parquet"]  # fmt: skip
+    kept = ["report.md", "notes.txt"]
+    for n in stale + kept:
+        (out / n).write_text("old")
+    assert runner.run(resolved, out).status == "complete"
+    names = set(os.listdir(out))
+    assert set(kept) <= names and (out / "notes.txt").read_text() == "old"
+    assert not {".events.parquet.99-dead.tmp", ".manifest.json.99-dead.tmp",
+                "agents.parquet.partial", "traffic.parquet"} & names  # fmt: skip
+    assert fuzzlib.manifest(out)["status"] == "complete"
+    assert not fuzzlib.tables_ok(out)

@@ -6,11 +6,11 @@ import os
 import re
 from pathlib import Path
 
+import fuzzlib
 import pytest
 from hypothesis import HealthCheck, given, settings
 from typer.testing import CliRunner
 
-import fuzzlib
 from airspace.cli import app
 from airspace.config import schema, yamlio
 from airspace.errors import ConfigError
