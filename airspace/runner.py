@@ -291,14 +291,22 @@ def _run(resolved, out, sig, progress, backend, argv) -> Summary:
                      **final_listing())  # fmt: skip
             except OSError:  # the disk is full even for the manifest: try a minimal one
                 try:
-                    out.write_manifest({"status": "failed", "stage": stage, "error": reason,
-                                        "config_sha256": resolved.sha256, **final_listing()})
+                    out.write_manifest(
+                        {
+                            "status": "failed",
+                            "stage": stage,
+                            "error": reason,
+                            "config_sha256": resolved.sha256,
+                            **final_listing(),
+                        }
+                    )
                 except OSError:
                     recorded = ("manifest.json could not be updated either; the folder reads as "
                                 "abandoned")  # fmt: skip
         if isinstance(exc, OSError) and out is not None:
-            raise RunFailed(f"cannot write the results in {out.path} (while {stage}): {reason}; "
-                            f"{recorded}") from None
+            raise RunFailed(
+                f"cannot write the results in {out.path} (while {stage}): {reason}; {recorded}"
+            ) from None
         if isinstance(exc, AirspaceError | KeyboardInterrupt):
             raise
         raise
@@ -384,8 +392,10 @@ class _OutFolder:
         except OSError:
             other = os.pread(self._fd, 32, 0).decode(errors="replace").strip() or "?"
             os.close(self._fd)
-            raise ConfigError(f"--out {path}: another run (pid {other}) is writing into this "
-                              "folder; wait for it or give another --out") from None
+            raise ConfigError(
+                f"--out {path}: another run (pid {other}) is writing into this "
+                "folder; wait for it or give another --out"
+            ) from None
         os.ftruncate(self._fd, 0)
         os.pwrite(self._fd, str(os.getpid()).encode(), 0)
         # the folder is ours: results of an earlier run go, so no stale table survives

@@ -153,8 +153,10 @@ def fuzz_cli(n: int, tmp: Path) -> None:
              "--backend", "numpy", "x=y", "", "-", "--", "--help"]  # fmt: skip
 
     @_settings(n)
-    @given(st.lists(st.sampled_from(words), min_size=1, max_size=6),
-           st.sampled_from(["", "{}", "[]", "{\"status\": \"complete\"}", "nope", "\x00"]))
+    @given(
+        st.lists(st.sampled_from(words), min_size=1, max_size=6),
+        st.sampled_from(["", "{}", "[]", '{"status": "complete"}', "nope", "\x00"]),
+    )
     def case(args, manifest_text):
         if "--help" in args:
             args = [a for a in args if a != "--help"] or ["validate"]
@@ -258,8 +260,12 @@ CLASSES = {"yaml": fuzz_yaml, "schema": fuzz_schema, "set": fuzz_set, "cli": fuz
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--examples", type=int, default=200, help="cases per in-process class")
-    ap.add_argument("--runs", type=int, default=None,
-                    help="cases of the subprocess classes (run, signal) [default: examples/10]")
+    ap.add_argument(
+        "--runs",
+        type=int,
+        default=None,
+        help="cases of the subprocess classes (run, signal) [default: examples/10]",
+    )
     ap.add_argument("--only", default=",".join(CLASSES), help="comma-separated classes")
     a = ap.parse_args()
     runs = a.runs if a.runs is not None else max(1, a.examples // 10)

@@ -306,8 +306,10 @@ def _check_feature(gj: dict, i: int, path: Path, proj: LocalProjection) -> str |
     bad_lat = np.abs(ll[:, 1]) > 90.0
     if bad_lon.any() or bad_lat.any():
         k = int(np.flatnonzero(bad_lon | bad_lat)[0])
-        raise AssetError(f"{path}: features[{i}]: position [{ll[k, 0]:g}, {ll[k, 1]:g}] is not "
-                         "[longitude, latitude] in degrees (|lon| <= 180, |lat| <= 90)")
+        raise AssetError(
+            f"{path}: features[{i}]: position [{ll[k, 0]:g}, {ll[k, 1]:g}] is not "
+            "[longitude, latitude] in degrees (|lon| <= 180, |lat| <= 90)"
+        )
     if np.ptp(ll[:, 0]) > 180.0:
         return "spans more than half the globe"
     xy = proj.from_latlon(ll[:, 1], ll[:, 0])
@@ -426,8 +428,10 @@ def _mesh(spec: MeshCity, base_dir: Path) -> dict[str, Any]:
     v = v * spec.units + np.asarray(spec.offset_m) + np.array([0.0, 0.0, spec.ground_z_m])
     far = float(np.abs(v).max()) if len(v) else 0.0
     if far > MAX_FOOTPRINT_DISTANCE_M:
-        raise AssetError(f"{path}: a vertex lies {far:.3g} m from the origin (after units and "
-                         f"offset_m), beyond {MAX_FOOTPRINT_DISTANCE_M:.0e} m; check city.units")
+        raise AssetError(
+            f"{path}: a vertex lies {far:.3g} m from the origin (after units and "
+            f"offset_m), beyond {MAX_FOOTPRINT_DISTANCE_M:.0e} m; check city.units"
+        )
     faces = np.asarray(mesh.faces, dtype=np.int64)
     labels = trimesh.graph.connected_component_labels(mesh.face_adjacency, node_count=len(faces))
     order = np.argsort(labels, kind="stable")

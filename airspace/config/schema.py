@@ -423,8 +423,13 @@ def _cost_checks(scn: Scenario) -> list[tuple[tuple, str]]:
                     f"{lim['buildings']:.0e}{hint}"))  # fmt: skip
     ram = _ram_bytes()
     if c["memory_bytes"] > lim["memory_fraction"] * ram:
-        out.append((fleet_loc, f"the run needs about {c['memory_bytes'] / 2**30:.1f} GiB of "
-                    f"memory, more than half of this machine's {ram / 2**30:.1f} GiB{hint}"))
+        out.append(
+            (
+                fleet_loc,
+                f"the run needs about {c['memory_bytes'] / 2**30:.1f} GiB of "
+                f"memory, more than half of this machine's {ram / 2**30:.1f} GiB{hint}",
+            )
+        )
     return out
 
 

@@ -250,8 +250,12 @@ class _Builder:
                 raise self.fail(knode, loc, "merge keys (<<) are not supported; write the "
                                 "keys out")  # fmt: skip
             if not isinstance(knode, yaml.ScalarNode):
-                raise self.fail(knode, loc, "a key must be a plain name, not a "
-                                f"{'list' if isinstance(knode, yaml.SequenceNode) else 'mapping'}")
+                raise self.fail(
+                    knode,
+                    loc,
+                    "a key must be a plain name, not a "
+                    f"{'list' if isinstance(knode, yaml.SequenceNode) else 'mapping'}",
+                )
             key = self.scalar(knode, loc)
             if not isinstance(key, str | int) or isinstance(key, bool):
                 key = knode.value  # yes/null/1.5 as a key: the text as written
@@ -273,8 +277,11 @@ class _Builder:
             return _SCALARS[node.tag](_CTOR, node)
         except (yaml.YAMLError, ValueError, TypeError, OverflowError) as exc:
             what = _short(node.tag)[2:]
-            raise self.fail(node, loc, f"{node.value[:40]!r} is not a valid {what}"
-                            f" ({str(exc).splitlines()[0][:80]})") from None
+            raise self.fail(
+                node,
+                loc,
+                f"{node.value[:40]!r} is not a valid {what} ({str(exc).splitlines()[0][:80]})",
+            ) from None
 
 
 def _dotted(loc: tuple) -> str:

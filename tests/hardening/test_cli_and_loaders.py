@@ -158,8 +158,9 @@ def test_numba_cache_choice_when_the_install_is_read_only(monkeypatch, tmp_path)
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     install = Path(_numba_cache.__file__).parent
     real = _numba_cache.writable
-    monkeypatch.setattr(_numba_cache, "writable",
-                        lambda d: not str(d).startswith(str(install)) and real(d))
+    monkeypatch.setattr(
+        _numba_cache, "writable", lambda d: not str(d).startswith(str(install)) and real(d)
+    )
     from numba.core import config
 
     monkeypatch.setattr(config, "CACHE_DIR", config.CACHE_DIR)
@@ -178,8 +179,10 @@ def _geojson_world(tmp_path: Path, features, text: str | None = None) -> Path:
     gj.write_text(text if text is not None else json.dumps(
         {"type": "FeatureCollection", "features": features}))  # fmt: skip
     p = tmp_path / "w.yaml"
-    p.write_text("city:\n  kind: geojson\n  path: b.geojson\n"
-                 "  origin: {lat_deg: 60.17, lon_deg: 24.94}\nfleets: [{name: a, count: 1}]\n")
+    p.write_text(
+        "city:\n  kind: geojson\n  path: b.geojson\n"
+        "  origin: {lat_deg: 60.17, lon_deg: 24.94}\nfleets: [{name: a, count: 1}]\n"
+    )
     return p
 
 
@@ -199,15 +202,22 @@ def test_geojson_positions_off_the_globe_are_rejected(tmp_path, coords, word):
     assert _exit2(["validate", str(p)]).startswith(f"{p}:3:3: city.path: ")
 
 
-@pytest.mark.parametrize(("feature", "why"), [
-    (_feature([[]]), "empty ring"),
-    (_feature([]), "empty polygon"),
-    (_feature([[[24.94, 60.17], [24.95, 60.17], [24.94, 60.17]]]), "fewer than 4"),
-    (_feature([[[-180, -89], [180, -89], [180, 89], [-180, 89], [-180, -89]]]), "half the globe"),
-    (_feature([[[-100, 40], [-100.01, 40], [-100.01, 40.01], [-100, 40]]]), "from the city"),
-    (_feature("abc"), "malformed"),
-    (_feature([[["a", "b"], [1, 2], [3, 4], [1, 2]]]), "malformed"),
-], ids=["empty_ring", "empty_polygon", "short_ring", "globe", "far", "not_list", "strings"])
+@pytest.mark.parametrize(
+    ("feature", "why"),
+    [
+        (_feature([[]]), "empty ring"),
+        (_feature([]), "empty polygon"),
+        (_feature([[[24.94, 60.17], [24.95, 60.17], [24.94, 60.17]]]), "fewer than 4"),
+        (
+            _feature([[[-180, -89], [180, -89], [180, 89], [-180, 89], [-180, -89]]]),
+            "half the globe",
+        ),
+        (_feature([[[-100, 40], [-100.01, 40], [-100.01, 40.01], [-100, 40]]]), "from the city"),
+        (_feature("abc"), "malformed"),
+        (_feature([[["a", "b"], [1, 2], [3, 4], [1, 2]]]), "malformed"),
+    ],
+    ids=["empty_ring", "empty_polygon", "short_ring", "globe", "far", "not_list", "strings"],
+)
 def test_geojson_bad_features_are_counted_and_reported(tmp_path, feature, why, caplog):
     p = _geojson_world(tmp_path, [feature, _feature([SQ])])
     from airspace.city.loader import load_city

@@ -86,8 +86,9 @@ def _raise(exc):
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signal_during_world_build(resolved, tmp_path, monkeypatch, sig):
     out = tmp_path / "o"
-    monkeypatch.setattr(runner, "build_world",
-                        _at_call(1, lambda: signal.raise_signal(sig))(runner.build_world))
+    monkeypatch.setattr(
+        runner, "build_world", _at_call(1, lambda: signal.raise_signal(sig))(runner.build_world)
+    )
     s = runner.run(resolved, out)
     assert s.status == "interrupted" and s.signal == sig
     assert not fuzzlib.truthful(out, {"interrupted"})
@@ -250,8 +251,22 @@ def test_two_processes_into_one_folder(tmp_path):
     slow = tmp_path / "slow.yaml"
     slow.write_text(fuzzlib.HEAD_ON.replace("duration_s: 20", "duration_s: 600"))
     out = tmp_path / "o"
-    a = subprocess.Popen([sys.executable, "-m", "airspace.cli", "run", str(slow), "--out",
-                          str(out), "-q", "--seed", "1"], stderr=subprocess.PIPE, text=True)
+    a = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "airspace.cli",
+            "run",
+            str(slow),
+            "--out",
+            str(out),
+            "-q",
+            "--seed",
+            "1",
+        ],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         deadline = time.time() + 120
         while runner.manifest_status(out) != "running" and time.time() < deadline:
@@ -271,25 +286,25 @@ def test_two_processes_into_one_folder(tmp_path):
 
 KILL_AT = {
     "building": "from airspace import runner as _r\n"
-                "_o = _r.build_world\n"
-                "def _k(*a, **k):\n"
-                "    import os, signal; os.kill(os.getpid(), signal.SIGKILL)\n"
-                "_r.build_world = _k\n",
+    "_o = _r.build_world\n"
+    "def _k(*a, **k):\n"
+    "    import os, signal; os.kill(os.getpid(), signal.SIGKILL)\n"
+    "_r.build_world = _k\n",
     "running": "from airspace.ecs.world import World as _W\n"
-               "_o = _W.step\n"
-               "_n = [0]\n"
-               "def _k(self):\n"
-               "    _n[0] += 1\n"
-               "    if _n[0] == 50:\n"
-               "        import os, signal; os.kill(os.getpid(), signal.SIGKILL)\n"
-               "    return _o(self)\n"
-               "_W.step = _k\n",
+    "_o = _W.step\n"
+    "_n = [0]\n"
+    "def _k(self):\n"
+    "    _n[0] += 1\n"
+    "    if _n[0] == 50:\n"
+    "        import os, signal; os.kill(os.getpid(), signal.SIGKILL)\n"
+    "    return _o(self)\n"
+    "_W.step = _k\n",
     "writing": "from airspace.results import tables as _t\n"
-               "_o = _t.write_table\n"
-               "def _k(*a, **k):\n"
-               "    r = _o(*a, **k)\n"
-               "    import os, signal; os.kill(os.getpid(), signal.SIGKILL)\n"
-               "_t.write_table = _k\n",
+    "_o = _t.write_table\n"
+    "def _k(*a, **k):\n"
+    "    r = _o(*a, **k)\n"
+    "    import os, signal; os.kill(os.getpid(), signal.SIGKILL)\n"
+    "_t.write_table = _k\n",
 }
 
 

@@ -43,8 +43,12 @@ YAML_CASES = [
     ("utf16", "description: x\n".encode("utf-16"), "1:1", "UTF-16"),
     ("nul", b"run:\n  seed: 1\x00\n", "2:10", "NUL"),
     ("deep", ("a: " + "[" * 5000 + "]" * 5000 + "\n").encode(), "1:", "nesting"),
-    ("deep_map", ("a:\n" + "".join("  " * k + f"k{k}:\n" for k in range(1, 200))).encode(),
-     None, "nesting"),
+    (
+        "deep_map",
+        ("a:\n" + "".join("  " * k + f"k{k}:\n" for k in range(1, 200))).encode(),
+        None,
+        "nesting",
+    ),
     ("self_alias", b"a: &a [*a]\n", "1:4", "alias"),
     ("self_alias_map", b"a: &a {b: *a}\n", None, "alias"),
     ("complex_key", b"? [a, b]\n: 1\n", "1:3", "key"),
@@ -66,7 +70,9 @@ YAML_CASES = [
 ]
 
 
-@pytest.mark.parametrize(("name", "data", "pos", "word"), YAML_CASES, ids=[c[0] for c in YAML_CASES])
+@pytest.mark.parametrize(
+    ("name", "data", "pos", "word"), YAML_CASES, ids=[c[0] for c in YAML_CASES]
+)
 def test_yaml_oddity_is_one_located_line(tmp_path, name, data, pos, word):
     p = tmp_path / f"{name}.yaml"
     p.write_bytes(data)
@@ -116,23 +122,55 @@ VALUE_CASES = [
     ("boxes", ["city.boxes.0.center_m=[1.0e7, 0]"], "city.boxes.0.center_m.0", "less than"),
     ("head_on", ["run.seed=-1"], "run.seed", "greater than"),
     ("head_on", ["run.seed.x=1"], "run.seed", "not a mapping"),
-    ("head_on", ["fleets.0.routes.start_speed_mps=1.0e300"], "fleets.0.routes.start_speed_mps",
-     "larger"),
-    ("head_on", ["fleets.0.routes.start_speed_mps=600"], "fleets.0.routes.start_speed_mps",
-     "less than"),
-    ("head_on", ["fleets.0.guidance_params.wall_corner_m=[.inf, 0]"],
-     "fleets.0.guidance_params.wall_corner_m.0", "finite"),
-    ("head_on", ["fleets.0.guidance_params.wall_corner_m=[1.0e30, 0]"],
-     "fleets.0.guidance_params.wall_corner_m.0", "larger"),
-    ("head_on", ["aircraft_types.ec135.v_max_mps=1.0e6"], "aircraft_types.ec135.v_max_mps",
-     "less than"),
+    (
+        "head_on",
+        ["fleets.0.routes.start_speed_mps=1.0e300"],
+        "fleets.0.routes.start_speed_mps",
+        "larger",
+    ),
+    (
+        "head_on",
+        ["fleets.0.routes.start_speed_mps=600"],
+        "fleets.0.routes.start_speed_mps",
+        "less than",
+    ),
+    (
+        "head_on",
+        ["fleets.0.guidance_params.wall_corner_m=[.inf, 0]"],
+        "fleets.0.guidance_params.wall_corner_m.0",
+        "finite",
+    ),
+    (
+        "head_on",
+        ["fleets.0.guidance_params.wall_corner_m=[1.0e30, 0]"],
+        "fleets.0.guidance_params.wall_corner_m.0",
+        "larger",
+    ),
+    (
+        "head_on",
+        ["aircraft_types.ec135.v_max_mps=1.0e6"],
+        "aircraft_types.ec135.v_max_mps",
+        "less than",
+    ),
     # the cost estimate: each limit names the field to change and the override
-    ("head_on", ["fleets.0.count=500000", "run.duration_s=100000"], "fleets.0.count",
-     "agent-steps"),
-    ("head_on", ["run.duration_s=1.0e7", "run.dt_s=0.001", "run.record_every_s=1000"],
-     "run.dt_s", "steps"),
-    ("small_city", ["city.extent_m=[200000, 200000]", "city.block_m=1", "city.street_m=1"],
-     "city.block_m", "buildings"),
+    (
+        "head_on",
+        ["fleets.0.count=500000", "run.duration_s=100000"],
+        "fleets.0.count",
+        "agent-steps",
+    ),
+    (
+        "head_on",
+        ["run.duration_s=1.0e7", "run.dt_s=0.001", "run.record_every_s=1000"],
+        "run.dt_s",
+        "steps",
+    ),
+    (
+        "small_city",
+        ["city.extent_m=[200000, 200000]", "city.block_m=1", "city.street_m=1"],
+        "city.block_m",
+        "buildings",
+    ),
 ]
 
 
