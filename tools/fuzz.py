@@ -212,7 +212,14 @@ def _run_subprocess(text: str, tmp: Path, *, sig: int | None = None, delay: floa
     expect = {0: {"complete"}, 1: {"failed"}, 130: {"interrupted"}, 143: {"interrupted"}}.get(rc)
     if rc == 0 and sig is not None:  # finished before the signal, or held it during the write
         expect = {"complete"}
-    if rc == -signal.SIGKILL:
+    if sig is not None and rc == -sig:  # died of the signal itself: before or after the run
+        status = runner.manifest_status(out)
+        problems = fuzzlib.tables_ok(out)
+        if status == "complete":
+            problems += fuzzlib.truthful(out, {"complete"})
+        elif status not in ("abandoned", "interrupted"):
+            problems.append(f"killed by signal {sig}: the folder reads as {status!r}")
+    elif rc == -signal.SIGKILL:
         status = runner.manifest_status(out)
         problems = fuzzlib.tables_ok(out)
         if status not in ("abandoned", "complete", "interrupted"):

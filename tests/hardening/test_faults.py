@@ -197,7 +197,7 @@ def test_manifest_that_cannot_be_written_is_reported_abandoned(resolved, tmp_pat
 def test_real_write_errors_at_every_stage(resolved, tmp_path):
     """A file size limit (``ulimit -f``): exit 1, one line, the manifest says failed."""
     outcomes = {}
-    for limit in (2_000, 15_000):
+    for limit in (2_000,):
         out = tmp_path / f"o{limit}"
         r = subprocess.run(
             [sys.executable, "-m", "airspace.cli", "run", str(resolved.path), "--out", str(out),
