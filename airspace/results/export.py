@@ -39,8 +39,12 @@ def export_traffic(
     run_dir = Path(run_dir)
     src = run_dir / "trajectories.parquet"
     if not src.exists():
-        raise AssetError(f"{run_dir}: no trajectories.parquet (was the run complete?)")
-    t = pq.read_table(src)
+        raise AssetError(f"{src}:1:1: (file): not found (was the run complete?)")
+    try:
+        t = pq.read_table(src)
+    except (OSError, ValueError) as exc:  # truncated or not Parquet (pyarrow's ArrowInvalid)
+        raise AssetError(f"{src}:1:1: (file): not readable as Parquet: "
+                         f"{str(exc).splitlines()[0][:200]}") from None  # fmt: skip
     man = json.loads((run_dir / "manifest.json").read_text())
     h0 = float(man["config"]["city"]["origin"]["h_m"])
     x, y, z = (t.column(c).to_numpy().astype(np.float64) for c in ("x_m", "y_m", "z_m"))
@@ -177,14 +181,39 @@ def _add_crs_columns(path: Path, crs: str) -> None:
 
 
 def city_of_run(run_dir: Path):
-    """The city of a results folder, rebuilt from its manifest."""
+    """The city of a complete results folder, rebuilt from its manifest (located errors)."""
+    from pydantic import ValidationError
+
     from airspace.city.build import build_city
     from airspace.config.schema import Scenario
+    from airspace.runner import manifest_status
 
-    mpath = Path(run_dir) / "manifest.json"
-    if not mpath.exists():
-        raise AssetError(f"{run_dir}: no manifest.json; is this an `airspace run` folder?")
-    man = json.loads(mpath.read_text())
-    scn = Scenario.model_validate(man["config"])
-    return build_city(scn.city, Path(man["scenario_file"]).parent)
+    run_dir = Path(run_dir)
+    mpath = run_dir / "manifest.json"
+    if not mpath.is_file():
+        raise AssetError(f"{mpath}:1:1: (file): not found; is {run_dir} an `airspace run` "
+                         "folder?")  # fmt: skip
+    try:
+        man = json.loads(mpath.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise AssetError(f"{mpath}:{exc.lineno}:{exc.colno}: (top): not JSON: {exc.msg}") from None
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
+        raise AssetError(f"{mpath}:1:1: (top): not a readable JSON manifest "
+                         f"({type(exc).__name__})") from None  # fmt: skip
+    if not isinstance(man, dict) or "status" not in man:
+        raise AssetError(f"{mpath}:1:1: status: missing; this is not the manifest of an "
+                         "`airspace run` folder")  # fmt: skip
+    status = manifest_status(run_dir)
+    if status != "complete":
+        raise AssetError(f"{mpath}:1:1: status: the run is {status}, not complete; its tables "
+                         "are missing or partial")  # fmt: skip
+    if not isinstance(man, dict) or not isinstance(man.get("config"), dict):
+        raise AssetError(f"{mpath}:1:1: config: missing; this is not the manifest of an "
+                         "`airspace run` folder")  # fmt: skip
+    try:
+        scn = Scenario.model_validate(man["config"])
+    except ValidationError as exc:
+        raise AssetError(f"{mpath}:1:1: config: does not validate ({exc.error_count()} "
+                         "errors); was the manifest edited?") from None  # fmt: skip
+    return build_city(scn.city, Path(str(man.get("scenario_file", "."))).parent)
 
