@@ -111,7 +111,7 @@ def build_demand(sim, world) -> Demand:
 
 
 #: Warm-start positions tried along the leg before a flight of the initial traffic waits.
-WARM_DRAWS = 8
+WARM_DRAWS = 16
 
 
 def plan_random(sim, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.ndarray,
@@ -218,37 +218,43 @@ def spawn_columns(sim, n: int, t: float, *, fleet, actype, slot, priority, trans
     }  # fmt: skip
 
 
-def spawn_conflicts(existing: np.ndarray, new: np.ndarray, horizontal_m: float,
-                    vertical_m: float) -> np.ndarray:  # fmt: skip
-    """Which of ``new`` (m, 3) would start inside a loss of separation, (m,) bool.
+#: A departure also waits while it would come within the NMAC cylinder of anyone within this
+#: time on straight lines (an NMAC that no guidance could prevent, made by the spawn itself).
+SPAWN_LOOKAHEAD_S = 10.0
 
-    A new aircraft conflicts when it is inside the separation cylinder (horizontal distance
-    below ``horizontal_m`` and vertical below ``vertical_m``) of an existing aircraft or of a
-    new one earlier in ``new`` (so of two new aircraft too close to each other the first may
-    go). Vectorised: only existing aircraft within the new ones' bounding box (plus the
-    radius) enter one cell-list pair search.
+
+def spawn_conflicts(existing: np.ndarray, new: np.ndarray, horizontal_m: float,
+                    vertical_m: float, existing_vel: np.ndarray | None = None,
+                    new_vel: np.ndarray | None = None,
+                    lookahead_s: float = 0.0) -> np.ndarray:  # fmt: skip
+    """Which of ``new`` (m, 3) would start in conflict, (m,) bool.
+
+    A new aircraft conflicts when, flying straight on at its velocity (``new_vel``, zero if not
+    given) while the others do the same (``existing_vel``), it would be inside the separation
+    cylinder (horizontal distance below ``horizontal_m`` and vertical below ``vertical_m``) of
+    an existing aircraft or of a new one earlier in ``new`` at some time in
+    ``[0, lookahead_s]`` (0: now only). Of two new aircraft in conflict with each other the
+    first may go. Vectorised: the existing aircraft within reach of the new ones' bounding box
+    enter one sort-and-sweep conflict search (``kernels.api.detect_conflicts``).
     """
-    from airspace.kernels.api import pairs_within
+    from airspace.kernels.api import detect_conflicts
 
     m = len(new)
     out = np.zeros(m, bool)
     if m == 0:
         return out
-    lo = new[:, :2].min(axis=0) - horizontal_m
-    hi = new[:, :2].max(axis=0) + horizontal_m
-    near = existing[np.all((existing[:, :2] >= lo) & (existing[:, :2] <= hi), axis=1)]
-    pos = np.ascontiguousarray(np.concatenate([new, near]), dtype=np.float64)
+    nv = np.zeros_like(new) if new_vel is None else new_vel
+    ev = np.zeros_like(existing) if existing_vel is None else existing_vel
+    vmax = float(max(np.abs(nv).max(initial=0.0), np.abs(ev).max(initial=0.0)))
+    reach = horizontal_m + 2.0 * np.sqrt(2.0) * vmax * lookahead_s
+    lo, hi = new[:, :2].min(axis=0) - reach, new[:, :2].max(axis=0) + reach
+    near = np.all((existing[:, :2] >= lo) & (existing[:, :2] <= hi), axis=1)
+    pos = np.ascontiguousarray(np.concatenate([new, existing[near]]), dtype=np.float64)
+    vel = np.ascontiguousarray(np.concatenate([nv, ev[near]]), dtype=np.float64)
     if len(pos) < 2:
         return out
-    if m * len(pos) <= 100_000:  # a few departures: all their pairs directly
-        i, j = np.nonzero(np.arange(len(pos))[None, :] > np.arange(m)[:, None])
-        d = np.hypot(pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1])
-        i, j = i[d < horizontal_m], j[d < horizontal_m]
-    else:
-        i, j = pairs_within(pos, horizontal_m, horizontal=True)
-    close = np.abs(pos[i, 2] - pos[j, 2]) < vertical_m
-    i, j = i[close], j[close]
-    a, b = np.minimum(i, j), np.maximum(i, j)
+    c = detect_conflicts(pos, vel, horizontal_m, vertical_m, lookahead_s)
+    a, b = np.minimum(c.i, c.j), np.maximum(c.i, c.j)
     # b is new (b < m): it conflicts with a new aircraft before it or, if a >= m, an existing one
     out[b[b < m]] = True
     out[a[(a < m) & (b >= m)]] = True
@@ -260,9 +266,12 @@ def spawn_flights(world) -> None:
     """Turn pending departures into spawn commands (one batch per fleet).
 
     Departures are conflict-free: a flight that would start inside the separation cylinder of
-    an aircraft already flying (or of another flight departing in the same step) waits, and is
-    tried again at the next step (``stats["spawn_waits"]`` counts these flight-steps). So no
-    run starts with a loss of separation or an NMAC made by its own spawning.
+    an aircraft already flying (or of another flight departing in the same step), or come
+    within the NMAC cylinder within ``SPAWN_LOOKAHEAD_S`` on straight lines, waits and is
+    tried again at the next step
+    (``stats["spawn_waits"]`` counts these flight-steps); the initial traffic first tries up
+    to ``WARM_DRAWS`` points along its leg. So no run starts with a loss of separation or an
+    NMAC made by its own spawning.
     """
     from airspace.systems.sim import Sim
 
@@ -285,19 +294,28 @@ def spawn_flights(world) -> None:
         plans.append((fi, s, k, w, plan))
     sep = scn.separation
     here = world.fleet.column("kinematics.pos")
-    wait = spawn_conflicts(here, np.concatenate([p[4][0] for p in plans]), sep.horizontal_m,
-                           sep.vertical_m)  # fmt: skip
+    here_v = world.fleet.column("kinematics.vel")
+    look = SPAWN_LOOKAHEAD_S
+
+    def conflicts(pos, vel, new, new_vel):  # in LoS now, or an NMAC within the look-ahead
+        return spawn_conflicts(pos, new, sep.horizontal_m, sep.vertical_m) | spawn_conflicts(
+            pos, new, sep.nmac_horizontal_m, sep.nmac_vertical_m, vel, new_vel, look
+        )
+
+    wait = conflicts(here, here_v, np.concatenate([p[4][0] for p in plans]),
+                     np.concatenate([p[4][1] for p in plans]))  # fmt: skip
     offs = np.cumsum([0] + [p[1].size for p in plans])
     for d in range(1, WARM_DRAWS):  # initial traffic: other positions along the leg
         retry = [np.flatnonzero(wait[offs[q] : offs[q + 1]] & p[3]) for q, p in enumerate(plans)]
         if not sum(r.size for r in retry):
             break
-        flying = np.concatenate([here] + [p[4][0][~wait[offs[q] : offs[q + 1]]]
-                                          for q, p in enumerate(plans)])  # fmt: skip
+        go = [~wait[offs[q] : offs[q + 1]] for q in range(len(plans))]
+        flying = np.concatenate([here] + [p[4][0][g] for p, g in zip(plans, go, strict=True)])
+        flying_v = np.concatenate([here_v] + [p[4][1][g] for p, g in zip(plans, go, strict=True)])
         alt = [plan_random(sim, p[0], p[1][r], p[2][r], p[3][r], np.full(r.size, d))
                if r.size else None for p, r in zip(plans, retry, strict=True)]  # fmt: skip
-        cand = np.concatenate([a[0] for a in alt if a is not None])
-        still = spawn_conflicts(flying, cand, sep.horizontal_m, sep.vertical_m)
+        still = conflicts(flying, flying_v, np.concatenate([a[0] for a in alt if a is not None]),
+                          np.concatenate([a[1] for a in alt if a is not None]))  # fmt: skip
         at = 0
         for q, (r, a) in enumerate(zip(retry, alt, strict=True)):
             if a is None:

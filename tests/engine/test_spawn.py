@@ -32,7 +32,7 @@ def test_dense_initial_traffic_starts_without_losses_of_separation(tmp_path):
     p = tmp_path / "dense.yaml"
     p.write_text(
         "city: {kind: none, extent_m: [4000, 4000]}\n"
-        "run: {duration_s: 2, seed: 4, record_every_s: 0.1}\n"
+        "run: {duration_s: 15, seed: 4, record_every_s: 0.1}\n"
         "rates: {monitor_every_s: 0.1}\n"
         "fleets:\n  - name: t\n    count: 30\n"
         "    routes: {kind: random, min_length_m: 400, max_length_m: 3000, cruise_speed_mps: 20,\n"
@@ -40,12 +40,15 @@ def test_dense_initial_traffic_starts_without_losses_of_separation(tmp_path):
     )
     s = runner.run(schema.load(p), tmp_path / "o")
     ev = pq.read_table(tmp_path / "o" / "events.parquet").to_pylist()
-    first = [e for e in ev if e["kind"] in ("los_start", "nmac") and e["t_s"] <= 0.15]
-    assert not first
+    # no loss of separation at the start, and no NMAC within the first seconds: departures are
+    # also clear of straight-line NMACs within SPAWN_LOOKAHEAD_S (10 s)
+    assert not [e for e in ev if e["kind"] in ("los_start", "nmac") and e["t_s"] <= 0.15]
+    assert not [e for e in ev if e["kind"] == "nmac" and e["t_s"] <= 8.0]
     ag = pq.read_table(tmp_path / "o" / "agents.parquet").to_pylist()
     dep0 = [a for a in ag if a["t_departure_s"] == 0.0]
-    # nearly all find a clear start along their legs at once; the others wait a few steps
-    assert len(dep0) >= 27 and s.agents == len(ag) == 30
+    # nearly all find a clear start along their legs at once; the others wait
+    assert len(dep0) >= 27
+    assert s.agents == len(ag)
     # the flights that started at t = 0 are pairwise clear of the separation cylinder
     traj = pq.read_table(tmp_path / "o" / "trajectories.parquet").to_pandas()
     t0 = traj[traj.t_s == traj.t_s.min()]
@@ -55,3 +58,13 @@ def test_dense_initial_traffic_starts_without_losses_of_separation(tmp_path):
     inside = (dh < 300 - 2 * 2.0) & (dv < 60 - 2 * 0.5)  # one step of motion each
     np.fill_diagonal(inside, False)
     assert not inside.any()
+
+
+def test_spawn_waits_for_a_converging_aircraft():
+    # an aircraft 500 m away (outside the 300 m cylinder) closing at 50 m/s reaches it in 4 s
+    existing, vel = np.array([[500.0, 0.0, 100.0]]), np.array([[-50.0, 0.0, 0.0]])
+    new = np.array([[0.0, 0.0, 100.0]])
+    assert not spawn_conflicts(existing, new, 300.0, 60.0, vel, None, 0.0)[0]  # not in LoS now
+    assert not spawn_conflicts(existing, new, 300.0, 60.0, vel, None, 3.9)[0]
+    assert spawn_conflicts(existing, new, 300.0, 60.0, vel, None, 4.1)[0]
+    assert not spawn_conflicts(existing, new, 300.0, 60.0, -vel, None, 60.0)[0]  # receding
