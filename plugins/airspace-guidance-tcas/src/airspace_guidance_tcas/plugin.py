@@ -59,7 +59,9 @@ threat missing from the tracks (or that lost its cooperative source) is coasted 
 previous demand (or course keeping, for the initial RA); then the vertical command is
 ``a_z = clip((vz_des - vz) / dt, -a_resp, a_resp)`` toward ``vz_des = max(vz, target)`` for an
 upward sense and ``min(vz, target)`` for a downward one ("maintain" if already beyond the
-target; "level off" asks for exactly 0). The horizontal command stays course keeping.
+target; "level off" asks for exactly 0). A level off whose rate is not against its sense is
+preventive ("don't descend" for an upward sense, "don't climb" downward): the vertical command
+is course keeping's, clipped so that the rate never goes against the sense. The horizontal command stays course keeping.
 
 **Coordination** (over the cooperative link: ``out.intent`` -> ``tracks.intent`` of the others at
 their next decision). Each agent broadcasts ``INTENT_EQUIPPED`` (0x5400), or ``INTENT_RA_UP``
@@ -541,6 +543,13 @@ class Tcas:
         target = np.where(started, st["vz_target_mps"][rows], st["prev_vz_target_mps"][rows])
         acc = np.where(started, st["resp_accel_mps2"][rows], st["prev_accel_mps2"][rows])
         vz_des = _goal(vz, target, sense)
+        # A level off with a rate not against its sense is preventive ("don't descend" for an
+        # upward sense, "don't climb" downward): course keeping, but never against the sense.
+        dt = max(batch.dt_s, 1e-3)
+        preventive = (target == 0.0) & (vz * sense >= 0.0)
+        free = vz + a_ck * dt
+        free = np.where(sense > 0, np.maximum(free, 0.0), np.minimum(free, 0.0))
+        vz_des = np.where(preventive, free, vz_des)
         # Stop descending where the stopping distance would take us below the clearance over
         # the roofs under and ahead, and climb where we already are below it.
         clear = batch.pos[rows, 2] - self._roofs(batch, rows)
@@ -550,7 +559,7 @@ class Tcas:
         vz_des = np.where(low, np.maximum(vz_des, 0.0), vz_des)
         climb = (p.descend_stop_clearance_m - clear) / (0.5 * p.obstacle_lookahead_s)
         vz_des = np.maximum(vz_des, climb)
-        a = np.clip((vz_des - vz) / max(batch.dt_s, 1e-3), -acc, acc)
+        a = np.clip((vz_des - vz) / dt, -acc, acc)
         return np.where(started | prev, a, a_ck)
 
 
