@@ -61,7 +61,8 @@ previous demand (or course keeping, for the initial RA); then the vertical comma
 upward sense and ``min(vz, target)`` for a downward one ("maintain" if already beyond the
 target; "level off" asks for exactly 0). A level off whose rate is not against its sense is
 preventive ("don't descend" for an upward sense, "don't climb" downward): the vertical command
-is course keeping's, clipped so that the rate never goes against the sense. The horizontal command stays course keeping.
+is course keeping's, clipped so that the rate never goes against the sense. The horizontal
+command stays course keeping.
 
 **Coordination** (over the cooperative link: ``out.intent`` -> ``tracks.intent`` of the others at
 their next decision). Each agent broadcasts ``INTENT_EQUIPPED`` (0x5400), or ``INTENT_RA_UP``
