@@ -146,6 +146,11 @@ def run(
         resolved = schema.load(world, _overrides(overrides, agents, duration, seed, world))
     out_dir = out or Path("results") / f"{world.stem}-{resolved.sha256[:12]}"
     show = not (quiet or json_out) and sys.stderr.isatty()
+    if not quiet:
+        _note_default_fleets(world, resolved)
+    cold = not quiet and _kernels_cold()
+    if cold:
+        typer.echo("compiling kernels (first run only, about a minute)", err=True)
     with user_errors():
         if show:
             from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
@@ -157,10 +162,12 @@ def run(
                 TimeRemainingColumn(),
             )
             with Progress(*cols, transient=True, console=_stderr()) as bar:
-                task = bar.add_task(world.name, total=resolved.scenario.run.duration_s, info="")
+                first = "compiling kernels" if cold else world.name
+                task = bar.add_task(first, total=resolved.scenario.run.duration_s, info="")
 
                 def progress(t: float, total: float, n: int) -> None:
-                    bar.update(task, completed=t, info=f"t={t:,.0f} s  airborne={n}")
+                    bar.update(task, completed=t, info=f"t={t:,.0f} s  airborne={n}",
+                               description=world.name)  # fmt: skip
 
                 with located(resolved):
                     summary = runner.run(resolved, out_dir, progress=progress, backend=backend)
@@ -182,21 +189,71 @@ def _stderr():
     return Console(stderr=True)
 
 
+def _kernels_cold() -> bool:
+    """True when numba's on-disk cache lacks an index for some of airspace's cached kernels.
+
+    Cheap: imports the kernel modules (the run needs them anyway) and checks that each cached
+    dispatcher's index file exists; never compiles. False when numba's layout is not known.
+    """
+    import importlib
+    import pkgutil
+
+    try:
+        from numba.core.registry import CPUDispatcher
+
+        import airspace.kernels as kernels
+
+        mods = [importlib.import_module(f"airspace.kernels.{m.name}")
+                for m in pkgutil.iter_modules(kernels.__path__)]  # fmt: skip
+        mods.append(importlib.import_module("airspace.city.grid"))
+        for mod in mods:
+            for f in vars(mod).values():
+                cache = getattr(f, "_cache", None) if isinstance(f, CPUDispatcher) else None
+                index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
+                if index is not None and not Path(index).exists():
+                    return True
+    except Exception:  # noqa: BLE001 - a hint only; never stop a run over it
+        return False
+    return False
+
+
+def _note_default_fleets(world: Path, resolved) -> None:
+    """Say what a scenario without ``fleets:`` flies (the schema's default fleet)."""
+    from airspace.config import yamlio
+
+    try:
+        doc = yamlio.load_yaml(world)
+    except Exception:  # noqa: BLE001 - load() has already accepted the file
+        return
+    if isinstance(doc.data, dict) and "fleets" not in doc.data:
+        f = resolved.scenario.fleets[0]
+        typer.echo(f"note: {world} has no `fleets:`; flying the default fleet {f.name!r}: "
+                   f"{f.count} x {f.aircraft}, guidance {f.guidance}, random routes "
+                   "(add a `fleets:` section to choose)", err=True)  # fmt: skip
+
+
+def _rate(x) -> str:
+    return "-" if x is None else f"{x:,.2f} per flight hour"
+
+
 def _print_summary(s, profile: bool) -> None:
     from rich.table import Table
 
     t = Table(title=f"airspace run: {s.status}", show_header=False)
+    guid = "; ".join(f"{k}: {v}" for k, v in s.guidance_by_fleet.items())
     rows = [
         ("results", s.out_dir),
+        ("guidance", guid),
         ("agents flown", f"{s.agents:,} (peak airborne {s.peak_airborne:,})"),
         ("flight hours", f"{s.flight_hours:,.2f}"),
-        ("losses of separation", f"{s.los_events:,}"),
-        ("NMACs", f"{s.nmac_events:,}"),
-        ("collisions", f"{s.collisions:,}"),
+        ("losses of separation", f"{s.los_events:,} ({_rate(s.los_per_flight_hour)})"),
+        ("NMACs", f"{s.nmac_events:,} ({_rate(s.nmac_per_flight_hour)})"),
+        ("collisions", f"{s.collisions:,} ({_rate(s.collisions_per_flight_hour)})"),
         ("arrivals", f"{s.arrivals:,}"),
         ("simulated", f"{s.sim_seconds:,.1f} s"),
-        ("wall", f"{s.wall_seconds:,.1f} s"),
-        ("real-time factor", f"{s.realtime_factor:,.1f}x"),
+        ("wall", f"{s.wall_seconds:,.1f} s (world build {s.build_seconds:,.1f} s, "
+                 f"kernel compile {s.compile_seconds:,.1f} s)"),  # fmt: skip
+        ("real-time factor", f"{s.realtime_factor:,.1f}x (stepping only)"),
     ]
     for k, v in rows:
         t.add_row(k, v)
@@ -378,6 +435,43 @@ def plot(
         png = out or run_dir / "plot.png"
         plot_run(run_dir, png, city)
     typer.echo(str(png))
+
+
+@app.command()
+def view(
+    run_dir: Annotated[Path, typer.Argument(help="A results folder (run, compare run, missions).")],
+    out: Annotated[
+        Path | None, typer.Option("--out", "-o", help="HTML path [default: RUN_DIR/view.html].")
+    ] = None,
+    tiles: Annotated[
+        str | None,
+        typer.Option(
+            "--tiles",
+            help="Raster tile URL for a basemap, e.g. https://tile.openstreetmap.org/{z}/{x}/{y}.png "
+            "(the page then loads tiles from it; without it the page needs no network).",
+        ),
+    ] = None,
+    max_points: Annotated[
+        int,
+        typer.Option("--max-points", min=0, help="Trajectory samples drawn at most "
+                     "(longer runs keep every k-th sample per flight); 0: all."),  # fmt: skip
+    ] = 400_000,
+) -> None:
+    """Write one self-contained HTML page to watch the run in 3-D (deck.gl, works offline)."""
+    from airspace.view import write_view
+
+    if tiles is not None and not all(k in tiles for k in ("{z}", "{x}", "{y}")):
+        typer.echo("--tiles: the URL needs {z}, {x} and {y}", err=True)
+        raise typer.Exit(2)
+    with user_errors():
+        city = _city_of_run(run_dir)
+        st = write_view(run_dir, out or run_dir / "view.html", city, max_points=max_points,
+                        tiles=tiles)  # fmt: skip
+    kept = "all" if st.stride == 1 else f"every {st.stride}th per flight"
+    typer.echo(f"{st.agents:,} flights, {st.points_drawn:,} of {st.points_recorded:,} samples "
+               f"({kept}), {st.events:,} events, {st.buildings:,} buildings, "
+               f"{st.bytes / 1e6:.1f} MB", err=True)  # fmt: skip
+    typer.echo(str(st.path))
 
 
 @app.command()

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numba.core import event as _nb_event
 
 from airspace import __version__
 from airspace.components import COMPONENTS
@@ -116,6 +117,12 @@ class Summary:
     realtime_factor: float
     peak_airborne: int
     timings_s: dict[str, float] = field(default_factory=dict)
+    build_seconds: float = 0.0  # world build (city, plugins, demand), numba compiles excluded
+    compile_seconds: float = 0.0  # numba compiles (a cold cache); not in the real-time factor
+    guidance_by_fleet: dict[str, str] = field(default_factory=dict)  # fleet -> plugin(s)
+    los_per_flight_hour: float | None = None  # None when nothing flew
+    nmac_per_flight_hour: float | None = None
+    collisions_per_flight_hour: float | None = None
     missions: dict[str, Any] | None = None  # mission metrics, when the scenario has missions
     signal: int | None = None  # the signal that interrupted the run
 
@@ -134,7 +141,10 @@ def run(
     """Run ``resolved`` and write its results to ``out_dir`` (no files when ``None``)."""
     t_wall0 = time.perf_counter()
     _set_threads(resolved.scenario.run.threads)
-    world = build_world(resolved, backend=backend)
+    jit = _CompileTimer()
+    with jit:
+        world = build_world(resolved, backend=backend)
+    t_build = time.perf_counter() - t_wall0 - jit.seconds
     sim: Sim = world.resources[Sim]
     scn = resolved.scenario
     manifest = _manifest(resolved, sim, argv)
@@ -166,7 +176,9 @@ def run(
     peak = 0
     old = _install_signal_handlers()
     t_run0 = time.perf_counter()
+    jit_build = jit.seconds
     try:
+        jit.__enter__()
         world.step()  # t = 0 spawns the initial traffic; its state at t = dt is recorded
         for step in range(1, n_steps):
             world.step()
@@ -187,8 +199,9 @@ def run(
             tables.write_json_atomic(out_dir / "manifest.json", manifest)
         raise
     finally:
+        jit.__exit__(None, None, None)
         _restore_signal_handlers(old)
-    t_run = time.perf_counter() - t_run0
+    t_run = time.perf_counter() - t_run0 - (jit.seconds - jit_build)  # stepping, compiles out
     sim_s = world.clock.t_s
     if status == "complete":
         live = np.arange(world.fleet.n)
@@ -209,8 +222,16 @@ def run(
         realtime_factor=sim_s / max(t_run, 1e-9),
         peak_airborne=peak,
         timings_s={k: round(v, 6) for k, v in sorted(world.timings.items())},
+        build_seconds=round(t_build, 3),
+        compile_seconds=round(jit.seconds, 3),
+        guidance_by_fleet=_guidance_by_fleet(scn),
         signal=int(signal_num) if signal_num is not None else None,
     )
+    if summary.flight_hours > 0:
+        fh = summary.flight_hours
+        summary.los_per_flight_hour = summary.los_events / fh
+        summary.nmac_per_flight_hour = summary.nmac_events / fh
+        summary.collisions_per_flight_hour = summary.collisions / fh
     if resolved.missions is not None and status == "complete":
         from airspace import missions
 
@@ -234,6 +255,8 @@ def run(
         manifest.update(
             status=status,
             wall_s=summary.wall_seconds,
+            build_s=summary.build_seconds,
+            compile_s=summary.compile_seconds,
             summary=summary.to_dict(),
             rows={
                 "trajectories": sim.recorder.total_rows,
@@ -245,6 +268,51 @@ def run(
     else:
         sim.recorder.flush()
     return summary
+
+
+class _CompileTimer(_nb_event.Listener):
+    """Seconds spent in numba compiles while entered (outermost compiles only; re-enterable)."""
+
+    def __init__(self) -> None:
+        self.seconds = 0.0
+        self._depth = 0
+        self._t0 = 0.0
+        self._on = False
+
+    def on_start(self, event) -> None:
+        if self._depth == 0:
+            self._t0 = time.perf_counter()
+        self._depth += 1
+
+    def on_end(self, event) -> None:
+        self._depth -= 1
+        if self._depth == 0:
+            self.seconds += time.perf_counter() - self._t0
+
+    def __enter__(self):
+        if not self._on:
+            _nb_event.register("numba:compile", self)
+            self._on = True
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._on:
+            _nb_event.unregister("numba:compile", self)
+            self._on = False
+
+
+def _guidance_by_fleet(scn) -> dict[str, str]:
+    """Fleet name -> its plugin, or a mix as ``"iafb 50 %, none 50 %"``."""
+    out = {}
+    for f in scn.fleets:
+        g = f.guidance
+        if isinstance(g, str):
+            out[f.name] = g
+        else:
+            out[f.name] = ", ".join(
+                f"{getattr(m, 'plugin', m)} {100 * getattr(m, 'fraction', 1.0):.0f} %" for m in g
+            )
+    return out
 
 
 def _rows(ev) -> int:
