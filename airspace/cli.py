@@ -252,7 +252,7 @@ def _print_summary(s, profile: bool) -> None:
         ("arrivals", f"{s.arrivals:,}"),
         ("simulated", f"{s.sim_seconds:,.1f} s"),
         ("wall", f"{s.wall_seconds:,.1f} s (world build {s.build_seconds:,.1f} s, "
-                 f"kernel compile {s.compile_seconds:,.1f} s)"),  # fmt: skip
+                 f"kernel compile and load {s.compile_seconds:,.1f} s)"),  # fmt: skip
         ("real-time factor", f"{s.realtime_factor:,.1f}x (stepping only)"),
     ]
     for k, v in rows:

@@ -118,7 +118,7 @@ class Summary:
     peak_airborne: int
     timings_s: dict[str, float] = field(default_factory=dict)
     build_seconds: float = 0.0  # world build (city, plugins, demand), numba compiles excluded
-    compile_seconds: float = 0.0  # numba compiles (a cold cache); not in the real-time factor
+    compile_seconds: float = 0.0  # numba compiles and cache loads; not in the real-time factor
     guidance_by_fleet: dict[str, str] = field(default_factory=dict)  # fleet -> plugin(s)
     los_per_flight_hour: float | None = None  # None when nothing flew
     nmac_per_flight_hour: float | None = None
@@ -271,7 +271,10 @@ def run(
 
 
 class _CompileTimer(_nb_event.Listener):
-    """Seconds spent in numba compiles while entered (outermost compiles only; re-enterable)."""
+    """Seconds numba holds its compiler lock while entered: compiles and loads from its cache.
+
+    Outermost holds only (the lock is re-entrant); enter and exit may repeat.
+    """
 
     def __init__(self) -> None:
         self.seconds = 0.0
@@ -291,13 +294,13 @@ class _CompileTimer(_nb_event.Listener):
 
     def __enter__(self):
         if not self._on:
-            _nb_event.register("numba:compile", self)
+            _nb_event.register("numba:compiler_lock", self)
             self._on = True
         return self
 
     def __exit__(self, *exc) -> None:
         if self._on:
-            _nb_event.unregister("numba:compile", self)
+            _nb_event.unregister("numba:compiler_lock", self)
             self._on = False
 
 
