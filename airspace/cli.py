@@ -251,8 +251,9 @@ def _print_summary(s, profile: bool) -> None:
         ("collisions", f"{s.collisions:,} ({_rate(s.collisions_per_flight_hour)})"),
         ("arrivals", f"{s.arrivals:,}"),
         ("simulated", f"{s.sim_seconds:,.1f} s"),
-        ("wall", f"{s.wall_seconds:,.1f} s (world build {s.build_seconds:,.1f} s, "
-                 f"kernel compile and load {s.compile_seconds:,.1f} s)"),  # fmt: skip
+        ("wall", f"{s.wall_seconds:,.1f} s"),
+        ("  world build", f"{s.build_seconds:,.1f} s"),
+        ("  kernel compile and load", f"{s.compile_seconds:,.1f} s"),
         ("real-time factor", f"{s.realtime_factor:,.1f}x (stepping only)"),
     ]
     for k, v in rows:
@@ -426,14 +427,27 @@ def plot(
     out: Annotated[
         Path | None, typer.Option("--out", "-o", help="PNG path [default: RUN_DIR/plot.png].")
     ] = None,
+    color: Annotated[
+        str, typer.Option("--color", help="Colour tracks by altitude, guidance or fleet.")
+    ] = "altitude",
+    fleet: Annotated[
+        list[str] | None,
+        typer.Option("--fleet", "-f", help="Only this fleet's tracks and events (repeatable)."),
+    ] = None,
+    events: Annotated[
+        str,
+        typer.Option("--events", help="Event kinds to draw, comma-separated, or 'none'."),
+    ] = "los_start,nmac,collision,ground_collision",
 ) -> None:
-    """Draw a top-down PNG: buildings, trajectories, losses of separation and collisions."""
+    """Draw a figure of the run: plan view with buildings, tracks and conflict density, altitude
+    over time, and the run's numbers."""
     from airspace.city.plot import plot_run
 
+    kinds = [] if events.strip() == "none" else [k.strip() for k in events.split(",") if k.strip()]
     with user_errors():
         city = _city_of_run(run_dir)
         png = out or run_dir / "plot.png"
-        plot_run(run_dir, png, city)
+        plot_run(run_dir, png, city, color_by=color, fleets=fleet or None, events=kinds)
     typer.echo(str(png))
 
 

@@ -18,3 +18,16 @@ city:
 run:
   duration_s: 600
   seed: 1
+# The traffic, stated (a scenario without `fleets:` flies the schema's default: 200 ec135 on
+# random 1-4 km routes, which over these 1.4 km x 2.1 km is a stress test, not a picture).
+# 40 helicopters stay airborne on 0.6-2 km routes across the centre, no avoidance guidance.
+fleets:
+  - name: traffic
+    count: 40
+    aircraft: ec135
+    guidance: none
+    routes:
+      kind: random
+      min_length_m: 600
+      max_length_m: 2000
+      cruise_speed_mps: 40
