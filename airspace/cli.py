@@ -190,31 +190,25 @@ def _stderr():
 
 
 def _kernels_cold() -> bool:
-    """True when numba's on-disk cache lacks an index for some of airspace's cached kernels.
+    """True when numba's on-disk cache holds no valid entry for the kernels every step calls.
 
-    Cheap: imports the kernel modules (the run needs them anyway) and checks that each cached
-    dispatcher's index file exists; never compiles. False when numba's layout is not known.
+    Cheap: reads the small cache index of each kernel of ``airspace.kernels.dynamics`` (course
+    keeping, envelope, integration: every run compiles them) and checks that it matches the
+    current source and numba; never compiles. False when numba's cache layout is not known.
     """
-    import importlib
-    import pkgutil
-
     try:
         from numba.core.registry import CPUDispatcher
 
-        import airspace.kernels as kernels
+        from airspace.kernels import dynamics
 
-        mods = [importlib.import_module(f"airspace.kernels.{m.name}")
-                for m in pkgutil.iter_modules(kernels.__path__)]  # fmt: skip
-        mods.append(importlib.import_module("airspace.city.grid"))
-        for mod in mods:
-            for f in vars(mod).values():
-                cache = getattr(f, "_cache", None) if isinstance(f, CPUDispatcher) else None
-                index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
-                if index is not None and not Path(index).exists():
+        for f in vars(dynamics).values():
+            cache_file = getattr(getattr(f, "_cache", None), "_cache_file", None)
+            if isinstance(f, CPUDispatcher) and cache_file is not None:
+                if not cache_file._load_index():  # {} when missing or stale
                     return True
+        return False
     except Exception:  # noqa: BLE001 - a hint only; never stop a run over it
         return False
-    return False
 
 
 def _note_default_fleets(world: Path, resolved) -> None:

@@ -25,10 +25,11 @@ from airspace.errors import AssetError
 if TYPE_CHECKING:
     from airspace.city.city import City
 
-__all__ = ["COLOR_BY", "EVENT_KINDS", "plot_run"]
+__all__ = ["COLOR_BY", "EVENT_KINDS", "figure_run", "plot_run"]
 
 EVENT_KINDS = ("los_start", "nmac", "collision", "ground_collision")
 COLOR_BY = ("altitude", "guidance", "fleet")
+_DOTS_UP_TO = 50  # losses of separation drawn as rings up to this many, as a density above
 _MAX_SEGMENTS = 400_000  # track segments drawn at most; longer runs keep every k-th sample
 _EVENT_LABEL = {
     "los_start": "loss of separation",
@@ -119,19 +120,45 @@ def plot_run(
     fleets: Sequence[str] | None = None,
     events: Sequence[str] = EVENT_KINDS,
 ) -> Path:
-    """Draw the run's figure and save it as PNG.
+    """Draw the run's figure (see :func:`figure_run`) and save it as PNG (atomically).
+
+    Returns
+    -------
+    Path
+        ``out_png``.
+    """
+    import matplotlib.pyplot as plt
+
+    fig = figure_run(run_dir, city, color_by=color_by, fleets=fleets, events=events)
+    out_png = Path(out_png)
+    out_png.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out_png.with_name(out_png.stem + ".partial" + out_png.suffix)
+    try:
+        fig.savefig(tmp, dpi=dpi)
+    finally:
+        plt.close(fig)
+    tmp.replace(out_png)
+    return out_png
+
+
+def figure_run(
+    run_dir: Path,
+    city: City | None = None,
+    *,
+    color_by: str = "altitude",
+    fleets: Sequence[str] | None = None,
+    events: Sequence[str] = EVENT_KINDS,
+):
+    """The run's figure: plan view (``fig.axes[0]``), altitude over time (``fig.axes[1]``),
+    the run's numbers (``fig.axes[2]``), colour bars after them.
 
     Parameters
     ----------
     run_dir : Path
         Run folder with ``trajectories.parquet`` and optionally ``events.parquet`` and
         ``manifest.json``.
-    out_png : Path
-        Output image.
     city : City or None
         Buildings to draw underneath; none when ``None``.
-    dpi : int
-        Resolution.
     color_by : str
         ``altitude`` (a colour bar in metres), ``guidance`` or ``fleet`` (a legend).
     fleets : sequence of str or None
@@ -141,8 +168,7 @@ def plot_run(
 
     Returns
     -------
-    Path
-        ``out_png``.
+    matplotlib.figure.Figure
     """
     import matplotlib
 
@@ -265,7 +291,7 @@ def plot_run(
         ax.add_artist(AnchoredSizeBar(ax.transData, bar, _fmt_len(bar), "lower right", pad=0.5,
                                       sep=4, frameon=True, size_vertical=width / 250,
                                       color="black"))  # fmt: skip
-    if los_xy is not None:
+    if los_xy is not None and len(los_xy[0]) > _DOTS_UP_TO:
         # regular hexagons about 1/18 of the map wide, under the tracks
         (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
         nx = 18
@@ -274,17 +300,23 @@ def plot_run(
             "los", plt.get_cmap("YlOrRd")(np.linspace(0.25, 1.0, 64)))
         hb = ax.hexbin(*los_xy, gridsize=(nx, ny), extent=(x0, x1, y0, y1), mincnt=1, cmap=reds,
                        alpha=0.6, linewidths=0.0, edgecolors="none", zorder=1.5)  # fmt: skip
+        hb.set_clim(1, max(2, int(hb.get_array().max())))
         cbl = fig.colorbar(hb, ax=ax, shrink=0.6, pad=0.01, aspect=30)
+        cbl.locator = matplotlib.ticker.MaxNLocator(integer=True)
+        cbl.update_ticks()
         cbl.set_label("losses of separation per hexagon")
+        handles.append(matplotlib.patches.Patch(color="#e34a33", alpha=0.6,
+                       label=f"loss of separation density ({counts['los_start']:,})"))  # fmt: skip
+    elif los_xy is not None:
+        ax.scatter(*los_xy, marker="o", s=30, facecolors="none", edgecolors="#ff8c00",
+                   linewidths=1.2, zorder=4,
+                   label=f"loss of separation ({counts['los_start']:,})")  # fmt: skip
     ax.set_aspect("equal")
     ax.set_xlabel("x east [m] (city frame)")
     ax.set_ylabel("y north [m]")
     ax.grid(alpha=0.15)
     if city is not None and city.building_count:
         handles.append(matplotlib.patches.Patch(color="0.55", label="building (darker: taller)"))
-    if counts.get("los_start"):
-        handles.append(matplotlib.patches.Patch(color="#e34a33", alpha=0.75,
-                       label=f"loss of separation density ({counts['los_start']:,})"))  # fmt: skip
     h2, _ = ax.get_legend_handles_labels()
     ax.legend(handles=handles + h2, loc="upper left", fontsize=8, framealpha=0.85)
     if city is not None and city.kind in ("geojson", "osm_pbf"):
@@ -306,13 +338,7 @@ def plot_run(
 
     _numbers(axt, man, n_flights, counts, fleets)
     fig.suptitle(_title(run_dir, man, n_flights, float(t.max()) if len(t) else 0.0), fontsize=12)
-    out_png = Path(out_png)
-    out_png.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out_png.with_name(out_png.stem + ".partial" + out_png.suffix)
-    fig.savefig(tmp, dpi=dpi)
-    plt.close(fig)
-    tmp.replace(out_png)
-    return out_png
+    return fig
 
 
 def _numbers(ax, man: dict[str, Any], n_flights: int, counts: dict[str, int], fleets) -> None:

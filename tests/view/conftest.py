@@ -41,14 +41,19 @@ fleets:
 
 
 @pytest.fixture(scope="session")
-def run_dir(tmp_path_factory) -> Path:
+def small_scenario(tmp_path_factory) -> Path:
+    scn = tmp_path_factory.mktemp("viewscn") / "view.yaml"
+    scn.write_text(SCENARIO)
+    return scn
+
+
+@pytest.fixture(scope="session")
+def run_dir(tmp_path_factory, small_scenario) -> Path:
     from airspace import runner
     from airspace.config import schema
 
-    d = tmp_path_factory.mktemp("viewrun")
-    scn = d / "view.yaml"
-    scn.write_text(SCENARIO)
-    out = d / "run"
+    scn = small_scenario
+    out = tmp_path_factory.mktemp("viewrun") / "run"
     runner.run(schema.load(scn, []), out)
     return out
 
