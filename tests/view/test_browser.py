@@ -108,8 +108,18 @@ def test_page_loads_offline_without_errors_and_draws(page):
     assert page.text_content("#tlabel") == "t = 10 s"
 
 
-def test_moving_the_time_slider_moves_the_aircraft(page):
+def _counts_up_to(run_dir, t):
+    import pyarrow.parquet as pq
+
+    ev = pq.read_table(run_dir / "events.parquet").to_pandas()
+    ev = ev[ev.t_s <= t]
+    return int((ev.kind == "los_start").sum()), int((ev.kind == "nmac").sum())
+
+
+def test_moving_the_time_slider_moves_the_aircraft(page, run_dir):
     a = _shot(page)
+    los, nmac = _counts_up_to(run_dir, 10)
+    assert f"losses of separation {los}" in page.text_content("#stats")
     again = _shot(page)
     assert (np.abs(a - again).sum(axis=2) > 40).sum() < 20  # the same time draws the same frame
     _seek(page, 40)
@@ -118,6 +128,10 @@ def test_moving_the_time_slider_moves_the_aircraft(page):
     changed = (np.abs(a - b).sum(axis=2) > 40).sum()
     assert changed > 300, f"{changed} pixels changed between t = 10 s and t = 40 s"
     assert page.text_content("#tlabel") == "t = 40 s"
+    los40, nmac40 = _counts_up_to(run_dir, 40)
+    assert los40 > los  # the head-on pair's loss of separation comes between
+    stats = page.text_content("#stats")
+    assert f"losses of separation {los40}" in stats and f"NMACs {nmac40}" in stats
 
 
 def test_hovering_an_aircraft_shows_its_state(page):
