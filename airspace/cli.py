@@ -203,11 +203,11 @@ def _kernels_cold() -> bool:
 
         for f in vars(dynamics).values():
             cache_file = getattr(getattr(f, "_cache", None), "_cache_file", None)
-            if isinstance(f, CPUDispatcher) and cache_file is not None:
-                if not cache_file._load_index():  # {} when missing or stale
-                    return True
+            stale = cache_file is not None and not cache_file._load_index()  # {}: missing/stale
+            if isinstance(f, CPUDispatcher) and stale:
+                return True
         return False
-    except Exception:  # noqa: BLE001 - a hint only; never stop a run over it
+    except Exception:  # a hint only; never stop a run over it
         return False
 
 
@@ -217,7 +217,7 @@ def _note_default_fleets(world: Path, resolved) -> None:
 
     try:
         doc = yamlio.load_yaml(world)
-    except Exception:  # noqa: BLE001 - load() has already accepted the file
+    except Exception:  # load() has already accepted the file
         return
     if isinstance(doc.data, dict) and "fleets" not in doc.data:
         f = resolved.scenario.fleets[0]
@@ -455,8 +455,9 @@ def view(
         str | None,
         typer.Option(
             "--tiles",
-            help="Raster tile URL for a basemap, e.g. https://tile.openstreetmap.org/{z}/{x}/{y}.png "
-            "(the page then loads tiles from it; without it the page needs no network).",
+            help="Raster tile URL for a basemap, e.g. "
+            "https://tile.openstreetmap.org/{z}/{x}/{y}.png (the page then loads tiles from "
+            "it; without it the page needs no network).",
         ),
     ] = None,
     max_points: Annotated[

@@ -2,13 +2,14 @@
 
 Writes the page of a results folder at several decimation budgets (``--max-points``), opens
 each in headless Chromium (Playwright, the system browser, network blocked) and reports the
-page size, the time until the first frame and the frame rate while the animation plays at 10x.
-Headless Chromium without a GPU renders WebGL in software (SwiftShader), so the rates are a
-lower bound for a desktop browser with a GPU; the ratios between budgets are what carries over.
+page size, the time until the first frame and the median time of one frame (new layers for a
+new time, drawn, GL pipeline drained with ``gl.finish``). Headless Chromium without a GPU
+renders WebGL in software (SwiftShader), so the times are an upper bound for a desktop browser
+with a GPU; the ratios between budgets are what carries over.
 
 Usage::
 
-    python tools/bench_view.py RUN_DIR [--budgets 50000,200000,400000,0] [--seconds 8]
+    python tools/bench_view.py RUN_DIR [--budgets 50000,200000,400000,0] [--frames 20] [--t 300]
 """
 
 from __future__ import annotations
@@ -16,7 +17,6 @@ from __future__ import annotations
 import argparse
 import json
 import tempfile
-import time
 from pathlib import Path
 
 ARGS = ["--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
@@ -28,7 +28,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("run_dir", type=Path)
     ap.add_argument("--budgets", default="50000,200000,400000,0")
-    ap.add_argument("--seconds", type=float, default=8.0)
+    ap.add_argument("--frames", type=int, default=20, help="frames timed (median)")
+    ap.add_argument("--t", type=float, default=300.0, help="simulated time shown [s]")
     ap.add_argument("--chromium", default="/usr/bin/chromium")
     ap.add_argument("--size", default="1280x800")
     a = ap.parse_args()
@@ -49,25 +50,31 @@ def main() -> None:
             page = ctx.new_page()
             page.route("**/*", lambda r: r.continue_() if r.request.url.startswith(
                 ("file:", "data:", "blob:")) else r.abort())  # fmt: skip
-            t0 = time.perf_counter()
-            page.goto(st.path.as_uri() + "#speed=10")
-            page.wait_for_function("window.airspaceFrames >= 1", timeout=300_000)
-            t_first = time.perf_counter() - t0
+            page.goto(st.path.as_uri() + f"#paused=1&t={a.t}", timeout=600_000)
+            page.wait_for_function("window.airspaceFrames >= 1", timeout=600_000, polling=100)
+            t_first = page.evaluate("window.airspaceFirstFrameMs") / 1000.0
             page.wait_for_timeout(1000)
-            f0 = page.evaluate("window.airspaceFrames")
-            s0 = time.perf_counter()
-            page.wait_for_timeout(a.seconds * 1000)
-            fps = (page.evaluate("window.airspaceFrames") - f0) / (time.perf_counter() - s0)
+            # one frame: the layers for a new time, drawn, and the GL pipeline drained
+            ms = page.evaluate("""(n) => {
+              const v = window.airspaceView, d = v.deck, gl = d.device.gl, t = [];
+              for (let i = 0; i < n; i++) {
+                const t0 = performance.now();
+                v.setTime(v.time + 1); d.redraw("bench"); gl.finish();
+                t.push(performance.now() - t0);
+              }
+              t.sort((a, b) => a - b); return t[Math.floor(n / 2)]; }""", a.frames)
+            fps = 1000.0 / ms
             ctx.close()
             rows.append({"max_points": budget, "points": st.points_drawn, "flights": st.agents,
                          "mb": round(st.bytes / 1e6, 1), "first_frame_s": round(t_first, 1),
-                         "fps": round(fps, 1)})  # fmt: skip
+                         "frame_ms": round(ms, 1), "fps": round(fps, 1)})  # fmt: skip
             print(json.dumps(rows[-1]), flush=True)
         browser.close()
-    print(f"\n| samples drawn | flights | page MB | first frame s | frames/s |\n|---|---|---|---|---|")
+    print("\n| samples drawn | flights | page MB | first frame s | ms per frame | frames/s |")
+    print("|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['points']:,} | {r['flights']:,} | {r['mb']} | {r['first_frame_s']} | "
-              f"{r['fps']} |")
+              f"{r['frame_ms']} | {r['fps']} |")
 
 
 if __name__ == "__main__":

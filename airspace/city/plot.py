@@ -73,7 +73,9 @@ def _title(run_dir: Path, man: dict[str, Any], n_flights: int, t_end: float) -> 
         g = f.get("guidance", "none")
         if isinstance(g, list):
             g = " + ".join(f"{s.get('plugin')} {100 * s.get('fraction', 1):.0f} %" for s in g)
-        parts.append(f"{f.get('name')} ({f.get('count', '?')} x {f.get('aircraft', '?')}): {g}")
+        n = f.get("count")
+        what = f"{n} x {f.get('aircraft', '?')}" if n else f.get("aircraft", "?")
+        parts.append(f"{f.get('name')} ({what}): {g}")
     dur = float((cfg.get("run") or {}).get("duration_s", t_end))
     peak = (man.get("summary") or {}).get("peak_airborne")
     head = f"{world}: {n_flights:,} flights" + (f" (up to {peak:,} airborne)" if peak else "")
@@ -198,7 +200,7 @@ def figure_run(
     man = json.loads(man_path.read_text()) if man_path.is_file() else {}
     order, aid = _tracks(tr, fleets)
     x, y, z, t = (tr[c][order].astype(np.float64) for c in ("x_m", "y_m", "z_m", "t_s"))
-    n_flights = int(len(np.unique(aid)))
+    n_flights = len(np.unique(aid))
 
     fig = plt.figure(figsize=(15, 9), layout="constrained")
     gs = fig.add_gridspec(2, 2, width_ratios=[1.55, 1], height_ratios=[1.35, 1])
@@ -254,9 +256,9 @@ def figure_run(
         ev = _read_table(ev_path, ["t_s", "kind", "x_m", "y_m"], ["z_m", "agent_a", "agent_b"])
         kinds = np.asarray(ev["kind"]).astype(str)
         ok = np.isfinite(ev["x_m"].astype(float)) & np.isfinite(ev["y_m"].astype(float))
-        if fleets:
+        if fleets and "agent_a" in ev:
             ids = np.unique(aid)
-            ok &= np.isin(ev.get("agent_a", ids[:0]), ids) | np.isin(ev.get("agent_b", ids[:0]), ids)
+            ok &= np.isin(ev["agent_a"], ids) | np.isin(ev.get("agent_b", ev["agent_a"]), ids)
         ez = ev["z_m"].astype(float) if "z_m" in ev else np.full(len(kinds), np.nan)
         for kind in events:
             m = (kinds == kind) & ok

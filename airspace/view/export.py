@@ -237,7 +237,8 @@ def build_payload(
             b = float(base[i])
             pts = [[float(p[0]), float(p[1]), b] for p in ring]
             if i != last:
-                cur = {"p": [pts], "h": round(float(tops[i] - b), 2), "top": round(float(tops[i]), 1)}
+                top = float(tops[i])
+                cur = {"p": [pts], "h": round(top - b, 2), "top": round(top, 1)}
                 bld.append(cur)
                 last = i
             else:

@@ -69,7 +69,7 @@ def page(browser, page_html):
 
     pg.route("**/*", route)
     pg.goto(page_html.as_uri() + "#paused=1&t=10")
-    pg.wait_for_function("window.airspaceFrames >= 2", timeout=90_000)
+    pg.wait_for_function("window.airspaceFrames >= 2", timeout=90_000, polling=50)
     yield pg
     ctx.close()
 
@@ -81,7 +81,7 @@ def _shot(pg, path: Path | None = None) -> np.ndarray:
     style = pg.add_style_tag(content=".panel, #attrib, #tooltip { visibility: hidden !important; }")
     n = pg.evaluate("window.airspaceFrames")
     pg.evaluate("window.airspaceView.setTime(window.airspaceView.time)")
-    pg.wait_for_function(f"window.airspaceFrames > {n}")
+    pg.wait_for_function(f"window.airspaceFrames > {n}", polling=50)
     png = pg.screenshot()
     style.evaluate("e => e.remove()")
     if path is not None:
@@ -92,9 +92,9 @@ def _shot(pg, path: Path | None = None) -> np.ndarray:
 
 def _seek(pg, t: float) -> None:
     n = pg.evaluate("window.airspaceFrames")
-    pg.eval_on_selector("#time", "(el, v) => { el.value = v; el.dispatchEvent(new Event('input')); }",
-                        t)  # fmt: skip
-    pg.wait_for_function(f"window.airspaceFrames > {n}")
+    js = "(el, v) => { el.value = v; el.dispatchEvent(new Event('input')); }"
+    pg.eval_on_selector("#time", js, t)
+    pg.wait_for_function(f"window.airspaceFrames > {n}", polling=50)
 
 
 def test_page_loads_offline_without_errors_and_draws(page):
@@ -118,7 +118,7 @@ def _counts_up_to(run_dir, t):
 
 def test_moving_the_time_slider_moves_the_aircraft(page, run_dir):
     a = _shot(page)
-    los, nmac = _counts_up_to(run_dir, 10)
+    los, _ = _counts_up_to(run_dir, 10)
     assert f"losses of separation {los}" in page.text_content("#stats")
     again = _shot(page)
     assert (np.abs(a - again).sum(axis=2) > 40).sum() < 20  # the same time draws the same frame
@@ -131,7 +131,8 @@ def test_moving_the_time_slider_moves_the_aircraft(page, run_dir):
     los40, nmac40 = _counts_up_to(run_dir, 40)
     assert los40 > los  # the head-on pair's loss of separation comes between
     stats = page.text_content("#stats")
-    assert f"losses of separation {los40}" in stats and f"NMACs {nmac40}" in stats
+    assert f"losses of separation {los40}" in stats
+    assert f"NMACs {nmac40}" in stats
 
 
 def test_hovering_an_aircraft_shows_its_state(page):
@@ -140,7 +141,8 @@ def test_hovering_an_aircraft_shows_its_state(page):
     assert vis, heads
     h = vis[0]
     page.mouse.move(h["x"], h["y"])
-    page.wait_for_function("document.getElementById('tooltip').style.display === 'block'")
+    page.wait_for_function("document.getElementById('tooltip').style.display === 'block'",
+                           polling=50)
     tip = page.inner_text("#tooltip")
     for word in ("fleet", "aircraft", "guidance", "mode", "altitude", "speed"):
         assert word in tip
@@ -150,9 +152,11 @@ def test_hovering_an_aircraft_shows_its_state(page):
 def test_colour_by_mode_lists_the_guidance_modes(page):
     page.select_option("#colorby", "mode")
     legend = page.inner_text("#legend")
-    assert "avoid" in legend and "course" in legend
+    assert "avoid" in legend
+    assert "course" in legend
     page.select_option("#colorby", "guidance")
     legend = page.inner_text("#legend")
-    assert "avoidance" in legend and "none" in legend
+    assert "avoidance" in legend
+    assert "none" in legend
     errors = [m for m in page.log if m[0] in ("error", "pageerror")]
     assert errors == []

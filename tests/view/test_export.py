@@ -45,7 +45,8 @@ def test_positions_round_trip_through_the_city_projection(run_dir, run_city):
     assert fleets.count("east") == fleets.count("west") == 1
     guid = dict(zip(fleets, [pay["names"]["guidance"][k]
                              for k in _dec(pay["flights"]["guidance"], np.uint8)], strict=False))
-    assert guid["traffic"] == "avoidance" and guid["east"] == "none"
+    assert guid["traffic"] == "avoidance"
+    assert guid["east"] == "none"
     assert set(pay["names"]["aircraft"]) >= {"ec135"}
 
 
@@ -77,7 +78,8 @@ def test_buildings_and_camera(run_dir, run_city):
     np.testing.assert_allclose(xy, fp, atol=0.01)
     cam = pay["camera"]  # inside the city, on the traffic
     cx, cy = run_city.from_latlon(np.array([cam["lat"]]), np.array([cam["lon"]]))[0]
-    assert abs(cx) < 1000 and abs(cy) < 1000
+    assert abs(cx) < 1000
+    assert abs(cy) < 1000
     assert 400 < cam["span_m"] < 4000
 
 
@@ -95,9 +97,11 @@ def test_decimate_keeps_every_kth_the_last_and_mode_changes():
 def test_decimated_page_keeps_each_flight_end_to_end(run_dir, run_city):
     full, _ = build_payload(run_dir, run_city, max_points=0)
     dec, n = build_payload(run_dir, run_city, max_points=200)
-    assert n["stride"] > 1 and n["drawn"] < n["recorded"]
+    assert n["stride"] > 1
+    assert n["drawn"] < n["recorded"]
     assert dec["flights"]["ids"] == full["flights"]["ids"]
-    assert dec["t0"] == full["t0"] and dec["t1"] == full["t1"]
+    assert dec["t0"] == full["t0"]
+    assert dec["t1"] == full["t1"]
 
 
 def test_page_is_one_offline_file(run_dir, run_city, tmp_path):
@@ -122,10 +126,13 @@ def test_cli_view_and_its_errors(run_dir, tmp_path):
     res = cli.invoke(app, ["view", str(run_dir), "--out", str(out), "--tiles",
                            "https://tile.example.org/{z}/{x}/{y}.png"])  # fmt: skip
     assert res.exit_code == 0, res.output
-    assert out.is_file() and "tile.example.org/{z}/{x}/{y}.png" in out.read_text()
+    assert out.is_file()
+    assert "tile.example.org/{z}/{x}/{y}.png" in out.read_text()
     assert "flights" in res.stderr
     res = cli.invoke(app, ["view", str(tmp_path), "--out", str(out)])
     assert res.exit_code == 2
-    assert res.stderr.strip().count("\n") == 0 and "manifest.json" in res.stderr
+    assert res.stderr.strip().count("\n") == 0
+    assert "manifest.json" in res.stderr
     res = cli.invoke(app, ["view", str(run_dir), "--tiles", "https://tiles.example.org/a.png"])
-    assert res.exit_code == 2 and "--tiles" in res.stderr
+    assert res.exit_code == 2
+    assert "--tiles" in res.stderr

@@ -51,14 +51,17 @@ def test_title_names_world_guidance_per_fleet_aircraft_and_duration(fig_of, run_
     title = fig._suptitle.get_text()
     assert title.startswith("view: 13 flights (up to 12 airborne) in 60 s simulated")
     assert "traffic (10 x ec135): avoidance" in title
-    assert "east (1 x ec135): none" in title and "west (1 x ec135): none" in title
+    assert "east (1 x ec135): none" in title
+    assert "west (1 x ec135): none" in title
 
 
 def test_plan_and_altitude_panels_carry_every_segment_with_units(fig_of, run_dir, run_city):
     fig = fig_of()
     plan, alt = fig.axes[0], fig.axes[1]
-    assert plan.get_xlabel().endswith("[m] (city frame)") and plan.get_ylabel() == "y north [m]"
-    assert alt.get_xlabel() == "time t [s]" and alt.get_ylabel() == "altitude z [m]"
+    assert plan.get_xlabel().endswith("[m] (city frame)")
+    assert plan.get_ylabel() == "y north [m]"
+    assert alt.get_xlabel() == "time t [s]"
+    assert alt.get_ylabel() == "altitude z [m]"
     n = _rows(run_dir)
     assert [len(c.get_segments()) for c in _tracks(plan)] == [n]
     assert [len(c.get_segments()) for c in _tracks(alt)] == [n]
@@ -66,20 +69,23 @@ def test_plan_and_altitude_panels_carry_every_segment_with_units(fig_of, run_dir
     assert "altitude z [m]" in [a.get_ylabel() for a in fig.axes[3:]]
     vals = _tracks(plan)[0].get_array()
     z = pq.read_table(run_dir / "trajectories.parquet").column("z_m").to_numpy()
-    assert z.min() - 1e-3 <= vals.min() and vals.max() <= z.max() + 1e-3
+    assert z.min() - 1e-3 <= vals.min()
+    assert vals.max() <= z.max() + 1e-3
     # buildings, one polygon each; a scale bar
     polys = [c for c in plan.collections if isinstance(c, PolyCollection)
              and len(c.get_paths()) == run_city.building_count]  # fmt: skip
     assert len(polys) == 1
     assert any(isinstance(a, AnchoredSizeBar) for a in plan.artists)
     texts = " ".join(t.get_text() for t in fig.axes[2].texts)
-    assert "losses of separation" in texts and "per flight hour" in texts
+    assert "losses of separation" in texts
+    assert "per flight hour" in texts
 
 
 def test_colour_by_guidance_has_a_legend_entry_per_plugin(fig_of):
     fig = fig_of(color_by="guidance")
     labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
-    assert "guidance: avoidance" in labels and "guidance: none" in labels
+    assert "guidance: avoidance" in labels
+    assert "guidance: none" in labels
     assert "altitude z [m]" not in [a.get_ylabel() for a in fig.axes[3:]]
 
 
@@ -106,7 +112,8 @@ def test_many_losses_of_separation_become_a_density_layer(fig_of, run_dir, tmp_p
              if isinstance(c, PolyCollection) and c.get_array() is not None]  # fmt: skip
     assert len(hexes) == 1
     counts = hexes[0].get_array()
-    assert counts.sum() == n and counts.min() >= 1  # every event in one hexagon, empty ones off
+    assert counts.sum() == n
+    assert counts.min() >= 1
     assert "losses of separation per hexagon" in [a.get_ylabel() for a in fig.axes[3:]]
     # few events stay rings; no events asked: neither
     fig2 = fig_of(events=["nmac"])
@@ -125,7 +132,9 @@ def test_errors_name_the_option(run_dir, run_city, tmp_path):
         figure_run(run_dir, run_city, color_by="speed")
     res = CliRunner().invoke(app, ["plot", str(run_dir), "--fleet", "nope", "--out",
                                    str(tmp_path / "p.png")])  # fmt: skip
-    assert res.exit_code == 2 and res.stderr.count("\n") == 1 and "--fleet" in res.stderr
+    assert res.exit_code == 2
+    assert res.stderr.count("\n") == 1
+    assert "--fleet" in res.stderr
     res = CliRunner().invoke(app, ["plot", str(run_dir), "--out", str(tmp_path / "p.png"),
                                    "--color", "guidance", "--events", "none"])  # fmt: skip
     assert res.exit_code == 0, res.output
@@ -134,4 +143,5 @@ def test_errors_name_the_option(run_dir, run_city, tmp_path):
 
 def test_plot_run_writes_atomically(run_dir, run_city, tmp_path):
     out = plot_run(run_dir, tmp_path / "a" / "plot.png", run_city, dpi=60)
-    assert out.is_file() and not list(out.parent.glob("*.partial*"))
+    assert out.is_file()
+    assert not list(out.parent.glob("*.partial*"))
