@@ -464,7 +464,7 @@ def view(
         int,
         typer.Option("--max-points", min=0, help="Trajectory samples drawn at most "
                      "(longer runs keep every k-th sample per flight); 0: all."),  # fmt: skip
-    ] = 400_000,
+    ] = 100_000,
 ) -> None:
     """Write one self-contained HTML page to watch the run in 3-D (deck.gl, works offline)."""
     from airspace.view import write_view

@@ -112,7 +112,7 @@ def _title(man: dict[str, Any], n_agents: int, t_end: float) -> str:
 
 
 def build_payload(
-    run_dir: Path, city: City | None, *, max_points: int = 400_000
+    run_dir: Path, city: City | None, *, max_points: int = 100_000
 ) -> tuple[dict[str, Any], dict[str, int]]:
     """The page's data (JSON-able) and counts, from a results folder."""
     run_dir = Path(run_dir)
@@ -308,7 +308,7 @@ def write_view(
     out_html: Path,
     city: City | None = None,
     *,
-    max_points: int = 400_000,
+    max_points: int = 100_000,
     tiles: str | None = None,
 ) -> ViewStats:
     """Write the page for ``run_dir`` to ``out_html`` (atomically) and say what went in.
