@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numba.core import event as _nb_event
 
 from airspace import __version__
 from airspace.components import COMPONENTS
@@ -130,6 +131,12 @@ class Summary:
     realtime_factor: float
     peak_airborne: int
     timings_s: dict[str, float] = field(default_factory=dict)
+    build_seconds: float = 0.0  # world build (city, plugins, demand), numba compiles excluded
+    compile_seconds: float = 0.0  # numba compiles and cache loads; not in the real-time factor
+    guidance_by_fleet: dict[str, str] = field(default_factory=dict)  # fleet -> plugin(s)
+    los_per_flight_hour: float | None = None  # None when nothing flew
+    nmac_per_flight_hour: float | None = None
+    collisions_per_flight_hour: float | None = None
     missions: dict[str, Any] | None = None  # mission metrics, when the scenario has missions
     signal: int | None = None  # the signal that interrupted the run
 
@@ -188,6 +195,8 @@ def _run(resolved, out, sig, progress, backend, argv) -> Summary:
     writer = None
     sim = None
     world = None
+    jit = _CompileTimer()  # numba compiles and cache loads, kept out of the real-time factor
+    t_build = 0.0
 
     def mark(status: str, **extra: Any) -> None:
         if out is not None:
@@ -200,7 +209,9 @@ def _run(resolved, out, sig, progress, backend, argv) -> Summary:
     try:
         mark("building")
         _set_threads(scn.run.threads)
-        world = build_world(resolved, backend=backend)
+        with jit:
+            world = build_world(resolved, backend=backend)
+        t_build = time.perf_counter() - t_wall0 - jit.seconds
         sim = world.resources[Sim]
         manifest = {**_manifest(resolved, sim, manifest["argv"]), **manifest}
         if out is not None:
@@ -219,8 +230,10 @@ def _run(resolved, out, sig, progress, backend, argv) -> Summary:
         n_steps = round(scn.run.duration_s / scn.run.dt_s)
         peak = 0
         t_run0 = time.perf_counter()
+        jit_build = jit.seconds
         status = "complete"
         try:
+            jit.__enter__()
             world.step()  # t = 0 spawns the initial traffic; its state at t = dt is recorded
             for step in range(1, n_steps):
                 world.step()
@@ -229,7 +242,9 @@ def _run(resolved, out, sig, progress, backend, argv) -> Summary:
                     progress(world.clock.t_s, scn.run.duration_s, world.fleet.n)
         except Interrupted:
             status = "interrupted"
-        t_run = time.perf_counter() - t_run0
+        finally:
+            jit.__exit__(None, None, None)
+        t_run = time.perf_counter() - t_run0 - (jit.seconds - jit_build)  # stepping only
         stage = "writing"
         sig.defer = True  # the first signal from here on waits until the tables are written
         if sig.pending is None and status == "interrupted":
@@ -238,6 +253,8 @@ def _run(resolved, out, sig, progress, backend, argv) -> Summary:
         if status == "complete":
             record.agent_rows(world, sim, np.arange(world.fleet.n), sim_s)
         summary = _summary(out, status, sim, world, sim_s, peak, t_run, t_wall0)
+        summary.build_seconds = round(t_build, 3)
+        summary.compile_seconds = round(jit.seconds, 3)
         if resolved.missions is not None and status == "complete":
             from airspace import missions
 
@@ -271,6 +288,8 @@ def _run(resolved, out, sig, progress, backend, argv) -> Summary:
         mark(
             status,
             wall_s=summary.wall_seconds,
+            build_s=summary.build_seconds,
+            compile_s=summary.compile_seconds,
             summary=summary.to_dict(),
             rows={
                 "trajectories": sim.recorder.total_rows,
@@ -330,7 +349,7 @@ def _reason(exc: BaseException) -> str:
 
 def _summary(out, status, sim, world, sim_s, peak, t_run, t_wall0, signum=None) -> Summary:
     ev = sim.events if sim is not None else None
-    return Summary(
+    summary = Summary(
         out_dir=str(out.path) if out is not None else "",
         status=status,
         agents=int(sim.stats.get("departures", 0)) if sim is not None else 0,
@@ -345,8 +364,15 @@ def _summary(out, status, sim, world, sim_s, peak, t_run, t_wall0, signum=None) 
         realtime_factor=sim_s / max(t_run, 1e-9),
         peak_airborne=peak,
         timings_s={k: round(v, 6) for k, v in sorted(world.timings.items())} if world else {},
+        guidance_by_fleet=_guidance_by_fleet(sim.scenario) if sim is not None else {},
         signal=int(signum) if signum is not None else None,
     )
+    if summary.flight_hours > 0:
+        fh = summary.flight_hours
+        summary.los_per_flight_hour = summary.los_events / fh
+        summary.nmac_per_flight_hour = summary.nmac_events / fh
+        summary.collisions_per_flight_hour = summary.collisions / fh
+    return summary
 
 
 class _Signals:
@@ -565,6 +591,260 @@ def _nan_to_null(x: np.ndarray):
     import pyarrow as pa
 
     return pa.array(np.where(np.isfinite(x), x, np.nan), mask=~np.isfinite(x), type=pa.float64())
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _git_commit() -> str | None:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            cwd=Path(__file__).parent,
+            timeout=5,
+            check=False,
+        )
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            cwd=Path(__file__).parent,
+            timeout=5,
+            check=False,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    if out.returncode != 0:
+        return None
+    return out.stdout.strip() + ("-dirty" if dirty else "")
+
+
+def _git_diff_sha() -> str | None:
+    """sha256 of ``git diff HEAD`` when the work tree is dirty (so a dirty run is identifiable)."""
+    try:
+        here = Path(__file__).parent
+        out = subprocess.run(["git", "diff", "HEAD"], capture_output=True, cwd=here, timeout=10,
+                             check=False)  # fmt: skip
+    except (OSError, subprocess.SubprocessError):
+        return None
+    if out.returncode != 0 or not out.stdout:
+        return None
+    return hashlib.sha256(out.stdout).hexdigest()
+
+
+def _manifest(resolved: Resolved, sim: Sim, argv: list[str] | None) -> dict[str, Any]:
+    inputs = {str(Path(resolved.path).resolve()): _sha256(resolved.path)}
+    city_path = getattr(resolved.scenario.city, "path", None)
+    if city_path:
+        p = (resolved.base_dir / city_path).resolve()
+        if p.exists():
+            inputs[str(p)] = _sha256(p)
+    versions = {}
+    for dist in (
+        "airspace",
+        "numpy",
+        "numba",
+        "pyarrow",
+        "pydantic",
+        "trimesh",
+        "embreex",
+        "python-fcl",
+        "rtree",
+        "shapely",
+        "pyyaml",
+        "typer",
+    ):
+        try:
+            versions[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            versions[dist] = None
+    return {
+        "airspace_version": __version__,
+        "config": json.loads(resolved.to_json()),
+        "config_sha256": resolved.sha256,
+        "seed": resolved.scenario.run.seed,
+        "seed_sequence": {
+            "entropy": resolved.scenario.run.seed,
+            "streams": "SeedSequence(seed, spawn_key=crc32(names))",
+        },
+        "scenario_file": str(resolved.path),
+        "input_sha256": inputs,
+        "city": {
+            "backend": getattr(sim.city, "backend", None),
+            "content_sha256": getattr(sim.city, "content_hash", None),
+            "buildings": getattr(sim.city, "building_count", None),
+        },
+        "plugins": {p.label: p.dist for p in sim.plugins},
+        "versions": versions,
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+        "argv": argv if argv is not None else sys.argv,
+        "git_commit": _git_commit(),
+        "git_diff_sha256": _git_diff_sha(),
+        "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+
+
+class _CompileTimer(_nb_event.Listener):
+    """Seconds numba holds its compiler lock while entered: compiles and loads from its cache.
+
+    Outermost holds only (the lock is re-entrant); enter and exit may repeat.
+    """
+
+    def __init__(self) -> None:
+        self.seconds = 0.0
+        self._depth = 0
+        self._t0 = 0.0
+        self._on = False
+
+    def on_start(self, event) -> None:
+        if self._depth == 0:
+            self._t0 = time.perf_counter()
+        self._depth += 1
+
+    def on_end(self, event) -> None:
+        self._depth -= 1
+        if self._depth == 0:
+            self.seconds += time.perf_counter() - self._t0
+
+    def __enter__(self):
+        if not self._on:
+            _nb_event.register("numba:compiler_lock", self)
+            self._on = True
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._on:
+            _nb_event.unregister("numba:compiler_lock", self)
+            self._on = False
+
+
+def _guidance_by_fleet(scn) -> dict[str, str]:
+    """Fleet name -> its plugin, or a mix as ``"iafb 50 %, none 50 %"``."""
+    out = {}
+    for f in scn.fleets:
+        g = f.guidance
+        if isinstance(g, str):
+            out[f.name] = g
+        else:
+            out[f.name] = ", ".join(
+                f"{getattr(m, 'plugin', m)} {100 * getattr(m, 'fraction', 1.0):.0f} %" for m in g
+            )
+    return out
+
+
+def _rows(ev) -> int:
+    return int(sum(len(c) for c in ev.chunks["t_s"]))
+
+
+def _set_threads(n: int) -> None:
+    import numba
+
+    numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
+
+
+def _flight_hours(sim: Sim) -> float:
+    parts = sim.agents_done.get("flight_time_s", [])
+    return float(sum(p.sum() for p in parts)) / 3600.0
+
+
+def _write_tables(out_dir: Path, sim: Sim, resolved: Resolved, final: bool = True) -> None:
+    meta = {
+        "config": resolved.to_json(),
+        "config_sha256": resolved.sha256,
+        "seed": str(resolved.scenario.run.seed),
+        "version": __version__,
+    }
+    ev = sim.events.columns()
+    ev_cols = {
+        **ev,
+        "kind": tables.dict_array(ev["kind"], sim.events.kinds),
+        "mode": tables.dict_array(ev["mode"], sim.events.modes),
+    }
+    order = np.lexsort((ev_cols["agent_b"], ev_cols["agent_a"], ev["kind"], ev["t_s"]))
+    ev_cols = {
+        k: (v.take(order) if hasattr(v, "take") and not isinstance(v, np.ndarray) else v[order])
+        for k, v in ev_cols.items()
+    }
+    for k in ("d_h_m", "d_v_m", "x_m", "y_m", "z_m"):
+        ev_cols[k] = _nan_to_null(ev_cols[k])  # not applicable: null, not NaN
+    tables.write_table(
+        out_dir / "events.parquet", tables.with_meta(tables.EVENTS, meta), ev_cols, final=final
+    )
+    scn = resolved.scenario
+    if not sim.agents_done:
+        import pyarrow as pa
+
+        tables.write_table(
+            out_dir / "agents.parquet",
+            tables.with_meta(tables.AGENTS, meta),
+            {f.name: pa.array([], type=f.type) for f in tables.AGENTS},
+            final=final,
+        )
+        ag = None
+    else:
+        ag = {k: np.concatenate(v) for k, v in sim.agents_done.items()}
+    if ag is not None:
+        order = np.argsort(ag["agent_id"], kind="stable")
+        ag = {k: v[order] for k, v in ag.items()}
+        for k in ("min_separation_m", "min_clearance_m"):
+            ag[k] = _nan_to_null(ag[k])
+        for k in ("extra_distance_m", "delay_s"):  # defined for completed flights only
+            ag[k] = _nan_to_null(np.where(ag["arrived"], ag[k], np.nan))
+        ag["fleet"] = tables.dict_array(ag["fleet"], [f.name for f in scn.fleets])
+        ag["aircraft"] = tables.dict_array(ag["aircraft"], sim.types.names)
+        ag["guidance"] = tables.dict_array(ag["guidance"], sim.guidance_names)
+        tables.write_table(
+            out_dir / "agents.parquet", tables.with_meta(tables.AGENTS, meta), ag, final=final
+        )
+    enc = sim.encounters
+    enc.close(np.ones(enc.key.size, bool))  # encounters still open at the end close here
+    ec = enc.columns()
+    order = np.lexsort((ec["b"], ec["a"], ec["t_start"]))
+    tables.write_table(
+        out_dir / "encounters.parquet",
+        tables.with_meta(tables.ENCOUNTERS, meta),
+        {
+            "agent_a": ec["a"][order],
+            "agent_b": ec["b"][order],
+            "t_start_s": ec["t_start"][order],
+            "t_end_s": ec["t_last"][order],
+            "min_h_sep_m": ec["min_dh"][order],
+            "min_v_sep_m": ec["min_dv"][order],
+            "min_sep_m": ec["min_d3"][order],
+            "los": ec["los"][order],
+            "nmac": ec["nmac"][order],
+        },
+        final=final,
+    )
+
+
+def _nan_to_null(x: np.ndarray):
+    import pyarrow as pa
+
+    return pa.array(np.where(np.isfinite(x), x, np.nan), mask=~np.isfinite(x), type=pa.float64())
+
+
+def _install_signal_handlers():
+    def handler(signum, frame):
+        raise Interrupted(signal.Signals(signum).name)
+
+    try:
+        return signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread (e.g. a worker thread): leave signals alone
+        return None
+
+
+def _restore_signal_handlers(old) -> None:
+    if old is not None:
+        signal.signal(signal.SIGTERM, old)
 
 
 def _sha256(path: Path) -> str:
