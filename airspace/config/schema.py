@@ -212,21 +212,21 @@ class ExplicitRoute(Frozen):
 class PlannedFlight(Frozen):
     """One flight of a ``flights`` list: departure time, start state, waypoints, optional end."""
 
-    id: str = ""  # a callsign, kept in agents.parquet order (BlueSky's aircraft id)
-    t_departure_s: NonNegativeFloat = 0.0
-    t_end_s: PositiveFloat | None = None  # removed at this time (BlueSky DEL); None: on arrival
-    start_m: tuple[float, float, float]
-    start_speed_mps: NonNegativeFloat = 0.0
-    start_heading_deg: float = 0.0  # counter-clockwise from east, like the trajectories
+    id: str = Field("", max_length=64)  # a callsign, kept in agents.parquet order (BlueSky's id)
+    t_departure_s: float = Field(0.0, ge=0.0, le=1e7)
+    t_end_s: float | None = Field(None, gt=0.0, le=1e7)  # removed then (DEL); None: on arrival
+    start_m: tuple[Coord, Coord, Alt]
+    start_speed_mps: float = Field(0.0, ge=0.0, le=V_MAX_MPS)
+    start_heading_deg: float = Field(0.0, ge=-3600.0, le=3600.0)  # CCW from east, as trajectories
     # [x_m, y_m, z_m, v_mps]: any number (the engine pages them into its route window)
-    waypoints: list[tuple[float, float, float, NonNegativeFloat]] = Field(min_length=1)
+    waypoints: list[tuple[Coord, Coord, Alt, Speed]] = Field(min_length=1, max_length=100_000)
 
 
 class FlightList(Frozen):
     """Explicit flights, each with its own departure time and waypoints (``import-scn``)."""
 
     kind: Literal["flights"] = "flights"
-    flights: list[PlannedFlight] = Field(min_length=1)
+    flights: list[PlannedFlight] = Field(min_length=1, max_length=MAX_FLEET)
 
 
 class ReplayRoutes(Frozen):
@@ -242,8 +242,8 @@ class ReplayRoutes(Frozen):
     altitude_column: Literal["auto", "altitude", "geoaltitude", "baroaltitude"] = "auto"
     altitude_unit: Literal["ft", "m"] = "ft"  # traffic writes feet; raw OpenSky state vectors m
     start_utc: str | None = None  # recorded time of t = 0; None: the file's first timestamp
-    time_offset_s: float = 0.0  # added to the recorded times
-    max_gap_s: PositiveFloat = 60.0  # a longer gap between two samples splits the track
+    time_offset_s: float = Field(0.0, ge=-1e9, le=1e9)  # added to the recorded times
+    max_gap_s: float = Field(60.0, gt=0.0, le=1e7)  # a longer gap between samples splits a track
 
 
 Routes = Annotated[
