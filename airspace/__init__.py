@@ -7,7 +7,17 @@ through the city), and steers with a pluggable guidance law.
 from __future__ import annotations
 
 __version__ = "0.1.0"
-__all__ = ["__version__", "conflicts_for_pairs", "cpa", "detect_conflicts", "pairs_within"]
+__all__ = [
+    "Result",
+    "Simulation",
+    "__version__",
+    "conflicts_for_pairs",
+    "cpa",
+    "detect_conflicts",
+    "load",
+    "pairs_within",
+    "run",
+]
 
 
 def __getattr__(name: str):
@@ -16,4 +26,8 @@ def __getattr__(name: str):
         from airspace.kernels import api
 
         return getattr(api, name)
+    if name in ("load", "run", "Simulation", "Result"):
+        from airspace import api as _api
+
+        return getattr(_api, name)
     raise AttributeError(f"module 'airspace' has no attribute {name!r}")

@@ -139,34 +139,16 @@ def run(
     backend: Annotated[str, typer.Option(help="Ray backend: embree or numpy.")] = "embree",
 ) -> None:
     """Run WORLD and write Parquet results (trajectories, events, agents, encounters)."""
-    from airspace import runner
-    from airspace.config import schema
+    from airspace import api
 
     with user_errors():
-        resolved = schema.load(world, _overrides(overrides, agents, duration, seed, world))
+        resolved = api.load(world, _overrides(overrides, agents, duration, seed, world))
     out_dir = out or Path("results") / f"{world.stem}-{resolved.sha256[:12]}"
     show = not (quiet or json_out) and sys.stderr.isatty()
-    with user_errors():
-        if show:
-            from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
-
-            cols = (
-                TextColumn("{task.description}"),
-                BarColumn(),
-                TextColumn("{task.fields[info]}"),
-                TimeRemainingColumn(),
-            )
-            with Progress(*cols, transient=True, console=_stderr()) as bar:
-                task = bar.add_task(world.name, total=resolved.scenario.run.duration_s, info="")
-
-                def progress(t: float, total: float, n: int) -> None:
-                    bar.update(task, completed=t, info=f"t={t:,.0f} s  airborne={n}")
-
-                with located(resolved):
-                    summary = runner.run(resolved, out_dir, progress=progress, backend=backend)
-        else:
-            with located(resolved):
-                summary = runner.run(resolved, out_dir, backend=backend)
+    with user_errors(), located(resolved):
+        # tables go to out_dir only: a long run's trajectories need not fit in memory
+        summary = api.run(resolved, out=out_dir, progress=show, backend=backend,
+                          in_memory=False).summary  # fmt: skip
     if json_out:
         typer.echo(json.dumps(summary.to_dict(), sort_keys=True))
     else:

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pyarrow as pa
 
 from airspace import __version__
 from airspace.components import COMPONENTS
@@ -130,8 +131,12 @@ def run(
     progress: Callable[[float, float, int], None] | None = None,
     backend: str = "embree",
     argv: list[str] | None = None,
+    keep: Kept | None = None,
 ) -> Summary:
-    """Run ``resolved`` and write its results to ``out_dir`` (no files when ``None``)."""
+    """Run ``resolved`` and write its results to ``out_dir`` (no files when ``None``).
+
+    With ``keep``, the tables (and the manifest) are also left in memory in ``keep``.
+    """
     t_wall0 = time.perf_counter()
     _set_threads(resolved.scenario.run.threads)
     world = build_world(resolved, backend=backend)
@@ -160,6 +165,8 @@ def run(
             out_dir / "trajectories.parquet", tables.with_meta(tables.TRAJECTORIES, meta)
         )
         sim.recorder.writer = writer
+    if keep is not None:
+        sim.recorder.writer = keep.tee(writer, resolved)
     n_steps = round(scn.run.duration_s / scn.run.dt_s)
     status = "complete"
     signal_num = None
@@ -194,6 +201,63 @@ def run(
         live = np.arange(world.fleet.n)
         record.agent_rows(world, sim, live, sim_s)
     ev = sim.events
+    summary = make_summary(world, out_dir, status, peak, t_wall0, t_run, signal_num)
+    built = None
+    if out_dir is not None:
+        if status == "complete":
+            sim.recorder.flush()
+            writer.close()
+            built = build_tables(sim, resolved)
+            _write_tables(out_dir, built)
+            if resolved.missions is not None:
+                from airspace import missions
+
+                missions.write_results(out_dir, sim, world)
+        else:
+            # everything computed so far is kept, but only under .partial names
+            sim.recorder.flush()
+            writer.abort()
+            if status == "interrupted":
+                record.agent_rows(world, sim, np.arange(world.fleet.n), sim_s)
+                built = build_tables(sim, resolved)
+                _write_tables(out_dir, built, final=False)
+        manifest.update(
+            status=status,
+            wall_s=summary.wall_seconds,
+            summary=summary.to_dict(),
+            rows={
+                "trajectories": sim.recorder.total_rows,
+                "events": _rows(ev),
+                "agents": sum(len(x) for x in sim.agents_done.get("agent_id", [])),
+            },
+        )
+        tables.write_json_atomic(out_dir / "manifest.json", manifest)
+    else:
+        sim.recorder.flush()
+    if keep is not None:
+        if built is None:
+            if status == "interrupted":
+                record.agent_rows(world, sim, np.arange(world.fleet.n), sim_s)
+            built = build_tables(sim, resolved)
+        keep.tables = {"trajectories": keep.trajectories(), **built}
+        keep.manifest = manifest
+    return summary
+
+
+def make_summary(
+    world: World,
+    out_dir: Path | None,
+    status: str,
+    peak: int,
+    t_wall0: float,
+    t_run: float,
+    signal_num: int | None = None,
+) -> Summary:
+    """The :class:`Summary` of ``world`` as it stands (``t_wall0``, ``t_run``: wall clocks)."""
+    sim: Sim = world.resources[Sim]
+    resolved = sim.resolved
+    sim_s = world.clock.t_s
+    ev = sim.events
     summary = Summary(
         out_dir=str(out_dir) if out_dir is not None else "",
         status=status,
@@ -215,35 +279,6 @@ def run(
         from airspace import missions
 
         summary.missions = missions.summary(sim, world)
-    if out_dir is not None:
-        if status == "complete":
-            sim.recorder.flush()
-            writer.close()
-            _write_tables(out_dir, sim, resolved)
-            if resolved.missions is not None:
-                from airspace import missions
-
-                missions.write_results(out_dir, sim, world)
-        else:
-            # everything computed so far is kept, but only under .partial names
-            sim.recorder.flush()
-            writer.abort()
-            if status == "interrupted":
-                record.agent_rows(world, sim, np.arange(world.fleet.n), sim_s)
-                _write_tables(out_dir, sim, resolved, final=False)
-        manifest.update(
-            status=status,
-            wall_s=summary.wall_seconds,
-            summary=summary.to_dict(),
-            rows={
-                "trajectories": sim.recorder.total_rows,
-                "events": _rows(ev),
-                "agents": sum(len(x) for x in sim.agents_done.get("agent_id", [])),
-            },
-        )
-        tables.write_json_atomic(out_dir / "manifest.json", manifest)
-    else:
-        sim.recorder.flush()
     return summary
 
 
@@ -262,7 +297,9 @@ def _flight_hours(sim: Sim) -> float:
     return float(sum(p.sum() for p in parts)) / 3600.0
 
 
-def _write_tables(out_dir: Path, sim: Sim, resolved: Resolved, final: bool = True) -> None:
+def build_tables(sim: Sim, resolved: Resolved) -> dict[str, pa.Table]:
+    """The events, agents and encounters tables of ``sim`` (in memory, not written)."""
+    out: dict[str, pa.Table] = {}
     meta = {
         "config": resolved.to_json(),
         "config_sha256": resolved.sha256,
@@ -282,18 +319,12 @@ def _write_tables(out_dir: Path, sim: Sim, resolved: Resolved, final: bool = Tru
     }
     for k in ("d_h_m", "d_v_m", "x_m", "y_m", "z_m"):
         ev_cols[k] = _nan_to_null(ev_cols[k])  # not applicable: null, not NaN
-    tables.write_table(
-        out_dir / "events.parquet", tables.with_meta(tables.EVENTS, meta), ev_cols, final=final
-    )
+    out["events"] = tables.to_table(tables.with_meta(tables.EVENTS, meta), ev_cols)
     scn = resolved.scenario
     if not sim.agents_done:
-        import pyarrow as pa
-
-        tables.write_table(
-            out_dir / "agents.parquet",
+        out["agents"] = tables.to_table(
             tables.with_meta(tables.AGENTS, meta),
             {f.name: pa.array([], type=f.type) for f in tables.AGENTS},
-            final=final,
         )
         ag = None
     else:
@@ -308,15 +339,12 @@ def _write_tables(out_dir: Path, sim: Sim, resolved: Resolved, final: bool = Tru
         ag["fleet"] = tables.dict_array(ag["fleet"], [f.name for f in scn.fleets])
         ag["aircraft"] = tables.dict_array(ag["aircraft"], sim.types.names)
         ag["guidance"] = tables.dict_array(ag["guidance"], sim.guidance_names)
-        tables.write_table(
-            out_dir / "agents.parquet", tables.with_meta(tables.AGENTS, meta), ag, final=final
-        )
+        out["agents"] = tables.to_table(tables.with_meta(tables.AGENTS, meta), ag)
     enc = sim.encounters
     enc.close(np.ones(enc.key.size, bool))  # encounters still open at the end close here
     ec = enc.columns()
     order = np.lexsort((ec["b"], ec["a"], ec["t_start"]))
-    tables.write_table(
-        out_dir / "encounters.parquet",
+    out["encounters"] = tables.to_table(
         tables.with_meta(tables.ENCOUNTERS, meta),
         {
             "agent_a": ec["a"][order],
@@ -329,8 +357,61 @@ def _write_tables(out_dir: Path, sim: Sim, resolved: Resolved, final: bool = Tru
             "los": ec["los"][order],
             "nmac": ec["nmac"][order],
         },
-        final=final,
     )
+    return out
+
+
+def _write_tables(out_dir: Path, built: dict[str, pa.Table], final: bool = True) -> None:
+    for name, table in built.items():
+        tables.write_table(
+            out_dir / f"{name}.parquet", table.schema, tables.table_columns(table), final=final
+        )
+
+
+@dataclass
+class Kept:
+    """What :func:`run` leaves in memory: every table and the manifest."""
+
+    batches: list[pa.RecordBatch] = field(default_factory=list)
+    schema: pa.Schema | None = None
+    tables: dict[str, pa.Table] = field(default_factory=dict)
+    manifest: dict[str, Any] = field(default_factory=dict)
+
+    def tee(self, writer: tables.AtomicParquet | None, resolved: Resolved) -> _Tee:
+        """A trajectory writer that keeps every batch (and passes it on to ``writer``)."""
+        self.schema = tables.with_meta(tables.TRAJECTORIES, _meta(resolved))
+        return _Tee(writer, self)
+
+    def trajectories(self) -> pa.Table:
+        return pa.Table.from_batches(self.batches, schema=self.schema)
+
+
+@dataclass
+class _Tee:
+    writer: tables.AtomicParquet | None
+    kept: Kept
+
+    def write(self, columns: dict[str, Any]) -> None:
+        self.kept.batches.append(tables.record_batch(self.kept.schema, columns))
+        if self.writer is not None:
+            self.writer.write(columns)
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+
+    def abort(self) -> None:
+        if self.writer is not None:
+            self.writer.abort()
+
+
+def _meta(resolved: Resolved) -> dict[str, str]:
+    return {
+        "config": resolved.to_json(),
+        "config_sha256": resolved.sha256,
+        "seed": str(resolved.scenario.run.seed),
+        "version": __version__,
+    }
 
 
 def _nan_to_null(x: np.ndarray):

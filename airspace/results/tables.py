@@ -158,15 +158,7 @@ class AtomicParquet:
         )
 
     def write(self, columns: dict[str, Any]) -> None:
-        batch = pa.record_batch(
-            [
-                pa.array(columns[f.name], type=f.type)
-                if not isinstance(columns[f.name], pa.Array)
-                else columns[f.name]
-                for f in self.schema
-            ],
-            schema=self.schema,
-        )
+        batch = record_batch(self.schema, columns)
         self._w.write_batch(batch)
         self.rows += batch.num_rows
 
@@ -178,6 +170,29 @@ class AtomicParquet:
     def abort(self) -> None:
         """Close without renaming: the ``.partial`` file stays, visibly incomplete."""
         self._w.close()
+
+
+def record_batch(schema: pa.Schema, columns: dict[str, Any]) -> pa.RecordBatch:
+    """One record batch of ``schema`` from numpy arrays, lists or Arrow arrays."""
+    return pa.record_batch(
+        [
+            pa.array(columns[f.name], type=f.type)
+            if not isinstance(columns[f.name], pa.Array)
+            else columns[f.name]
+            for f in schema
+        ],
+        schema=schema,
+    )
+
+
+def to_table(schema: pa.Schema, columns: dict[str, Any]) -> pa.Table:
+    """An in-memory table of ``schema`` (what :func:`write_table` would write)."""
+    return pa.Table.from_batches([record_batch(schema, columns)], schema=schema)
+
+
+def table_columns(table: pa.Table) -> dict[str, pa.Array]:
+    """``table``'s columns as single Arrow arrays (for :func:`write_table`)."""
+    return {f.name: table.column(f.name).combine_chunks() for f in table.schema}
 
 
 def _float_columns(schema: pa.Schema) -> list[str]:
