@@ -338,6 +338,60 @@ def compare(
 
 
 @app.command()
+def sweep(
+    study: Annotated[Path, typer.Argument(help="Study file (YAML): scenarios, grid, seeds.")],
+    out: Annotated[
+        Path | None, typer.Option("--out", "-o", help="Folder [default: results/sweep-<file>].")
+    ] = None,
+    workers: Annotated[
+        int | None,
+        typer.Option("--workers", "-j", min=1, help="LocalCluster worker processes "
+                     "[default: CPU count]."),  # fmt: skip
+    ] = None,
+    scheduler: Annotated[
+        str | None,
+        typer.Option("--scheduler", help="Address of a running Dask scheduler (tcp://host:8786)."),
+    ] = None,
+    jobqueue: Annotated[
+        bool,
+        typer.Option("--jobqueue", help="Run on the study file's jobqueue: cluster (Slurm, PBS; "
+                     "needs dask-jobqueue)."),  # fmt: skip
+    ] = False,
+    json_out: Annotated[
+        bool, typer.Option("--json", help="Print one JSON object on stdout.")
+    ] = False,
+) -> None:
+    """Run a study (grid of override sets x plugins x seeds) on Dask, one task per run.
+
+    Writes OUT/runs/<axis>=<label>/.../seed=<k>/ (run folders), one hive-partitioned Parquet
+    dataset per table (OUT/agents/..., OUT/events/...), runs.parquet, summary.parquet and
+    sweep.json. A rerun skips the runs that are already complete.
+    """
+    from airspace import sweep as sw
+
+    out_dir = out or Path("results") / f"sweep-{study.stem}"
+
+    def progress(kind: str, task, done: int, total: int) -> None:
+        if not json_out:
+            where = "/".join(f"{k}={v}" for k, v in task.labels)
+            typer.echo(f"  [{done}/{total}] {kind:<7} {where}", err=True)
+
+    with user_errors():
+        res = sw.sweep(study, out_dir, workers=workers, scheduler=scheduler,
+                       use_jobqueue=jobqueue, progress=progress)  # fmt: skip
+    if json_out:
+        typer.echo(json.dumps(res, default=float))
+    else:
+        typer.echo(f"{res['runs']} runs: {res['ran']} ran, {res['skipped']} already complete, "
+                   f"{len(res['failed'])} failed; {out_dir}", err=True)  # fmt: skip
+        for run_dir, err in res["failed"]:
+            typer.echo(f"error: {run_dir}: {err}", err=True)
+        typer.echo(str(out_dir))
+    if res["failed"]:
+        raise typer.Exit(1)
+
+
+@app.command()
 def schema() -> None:
     """Print the JSON Schema of scenario files (for editor completion)."""
     from airspace.config.schema import Scenario
