@@ -6,7 +6,7 @@ same initial traffic and the same route sequence per demand slot, so the runs di
 guidance. (With ``replace_on_arrival`` a slot's next flight departs when its previous one lands,
 so later departure times follow each plugin's own arrival times.)
 
-Runs go to worker processes (``concurrent.futures``) and land in
+Runs go to worker processes (a Dask LocalCluster, see :mod:`airspace.sweep`) and land in
 ``OUT/runs/guidance=<name>/seed=<k>/``; a rerun skips every run whose manifest says
 ``complete`` for the same resolved config (resumable). The comparison is
 ``OUT/comparison.parquet`` (one row per run), ``OUT/summary.parquet`` (one row per plugin and
@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import json
 import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -134,7 +133,11 @@ def _run_job(world: str, job: Job) -> dict[str, Any]:
 
 
 def run_all(world: Path, jobs: list[Job], workers: int, progress=None) -> list[Job]:
-    """Run every job not already complete; return the ones that ran."""
+    """Run every job not already complete; return the ones that ran.
+
+    One worker: in this process. More: one task per run on a Dask LocalCluster
+    (:func:`airspace.sweep.execute`), so a lost worker's runs are resubmitted.
+    """
     todo = [j for j in jobs if not _done(j, world)]
     if not todo:
         return []
@@ -145,12 +148,19 @@ def run_all(world: Path, jobs: list[Job], workers: int, progress=None) -> list[J
             if progress:
                 progress(j)
         return todo
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        futs = {pool.submit(_run_job, str(world), j): j for j in todo}
-        for fut in as_completed(futs):
-            fut.result()  # re-raise a worker's error here
-            if progress:
-                progress(futs[fut])
+    from airspace import sweep
+
+    by_dir = {j.out_dir: j for j in todo}
+    tasks = [sweep.Task(str(world), j.overrides, j.out_dir) for j in todo]
+
+    def report(kind, task, done, total) -> None:
+        if kind == "ran" and progress:
+            progress(by_dir[task.run_dir])
+
+    res = sweep.execute(tasks, workers=workers, progress=report, skip_done=False)
+    if res.failed:
+        task, err = res.failed[0]
+        raise RuntimeError(f"{task.run_dir}: {err}")  # as a worker's error re-raised here
     return todo
 
 
