@@ -139,10 +139,7 @@ def run(
     def go(cb):
         return runner.run(resolved, out_dir, progress=cb, backend=backend, argv=argv, keep=kept)
 
-    if progress is True:
-        summary = _with_bar(resolved, go)
-    else:
-        summary = go(progress or None)
+    summary = _with_bar(resolved, go) if progress is True else go(progress or None)
     if kept is not None:
         return Result(summary, kept.manifest, dict(kept.tables), out_dir)
     import json
@@ -228,9 +225,8 @@ class Simulation:
 
     def states(self) -> pa.Table:
         """The agents airborne now: one row each, the columns of the trajectories table."""
-        from airspace.systems import record
-
         from airspace import runner
+        from airspace.systems import record
 
         sim = self._sim
         keep, own = runner.Kept(), sim.recorder

@@ -201,9 +201,8 @@ def validate(
     overrides: Overrides = None,
 ) -> None:
     """Check WORLD without running it: schema, plugin parameters, city and mission references."""
-    from airspace.config import schema
-
     from airspace import runner
+    from airspace.config import schema
 
     with user_errors():
         resolved = schema.load(world, overrides or [])
@@ -345,8 +344,8 @@ def sweep(
     ] = None,
     workers: Annotated[
         int | None,
-        typer.Option("--workers", "-j", min=1, help="LocalCluster worker processes "
-                     "[default: CPU count]."),  # fmt: skip
+        typer.Option("--workers", "-j", min=1,
+                     help="LocalCluster worker processes [default: CPU count]."),
     ] = None,
     scheduler: Annotated[
         str | None,
@@ -354,8 +353,8 @@ def sweep(
     ] = None,
     jobqueue: Annotated[
         bool,
-        typer.Option("--jobqueue", help="Run on the study file's jobqueue: cluster (Slurm, PBS; "
-                     "needs dask-jobqueue)."),  # fmt: skip
+        typer.Option("--jobqueue",
+                     help="Run on the study file's jobqueue: cluster (Slurm, PBS; dask-jobqueue)."),
     ] = False,
     json_out: Annotated[
         bool, typer.Option("--json", help="Print one JSON object on stdout.")

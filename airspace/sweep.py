@@ -102,6 +102,8 @@ class StudySpec(_Frozen):
     tables: list[Literal[TABLES]] = Field(default_factory=lambda: list(DEFAULT_TABLES))
     retries: int = Field(2, ge=0)
     jobqueue: JobQueue | None = None
+    notes: dict[str, Any] = Field(default_factory=dict, description="free-form, not read by the "
+                                  "sweep (e.g. a cost estimate)")  # fmt: skip
 
     @field_validator("scenarios", "grid")
     @classmethod

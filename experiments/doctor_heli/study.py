@@ -2,19 +2,25 @@
 
 One command::
 
-    python experiments/doctor_heli/study.py            # full sweep (see FULL), ~15-25 min
-    python experiments/doctor_heli/study.py --quick    # tiny sweep for the tests (~30 s)
+    python experiments/doctor_heli/study.py             # the pilot sweep (PILOT), ~20 min
+    python experiments/doctor_heli/study.py --quick     # tiny sweep for the tests (~30 s)
+    python experiments/doctor_heli/study.py --full      # the full design (FULL, sweep_full.yaml)
+    python experiments/doctor_heli/study.py --estimate  # measure a few runs: FULL's CPU hours
+    airspace sweep experiments/doctor_heli/sweep_full.yaml --scheduler tcp://host:8786
 
 sweeps the background density (total aircraft: 20 % news/police helicopters on random routes,
 10 % sightseeing loops, 70 % non-cooperative drones below 150 m) for each guidance plugin on the
 procedural city (``worlds/doctor_heli_city.yaml``) and Helsinki
 (``worlds/doctor_heli_helsinki.yaml``). The plugin flies the Doctor-heli and the background
-helicopters; drones never avoid (``none``: hobby drones without detect-and-avoid). Runs go
-through :func:`airspace.runner.run` in a process pool, one results folder each under
-``<out>/runs/<world>/<plugin>/n<density>/s<seed>``; a run whose manifest says ``complete`` is
-skipped (the sweep resumes after an interruption). Then ``runs.csv`` (one row per run),
+helicopters; drones never avoid (``none``: hobby drones without detect-and-avoid). The sweep is
+an :mod:`airspace.sweep` study (:func:`study`), one Dask task per run, one results folder each
+under ``<out>/runs/scenario=<world>/density=<n>/plugin=<plugin>/seed=<k>`` (``scenario=`` only
+with both worlds); a run whose manifest says ``complete`` for the same config and code is
+skipped (the sweep resumes after an interruption), and the tables are also a hive-partitioned
+dataset per table (``<out>/missions/...``). Then ``runs.csv`` (one row per run),
 ``missions.csv`` (one row per dispatch), ``summary.csv`` (per world, plugin, density, with 95 %
 confidence intervals), ``findings.md`` and ``doctor_heli_sweep.png`` are written to ``<out>``.
+Only numpy, pyarrow, scipy and matplotlib are used (no pandas).
 
 Confidence intervals: response and delay times by bootstrap over missions (2000 resamples,
 seeded); paired differences (vs plugin ``none`` at the same density, vs the same plugin with no
@@ -26,11 +32,12 @@ Doctor-heli flight hour with exact Poisson (Garwood) intervals on the counts.
 from __future__ import annotations
 
 import argparse
+import csv
 import json
+import math
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
@@ -44,13 +51,21 @@ PLUGINS = ["none", "avoidance", "avoidance_vw60", "iafb", "tcas", "mvp"]
 #: ``avoidance_vw60``: the paper's avoidance ignoring tracks more than 60 m (the LoS half
 #: height) above or below (by default it reacts to traffic at any height difference).
 VARIANTS = {"avoidance_vw60": ("avoidance", {"vertical_window_m": 60.0})}
-FULL = {"densities": [0, 50, 150, 500], "seeds": [1, 2], "duration_s": 480.0, "plugins": PLUGINS,
-        "worlds": list(WORLDS), "extra": []}  # fmt: skip
+#: The first sweep: every plugin, 2 seeds x 480 s per cell (about 11 dispatches per cell).
+PILOT = {"densities": [0, 50, 150, 500], "seeds": [1, 2], "duration_s": 480.0, "plugins": PLUGINS,
+         "worlds": list(WORLDS), "extra": []}  # fmt: skip
+#: The headline comparison at a size that resolves it: none, tcas and mvp at two densities (and
+#: none, for the paired "vs no traffic" differences) on both worlds, 20-minute runs, seeds
+#: chosen so that every cell has at least 100 dispatches (``--estimate`` counts them).
+FULL = {"densities": [0, 150, 500], "seeds": list(range(1, 13)), "duration_s": 1200.0,
+        "plugins": ["none", "tcas", "mvp"], "worlds": list(WORLDS), "extra": []}  # fmt: skip
 #: The quick mode adds one dispatch at t = 0 with a short lift-off delay, so that a mission
 #: reaches the scene within its 150 s.
 QUICK = {"densities": [0, 4], "seeds": [1], "duration_s": 150.0, "plugins": ["none", "mvp"],
          "worlds": ["city"], "extra": ["missions.liftoff_delay_s=5",
                                        "missions.dispatches.0={t_s: 0, site_m: [300, 400]}"]}
+#: Calibration for ``--estimate``: one seed of every FULL cell, this long.
+CALIBRATION_S = 240.0
 
 #: Mission settings of the study: times shortened so that a 10-minute run holds several
 #: missions (realistic defaults are in the world files: 5 min lift-off delay, 15 min on scene).
@@ -79,68 +94,75 @@ def split(n: int) -> tuple[int, int, int]:
     return heli, loops, n - heli - loops
 
 
-def overrides(world: str, plugin: str, n: int, seed: int, duration_s: float,
-              extra: list[str] = ()) -> list[str]:  # fmt: skip
+def density_overrides(n: int) -> list[str]:
     heli, loops, drones = split(n)
-    out = [*STUDY, *WORLD_STUDY[world], *extra, f"run.seed={seed}", f"run.duration_s={duration_s}",
-           f"fleets.1.count={heli}", f"fleets.2.count={drones}",
-           f"missions.loops.0.count={loops}"]  # fmt: skip
-    name, params = plugin_of(plugin)
+    return [f"fleets.1.count={heli}", f"fleets.2.count={drones}",
+            f"missions.loops.0.count={loops}"]  # fmt: skip
+
+
+def plugin_overrides(label: str) -> list[str]:
+    name, params = plugin_of(label)
+    out = []
     for fi in GUIDED:
         out.append(f"fleets.{fi}.guidance={name}")
-        for k, v in params.items():
-            out.append(f"fleets.{fi}.guidance_params.{k}={v}")
+        out += [f"fleets.{fi}.guidance_params.{k}={v}" for k, v in params.items()]
     return out
 
 
-def run_dir(out: Path, world: str, plugin: str, n: int, seed: int) -> Path:
-    return out / "runs" / world / plugin / f"n{n}" / f"s{seed}"
+def study(cfg: dict, name: str = "doctor_heli") -> dict:
+    """The :mod:`airspace.sweep` study file of ``cfg`` (paths relative to this folder)."""
+    rel = {w: os.path.relpath(WORLDS[w], HERE) for w in cfg["worlds"]}
+    return {
+        "name": name,
+        "scenarios": {w: {"path": rel[w], "set": WORLD_STUDY[w]} for w in cfg["worlds"]},
+        "set": [*STUDY, *cfg["extra"], f"run.duration_s={cfg['duration_s']}"],
+        "grid": {
+            "density": {str(n): density_overrides(n) for n in cfg["densities"]},
+            "plugin": {p: plugin_overrides(p) for p in cfg["plugins"]},
+        },
+        "seeds": list(cfg["seeds"]),
+        "tables": ["events", "agents", "encounters", "missions"],
+    }
 
 
-def is_complete(d: Path) -> bool:
-    try:
-        man = json.loads((d / "manifest.json").read_text())
-    except (OSError, ValueError):
-        return False
-    return man.get("status") == "complete" and (d / "missions_summary.json").exists()
+def plan(cfg: dict, out: Path):
+    from airspace import sweep as sw
+
+    return sw.plan(*sw.load_spec(study(cfg), HERE), out)
 
 
-def _run_one(world: str, ov: list[str], d: str) -> tuple[str, float]:
-    from airspace.config import schema
-    from airspace.runner import run
+def where(task, cfg: dict) -> tuple[str, str, int, int]:
+    """(world, plugin, density, seed) of a sweep task."""
+    lab = dict(task.labels)
+    return (lab.get("scenario", cfg["worlds"][0]), lab["plugin"], int(lab["density"]),
+            int(lab["seed"]))  # fmt: skip
+
+
+def is_complete(task) -> bool:
+    from airspace import sweep as sw
+
+    return sw.is_complete(task) and (Path(task.run_dir) / "missions_summary.json").exists()
+
+
+def sweep(cfg: dict, out: Path, workers: int, scheduler: str | None = None) -> dict:
+    """Run (resumably) every run of ``cfg`` on Dask; the sweep's own files land in ``out``."""
+    from airspace import sweep as sw
 
     t0 = time.perf_counter()
-    run(schema.load(WORLDS[world], ov), Path(d), argv=["doctor_heli/study.py", *ov])
-    return d, time.perf_counter() - t0
 
+    def progress(kind, task, done, total):
+        w, p, n, s = where(task, cfg)
+        if kind != "skipped":
+            print(f"[{done}/{total}] {kind} {w} {p} n{n} s{s} "
+                  f"(elapsed {time.perf_counter() - t0:.0f} s)", flush=True)  # fmt: skip
 
-def sweep(cfg: dict, out: Path, workers: int) -> None:
-    jobs = []
-    for world in cfg["worlds"]:
-        for seed in cfg["seeds"]:
-            for n in cfg["densities"]:
-                for plugin in cfg["plugins"]:
-                    d = run_dir(out, world, plugin, n, seed)
-                    if not is_complete(d):
-                        cost = (1 + n) * (4 if plugin == "iafb" else 1)
-                        ov = overrides(world, plugin, n, seed, cfg["duration_s"], cfg["extra"])
-                        jobs.append((cost, world, ov, str(d)))
-    jobs.sort(key=lambda j: -j[0])  # longest first: the pool finishes together
-    print(f"{len(jobs)} runs to do with {workers} workers", flush=True)
-    if not jobs:
-        return
-    t0 = time.perf_counter()
-    if workers <= 1:  # in this process (tests, debugging)
-        for i, (_, w, ov, d) in enumerate(jobs, 1):
-            d, wall = _run_one(w, ov, d)
-            print(f"[{i}/{len(jobs)}] {wall:6.1f} s  {Path(d).relative_to(out)}", flush=True)
-        return
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        futs = [pool.submit(_run_one, w, ov, d) for _, w, ov, d in jobs]
-        for i, fut in enumerate(as_completed(futs), 1):
-            d, wall = fut.result()
-            print(f"[{i}/{len(jobs)}] {wall:6.1f} s  {Path(d).relative_to(out)}  "
-                  f"(elapsed {time.perf_counter() - t0:.0f} s)", flush=True)
+    res = sw.sweep(study(cfg), out, workers=workers, scheduler=scheduler, progress=progress,
+                   base=HERE)  # fmt: skip
+    print(f"{res['runs']} runs: {res['ran']} ran, {res['skipped']} already complete, "
+          f"{len(res['failed'])} failed", flush=True)  # fmt: skip
+    for d, err in res["failed"]:
+        print(f"error: {d}: {err}", file=sys.stderr)
+    return res
 
 
 # ---------------------------------------------------------------------------- statistics
@@ -170,100 +192,119 @@ def poisson_rate(k: int, exposure: float) -> tuple[float, float, float]:
     return k / exposure, lo / exposure, hi / exposure
 
 
-def collect(cfg: dict, out: Path):
-    import pandas as pd
+def collect(cfg: dict, out: Path) -> tuple[list[dict], list[dict] | None]:
+    """One row per complete run and one per dispatch (with world, plugin, density, seed)."""
     import pyarrow.parquet as pq
 
     runs, missions = [], []
-    for world in cfg["worlds"]:
-        for seed in cfg["seeds"]:
-            for n in cfg["densities"]:
-                for plugin in cfg["plugins"]:
-                    d = run_dir(out, world, plugin, n, seed)
-                    if not is_complete(d):
-                        continue
-                    man = json.loads((d / "manifest.json").read_text())
-                    ms = json.loads((d / "missions_summary.json").read_text())
-                    s = man["summary"]
-                    heli, loops, drones = split(n)
-                    runs.append({
-                        "world": world, "plugin": plugin, "density": n, "seed": seed,
-                        "helicopters": heli, "loops": loops, "drones": drones,
-                        "wall_s": s["wall_seconds"], "sim_s": s["sim_seconds"],
-                        "all_los_events": s["los_events"], "all_nmac_events": s["nmac_events"],
-                        "all_collisions": s["collisions"],
-                        **{f"dh_{k}": v for k, v in ms.items()},
-                    })  # fmt: skip
-                    m = pq.read_table(d / "missions.parquet").to_pandas()
-                    for c in ("status", "base", "hospital"):
-                        m[c] = m[c].astype(str)
-                    m.insert(0, "seed", seed)
-                    m.insert(0, "density", n)
-                    m.insert(0, "plugin", plugin)
-                    m.insert(0, "world", world)
-                    missions.append(m)
-    return pd.DataFrame(runs), (pd.concat(missions, ignore_index=True) if missions else None)
+    for task in plan(cfg, out).tasks:
+        if not is_complete(task):
+            continue
+        world, plugin, n, seed = where(task, cfg)
+        d = Path(task.run_dir)
+        man = json.loads((d / "manifest.json").read_text())
+        ms = json.loads((d / "missions_summary.json").read_text())
+        s = man["summary"]
+        heli, loops, drones = split(n)
+        runs.append({
+            "world": world, "plugin": plugin, "density": n, "seed": seed,
+            "helicopters": heli, "loops": loops, "drones": drones,
+            "wall_s": s["wall_seconds"], "sim_s": s["sim_seconds"],
+            "all_los_events": s["los_events"], "all_nmac_events": s["nmac_events"],
+            "all_collisions": s["collisions"],
+            **{f"dh_{k}": v for k, v in sorted(ms.items())},
+        })  # fmt: skip
+        for m in pq.read_table(d / "missions.parquet").to_pylist():
+            missions.append({"world": world, "plugin": plugin, "density": n, "seed": seed, **m})
+    return runs, (missions or None)
 
 
-def _paired(m, a: dict, b: dict, rng, col: str = "response_time_s"):
-    """Mean paired difference of ``col`` (a - b) over missions both served, CI, pairs."""
-    keys = ["world", "seed", "mission_id"]
-    sa = m[np.all([m[k] == v for k, v in a.items()], axis=0)][[*keys, col]]
-    sb = m[np.all([m[k] == v for k, v in b.items()], axis=0)][[*keys, col]]
-    j = sa.merge(sb, on=keys, suffixes=("_a", "_b")).dropna()
-    diff = (j[col + "_a"] - j[col + "_b"]).to_numpy()
+def col(rows: list[dict], key: str) -> np.ndarray:
+    """A float column of ``rows`` (None -> NaN)."""
+    return np.array([np.nan if r[key] is None else r[key] for r in rows], float)
+
+
+def select(rows: list[dict], **eq) -> list[dict]:
+    return [r for r in rows if all(r[k] == v for k, v in eq.items())]
+
+
+def write_csv(path: Path, rows: list[dict], float_format: str | None = None) -> None:
+    """``rows`` as CSV: missing and NaN values empty, floats as ``float_format`` if given."""
+
+    def cell(v):
+        if v is None or (isinstance(v, float) and math.isnan(v)):
+            return ""
+        if isinstance(v, float) and float_format:
+            return float_format % v
+        return v
+
+    cols = list(dict.fromkeys(k for r in rows for k in r))
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(cols)
+        w.writerows([cell(r.get(c)) for c in cols] for r in rows)
+
+
+def _paired(m: list[dict], a: dict, b: dict, rng, key: str = "response_time_s"):
+    """Mean paired difference of ``key`` (a - b) over missions both served, CI, pairs."""
+    keys = ("world", "seed", "mission_id")
+    sb = {tuple(r[k] for k in keys): r[key] for r in select(m, **b)}
+    diff = []
+    for r in select(m, **a):
+        vb = sb.get(tuple(r[k] for k in keys))
+        va = r[key]
+        if va is not None and vb is not None and np.isfinite(va) and np.isfinite(vb):
+            diff.append(va - vb)
+    diff = np.asarray(diff, float)
     return (*boot_mean(diff, rng), int(diff.size))
 
 
 def summarise(cfg: dict, out: Path):
-    import pandas as pd
-
     runs, m = collect(cfg, out)
-    runs.to_csv(out / "runs.csv", index=False)
+    write_csv(out / "runs.csv", runs)
     if m is None:
         return runs, None
-    m.to_csv(out / "missions.csv", index=False)
+    write_csv(out / "missions.csv", m)
     rng = np.random.default_rng(20261213)
+    groups: dict[tuple, list[dict]] = {}
+    for r in m:
+        groups.setdefault((r["world"], r["plugin"], r["density"]), []).append(r)
     rows = []
-    for (world, plugin, n), g in m.groupby(["world", "plugin", "density"], sort=False):
-        r = runs[(runs.world == world) & (runs.plugin == plugin) & (runs.density == n)]
-        fh = float(r.dh_doctor_heli_flight_hours.sum())
+    for (world, plugin, n), g in groups.items():
+        r = select(runs, world=world, plugin=plugin, density=n)
+        fh = float(sum(x["dh_doctor_heli_flight_hours"] for x in r))
         row = {"world": world, "plugin": plugin, "density": int(n), "runs": len(r),
-               "dispatched": len(g), "on_scene": int(g.response_time_s.notna().sum()),
-               "dh_flight_hours": fh, "dh_lost": int((g.status == "lost").sum()),
-               "all_collisions": int(r.all_collisions.sum())}  # fmt: skip
+               "dispatched": len(g), "on_scene": int(np.isfinite(col(g, "response_time_s")).sum()),
+               "dh_flight_hours": fh, "dh_lost": sum(x["status"] == "lost" for x in g),
+               "all_collisions": int(sum(x["all_collisions"] for x in r))}  # fmt: skip
         for key in ("response_time_s", "flight_to_scene_s", "delay_to_scene_s", "wait_s",
                     "time_avoiding_s"):  # fmt: skip
-            v, lo, hi = boot_mean(g[key].to_numpy(), rng)
+            v, lo, hi = boot_mean(col(g, key), rng)
             row.update({key[:-2] + "_mean_s": v, key[:-2] + "_lo_s": lo, key[:-2] + "_hi_s": hi})
-        g = g.assign(los_heli_events=g.los_events - g.los_drone_events,
-                     nmac_heli_events=g.nmac_events - g.nmac_drone_events)  # fmt: skip
+        counts = {k: col(g, f"{k}_events") for k in ("los", "nmac", "los_drone", "nmac_drone")}
+        counts["los_heli"] = counts["los"] - counts["los_drone"]
+        counts["nmac_heli"] = counts["nmac"] - counts["nmac_drone"]
         for key in ("los", "nmac", "los_drone", "nmac_drone", "los_heli", "nmac_heli"):
-            k = int(g[f"{key}_events"].sum())
+            k = int(counts[key].sum())
             v, lo, hi = poisson_rate(k, fh)
             row.update({f"{key}_events": k, f"{key}_per_fh": v, f"{key}_per_fh_lo": lo,
                         f"{key}_per_fh_hi": hi})  # fmt: skip
-        d, lo, hi, k = _paired(m, {"world": world, "plugin": plugin, "density": n},
-                               {"world": world, "plugin": "none", "density": n}, rng)  # fmt: skip
+        here = {"world": world, "plugin": plugin, "density": n}
+        d0 = min(cfg["densities"])
+        d, lo, hi, k = _paired(m, here, {**here, "plugin": "none"}, rng)
         row.update({"resp_vs_none_s": d, "resp_vs_none_lo_s": lo, "resp_vs_none_hi_s": hi,
                     "paired_vs_none": k})  # fmt: skip
-        d0 = min(cfg["densities"])
-        d, lo, hi, k = _paired(m, {"world": world, "plugin": plugin, "density": n},
-                               {"world": world, "plugin": plugin, "density": d0}, rng)  # fmt: skip
+        d, lo, hi, k = _paired(m, here, {**here, "density": d0}, rng)
         row.update({"resp_vs_empty_s": d, "resp_vs_empty_lo_s": lo, "resp_vs_empty_hi_s": hi,
                     "paired_vs_empty": k})  # fmt: skip
-        d, lo, hi, k = _paired(m, {"world": world, "plugin": plugin, "density": n},
-                               {"world": world, "plugin": plugin, "density": d0}, rng,
-                               "flight_to_scene_s")  # fmt: skip
+        d, lo, hi, k = _paired(m, here, {**here, "density": d0}, rng, "flight_to_scene_s")
         row.update({"fly_vs_empty_s": d, "fly_vs_empty_lo_s": lo, "fly_vs_empty_hi_s": hi})
-        d, lo, hi, k = _paired(m, {"world": world, "plugin": plugin, "density": n},
-                               {"world": world, "plugin": "none", "density": n}, rng,
-                               "flight_to_scene_s")  # fmt: skip
+        d, lo, hi, k = _paired(m, here, {**here, "plugin": "none"}, rng, "flight_to_scene_s")
         row.update({"fly_vs_none_s": d, "fly_vs_none_lo_s": lo, "fly_vs_none_hi_s": hi})
         rows.append(row)
-    s = pd.DataFrame(rows).sort_values(["world", "density", "plugin"])
-    s.to_csv(out / "summary.csv", index=False, float_format="%.4g")
-    return runs, s
+    rows.sort(key=lambda r: (r["world"], r["density"], r["plugin"]))
+    write_csv(out / "summary.csv", rows, float_format="%.4g")
+    return runs, rows
 
 
 def plot(s, out: Path) -> None:
@@ -272,7 +313,7 @@ def plot(s, out: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    worlds = list(dict.fromkeys(s.world))
+    worlds = list(dict.fromkeys(r["world"] for r in s))
     panels = [("los_per_fh", "LoS with background / DH flight hour"),
               ("nmac_per_fh", "NMAC with background / DH flight hour"),
               ("response_time", "response time, dispatch to on scene [s]"),
@@ -283,19 +324,20 @@ def plot(s, out: Path) -> None:
                                                                  3.4 * len(worlds)),
                              squeeze=False)  # fmt: skip
     for wi, world in enumerate(worlds):
-        sw = s[s.world == world]
+        sw = select(s, world=world)
         for pi, (key, label) in enumerate(panels):
             ax = axes[wi, pi]
-            for k, (plugin, g) in enumerate(sw.groupby("plugin", sort=False)):
-                g = g.sort_values("density")
-                x = g.density.to_numpy() + (k - 2) * 0.01 * max(1, g.density.max())
+            for k, plugin in enumerate(dict.fromkeys(r["plugin"] for r in sw)):
+                g = sorted(select(sw, plugin=plugin), key=lambda r: r["density"])
+                dens = col(g, "density")
+                x = dens + (k - 2) * 0.01 * max(1, dens.max())
                 if key == "on_scene":
-                    y = lo = hi = g.on_scene / g.dispatched
+                    y = lo = hi = col(g, "on_scene") / col(g, "dispatched")
                 elif key.endswith("_per_fh"):
-                    y, lo, hi = g[key], g[key + "_lo"], g[key + "_hi"]
+                    y, lo, hi = col(g, key), col(g, key + "_lo"), col(g, key + "_hi")
                 else:
-                    y, lo, hi = g[key + "_mean_s" if key == "response_time" else key + "_s"], \
-                        g[key + "_lo_s"], g[key + "_hi_s"]  # fmt: skip
+                    y, lo, hi = col(g, key + "_mean_s" if key == "response_time" else key + "_s"), \
+                        col(g, key + "_lo_s"), col(g, key + "_hi_s")  # fmt: skip
                 err = np.vstack([np.nan_to_num(y - lo), np.nan_to_num(hi - y)])
                 ax.errorbar(x, y, yerr=np.maximum(err, 0), marker="o", capsize=3, label=plugin)
             ax.set_title(f"{world}: {label}", fontsize=9)
@@ -307,11 +349,17 @@ def plot(s, out: Path) -> None:
     plt.close(fig)
 
 
+class _Row(dict):
+    """A summary row whose keys read as attributes (``r.los_per_fh``)."""
+
+    __getattr__ = dict.__getitem__
+
+
 def findings(s, runs, out: Path, cfg: dict, wall_s: float | None) -> None:
     lines = ["# Doctor-heli sweep: generated tables", "",
              f"Sweep: worlds {cfg['worlds']}, plugins {cfg['plugins']}, densities "
              f"{cfg['densities']}, seeds {cfg['seeds']}, {cfg['duration_s']:.0f} s each; "
-             f"{len(runs)} runs, run wall time sum {runs.wall_s.sum():.0f} s"
+             f"{len(runs)} runs, run wall time sum {sum(r['wall_s'] for r in runs):.0f} s"
              + (f", sweep wall time {wall_s:.0f} s." if wall_s else "."), "",
              "Rates are per Doctor-heli airborne flight hour with exact Poisson 95 % CIs; "
              "times are means with bootstrap 95 % CIs.", ""]  # fmt: skip
@@ -323,14 +371,14 @@ def findings(s, runs, out: Path, cfg: dict, wall_s: float | None) -> None:
             return f.format(v)
         return f"{f.format(v)} [{f.format(lo)}, {f.format(hi)}]"
 
-    for world in dict.fromkeys(s.world):
+    for world in dict.fromkeys(r["world"] for r in s):
         lines += [f"## {world}", "",
                   "| density | plugin | missions on scene | DH flight h | LoS/FH | NMAC/FH | "
                   "NMAC with helicopters/FH | response s | wait s | flight to scene s | "
                   "flight vs none s | flight vs no traffic s | avoiding s/mission | DH lost | "
                   "all collisions |",
                   "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
-        for _, r in s[s.world == world].iterrows():
+        for r in map(_Row, select(s, world=world)):
             lines.append(
                 f"| {r.density} | {r.plugin} | {r.on_scene}/{r.dispatched} | "
                 f"{r.dh_flight_hours:.2f} | {ci(r.los_per_fh, r.los_per_fh_lo, r.los_per_fh_hi)} | "
@@ -347,29 +395,105 @@ def findings(s, runs, out: Path, cfg: dict, wall_s: float | None) -> None:
     (out / "findings.md").write_text("\n".join(lines))
 
 
+def estimate(cfg: dict, out: Path, workers: int) -> dict:
+    """CPU hours of ``cfg`` from measured runs, and its dispatches per cell.
+
+    Runs one seed of every cell for ``CALIBRATION_S`` simulated seconds (a sweep into
+    ``out``), scales each cell's measured wall time to ``cfg``'s duration and seeds, and counts
+    the dispatches of every seed (they depend on the world and seed only).
+    """
+    import airspace
+    from airspace.systems.sim import Sim
+
+    cal = {**cfg, "seeds": cfg["seeds"][:1], "duration_s": CALIBRATION_S}
+    sweep(cal, out, workers)
+    runs, _ = collect(cal, out)
+    scale = cfg["duration_s"] / CALIBRATION_S * len(cfg["seeds"])
+    cpu_s = sum(r["wall_s"] for r in runs) * scale
+    per_world = {}
+    for world in cfg["worlds"]:
+        n = 0
+        for task in plan({**cfg, "worlds": [world], "plugins": ["none"],
+                          "densities": [min(cfg["densities"])]}, out).tasks:  # fmt: skip
+            sim = airspace.Simulation(task.path, task.overrides, backend="embree")
+            n += int(sim.world.resources[Sim].missions.n)
+        per_world[world] = n
+    cells = len(cfg["worlds"]) * len(cfg["plugins"]) * len(cfg["densities"])
+    pilot = HERE / "results" / "runs.csv"
+    cross = None
+    if pilot.exists():  # the pilot sweep's measured wall times, scaled the same way
+        import pyarrow.csv as pcsv
+
+        rows = pcsv.read_csv(pilot).to_pylist()
+        cpu = 0.0
+        for w in cfg["worlds"]:
+            for p in cfg["plugins"]:
+                for n in cfg["densities"]:
+                    walls = [r["wall_s"] for r in select(rows, world=w, plugin=p, density=n)]
+                    sim_s = [r["sim_s"] for r in select(rows, world=w, plugin=p, density=n)]
+                    if walls:
+                        cpu += np.mean(walls) / np.mean(sim_s) * cfg["duration_s"]
+        cross = round(cpu * len(cfg["seeds"]) / 3600.0, 2)
+    return {
+        "cpu_hours": round(cpu_s / 3600.0, 2),
+        "cpu_hours_from_pilot_runs": cross,
+        "runs": cells * len(cfg["seeds"]),
+        "dispatches_per_cell": per_world,
+        "measured": f"{len(runs)} runs of {CALIBRATION_S:.0f} s (one per cell, seed "
+                    f"{cfg['seeds'][0]}) on {os.cpu_count()} shared CPUs, "
+                    f"{time.strftime('%Y-%m-%d', time.gmtime())}; wall times scaled linearly "
+                    "to the duration and seeds (other work loaded the machine: an upper bound)",
+    }
+
+
+def write_spec(cfg: dict, path: Path, notes: dict | None = None) -> None:
+    import yaml
+
+    doc = study(cfg)
+    if notes:
+        doc["notes"] = notes
+    head = ("# The Doctor-heli study's full design as an airspace sweep (written by\n"
+            "# `python experiments/doctor_heli/study.py --estimate`; edit FULL there).\n"
+            "#   airspace sweep experiments/doctor_heli/sweep_full.yaml --workers 2\n"
+            "#   airspace sweep experiments/doctor_heli/sweep_full.yaml --scheduler tcp://host:8786\n"
+            "#   python experiments/doctor_heli/study.py --full   # same runs, then the tables\n")
+    path.write_text(head + yaml.safe_dump(doc, sort_keys=False, width=100))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="tiny sweep (tests)")
+    ap.add_argument("--full", action="store_true", help="the full design (FULL)")
+    ap.add_argument("--estimate", action="store_true",
+                    help="measure one short run per FULL cell; write sweep_full.yaml with the "
+                    "estimated CPU hours")  # fmt: skip
     ap.add_argument("--out", type=Path, default=None, help="results folder")
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    ap.add_argument("--scheduler", default=None, help="address of a running Dask scheduler")
     ap.add_argument("--summarise-only", action="store_true", help="no new runs")
     args = ap.parse_args(argv)
-    cfg = QUICK if args.quick else FULL
-    out = args.out or (HERE / ("quick" if args.quick else "results"))
+    if args.estimate:
+        est = estimate(FULL, args.out or HERE / "calibration", args.workers)
+        write_spec(FULL, HERE / "sweep_full.yaml", est)
+        print(json.dumps(est, indent=2))
+        return 0
+    cfg = QUICK if args.quick else FULL if args.full else PILOT
+    name = "quick" if args.quick else "full" if args.full else "results"
+    out = args.out or (HERE / name)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     if not args.summarise_only:
-        sweep(cfg, out, args.workers)
+        sweep(cfg, out, args.workers, args.scheduler)
     wall = time.perf_counter() - t0
-    if args.summarise_only and (out / "sweep.json").exists():  # keep the sweep's wall time
-        wall = json.loads((out / "sweep.json").read_text()).get("wall_s", wall)
+    if args.summarise_only and (out / "study.json").exists():  # keep the sweep's wall time
+        wall = json.loads((out / "study.json").read_text()).get("wall_s", wall)
     runs, s = summarise(cfg, out)
-    if s is None or s.empty:
+    if not s:
         print("no complete runs", file=sys.stderr)
         return 1
     plot(s, out)
     findings(s, runs, out, cfg, wall if wall > 1 else None)
-    (out / "sweep.json").write_text(json.dumps({**cfg, "wall_s": wall}, indent=2))
+    (out / "study.json").write_text(json.dumps({**cfg, "wall_s": wall}, indent=2))
     print(f"wrote {out}/summary.csv, findings.md, doctor_heli_sweep.png ({wall:.0f} s)")
     return 0
 

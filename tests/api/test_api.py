@@ -46,7 +46,8 @@ def test_run_gives_the_same_tables_as_the_cli(small, one_run, tmp_path):
     r = CliRunner().invoke(app, ["run", str(small), "--out", str(out), "--quiet"])
     assert r.exit_code == 0, r.output
     assert one_run.summary.status == "complete"
-    assert one_run.agents.num_rows > 0 and one_run.trajectories.num_rows > 0
+    assert one_run.agents.num_rows > 0
+    assert one_run.trajectories.num_rows > 0
     for name in TABLES:
         on_disk = pq.read_table(out / f"{name}.parquet")
         mem = one_run.tables[name]
@@ -70,7 +71,8 @@ def test_out_writes_the_tables_it_returns(small, one_run, tmp_path):
 
 def test_stepping_in_pieces_gives_the_tables_of_one_run(small, one_run):
     sim = airspace.Simulation(small)
-    assert sim.t_s == 0.0 and sim.n_steps == 300
+    assert sim.t_s == 0.0
+    assert sim.n_steps == 300
     sim.step()
     sim.step(99)
     assert sim.t_s == pytest.approx(10.0)
@@ -87,7 +89,8 @@ def test_stepping_in_pieces_gives_the_tables_of_one_run(small, one_run):
     # a result in the middle changes nothing: step on in uneven pieces to the end
     for n in (37, 1, 150, 10**6):
         sim.step(n)
-    assert sim.done and sim.t_s == pytest.approx(30.0)
+    assert sim.done
+    assert sim.t_s == pytest.approx(30.0)
     sim.step(5)  # past the end: nothing happens
     assert sim.t_s == pytest.approx(30.0)
     fin = sim.result()
@@ -132,6 +135,6 @@ def test_readme_api_example_runs(monkeypatch):
     assert len(blocks) == 1, "README must hold exactly one '# Python API example' block"
     monkeypatch.chdir(ROOT)
     ns: dict = {}
-    exec(compile(blocks[0], "README.md", "exec"), ns)  # noqa: S102 - the documented example
+    exec(compile(blocks[0], "README.md", "exec"), ns)
     assert ns["res"].summary.status == "complete"
     assert ns["sim"].t_s > 0

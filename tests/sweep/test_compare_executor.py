@@ -26,7 +26,8 @@ def test_compare_on_two_dask_workers_equals_one_in_process(tmp_path: Path):
     world = tmp_path / "tiny.yaml"
     world.write_text(TINY)
     done = []
-    kw = dict(seeds=1, agents=None, duration_s=None, overrides=[], progress=done.append)
+    kw = {"seeds": 1, "agents": None, "duration_s": None, "overrides": [],
+          "progress": done.append}
     one = cmp.compare(world, ["none", "mvp"], out=tmp_path / "one", workers=1, **kw)
     two = cmp.compare(world, ["none", "mvp"], out=tmp_path / "two", workers=2, **kw)
     assert (one["ran"], two["ran"]) == (2, 2)
@@ -35,8 +36,7 @@ def test_compare_on_two_dask_workers_equals_one_in_process(tmp_path: Path):
     b = pq.read_table(tmp_path / "two" / "comparison.parquet").drop(["run_dir"])
     assert a.to_pandas().equals(b.to_pandas())  # NaN metrics (no arrivals) compare equal
     for g in ("none", "mvp"):
-        ta = pq.read_table(tmp_path / "one" / "runs" / f"guidance={g}" / "seed=0" / "agents.parquet")
-        tb = pq.read_table(tmp_path / "two" / "runs" / f"guidance={g}" / "seed=0" / "agents.parquet")
-        assert ta.equals(tb)
+        part = Path("runs") / f"guidance={g}" / "seed=0" / "agents.parquet"
+        assert pq.read_table(tmp_path / "one" / part).equals(pq.read_table(tmp_path / "two" / part))
     again = cmp.compare(world, ["none", "mvp"], out=tmp_path / "two", workers=2, **kw)
     assert again["ran"] == 0  # resumable as before

@@ -141,7 +141,8 @@ def test_a_rerun_after_an_interruption_runs_only_what_is_missing(base, client, f
     out = base / "resume"
     s = small_spec(retries=0)
     res = sw.sweep(s, out, client=client, base=base, fn=fail_density_6_mvp_seed_1)
-    assert res["ran"] == 3 and len(res["failed"]) == 1
+    assert res["ran"] == 3
+    assert len(res["failed"]) == 1
     assert "interrupted" in res["failed"][0][1]
     pl = sw.plan(*sw.load_spec(s, base), out)
     # a run killed half-way leaves a manifest that does not say complete: it reruns too
