@@ -320,15 +320,7 @@ def cluster(
             yield client
         return
     if jobqueue is not None:
-        try:
-            import dask_jobqueue
-        except ImportError:
-            raise ConfigError("jobqueue: needs dask-jobqueue (pip install 'airspace[cluster]')"
-                              ) from None  # fmt: skip
-        kinds = {"slurm": "SLURMCluster", "pbs": "PBSCluster", "sge": "SGECluster",
-                 "lsf": "LSFCluster", "htcondor": "HTCondorCluster"}  # fmt: skip
-        opts = {"cores": 1, "processes": 1, "memory": "4GB", **jobqueue.options}
-        with getattr(dask_jobqueue, kinds[jobqueue.kind])(**opts) as jc:
+        with jobqueue_cluster(jobqueue) as jc:
             jc.scale(jobs=jobqueue.jobs)
             with Client(jc) as client:
                 yield client
@@ -338,6 +330,25 @@ def cluster(
                       dashboard_address=None, silence_logs=logging.ERROR) as lc, \
             Client(lc) as client:  # fmt: skip
         yield client
+
+
+def jobqueue_cluster(jobqueue: JobQueue):
+    """The dask-jobqueue cluster of a ``jobqueue:`` section (not yet scaled: no job submitted).
+
+    One single-threaded worker process per batch job by default (``cores: 1``,
+    ``processes: 1``, ``memory: 4GB``); ``options`` override these and add any other
+    dask-jobqueue argument (``queue``, ``walltime``, ``account``, ``job_extra_directives``...).
+    """
+    try:
+        import dask_jobqueue
+    except ImportError:
+        raise ConfigError("jobqueue: needs dask-jobqueue (pip install 'airspace[cluster]')"
+                          ) from None  # fmt: skip
+    kinds = {"slurm": "SLURMCluster", "pbs": "PBSCluster", "sge": "SGECluster",
+             "lsf": "LSFCluster", "htcondor": "HTCondorCluster"}  # fmt: skip
+    opts = {"cores": 1, "processes": 1, "memory": "4GB",
+            "scheduler_options": {"dashboard_address": ":0"}, **jobqueue.options}  # fmt: skip
+    return getattr(dask_jobqueue, kinds[jobqueue.kind])(**opts)
 
 
 @contextlib.contextmanager

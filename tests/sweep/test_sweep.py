@@ -208,3 +208,39 @@ def test_a_bad_study_file_is_one_located_error_and_exit_2(base, text, expect):
     assert r.exit_code == 2
     assert pytest.importorskip("re").search(expect, r.stderr), r.stderr
     assert "Traceback" not in r.output
+
+
+@pytest.mark.parametrize("reader", ["duckdb", "polars", "dask"])
+def test_the_datasets_read_in_duckdb_polars_and_dask(first, reader):
+    out, _ = first
+    expect = sw.dataset(out, "agents").to_table()
+    n_mvp = pc.sum(pc.equal(expect["plugin"], "mvp")).as_py()
+    glob = str(out / "agents" / "**" / "*.parquet")
+    if reader == "duckdb":
+        duckdb = pytest.importorskip("duckdb")
+        got = duckdb.sql(f"SELECT count(*) FROM read_parquet('{glob}', hive_partitioning=true) "
+                         "WHERE plugin = 'mvp' AND seed IN (0, 1)").fetchone()[0]  # fmt: skip
+    elif reader == "polars":
+        pl = pytest.importorskip("polars")
+        got = (pl.scan_parquet(glob, hive_partitioning=True)
+               .filter(pl.col("plugin") == "mvp").collect().height)  # fmt: skip
+    else:
+        dd = pytest.importorskip("dask.dataframe")
+        df = dd.read_parquet(str(out / "agents")).compute()
+        got = int((df["plugin"] == "mvp").sum())
+    assert got == n_mvp > 0
+
+
+def test_the_jobqueue_section_makes_one_single_threaded_worker_per_batch_job(base):
+    pytest.importorskip("dask_jobqueue")
+    (base / "jq.yaml").write_text(
+        "scenarios: {tiny: tiny.yaml}\n"
+        "jobqueue: {kind: slurm, jobs: 3, options: {queue: normal, walltime: '01:00:00'}}\n")
+    spec_, _ = sw.load_spec(base / "jq.yaml")
+    assert spec_.jobqueue.jobs == 3
+    with sw.jobqueue_cluster(spec_.jobqueue) as jc:  # no job is submitted before scale()
+        script = jc.job_script()
+    assert "#SBATCH -p normal" in script
+    assert "#SBATCH -t 01:00:00" in script
+    assert "--cpus-per-task=1" in script
+    assert "--nthreads 1" in script
