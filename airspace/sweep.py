@@ -252,7 +252,7 @@ def run_task(task: Task) -> dict[str, Any]:
     from airspace import api
     from airspace.config import schema
 
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     resolved = schema.load(Path(task.path), list(task.overrides))
     if task.sha256 is not None and resolved.sha256 != task.sha256:
         raise RuntimeError(f"{task.run_dir}: the scenario resolves differently on this worker "
@@ -262,8 +262,11 @@ def run_task(task: Task) -> dict[str, Any]:
                   argv=["airspace sweep", task.path, *map(_plain, task.overrides)])  # fmt: skip
     if res.summary.status != "complete":
         raise RuntimeError(f"{task.run_dir}: run ended {res.summary.status}")
+    # CPU time of this process (one task at a time per worker): what a cluster would bill,
+    # unlike the wall time, which grows with other load on a shared machine
     return {"run_dir": task.run_dir, "wall_s": time.perf_counter() - t0,
-            "pid": os.getpid(), "summary": res.summary.to_dict()}  # fmt: skip
+            "cpu_s": time.process_time() - cpu0, "pid": os.getpid(),
+            "summary": res.summary.to_dict()}  # fmt: skip
 
 
 def _plain(item) -> str:
@@ -556,12 +559,20 @@ def sweep(
             pl = plan(spec, base, out, seeds)
     rows, summary = summarise(pl)
     counts = publish(pl)
+    times = {}
+    with contextlib.suppress(OSError, ValueError, KeyError):  # times of runs done before
+        times = json.loads((out / "sweep.json").read_text())["run_times"]
+    times.update({d: {"wall_s": r["wall_s"], "cpu_s": r["cpu_s"]}
+                  for d, r in total.results.items()})  # fmt: skip
+    times = {t.run_dir: times[t.run_dir] for t in pl.tasks if t.run_dir in times}
     _write_rows(out / "runs.parquet", rows)
     _write_rows(out / "summary.parquet", summary)
     doc = {"study": spec.model_dump(mode="json"), "runs": len(pl.tasks), "ran": len(total.ran),
            "skipped": len(total.skipped), "failed": [[t.run_dir, e] for t, e in total.failed],
            "rounds": rounds, "tables": counts,
-           "run_wall_s": sum(r["wall_s"] for r in total.results.values())}  # fmt: skip
+           "run_wall_s": sum(r["wall_s"] for r in times.values()),
+           "run_cpu_s": sum(r["cpu_s"] for r in times.values()),
+           "run_times": times}  # fmt: skip
     from airspace.results import tables
 
     tables.write_json_atomic(out / "sweep.json", doc)

@@ -65,7 +65,7 @@ QUICK = {"densities": [0, 4], "seeds": [1], "duration_s": 150.0, "plugins": ["no
          "worlds": ["city"], "extra": ["missions.liftoff_delay_s=5",
                                        "missions.dispatches.0={t_s: 0, site_m: [300, 400]}"]}
 #: Calibration for ``--estimate``: one seed of every FULL cell, this long.
-CALIBRATION_S = 240.0
+CALIBRATION_S = 120.0
 
 #: Mission settings of the study: times shortened so that a 10-minute run holds several
 #: missions (realistic defaults are in the world files: 5 min lift-off delay, 15 min on scene).
@@ -406,10 +406,13 @@ def estimate(cfg: dict, out: Path, workers: int) -> dict:
     from airspace.systems.sim import Sim
 
     cal = {**cfg, "seeds": cfg["seeds"][:1], "duration_s": CALIBRATION_S}
-    sweep(cal, out, workers)
-    runs, _ = collect(cal, out)
+    res = sweep(cal, out, workers)
+    times = res["run_times"]  # wall and CPU seconds of every run (kept across resumptions)
+    if len(times) < len(plan(cal, out).tasks):
+        raise SystemExit(f"{out}: runs without measured times; remove the folder, run again")
     scale = cfg["duration_s"] / CALIBRATION_S * len(cfg["seeds"])
-    cpu_s = sum(r["wall_s"] for r in runs) * scale
+    cpu_s = sum(t["cpu_s"] for t in times.values()) * scale
+    wall_s = sum(t["wall_s"] for t in times.values())
     per_world = {}
     for world in cfg["worlds"]:
         n = 0
@@ -439,10 +442,11 @@ def estimate(cfg: dict, out: Path, workers: int) -> dict:
         "cpu_hours_from_pilot_runs": cross,
         "runs": cells * len(cfg["seeds"]),
         "dispatches_per_cell": per_world,
-        "measured": f"{len(runs)} runs of {CALIBRATION_S:.0f} s (one per cell, seed "
-                    f"{cfg['seeds'][0]}) on {os.cpu_count()} shared CPUs, "
-                    f"{time.strftime('%Y-%m-%d', time.gmtime())}; wall times scaled linearly "
-                    "to the duration and seeds (other work loaded the machine: an upper bound)",
+        "measured": f"{len(times)} runs of {CALIBRATION_S:.0f} s (one per cell, seed "
+                    f"{cfg['seeds'][0]}) on {os.cpu_count()} CPUs shared with other work, "
+                    f"{time.strftime('%Y-%m-%d', time.gmtime())}: {cpu_s / scale:.0f} CPU s "
+                    f"({wall_s:.0f} s of wall time under that load), scaled linearly to the "
+                    "duration and seeds",
     }
 
 

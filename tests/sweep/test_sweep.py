@@ -105,12 +105,15 @@ def test_a_sweep_gives_the_tables_of_the_same_runs_done_one_by_one(base, first):
 
 
 def kill_first_attempt(task: sw.Task) -> dict:
-    """Kills its worker process the first time any task runs (marker file), then runs."""
+    """The first task to start kills its worker process mid-run (marker file); later ones run."""
+    import threading
+
     marker = Path(task.run_dir).parents[3] / "killed"
     if not marker.exists():
         marker.write_text(str(os.getpid()))
-        sw.run_task(task)  # leaves a complete folder, which the rerun must not trust blindly
-        os.kill(os.getpid(), signal.SIGKILL)
+        threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGKILL)).start()
+        sw.run_task(task)
+        os.kill(os.getpid(), signal.SIGKILL)  # the run was quicker than the timer
     return sw.run_task(task)
 
 
@@ -219,7 +222,7 @@ def test_the_datasets_read_in_duckdb_polars_and_dask(first, reader):
     if reader == "duckdb":
         duckdb = pytest.importorskip("duckdb")
         got = duckdb.sql(f"SELECT count(*) FROM read_parquet('{glob}', hive_partitioning=true) "
-                         "WHERE plugin = 'mvp' AND seed IN (0, 1)").fetchone()[0]  # fmt: skip
+                         "WHERE plugin = 'mvp' AND seed IN (0, 1)").fetchall()[0][0]  # fmt: skip
     elif reader == "polars":
         pl = pytest.importorskip("polars")
         got = (pl.scan_parquet(glob, hive_partitioning=True)
