@@ -330,7 +330,7 @@ def cluster(
         return
     n = workers or max(1, os.cpu_count() or 1)
     with _quiet(), LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                      dashboard_address=None, silence_logs=logging.ERROR) as lc, \
+                      dashboard_address=":0", silence_logs=logging.ERROR) as lc, \
             Client(lc) as client:  # fmt: skip
         yield client
 

@@ -410,8 +410,15 @@ def estimate(cfg: dict, out: Path, workers: int) -> dict:
     times = res["run_times"]  # wall and CPU seconds of every run (kept across resumptions)
     if len(times) < len(plan(cal, out).tasks):
         raise SystemExit(f"{out}: runs without measured times; remove the folder, run again")
-    scale = cfg["duration_s"] / CALIBRATION_S * len(cfg["seeds"])
-    cpu_s = sum(t["cpu_s"] for t in times.values()) * scale
+    # a run's CPU time is a fixed part (world build, writing) and a part that grows with the
+    # simulated time: split by the share of the run's wall time spent stepping
+    stretch = cfg["duration_s"] / CALIBRATION_S
+    cpu_s = 0.0
+    for d, t in times.items():
+        s = json.loads((Path(d) / "manifest.json").read_text())["summary"]
+        stepping = s["sim_seconds"] / s["realtime_factor"] / s["wall_seconds"]
+        cpu_s += t["cpu_s"] * ((1 - stepping) + stepping * stretch) * len(cfg["seeds"])
+    measured_cpu = sum(t["cpu_s"] for t in times.values())
     wall_s = sum(t["wall_s"] for t in times.values())
     per_world = {}
     for world in cfg["worlds"]:
@@ -435,7 +442,7 @@ def estimate(cfg: dict, out: Path, workers: int) -> dict:
                     walls = [r["wall_s"] for r in select(rows, world=w, plugin=p, density=n)]
                     sim_s = [r["sim_s"] for r in select(rows, world=w, plugin=p, density=n)]
                     if walls:
-                        cpu += np.mean(walls) / np.mean(sim_s) * cfg["duration_s"]
+                        cpu += float(np.mean(walls) / np.mean(sim_s)) * cfg["duration_s"]
         cross = round(cpu * len(cfg["seeds"]) / 3600.0, 2)
     return {
         "cpu_hours": round(cpu_s / 3600.0, 2),
@@ -444,9 +451,9 @@ def estimate(cfg: dict, out: Path, workers: int) -> dict:
         "dispatches_per_cell": per_world,
         "measured": f"{len(times)} runs of {CALIBRATION_S:.0f} s (one per cell, seed "
                     f"{cfg['seeds'][0]}) on {os.cpu_count()} CPUs shared with other work, "
-                    f"{time.strftime('%Y-%m-%d', time.gmtime())}: {cpu_s / scale:.0f} CPU s "
-                    f"({wall_s:.0f} s of wall time under that load), scaled linearly to the "
-                    "duration and seeds",
+                    f"{time.strftime('%Y-%m-%d', time.gmtime())}: {measured_cpu:.0f} CPU s "
+                    f"({wall_s:.0f} s of wall time under that load); each run's stepping "
+                    "share scaled to the duration, times the seeds",
     }
 
 
