@@ -399,15 +399,21 @@ def estimate(cfg: dict, out: Path, workers: int) -> dict:
     """CPU hours of ``cfg`` from measured runs, and its dispatches per cell.
 
     Runs one seed of every cell for ``CALIBRATION_S`` simulated seconds (a sweep into
-    ``out``), scales each cell's measured wall time to ``cfg``'s duration and seeds, and counts
+    ``out``), scales each run's measured CPU time to ``cfg``'s duration and seeds, and counts
     the dispatches of every seed (they depend on the world and seed only).
     """
+    cal = {**cfg, "seeds": cfg["seeds"][:1], "duration_s": CALIBRATION_S}
+    sweep(cal, out, workers)
+    return estimate_from(cfg, out)
+
+
+def estimate_from(cfg: dict, out: Path) -> dict:
+    """:func:`estimate` from calibration runs already in ``out`` (its ``sweep.json`` times)."""
     import airspace
     from airspace.systems.sim import Sim
 
     cal = {**cfg, "seeds": cfg["seeds"][:1], "duration_s": CALIBRATION_S}
-    res = sweep(cal, out, workers)
-    times = res["run_times"]  # wall and CPU seconds of every run (kept across resumptions)
+    times = json.loads((out / "sweep.json").read_text())["run_times"]  # kept across reruns
     if len(times) < len(plan(cal, out).tasks):
         raise SystemExit(f"{out}: runs without measured times; remove the folder, run again")
     # a run's CPU time is a fixed part (world build, writing) and a part that grows with the
