@@ -273,26 +273,21 @@ def _plain(item) -> str:
     return item[0] if isinstance(item, tuple) else item
 
 
-_CODE: dict[str, Any] = {}
-
-
 def code_identity() -> dict[str, Any]:
     """What a complete run must share with this process to be reused: version and git state."""
-    if not _CODE:
-        from airspace import __version__, runner
+    from airspace import __version__, runner
 
-        _CODE.update(airspace_version=__version__, git_commit=runner._git_commit(),
-                     git_diff_sha256=runner._git_diff_sha())  # fmt: skip
-    return dict(_CODE)
+    return {"airspace_version": __version__, "git_commit": runner._git_commit(),
+            "git_diff_sha256": runner._git_diff_sha()}  # fmt: skip
 
 
-def is_complete(task: Task, code: dict[str, Any] | None = None) -> bool:
-    """The task's folder holds a complete run of the same config and code."""
+def is_complete(task: Task, code: dict[str, Any] | None = None, *, same_code: bool = True) -> bool:
+    """The task's folder holds a complete run of the same config (and code, ``same_code``)."""
     try:
         man = json.loads((Path(task.run_dir) / "manifest.json").read_text())
     except (OSError, ValueError):
         return False
-    code = code or code_identity()
+    code = (code or code_identity()) if same_code else {}
     same = all(man.get(k) == v for k, v in code.items())
     sha_ok = task.sha256 is None or man.get("config_sha256") == task.sha256
     return man.get("status") == "complete" and sha_ok and same
@@ -438,7 +433,7 @@ def publish(pl: Plan) -> dict[str, int]:
     counts = dict.fromkeys(pl.spec.tables, 0)
     for t in pl.tasks:
         src = Path(t.run_dir)
-        if not is_complete(t):
+        if not is_complete(t, same_code=False):  # the code was checked before running
             continue
         for name in pl.spec.tables:
             f = src / f"{name}.parquet"
@@ -476,7 +471,7 @@ def summarise(pl: Plan) -> tuple[list[dict], list[dict]]:
 
     rows = []
     for t in pl.tasks:
-        if not is_complete(t):
+        if not is_complete(t, same_code=False):
             continue
         lab = dict(t.labels)
         rows.append({**lab, "seed": int(lab["seed"]), "run_dir": t.run_dir,
