@@ -141,7 +141,9 @@ def where(task, cfg: dict) -> tuple[str, str, int, int]:
 def is_complete(task) -> bool:
     from airspace import sweep as sw
 
-    return sw.is_complete(task) and (Path(task.run_dir) / "missions_summary.json").exists()
+    # the sweep reruns runs of other code; the tables summarise whatever is complete
+    return (sw.is_complete(task, same_code=False)
+            and (Path(task.run_dir) / "missions_summary.json").exists())
 
 
 def sweep(cfg: dict, out: Path, workers: int, scheduler: str | None = None) -> dict:
