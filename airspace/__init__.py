@@ -10,7 +10,17 @@ from airspace import _numba_cache
 
 __version__ = "0.1.0"
 _numba_cache.ensure()  # before any kernel module asks numba for a cache
-__all__ = ["__version__", "conflicts_for_pairs", "cpa", "detect_conflicts", "pairs_within"]
+__all__ = [
+    "Result",
+    "Simulation",
+    "__version__",
+    "conflicts_for_pairs",
+    "cpa",
+    "detect_conflicts",
+    "load",
+    "pairs_within",
+    "run",
+]
 
 
 def __getattr__(name: str):
@@ -19,4 +29,8 @@ def __getattr__(name: str):
         from airspace.kernels import api
 
         return getattr(api, name)
+    if name in ("load", "run", "Simulation", "Result"):
+        from airspace import api as _api
+
+        return getattr(_api, name)
     raise AttributeError(f"module 'airspace' has no attribute {name!r}")

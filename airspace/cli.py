@@ -163,14 +163,13 @@ def run(
     force_large: ForceLarge = False,
 ) -> None:
     """Run WORLD and write Parquet results (trajectories, events, agents, encounters)."""
-    from airspace import runner
-    from airspace.config import schema
+    from airspace import api
 
     with user_errors():
         ov = _overrides(overrides, agents, duration, seed, world)
         if force_large:
             ov.append(("run.allow_large=true", "--force-large"))
-        resolved = schema.load(world, ov)
+        resolved = api.load(world, ov)
     out_dir = out or Path("results") / f"{world.stem}-{resolved.sha256[:12]}"
     show = not (quiet or json_out) and sys.stderr.isatty()
     if not quiet:
@@ -197,10 +196,10 @@ def run(
                                description=world.name)  # fmt: skip
 
                 with located(resolved):
-                    summary = runner.run(resolved, out_dir, progress=progress, backend=backend)
+                    summary = _run_api(api, resolved, out_dir, progress, backend)
         else:
             with located(resolved):
-                summary = runner.run(resolved, out_dir, backend=backend)
+                summary = _run_api(api, resolved, out_dir, None, backend)
     if json_out:
         typer.echo(json.dumps(summary.to_dict(), sort_keys=True))
     else:
@@ -441,6 +440,60 @@ def compare(
 
 
 @app.command()
+def sweep(
+    study: Annotated[Path, typer.Argument(help="Study file (YAML): scenarios, grid, seeds.")],
+    out: Annotated[
+        Path | None, typer.Option("--out", "-o", help="Folder [default: results/sweep-<file>].")
+    ] = None,
+    workers: Annotated[
+        int | None,
+        typer.Option("--workers", "-j", min=1,
+                     help="LocalCluster worker processes [default: CPU count]."),
+    ] = None,
+    scheduler: Annotated[
+        str | None,
+        typer.Option("--scheduler", help="Address of a running Dask scheduler (tcp://host:8786)."),
+    ] = None,
+    jobqueue: Annotated[
+        bool,
+        typer.Option("--jobqueue",
+                     help="Run on the study file's jobqueue: cluster (Slurm, PBS; dask-jobqueue)."),
+    ] = False,
+    json_out: Annotated[
+        bool, typer.Option("--json", help="Print one JSON object on stdout.")
+    ] = False,
+) -> None:
+    """Run a study (grid of override sets x plugins x seeds) on Dask, one task per run.
+
+    Writes OUT/runs/<axis>=<label>/.../seed=<k>/ (run folders), one hive-partitioned Parquet
+    dataset per table (OUT/agents/..., OUT/events/...), runs.parquet, summary.parquet and
+    sweep.json. A rerun skips the runs that are already complete.
+    """
+    from airspace import sweep as sw
+
+    out_dir = out or Path("results") / f"sweep-{study.stem}"
+
+    def progress(kind: str, task, done: int, total: int) -> None:
+        if not json_out:
+            where = "/".join(f"{k}={v}" for k, v in task.labels)
+            typer.echo(f"  [{done}/{total}] {kind:<7} {where}", err=True)
+
+    with user_errors():
+        res = sw.sweep(study, out_dir, workers=workers, scheduler=scheduler,
+                       use_jobqueue=jobqueue, progress=progress)  # fmt: skip
+    if json_out:
+        typer.echo(json.dumps(res, default=float))
+    else:
+        typer.echo(f"{res['runs']} runs: {res['ran']} ran, {res['skipped']} already complete, "
+                   f"{len(res['failed'])} failed; {out_dir}", err=True)  # fmt: skip
+        for run_dir, err in res["failed"]:
+            typer.echo(f"error: {run_dir}: {err}", err=True)
+        typer.echo(str(out_dir))
+    if res["failed"]:
+        raise typer.Exit(1)
+
+
+@app.command()
 def schema() -> None:
     """Print the JSON Schema of scenario files (for editor completion)."""
     from airspace.config.schema import Scenario
@@ -589,6 +642,13 @@ def _city_of_run(run_dir: Path):
     from airspace.results.export import city_of_run
 
     return city_of_run(run_dir)
+
+
+def _run_api(api, resolved, out_dir, progress, backend):
+    """One run through the public API; tables go to ``out_dir`` only (a long run's
+    trajectories need not fit in memory)."""
+    return api.run(resolved, out=out_dir, progress=progress, backend=backend,
+                   in_memory=False).summary  # fmt: skip
 
 
 def _version(value: bool) -> None:

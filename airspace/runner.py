@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pyarrow as pa
 from numba.core import event as _nb_event
 
 from airspace import __version__
@@ -155,8 +156,11 @@ def run(
     progress: Callable[[float, float, int], None] | None = None,
     backend: str = "embree",
     argv: list[str] | None = None,
+    keep: Kept | None = None,
 ) -> Summary:
     """Run ``resolved`` and write its results to ``out_dir`` (no files when ``None``).
+
+    With ``keep``, the tables (and the manifest) are also left in memory in ``keep``.
 
     The folder is checked and locked before the world is built (a second run into a busy
     folder raises :class:`~airspace.errors.ConfigError`). ``manifest.json`` is rewritten at each
@@ -169,14 +173,14 @@ def run(
     sig = _Signals()
     old = sig.install()
     try:
-        return _run(resolved, out, sig, progress, backend, argv)
+        return _run(resolved, out, sig, progress, backend, argv, keep)
     finally:
         sig.restore(old)
         if out is not None:
             out.release()
 
 
-def _run(resolved, out, sig, progress, backend, argv) -> Summary:
+def _run(resolved, out, sig, progress, backend, argv, keep=None) -> Summary:
     from airspace.errors import AirspaceError, RunFailed
 
     t_wall0 = time.perf_counter()
@@ -215,16 +219,13 @@ def _run(resolved, out, sig, progress, backend, argv) -> Summary:
         sim = world.resources[Sim]
         manifest = {**_manifest(resolved, sim, manifest["argv"]), **manifest}
         if out is not None:
-            meta = {
-                "config": resolved.to_json(),
-                "config_sha256": resolved.sha256,
-                "seed": str(scn.run.seed),
-                "version": __version__,
-            }
+            meta = _meta(resolved)
             writer = tables.AtomicParquet(
                 out.path / "trajectories.parquet", tables.with_meta(tables.TRAJECTORIES, meta)
             )
             sim.recorder.writer = writer
+        if keep is not None:
+            sim.recorder.writer = keep.tee(writer, resolved)
         stage = "running"
         mark("running")
         n_steps = round(scn.run.duration_s / scn.run.dt_s)
@@ -261,13 +262,20 @@ def _run(resolved, out, sig, progress, backend, argv) -> Summary:
             summary.missions = missions.summary(sim, world)
         if out is None:
             sim.recorder.flush()
+            if keep is not None:
+                if status == "interrupted":
+                    record.agent_rows(world, sim, np.arange(world.fleet.n), sim_s)
+                keep.tables = {"trajectories": keep.trajectories(), **build_tables(sim, resolved)}
+                keep.manifest = {**_manifest(resolved, sim, manifest["argv"]), **manifest,
+                                 "status": status, "summary": summary.to_dict()}  # fmt: skip
             return summary
         mark("writing")
         sim.recorder.flush()
         if status == "complete":
             writer.close()
             writer = None
-            _write_tables(out.path, sim, resolved)
+            built = build_tables(sim, resolved)
+            _write_tables(out.path, built)
             if resolved.missions is not None:
                 from airspace import missions
 
@@ -277,7 +285,8 @@ def _run(resolved, out, sig, progress, backend, argv) -> Summary:
             writer.abort()
             writer = None
             record.agent_rows(world, sim, np.arange(world.fleet.n), sim_s)
-            _write_tables(out.path, sim, resolved, final=False)
+            built = build_tables(sim, resolved)
+            _write_tables(out.path, built, final=False)
         summary.wall_seconds = time.perf_counter() - t_wall0
         if sig.pending is not None:
             summary.signal = int(sig.pending)
@@ -299,6 +308,9 @@ def _run(resolved, out, sig, progress, backend, argv) -> Summary:
             **({"signal": signal.Signals(sig.pending).name} if sig.pending else {}),
             **final_listing(),
         )
+        if keep is not None:
+            keep.tables = {"trajectories": keep.trajectories(), **built}
+            keep.manifest = manifest
         return summary
     except Interrupted as exc:  # during the world build, or a second signal while writing
         if writer is not None:
@@ -499,13 +511,10 @@ def _flight_hours(sim: Sim) -> float:
     return float(sum(p.sum() for p in parts)) / 3600.0
 
 
-def _write_tables(out_dir: Path, sim: Sim, resolved: Resolved, final: bool = True) -> None:
-    meta = {
-        "config": resolved.to_json(),
-        "config_sha256": resolved.sha256,
-        "seed": str(resolved.scenario.run.seed),
-        "version": __version__,
-    }
+def build_tables(sim: Sim, resolved: Resolved) -> dict[str, pa.Table]:
+    """The events, agents and encounters tables of ``sim`` (in memory, not written)."""
+    out: dict[str, pa.Table] = {}
+    meta = _meta(resolved)
     ev = sim.events.columns()
     ev_cols = {
         **ev,
@@ -519,18 +528,12 @@ def _write_tables(out_dir: Path, sim: Sim, resolved: Resolved, final: bool = Tru
     }
     for k in ("d_h_m", "d_v_m", "x_m", "y_m", "z_m"):
         ev_cols[k] = _nan_to_null(ev_cols[k])  # not applicable: null, not NaN
-    tables.write_table(
-        out_dir / "events.parquet", tables.with_meta(tables.EVENTS, meta), ev_cols, final=final
-    )
+    out["events"] = tables.to_table(tables.with_meta(tables.EVENTS, meta), ev_cols)
     scn = resolved.scenario
     if not sim.agents_done:
-        import pyarrow as pa
-
-        tables.write_table(
-            out_dir / "agents.parquet",
+        out["agents"] = tables.to_table(
             tables.with_meta(tables.AGENTS, meta),
             {f.name: pa.array([], type=f.type) for f in tables.AGENTS},
-            final=final,
         )
         ag = None
     else:
@@ -562,15 +565,12 @@ def _write_tables(out_dir: Path, sim: Sim, resolved: Resolved, final: bool = Tru
         ag["fleet"] = tables.dict_array(ag["fleet"], [f.name for f in scn.fleets])
         ag["aircraft"] = tables.dict_array(ag["aircraft"], sim.types.names)
         ag["guidance"] = tables.dict_array(ag["guidance"], sim.guidance_names)
-        tables.write_table(
-            out_dir / "agents.parquet", tables.with_meta(tables.AGENTS, meta), ag, final=final
-        )
+        out["agents"] = tables.to_table(tables.with_meta(tables.AGENTS, meta), ag)
     enc = sim.encounters
     enc.close(np.ones(enc.key.size, bool))  # encounters still open at the end close here
     ec = enc.columns()
     order = np.lexsort((ec["b"], ec["a"], ec["t_start"]))
-    tables.write_table(
-        out_dir / "encounters.parquet",
+    out["encounters"] = tables.to_table(
         tables.with_meta(tables.ENCOUNTERS, meta),
         {
             "agent_a": ec["a"][order],
@@ -583,8 +583,84 @@ def _write_tables(out_dir: Path, sim: Sim, resolved: Resolved, final: bool = Tru
             "los": ec["los"][order],
             "nmac": ec["nmac"][order],
         },
-        final=final,
     )
+    return out
+
+
+def _write_tables(out_dir: Path, built: dict[str, pa.Table], final: bool = True) -> None:
+    for name, table in built.items():
+        tables.write_table(
+            out_dir / f"{name}.parquet", table.schema, tables.table_columns(table), final=final
+        )
+
+
+
+
+def make_summary(
+    world: World,
+    out_dir: Path | None,
+    status: str,
+    peak: int,
+    t_wall0: float,
+    t_run: float,
+    signal_num: int | None = None,
+) -> Summary:
+    """The :class:`Summary` of ``world`` as it stands (``t_wall0``, ``t_run``: wall clocks)."""
+    sim: Sim = world.resources[Sim]
+    summary = _summary(None, status, sim, world, world.clock.t_s, peak, t_run, t_wall0,
+                       signum=signal_num)  # fmt: skip
+    summary.out_dir = str(out_dir) if out_dir is not None else ""
+    if sim.resolved.missions is not None and status == "complete":
+        from airspace import missions
+
+        summary.missions = missions.summary(sim, world)
+    return summary
+
+
+@dataclass
+class Kept:
+    """What :func:`run` leaves in memory: every table and the manifest."""
+
+    batches: list[pa.RecordBatch] = field(default_factory=list)
+    schema: pa.Schema | None = None
+    tables: dict[str, pa.Table] = field(default_factory=dict)
+    manifest: dict[str, Any] = field(default_factory=dict)
+
+    def tee(self, writer: tables.AtomicParquet | None, resolved: Resolved) -> _Tee:
+        """A trajectory writer that keeps every batch (and passes it on to ``writer``)."""
+        self.schema = tables.with_meta(tables.TRAJECTORIES, _meta(resolved))
+        return _Tee(writer, self)
+
+    def trajectories(self) -> pa.Table:
+        return pa.Table.from_batches(self.batches, schema=self.schema)
+
+
+@dataclass
+class _Tee:
+    writer: tables.AtomicParquet | None
+    kept: Kept
+
+    def write(self, columns: dict[str, Any]) -> None:
+        self.kept.batches.append(tables.record_batch(self.kept.schema, columns))
+        if self.writer is not None:
+            self.writer.write(columns)
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+
+    def abort(self) -> None:
+        if self.writer is not None:
+            self.writer.abort()
+
+
+def _meta(resolved: Resolved) -> dict[str, str]:
+    return {
+        "config": resolved.to_json(),
+        "config_sha256": resolved.sha256,
+        "seed": str(resolved.scenario.run.seed),
+        "version": __version__,
+    }
 
 
 def _nan_to_null(x: np.ndarray):
