@@ -58,17 +58,21 @@ def test_max_height_along_exact_and_grid_bounds(procedural_embree):
         assert np.mean(grid == exact) > 0.8
 
 
-def test_max_height_along_is_fast(procedural_embree):
-    import time
-
+def test_max_height_along_grid_bound_brackets_the_exact_corridor(procedural_embree):
+    """The grid answer is an upper bound of the exact one and is explained by buildings within
+    about one grid cell of the corridor (the docstring's promise). Speed is a benchmark's job."""
     c = procedural_embree
     rng = np.random.default_rng(13)
-    a = rng.uniform(-2000, 2000, (20_000, 2))
-    b = rng.uniform(-2000, 2000, (20_000, 2))
-    c.max_height_along(a[:10], b[:10], 0.0)  # compile
-    t0 = time.perf_counter()
-    c.max_height_along(a, b, 0.0)
-    assert time.perf_counter() - t0 < 2.0  # ~2 km segments; typically ~0.1-0.3 s
+    a = rng.uniform(-2000, 2000, (400, 2))
+    b = a + rng.uniform(-600, 600, (400, 2))
+    cell = c.height_grid.cell_m
+    for radius in (0.0, 20.0):
+        up = c.max_height_along(a, b, radius)
+        exact = c.max_height_along(a, b, radius, exact=True)
+        wide = c.max_height_along(a, b, radius + 1.5 * cell, exact=True)
+        assert np.all(up >= exact - 1e-9)
+        assert np.all(up <= wide + 1e-9)
+        assert np.mean(up > exact + 1e-9) < 0.5  # a bound, not a blanket maximum
 
 
 def test_sample_free_points(procedural_embree):
