@@ -12,6 +12,23 @@ Usage::
     python tools/bench_jit.py [--reps 3]
 
 Target: warm total (import plus first calls) under 2 s.
+
+``--run`` also times the whole main job from a fresh process: ``python -m airspace run
+worlds/city.yaml --agents 200 --duration 1`` (ten 0.1 s steps; once compiled they take
+milliseconds, so this is the time to the first steps), cold and warm, alternating. It reports
+wall time and the CPU time (user + sys) of the child process. On a shared machine the wall time
+mostly measures the other work; the CPU seconds are what the run itself costs, and on a quiet
+2-core machine the cold wall time is close to them (numba compiles on one thread). ``--code``
+runs the same table for other source trees (e.g. an export of an older commit), alternating with
+this one, so the ratios come from one run. Targets: cold under 30 s, warm under 2 s.
+
+``--functions`` runs the cold main job once in-process and lists every numba function that
+compiled, with its CPU seconds (exclusive of the functions it compiled in turn) and how many
+specialisations were built.
+
+Usage::
+
+    python tools/bench_jit.py --run [--reps 2] [--code /tmp/old-tree] [--functions] [--kernels]
 """
 
 from __future__ import annotations
@@ -19,10 +36,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
 import tempfile
+import time
+from pathlib import Path
 
 CHILD = r"""
 import json, time
@@ -62,20 +82,165 @@ def run(cache_dir: str) -> dict[str, float]:
     return json.loads(res.stdout.strip().splitlines()[-1])
 
 
+ROOT = Path(__file__).resolve().parents[1]
+RUN_ARGS = ["run", "worlds/city.yaml", "--agents", "200", "--duration", "1", "--quiet", "--json"]
+
+PROFILE = r"""
+import collections, json, sys, time
+from numba.core import event
+stack, excl, sigs = [], collections.defaultdict(float), collections.defaultdict(int)
+
+class Timer(event.Listener):
+    def on_start(self, e):
+        stack.append([time.process_time(), 0.0])
+
+    def on_end(self, e):
+        t0, inner = stack.pop()
+        d = time.process_time() - t0
+        f = e.data["dispatcher"].py_func
+        name = f.__module__ + "." + f.__qualname__
+        excl[name] += d - inner
+        sigs[name] += 1
+        if stack:
+            stack[-1][1] += d
+
+event.register("numba:compile", Timer())
+from airspace import cli
+t0 = time.process_time()
+try:
+    cli.app(sys.argv[1:], standalone_mode=False)
+except SystemExit:
+    pass
+out = {"total": time.process_time() - t0, "functions": {k: [excl[k], sigs[k]] for k in excl}}
+print(json.dumps(out))
+"""
+
+
+def _env(code: Path, cache_dir: str) -> dict[str, str]:
+    env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir}
+    paths = [str(code)] + [
+        p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p and Path(p) != ROOT
+    ]
+    env["PYTHONPATH"] = os.pathsep.join(paths)
+    return env
+
+
+def run_job(code: Path, cache_dir: str, out_dir: str) -> dict[str, float]:
+    """One fresh ``airspace run`` of the main job; return its wall and CPU seconds."""
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    subprocess.run(
+        [sys.executable, "-m", "airspace", *RUN_ARGS, "--out", out_dir],
+        env=_env(code, cache_dir),
+        cwd=code,
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    wall = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+    return {"wall": wall, "cpu": cpu}
+
+
+def run_table(codes: list[Path], reps: int) -> None:
+    """Alternate cold and warm main-job runs over the source trees and print the table."""
+    res: dict[tuple[int, str], list[dict[str, float]]] = {}
+    with tempfile.TemporaryDirectory(prefix="airspace-bench-jit-") as tmp:
+        for rep in range(reps):
+            for c, code in enumerate(codes):
+                cache = os.path.join(tmp, f"cache-{rep}-{c}")
+                os.makedirs(cache)
+                out = os.path.join(tmp, f"out-{c}")
+                res.setdefault((c, "cold"), []).append(run_job(code, cache, out))
+                res.setdefault((c, "warm"), []).append(run_job(code, cache, out))
+    print()
+    print(
+        f"Main job ({' '.join(RUN_ARGS[:6])}), fresh processes, load "
+        f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores, {reps} rep(s): median [min] s"
+    )
+    print()
+    print("| code | cold CPU | cold wall | warm CPU | warm wall | CPU vs first |")
+    print("|---|---|---|---|---|---|")
+    base = None
+    for c, code in enumerate(codes):
+        row = []
+        for kind in ("cold", "warm"):
+            for key in ("cpu", "wall"):
+                v = [r[key] for r in res[(c, kind)]]
+                row.append(f"{statistics.median(v):.1f} [{min(v):.1f}]")
+        cold_cpu = statistics.median(r["cpu"] for r in res[(c, "cold")])
+        base = base or cold_cpu
+        print(f"| {code} | {' | '.join(row)} | {cold_cpu / base:.2f} |")
+    print()
+    print("CPU = user + sys of the child. Targets: cold < 30 s, warm < 2 s.")
+
+
+def functions_table(code: Path) -> None:
+    """Run the cold main job in-process and list what numba compiled, by CPU seconds."""
+    with tempfile.TemporaryDirectory(prefix="airspace-bench-jit-") as tmp:
+        res = subprocess.run(
+            [sys.executable, "-c", PROFILE, *RUN_ARGS, "--out", os.path.join(tmp, "out")],
+            env=_env(code, os.path.join(tmp, "cache")),
+            cwd=code,
+            check=True,
+            capture_output=True,
+            text=True,
+        )
+    data = json.loads(res.stdout.strip().splitlines()[-1])
+    fns = sorted(data["functions"].items(), key=lambda kv: -kv[1][0])
+    compiled = sum(v[0] for _, v in fns)
+    print()
+    print(
+        f"Cold main job in-process ({code}): {data['total']:.1f} CPU s in all, "
+        f"{compiled:.1f} s in numba compiles"
+    )
+    print()
+    print("| function | CPU [s] | specialisations |")
+    print("|---|---|---|")
+    for name, (sec, n) in fns:
+        if sec >= 0.1:
+            print(f"| {name} | {sec:.2f} | {n} |")
+    rest = sum(v[0] for _, v in fns if v[0] < 0.1)
+    print(f"| (others below 0.1 s) | {rest:.2f} | |")
+
+
 def main() -> None:
-    """Alternate cold and warm runs and print the table."""
+    """Alternate cold and warm runs and print the tables."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--run", action="store_true", help="time the whole main job, cold and warm")
+    ap.add_argument(
+        "--code",
+        action="append",
+        type=Path,
+        default=[],
+        help="another source tree to run alternately with this one (repeatable)",
+    )
+    ap.add_argument("--functions", action="store_true", help="CPU seconds per numba function, cold")
+    ap.add_argument(
+        "--kernels", action="store_true", help="the kernel table too (the default alone)"
+    )
     args = ap.parse_args()
+    if args.kernels or not (args.run or args.functions):
+        kernels_table(args.reps)
+    if args.run:
+        run_table([ROOT, *[c.resolve() for c in args.code]], args.reps)
+    if args.functions:
+        functions_table(ROOT)
+
+
+def kernels_table(reps: int) -> None:
+    """The kernel entry points' import and first calls, cold and warm."""
     cold, warm, files = [], [], 0
-    for _ in range(args.reps):
+    for _ in range(reps):
         with tempfile.TemporaryDirectory(prefix="airspace-numba-") as d:
             cold.append(run(d))
             warm.append(run(d))
             files = sum(len(f) for _, _, f in os.walk(d))
     print(
         f"python {sys.version.split()[0]}, load {os.getloadavg()[0]:.2f}, "
-        f"{args.reps} cold + {args.reps} warm fresh subprocesses, {files} cache files"
+        f"{reps} cold + {reps} warm fresh subprocesses, {files} cache files"
     )
     print()
     print("| step | cold [s] | warm [s] | cold / warm |")
