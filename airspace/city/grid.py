@@ -17,6 +17,8 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
+import airspace.kernels  # noqa: F401  (the numba cache locator, before the kernels below)
+
 __all__ = ["HeightGrid", "build_height_grid"]
 
 F64 = NDArray[np.float64]

@@ -21,7 +21,9 @@ Imports nothing from World, config or plugins.
 
 from __future__ import annotations
 
+import functools
 import math
+import types
 
 import numba as nb
 import numpy as np
@@ -30,6 +32,35 @@ import numpy as np
 # (t = x / 0), and the pair keeps its present geometry for ever.
 _VV_EPS = 1e-18  # (m/s)^2
 _VZ_EPS = 1e-9  # m/s
+
+
+def _threaded(py_func):
+    """Compile a ``prange`` kernel serially, and with ``parallel=True`` only once it is needed.
+
+    The parallel build costs several times the serial compile, and ``run.threads`` is 1 by
+    default, so the first run should not pay for it. The returned function calls the parallel
+    build when numba runs more than one thread, else the serial one; every iteration writes only
+    its own slots, so both give bitwise the same results. Each build caches under its own name
+    (numba's cache keys on the function's name, not on its options).
+    """
+
+    def build(suffix: str, **options):
+        f = types.FunctionType(
+            py_func.__code__, py_func.__globals__, py_func.__name__ + suffix,
+            py_func.__defaults__, py_func.__closure__,
+        )  # fmt: skip
+        f.__qualname__ = py_func.__qualname__ + suffix
+        f.__module__, f.__doc__ = py_func.__module__, py_func.__doc__
+        return nb.njit(cache=True, **options)(f)
+
+    serial, parallel = build("_serial"), build("_parallel", parallel=True)
+
+    @functools.wraps(py_func)
+    def call(*args):
+        return (parallel if nb.get_num_threads() > 1 else serial)(*args)
+
+    call.serial, call.parallel = serial, parallel
+    return call
 
 
 @nb.njit(cache=True)
@@ -102,7 +133,7 @@ def _pair_conflict(rx, ry, rz, vx, vy, vz, r_h, h, lookahead):
     return conflict, t_in, t_out, t_c, math.sqrt(ex * ex + ey * ey)
 
 
-@nb.njit(parallel=True, cache=True)
+@_threaded
 def track_conflicts(pos, vel, other, tk_pos, tk_vel, tk_t, t, r_h, h, lookahead,
                     conflict, t_in, t_cpa, d_cpa_h):  # fmt: skip
     """Conflict test of every track slot ``(r, s)`` against its owner's own state, in place.
@@ -134,7 +165,7 @@ def track_conflicts(pos, vel, other, tk_pos, tk_vel, tk_t, t, r_h, h, lookahead,
             conflict[r, s], t_in[r, s], t_cpa[r, s], d_cpa_h[r, s] = c, ti, tc, dc
 
 
-@nb.njit(parallel=True, cache=True)
+@_threaded
 def cpa_states(p_own, v_own, p_intr, v_intr, t_h, d_h, t_3, d_3, dz_h):
     """Fill the (k,) outputs with the CPA of k explicit (own, intruder) state pairs."""
     for k in nb.prange(p_own.shape[0]):  # each k writes only slot k
@@ -148,7 +179,7 @@ def cpa_states(p_own, v_own, p_intr, v_intr, t_h, d_h, t_3, d_3, dz_h):
         )
 
 
-@nb.njit(parallel=True, cache=True)
+@_threaded
 def conflicts_indexed(
     pos, vel, own, intr, r_h, h, lookahead, conflict, t_in, t_out, t_cpa, d_cpa_h
 ):
