@@ -1,9 +1,12 @@
 """Where numba caches the compiled kernels, with a fallback when that place is not writable.
 
-numba caches next to the sources (``__pycache__``) or in ``NUMBA_CACHE_DIR``. A shared install
-run by another user, or a read-only ``NUMBA_CACHE_DIR``, would make every ``cache=True`` kernel
-fail with "cannot cache function". Before any kernel is defined, :func:`ensure` checks the place
-and otherwise points numba at a user cache folder (or a fresh temporary one), with one warning.
+airspace's kernels are cached in a user folder (:mod:`airspace._jit_cache`), or in
+``NUMBA_CACHE_DIR`` when that is set, or next to the sources (``__pycache__``) when the user
+folder cannot be written. A read-only ``NUMBA_CACHE_DIR``, or no writable place at all (a shared
+install run by another user without a home folder), would make every ``cache=True`` kernel fail
+with "cannot cache function". Before any kernel is defined, :func:`ensure` checks the place and
+otherwise points numba at a writable fallback folder (or a fresh temporary one), with one
+warning.
 """
 
 from __future__ import annotations
@@ -45,10 +48,15 @@ def ensure() -> str | None:
             return None
         why = f"NUMBA_CACHE_DIR={configured} is not writable"
     else:
+        from airspace import _jit_cache
+
+        user = _jit_cache.cache_root()
+        if writable(user):
+            return None  # airspace's cache locator keeps the kernels there
         pkg = Path(__file__).parent
         if all(writable(pkg / d / "__pycache__") for d in _KERNEL_DIRS):
             return None
-        why = f"the install folder {pkg} is not writable"
+        why = f"neither {user} nor the install folder {pkg} is writable"
     for cand in _fallbacks():
         if writable(cand):
             chosen = str(cand)

@@ -152,20 +152,30 @@ def test_numba_cache_falls_back_with_one_warning(tmp_path):
 
 
 def test_numba_cache_choice_when_the_install_is_read_only(monkeypatch, tmp_path):
-    from airspace import _numba_cache
+    from airspace import _jit_cache, _numba_cache
 
     monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
-    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
     install = Path(_numba_cache.__file__).parent
     real = _numba_cache.writable
-    monkeypatch.setattr(
-        _numba_cache, "writable", lambda d: not str(d).startswith(str(install)) and real(d)
-    )
     from numba.core import config
 
     monkeypatch.setattr(config, "CACHE_DIR", config.CACHE_DIR)
+    # read-only install, writable user folder: the user folder serves, nothing is redirected
+    monkeypatch.setattr(
+        _numba_cache, "writable", lambda d: not str(d).startswith(str(install)) and real(d)
+    )
+    assert _numba_cache.ensure() is None
+    assert "NUMBA_CACHE_DIR" not in os.environ
+    assert _jit_cache.cache_root() == str(tmp_path / "xdg" / "airspace" / "numba")
+    # neither writable: a fallback folder outside both is chosen and numba is pointed at it
+    user = _jit_cache.cache_root()
+    monkeypatch.setattr(
+        _numba_cache, "writable",
+        lambda d: not str(d).startswith((str(install), user)) and real(d),
+    )  # fmt: skip
     chosen = _numba_cache.ensure()
-    assert chosen == str(tmp_path / "airspace" / "numba")
+    assert chosen is not None and not chosen.startswith((str(install), user))
     assert os.environ["NUMBA_CACHE_DIR"] == chosen == config.CACHE_DIR
 
 
