@@ -9,7 +9,7 @@
 # vertical window, no TCPA horizon, Eq. 22 as printed); without it the plugins would size
 # themselves from this file's `separation:` section, as in every other scenario.
 # Parameters: plugins/airspace-guidance-paper and experiments/higuchi2011/README.md. The intruder
-# flies at 2.5 m/s, not the printed 10 m/s (doubt D1); set fleets.1.routes.start_speed_mps=10
+# flies at 2.5 m/s, not the printed 10 m/s (doubt D1 in experiments/higuchi2011/EQUATIONS.md); set fleets.1.routes.start_speed_mps=10
 # and fleets.1.routes.waypoints=[[40,-100000,50,10]] for the literal case.
 description: The paper's wall world (Higuchi et al. 2011), one evader and one intruder
 city:

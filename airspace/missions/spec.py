@@ -2,7 +2,7 @@
 
 Validated in stage 2 of :func:`airspace.config.schema.load`. Cross references (fleet names,
 helipad names) are checked when the World is built (:func:`airspace.missions.setup`), because
-helipads exist only once the city is. Defaults follow ``shared/research/tcas.md`` section 4:
+helipads exist only once the city is. Defaults follow Japanese Doctor-heli practice:
 airborne about 5 min after the call, about 300 m above ground, 200-250 km/h, 15 min on scene.
 
 Example::

@@ -37,9 +37,10 @@ def engine_run(y0: float, guidance: str, tmp: Path) -> dict:
             f"fleets.0.guidance={guidance}"]  # fmt: skip
     if guidance == "iafb-rays":  # I_L from the ray fan against the engine's Embree wall mesh
         sets[2] = "fleets.0.guidance=iafb"
-        sets.append("fleets.0.guidance_params={info_model: rays, max_track_age_s: 0.03}")
+        sets.append("fleets.0.guidance_params={defaults: paper, info_model: rays, "
+                    "max_track_age_s: 0.03}")
     elif guidance != "iafb":  # the avoidance plugin has no information-model parameters
-        sets.append("fleets.0.guidance_params={max_track_age_s: 0.03}")
+        sets.append("fleets.0.guidance_params={defaults: paper, max_track_age_s: 0.03}")
     out = tmp / f"{guidance}_{int(-y0)}"
     runner.run(load(WORLD, sets), out)
     t = pq.read_table(out / "trajectories.parquet").to_pydict()

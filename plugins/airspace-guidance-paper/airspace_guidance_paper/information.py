@@ -1,6 +1,6 @@
 """Information of localization I_L and its rate model dI_L/dt = f0 + f_x a_x + f_y a_y.
 
-Two models, both vectorised over agents (paper Eqs. 1-9, ``equations.md`` Section 1):
+Two models, both vectorised over agents (paper Eqs. 1-9, ``experiments/higuchi2011/EQUATIONS.md`` Section 1):
 
 * :func:`wall_corner_info` -- the paper's analytic trapezoid behind one wall corner. Kept as the
   reference; exact for a wall perpendicular to the body x axis (the paper's scenario at psi = 0).
@@ -88,7 +88,7 @@ def trapezoid_info(x_a: F64, y_a: F64, v0: F64, focus_time_s: float, tan_p: floa
     Returns
     -------
     InfoRate
-        I_L (Eqs. 1-4) and f0, f_x, f_y of Eq. 9 (derivation in ``equations.md`` Sec. 1;
+        I_L (Eqs. 1-4) and f0, f_x, f_y of Eq. 9 (derivation in ``experiments/higuchi2011/EQUATIONS.md`` Sec. 1;
         branches of assumption A-3: corner outside the triangle -> no shadow, corner right of
         the triangle -> the wall spans its whole width).
     """
@@ -117,7 +117,7 @@ def trapezoid_info(x_a: F64, y_a: F64, v0: F64, focus_time_s: float, tan_p: floa
 
 
 def exact_wall_fy(x_a: F64, y_a: F64, v0: F64, focus_time_s: float, tan_p: float) -> F64:
-    """f_y of the *exact* wall shadow at psi = 0 (interior branch), ``equations.md`` Sec. 1.
+    """f_y of the *exact* wall shadow at psi = 0 (interior branch), ``experiments/higuchi2011/EQUATIONS.md`` Sec. 1.
 
     The wall segment inside the triangle rotates about A in the body frame, which adds
     ``(T x_A - y_A)^2 / (2 V0 S_E)`` to the trapezoid's f_y; f0, f_x and I_L are unchanged.

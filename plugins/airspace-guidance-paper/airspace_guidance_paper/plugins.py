@@ -38,7 +38,7 @@ class AvoidanceParams(BaseModel):
       context (``ctx.separation``): R0 = the loss-of-separation radius, the vertical window =
       its half height, the TCPA horizon = the conflict look-ahead; avoid mode keeps progress
       along the route (``avoid_command: progress``).
-    * ``paper``: the values of the paper's two-aircraft encounter (``equations.md`` Section 5):
+    * ``paper``: the values of the paper's two-aircraft encounter (``experiments/higuchi2011/EQUATIONS.md`` Section 5):
       R0 = 45 m, no vertical window, no TCPA horizon, Eq. 22 as printed
       (``avoid_command: paper``). ``worlds/paper_wall.yaml`` and the reference simulator set it.
 

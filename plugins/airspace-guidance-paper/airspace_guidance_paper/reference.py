@@ -1,4 +1,4 @@
-"""A standalone reference simulator of the paper's scenario (Sec. 4, ``equations.md`` Sec. 5).
+"""A standalone reference simulator of the paper's scenario (Sec. 4, ``experiments/higuchi2011/EQUATIONS.md`` Sec. 5).
 
 It drives the *plugin classes* through the plugin contract (it builds ``GuidanceBatch``,
 ``Tracks`` and ``GuidanceOutput`` by hand), so the code path is the one the engine uses; only
@@ -37,7 +37,7 @@ PLUGINS = {c.name: c for c in (IafbGuidance, AvoidanceGuidance, NoGuidance)}
 
 @dataclass(frozen=True)
 class Scenario:
-    """The paper's encounter; defaults from ``equations.md`` Section 5."""
+    """The paper's encounter; defaults from ``experiments/higuchi2011/EQUATIONS.md`` Section 5."""
 
     y0_m: tuple[float, ...] = (0.0, -10.0, -20.0, -30.0, -40.0)  # evader start y
     x0_m: float = -150.0  # evader start x

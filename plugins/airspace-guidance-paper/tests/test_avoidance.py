@@ -41,7 +41,7 @@ def test_risk_function_normalisation(form):
 
 
 def test_single_intruder_matches_the_closed_form():
-    # exponential risk: a = -(R0 - RCPA) / TCPA^2 * (x_C, y_C) / RCPA (equations.md Sec. 3)
+    # exponential risk: a = -(R0 - RCPA) / TCPA^2 * (x_C, y_C) / RCPA (experiments/higuchi2011/EQUATIONS.md Sec. 3)
     rng = np.random.default_rng(0)
     rp, rv = _encounters(rng, 200)
     rc = risk_constraints(rp, rv, R0, "exponential")

@@ -89,7 +89,7 @@ def test_trapezoid_rate_equals_finite_difference_of_its_own_il():
 
 
 def test_trapezoid_closed_form_of_the_interior_branch():
-    # equations.md Sec. 1 closed form with u = x_A/x_P, tau = y_A/x_A, q = tau/T (T = 1).
+    # experiments/higuchi2011/EQUATIONS.md Sec. 1 closed form with u = x_A/x_P, tau = y_A/x_A, q = tau/T (T = 1).
     x_a, y_a, v0 = np.array([40.0, 90.0]), np.array([-10.0, 20.0]), np.array([8.0, 10.0])
     r = trapezoid_info(x_a, y_a, v0, DT, 1.0)
     x_p = v0 * DT
@@ -156,7 +156,7 @@ def test_ray_fan_without_geometry_is_fully_informed():
 )
 def test_ray_fan_rates_agree_with_analytic_on_the_paper_wall(x, y, v):
     # At psi = 0 the paper's wall is perpendicular to x_B: the trapezoid is the exact shadow,
-    # so I_L, f0 and f_x must agree; f_y must agree with the exact-wall f_y (equations.md Sec. 1:
+    # so I_L, f0 and f_x must agree; f_y must agree with the exact-wall f_y (experiments/higuchi2011/EQUATIONS.md Sec. 1:
     # the trapezoid omits the rotation of the wall in the body frame).
     pos, psi, v0 = np.array([[x, y, 50.0]]), np.zeros(1), np.array([float(v)])
     a = wall_corner_info(pos[:, :2], psi, v0, np.zeros(2), np.array([0.0, 1.0]), DT, TH)

@@ -1,4 +1,4 @@
-"""The paper's claims (equations.md Section 8) on the reference simulator.
+"""The paper's claims (experiments/higuchi2011/EQUATIONS.md Section 8) on the reference simulator.
 
 The reference simulator drives the plugin classes through GuidanceBatch/Tracks, with the
 paper's analytic wall-corner information model; each study (5 initial conditions in one
@@ -70,7 +70,7 @@ def test_literal_intruder_never_triggers_avoidance(literal_runs):
 
 
 def test_reference_matches_the_specification_numbers(runs):
-    # equations.md D7 / Sec. 4: y0 = 0 with IAFB: t_min = 34.5 s, min distance 43.5 m over
+    # experiments/higuchi2011/EQUATIONS.md D7 / Sec. 4: y0 = 0 with IAFB: t_min = 34.5 s, min distance 43.5 m over
     # 40 s, minimum speed 1.94 m/s.
     r = runs["iafb"][0.0]
     assert r["t_min_s"] == pytest.approx(34.5, abs=0.1)
