@@ -490,13 +490,24 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--scheduler", default=None, help="address of a running Dask scheduler")
     ap.add_argument("--summarise-only", action="store_true", help="no new runs")
+    ap.add_argument("--plugins", default=None,
+                    help="comma-separated subset of the design's plugins")  # fmt: skip
+    ap.add_argument("--densities", default=None,
+                    help="comma-separated subset of the design's densities")  # fmt: skip
     args = ap.parse_args(argv)
     if args.estimate:
         est = estimate(FULL, args.out or HERE / "calibration", args.workers)
         write_spec(FULL, HERE / "sweep_full.yaml", est)
         print(json.dumps(est, indent=2))
         return 0
-    cfg = QUICK if args.quick else FULL if args.full else PILOT
+    cfg = dict(QUICK if args.quick else FULL if args.full else PILOT)
+    for key, arg, conv in (("plugins", args.plugins, str), ("densities", args.densities, int)):
+        if arg:
+            pick = [conv(x) for x in arg.split(",") if x.strip()]
+            unknown = [x for x in pick if x not in cfg[key]]
+            if unknown:
+                ap.error(f"--{key}: {unknown[0]} is not in the design ({cfg[key]})")
+            cfg[key] = pick
     name = "quick" if args.quick else "full" if args.full else "results"
     out = args.out or (HERE / name)
     out.mkdir(parents=True, exist_ok=True)
