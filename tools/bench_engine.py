@@ -38,6 +38,7 @@ def _overrides(agents: int, rates, sim_s: float) -> list[str]:
     sense, detect, monitor, enc, clear = rates
     return [
         f"fleets.0.count={agents}",
+        "fleets.0.guidance=none",  # the engine's own cost; the main job's plugin is measured apart
         f"run.duration_s={sim_s}",
         f"rates.sense_every_s={sense}",
         f"rates.detect_every_s={detect}",
