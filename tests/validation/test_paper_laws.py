@@ -33,7 +33,7 @@ fleets:
               waypoints: [[{own_goal}, 40]]}}
   - name: intruder
     count: 1
-    guidance: none
+    guidance: {int_law}
     replace_on_arrival: false
     routes: {{kind: explicit, start_m: [{int_start}], start_speed_mps: {int_speed},
               start_heading_deg: {int_heading}, waypoints: [[{int_goal}, {int_speed}]]}}
@@ -42,7 +42,7 @@ fleets:
 
 def fly(tmp_path, law, params="{}", *, duration=160, lookahead=60, own_start="-1500, 0, 200",
         own_goal="3000, 0, 200", int_start="1500, 30, 200", int_goal="-3000, 30, 200",
-        int_speed=40, int_heading=180):  # fmt: skip
+        int_speed=40, int_heading=180, int_law="none"):  # fmt: skip
     """Run one encounter; the own aircraft's trajectory rows, events and agents as dicts."""
     text = SCENARIO.format(**locals())
     path = tmp_path / "encounter.yaml"
@@ -144,3 +144,32 @@ def test_head_on_is_resolved_beyond_the_nmac_radius_and_the_flight_arrives(law, 
     assert kinds(events, "nmac")
     # 30 m offset, sampled by the 0.2 s monitor at 80 m/s closing: at most sqrt(30^2 + 8^2)
     assert 30.0 - 1e-3 <= agents["own"]["min_separation_m"] <= 31.1
+
+
+# ---- hysteresis: one avoid episode per encounter, not a flip per decision -------------------
+@pytest.mark.parametrize("law", LAWS)
+def test_shallow_crossing_is_one_avoid_episode_with_the_scenario_hysteresis(law, tmp_path):
+    # A 20 deg crossing (both at 40 m/s, 40 m offset, CPA at about 37 s): the closing speed is
+    # low, so once past the CPA the own aircraft's turn back to its route makes a new CPA
+    # ahead. Without hysteresis (exit at phi = 1/2 or on the pass, no minimum time: the
+    # control) it flips between avoid and course every second or so; with the scenario
+    # defaults (exit at 0.4, a passed intruder kept until its range risk is 0.4, at least 2 s)
+    # the encounter is one episode, with the same miss distance, beyond the NMAC radius.
+    a = np.deg2rad(20.0)
+    sx, sy = -1500 * np.cos(a), -1500 * np.sin(a)
+    geometry = dict(int_start=f"{sx:.1f}, {sy + 40:.1f}, 200", int_heading=20,
+                    int_goal=f"{-2 * sx:.1f}, {-2 * sy + 40:.1f}, 200")  # fmt: skip
+
+    def changes(params):
+        _, events, agents = fly(tmp_path, law, params, **geometry)
+        own = [e for e in kinds(events, "mode_change") if e["agent_a"] == 0]
+        return own, agents["own"]
+
+    own, agent = changes("{}")
+    assert 1 <= len(own) <= 4, [(e["t_s"], e["mode"]) for e in own]
+    t = [e["t_s"] for e in own]
+    assert all(b - a >= 2.0 for a, b in zip(t, t[1:]))  # no episode shorter than min_avoid_s
+    assert agent["min_separation_m"] > NMAC_M and agent["arrived"]
+    chatter, control = changes("{exit_risk: 0.5, min_avoid_s: 0}")
+    assert len(chatter) >= 12, len(chatter)
+    assert agent["min_separation_m"] == pytest.approx(control["min_separation_m"], abs=20.0)

@@ -24,7 +24,7 @@ from airspace.guidance.protocol import (
     SeparationContext,
 )
 
-from .avoidance import min_norm_command, risk_constraints, single_command
+from .avoidance import min_norm_command, risk, risk_constraints, single_command
 from .iafb import iafb_command, next_hold, rearm_threshold
 from .information import InfoRate, ray_fan_info, wall_corner_info, world_to_body
 
@@ -37,10 +37,12 @@ class AvoidanceParams(BaseModel):
     * ``scenario`` (the default): from the scenario's separation standards in the plugin
       context (``ctx.separation``): R0 = the loss-of-separation radius, the vertical window =
       its half height, the TCPA horizon = the conflict look-ahead; avoid mode keeps progress
-      along the route (``avoid_command: progress``).
+      along the route (``avoid_command: progress``) and has hysteresis (``exit_risk`` 0.4,
+      ``min_avoid_s`` 2 s), so that it does not flip in and out at phi = 1/2.
     * ``paper``: the values of the paper's two-aircraft encounter (``equations.md`` Section 5):
       R0 = 45 m, no vertical window, no TCPA horizon, Eq. 22 as printed
-      (``avoid_command: paper``). ``worlds/paper_wall.yaml`` and the reference simulator set it.
+      (``avoid_command: paper``), no hysteresis (exit at phi = 1/2, no minimum time).
+      ``worlds/paper_wall.yaml`` and the reference simulator set it.
 
     A value given explicitly always wins over either source.
     """
@@ -63,11 +65,21 @@ class AvoidanceParams(BaseModel):
     # "progress" only: avoid mode does not slow below this fraction of the reference speed
     # (nor below the aircraft's v_min)
     progress_speed_ratio: float = Field(0.5, ge=0.0, le=1.0)
+    # hysteresis: avoid mode is entered when phi > 1/2 and left only when the risk of every
+    # recognised intruder ahead (TCPA > 0) has fallen to this value or below, and every one
+    # already passed (TCPA <= 0) is far enough that the risk of its present range has too
+    # (1/2: no hysteresis, the paper's switching)
+    exit_risk: float | None = Field(None, gt=0.0, le=0.5)
+    # ... and once entered it lasts at least this long (on course keeping when nothing is
+    # left to avoid, e.g. just past the CPA) [s]
+    min_avoid_s: float | None = Field(None, ge=0.0)
 
 
 #: The paper encounter's values of the parameters that ``defaults`` fills in.
 PAPER_DEFAULTS = {"r0_m": 45.0, "vertical_window_m": None, "tcpa_max_s": None,
-                  "avoid_command": "paper"}  # fmt: skip
+                  "avoid_command": "paper", "exit_risk": 0.5, "min_avoid_s": 0.0}  # fmt: skip
+#: Hysteresis of ``defaults: scenario``: exit risk and minimum time in avoid mode [s].
+SCENARIO_EXIT_RISK, SCENARIO_MIN_AVOID_S = 0.4, 2.0
 #: Gain pulling the speed back up to the progress floor in avoid mode [1/s].
 FLOOR_GAIN_PER_S = 0.5
 
@@ -80,6 +92,8 @@ class Effective:
     vertical_window_m: float | None  # None: any height [m]
     tcpa_max_s: float | None  # None: any time ahead [s]
     avoid_command: str  # "paper" or "progress"
+    exit_risk: float  # avoid mode is left when the risk falls to this (1/2: no hysteresis)
+    min_avoid_s: float  # minimum time in avoid mode [s]
 
     @classmethod
     def resolve(cls, p: AvoidanceParams, ctx: PluginContext | None) -> Effective:
@@ -89,7 +103,9 @@ class Effective:
         else:
             sep = getattr(ctx, "separation", None) or SeparationContext()
             base = {"r0_m": sep.horizontal_m, "vertical_window_m": sep.vertical_m,
-                    "tcpa_max_s": sep.lookahead_s, "avoid_command": "progress"}  # fmt: skip
+                    "tcpa_max_s": sep.lookahead_s, "avoid_command": "progress",
+                    "exit_risk": SCENARIO_EXIT_RISK,
+                    "min_avoid_s": SCENARIO_MIN_AVOID_S}  # fmt: skip
         for k in base:
             v = getattr(p, k)
             if v is not None:
@@ -122,6 +138,7 @@ _AVOID_STATE: dict[str, Col] = {
     "tcpa_s": col(np.float64, default=0.0, unit="s"),  # TCPA of that track
     "ca_hold": col(np.bool_, default=False),  # A-10 re-arm latch
     "last_mode": col(np.int8, default=0),  # mode of the previous decision
+    "avoid_t0_s": col(np.float64, default=0.0, unit="s"),  # when avoid mode was last entered
 }
 
 
@@ -147,8 +164,16 @@ class _PaperGuidance:
         self._iafb_code = self.modes.index("iafb") if self.uses_iafb else -1
 
     # ---------------------------------------------------------------------------------------
-    def _avoidance(self, batch: GuidanceBatch, psi: np.ndarray, hold: np.ndarray):
-        """Risk of every track and the avoidance command per row (Eqs. 16-25)."""
+    def _avoidance(
+        self, batch: GuidanceBatch, psi: np.ndarray, hold: np.ndarray, was_avoiding: np.ndarray
+    ):
+        """Risk of every track and the avoidance command per row (Eqs. 16-25).
+
+        Hysteresis: a row already avoiding keeps every recognised track whose risk exceeds
+        ``exit_risk`` (any risk during its first ``min_avoid_s``, and it stays in avoid mode
+        that long) as a constraint; the others need phi > 1/2 to engage. A kept track with phi <= 1/2 has d >= 0 (Eq. 19 lets its risk
+        rise to 1/2 at the CPA), so under ``progress`` course keeping wins as soon as it is safe.
+        """
         p, e, tr, m = self.p, self.eff, batch.tracks, batch.pos.shape[0]
         own = tr.owner
         rel = tr.pos - batch.pos[own]
@@ -161,7 +186,9 @@ class _PaperGuidance:
             e.r0_m,
             p.risk_form,
         )
-        risky = recognised & (rc.phi > 0.5)
+        in_hold = was_avoiding & (batch.t_s - batch.state["avoid_t0_s"] < e.min_avoid_s)
+        thr = np.where(in_hold, 0.0, np.where(was_avoiding, e.exit_risk, 0.5))
+        risky = recognised & (rc.phi > thr[own])
         if e.tcpa_max_s is not None:
             risky &= rc.tcpa <= e.tcpa_max_s
         active = risky & (rc.tcpa > rearm_threshold(hold, p.rearm_tcpa_s)[own])
@@ -179,9 +206,12 @@ class _PaperGuidance:
         a = np.flatnonzero(active)
         progress = e.avoid_command == "progress"
         a0 = batch.acc_ck[:, :2] if progress else None  # reference input: course keeping
+        d = rc.d
+        if not progress:  # Eq. 22 has no "do nothing" candidate: a kept track holds its risk
+            d = np.where(rc.phi <= 0.5, np.minimum(d, 0.0), d)
         if p.multi_intruder == "min_norm":
             acc, avoiding = min_norm_command(
-                own[a], rc.c[a], rc.d[a], rc.phi[a], rc.tcpa[a], m, a0
+                own[a], rc.c[a], d[a], rc.phi[a], rc.tcpa[a], m, a0
             )
         else:  # highest risk first: serve only the riskiest active track
             o = own[a]
@@ -190,11 +220,25 @@ class _PaperGuidance:
             acc, avoiding = np.zeros((m, 2)), np.zeros(m, dtype=bool)
             if progress:
                 ref = a0[own[top]]
-                d_ref = np.minimum(rc.d[top] - (rc.c[top] * ref).sum(1), 0.0)
+                d_ref = np.minimum(d[top] - (rc.c[top] * ref).sum(1), 0.0)
                 acc[own[top]] = ref + single_command(rc.c[top], d_ref)
             else:
-                acc[own[top]] = single_command(rc.c[top], rc.d[top])
+                acc[own[top]] = single_command(rc.c[top], d[top])
             avoiding[own[top]] = True
+        # minimum time in avoid mode, and (with hysteresis) an intruder just passed that is
+        # still near (the risk of its present range above exit_risk): the row stays in avoid
+        # mode on course keeping with nothing left to avoid, so that a pass followed by the
+        # turn back to the route is one episode, not a flip per decision
+        stay = in_hold
+        if e.exit_risk < 0.5:
+            near_phi, _ = risk(np.hypot(rel[:, 0], rel[:, 1]), e.r0_m, p.risk_form)
+            near = recognised & (rc.tcpa <= 0.0) & (near_phi > e.exit_risk)
+            lingering = np.zeros(m, dtype=bool)
+            np.logical_or.at(lingering, own, near)
+            stay = stay | (was_avoiding & lingering)
+        idle = stay & ~avoiding
+        acc[idle] = batch.acc_ck[idle, :2]
+        avoiding = avoiding | stay
         if progress:  # never slow below the progress floor while avoiding
             v0 = np.hypot(batch.vel[:, 0], batch.vel[:, 1])
             floor = np.maximum(batch.v_min, p.progress_speed_ratio * batch.v_ref_mps)
@@ -225,7 +269,9 @@ class _PaperGuidance:
         hold = st["ca_hold"].astype(bool)
         was_avoiding = st["last_mode"] == self._avoid_code
 
-        acc_ca, avoiding, passed, risk_row, tcpa_row = self._avoidance(batch, psi, hold)
+        acc_ca, avoiding, passed, risk_row, tcpa_row = self._avoidance(
+            batch, psi, hold, was_avoiding
+        )
         acc = batch.acc_ck[:, :2].copy()
         mode = np.zeros(m, dtype=np.int8)
         if self.uses_iafb:
@@ -246,6 +292,7 @@ class _PaperGuidance:
         st["tcpa_s"][:] = tcpa_row
         st["ca_hold"][:] = next_hold(hold, was_avoiding, avoiding, passed)
         st["last_mode"][:] = mode
+        st["avoid_t0_s"][:] = np.where(avoiding & ~was_avoiding, batch.t_s, st["avoid_t0_s"])
 
 
 class IafbGuidance(_PaperGuidance):
