@@ -73,7 +73,8 @@ def course_keeping(
         # Far from a stopping point that is the current waypoint (a guidance manoeuvre pushed
         # the aircraft off its hover or landing point): its own speed of 0 would leave the
         # aircraft hovering there; fly back along the velocity-vector law instead.
-        off_stop = vr < 1.0 and k > 0 and dh > 3.0 * hold_radius
+        # (the first waypoint too: a departure pushed off its climb-out point)
+        off_stop = vr < 1.0 and dh > 3.0 * hold_radius
         psi_ref[r] = pr
         v_ref[r] = vr
         if off_stop or (
@@ -82,7 +83,7 @@ def course_keeping(
             # Final approach to a stopping point, slow and close: steer the velocity vector at
             # the point (the heading law alone circles a point it overshot at low speed).
             vd = min(k_v * dh, math.sqrt(2.0 * decel_frac * accel_max[r] * dh))
-            if off_stop and wp[r, k - 1, 3] >= 1.0:
+            if off_stop and k > 0 and wp[r, k - 1, 3] >= 1.0:
                 vd = min(vd, wp[r, k - 1, 3])  # no faster than the leg that led there
             ax_w = k_v * (vd * dx / max(dh, 1e-9) - vel[r, 0])
             ay_w = k_v * (vd * dy / max(dh, 1e-9) - vel[r, 1])
