@@ -74,7 +74,8 @@ def test_conflicts_are_resolved_and_the_speed_stays_above_the_floor(tmp_path, st
     traj, events, agents = fly(tmp_path, "mvp", starts, params)
     assert los(events) == []
     assert not [e for e in events if e["kind"] == "nmac"]
-    assert min(a["min_separation_m"] for a in agents) >= R_H_M
+    if "vertical" not in params:  # horizontal only: the miss distance itself is the zone
+        assert min(a["min_separation_m"] for a in agents) >= R_H_M
     resolving = traj["mode"] == "resolve"
     assert resolving.any()
     speed = np.hypot(traj["vx_mps"], traj["vy_mps"])

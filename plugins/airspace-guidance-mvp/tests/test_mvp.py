@@ -77,11 +77,18 @@ def test_resumes_route_only_after_cpa():
     k_cpa = int(dh.argmin())
     first = int(np.flatnonzero(traj.mode[:, 0] == RESOLVE)[0])
     assert (traj.mode[first : k_cpa - 2, 0] != COURSE).all()  # no resume before CPA
-    assert (traj.mode[first:k_cpa, 0] == HOLD).any()  # resolved, then held
+    # the pair stays "resolving" until its CPA clears clear_factor x the zone: here (the
+    # resolution puts it at 1.05 x) that is until the CPA itself, one episode
+    assert (traj.mode[first:k_cpa, 0] == RESOLVE).all()
     assert (traj.mode[k_cpa + 2 :, 0] == COURSE).all()  # resumed right after CPA
     # Back toward the route: the heading error to the waypoint shrinks after CPA.
     heading = np.arctan2(traj.vel[:, 0, 1], traj.vel[:, 0, 0])
     assert abs(heading[-1]) < 0.2 * abs(heading[k_cpa])
+    # Without the hysteresis (clear at the zone itself, no minimum time) the resolution is
+    # dropped for a hold as soon as the CPA reaches the zone edge (BlueSky's behaviour).
+    plain = {"vertical": False, "clear_factor": 1.0, "min_resolve_s": 0.0}
+    traj = simulate(Mvp, plain, pos=pos, vel=vel, duration_s=150.0, dt_s=0.5)
+    assert (traj.mode[first:k_cpa, 0] == HOLD).any()  # resolved, then held
 
 
 def test_priority_flight_keeps_course_and_the_other_gives_way():

@@ -109,6 +109,8 @@ class Mvp:
     state_columns: ClassVar[dict[str, Col]] = {
         "reso_eids": col(np.int64, (MAX_RESO,), default=-1, unit="1"),  # -1: empty slot
         "recover_until_s": col(np.float64, default=-np.inf, unit="s"),  # rooftop guard until
+        "steer_t0_s": col(np.float64, default=-np.inf, unit="s"),  # last entry into resolve/hold
+        "steering": col(np.bool_, default=False),  # resolve or hold at the previous decision
     }
 
     class Params(BaseModel):
@@ -156,6 +158,18 @@ class Mvp:
         recover_s: float = Field(
             60.0, ge=0.0, description="after steering, guard the roofs ahead this long [s]"
         )
+        landing_radius_m: float = Field(
+            100.0, ge=0.0,
+            description="no rooftop floor within this of a target below (final approach) [m]",
+        )
+        clear_factor: float = Field(
+            1.2, ge=1.0,
+            description="a pair being resolved stays so until its predicted CPA clears this x "
+            "the zone (or it is past CPA)",
+        )
+        min_resolve_s: float = Field(
+            5.0, ge=0.0, description="a resolution lasts at least this long (then: hold) [s]"
+        )
         priority_rules: bool = Field(True, description="give way only to higher or equal priority")
         sources: int = Field(
             SOURCE_VISUAL | SOURCE_COOPERATIVE, ge=1, le=3, description="track sources used (bits)"
@@ -193,7 +207,18 @@ class Mvp:
         d = tr.pos - batch.pos[o]  # (c, 3) intruder relative to own [m]
         vr = tr.vel - batch.vel[o]  # (c, 3) [m/s]
         det = _detect(d, vr, r_h, h_half, lookahead)
-        conf = use & det["conflict"]
+        reso = batch.state["reso_eids"]  # (m, MAX_RESO)
+        remembered = (tr.eid[:, None] == reso[o]).any(axis=1) & use
+        inside = (det["r2"] < r_h**2) & (np.abs(d[:, 2]) < h_half)
+        not_past = (det["closing"] & (det["t_cpa"] > 0.0)) | inside
+        # Hysteresis: a pair already being resolved stays in conflict until its predicted CPA
+        # clears the zone enlarged by clear_factor (or it is past CPA), not as soon as the
+        # resolution has put the CPA just on the zone edge.
+        f_c = p.clear_factor
+        wide = _detect(d, vr, r_h * f_c, h_half * f_c, lookahead)
+        keep = remembered & not_past & wide["conflict"]
+        conf = use & (det["conflict"] | keep)
+        t_in = np.where(det["conflict"], det["t_in"], wide["t_in"])  # finite on every conflict
 
         # ---- resolution: one velocity change per conflict, summed per owner ------------------
         k = np.flatnonzero(conf)
@@ -201,7 +226,7 @@ class Mvp:
         if k.size:
             own_climbs = batch.eid[o[k]] < tr.eid[k]
             dv_e = mvp_velocity_change(
-                d[k], vr[k], det["t_cpa"][k], det["t_in"][k],
+                d[k], vr[k], det["t_cpa"][k], t_in[k],
                 r_m=r_h * p.resolution_factor, h_m=h_half * p.resolution_factor,
                 tcpa_min_s=p.tcpa_min_s, dcpa_min_m=p.dcpa_min_m, own_climbs_on_tie=own_climbs,
             )  # fmt: skip
@@ -226,10 +251,6 @@ class Mvp:
         a_w = (v_t - batch.vel) / p.tau_response_s  # (m, 3) city frame [m/s^2]
 
         # ---- resume after CPA ----------------------------------------------------------------
-        reso = batch.state["reso_eids"]  # (m, MAX_RESO)
-        remembered = (tr.eid[:, None] == reso[o]).any(axis=1) & use
-        inside = (det["r2"] < r_h**2) & (np.abs(d[:, 2]) < h_half)
-        not_past = (det["closing"] & (det["t_cpa"] > 0.0)) | inside
         # Resume as soon as flying the route again would not bring the conflict back.
         r = np.flatnonzero(remembered & not_past & ~conf)
         back = np.zeros(tr.eid.shape[0], bool)
@@ -246,7 +267,14 @@ class Mvp:
         hold = np.zeros(m, bool)
         np.logical_or.at(hold, o, active)
         hold &= ~resolve
+        # minimum resolution time: a manoeuvre started less than min_resolve_s ago is held
+        # (the resolved velocity kept) rather than dropped back to course keeping
+        st = batch.state
+        hold |= st["steering"] & ~resolve & (batch.t_s - st["steer_t0_s"] < p.min_resolve_s)
         _remember(reso, active, det["t_cpa"], tr.eid, o)
+        st["steer_t0_s"][:] = np.where((resolve | hold) & ~st["steering"], batch.t_s,
+                                       st["steer_t0_s"])  # fmt: skip
+        st["steering"][:] = resolve | hold
 
         # ---- commands ------------------------------------------------------------------------
         steer = np.flatnonzero(resolve | hold)
@@ -309,7 +337,13 @@ class Mvp:
             ahead = self._roof_along(a, a + v_path[:, :2] * p.obstacle_lookahead_s,
                                      p.obstacle_radius_m)  # fmt: skip
             roof = np.maximum(roof, ahead)
-        return (roof + p.min_clearance_m - batch.pos[rows, 2]) / (0.5 * p.obstacle_lookahead_s)
+        vz = (roof + p.min_clearance_m - batch.pos[rows, 2]) / (0.5 * p.obstacle_lookahead_s)
+        # Final approach (the target, below, horizontally within landing_radius_m): no floor.
+        # The pad's own building is "the roof ahead" there, and a floor above it kept landing
+        # aircraft hovering over their pads until the guard expired.
+        to_tgt = batch.target[rows] - batch.pos[rows]
+        landing = (np.hypot(to_tgt[:, 0], to_tgt[:, 1]) < p.landing_radius_m) & (to_tgt[:, 2] < 0)
+        return np.where(landing, -np.inf, vz)
 
 
 def _detect(d: np.ndarray, vr: np.ndarray, r: float, h: float, lookahead: float) -> dict:
