@@ -108,3 +108,26 @@ def test_aircraft_pushed_off_its_landing_point_flies_back_and_lands():
         t += dt
     assert arrived[0], f"still at {pos[0]} after {t:.0f} s"
     assert t < 150.0
+
+
+def test_shallow_crossing_is_one_resolution_episode_per_aircraft(tmp_path):
+    # Two MVP aircraft on a 20 deg crossing (40 m miss unmitigated): the resolution puts the
+    # CPA just on the zone edge, where (without hysteresis) the conflict disappears and comes
+    # back step after step. With the defaults (a pair stays resolved until its CPA clears
+    # 1.2 x the zone or it is past CPA, at least 5 s) each aircraft makes one episode (course
+    # -> resolve -> course, at most a hold in between); the control without them chatters.
+    a = np.deg2rad(20.0)
+    starts = [(-2000.0, 0.0, 0.0), (-2000.0 * np.cos(a), -2000.0 * np.sin(a) + 40.0, 20.0)]
+
+    def changes(params):
+        _, events, agents = fly(tmp_path, "mvp", starts, params)
+        per = np.bincount([e["agent_a"] for e in events if e["kind"] == "mode_change"],
+                          minlength=2)  # fmt: skip
+        return per, agents
+
+    per, agents = changes("{}")
+    assert (per >= 2).all() and (per <= 4).all(), per
+    assert all(x["arrived"] for x in agents)
+    assert min(x["min_separation_m"] for x in agents) >= R_H_M
+    control, _ = changes("{clear_factor: 1.0, min_resolve_s: 0}")
+    assert control.max() >= 2 * per.max(), (control, per)
