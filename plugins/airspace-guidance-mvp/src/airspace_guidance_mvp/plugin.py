@@ -44,7 +44,11 @@ term per track entry, summed per owner with ``np.add.at``:
    ``psi_ref_rad``, level at the target's altitude) would put it back in conflict, the agent
    holds its resolved horizontal velocity (mode ``"hold"``, zero
    body acceleration) and levels off at the altitude the resolution reached (a held vertical
-   rate would run away); once all are past CPA it returns to course keeping, i.e. to its route.
+   rate would run away); once all are past CPA it returns to course keeping, i.e. to its route. Hysteresis (not in
+   BlueSky): a remembered pair counts as a conflict until its predicted CPA clears
+   ``clear_factor`` x the zone (or it is past CPA), so the resolution is not dropped the step
+   it has put the CPA on the zone edge; and a manoeuvre lasts at least ``min_resolve_s`` (as a
+   hold once nothing is left to resolve).
 6. **Rooftops** (not in BlueSky, which flies over flat ground): while resolving or holding, the
    vertical rate is kept above ``(roof + min_clearance_m - z) / (obstacle_lookahead_s / 2)``,
    where ``roof`` is ``floor_m`` and, when the plugin has a city (``ctx.city``), the highest
