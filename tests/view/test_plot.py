@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import shutil
 
 import matplotlib
@@ -49,7 +51,10 @@ def _rows(run_dir, fleet=None):
 def test_title_names_world_guidance_per_fleet_aircraft_and_duration(fig_of, run_dir):
     fig = fig_of()
     title = fig._suptitle.get_text()
-    assert title.startswith("view: 13 flights (up to 12 airborne) in 60 s simulated")
+    traj = pq.read_table(run_dir / "trajectories.parquet", columns=["agent_id"])
+    flights = len(set(traj.column("agent_id").to_pylist()))
+    peak = json.loads((run_dir / "manifest.json").read_text())["summary"]["peak_airborne"]
+    assert title.startswith(f"view: {flights} flights (up to {peak} airborne) in 60 s simulated")
     assert "traffic (10 x ec135): avoidance" in title
     assert "east (1 x ec135): none" in title
     assert "west (1 x ec135): none" in title
