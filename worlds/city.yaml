@@ -1,10 +1,10 @@
 # A procedural city: 8 km x 8 km street grid, about 8,000 buildings of 10-150 m (taller towards
 # the centre), five hospitals with rooftop helipads. 200 helicopters fly origin-destination
 # routes above the rooftops; each is replaced by a new flight when it lands, so 200 stay
-# airborne, resolving conflicts with BlueSky's MVP. The same file scales to 10,000 aircraft
-# (--agents 10000).
+# airborne, avoiding each other with the seed paper's risk-function law (`avoidance`). The same
+# file scales to 10,000 aircraft (--agents 10000).
 #   airspace run worlds/city.yaml --agents 200
-description: Procedural city, helicopter traffic on random origin-destination routes, MVP conflict resolution
+description: Procedural city, helicopter traffic on random origin-destination routes, risk-function avoidance
 city:
   kind: procedural
   seed: 7
@@ -28,10 +28,10 @@ fleets:
   - name: traffic
     count: 200
     aircraft: ec135
-    # BlueSky's MVP (horizontal resolution; zone and look-ahead from `separation:`). The
-    # baseline without avoidance: --set fleets.0.guidance=none; all plugins on the same
-    # traffic: airspace compare worlds/city.yaml -g none,avoidance,iafb,mvp,tcas
-    guidance: mvp
+    # The paper's RCPA/TCPA risk-function avoidance (R0, vertical window and TCPA horizon from
+    # `separation:`). The baseline without avoidance: --set fleets.0.guidance=none; every plugin
+    # on the same traffic: airspace compare worlds/city.yaml -g none,avoidance,iafb,mvp,tcas
+    guidance: avoidance
     routes:
       kind: random
       min_length_m: 1500
