@@ -34,10 +34,11 @@ def writable(folder: Path | str) -> bool:
 
 
 def _fallbacks() -> list[Path]:
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    from airspace import _jit_cache
+
     uid = os.getuid() if hasattr(os, "getuid") else "user"
     tmp = Path(tempfile.gettempdir()) / f"airspace-numba-{uid}"
-    return [Path(base) / "airspace" / "numba", tmp]
+    return [Path(_jit_cache.cache_root()), tmp]
 
 
 def ensure() -> str | None:
