@@ -236,3 +236,16 @@ def test_conformance_with_a_city():
         [lo, lo + rng.uniform(300.0, 3000.0, (60, 2)), rng.uniform(10, 400, 60)]
     )
     check_guidance(Mvp, city=BoxCity(boxes), sizes=(0, 1, 300), timing_m=None)
+
+
+def test_route_reference_resolves_a_pair_and_returns_to_course():
+    """``reference: route`` (the change taken about the route velocity) still resolves a pair
+    to the protected radius and flies back onto its course afterwards."""
+    pos, vel = _head_on(gap=3000.0, y1=40.0)
+    traj = simulate(Mvp, {"reference": "route"}, pos=pos, vel=vel, duration_s=150.0, dt_s=0.5)
+    dh, dz = _separations(traj)
+    assert dh.min() >= R_H
+    assert (traj.mode[:, 0] == RESOLVE).any()
+    heading = np.arctan2(traj.vel[:, 0, 1], traj.vel[:, 0, 0])
+    k_cpa = int(dh.argmin())
+    assert abs(heading[-1]) < 0.2 * np.abs(heading[: k_cpa + 1]).max()

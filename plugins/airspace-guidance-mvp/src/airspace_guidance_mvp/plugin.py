@@ -72,6 +72,18 @@ resolves every conflict.
 scenario's loss-of-separation radius, half height and look-ahead (``ctx.separation``), so the
 plugin protects the same cylinder the results count.
 
+**Reference velocity.** By default (``reference: current``, BlueSky's) the velocity change is
+added to the aircraft's current velocity, so successive resolutions accumulate. That is what
+makes multi-aircraft conflicts resolve (every aircraft keeps the full manoeuvre it has already
+made), but in dense traffic an aircraft that is never out of conflict never turns back to its
+route: on ``worlds/city.yaml`` (100 aircraft, 300 s, seed 0) about 19 % of the position samples
+lie more than 500 m outside the city, against none without avoidance. ``reference: route``
+computes the change about the velocity the route asks for (``v_ref_mps`` along
+``psi_ref_rad``): nothing accumulates and traffic stays on its routes (0 % outside, 70 arrivals
+against 42), but each aircraft then only covers what the intruders' current manoeuvres leave,
+so the margin is thinner (124 losses of separation against 24 in the same run, 152 without
+avoidance) and an eight-aircraft superconflict is not fully resolved.
+
 **Surveillance.** Tracks whose ``source`` has a bit of ``sources`` are used (default: visual and
 cooperative); the conflict prediction is the plugin's own (its zone and look-ahead), not the
 engine's ``tracks.conflict``.
@@ -79,7 +91,7 @@ engine's ``tracks.conflict``.
 
 from __future__ import annotations
 
-from typing import ClassVar
+from typing import ClassVar, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
@@ -175,6 +187,11 @@ class Mvp:
         min_resolve_s: float = Field(
             5.0, ge=0.0, description="a resolution lasts at least this long (then: hold) [s]"
         )
+        reference: Literal["current", "route"] = Field(
+            "current",
+            description="own velocity the resolution is computed about: the current velocity "
+            "(BlueSky) or the route velocity (no drift, weaker in multi-aircraft conflicts)",
+        )
         priority_rules: bool = Field(True, description="give way only to higher or equal priority")
         sources: int = Field(
             SOURCE_VISUAL | SOURCE_COOPERATIVE, ge=1, le=3, description="track sources used (bits)"
@@ -210,7 +227,15 @@ class Mvp:
         if p.priority_rules:
             use &= tr.priority >= batch.priority[o]
         d = tr.pos - batch.pos[o]  # (c, 3) intruder relative to own [m]
-        vr = tr.vel - batch.vel[o]  # (c, 3) [m/s]
+        if p.reference == "route":
+            # resolve about the velocity the route asks for (course keeping's), so successive
+            # resolutions do not accumulate into a drift away from the route
+            v_own = np.column_stack([batch.v_ref_mps * np.cos(batch.psi_ref_rad),
+                                     batch.v_ref_mps * np.sin(batch.psi_ref_rad),
+                                     batch.vel[:, 2]])  # fmt: skip
+        else:
+            v_own = batch.vel
+        vr = tr.vel - v_own[o]  # (c, 3) [m/s]
         det = _detect(d, vr, r_h, h_half, lookahead)
         reso = batch.state["reso_eids"]  # (m, MAX_RESO)
         remembered = (tr.eid[:, None] == reso[o]).any(axis=1) & use
@@ -242,7 +267,7 @@ class Mvp:
             dv[:, :2] = 0.0
         if not p.vertical:
             dv[:, 2] = 0.0
-        v_t = batch.vel + dv
+        v_t = v_own + dv
         speed = np.hypot(v_t[:, 0], v_t[:, 1])
         v_lo = np.minimum(np.maximum(batch.v_min, np.minimum(p.min_speed_mps, batch.v_ref_mps)),
                           batch.v_max)  # fmt: skip
