@@ -37,6 +37,10 @@ from airspace.config import schema, yamlio
 from airspace.errors import ConfigError
 from airspace.results import tables
 
+#: Margin beyond the world's box past which a position sample counts as outside [m]: a law
+#: that resolves conflicts by dispersing traffic out of the city shows here.
+OUTSIDE_MARGIN_M = 500.0
+
 #: metric -> (column title, unit, higher is better). Rates per flight hour count encounters
 #: (a pair's loss-of-separation episodes less than ``ENCOUNTER_GAP_S`` apart merge into one);
 #: the raw re-entry counts are the ``*_events`` rows.
@@ -58,6 +62,11 @@ METRICS: dict[str, tuple[str, str, bool]] = {
     "extra_distance_m": ("mean extra distance per arrived flight (vs. unimpeded)", "m", False),
     "resolution_fraction": ("fraction of flight time in avoidance/resolution modes", "", False),
     "information_fraction": ("fraction of flight time in information-gathering modes", "", False),
+    "outside_fraction": (
+        f"fraction of position samples over {OUTSIDE_MARGIN_M:.0f} m outside the world",
+        "",
+        False,
+    ),
     "advisory_fraction": ("fraction of flight time in advisory modes", "", False),
     "avoiding_fraction": ("fraction of flight time avoiding (overriding course)", "", False),
     "flight_hours": ("flight hours", "h", True),
@@ -194,6 +203,25 @@ def run_all(world: Path, jobs: list[Job], workers: int, progress=None) -> list[J
     return todo
 
 
+def _outside_fraction(run_dir: Path, man: dict) -> float:
+    """Fraction of recorded position samples more than :data:`OUTSIDE_MARGIN_M` outside the
+    world's box (NaN when the manifest does not give the box or nothing was recorded)."""
+    box = (man.get("city") or {}).get("bounds_m")
+    path = run_dir / "trajectories.parquet"
+    if not box or not path.exists():
+        return float("nan")
+    tr = pq.read_table(path, columns=["x_m", "y_m"])
+    if tr.num_rows == 0:
+        return float("nan")
+    x, y = (tr.column(c).to_numpy() for c in ("x_m", "y_m"))
+    lo, hi = (
+        np.asarray(box[0], float) - OUTSIDE_MARGIN_M,
+        np.asarray(box[1], float) + OUTSIDE_MARGIN_M,
+    )
+    out = (x < lo[0]) | (x > hi[0]) | (y < lo[1]) | (y > hi[1])
+    return float(out.mean())
+
+
 def run_metrics(run_dir: Path) -> dict[str, float]:
     """Per-run metrics from a results folder.
 
@@ -257,6 +285,7 @@ def run_metrics(run_dir: Path) -> dict[str, float]:
         "information_fraction": frac("time_information_s"),
         "advisory_fraction": frac("time_advisory_s"),
         "avoiding_fraction": frac("time_avoiding_s"),
+        "outside_fraction": _outside_fraction(run_dir, man),
         "rmst_horizon_s": duration,
     }
 

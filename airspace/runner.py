@@ -756,6 +756,10 @@ def _manifest(resolved: Resolved, sim: Sim, argv: list[str] | None) -> dict[str,
             "backend": getattr(sim.city, "backend", None),
             "content_sha256": getattr(sim.city, "content_hash", None),
             "buildings": getattr(sim.city, "building_count", None),
+            # the world's box [[x, y, z] low, high] in the city frame [m]
+            "bounds_m": (
+                np.asarray(sim.city.bounds).tolist() if hasattr(sim.city, "bounds") else None
+            ),
         },
         "plugins": {p.label: p.dist for p in sim.plugins},
         "versions": versions,
