@@ -59,6 +59,18 @@ PILOT = {"densities": [0, 50, 150, 500], "seeds": [1, 2], "duration_s": 480.0, "
 #: chosen so that every cell has at least 100 dispatches (``--estimate`` counts them).
 FULL = {"densities": [0, 150, 500], "seeds": list(range(1, 13)), "duration_s": 1200.0,
         "plugins": ["none", "tcas", "mvp"], "worlds": list(WORLDS), "extra": []}  # fmt: skip
+#: The headline comparison within one machine's budget: none, tcas and mvp at two background
+#: densities (and none, for the paired "vs no traffic" differences) on both worlds, with the
+#: mission load raised so that each 30-minute run serves about 50 missions: dispatches three
+#: times as often (135 per hour) and three times the Doctor-heli aircraft at every base, so
+#: that the queue stays short. Two seeds give at least 100 missions on scene per cell.
+HEADLINE = {"densities": [0, 50, 150], "seeds": [1, 2], "duration_s": 1800.0,
+            "plugins": ["none", "tcas", "mvp"], "worlds": list(WORLDS),
+            "extra": ["missions.dispatch_rate_per_h=135"],
+            "world_extra": {"city": ["missions.bases.0.aircraft=6", "missions.bases.1.aircraft=6",
+                                     "missions.bases.2.aircraft=6"],
+                            "helsinki": ["missions.bases.0.aircraft=9",
+                                         "missions.bases.1.aircraft=9"]}}  # fmt: skip
 #: The quick mode adds one dispatch at t = 0 with a short lift-off delay, so that a mission
 #: reaches the scene within its 150 s.
 QUICK = {"densities": [0, 4], "seeds": [1], "duration_s": 150.0, "plugins": ["none", "mvp"],
@@ -114,7 +126,9 @@ def study(cfg: dict, name: str = "doctor_heli") -> dict:
     rel = {w: os.path.relpath(WORLDS[w], HERE) for w in cfg["worlds"]}
     return {
         "name": name,
-        "scenarios": {w: {"path": rel[w], "set": WORLD_STUDY[w]} for w in cfg["worlds"]},
+        "scenarios": {w: {"path": rel[w],
+                          "set": [*WORLD_STUDY[w], *cfg.get("world_extra", {}).get(w, [])]}
+                      for w in cfg["worlds"]},  # fmt: skip
         "set": [*STUDY, *cfg["extra"], f"run.duration_s={cfg['duration_s']}"],
         "grid": {
             "density": {str(n): density_overrides(n) for n in cfg["densities"]},
@@ -483,6 +497,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="tiny sweep (tests)")
     ap.add_argument("--full", action="store_true", help="the full design (FULL)")
+    ap.add_argument("--headline", action="store_true",
+                    help="the headline comparison sized for one machine (HEADLINE)")
     ap.add_argument("--estimate", action="store_true",
                     help="measure one short run per FULL cell; write sweep_full.yaml with the "
                     "estimated CPU hours")  # fmt: skip
@@ -500,7 +516,8 @@ def main(argv: list[str] | None = None) -> int:
         write_spec(FULL, HERE / "sweep_full.yaml", est)
         print(json.dumps(est, indent=2))
         return 0
-    cfg = dict(QUICK if args.quick else FULL if args.full else PILOT)
+    cfg = dict(QUICK if args.quick else FULL if args.full else HEADLINE if args.headline
+               else PILOT)  # fmt: skip
     for key, arg, conv in (("plugins", args.plugins, str), ("densities", args.densities, int)):
         if arg:
             pick = [conv(x) for x in arg.split(",") if x.strip()]
@@ -508,7 +525,8 @@ def main(argv: list[str] | None = None) -> int:
             if unknown:
                 ap.error(f"--{key}: {unknown[0]} is not in the design ({cfg[key]})")
             cfg[key] = pick
-    name = "quick" if args.quick else "full" if args.full else "results"
+    name = ("quick" if args.quick else "full" if args.full else "headline" if args.headline
+            else "results")  # fmt: skip
     out = args.out or (HERE / name)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
