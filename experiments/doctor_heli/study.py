@@ -126,9 +126,10 @@ def study(cfg: dict, name: str = "doctor_heli") -> dict:
     rel = {w: os.path.relpath(WORLDS[w], HERE) for w in cfg["worlds"]}
     return {
         "name": name,
-        "scenarios": {w: {"path": rel[w],
-                          "set": [*WORLD_STUDY[w], *cfg.get("world_extra", {}).get(w, [])]}
-                      for w in cfg["worlds"]},  # fmt: skip
+        "scenarios": {
+            w: {"path": rel[w], "set": [*WORLD_STUDY[w], *cfg.get("world_extra", {}).get(w, [])]}
+            for w in cfg["worlds"]
+        },
         "set": [*STUDY, *cfg["extra"], f"run.duration_s={cfg['duration_s']}"],
         "grid": {
             "density": {str(n): density_overrides(n) for n in cfg["densities"]},
