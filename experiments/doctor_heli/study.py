@@ -198,6 +198,41 @@ def boot_mean(x: np.ndarray, rng: np.random.Generator, b: int = 2000) -> tuple[f
     return float(x.mean()), float(lo), float(hi)
 
 
+#: Horizon of the restricted mean response time [s]: the mean of min(response, tau).
+RESPONSE_TAU_S = 900.0
+
+
+def response_observations(g: list[dict]) -> tuple[np.ndarray, np.ndarray]:
+    """(time, on scene) per dispatch: the response time where the aircraft landed on scene,
+    else the time from the dispatch to the end of the run (censored: never dropped)."""
+    resp = col(g, "response_time_s")
+    seen = np.isfinite(resp)
+    t = np.where(seen, resp, col(g, "run_end_s") - col(g, "t_dispatch_s"))
+    return np.maximum(t, 0.0), seen
+
+
+def censored_response(g: list[dict], rng: np.random.Generator, b: int = 1000) -> dict:
+    """Kaplan-Meier median and restricted mean (to :data:`RESPONSE_TAU_S`) of the response
+    time over the dispatches of ``g``, unfinished missions censored, with 95 % percentile
+    bootstrap intervals over dispatches (seeded)."""
+    from airspace.results import survival
+
+    t, e = response_observations(g)
+    out = {"resp_km_median_s": survival.km_median(t, e),
+           "resp_rmst_s": survival.restricted_mean(t, e, RESPONSE_TAU_S)}  # fmt: skip
+    if t.size < 2:
+        return {**out, "resp_km_median_lo_s": np.nan, "resp_km_median_hi_s": np.nan,
+                "resp_rmst_lo_s": np.nan, "resp_rmst_hi_s": np.nan}  # fmt: skip
+    idx = rng.integers(0, t.size, (b, t.size))
+    med = np.array([survival.km_median(t[i], e[i]) for i in idx])
+    rm = np.array([survival.restricted_mean(t[i], e[i], RESPONSE_TAU_S) for i in idx])
+    lo_m, hi_m = (np.percentile(med, [2.5, 97.5]) if np.isfinite(med).all()
+                  else (np.nan, np.nan))  # fmt: skip
+    lo_r, hi_r = np.percentile(rm, [2.5, 97.5])
+    return {**out, "resp_km_median_lo_s": float(lo_m), "resp_km_median_hi_s": float(hi_m),
+            "resp_rmst_lo_s": float(lo_r), "resp_rmst_hi_s": float(hi_r)}  # fmt: skip
+
+
 def poisson_rate(k: int, exposure: float) -> tuple[float, float, float]:
     """Rate k / exposure with the exact (Garwood) 95 % interval."""
     from scipy.stats import chi2
@@ -232,7 +267,8 @@ def collect(cfg: dict, out: Path) -> tuple[list[dict], list[dict] | None]:
             **{f"dh_{k}": v for k, v in sorted(ms.items())},
         })  # fmt: skip
         for m in pq.read_table(d / "missions.parquet").to_pylist():
-            missions.append({"world": world, "plugin": plugin, "density": n, "seed": seed, **m})
+            missions.append({"world": world, "plugin": plugin, "density": n, "seed": seed,
+                             "run_end_s": float(s["sim_seconds"]), **m})  # fmt: skip
     return runs, (missions or None)
 
 
@@ -294,6 +330,7 @@ def summarise(cfg: dict, out: Path):
                "dispatched": len(g), "on_scene": int(np.isfinite(col(g, "response_time_s")).sum()),
                "dh_flight_hours": fh, "dh_lost": sum(x["status"] == "lost" for x in g),
                "all_collisions": int(sum(x["all_collisions"] for x in r))}  # fmt: skip
+        row.update(censored_response(g, rng))
         for key in ("response_time_s", "flight_to_scene_s", "delay_to_scene_s", "wait_s",
                     "time_avoiding_s"):  # fmt: skip
             v, lo, hi = boot_mean(col(g, key), rng)
@@ -333,7 +370,7 @@ def plot(s, out: Path) -> None:
     worlds = list(dict.fromkeys(r["world"] for r in s))
     panels = [("los_per_fh", "LoS with background / DH flight hour"),
               ("nmac_per_fh", "NMAC with background / DH flight hour"),
-              ("response_time", "response time, dispatch to on scene [s]"),
+              ("resp_rmst", "response time, restricted mean to 900 s (censored) [s]"),
               ("nmac_heli_per_fh", "NMAC with helicopters / DH flight hour"),
               ("fly_vs_empty", "flight time to scene vs no traffic [s]"),
               ("on_scene", "missions on scene (of those dispatched)")]  # fmt: skip
@@ -379,7 +416,12 @@ def findings(s, runs, out: Path, cfg: dict, wall_s: float | None) -> None:
              f"{len(runs)} runs, run wall time sum {sum(r['wall_s'] for r in runs):.0f} s"
              + (f", sweep wall time {wall_s:.0f} s." if wall_s else "."), "",
              "Rates are per Doctor-heli airborne flight hour with exact Poisson 95 % CIs; "
-             "times are means with bootstrap 95 % CIs.", ""]  # fmt: skip
+             "times are means with bootstrap 95 % CIs. The response time counts every "
+             "dispatch: one whose aircraft had not landed on scene when the run ended is "
+             "censored there (Kaplan-Meier median; restricted mean to "
+             f"{RESPONSE_TAU_S:.0f} s), never dropped; the on-scene-only mean is biased "
+             "towards the missions that were fast enough to finish and is read beside "
+             "'missions on scene'.", ""]  # fmt: skip
 
     def ci(v, lo, hi, f="{:.1f}"):
         if not np.isfinite(v):
@@ -391,16 +433,19 @@ def findings(s, runs, out: Path, cfg: dict, wall_s: float | None) -> None:
     for world in dict.fromkeys(r["world"] for r in s):
         lines += [f"## {world}", "",
                   "| density | plugin | missions on scene | DH flight h | LoS/FH | NMAC/FH | "
-                  "NMAC with helicopters/FH | response s | wait s | flight to scene s | "
-                  "flight vs none s | flight vs no traffic s | avoiding s/mission | DH lost | "
-                  "all collisions |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+                  "NMAC with helicopters/FH | response KM median s | response restricted "
+                  f"mean s (to {RESPONSE_TAU_S:.0f} s) | response s, on-scene only | wait s | "
+                  "flight to scene s | flight vs none s | flight vs no traffic s | "
+                  "avoiding s/mission | DH lost | all collisions |",
+                  "|---" * 17 + "|"]  # fmt: skip
         for r in map(_Row, select(s, world=world)):
             lines.append(
                 f"| {r.density} | {r.plugin} | {r.on_scene}/{r.dispatched} | "
                 f"{r.dh_flight_hours:.2f} | {ci(r.los_per_fh, r.los_per_fh_lo, r.los_per_fh_hi)} | "
                 f"{ci(r.nmac_per_fh, r.nmac_per_fh_lo, r.nmac_per_fh_hi)} | "
                 f"{ci(r.nmac_heli_per_fh, r.nmac_heli_per_fh_lo, r.nmac_heli_per_fh_hi)} | "
+                f"{ci(r.resp_km_median_s, r.resp_km_median_lo_s, r.resp_km_median_hi_s)} | "
+                f"{ci(r.resp_rmst_s, r.resp_rmst_lo_s, r.resp_rmst_hi_s)} | "
                 f"{ci(r.response_time_mean_s, r.response_time_lo_s, r.response_time_hi_s)} | "
                 f"{ci(r.wait_mean_s, r.wait_lo_s, r.wait_hi_s)} | "
                 f"{ci(r.flight_to_scene_mean_s, r.flight_to_scene_lo_s, r.flight_to_scene_hi_s)} | "
