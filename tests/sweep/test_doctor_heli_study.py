@@ -49,3 +49,25 @@ def test_the_study_imports_no_pandas(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.strip()  # fmt: skip
     assert out == "False"
+
+
+def test_response_time_censors_unfinished_missions():
+    """A dispatch whose aircraft never reached the scene counts, censored at the run's end:
+    dropping it would make a law that stops missions look fast."""
+    import numpy as np
+
+    study = _study()
+    rows = [{"response_time_s": 100.0, "t_dispatch_s": 0.0, "run_end_s": 1800.0},
+            {"response_time_s": 300.0, "t_dispatch_s": 100.0, "run_end_s": 1800.0},
+            {"response_time_s": None, "t_dispatch_s": 1500.0, "run_end_s": 1800.0},
+            {"response_time_s": None, "t_dispatch_s": 200.0, "run_end_s": 1800.0}]  # fmt: skip
+    t, seen = study.response_observations(rows)
+    assert np.allclose(t, [100.0, 300.0, 300.0, 1600.0])
+    assert seen.tolist() == [True, True, False, False]
+    r = study.censored_response(rows, np.random.default_rng(0), b=50)
+    # Kaplan-Meier: S = 3/4 after 100 s, 3/4 * (1 - 1/3) = 1/2 after 300 s -> median 300 s
+    assert r["resp_km_median_s"] == 300.0
+    # restricted mean to 900 s: 100 * 1 + 200 * 3/4 + 600 * 1/2 = 550 s
+    assert abs(r["resp_rmst_s"] - 550.0) < 1e-9
+    # the on-scene-only mean (200 s) is what dropping the censored dispatches would report
+    assert r["resp_rmst_s"] > 200.0
