@@ -186,16 +186,15 @@ class Simulation:
         backend: str = "embree",
     ) -> None:
         from airspace import runner
-        from airspace.systems.sim import Sim
+        from airspace.systems.record import Recorder
 
         self.resolved = _resolve(path_or_scenario, overrides)
         self._t_wall0 = time.perf_counter()
         runner._set_threads(self.resolved.scenario.run.threads)
         self.world = runner.build_world(self.resolved, backend=backend)
-        self._sim = self.world.resources[Sim]
-        self._manifest = runner._manifest(self.resolved, self._sim, ["airspace.Simulation"])
+        self._manifest = runner._manifest(self.resolved, self.world, ["airspace.Simulation"])
         self._kept = runner.Kept()
-        self._sim.recorder.writer = self._kept.tee(None, self.resolved)
+        self.world.resources[Recorder].writer = self._kept.tee(None, self.resolved)
         scn = self.resolved.scenario
         self.n_steps = round(scn.run.duration_s / scn.run.dt_s)
         self.steps_done = 0
@@ -228,17 +227,17 @@ class Simulation:
         from airspace import runner
         from airspace.systems import record
 
-        sim = self._sim
-        keep, own = runner.Kept(), sim.recorder
+        res = self.world.resources
+        keep, own = runner.Kept(), res[record.Recorder]
         rec = record.Recorder(None, own.fleet_names, own.guidance_names, own.mode_names,
                               own.phase_names)  # fmt: skip
         rec.writer = keep.tee(None, self.resolved)
-        sim.recorder = rec
+        res[record.Recorder] = rec
         try:
             record.record_trajectories(self.world)
             rec.flush()
         finally:
-            sim.recorder = own
+            res[record.Recorder] = own
         return keep.trajectories()
 
     def result(self) -> Result:
@@ -251,19 +250,21 @@ class Simulation:
 
         from airspace import runner
         from airspace.systems import record
+        from airspace.systems.resources import AgentRows, EncounterStore
 
-        sim, world = self._sim, self.world
+        world = self.world
+        res = world.resources
         status = "complete" if self.done else "running"
-        enc, done = sim.encounters, sim.agents_done
-        sim.encounters = copy.deepcopy(enc)
-        sim.agents_done = {k: list(v) for k, v in done.items()}
+        enc, done = res[EncounterStore], res[AgentRows]
+        res[EncounterStore] = copy.deepcopy(enc)
+        res[AgentRows] = AgentRows({k: list(v) for k, v in done.items()})
         try:
-            record.agent_rows(world, sim, np.arange(world.fleet.n), world.clock.t_s)
+            record.agent_rows(world, np.arange(world.fleet.n), world.clock.t_s)
             summary = runner.make_summary(world, None, status, self._peak, self._t_wall0,
                                           self._t_run)  # fmt: skip
-            sim.recorder.flush()
-            built = runner.build_tables(sim, self.resolved)
+            res[record.Recorder].flush()
+            built = runner.build_tables(world)
         finally:
-            sim.encounters, sim.agents_done = enc, done
+            res[EncounterStore], res[AgentRows] = enc, done
         manifest = {**self._manifest, "status": status, "summary": summary.to_dict()}
         return Result(summary, manifest, {"trajectories": self._kept.trajectories(), **built})

@@ -16,6 +16,7 @@ from typing import Annotated
 import typer
 
 from airspace import __version__
+from airspace.config.overrides import cli_overrides as _overrides
 from airspace.errors import AirspaceError, ConfigError
 
 app = typer.Typer(
@@ -72,55 +73,6 @@ def located(resolved):
         if isinstance(exc, AssetError) and getattr(resolved.scenario.city, "path", None):
             raise ConfigError(f"{resolved.where(('city', 'path'))}: city.path: {msg}") from None
         raise
-
-
-def _overrides(
-    overrides: list[str] | None,
-    agents: int | None,
-    duration: float | None,
-    seed: int | None,
-    path: Path,
-) -> list[str]:
-    out = list(overrides or [])
-    if seed is not None:
-        out.append((f"run.seed={seed}", "--seed"))
-    if duration is not None:
-        out.append((f"run.duration_s={duration}", "--duration"))
-    if agents is not None:
-        from airspace.config import yamlio
-
-        doc = yamlio.load_yaml(path)
-        fleets = doc.data.get("fleets") or [{"name": "traffic", "count": 200}]
-        if not isinstance(fleets, list):
-            fleets = []
-        counts = [_count(f.get("count")) if isinstance(f, dict) else 0 for f in fleets]
-        scalable = [
-            i
-            for i, f in enumerate(fleets)
-            if isinstance(f, dict)
-            and isinstance(f.get("routes") or {}, dict)
-            and (f.get("routes") or {}).get("kind", "random") == "random"
-        ]
-        if not scalable:
-            from airspace.errors import ConfigError
-
-            raise ConfigError(f"{path}:1:1: --agents: no fleet with random routes to scale")
-        total = sum(counts[i] for i in scalable) or len(scalable)
-        new = [round(agents * (counts[i] or 1) / total) for i in scalable]
-        new[0] += agents - sum(new)
-        if "fleets" not in doc.data:
-            out.insert(0, ("fleets.0.name=traffic", "--agents"))
-        out.extend(
-            (f"fleets.{i}.count={n}", "--agents") for i, n in zip(scalable, new, strict=True)
-        )
-    return out
-
-
-def _count(v: object) -> int:
-    """A fleet count for scaling by --agents; the schema reports a bad one later."""
-    if isinstance(v, bool) or not isinstance(v, int | float) or not 0 <= v <= 1e9:
-        return 0
-    return int(v)
 
 
 ForceLarge = Annotated[
@@ -496,9 +448,9 @@ def sweep(
 @app.command()
 def schema() -> None:
     """Print the JSON Schema of scenario files (for editor completion)."""
-    from airspace.config.schema import Scenario
+    from airspace.config.schema import json_schema
 
-    typer.echo(json.dumps(Scenario.model_json_schema(), indent=1))
+    typer.echo(json.dumps(json_schema(), indent=1))
 
 
 @app.command()

@@ -49,6 +49,11 @@ class Route:
     n = col(np.int16)
     length = col(np.float64, unit="m")  # planned route length, 3-D
     v_cruise = col(np.float64, unit="m/s")
+    # A managed route belongs to a feature that decides what happens at its end (the missions):
+    # reaching its last waypoint sets leg_done instead of ending the flight, and the core
+    # neither records an unimpeded baseline for it nor sets its flight phase.
+    managed = col(np.bool_)
+    leg_done = col(np.bool_)  # managed routes: the last waypoint was reached this step
 
 
 @component
@@ -81,9 +86,7 @@ class Agent:
     collided = col(np.bool_)
     arrived = col(np.bool_)
     announced = col(np.bool_)  # its departure event was written
-    managed = col(np.bool_)  # a mission controller (airspace.missions) owns its route and end
-    leg_done = col(np.bool_)  # managed agents: the last waypoint was reached this step
-    phase = col(np.int8)  # flight phase id (Sim.phase_names): climb, cruise, descent, ...
+    phase = col(np.int8)  # flight phase id (the PhaseNames resource): climb, cruise, descent, ...
     demand_slot = col(np.int64)  # demand slot of its fleet (see systems.traffic)
     flight = col(np.int64)  # flight number within the slot
     floor = col(np.float64, unit="m")  # highest rooftop within 50 m (sensed)

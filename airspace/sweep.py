@@ -467,7 +467,7 @@ def summarise(pl: Plan) -> tuple[list[dict], list[dict]]:
     Cells that differ only by plugin are summarised together, so each plugin gets its paired
     difference to ``none`` on the same seeds when ``none`` is among the plugins.
     """
-    from airspace import compare
+    from airspace.results import metrics
 
     rows = []
     for t in pl.tasks:
@@ -475,7 +475,7 @@ def summarise(pl: Plan) -> tuple[list[dict], list[dict]]:
             continue
         lab = dict(t.labels)
         rows.append({**lab, "seed": int(lab["seed"]), "run_dir": t.run_dir,
-                     **compare.run_metrics(Path(t.run_dir))})  # fmt: skip
+                     **metrics.run_metrics(Path(t.run_dir))})  # fmt: skip
     groups: dict[tuple, list[dict]] = {}
     keys = [k for k, _ in pl.tasks[0].labels if k not in ("seed", "plugin")] if pl.tasks else []
     for r in rows:
@@ -484,7 +484,7 @@ def summarise(pl: Plan) -> tuple[list[dict], list[dict]]:
     for gkey, grows in groups.items():
         names = list(dict.fromkeys(r.get("plugin", "all") for r in grows))
         sub = [{**r, "guidance": r.get("plugin", "all")} for r in grows]
-        for s in compare.summarise(sub, names):
+        for s in metrics.summarise(sub, names):
             g = s.pop("guidance")
             summary.append({**dict(zip(keys, gkey, strict=True)),
                             **({"plugin": g} if "plugin" in grows[0] else {}), **s})  # fmt: skip

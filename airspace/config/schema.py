@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -25,6 +25,7 @@ from pydantic import (
 
 from airspace.city.config import CitySpec, ProceduralCity
 from airspace.config import yamlio
+from airspace.config.sections import FEATURE_SECTIONS, spec_model
 from airspace.errors import ConfigError, PluginError
 from airspace.units import FT
 
@@ -310,8 +311,6 @@ class Scenario(Frozen):
     fleets: list[Fleet] = Field(
         default_factory=lambda: [Fleet(name="traffic", count=200)], max_length=1000
     )
-    # Emergency missions (Doctor-heli): validated by airspace.missions.MissionsSpec (stage 2)
-    missions: dict[str, Any] | None = None
 
 
 @dataclass(frozen=True)
@@ -321,8 +320,13 @@ class Resolved:
     path: Path
     scenario: Scenario
     plugin_params: tuple[tuple[BaseModel, ...], ...]  # [fleet][share]
-    missions: BaseModel | None = None  # the validated ``missions:`` section
+    sections: dict[str, BaseModel] = field(default_factory=dict)  # feature sections present
     doc: yamlio.Located | None = None  # the parsed file, for error positions
+
+    @property
+    def missions(self) -> BaseModel | None:
+        """The validated ``missions:`` section (the Doctor-heli feature's spec), if any."""
+        return self.sections.get("missions")
 
     def where(self, loc: tuple) -> str:
         """``file:line:col`` of a dotted place in the scenario file."""
@@ -338,8 +342,9 @@ class Resolved:
             else:
                 for sdoc, p in zip(shares, params, strict=True):
                     sdoc["params"] = p.model_dump(mode="json")
-        if self.missions is not None:
-            doc["missions"] = self.missions.model_dump(mode="json")
+        for name in FEATURE_SECTIONS:  # absent sections are null, as every section is
+            spec = self.sections.get(name)
+            doc[name] = None if spec is None else spec.model_dump(mode="json")
         return doc
 
     def to_json(self) -> str:
@@ -353,6 +358,22 @@ class Resolved:
     @property
     def base_dir(self) -> Path:
         return self.path.parent
+
+
+def scenario_from_config(config: dict[str, Any]) -> Scenario:
+    """The core :class:`Scenario` of a resolved config (:meth:`Resolved.to_dict`, a manifest's
+    ``config``): feature sections (``missions``) are not part of it."""
+    return Scenario.model_validate({k: v for k, v in config.items() if k not in FEATURE_SECTIONS})
+
+
+def json_schema() -> dict[str, Any]:
+    """JSON Schema of scenario files: the core sections and every feature section."""
+    out = Scenario.model_json_schema()
+    for name in FEATURE_SECTIONS:
+        sub = spec_model(name).model_json_schema()
+        out.setdefault("$defs", {}).update(sub.pop("$defs", {}))
+        out["properties"][name] = {"anyOf": [sub, {"type": "null"}], "default": None}
+    return out
 
 
 def _cross_checks(scn: Scenario) -> list[tuple[tuple, str]]:
@@ -531,7 +552,11 @@ def load(path: Path | str, overrides: list[str] | tuple[str, ...] = ()) -> Resol
     if numbers:
         raise ConfigError("\n".join(f"{doc.where(loc)}: {yamlio._dotted(loc)}: {msg}"
                                      for loc, msg in numbers[:20]))  # fmt: skip
-    scenario = yamlio.validate(Scenario, doc)
+    data = doc.data
+    present = [k for k in FEATURE_SECTIONS if isinstance(data, dict) and data.get(k) is not None]
+    if isinstance(data, dict):  # feature sections are validated by their own spec models
+        data = {k: v for k, v in data.items() if k not in FEATURE_SECTIONS}
+    scenario = yamlio.validate(Scenario, doc, data)
     problems = _cross_checks(scenario) or _cost_checks(scenario)
     if problems:
         raise ConfigError("\n".join(f"{doc.where(loc)}: {yamlio._dotted(loc)}: {msg}"
@@ -556,9 +581,5 @@ def load(path: Path | str, overrides: list[str] | tuple[str, ...] = ()) -> Resol
             except ValidationError as exc:
                 raise ConfigError(yamlio.explain(doc, exc, cls.Params, ploc)) from None
         params.append(tuple(per))
-    missions = None
-    if scenario.missions is not None:
-        from airspace.missions import MissionsSpec
-
-        missions = yamlio.validate(MissionsSpec, doc, scenario.missions, prefix=("missions",))
-    return Resolved(path, scenario, tuple(params), missions, doc)
+    sections = {k: yamlio.validate(spec_model(k), doc, doc.data[k], prefix=(k,)) for k in present}
+    return Resolved(path, scenario, tuple(params), sections, doc)

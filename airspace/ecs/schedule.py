@@ -1,7 +1,8 @@
 """Systems, phases and the per-step order. Ordering is data, checked when the World is built.
 
 A system is a plain function ``fn(world) -> None`` marked with :func:`system`, which records its
-phase, the keys it reads and writes, its ``after`` edges and its rate. :func:`build_schedule`
+phase, the columns (``owner.field`` keys) and the resources (their types) it reads and writes,
+its ``after`` edges and its rate. :func:`build_schedule`
 rejects cycles, unknown or backward edges, rates that are not a multiple of ``dt``, and races:
 two systems of one phase, with no ``after`` path between them, that touch the same key while one
 of them writes it. Ties are broken by name, so the order never depends on registration order.
@@ -9,6 +10,7 @@ of them writes it. Ties are broken by name, so the order never depends on regist
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -37,10 +39,40 @@ class SystemSpec:
     name: str
     fn: Callable
     phase: Phase
-    reads: frozenset[str]
+    reads: frozenset[str]  # column keys (``owner.field``, ``owner.*``, ``prefix*``)
     writes: frozenset[str]
     after: tuple[str, ...]
     every_s: float | None  # None: every step
+    res_reads: frozenset[type] = frozenset()  # resources, keyed by type (World.resources)
+    res_writes: frozenset[type] = frozenset()
+
+    @property
+    def resources(self) -> frozenset[type]:
+        """Every resource the system touches."""
+        return self.res_reads | self.res_writes
+
+    def touches(self, key: str) -> bool:
+        """Whether column ``key`` is declared (read or written)."""
+        return any(_match(key, p) for p in self.reads | self.writes)
+
+    def keys(self, writes: bool) -> frozenset[str]:
+        """Column keys and resource names, as the race check compares them."""
+        cols, res = (self.writes, self.res_writes) if writes else (self.reads, self.res_reads)
+        return cols | {f"@{t.__module__}.{t.__qualname__}" for t in res}
+
+
+def _split(keys: Iterable, fn_name: str) -> tuple[frozenset[str], frozenset[type]]:
+    """Declared keys -> (column keys, resource types). A string is a column key
+    (``owner.field``; ``Commands`` names the World's deferred commands); a type is a resource."""
+    cols, res = set(), set()
+    for k in keys:
+        if isinstance(k, type):
+            res.add(k)
+        elif isinstance(k, str):
+            cols.add(k)
+        else:
+            raise ScheduleError(f"{fn_name}: {k!r} is neither a column key nor a resource type")
+    return frozenset(cols), frozenset(res)
 
 
 def system(
@@ -55,14 +87,10 @@ def system(
     """Mark ``fn(world) -> None`` as a system; the marks are data the schedule checks."""
 
     def mark(fn: Callable) -> Callable:
+        r_cols, r_res = _split(reads, fn.__name__)
+        w_cols, w_res = _split(writes, fn.__name__)
         fn.__system__ = SystemSpec(
-            name or fn.__name__,
-            fn,
-            phase,
-            frozenset(reads),
-            frozenset(writes),
-            tuple(after),
-            every_s,
+            name or fn.__name__, fn, phase, r_cols, w_cols, tuple(after), every_s, r_res, w_res
         )
         return fn
 
@@ -76,7 +104,7 @@ def with_rate(fn: Callable, every_s: float | None) -> Callable:
     def wrapped(world) -> None:
         fn(world)
 
-    wrapped.__system__ = SystemSpec(s.name, fn, s.phase, s.reads, s.writes, s.after, every_s)
+    wrapped.__system__ = dataclasses.replace(s, every_s=every_s)
     return wrapped
 
 
@@ -128,17 +156,19 @@ def _reject_races(specs: dict[str, SystemSpec]) -> None:
     for a, b in itertools.combinations(specs.values(), 2):
         if a.phase != b.phase or precedes(a.name, b.name) or precedes(b.name, a.name):
             continue
-        if clash := _overlap(a.writes, b.writes | b.reads) | _overlap(b.writes, a.reads):
+        aw, ar, bw, br = a.keys(True), a.keys(False), b.keys(True), b.keys(False)
+        if clash := _overlap(aw, bw | br) | _overlap(bw, ar):
             raise ScheduleError(
                 f"{a.name} and {b.name} both touch {sorted(clash)} in {a.phase.name} and one "
                 "of them writes it; order them with after="
             )
 
 
+def _match(key: str, pattern: str) -> bool:
+    """``owner.*`` matches every ``owner.<field>``; ``prefix*`` every key starting so."""
+    return key == pattern or (pattern.endswith("*") and key.startswith(pattern[:-1]))
+
+
 def _overlap(xs: frozenset[str], ys: frozenset[str]) -> set[str]:
-    """Keys in both sets; ``owner.*`` matches every ``owner.<field>``."""
-
-    def match(x: str, y: str) -> bool:
-        return x == y or any(p.endswith(".*") and q.startswith(p[:-1]) for p, q in ((x, y), (y, x)))
-
-    return {x for x in xs for y in ys if match(x, y)}
+    """Keys in both sets (either side may be a pattern)."""
+    return {x for x in xs for y in ys if _match(x, y) or _match(y, x)}

@@ -214,9 +214,9 @@ def _building_rings(d: RunData, limit: int = 20000):
     """Footprint rings ``[lon, lat, h, ...]`` and roof heights of the run's city (if any)."""
     try:
         from airspace.city.build import build_city
-        from airspace.config.schema import Scenario
+        from airspace.config.schema import scenario_from_config
 
-        scn = Scenario.model_validate(d.manifest["config"])
+        scn = scenario_from_config(d.manifest["config"])
         if scn.city.kind == "none":
             return []
         city = build_city(scn.city, Path(d.manifest["scenario_file"]).parent)
@@ -345,7 +345,7 @@ def export_plan_scn(run_dir: Path, out: Path) -> Path:
     Only fixed plans can be written (``flights`` and ``explicit`` routes); random routes are
     drawn during the run, so their flown trajectories are the plan (``--format scn``).
     """
-    from airspace.config.schema import ExplicitRoute, FlightList, Scenario
+    from airspace.config.schema import ExplicitRoute, FlightList, scenario_from_config
     from airspace.interop.bluesky import write_scn
 
     run_dir = Path(run_dir)
@@ -353,7 +353,7 @@ def export_plan_scn(run_dir: Path, out: Path) -> Path:
     if not mpath.exists():
         raise AssetError(f"{run_dir}: no manifest.json; is this an `airspace run` folder?")
     man = json.loads(mpath.read_text())
-    scn = Scenario.model_validate(man["config"])
+    scn = scenario_from_config(man["config"])
     org = scn.city.origin
     frame = Frame(org.lat_deg, org.lon_deg, org.h_m)
     flights = []

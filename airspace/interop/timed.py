@@ -28,6 +28,8 @@ from airspace.config.schema import FlightList, ReplayRoutes
 from airspace.ecs.column import col
 from airspace.ecs.schedule import Phase, system
 from airspace.errors import AssetError
+from airspace.systems.flights import assign_shares, end_flights
+from airspace.systems.resources import Demand, EventLog, Fleets
 
 TIMED_KINDS = ("flights", "replay")
 FAR_M = 1.0e8  # a replay agent's only waypoint: never reached, so it never "arrives"
@@ -97,12 +99,13 @@ def has_timed(scn) -> bool:
     return any(f.routes.kind in TIMED_KINDS for f in scn.fleets)
 
 
-def setup(world, sim) -> None:
-    """Preload every timed fleet's plans; queue nothing (departures are released by time)."""
-    from airspace.interop.recorded import load_tracks
-    from airspace.systems.traffic import assign_shares
+def setup(scn, city, base_dir, demand) -> TimedTraffic:
+    """Preload every timed fleet's plans; queue nothing (departures are released by time).
 
-    scn = sim.scenario
+    Without timed fleets this is an empty :class:`TimedTraffic` (releases nothing, no ghosts).
+    """
+    from airspace.interop.recorded import load_tracks
+
     nf = len(scn.fleets)
     tt = TimedTraffic(
         n_fleets=nf,
@@ -132,7 +135,7 @@ def setup(world, sim) -> None:
         elif isinstance(rt, ReplayRoutes):
             tt.base[fi] = len(tracks)
             try:
-                got = load_tracks(rt, sim.city, scn.city, sim.resolved.base_dir)
+                got = load_tracks(rt, city, scn.city, base_dir)
             except AssetError as exc:  # located by the CLI at fleets.<i>.routes.path
                 raise AssetError(f"fleets.{fi}.{exc}") from None
             tracks.extend(got)
@@ -143,7 +146,7 @@ def setup(world, sim) -> None:
         order = np.argsort(t_dep, kind="stable")
         tt.release[fi] = (t_dep[order], order.astype(np.int64))
         tt.cursor[fi] = 0
-        sim.demand.share_of_slot[fi] = assign_shares(fleet.model_copy(update={"count": n}),
+        demand.share_of_slot[fi] = assign_shares(fleet.model_copy(update={"count": n}),
                                                      scn.run.seed)  # fmt: skip
     if fs:
         tt.fptr = np.concatenate([[0], np.cumsum(fn)]).astype(np.int64)
@@ -164,7 +167,7 @@ def setup(world, sim) -> None:
         tt.t_lo = float(tt.rt.min())
         tt.width = float(tt.rt.max() - tt.t_lo) + 1.0
         tt.rkey = np.repeat(np.arange(len(tracks)), lens) * tt.width + (tt.rt - tt.t_lo)
-    world.resources[TimedTraffic] = tt
+    return tt
 
 
 def ghosts(world, fleet_of_row: np.ndarray) -> np.ndarray:
@@ -175,7 +178,7 @@ def ghosts(world, fleet_of_row: np.ndarray) -> np.ndarray:
     return tt.is_replay[fleet_of_row.astype(np.int64)]
 
 
-def plan(world, sim, fi: int, slot: np.ndarray, t: float):
+def plan(world, fi: int, slot: np.ndarray, t: float):
     """Spawn state and route window of timed-fleet flights ``slot`` of fleet ``fi``.
 
     Returns ``(pos, vel, heading, wp, nwp, idx, length, extra)`` where ``extra`` holds the
@@ -223,20 +226,16 @@ def plan(world, sim, fi: int, slot: np.ndarray, t: float):
 @system(
     Phase.SPAWN,
     after=("spawn_flights",),
-    reads={"agent.*", "plan.*", "route.*"},
+    reads={"agent.*", "plan.*", "route.*", TimedTraffic, Fleets},
     writes={"route.wp", "route.idx", "route.n", "kinematics.*", "agent.flown", "agent.arrived",
-            "Commands", "Events", "Demand"},
+            "Commands", EventLog, Demand},
 )  # fmt: skip
 def timed_traffic(world) -> None:
     """Page flight routes forward, impose replayed states, end flights at their end time."""
-    from airspace.systems.sim import Sim
-    from airspace.systems.traffic import end_flights
-
     tt: TimedTraffic | None = world.resources.get(TimedTraffic)
     f = world.fleet
     if tt is None or f.n == 0:
         return
-    sim: Sim = world.resources[Sim]
     t = world.clock.t_s
     a, r, k = f.view(Agent), f.view(Route), f.view(Kinematics)
     fleet = a.fleet.astype(np.int64)
@@ -274,7 +273,7 @@ def timed_traffic(world) -> None:
     if arrived.any():  # a recording that ended: its flight arrived
         rows = np.flatnonzero(arrived)
         a.arrived[rows] = True
-        sim.events.add(t, "arrival", f.eid[rows], pos=k.pos[rows])
+        world.resources[EventLog].add(t, "arrival", f.eid[rows], pos=k.pos[rows])
     gone = np.flatnonzero((ended | (t_end <= t + 1e-9)) & ~a.collided)
     if gone.size:
-        end_flights(world, sim, gone)
+        end_flights(world, gone)

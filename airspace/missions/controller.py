@@ -1,11 +1,11 @@
 """The mission controller: dispatch, spawn and the phase machine of managed helicopters.
 
-Mission helicopters and loop helicopters are *managed* agents (``agent.managed``): the engine
-flies their current leg and sets ``agent.leg_done`` when its last waypoint is reached; the
+Mission helicopters and loop helicopters fly *managed* routes (``route.managed``): the engine
+flies their current leg and sets ``route.leg_done`` when its last waypoint is reached; the
 systems here decide what comes next, for all such rows at once.
 
 Per-agent state lives in fleet-table columns ``missions.*`` (declared in :data:`COLUMNS`, added
-by :func:`setup`); per-mission records live in :class:`MissionState` (``sim.missions``), arrays
+by the missions feature); per-mission records live in :class:`MissionState` (a resource), arrays
 indexed by mission number, written vectorised when rows change stage.
 
 Stages (each one a flight phase of the results, ``agent.phase`` = ``phase_base + stage``):
@@ -32,14 +32,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from airspace.city.city import City
 from airspace.components import ROUTE_K, Agent, Control, Kinematics, Route
+from airspace.config.schema import CourseKeeping, Run
 from airspace.ecs.column import col
 from airspace.ecs.schedule import Phase, system
 from airspace.errors import ConfigError
 from airspace.missions.dispatch import draw_sites, poisson_times, site_pool
 from airspace.missions.profile import nominal_leg_s, plan_legs
 from airspace.missions.spec import MissionsSpec
-from airspace.systems.resources import rng_stream
+from airspace.systems import traffic
+from airspace.systems.resources import EventLog, Fleets, RunStats, TypeTable, rng_stream
 
 STAGES = ("dh_liftoff", "dh_climb", "dh_cruise", "dh_descent", "dh_on_scene", "dh_to_hospital",
           "dh_at_hospital", "dh_return", "loop")  # fmt: skip
@@ -70,7 +73,7 @@ class MissionState:
     priority: int
     transponder: bool
     envelope: dict[str, float]  # the mission aircraft type's envelope columns
-    phase_base: int  # sim.phase_names index of STAGES[0]
+    phase_base: int  # PhaseNames index of STAGES[0]
     base_names: list[str]
     base_xyz: np.ndarray  # (B, 3) pad positions [m]
     recv_names: list[str]
@@ -128,17 +131,16 @@ def _pads(city, names: list[str], what: str) -> np.ndarray:
     return city.helipads[np.asarray(idx, np.int64)].reshape(-1, 3)
 
 
-def setup(world, sim) -> None:
-    """Check cross references, add the ``missions.*`` columns, draw the dispatches."""
-    spec: MissionsSpec = sim.resolved.missions
-    scn = sim.scenario
+def setup(spec: MissionsSpec, scn, city, types: TypeTable, phase_names: list[str]) -> MissionState:
+    """Check cross references, draw the dispatches, append the mission phases to ``phase_names``.
+
+    Returns the :class:`MissionState` (the missions feature adds the ``missions.*`` columns)."""
     fi = _fleet_index(scn, spec.fleet, "missions.fleet")
     fleet = scn.fleets[fi]
     ti = list(scn.aircraft_types).index(fleet.aircraft)
     slot = sum(len(f.shares()) for f in scn.fleets[:fi])
-    tx = bool(sim.types.coop_tx[ti] if fleet.transponder is None else fleet.transponder)
-    env = {c: float(v[ti]) for c, v in sim.types.envelope.items()}
-    city = sim.city
+    tx = bool(types.coop_tx[ti] if fleet.transponder is None else fleet.transponder)
+    env = {c: float(v[ti]) for c, v in types.envelope.items()}
     base_names = [b.helipad for b in spec.bases]
     base_xyz = _pads(city, base_names, "missions.bases")
     recv_names = list(spec.receiving) if spec.receiving is not None else list(city.helipad_names)
@@ -163,9 +165,9 @@ def setup(world, sim) -> None:
     d2 = ((site[:, None, :] - recv_xyz[None, :, :2]) ** 2).sum(-1)
     hospital = np.argmin(d2, axis=1) if m else np.zeros(0, np.int64)
     site_z = np.full(m, city.ground_z_m)
-    sim.missions = MissionState(
+    ms = MissionState(
         spec=spec, fleet=fi, actype=ti, slot=slot, priority=int(fleet.priority), transponder=tx,
-        envelope=env, phase_base=len(sim.phase_names), base_names=base_names, base_xyz=base_xyz,
+        envelope=env, phase_base=len(phase_names), base_names=base_names, base_xyz=base_xyz,
         recv_names=recv_names, recv_xyz=recv_xyz, ac_base=ac_base,
         ac_busy=np.zeros(ac_base.size, bool), t_dispatch=t_d, site=site, site_z=site_z,
         hospital=hospital, status=np.zeros(m, np.int8), aircraft=np.full(m, -1, np.int64),
@@ -174,22 +176,22 @@ def setup(world, sim) -> None:
         dist_to_scene_m=np.full(m, np.nan), nominal_to_scene_s=np.full(m, np.nan),
         loop_fleets=loop_fleets,
     )  # fmt: skip
-    sim.phase_names.extend(STAGES)
-    world.fleet.add_columns("missions", COLUMNS)
+    phase_names.extend(STAGES)
+    return ms
 
 
 # ---------------------------------------------------------------------------- spawning
 
 
-def _init(sim, n: int, t: float, fleet: int, actype: int, slot: int, priority: int, tx: bool,
-          pos, vel, heading, wp, nwp, idx, length, v_cruise: float) -> dict:  # fmt: skip
-    """Spawn columns of managed agents: the engine's own, plus ``agent.managed``."""
-    from airspace.systems.traffic import spawn_columns
-
-    init = spawn_columns(sim, n, t, fleet=fleet, actype=actype, slot=slot, priority=priority,
-                         transponder=tx, pos=pos, vel=vel, heading=heading, wp=wp, nwp=nwp,
-                         idx=idx, length=length, v_cruise=v_cruise)  # fmt: skip
-    init["agent.managed"] = np.ones(n, bool)
+def _init(types: TypeTable, n: int, t: float, fleet: int, actype: int, slot: int,
+          priority: int, tx: bool, pos, vel, heading, wp, nwp, idx, length,
+          v_cruise: float) -> dict:  # fmt: skip
+    """Spawn columns of managed agents: the engine's own, plus ``route.managed``."""
+    init = traffic.spawn_columns(types, n, t, fleet=fleet, actype=actype, slot=slot,
+                                 priority=priority, transponder=tx, pos=pos, vel=vel,
+                                 heading=heading, wp=wp, nwp=nwp, idx=idx, length=length,
+                                 v_cruise=v_cruise)  # fmt: skip
+    init["route.managed"] = np.ones(n, bool)
     return init
 
 
@@ -207,22 +209,22 @@ def _assign(ms: MissionState, t: float) -> None:
         ms.times["t_assigned_s"][m] = t
 
 
-@system(Phase.SPAWN, after=("spawn_flights",), reads={"Missions", "City"},
-        writes={"Commands", "Missions", "Events"})  # fmt: skip
+@system(Phase.SPAWN, after=("spawn_flights",),
+        reads={City, CourseKeeping, Fleets, Run, TypeTable, "kinematics.pos", "missions.mission"},
+        writes={"Commands", MissionState, EventLog, RunStats})  # fmt: skip
 def dispatch_missions(world) -> None:
     """Assign dispatches to aircraft; spawn the ones whose lift-off delay is over; loops at t=0."""
-    from airspace.systems.sim import Sim
-
-    sim: Sim = world.resources[Sim]
-    ms: MissionState = sim.missions
+    res = world.resources
+    ms: MissionState = res[MissionState]
+    stats = res[RunStats]
     spec = ms.spec
     t = world.clock.t_s
     if world.clock.step == 0 and spec.loops:
-        _spawn_loops(world, sim, ms)
+        _spawn_loops(world, ms)
     new = np.flatnonzero((ms.status == PENDING) & (ms.t_dispatch <= t)
                          & ~(ms.t_dispatch <= t - world.clock.dt_s))  # fmt: skip
     if new.size:
-        sim.events.add(t, "mission_dispatch", np.full(new.size, -1),
+        res[EventLog].add(t, "mission_dispatch", np.full(new.size, -1),
                        pos=np.column_stack([ms.site[new], ms.site_z[new]]))  # fmt: skip
     _assign(ms, t)
     ready = ms.times["t_assigned_s"] + spec.liftoff_delay_s <= t + 1e-9
@@ -234,14 +236,14 @@ def dispatch_missions(world) -> None:
     n = go.size
     o = ms.base_xyz[ms.base[go]]
     o_z = o[:, 2] + spec.pad_clearance_m
-    wp, length, z_c = plan_legs(sim.city, spec, o[:, :2], o[:, 2], ms.site[go], ms.site_z[go])
+    wp, length, z_c = plan_legs(res[City], spec, o[:, :2], o[:, 2], ms.site[go], ms.site_z[go])
     dh = np.linalg.norm(ms.site[go] - o[:, :2], axis=1)
     ms.dist_to_scene_m[go] = dh
     ms.nominal_to_scene_s[go] = nominal_leg_s(dh, o_z, z_c, ms.site_z[go] + spec.pad_clearance_m,
-                                              ms.envelope, sim.scenario.course_keeping,
+                                              ms.envelope, res[CourseKeeping],
                                               spec.cruise_speed_mps)  # fmt: skip
     leg = ms.site[go] - o[:, :2]
-    init = _init(sim, n, t, ms.fleet, ms.actype, ms.slot, ms.priority, ms.transponder,
+    init = _init(res[TypeTable], n, t, ms.fleet, ms.actype, ms.slot, ms.priority, ms.transponder,
                  np.column_stack([o[:, :2], o_z]), np.zeros((n, 3)),
                  np.arctan2(leg[:, 1], leg[:, 0]), wp, np.full(n, 3, np.int16),
                  np.zeros(n, np.int16), length, spec.cruise_speed_mps)  # fmt: skip
@@ -251,7 +253,7 @@ def dispatch_missions(world) -> None:
     world.commands.spawn(n, init)
     ms.status[go] = AIRBORNE
     ms.times["t_liftoff_s"][go] = t
-    sim.stats["departures"] = sim.stats.get("departures", 0) + n
+    stats["departures"] = stats.get("departures", 0) + n
 
 
 def _sequence(world, ms: MissionState, go: np.ndarray) -> np.ndarray:
@@ -269,16 +271,16 @@ def _sequence(world, ms: MissionState, go: np.ndarray) -> np.ndarray:
     return go[keep]
 
 
-def _spawn_loops(world, sim, ms: MissionState) -> None:
+def _spawn_loops(world, ms: MissionState) -> None:
     """All loop agents at t = 0, airborne on their loops (one batch per loop spec)."""
-    scn = sim.scenario
-    city = sim.city
+    res = world.resources
+    city, types, fleets, stats = res[City], res[TypeTable], res[Fleets].specs, res[RunStats]
     lo, hi = city.bounds[0, :2], city.bounds[1, :2]
     for li, (lp, fi) in enumerate(zip(ms.spec.loops, ms.loop_fleets, strict=True)):  # specs
         n = lp.count
         if n == 0:
             continue
-        rng = rng_stream(scn.run.seed, "missions", "loops", li)
+        rng = rng_stream(res[Run].seed, "missions", "loops", li)
         r = rng.uniform(lp.radius_min_m, lp.radius_max_m, n)
         c = rng.uniform(lo + r[:, None], np.maximum(hi - r[:, None], lo + r[:, None] + 1.0))
         phi0 = rng.uniform(0, 2 * np.pi, n)
@@ -296,12 +298,12 @@ def _spawn_loops(world, sim, ms: MissionState) -> None:
         heading = np.arctan2(chord[:, 1], chord[:, 0])
         pos = np.column_stack([0.5 * (pts[:, 0] + pts[:, 1]), z])
         vel = lp.speed_mps * np.column_stack([np.cos(heading), np.sin(heading), np.zeros(n)])
-        fleet = scn.fleets[fi]
-        ti = list(scn.aircraft_types).index(fleet.aircraft)
-        slot = sum(len(f.shares()) for f in scn.fleets[:fi])
-        tx = bool(sim.types.coop_tx[ti] if fleet.transponder is None else fleet.transponder)
+        fleet = fleets[fi]
+        ti = types.names.index(fleet.aircraft)
+        slot = sum(len(f.shares()) for f in fleets[:fi])
+        tx = bool(types.coop_tx[ti] if fleet.transponder is None else fleet.transponder)
         length = np.full(n, float(np.linalg.norm(chord, axis=1).mean()) * ROUTE_K)
-        init = _init(sim, n, 0.0, fi, ti, slot, int(fleet.priority), tx, pos, vel,
+        init = _init(types, n, 0.0, fi, ti, slot, int(fleet.priority), tx, pos, vel,
                      heading, wp, np.full(n, ROUTE_K, np.int16), np.ones(n, np.int16), length,
                      lp.speed_mps)  # fmt: skip
         init.update({"missions.loop": ms.loop_count + np.arange(n),
@@ -309,7 +311,7 @@ def _spawn_loops(world, sim, ms: MissionState) -> None:
                      "agent.demand_slot": np.arange(n)})  # fmt: skip
         world.commands.spawn(n, init)
         ms.loop_count += n
-        sim.stats["departures"] = sim.stats.get("departures", 0) + n
+        stats["departures"] = stats.get("departures", 0) + n
 
 
 # ---------------------------------------------------------------------------- per step
@@ -321,8 +323,8 @@ APPROACH_RADIUS_M = 600.0  # inside this horizontal distance of its pad a helico
 
 
 @system(Phase.DECIDE, after=("run_guidance",),
-        reads={"missions.stage", "control.acc_ck", "kinematics.*", "route.*", "envelope.*",
-               "agent.*"},
+        reads={"missions.stage", "missions.mission", "control.acc_ck", "kinematics.*", "route.*",
+               "envelope.*", "agent.*", CourseKeeping},
         writes={"control.acc_cmd", "agent.mode"})  # fmt: skip
 def approach_and_park(world) -> None:
     """Precision approach and pad hold of managed helicopters.
@@ -338,29 +340,26 @@ def approach_and_park(world) -> None:
     horizontal manoeuvre is never overridden. Landed helicopters (on scene, at the hospital)
     always hold their pad this way and are kept in course mode: guidance cannot move them.
     """
-    from airspace.systems.sim import Sim
-
     f = world.fleet
     if f.n == 0:
         return
     st = f.column("missions.stage")
     a = f.view(Agent)
     ground = (st == ON_SCENE) | (st == AT_HOSPITAL)
-    rows = np.flatnonzero(a.managed & (f.column("missions.mission") >= 0))
+    rows = np.flatnonzero(f.column("route.managed") & (f.column("missions.mission") >= 0))
     if rows.size == 0:
         return
     k, r, c = f.view(Kinematics), f.view(Route), f.view(Control)
     last = r.wp[rows, r.n[rows].astype(np.int64) - 1]
     e = last[:, :2] - k.pos[rows, :2]
     d = np.hypot(e[:, 0], e[:, 1])
-    sim = world.resources[Sim]
     ck_h = np.all(c.acc_cmd[rows, :2] == c.acc_ck[rows, :2], axis=1)
     use = ground[rows] | ((r.idx[rows] >= 1) & (d < APPROACH_RADIUS_M) & ck_h)
     rows, e, d = rows[use], e[use], d[use]
     if rows.size == 0:
         return
     acc_max = f.column("envelope.accel_max")[rows]
-    a_b = sim.scenario.course_keeping.decel_fraction * acc_max
+    a_b = world.resources[CourseKeeping].decel_fraction * acc_max
     speed = np.minimum.reduce([r.v_cruise[rows], np.sqrt(2 * a_b * d), K_POS_PER_S * d])
     u = e / np.maximum(d, 1e-9)[:, None]
     aw = K_VEL_PER_S * (u * speed[:, None] - k.vel[rows, :2])
@@ -382,12 +381,12 @@ def _park(r, rows: np.ndarray) -> None:
     r.idx[rows] = 0
 
 
-def _new_leg(sim, ms, world, rows, mission, o_xyz, d_xy, d_z, stage) -> None:
+def _new_leg(ms, world, rows, mission, o_xyz, d_xy, d_z, stage) -> None:
     """Start the next leg of ``rows``: route from the pad they stand on to ``d``."""
     f = world.fleet
     r, a = f.view(Route), f.view(Agent)
     spec = ms.spec
-    wp, length, _ = plan_legs(sim.city, spec, o_xyz[:, :2], o_xyz[:, 2], d_xy, d_z)
+    wp, length, _ = plan_legs(world.resources[City], spec, o_xyz[:, :2], o_xyz[:, 2], d_xy, d_z)
     r.wp[rows], r.n[rows], r.idx[rows] = wp, 3, 0
     r.length[rows] += length
     f.column("missions.stage")[rows] = stage
@@ -396,16 +395,14 @@ def _new_leg(sim, ms, world, rows, mission, o_xyz, d_xy, d_z, stage) -> None:
 
 
 @system(Phase.INTEGRATE, after=("update_phase",),
-        reads={"kinematics.*", "agent.*", "route.*", "missions.*", "Missions"},
-        writes={"route.*", "agent.phase", "agent.arrived", "missions.*", "Missions", "Commands",
-                "Events", "Demand"})  # fmt: skip
+        reads={"kinematics.*", "agent.*", "route.*", "missions.*", City,
+               *traffic.END_FLIGHT_READS},
+        writes={"route.*", "agent.phase", "agent.arrived", "missions.*", MissionState, EventLog,
+                *traffic.END_FLIGHT_WRITES})  # fmt: skip
 def mission_step(world) -> None:
     """Stage of every managed row; leg ends, ground timers and the next legs; loop wrap-around."""
-    from airspace.systems import traffic
-    from airspace.systems.sim import Sim
-
-    sim: Sim = world.resources[Sim]
-    ms: MissionState = sim.missions
+    ms: MissionState = world.resources[MissionState]
+    events = world.resources[EventLog]
     f = world.fleet
     if f.n == 0:
         return
@@ -435,7 +432,7 @@ def mission_step(world) -> None:
             low = k.pos[ro, 2] < f.column("missions.z_origin")[ro] + spec.liftoff_height_m
             st[ro] = np.where(idx == 0, np.where(low, LIFTOFF, CLIMB),
                               np.where(idx == 1, CRUISE, DESCENT))  # fmt: skip
-        done = ok & a.leg_done[rows]
+        done = ok & r.leg_done[rows]
         landed = rows[done & (s <= DESCENT)]
         at_hosp = rows[done & (s == TO_HOSPITAL)]
         home = rows[done & (s == RETURN)]
@@ -448,7 +445,7 @@ def mission_step(world) -> None:
                 st[grp] = stage
                 until[grp] = t + dur
                 _park(r, grp)
-                sim.events.add(t, "mission_" + STAGES[stage][3:], f.eid[grp], pos=k.pos[grp])
+                events.add(t, "mission_" + STAGES[stage][3:], f.eid[grp], pos=k.pos[grp])
         # ground timers
         s = st[rows]
         leave_scene = rows[ok & (s == ON_SCENE) & (until[rows] <= t + 1e-9)]
@@ -457,7 +454,7 @@ def mission_step(world) -> None:
             ms.times["t_leave_scene_s"][mm] = t
             o = np.column_stack([ms.site[mm], ms.site_z[mm]])
             h = ms.recv_xyz[ms.hospital[mm]]
-            _new_leg(sim, ms, world, leave_scene, mm, o, h[:, :2], h[:, 2], TO_HOSPITAL)
+            _new_leg(ms, world, leave_scene, mm, o, h[:, :2], h[:, 2], TO_HOSPITAL)
         leave_hosp = rows[ok & (s == AT_HOSPITAL) & (until[rows] <= t + 1e-9)]
         end = [home]
         if leave_hosp.size:
@@ -469,7 +466,7 @@ def mission_step(world) -> None:
             if go.size:
                 mg = mis[go]
                 b = ms.base_xyz[ms.base[mg]]
-                _new_leg(sim, ms, world, go, mg, ms.recv_xyz[ms.hospital[mg]], b[:, :2], b[:, 2],
+                _new_leg(ms, world, go, mg, ms.recv_xyz[ms.hospital[mg]], b[:, :2], b[:, 2],
                          RETURN)  # fmt: skip
         fin = np.concatenate(end)
         if fin.size:
@@ -480,8 +477,8 @@ def mission_step(world) -> None:
             ms.status[mm] = DONE
             ms.ac_busy[ms.aircraft[mm]] = False
             a.arrived[fin] = True
-            sim.events.add(t, "mission_end", f.eid[fin], pos=k.pos[fin])
-            traffic.end_flights(world, sim, fin)
+            events.add(t, "mission_end", f.eid[fin], pos=k.pos[fin])
+            traffic.end_flights(world, fin)
         live = rows[ok]
         a.phase[live] = ms.phase_base + st[live]
     lrows = np.flatnonzero(f.column("missions.loop") >= 0)

@@ -17,8 +17,10 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
+from airspace.config.schema import Resolved
 from airspace.missions.controller import AT_HOSPITAL, ON_SCENE, STATUS, TIMES, MissionState
 from airspace.results import tables
+from airspace.systems.resources import AgentRows, EventLog
 
 _U = {"s": "s", "m": "m", "h": "h"}
 
@@ -76,20 +78,21 @@ def _airborne_intervals(ms: MissionState, t_end: float) -> np.ndarray:
     return np.stack([starts, np.maximum(ends, starts)], axis=2)
 
 
-def compute(sim, world) -> dict[str, np.ndarray]:
+def compute(world) -> dict[str, np.ndarray]:
     """Per-mission metric columns (numpy, aligned with the missions)."""
-    ms: MissionState = sim.missions
+    ms: MissionState = world.resources[MissionState]
+    events = world.resources[EventLog]
     t_end = world.clock.t_s
     tt = ms.times
     m = ms.n
     iv = _airborne_intervals(ms, t_end)
     airborne = (iv[:, :, 1] - iv[:, :, 0]).sum(axis=1)
-    ev = sim.events.columns()
-    kinds = sim.events.kinds
+    ev = events.columns()
+    kinds = events.kinds
     counts = {k: np.zeros(m, np.int64)
               for k in ("los", "nmac", "los_drone", "nmac_drone", "los_dh", "nmac_dh")}
     if m and ev["t_s"].size:
-        coop = _cooperative_by_eid(sim, world)
+        coop = _cooperative_by_eid(world)
         eids = ms.eid
         order = np.argsort(eids)
         se = eids[order]
@@ -144,9 +147,9 @@ def compute(sim, world) -> dict[str, np.ndarray]:
     }  # fmt: skip
 
 
-def _cooperative_by_eid(sim, world):
+def _cooperative_by_eid(world):
     """eid -> transponder on, from the finished agents' rows (and the live table)."""
-    done = sim.agents_done
+    done = world.resources[AgentRows]
     e = [np.concatenate(done["agent_id"])] if done.get("agent_id") else []
     c = [np.concatenate(done["cooperative"])] if done.get("cooperative") else []
     f = world.fleet
@@ -169,10 +172,11 @@ def _null_nan(x: np.ndarray) -> pa.Array:
     return pa.array(x, mask=~np.isfinite(x), type=F64)
 
 
-def write_results(out_dir: Path, sim, world) -> None:
+def write_results(out_dir: Path, world) -> None:
     """``missions.parquet`` and ``missions_summary.json`` (atomic)."""
-    ms: MissionState = sim.missions
-    cols: dict[str, Any] = compute(sim, world)
+    ms: MissionState = world.resources[MissionState]
+    resolved = world.resources[Resolved]
+    cols: dict[str, Any] = compute(world)
     cols["status"] = tables.dict_array(cols["status"], list(STATUS))
     base = cols["base"]
     cols["base"] = pa.DictionaryArray.from_arrays(
@@ -181,10 +185,10 @@ def write_results(out_dir: Path, sim, world) -> None:
     for fld in MISSIONS:
         if fld.type == F64:
             cols[fld.name] = _null_nan(np.asarray(cols[fld.name], float))
-    meta = {"config": sim.resolved.to_json(), "config_sha256": sim.resolved.sha256,
-            "seed": str(sim.scenario.run.seed)}  # fmt: skip
+    meta = {"config": resolved.to_json(), "config_sha256": resolved.sha256,
+            "seed": str(resolved.scenario.run.seed)}  # fmt: skip
     tables.write_table(Path(out_dir) / "missions.parquet", tables.with_meta(MISSIONS, meta), cols)
-    tables.write_json_atomic(Path(out_dir) / "missions_summary.json", summary(sim, world))
+    tables.write_json_atomic(Path(out_dir) / "missions_summary.json", summary(world))
 
 
 def _stat(x: np.ndarray) -> dict[str, float | None]:
@@ -195,10 +199,10 @@ def _stat(x: np.ndarray) -> dict[str, float | None]:
             "p90": float(np.percentile(x, 90))}  # fmt: skip
 
 
-def summary(sim, world) -> dict[str, Any]:
+def summary(world) -> dict[str, Any]:
     """Run-level mission metrics (JSON-ready), units in the keys."""
-    ms: MissionState = sim.missions
-    c = compute(sim, world)
+    ms: MissionState = world.resources[MissionState]
+    c = compute(world)
     st = ms.status
     fh = float(c["airborne_s"].sum()) / 3600.0
     los, nmac = int(c["los_events"].sum()), int(c["nmac_events"].sum())

@@ -1,8 +1,9 @@
 """The ``missions:`` section of a scenario: Doctor-heli (HEMS) missions and loop traffic.
 
-Validated in stage 2 of :func:`airspace.config.schema.load`. Cross references (fleet names,
-helipad names) are checked when the World is built (:func:`airspace.missions.setup`), because
-helipads exist only once the city is. Defaults follow Japanese Doctor-heli practice:
+Validated by :func:`airspace.config.schema.load` as a feature section
+(``config.sections``). Cross references (fleet names, helipad names) are checked when the World
+is built (:func:`airspace.missions.controller.setup`), because helipads exist only once the
+city is. Defaults follow Japanese Doctor-heli practice:
 airborne about 5 min after the call, about 300 m above ground, 200-250 km/h, 15 min on scene.
 
 Example::

@@ -185,7 +185,7 @@ def city_of_run(run_dir: Path):
     from pydantic import ValidationError
 
     from airspace.city.build import build_city
-    from airspace.config.schema import Scenario
+    from airspace.config.schema import scenario_from_config
     from airspace.runner import manifest_status
 
     run_dir = Path(run_dir)
@@ -211,7 +211,7 @@ def city_of_run(run_dir: Path):
         raise AssetError(f"{mpath}:1:1: config: missing; this is not the manifest of an "
                          "`airspace run` folder")  # fmt: skip
     try:
-        scn = Scenario.model_validate(man["config"])
+        scn = scenario_from_config(man["config"])
     except ValidationError as exc:
         raise AssetError(f"{mpath}:1:1: config: does not validate ({exc.error_count()} "
                          "errors); was the manifest edited?") from None  # fmt: skip

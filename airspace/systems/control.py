@@ -10,22 +10,23 @@ from __future__ import annotations
 import numpy as np
 
 from airspace.components import Agent, Control, Envelope, Kinematics, Route, Trk
+from airspace.config.schema import CourseKeeping
 from airspace.ecs.schedule import Phase, system
 from airspace.errors import PluginError
 from airspace.guidance.protocol import GuidanceBatch, GuidanceOutput, Tracks
 from airspace.kernels import dynamics
+from airspace.systems.resources import EventLog
+from airspace.systems.slots import GuidanceSlots
 
 
 @system(
     Phase.DECIDE,
-    reads={"kinematics.*", "route.*", "envelope.*"},
+    reads={"kinematics.*", "route.*", "envelope.*", CourseKeeping},
     writes={"control.acc_ck", "control.psi_ref", "control.v_ref"},
 )
 def course_keeping(world) -> None:
     """Eq. 13 toward the current waypoint, for every agent."""
-    from airspace.systems.sim import Sim
-
-    ck = world.resources[Sim].scenario.course_keeping
+    ck = world.resources[CourseKeeping]
     f = world.fleet
     k, r, e, c = f.view(Kinematics), f.view(Route), f.view(Envelope), f.view(Control)
     dynamics.course_keeping(
@@ -62,6 +63,7 @@ def course_keeping(world) -> None:
         "control.v_ref",
         "agent.*",
         "trk.*",
+        GuidanceSlots,
     },
     writes={
         "control.acc_cmd",
@@ -69,35 +71,33 @@ def course_keeping(world) -> None:
         "agent.intent",
         "agent.t_avoid",
         "agent.overriding",
-        "Events",
-        "plugin.*",
+        EventLog,
+        "plugin*",  # the plugins' state columns, plugin<slot>.<field>
     },
 )
 def run_guidance(world) -> None:
     """Gather each plugin's rows, call it once, check and scatter its outputs."""
-    from airspace.systems.sim import Sim
-
-    sim: Sim = world.resources[Sim]
+    slots = world.resources[GuidanceSlots]
     f = world.fleet
     a, c = f.view(Agent), f.view(Control)
     step = world.clock.step
     mode_before = a.mode.copy()
     # Rows whose plugin left them in course keeping follow fresh course keeping every step,
     # also between their plugin's decisions (held outputs apply to the other modes only).
-    follow = sim.mode_is_course[a.mode]
+    follow = slots.mode_is_course[a.mode]
     c.acc_cmd[follow] = c.acc_ck[follow]
     if f.n:
         order = np.argsort(a.slot, kind="stable")
-        bounds = np.searchsorted(a.slot[order], np.arange(len(sim.plugins) + 1))
-        for slot, inst in enumerate(sim.plugins):
+        bounds = np.searchsorted(a.slot[order], np.arange(len(slots.plugins) + 1))
+        for slot, inst in enumerate(slots.plugins):
             if step % inst.stride:
                 continue
             rows = order[bounds[slot] : bounds[slot + 1]]
-            _decide(world, sim, inst, rows)
+            _decide(world, slots, inst, rows)
     changed = a.mode != mode_before
     if changed.any():
         rows = np.flatnonzero(changed)
-        sim.events.add(
+        world.resources[EventLog].add(
             world.clock.t_s,
             "mode_change",
             f.eid[rows],
@@ -106,10 +106,10 @@ def run_guidance(world) -> None:
         )
     # avoiding: a plugin holds a mode of kind "resolution" with a command of its own (a traffic
     # advisory or information gathering does not count; see protocol.MODE_KINDS)
-    a.t_avoid[a.overriding & (sim.mode_kind[a.slot, a.mode] == 2)] += world.clock.dt_s
+    a.t_avoid[a.overriding & (slots.mode_kind[a.slot, a.mode] == 2)] += world.clock.dt_s
 
 
-def _decide(world, sim, inst, rows: np.ndarray) -> None:
+def _decide(world, slots, inst, rows: np.ndarray) -> None:
     f = world.fleet
     k, r, e, c, a = (f.view(x) for x in (Kinematics, Route, Envelope, Control, Agent))
     m = rows.size
@@ -135,7 +135,7 @@ def _decide(world, sim, inst, rows: np.ndarray) -> None:
         floor_m=_ro(a.floor[rows]),
         priority=_ro(a.priority[rows]),
         cooperative=_ro(a.cooperative[rows]),
-        tracks=gather_tracks(world, sim, rows if inst.uses_tracks else rows[:0], m),
+        tracks=gather_tracks(world, slots, rows if inst.uses_tracks else rows[:0], m),
         state=state,
     )
     out = GuidanceOutput(
@@ -164,7 +164,7 @@ def _decide(world, sim, inst, rows: np.ndarray) -> None:
         f.column(key)[rows] = state[name]
 
 
-def gather_tracks(world, sim, rows: np.ndarray, m: int | None = None) -> Tracks:
+def gather_tracks(world, slots, rows: np.ndarray, m: int | None = None) -> Tracks:
     """The tracks held by ``rows``, as CSR in batch-row order (slots in entity-index order).
 
     ``m`` is the batch size (``len(rows)`` by default); pass ``rows[:0]`` with the batch size

@@ -13,6 +13,7 @@ import numpy as np
 from airspace.components import Agent, Kinematics, Route
 from airspace.ecs.schedule import Phase, system
 from airspace.results.tables import AtomicParquet, dict_array
+from airspace.systems.resources import AgentRows
 
 FLUSH_ROWS = 500_000
 
@@ -68,18 +69,15 @@ class Recorder:
         self.rows = 0
 
 
-@system(Phase.RECORD, reads={"kinematics.*", "agent.*"}, writes={"Recorder"})
+@system(Phase.RECORD, reads={"kinematics.*", "agent.*"}, writes={Recorder})
 def record_trajectories(world) -> None:
     """One row per live agent: state, fleet, guidance plugin and its mode."""
-    from airspace.systems.sim import Sim
-
-    sim: Sim = world.resources[Sim]
     f = world.fleet
     if f.n == 0:
         return
     k, a = f.view(Kinematics), f.view(Agent)
     f32 = np.float32
-    sim.recorder.add(
+    world.resources[Recorder].add(
         {
             "t_s": np.full(f.n, world.clock.t_s),
             "agent_id": f.eid.copy(),
@@ -98,7 +96,7 @@ def record_trajectories(world) -> None:
     )
 
 
-def agent_rows(world, sim, rows: np.ndarray, t_end: float) -> None:
+def agent_rows(world, rows: np.ndarray, t_end: float) -> None:
     """Append the agents.parquet rows of ``rows`` (called before they are despawned)."""
     f = world.fleet
     a, r = f.view(Agent), f.view(Route)
@@ -116,7 +114,7 @@ def agent_rows(world, sim, rows: np.ndarray, t_end: float) -> None:
         "route_length_m": r.length[rows].copy(),
         "flown_m": a.flown[rows].copy(),
         # against the unimpeded flight, computed for all arrived flights at once when the
-        # tables are written (runner._write_tables, traffic.unimpeded_flights)
+        # tables are written (results.writer, traffic.unimpeded_flights)
         "extra_distance_m": np.full(rows.size, np.nan),
         "delay_s": np.full(rows.size, np.nan),
         "time_avoiding_s": a.t_avoid[rows].copy(),
@@ -125,8 +123,9 @@ def agent_rows(world, sim, rows: np.ndarray, t_end: float) -> None:
         "arrived": a.arrived[rows].copy(),
         "collided": a.collided[rows].copy(),
     }
+    done = world.resources[AgentRows]
     for k, v in cols.items():
-        sim.agents_done.setdefault(k, []).append(v)
+        done.setdefault(k, []).append(v)
 
 
 def time_per_mode_kind(
@@ -143,8 +142,8 @@ def time_per_mode_kind(
 
     From the ``mode_change`` events (``ev_*``: agent id, time, new global mode id): every flight
     starts in course keeping at departure and holds a mode until its next change or its end.
-    ``mode_kind`` is ``Sim.mode_kind`` (plugin instance x global mode -> kind index); ``slot``
-    is each flight's plugin instance. Vectorised: one sort, no loop over flights.
+    ``mode_kind`` is ``GuidanceSlots.mode_kind`` (plugin instance x global mode -> kind
+    index); ``slot`` is each flight's plugin instance. Vectorised: one sort, no loop over flights.
     """
     n, nk = agent_id.size, mode_kind.shape[1] if mode_kind.ndim == 2 else 1
     from airspace.guidance.protocol import MODE_KINDS

@@ -1,4 +1,12 @@
-"""Resources shared by the systems of one run (singletons stored in ``World.resources``).
+"""Resources shared by the systems of one run (singletons in ``World.resources``, keyed by type).
+
+Each is small and owned by one feature (see ``airspace.features``); systems declare the ones
+they read and write (``@system(reads={EventLog}, ...)``). Besides the ones here: the city
+(:class:`airspace.city.city.City`), the scenario sections :class:`~airspace.config.schema.Run`,
+:class:`~airspace.config.schema.Rates`, :class:`~airspace.config.schema.Separation` and
+:class:`~airspace.config.schema.CourseKeeping` (the validated models themselves), the demand
+(``systems.traffic.Demand``), the guidance slots (``systems.slots.GuidanceSlots``), the
+recorder (``systems.record.Recorder``) and what optional features add (timed traffic, missions).
 
 Everything per agent lives in the fleet table (tracks too: fixed slots per agent); these hold
 what is per *pair* (encounters) or per *run* (lookup tables, events, RNG streams). Pairs are
@@ -44,6 +52,79 @@ class TypeTable:
     coop_period: np.ndarray  # transponder broadcast period [s]
     track_timeout: np.ndarray  # (types, 2) per source: visual, cooperative [s]
     envelope: dict[str, np.ndarray]  # envelope column -> (types,) values
+
+
+@dataclass
+class Demand:
+    """Pending departures: which (fleet, slot, flight) spawns at the next SPAWN phase."""
+
+    fleet: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    slot: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    flight: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    warm: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+    share_of_slot: list[np.ndarray] = field(default_factory=list)  # per fleet: slot -> plugin
+    pools: list[np.ndarray] = field(default_factory=list)  # per fleet: (P, 2) endpoints
+    # first state of every flight not managed by a mission controller (for
+    # traffic.unimpeded_flights):
+    # column -> list of per-step chunks (eid, pos, vel, heading, wp, idx, n, and the envelope)
+    first_states: dict[str, list[np.ndarray]] = field(default_factory=dict)
+
+    def push(self, fleet, slot, flight, warm) -> None:
+        self.fleet = np.concatenate([self.fleet, np.asarray(fleet, np.int64)])
+        self.slot = np.concatenate([self.slot, np.asarray(slot, np.int64)])
+        self.flight = np.concatenate([self.flight, np.asarray(flight, np.int64)])
+        self.warm = np.concatenate([self.warm, np.asarray(warm, bool)])
+
+    def pop(self):
+        out = self.fleet, self.slot, self.flight, self.warm
+        self.fleet, self.slot, self.flight, self.warm = (x[:0] for x in out)
+        return out
+
+
+@dataclass(frozen=True)
+class Fleets:
+    """The scenario's fleets, in order (``agent.fleet`` indexes them)."""
+
+    specs: tuple  # tuple[schema.Fleet, ...]
+
+    @property
+    def names(self) -> list[str]:
+        return [f.name for f in self.specs]
+
+
+class Streams:
+    """The RNG streams of the systems, each created on first use from the run seed."""
+
+    def __init__(self, seed: int) -> None:
+        self.seed = seed
+        self.streams: dict[str, np.random.Generator] = {}
+
+    def stream(self, name: str) -> np.random.Generator:
+        if name not in self.streams:
+            self.streams[name] = rng_stream(self.seed, "system", name)
+        return self.streams[name]
+
+
+class RunStats(dict):
+    """Run counters (``departures``, ``spawn_waits``), name -> number."""
+
+
+class AgentRows(dict):
+    """The ``agents.parquet`` rows of ended flights: column -> list of per-call chunks."""
+
+
+class PhaseNames(list):
+    """Flight phase id -> name (``agent.phase``); features append their own phases."""
+
+
+@dataclass
+class Monitor:
+    """Pairs currently in loss of separation / NMAC (sorted keys), for start/end events."""
+
+    los_keys: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    los_a: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    los_b: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    nmac_keys: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
 
 
 @dataclass
@@ -202,3 +283,43 @@ class EncounterStore:
             parts = self.closed.get(f, [])
             out[f] = np.concatenate(parts) if parts else getattr(self, f)[:0]
         return out
+
+
+def build_types(scn) -> TypeTable:
+    """Arrays of per-type parameters, in the order of ``scenario.aircraft_types``."""
+    names = list(scn.aircraft_types)
+    ts = [scn.aircraft_types[n] for n in names]
+    vis = scn.weather.visibility_m
+    arr = np.array
+    return TypeTable(
+        names=names,
+        visual_on=arr([t.sensors.visual.enabled for t in ts], bool),
+        visual_range=arr([min(t.sensors.visual.range_m, vis) for t in ts], float),
+        visual_cos_half_fov=arr([np.cos(np.deg2rad(t.sensors.visual.fov_deg / 2)) for t in ts]),
+        coop_tx=arr([t.sensors.cooperative.transponder for t in ts], bool),
+        coop_rx=arr([t.sensors.cooperative.receiver for t in ts], bool),
+        coop_range=arr([t.sensors.cooperative.range_m for t in ts], float),
+        coop_dropout=arr([t.sensors.cooperative.dropout_p for t in ts], float),
+        coop_period=arr([t.sensors.cooperative.update_every_s for t in ts], float),
+        track_timeout=arr(
+            [
+                [
+                    t.sensors.visual.track_timeout_s or t.sensors.track_timeout_s,
+                    t.sensors.cooperative.track_timeout_s or t.sensors.track_timeout_s,
+                ]
+                for t in ts
+            ],
+            float,
+        ).reshape(len(ts), 2),
+        envelope={
+            "accel_max": arr([t.accel_max_mps2 for t in ts], float),
+            "accel_box": arr([t.accel_limit == "box" for t in ts], bool),
+            "v_min": arr([t.v_min_mps for t in ts], float),
+            "v_max": arr([t.v_max_mps for t in ts], float),
+            "climb_max": arr([t.climb_max_mps for t in ts], float),
+            "descent_max": arr([t.descent_max_mps for t in ts], float),
+            "vz_accel_max": arr([t.vz_accel_max_mps2 for t in ts], float),
+            "turn_rate_max": arr([np.deg2rad(t.turn_rate_max_dps) for t in ts], float),
+            "radius": arr([t.radius_m for t in ts], float),
+        },
+    )

@@ -13,10 +13,11 @@ from __future__ import annotations
 import numpy as np
 
 from airspace.components import Agent, Kinematics
+from airspace.config.schema import Rates, Separation
 from airspace.ecs.schedule import Phase, system
 from airspace.kernels import sensing
 from airspace.kernels.api import detect_conflicts, pairs_within
-from airspace.systems.resources import pair_key
+from airspace.systems.resources import EncounterStore, EventLog, Monitor, pair_key
 
 MIN_SEP_RANGE_M = 1000.0  # agent.min_sep counts other agents within this 3-D range
 
@@ -31,18 +32,16 @@ def _isin_sorted(x: np.ndarray, sorted_ref: np.ndarray) -> np.ndarray:
 
 @system(
     Phase.DETECT,
-    reads={"kinematics.pos"},
-    writes={"agent.min_sep", "Events", "Encounters", "Monitor"},
+    reads={"kinematics.pos", Separation},
+    writes={"agent.min_sep", EventLog, EncounterStore, Monitor},
 )
 def monitor_separation(world) -> None:
     """LOS and NMAC start/end events and each agent's minimum separation."""
-    from airspace.systems.sim import Sim
-
-    sim: Sim = world.resources[Sim]
     f = world.fleet
     t = world.clock.t_s
-    sep = sim.scenario.separation
-    mon = sim.monitor
+    sep = world.resources[Separation]
+    mon = world.resources[Monitor]
+    events = world.resources[EventLog]
     pos = f.view(Kinematics).pos
     if f.n < 2:
         i = j = np.zeros(0, np.int64)
@@ -69,25 +68,25 @@ def monitor_separation(world) -> None:
         started = ~_isin_sorted(key, old)
         sel = np.flatnonzero(mask)[order][started]
         name = "los_start" if kind == "los" else "nmac"
-        sim.events.add(t, name, lo[sel], hi[sel], d_h=dh[sel], d_v=dv[sel], pos=pos[i[sel]])
+        events.add(t, name, lo[sel], hi[sel], d_h=dh[sel], d_v=dv[sel], pos=pos[i[sel]])
         if kind == "los":
             ended = ~_isin_sorted(old, key)
             if ended.any():  # mon.los_a/b are aligned with the sorted old keys
-                sim.events.add(t, "los_end", mon.los_a[ended], mon.los_b[ended])
+                events.add(t, "los_end", mon.los_a[ended], mon.los_b[ended])
             mon.los_a, mon.los_b = lo[mask][order], hi[mask][order]
         setattr(mon, attr, key)
-    sim.encounters.touch(t, ea[los], eb[los], dh[los], dv[los], los[los], nmac[los])
+    world.resources[EncounterStore].touch(t, ea[los], eb[los], dh[los], dv[los], los[los],
+                                          nmac[los])  # fmt: skip
 
 
-@system(Phase.DETECT, after=("monitor_separation",), reads={"kinematics.*"}, writes={"Encounters"})
+@system(Phase.DETECT, after=("monitor_separation",), reads={"kinematics.*", Separation, Rates},
+        writes={EncounterStore})  # fmt: skip
 def predict_encounters(world) -> None:
     """Open or extend encounters of pairs predicted (truth) to lose separation; close the rest."""
-    from airspace.systems.sim import Sim
-
-    sim: Sim = world.resources[Sim]
     f = world.fleet
     t = world.clock.t_s
-    sep = sim.scenario.separation
+    sep = world.resources[Separation]
+    enc = world.resources[EncounterStore]
     if f.n >= 2:
         k = f.view(Kinematics)
         c = detect_conflicts(k.pos, k.vel, sep.horizontal_m, sep.vertical_m, sep.lookahead_s)
@@ -95,9 +94,8 @@ def predict_encounters(world) -> None:
         dh, dv = np.hypot(rel[:, 0], rel[:, 1]), np.abs(rel[:, 2])
         inside = (dh < sep.horizontal_m) & (dv < sep.vertical_m)
         nmac = (dh < sep.nmac_horizontal_m) & (dv < sep.nmac_vertical_m)
-        sim.encounters.touch(t, f.eid[c.i], f.eid[c.j], dh, dv, inside, nmac)
-    enc = sim.encounters
-    gap = 1.5 * sim.scenario.rates.encounter_every_s
+        enc.touch(t, f.eid[c.i], f.eid[c.j], dh, dv, inside, nmac)
+    gap = 1.5 * world.resources[Rates].encounter_every_s
     enc.close(enc.t_last < t - gap + 1e-9)
 
 

@@ -30,30 +30,31 @@ from __future__ import annotations
 
 import numpy as np
 
+from airspace.city.city import City
 from airspace.components import TRACK_K, Agent, Envelope, Kinematics, Trk
+from airspace.config.schema import Rates, Separation
 from airspace.ecs.schedule import Phase, system
 from airspace.guidance.protocol import SOURCE_COOPERATIVE, SOURCE_VISUAL
 from airspace.kernels import cpa, sensing
+from airspace.systems.resources import EventLog, Streams, TypeTable
 
 
 @system(
     Phase.SENSE,
     after=("announce_departures", "update_floor", "building_clearance"),
-    reads={"kinematics.*", "agent.*", "City"},
-    writes={"trk.*", "Events"},
+    reads={"kinematics.*", "agent.*", City, TypeTable, Rates},
+    writes={"trk.*", EventLog, Streams},
 )
 def sense_tracks(world) -> None:
     """Observe every pair in sensor range, then merge the observations into the track slots."""
-    from airspace.systems.sim import Sim
-
-    sim: Sim = world.resources[Sim]
+    city = world.resources[City]
     f = world.fleet
     n = f.n
     if n == 0:
         return
     t = world.clock.t_s
     k, a = f.view(Kinematics), f.view(Agent)
-    ty = sim.types
+    ty = world.resources[TypeTable]
     act = a.actype.astype(np.int64)
     r_vis = np.where(ty.visual_on, ty.visual_range, 0.0)[act]
     r_coop = np.where(ty.coop_rx, ty.coop_range, 0.0)[act]
@@ -69,11 +70,11 @@ def sense_tracks(world) -> None:
     owner, slot = np.nonzero(nb_idx >= 0)
     other, dist = nb_idx[owner, slot], nb_d[owner, slot]
     vis, coop = np.empty(owner.size, bool), np.empty(owner.size, bool)
-    u = sim.stream("sense.dropout").random(owner.size)
+    u = world.resources[Streams].stream("sense.dropout").random(owner.size)
     # A transponder broadcasts once per period; each aircraft at its own phase (from its id),
     # so a sensing step hears those whose broadcast fell within the last sensing interval.
     period = ty.coop_period[act]
-    dt_sense = sim.scenario.rates.sense_every_s
+    dt_sense = world.resources[Rates].sense_every_s
     phase = (
         (f.eid.astype(np.uint64) * np.uint64(0x9E3779B97F4A7C15) >> np.uint64(11)).astype(
             np.float64
@@ -99,10 +100,10 @@ def sense_tracks(world) -> None:
         vis,
         coop,
     )
-    if sim.city.building_count:
+    if city.building_count:
         q = np.flatnonzero(vis)
         if q.size:
-            vis[q] &= ~sim.city.occluded(k.pos[owner[q]], k.pos[other[q]])
+            vis[q] &= ~city.occluded(k.pos[owner[q]], k.pos[other[q]])
     src = (vis * SOURCE_VISUAL | coop * SOURCE_COOPERATIVE).astype(np.int8)
     seen = src > 0
     owner, other, src = owner[seen], other[seen], src[seen]
@@ -144,7 +145,7 @@ def sense_tracks(world) -> None:
         owner = np.repeat(np.arange(n), np.diff(ptr))[fresh]
         oth = other[fresh]
         rel = k.pos[oth] - k.pos[owner]
-        sim.events.add(
+        world.resources[EventLog].add(
             t,
             "detection",
             f.eid[owner],
@@ -157,35 +158,30 @@ def sense_tracks(world) -> None:
 
 @system(
     Phase.DETECT,
-    reads={"trk.*", "kinematics.*"},
+    reads={"trk.*", "kinematics.*", Separation},
     writes={"trk.conflict", "trk.t_in", "trk.t_cpa", "trk.d_cpa_h"},
 )
 def detect_track_conflicts(world) -> None:
     """Predict conflicts on every track (dead-reckoned) against the owner's own state."""
-    from airspace.systems.sim import Sim
-
-    sim: Sim = world.resources[Sim]
     f = world.fleet
     if f.n == 0:
         return
     k, tk = f.view(Kinematics), f.view(Trk)
-    sep = sim.scenario.separation
+    sep = world.resources[Separation]
     # the same straight-line cylinder test as airspace.conflicts_for_pairs, on the slots
     cpa.track_conflicts(k.pos, k.vel, tk.other, tk.pos, tk.vel, tk.t_obs, world.clock.t_s,
                         sep.horizontal_m, sep.vertical_m, sep.lookahead_s, tk.conflict, tk.t_in,
                         tk.t_cpa, tk.d_cpa_h)  # fmt: skip
 
 
-@system(Phase.SENSE, reads={"kinematics.pos", "City"}, writes={"agent.floor"})
+@system(Phase.SENSE, reads={"kinematics.pos", City}, writes={"agent.floor"})
 def update_floor(world) -> None:
     """The highest rooftop within 50 m of each agent (guidance plugins read it as ``floor_m``)."""
-    from airspace.systems.sim import Sim
-
-    sim: Sim = world.resources[Sim]
+    city = world.resources[City]
     f = world.fleet
-    if f.n and sim.city.building_count:
+    if f.n and city.building_count:
         xy = f.column("kinematics.pos")[:, :2]
-        f.column("agent.floor")[:] = sim.city.height_grid.max_along(xy, xy, 50.0)  # upper bound
+        f.column("agent.floor")[:] = city.height_grid.max_along(xy, xy, 50.0)  # upper bound
 
 
 CLEARANCE_BAND_M = 100.0
@@ -194,16 +190,14 @@ CLEARANCE_BAND_M = 100.0
 @system(
     Phase.SENSE,
     after=("update_floor",),
-    reads={"kinematics.pos", "envelope.radius", "agent.floor", "City"},
+    reads={"kinematics.pos", "envelope.radius", "agent.floor", City},
     writes={"agent.min_clearance"},
 )
 def building_clearance(world) -> None:
     """Distance from each rotor disc to the nearest building (python-fcl BVH), at a low rate."""
-    from airspace.systems.sim import Sim
-
-    sim: Sim = world.resources[Sim]
+    city = world.resources[City]
     f = world.fleet
-    if f.n == 0 or not sim.city.building_count:
+    if f.n == 0 or not city.building_count:
         return
     k, a, e = f.view(Kinematics), f.view(Agent), f.view(Envelope)
     # Only agents near rooftop level are measured: below CLEARANCE_BAND_M above the highest
@@ -211,5 +205,5 @@ def building_clearance(world) -> None:
     # building top close by, which is not a clearance worth recording.
     rows = np.flatnonzero(k.pos[:, 2] - a.floor < CLEARANCE_BAND_M)
     if rows.size:
-        d = sim.city.disc_clearance(k.pos[rows], e.radius[rows])  # 0: the disc touches
+        d = city.disc_clearance(k.pos[rows], e.radius[rows])  # 0: the disc touches
         a.min_clearance[rows] = np.minimum(a.min_clearance[rows], d)

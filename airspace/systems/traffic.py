@@ -10,14 +10,22 @@ flies exactly the same routes, and an extra fleet never changes another fleet's 
 from __future__ import annotations
 
 import zlib
-from dataclasses import dataclass, field
 
 import numpy as np
 
+from airspace.city.city import City
 from airspace.components import ROUTE_K, Agent, Kinematics, Route
-from airspace.config.schema import ExplicitRoute, Fleet, RandomRoutes
+from airspace.config.schema import CourseKeeping, ExplicitRoute, RandomRoutes, Run, Separation
 from airspace.ecs.schedule import Phase, system
+from airspace.interop.timed import TimedTraffic
 from airspace.kernels import dynamics
+from airspace.systems.flights import (
+    END_FLIGHT_READS,
+    END_FLIGHT_WRITES,
+    assign_shares,
+    end_flights,
+)
+from airspace.systems.resources import Demand, EventLog, Fleets, RunStats, TypeTable
 
 _M64 = np.uint64(0xFFFFFFFFFFFFFFFF)
 
@@ -41,51 +49,9 @@ def uniforms(seed: int, fleet: str, slot: np.ndarray, k: np.ndarray, n: int) -> 
     return (cols >> np.uint64(11)).astype(np.float64) * (1.0 / (1 << 53))
 
 
-@dataclass
-class Demand:
-    """Pending departures: which (fleet, slot, flight) spawns at the next SPAWN phase."""
-
-    fleet: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
-    slot: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
-    flight: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
-    warm: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
-    share_of_slot: list[np.ndarray] = field(default_factory=list)  # per fleet: slot -> plugin
-    pools: list[np.ndarray] = field(default_factory=list)  # per fleet: (P, 2) endpoints
-    # first state of every flight not managed by a mission controller (for unimpeded_flights):
-    # column -> list of per-step chunks (eid, pos, vel, heading, wp, idx, n, and the envelope)
-    first_states: dict[str, list[np.ndarray]] = field(default_factory=dict)
-
-    def push(self, fleet, slot, flight, warm) -> None:
-        self.fleet = np.concatenate([self.fleet, np.asarray(fleet, np.int64)])
-        self.slot = np.concatenate([self.slot, np.asarray(slot, np.int64)])
-        self.flight = np.concatenate([self.flight, np.asarray(flight, np.int64)])
-        self.warm = np.concatenate([self.warm, np.asarray(warm, bool)])
-
-    def pop(self):
-        out = self.fleet, self.slot, self.flight, self.warm
-        self.fleet, self.slot, self.flight, self.warm = (x[:0] for x in out)
-        return out
-
-
-def assign_shares(fleet: Fleet, seed: int) -> np.ndarray:
-    """Slot -> index of the fleet's plugin share: exact counts, deterministic shuffle."""
-    shares = fleet.shares()
-    n = fleet.count
-    want = np.array([s.fraction for s in shares]) * n
-    counts = np.floor(want).astype(int)
-    rest = n - counts.sum()
-    counts[np.argsort(-(want - counts), kind="stable")[:rest]] += 1
-    labels = np.repeat(np.arange(len(shares)), counts)
-    from airspace.systems.resources import rng_stream
-
-    return rng_stream(seed, "shares", fleet.name).permutation(labels)
-
-
-def build_demand(sim, world) -> Demand:
+def build_demand(scn, city) -> Demand:
     """Endpoint pools and the initial departures of every fleet."""
-    scn = sim.scenario
     d = Demand()
-    city = sim.city
     from airspace.systems.resources import rng_stream
 
     for fi, fleet in enumerate(scn.fleets):
@@ -110,7 +76,7 @@ def build_demand(sim, world) -> Demand:
 WARM_DRAWS = 16
 
 
-def plan_random(sim, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.ndarray,
+def plan_random(world, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.ndarray,
                 draw: np.ndarray | None = None):  # fmt: skip
     """Routes for new flights of a random-route fleet, all at once.
 
@@ -118,12 +84,13 @@ def plan_random(sim, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.nda
     positions along its leg is used (0: the first; others when it would start in conflict).
     Returns ``(pos, vel, heading, wp, nwp, idx, length)``.
     """
-    scn = sim.scenario
-    fleet = scn.fleets[fi]
+    res = world.resources
+    city, types, types_ck = res[City], res[TypeTable], res[CourseKeeping]
+    fleet = res[Fleets].specs[fi]
     rt: RandomRoutes = fleet.routes
-    pool = sim.demand.pools[fi]
+    pool = res[Demand].pools[fi]
     n = slot.size
-    u = uniforms(scn.run.seed, fleet.name, slot, flight, 11 + WARM_DRAWS)
+    u = uniforms(res[Run].seed, fleet.name, slot, flight, 11 + WARM_DRAWS)
     if draw is not None:  # column 9 is the first draw, 12.. the others (10, 11 are spare)
         col = np.where(draw == 0, 9, 11 + draw)
         u[:, 9] = u[np.arange(n), col]
@@ -134,8 +101,8 @@ def plan_random(sim, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.nda
     miss = np.abs(np.clip(length, rt.min_length_m, rt.max_length_m) - length)
     pick = np.where(ok.any(axis=1), ok.argmax(axis=1), miss.argmin(axis=1))
     dest = cand[np.arange(n), pick]
-    ground = sim.city.ground_z_m
-    top = sim.city.max_height_along(o, dest, radius_m=rt.clearance_radius_m)
+    ground = city.ground_z_m
+    top = city.max_height_along(o, dest, radius_m=rt.clearance_radius_m)
     course = np.arctan2(dest[:, 1] - o[:, 1], dest[:, 0] - o[:, 0])
     quadrant = np.floor(np.mod(course, 2 * np.pi) / (np.pi / 2)).astype(np.int64) % 4
     z_c = np.maximum(top + rt.cruise_clearance_m, rt.cruise_alt_min_m) + rt.layer_step_m * quadrant
@@ -159,8 +126,8 @@ def plan_random(sim, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.nda
         pos[w, :2] = o[w] + s[w, None] * leg[w]
         pos[w, 2] = z_c[w]
         a_dec = (
-            scn.course_keeping.decel_fraction
-            * sim.types.envelope["accel_max"][list(scn.aircraft_types).index(fleet.aircraft)]
+            types_ck.decel_fraction
+            * types.envelope["accel_max"][types.names.index(fleet.aircraft)]
         )
         v0 = np.minimum(v, np.sqrt(2.0 * a_dec * (1 - s) * lh))  # able to stop at the end
         vel[w, 0], vel[w, 1] = v0[w] * np.cos(heading[w]), v0[w] * np.sin(heading[w])
@@ -195,8 +162,9 @@ def plan_explicit(rt: ExplicitRoute, n: int):
     )
 
 
-def spawn_columns(sim, n: int, t: float, *, fleet, actype, slot, priority, transponder, pos, vel,
-                  heading, wp, nwp, idx, length, v_cruise) -> dict[str, np.ndarray]:  # fmt: skip
+def spawn_columns(types: TypeTable, n: int, t: float, *, fleet, actype, slot, priority,
+                  transponder, pos, vel, heading, wp, nwp, idx, length,
+                  v_cruise) -> dict[str, np.ndarray]:  # fmt: skip
     """The spawn columns of ``n`` new agents: state, route, labels and the type's envelope.
 
     Shared by every system that spawns aircraft (demand flights here, mission helicopters in
@@ -210,7 +178,7 @@ def spawn_columns(sim, n: int, t: float, *, fleet, actype, slot, priority, trans
         "agent.fleet": full(n, fleet), "agent.actype": full(n, actype),
         "agent.slot": np.broadcast_to(slot, (n,)).copy(), "agent.priority": full(n, priority),
         "agent.cooperative": full(n, transponder), "agent.t_spawn": full(n, t),
-        **{f"envelope.{c}": full(n, v[actype]) for c, v in sim.types.envelope.items()},
+        **{f"envelope.{c}": full(n, v[actype]) for c, v in types.envelope.items()},
     }  # fmt: skip
 
 
@@ -257,7 +225,12 @@ def spawn_conflicts(existing: np.ndarray, new: np.ndarray, horizontal_m: float,
     return out
 
 
-@system(Phase.SPAWN, reads={"Demand", "City", "kinematics.pos"}, writes={"Commands", "Events"})
+@system(
+    Phase.SPAWN,
+    reads={City, Fleets, Run, Separation, CourseKeeping, TypeTable, "kinematics.pos",
+           "kinematics.vel", TimedTraffic},
+    writes={Demand, RunStats, "Commands", EventLog},
+)  # fmt: skip
 def spawn_flights(world) -> None:
     """Turn pending departures into spawn commands (one batch per fleet).
 
@@ -269,33 +242,32 @@ def spawn_flights(world) -> None:
     to ``WARM_DRAWS`` points along its leg. So no run starts with a loss of separation or an
     NMAC made by its own spawning.
     """
-    from airspace.systems.sim import Sim
-
-    sim: Sim = world.resources[Sim]
     from airspace.interop import timed
 
-    if (tt := world.resources.get(timed.TimedTraffic)) is not None:
-        tt.release_due(sim.demand, world.clock.t_s)  # flights and replays depart by time
-    fl, slot, flight, warm = sim.demand.pop()
+    res = world.resources
+    demand, stats, types = res[Demand], res[RunStats], res[TypeTable]
+    fleets = res[Fleets].specs
+    if (tt := res.get(timed.TimedTraffic)) is not None:
+        tt.release_due(demand, world.clock.t_s)  # flights and replays depart by time
+    fl, slot, flight, warm = demand.pop()
     if fl.size == 0:
         return
-    scn = sim.scenario
     t = world.clock.t_s
     plans = []
     for fi in np.unique(fl):  # loops over fleets, never agents
         sel = fl == fi
-        fleet = scn.fleets[fi]
+        fleet = fleets[fi]
         s, k, w = slot[sel], flight[sel], warm[sel]
         n = s.size
         extra = {}
         if isinstance(fleet.routes, RandomRoutes):
-            plan = plan_random(sim, fi, s, k, w)
+            plan = plan_random(world, fi, s, k, w)
         elif fleet.routes.kind in ("flights", "replay"):
-            *plan, extra = timed.plan(world, sim, fi, s, t)
+            *plan, extra = timed.plan(world, fi, s, t)
         else:
             plan = plan_explicit(fleet.routes, n)
         plans.append((fi, s, k, w, plan, extra))
-    sep = scn.separation
+    sep = res[Separation]
     here = world.fleet.column("kinematics.pos")
     here_v = world.fleet.column("kinematics.vel")
     look = SPAWN_LOOKAHEAD_S
@@ -309,7 +281,7 @@ def spawn_flights(world) -> None:
                      np.concatenate([p[4][1] for p in plans]))  # fmt: skip
     offs = np.cumsum([0] + [p[1].size for p in plans])
     for q, p in enumerate(plans):  # timed flights and replays keep their recorded start
-        if scn.fleets[p[0]].routes.kind in ("flights", "replay"):
+        if fleets[p[0]].routes.kind in ("flights", "replay"):
             wait[offs[q] : offs[q + 1]] = False
     for d in range(1, WARM_DRAWS):  # initial traffic: other positions along the leg
         retry = [np.flatnonzero(wait[offs[q] : offs[q + 1]] & p[3]) for q, p in enumerate(plans)]
@@ -318,7 +290,7 @@ def spawn_flights(world) -> None:
         go = [~wait[offs[q] : offs[q + 1]] for q in range(len(plans))]
         flying = np.concatenate([here] + [p[4][0][g] for p, g in zip(plans, go, strict=True)])
         flying_v = np.concatenate([here_v] + [p[4][1][g] for p, g in zip(plans, go, strict=True)])
-        alt = [plan_random(sim, p[0], p[1][r], p[2][r], p[3][r], np.full(r.size, d))
+        alt = [plan_random(world, p[0], p[1][r], p[2][r], p[3][r], np.full(r.size, d))
                if r.size else None for p, r in zip(plans, retry, strict=True)]  # fmt: skip
         still = conflicts(flying, flying_v, np.concatenate([a[0] for a in alt if a is not None]),
                           np.concatenate([a[1] for a in alt if a is not None]))  # fmt: skip
@@ -334,50 +306,48 @@ def spawn_flights(world) -> None:
     for q, (fi, s, k, w, plan, extra) in enumerate(plans):
         go = ~wait[offs[q] : offs[q + 1]]
         if not go.all():
-            sim.demand.push(np.full(int((~go).sum()), fi), s[~go], k[~go], w[~go])
-            sim.stats["spawn_waits"] = sim.stats.get("spawn_waits", 0) + int((~go).sum())
+            demand.push(np.full(int((~go).sum()), fi), s[~go], k[~go], w[~go])
+            stats["spawn_waits"] = stats.get("spawn_waits", 0) + int((~go).sum())
         if not go.any():
             continue
-        fleet = scn.fleets[fi]
+        fleet = fleets[fi]
         s, k = s[go], k[go]
         pos, vel, heading, wp, nwp, idx, length = (x[go] for x in plan)
         extra = {c: v[go] for c, v in extra.items()}
         n = s.size
-        ti = list(scn.aircraft_types).index(fleet.aircraft)
-        share = sim.demand.share_of_slot[fi][s] if fleet.count else np.zeros(n, np.int64)
-        slot_base = sum(len(f.shares()) for f in scn.fleets[:fi])
-        tx = sim.types.coop_tx[ti] if fleet.transponder is None else fleet.transponder
+        ti = types.names.index(fleet.aircraft)
+        share = demand.share_of_slot[fi][s] if fleet.count else np.zeros(n, np.int64)
+        slot_base = sum(len(f.shares()) for f in fleets[:fi])
+        tx = types.coop_tx[ti] if fleet.transponder is None else fleet.transponder
         v_cruise = (
             fleet.routes.cruise_speed_mps
             if isinstance(fleet.routes, RandomRoutes)
             else max(float(np.max(wp[0, :, 3])), 1e-3)
         )
-        init = spawn_columns(sim, n, t, fleet=fi, actype=ti, slot=slot_base + share,
+        init = spawn_columns(types, n, t, fleet=fi, actype=ti, slot=slot_base + share,
                              priority=fleet.priority, transponder=tx, pos=pos, vel=vel,
                              heading=heading, wp=wp, nwp=nwp, idx=idx, length=length,
                              v_cruise=v_cruise)  # fmt: skip
         init["agent.demand_slot"], init["agent.flight"] = s, k
         init.update(extra)
         world.commands.spawn(n, init)
-        sim.stats["departures"] = sim.stats.get("departures", 0) + n
+        stats["departures"] = stats.get("departures", 0) + n
 
 
 @system(
     Phase.INTEGRATE,
     after=("check_collisions",),
-    reads={"kinematics.pos", "agent.collided", "agent.managed"},
-    writes={"route.idx", "agent.arrived", "agent.leg_done", "Commands", "Events", "Demand"},
-)
+    reads={CourseKeeping, "kinematics.pos", "route.wp", "route.n", "route.managed",
+           "agent.collided", *END_FLIGHT_READS},
+    writes={"route.idx", "route.leg_done", "agent.arrived", EventLog, *END_FLIGHT_WRITES},
+)  # fmt: skip
 def advance_routes(world) -> None:
     """Waypoint switching; arrivals end the flight (despawn) and queue the slot's next flight."""
-    from airspace.systems.sim import Sim
-
-    sim: Sim = world.resources[Sim]
     f = world.fleet
     if f.n == 0:
         return
     k, r, a = f.view(Kinematics), f.view(Route), f.view(Agent)
-    ck = sim.scenario.course_keeping
+    ck = world.resources[CourseKeeping]
     arrived = np.zeros(f.n, bool)
     dynamics.advance_routes(
         k.pos,
@@ -391,40 +361,20 @@ def advance_routes(world) -> None:
         arrived,
     )
     arrived &= ~a.collided
-    a.leg_done[:] = arrived & a.managed  # a mission controller decides what happens next
-    arrived &= ~a.managed
+    r.leg_done[:] = arrived & r.managed  # the route's feature decides what happens next
+    arrived &= ~r.managed
     rows = np.flatnonzero(arrived)
     if rows.size:
         a.arrived[rows] = True
-        sim.events.add(world.clock.t_s, "arrival", f.eid[rows], pos=k.pos[rows])
-        end_flights(world, sim, rows)
-
-
-def end_flights(world, sim, rows: np.ndarray) -> None:
-    """Despawn ``rows`` after RECORD and queue the next flight of their demand slots."""
-    f = world.fleet
-    a = f.view(Agent)
-    world.commands.despawn_rows(rows)
-    fl = a.fleet[rows].astype(np.int64)
-    again = np.array(
-        [f.replace_on_arrival and f.routes.kind not in ("flights", "replay")
-         for f in sim.scenario.fleets]
-    )  # fmt: skip
-    keep = again[fl]
-    if keep.any():
-        sim.demand.push(
-            fl[keep],
-            a.demand_slot[rows][keep],
-            a.flight[rows][keep] + 1,
-            np.zeros(int(keep.sum()), bool),
-        )
+        world.resources[EventLog].add(world.clock.t_s, "arrival", f.eid[rows], pos=k.pos[rows])
+        end_flights(world, rows)
 
 
 @system(
     Phase.INTEGRATE,
     after=("integrate_kinematics",),
-    reads={"kinematics.pos", "envelope.radius", "City"},
-    writes={"agent.collided", "Commands", "Events", "Demand"},
+    reads={"kinematics.pos", "envelope.radius", City, TimedTraffic, *END_FLIGHT_READS},
+    writes={"agent.collided", "agent.min_clearance", EventLog, *END_FLIGHT_WRITES},
 )
 def check_collisions(world) -> None:
     """Building and ground collisions (truth). A collided aircraft is removed from the run.
@@ -434,24 +384,23 @@ def check_collisions(world) -> None:
     centre inside. Roofs are not part of the building (an aircraft may stand on a rooftop pad).
     """
     from airspace.components import Envelope
-    from airspace.systems.sim import Sim
 
-    sim: Sim = world.resources[Sim]
     f = world.fleet
     if f.n == 0:
         return
+    city, events = world.resources[City], world.resources[EventLog]
     k, a = f.view(Kinematics), f.view(Agent)
     building = np.zeros(f.n, bool)
-    if sim.city.building_count:
+    if city.building_count:
         # the 2.5-D height grid (an upper bound of the roofs within the largest disc) filters;
         # the exact disc test runs on candidates only
         xy = k.pos[:, :2]
         radius = f.view(Envelope).radius
-        top = sim.city.height_grid.max_along(xy, xy, float(radius.max()))
+        top = city.height_grid.max_along(xy, xy, float(radius.max()))
         cand = np.flatnonzero(k.pos[:, 2] <= top)
         if cand.size:
-            building[cand] = sim.city.disc_collides(k.pos[cand], radius[cand])
-    ground = k.pos[:, 2] < sim.city.ground_z_m - 1.0
+            building[cand] = city.disc_collides(k.pos[cand], radius[cand])
+    ground = k.pos[:, 2] < city.ground_z_m - 1.0
     from airspace.interop.timed import ghosts
 
     hit = (building | ground) & ~a.collided & ~ghosts(world, a.fleet)  # replays never collide
@@ -461,36 +410,9 @@ def check_collisions(world) -> None:
         a.min_clearance[rows] = np.minimum(a.min_clearance[rows], 0.0)  # it touched a building
         kind_b = rows[building[rows]]
         kind_g = rows[~building[rows]]
-        sim.events.add(world.clock.t_s, "collision", f.eid[kind_b], pos=k.pos[kind_b])
-        sim.events.add(world.clock.t_s, "ground_collision", f.eid[kind_g], pos=k.pos[kind_g])
-        end_flights(world, sim, rows)
-
-
-@system(
-    Phase.SENSE, reads={"agent.t_spawn", "kinematics.pos"}, writes={"agent.announced", "Events"}
-)
-def announce_departures(world) -> None:
-    """One departure event for every agent spawned this step (their ids exist only now)."""
-    from airspace.systems.sim import Sim
-
-    sim: Sim = world.resources[Sim]
-    a = world.fleet.view(Agent)
-    rows = np.flatnonzero(~a.announced)
-    if rows.size:
-        a.announced[rows] = True
-        sim.events.add(
-            world.clock.t_s,
-            "departure",
-            world.fleet.eid[rows],
-            pos=world.fleet.column("kinematics.pos")[rows],
-        )
-        own = rows[~a.managed[rows]]  # a mission controller re-plans its routes: no baseline
-        f = world.fleet
-        store = sim.demand.first_states
-        for key in FIRST_STATE:
-            store.setdefault(key, []).append(
-                f.eid[own].copy() if key == "eid" else f.column(key)[own].copy()
-            )
+        events.add(world.clock.t_s, "collision", f.eid[kind_b], pos=k.pos[kind_b])
+        events.add(world.clock.t_s, "ground_collision", f.eid[kind_g], pos=k.pos[kind_g])
+        end_flights(world, rows)
 
 
 #: Columns of a flight's first state that define its unimpeded flight.
@@ -500,7 +422,33 @@ FIRST_STATE = ("eid", "kinematics.pos", "kinematics.vel", "kinematics.heading", 
                    "vz_accel_max", "turn_rate_max")))  # fmt: skip
 
 
-def unimpeded_flights(sim, eids: np.ndarray, max_s: float) -> tuple[np.ndarray, np.ndarray]:
+@system(
+    Phase.SENSE,
+    reads={"agent.t_spawn", "route.managed", *FIRST_STATE[1:]},
+    writes={"agent.announced", EventLog, Demand},
+)
+def announce_departures(world) -> None:
+    """One departure event for every agent spawned this step (their ids exist only now)."""
+    a = world.fleet.view(Agent)
+    rows = np.flatnonzero(~a.announced)
+    if rows.size:
+        a.announced[rows] = True
+        world.resources[EventLog].add(
+            world.clock.t_s,
+            "departure",
+            world.fleet.eid[rows],
+            pos=world.fleet.column("kinematics.pos")[rows],
+        )
+        own = rows[~world.fleet.column("route.managed")[rows]]  # re-planned routes: no baseline
+        f = world.fleet
+        store = world.resources[Demand].first_states
+        for key in FIRST_STATE:
+            store.setdefault(key, []).append(
+                f.eid[own].copy() if key == "eid" else f.column(key)[own].copy()
+            )
+
+
+def unimpeded_flights(world, eids: np.ndarray, max_s: float) -> tuple[np.ndarray, np.ndarray]:
     """Time and 3-D distance of each flight's route flown alone, with course keeping only.
 
     The baseline of ``delay_s`` and ``extra_distance_m``: the same first state, route and
@@ -514,7 +462,8 @@ def unimpeded_flights(sim, eids: np.ndarray, max_s: float) -> tuple[np.ndarray, 
     """
     eids = np.asarray(eids, np.int64)
     t_out, d_out = np.full(eids.size, np.nan), np.full(eids.size, np.nan)
-    store = sim.demand.first_states if sim.demand is not None else {}
+    demand = world.resources.get(Demand)
+    store = demand.first_states if demand is not None else {}
     if not eids.size or not store.get("eid"):
         return t_out, d_out
     st = {k: np.concatenate(v) for k, v in store.items()}
@@ -526,8 +475,8 @@ def unimpeded_flights(sim, eids: np.ndarray, max_s: float) -> tuple[np.ndarray, 
     src = order[at[found]]
     dest = np.flatnonzero(found)
     c = {k: np.ascontiguousarray(v[src]) for k, v in st.items()}
-    ck = sim.scenario.course_keeping
-    dt = sim.scenario.run.dt_s
+    ck = world.resources[CourseKeeping]
+    dt = world.resources[Run].dt_s
     m = dest.size
     flown = np.zeros(m)
     acc_ck, acc = np.zeros((m, 3)), np.zeros((m, 3))
@@ -570,14 +519,12 @@ PHASES = ("climb", "cruise", "descent")  # ids 0, 1, 2; mission controllers appe
 @system(
     Phase.INTEGRATE,
     after=("advance_routes",),
-    reads={"kinematics.pos", "route.*", "agent.managed"},
+    reads={"kinematics.pos", "route.*", CourseKeeping},
     writes={"agent.phase"},
 )
 def update_phase(world) -> None:
-    """Flight phase of every agent not managed by a mission controller, from its current leg."""
-    from airspace.systems.sim import Sim
-
-    sim: Sim = world.resources[Sim]
+    """Flight phase of every agent on an unmanaged route, from its current leg."""
+    ck = world.resources[CourseKeeping]
     f = world.fleet
     if f.n == 0:
         return
@@ -586,9 +533,9 @@ def update_phase(world) -> None:
     dz = tgt[:, 2] - k.pos[:, 2]
     vertical = (
         np.hypot(tgt[:, 0] - k.pos[:, 0], tgt[:, 1] - k.pos[:, 1])
-        < 2.0 * sim.scenario.course_keeping.arrive_radius_m
+        < 2.0 * ck.arrive_radius_m
     )
-    vertical &= np.abs(dz) > sim.scenario.course_keeping.dz_switch_m
+    vertical &= np.abs(dz) > ck.dz_switch_m
     phase = np.where(vertical, np.where(dz > 0, 0, 2), 1).astype(np.int8)
-    free = ~a.managed
+    free = ~r.managed
     a.phase[free] = phase[free]

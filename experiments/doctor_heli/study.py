@@ -412,7 +412,7 @@ def estimate(cfg: dict, out: Path, workers: int) -> dict:
 def estimate_from(cfg: dict, out: Path) -> dict:
     """:func:`estimate` from calibration runs already in ``out`` (its ``sweep.json`` times)."""
     import airspace
-    from airspace.systems.sim import Sim
+    from airspace.missions.controller import MissionState
 
     cal = {**cfg, "seeds": cfg["seeds"][:1], "duration_s": CALIBRATION_S}
     times = json.loads((out / "sweep.json").read_text())["run_times"]  # kept across reruns
@@ -434,7 +434,7 @@ def estimate_from(cfg: dict, out: Path) -> dict:
         for task in plan({**cfg, "worlds": [world], "plugins": ["none"],
                           "densities": [min(cfg["densities"])]}, out).tasks:  # fmt: skip
             sim = airspace.Simulation(task.path, task.overrides, backend="embree")
-            n += int(sim.world.resources[Sim].missions.n)
+            n += int(sim.world.resources[MissionState].n)
         per_world[world] = n
     cells = len(cfg["worlds"]) * len(cfg["plugins"]) * len(cfg["densities"])
     pilot = HERE / "results" / "runs.csv"

@@ -171,11 +171,11 @@ def _states_after_one_step(yaml_path: Path, overrides=(), until_s: float = 0.0):
     guidance and integration change it; the steps run in full, as ``World.step`` does.
     """
     from airspace.ecs.schedule import Phase
-    from airspace.systems.sim import Sim
+    from airspace.city.city import City
 
     res = schema.load(yaml_path, list(overrides))
     world = build_world(res)
-    city = world.resources[Sim].city
+    city = world.resources[City]
     ids = [[fl.id for fl in fleet.routes.flights] for fleet in res.scenario.fleets]
     out: dict = {}
     seen: set = set()

@@ -14,7 +14,9 @@ from airspace.missions.controller import STAGES
 from airspace.missions.dispatch import poisson_times
 from airspace.runner import build_world, run
 from airspace.systems.resources import rng_stream
-from airspace.systems.sim import Sim
+from airspace.missions.controller import MissionState
+from airspace.systems.resources import PhaseNames
+from airspace.systems.slots import GuidanceSlots
 
 ONE_MISSION = """\
 description: one Doctor-heli mission in an empty city
@@ -163,21 +165,21 @@ def test_poisson_dispatch_deterministic_and_mean():
 def test_world_dispatches_are_deterministic(tmp_path):
     text = ONE_MISSION.replace("dispatch_rate_per_h: 0", "dispatch_rate_per_h: 30")
     path = _write(tmp_path, text)
-    s1 = build_world(schema.load(path)).resources[Sim].missions
-    s2 = build_world(schema.load(path)).resources[Sim].missions
+    s1 = build_world(schema.load(path)).resources[MissionState]
+    s2 = build_world(schema.load(path)).resources[MissionState]
     np.testing.assert_array_equal(s1.t_dispatch, s2.t_dispatch)
     np.testing.assert_array_equal(s1.site, s2.site)
-    s3 = build_world(schema.load(path, ["run.seed=4"])).resources[Sim].missions
+    s3 = build_world(schema.load(path, ["run.seed=4"])).resources[MissionState]
     assert s3.t_dispatch.size != s1.t_dispatch.size or not np.allclose(s3.t_dispatch, s1.t_dispatch)
     assert s1.t_dispatch[0] == 10.0  # the scheduled dispatch comes first, Poisson ones follow
 
 
 def test_priority_is_carried_into_batches(tmp_path):
     world = build_world(schema.load(_write(tmp_path, TRAFFIC)))
-    sim: Sim = world.resources[Sim]
+    slots = world.resources[GuidanceSlots]
     seen: dict[str, list] = {"own": [], "tracks": []}
-    dh = sim.plugins[sim.missions.slot].plugin
-    other = sim.plugins[1].plugin
+    dh = slots.plugins[world.resources[MissionState].slot].plugin
+    other = slots.plugins[1].plugin
     orig_dh, orig_o = dh.decide, other.decide
 
     def spy_dh(batch, out):
@@ -211,8 +213,8 @@ def test_loops_keep_flying(tmp_path):
     r = f.column("route.idx")[loop]
     assert np.all((r >= 1) & (r <= 3))  # the target never becomes the last waypoint
     assert np.all(np.hypot(*f.column("kinematics.vel")[loop, :2].T) > 20.0)
-    sim = world.resources[Sim]
-    assert np.all(f.column("agent.phase")[loop] == sim.phase_names.index("loop"))
+    phases = world.resources[PhaseNames]
+    assert np.all(f.column("agent.phase")[loop] == phases.index("loop"))
 
 
 def test_config_errors(tmp_path):

@@ -1,22 +1,22 @@
-"""The run-level resource: resolved config, city, aircraft-type tables, plugins, stores.
+"""Guidance slots: the plugin instances of a run (one per fleet share) and their modes.
 
-:func:`build_sim` turns a :class:`~airspace.config.schema.Resolved` scenario into a :class:`Sim`
-(everything systems need that is not a per-agent column). Nothing here runs per step.
+:func:`build_plugins` instantiates them from a resolved scenario (the control feature makes the
+:class:`GuidanceSlots` resource of them). Nothing here runs per step.
 """
 
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
 
 import numpy as np
 
-from airspace.config.schema import Resolved, Scenario
+from airspace.config.schema import Resolved
 from airspace.guidance import registry
 from airspace.guidance.protocol import PluginContext, SeparationContext
-from airspace.systems.resources import EncounterStore, EventLog, TypeTable, rng_stream
+from airspace.systems.resources import rng_stream
 
 log = logging.getLogger(__name__)
 
@@ -39,37 +39,21 @@ class PluginInstance:
 
 
 @dataclass
-class Monitor:
-    """Pairs currently in loss of separation / NMAC (sorted keys), for start/end events."""
+class GuidanceSlots:
+    """The guidance plugin instances of a run (``agent.slot`` indexes them) and their modes."""
 
-    los_keys: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
-    los_a: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
-    los_b: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
-    nmac_keys: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
-
-
-@dataclass
-class Sim:
-    """Everything a run needs besides the fleet table."""
-
-    resolved: Resolved
-    scenario: Scenario
-    city: Any
-    types: TypeTable
     plugins: list[PluginInstance]
     mode_names: list[str]  # global mode id -> name ("course" is 0)
-    mode_is_course: np.ndarray  # (modes,) bool
-    guidance_names: list[str]  # slot -> plugin name
-    events: EventLog = field(default_factory=EventLog)
-    encounters: EncounterStore = field(default_factory=EncounterStore)
-    monitor: Monitor = field(default_factory=Monitor)
-    streams: dict[str, np.random.Generator] = field(default_factory=dict)
-    agents_done: dict[str, list[np.ndarray]] = field(default_factory=dict)
-    stats: dict[str, float] = field(default_factory=dict)
-    demand: Any = None
-    phase_names: list[str] = field(default_factory=lambda: ["climb", "cruise", "descent"])
-    missions: Any = None  # the mission controller's state (airspace.missions), if any
-    recorder: Any = None
+
+    @cached_property
+    def mode_is_course(self) -> np.ndarray:
+        """(modes,) bool: which global modes are course keeping."""
+        return np.array([m == "course" for m in self.mode_names])
+
+    @property
+    def guidance_names(self) -> list[str]:
+        """Slot -> plugin name."""
+        return [p.name for p in self.plugins]
 
     @cached_property
     def mode_kind(self) -> np.ndarray:
@@ -82,52 +66,6 @@ class Sim:
             kinds = p.kinds or ("course",) + ("resolution",) * (len(p.modes) - 1)
             out[si, p.mode_ids] = [MODE_KINDS.index(k) for k in kinds]
         return out
-
-    def stream(self, name: str) -> np.random.Generator:
-        """The RNG stream of one system, created on first use from the run seed."""
-        if name not in self.streams:
-            self.streams[name] = rng_stream(self.scenario.run.seed, "system", name)
-        return self.streams[name]
-
-
-def build_types(scn: Scenario) -> TypeTable:
-    """Arrays of per-type parameters, in the order of ``scenario.aircraft_types``."""
-    names = list(scn.aircraft_types)
-    ts = [scn.aircraft_types[n] for n in names]
-    vis = scn.weather.visibility_m
-    arr = np.array
-    return TypeTable(
-        names=names,
-        visual_on=arr([t.sensors.visual.enabled for t in ts], bool),
-        visual_range=arr([min(t.sensors.visual.range_m, vis) for t in ts], float),
-        visual_cos_half_fov=arr([np.cos(np.deg2rad(t.sensors.visual.fov_deg / 2)) for t in ts]),
-        coop_tx=arr([t.sensors.cooperative.transponder for t in ts], bool),
-        coop_rx=arr([t.sensors.cooperative.receiver for t in ts], bool),
-        coop_range=arr([t.sensors.cooperative.range_m for t in ts], float),
-        coop_dropout=arr([t.sensors.cooperative.dropout_p for t in ts], float),
-        coop_period=arr([t.sensors.cooperative.update_every_s for t in ts], float),
-        track_timeout=arr(
-            [
-                [
-                    t.sensors.visual.track_timeout_s or t.sensors.track_timeout_s,
-                    t.sensors.cooperative.track_timeout_s or t.sensors.track_timeout_s,
-                ]
-                for t in ts
-            ],
-            float,
-        ).reshape(len(ts), 2),
-        envelope={
-            "accel_max": arr([t.accel_max_mps2 for t in ts], float),
-            "accel_box": arr([t.accel_limit == "box" for t in ts], bool),
-            "v_min": arr([t.v_min_mps for t in ts], float),
-            "v_max": arr([t.v_max_mps for t in ts], float),
-            "climb_max": arr([t.climb_max_mps for t in ts], float),
-            "descent_max": arr([t.descent_max_mps for t in ts], float),
-            "vz_accel_max": arr([t.vz_accel_max_mps2 for t in ts], float),
-            "turn_rate_max": arr([np.deg2rad(t.turn_rate_max_dps) for t in ts], float),
-            "radius": arr([t.radius_m for t in ts], float),
-        },
-    )
 
 
 def build_plugins(resolved: Resolved, city: Any, table) -> tuple[list[PluginInstance], list[str]]:
