@@ -8,7 +8,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from airspace.compare import OUTSIDE_MARGIN_M, _outside_fraction
+from airspace.results.metrics import OUTSIDE_MARGIN_M, _outside_fraction
 
 
 def _run_dir(tmp_path, xs, ys, bounds):
