@@ -211,26 +211,57 @@ def response_observations(g: list[dict]) -> tuple[np.ndarray, np.ndarray]:
     return np.maximum(t, 0.0), seen
 
 
+#: Horizon of the restricted mean flight time from lift-off to on scene [s].
+FLIGHT_TAU_S = 600.0
+
+
+def flight_observations(g: list[dict]) -> tuple[np.ndarray, np.ndarray]:
+    """(time, on scene) per mission that lifted off: lift-off to landing on scene, else
+    lift-off to the end of the run (censored). Missions never assigned an aircraft (the queue)
+    are not in it: this is the guidance's share of the response time."""
+    lift = col(g, "t_liftoff_s")
+    keep = np.isfinite(lift)
+    on = col(g, "t_on_scene_s")[keep]
+    seen = np.isfinite(on)
+    t = np.where(seen, on, col(g, "run_end_s")[keep]) - lift[keep]
+    return np.maximum(t, 0.0), seen
+
+
+def _km_boot(t, e, tau, rng, b, prefix) -> dict:
+    from airspace.results import survival
+
+    out = {f"{prefix}_km_median_s": survival.km_median(t, e),
+           f"{prefix}_rmst_s": survival.restricted_mean(t, e, tau)}  # fmt: skip
+    nan = {f"{prefix}_km_median_lo_s": np.nan, f"{prefix}_km_median_hi_s": np.nan,
+           f"{prefix}_rmst_lo_s": np.nan, f"{prefix}_rmst_hi_s": np.nan}  # fmt: skip
+    if t.size < 2:
+        return {**out, **nan}
+    idx = rng.integers(0, t.size, (b, t.size))
+    med = np.array([survival.km_median(t[i], e[i]) for i in idx])
+    rm = np.array([survival.restricted_mean(t[i], e[i], tau) for i in idx])
+    lo_m, hi_m = (np.percentile(med, [2.5, 97.5]) if np.isfinite(med).all()
+                  else (np.nan, np.nan))  # fmt: skip
+    lo_r, hi_r = np.percentile(rm, [2.5, 97.5])
+    return {**out, f"{prefix}_km_median_lo_s": float(lo_m),
+            f"{prefix}_km_median_hi_s": float(hi_m), f"{prefix}_rmst_lo_s": float(lo_r),
+            f"{prefix}_rmst_hi_s": float(hi_r)}  # fmt: skip
+
+
+def censored_flight(g: list[dict], rng: np.random.Generator, b: int = 1000) -> dict:
+    """Kaplan-Meier median and restricted mean (to :data:`FLIGHT_TAU_S`) of the flight from
+    lift-off to on scene, missions still airborne at the end censored, with 95 % bootstrap
+    intervals over missions (seeded)."""
+    t, e = flight_observations(g)
+    return {**_km_boot(t, e, FLIGHT_TAU_S, rng, b, "fly"), "lifted_off": int(t.size),
+            "never_assigned": int(np.sum(~np.isfinite(col(g, "t_assigned_s"))))}  # fmt: skip
+
+
 def censored_response(g: list[dict], rng: np.random.Generator, b: int = 1000) -> dict:
     """Kaplan-Meier median and restricted mean (to :data:`RESPONSE_TAU_S`) of the response
     time over the dispatches of ``g``, unfinished missions censored, with 95 % percentile
     bootstrap intervals over dispatches (seeded)."""
-    from airspace.results import survival
-
     t, e = response_observations(g)
-    out = {"resp_km_median_s": survival.km_median(t, e),
-           "resp_rmst_s": survival.restricted_mean(t, e, RESPONSE_TAU_S)}  # fmt: skip
-    if t.size < 2:
-        return {**out, "resp_km_median_lo_s": np.nan, "resp_km_median_hi_s": np.nan,
-                "resp_rmst_lo_s": np.nan, "resp_rmst_hi_s": np.nan}  # fmt: skip
-    idx = rng.integers(0, t.size, (b, t.size))
-    med = np.array([survival.km_median(t[i], e[i]) for i in idx])
-    rm = np.array([survival.restricted_mean(t[i], e[i], RESPONSE_TAU_S) for i in idx])
-    lo_m, hi_m = (np.percentile(med, [2.5, 97.5]) if np.isfinite(med).all()
-                  else (np.nan, np.nan))  # fmt: skip
-    lo_r, hi_r = np.percentile(rm, [2.5, 97.5])
-    return {**out, "resp_km_median_lo_s": float(lo_m), "resp_km_median_hi_s": float(hi_m),
-            "resp_rmst_lo_s": float(lo_r), "resp_rmst_hi_s": float(hi_r)}  # fmt: skip
+    return _km_boot(t, e, RESPONSE_TAU_S, rng, b, "resp")
 
 
 def poisson_rate(k: int, exposure: float) -> tuple[float, float, float]:
@@ -331,6 +362,7 @@ def summarise(cfg: dict, out: Path):
                "dh_flight_hours": fh, "dh_lost": sum(x["status"] == "lost" for x in g),
                "all_collisions": int(sum(x["all_collisions"] for x in r))}  # fmt: skip
         row.update(censored_response(g, rng))
+        row.update(censored_flight(g, rng))
         for key in ("response_time_s", "flight_to_scene_s", "delay_to_scene_s", "wait_s",
                     "time_avoiding_s"):  # fmt: skip
             v, lo, hi = boot_mean(col(g, key), rng)
@@ -432,16 +464,21 @@ def findings(s, runs, out: Path, cfg: dict, wall_s: float | None) -> None:
 
     for world in dict.fromkeys(r["world"] for r in s):
         lines += [f"## {world}", "",
-                  "| density | plugin | missions on scene | DH flight h | LoS/FH | NMAC/FH | "
+                  "| density | plugin | missions on scene | never assigned | DH flight h | "
+                  f"flight lift-off to scene, KM median s | restricted mean s (to "
+                  f"{FLIGHT_TAU_S:.0f} s) | LoS/FH | NMAC/FH | "
                   "NMAC with helicopters/FH | response KM median s | response restricted "
                   f"mean s (to {RESPONSE_TAU_S:.0f} s) | response s, on-scene only | wait s | "
                   "flight to scene s | flight vs none s | flight vs no traffic s | "
                   "avoiding s/mission | DH lost | all collisions |",
-                  "|---" * 17 + "|"]  # fmt: skip
+                  "|---" * 19 + "|"]  # fmt: skip
         for r in map(_Row, select(s, world=world)):
             lines.append(
                 f"| {r.density} | {r.plugin} | {r.on_scene}/{r.dispatched} | "
-                f"{r.dh_flight_hours:.2f} | {ci(r.los_per_fh, r.los_per_fh_lo, r.los_per_fh_hi)} | "
+                f"{r.never_assigned} | {r.dh_flight_hours:.2f} | "
+                f"{ci(r.fly_km_median_s, r.fly_km_median_lo_s, r.fly_km_median_hi_s)} | "
+                f"{ci(r.fly_rmst_s, r.fly_rmst_lo_s, r.fly_rmst_hi_s)} | "
+                f"{ci(r.los_per_fh, r.los_per_fh_lo, r.los_per_fh_hi)} | "
                 f"{ci(r.nmac_per_fh, r.nmac_per_fh_lo, r.nmac_per_fh_hi)} | "
                 f"{ci(r.nmac_heli_per_fh, r.nmac_heli_per_fh_lo, r.nmac_heli_per_fh_hi)} | "
                 f"{ci(r.resp_km_median_s, r.resp_km_median_lo_s, r.resp_km_median_hi_s)} | "
