@@ -34,7 +34,7 @@ from airspace.ecs.schedule import with_rate
 from airspace.ecs.world import World
 from airspace.guidance.protocol import MODE_KINDS
 from airspace.results import tables
-from airspace.systems import control, record, safety, sense, traffic
+from airspace.systems import control, guard, record, safety, sense, traffic
 from airspace.systems.sim import Sim, build_plugins, build_types
 
 log = logging.getLogger(__name__)
@@ -66,6 +66,7 @@ def build_world(resolved: Resolved, *, backend: str = "embree") -> World:
         with_rate(safety.predict_encounters, rates.encounter_every_s),
         control.course_keeping,
         control.run_guidance,
+        guard.building_guard,
         control.apply_envelope,
         control.integrate_kinematics,
         traffic.check_collisions,

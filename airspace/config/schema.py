@@ -276,6 +276,9 @@ class Fleet(Frozen):
     transponder: bool | None = None  # None: as the aircraft type says
     routes: Routes = RandomRoutes()
     replace_on_arrival: bool = True
+    # the engine's building guard (airspace/systems/guard.py): commands that lead into a
+    # building within a short horizon are replaced by the closest clear alternative
+    building_guard: bool = True
 
     @field_validator("guidance")
     @classmethod

@@ -1,0 +1,195 @@
+"""The building guard: no guidance command may steer an aircraft into a building.
+
+Guidance plugins know about traffic, not about walls; below the rooftops a law that turns to
+gain distance from an intruder can turn into a facade. This system runs in DECIDE after the
+plugins (``run_guidance``) and before the envelope (ACT), on every agent of every fleet whose
+``building_guard`` is on (the default; ``fleets.N.building_guard: false`` switches it off):
+
+1. Rows that could reach a building at all are picked with the 2.5-D height grid: the agent is
+   lower than the highest roof within the distance it can fly in the horizon.
+2. For those rows, the plugin's command and a fixed set of alternatives (course keeping; full
+   and no braking combined with the plugin's, half, no and full left/right lateral input) are
+   clipped to the envelope and flown ahead for the horizon ``H = clip(V / a_max + 1 s,
+   GUARD_HORIZON_MIN_S, GUARD_HORIZON_MAX_S)`` (the time to stop from the present speed, plus a
+   second) with the same point-mass model as the dynamics, at the present altitude.
+3. Each predicted path is cut into ``GUARD_SEGMENTS`` segments and three rays per segment (the
+   centre line and two lines ``radius + GUARD_MARGIN_M`` to either side, each extended by that
+   much ahead) go to the city's Embree scene in one batched any-hit call.
+4. The plugin's command is kept when its path is clear. Otherwise the clear alternative closest
+   to it (Euclidean distance of the horizontal inputs) replaces it; when none is clear, the one
+   whose first contact is latest (then the closest). The vertical input is the plugin's.
+
+The guard limits the horizontal command only: altitude (roofs below a descending aircraft,
+rooftop landings) is left to course keeping's vertical loop. Its cost is zero for traffic above
+the rooftops (step 1), and a few hundred rays per guarded agent and step below them. How often it
+intervened is counted in ``Sim.stats["guard_overrides"]`` (agent-steps).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from airspace.components import Agent, Control, Envelope, Kinematics
+from airspace.ecs.schedule import Phase, system
+
+#: Shortest and longest look-ahead of the guard [s].
+GUARD_HORIZON_MIN_S = 3.0
+GUARD_HORIZON_MAX_S = 12.0
+#: Clearance kept from walls beyond the rotor radius [m].
+GUARD_MARGIN_M = 1.0
+#: Segments per predicted path (rays: three per segment and candidate).
+GUARD_SEGMENTS = 8
+#: Integration sub-steps per segment of the prediction.
+_SUBSTEPS = 2
+#: Hover speed below which the prediction integrates the velocity vector (as the dynamics).
+_V_HOVER = 0.5
+
+
+def _candidates(cmd: np.ndarray, ck: np.ndarray, amax: np.ndarray) -> np.ndarray:
+    """(m, C, 2) horizontal body-axis inputs: the plugin's first, then the alternatives."""
+    m = cmd.shape[0]
+    a = amax[:, None]
+    axs = [cmd[:, 0:1], np.zeros((m, 1)), -a]
+    ays = [cmd[:, 1:2], 0.5 * cmd[:, 1:2], np.zeros((m, 1)), a, -a, 0.5 * a, -0.5 * a]
+    grid = [np.stack(np.broadcast_arrays(ax, ay), -1) for ax in axs for ay in ays]
+    return np.concatenate([cmd[:, None, :2], ck[:, None, :2], *grid], axis=1)
+
+
+def _clip(acc: np.ndarray, amax: np.ndarray, box: np.ndarray) -> np.ndarray:
+    """The envelope's horizontal acceleration limit (norm or box), (m, C, 2)."""
+    a = amax[:, None]
+    boxed = np.clip(acc, -a[..., None], a[..., None])
+    n = np.linalg.norm(acc, axis=-1)
+    normed = acc * np.minimum(1.0, a / np.maximum(n, 1e-12))[..., None]
+    return np.where(box[:, None, None], boxed, normed)
+
+
+def predict_paths(
+    pos_xy: np.ndarray,
+    vel_xy: np.ndarray,
+    heading: np.ndarray,
+    acc: np.ndarray,
+    horizon_s: np.ndarray,
+    v_min: np.ndarray,
+    v_max: np.ndarray,
+    turn_rate_max: np.ndarray,
+    segments: int = GUARD_SEGMENTS,
+) -> np.ndarray:
+    """Horizontal positions along the path under held body inputs, (m, C, segments + 1, 2).
+
+    ``acc`` (m, C, 2) is (along-track, lateral-left) [m/s^2], clipped to the turn-rate and speed
+    limits as the envelope does; integrated with ``_SUBSTEPS`` explicit midpoint steps per
+    segment over ``horizon_s`` (m,). Point 0 is the present position.
+    """
+    m, c = acc.shape[:2]
+    dt = (horizon_s / (segments * _SUBSTEPS))[:, None]  # (m, 1)
+    p = np.broadcast_to(pos_xy[:, None, :], (m, c, 2)).copy()
+    v = np.broadcast_to(vel_xy[:, None, :], (m, c, 2)).copy()
+    hd = np.broadcast_to(heading[:, None], (m, c)).copy()
+    out = np.empty((m, c, segments + 1, 2))
+    out[:, :, 0] = p
+    vmin, vmax, wmax = v_min[:, None], v_max[:, None], turn_rate_max[:, None]
+    for s in range(segments * _SUBSTEPS):  # time steps, not agents
+        spd = np.hypot(v[..., 0], v[..., 1])
+        moving = spd > _V_HOVER
+        hd = np.where(moving, np.arctan2(v[..., 1], v[..., 0]), hd)
+        ay = np.where(moving, np.clip(acc[..., 1], -wmax * spd, wmax * spd), acc[..., 1])
+        ax = acc[..., 0]
+        cos, sin = np.cos(hd), np.sin(hd)
+        a_w = np.stack([ax * cos - ay * sin, ax * sin + ay * cos], -1)
+        v_new = v + a_w * dt[..., None]
+        spd_new = np.hypot(v_new[..., 0], v_new[..., 1])
+        lo = np.where(moving, np.maximum(vmin, 0.0), 0.0)
+        scale = np.clip(spd_new, lo, vmax) / np.maximum(spd_new, 1e-12)
+        v_new = np.where((spd_new > 1e-12)[..., None], v_new * scale[..., None], v_new)
+        p = p + 0.5 * (v + v_new) * dt[..., None]
+        v = v_new
+        if (s + 1) % _SUBSTEPS == 0:
+            out[:, :, (s + 1) // _SUBSTEPS] = p
+    return out
+
+
+def first_contact(city, path_xy: np.ndarray, z: np.ndarray, clearance: np.ndarray) -> np.ndarray:
+    """Index of the first path segment that comes within ``clearance`` of a wall, (m, C).
+
+    ``segments`` where the whole path is clear. Three horizontal rays per segment at altitude
+    ``z`` (m,): the centre line and two parallels ``clearance`` (m,) to either side, each
+    extended by ``clearance`` ahead; one batched any-hit call for all of them.
+    """
+    m, c, k1, _ = path_xy.shape
+    segs = k1 - 1
+    a = path_xy[:, :, :-1]
+    b = path_xy[:, :, 1:]
+    d = b - a
+    length = np.hypot(d[..., 0], d[..., 1])
+    u = d / np.maximum(length, 1e-9)[..., None]
+    still = length < 1e-6
+    n = np.stack([-u[..., 1], u[..., 0]], -1)
+    cl = clearance[:, None, None, None]
+    b_ext = b + u * cl
+    starts = np.stack([a, a + n * cl, a - n * cl], 3)  # (m, C, S, 3, 2)
+    ends = np.stack([b_ext, b_ext + n * cl, b_ext - n * cl], 3)
+    zz = np.broadcast_to(z[:, None, None, None, None], (m, c, segs, 3, 1))
+    a3 = np.concatenate([starts, zz], -1).reshape(-1, 3)
+    b3 = np.concatenate([ends, zz], -1).reshape(-1, 3)
+    hit = np.asarray(city.occluded(a3, b3)).reshape(m, c, segs, 3).any(-1)
+    hit &= ~still  # a segment with no motion meets nothing new
+    first = np.where(hit.any(-1), hit.argmax(-1), segs)
+    return first
+
+
+@system(
+    Phase.DECIDE,
+    after=("run_guidance",),
+    reads={"kinematics.*", "envelope.*", "control.acc_ck", "agent.fleet", "City"},
+    writes={"control.acc_cmd", "Stats"},
+)
+def building_guard(world) -> None:
+    """Replace commands that lead into a building within the horizon (module docstring)."""
+    from airspace.systems.sim import Sim
+
+    sim: Sim = world.resources[Sim]
+    f = world.fleet
+    city = sim.city
+    if f.n == 0 or city is None or not city.building_count:
+        return
+    k, e, c, a = f.view(Kinematics), f.view(Envelope), f.view(Control), f.view(Agent)
+    on_fleet = np.array([getattr(fl, "building_guard", True) for fl in sim.scenario.fleets])
+    z = k.pos[:, 2]
+    cand = on_fleet[a.fleet.astype(np.int64)] & (z < float(city.heights_m.max()))
+    from airspace.interop.timed import ghosts
+
+    cand &= ~ghosts(world, a.fleet)
+    rows = np.flatnonzero(cand)
+    if rows.size == 0:
+        return
+    v = np.hypot(k.vel[rows, 0], k.vel[rows, 1])
+    amax = e.accel_max[rows]
+    horizon = np.clip(v / np.maximum(amax, 1e-6) + 1.0, GUARD_HORIZON_MIN_S, GUARD_HORIZON_MAX_S)
+    clearance = e.radius[rows] + GUARD_MARGIN_M
+    reach = float((v * horizon + clearance).max()) + 1.0
+    xy = k.pos[rows, :2]
+    near = z[rows] < city.height_grid.max_along(xy, xy, reach)
+    rows, v, amax, horizon, clearance = (x[near] for x in (rows, v, amax, horizon, clearance))
+    if rows.size == 0:
+        return
+    cmd = c.acc_cmd[rows]
+    cands = _clip(_candidates(cmd, c.acc_ck[rows], amax), amax, e.accel_box[rows])
+    paths = predict_paths(
+        k.pos[rows, :2], k.vel[rows, :2], k.heading[rows], cands, horizon,
+        e.v_min[rows], e.v_max[rows], e.turn_rate_max[rows],
+    )  # fmt: skip
+    first = first_contact(city, paths, k.pos[rows, 2], clearance)
+    clear = first == GUARD_SEGMENTS
+    keep = clear[:, 0]
+    if keep.all():
+        return
+    dev = np.linalg.norm(cands - cands[:, :1], axis=-1)  # (m, C) from the plugin's (clipped)
+    # clear candidates first (by deviation); else the latest first contact, then deviation
+    big = 1e6
+    score = np.where(clear, dev, big * (1 + GUARD_SEGMENTS - first) + dev)
+    pick = np.argmin(score, axis=1)
+    fix = np.flatnonzero(~keep)
+    r = rows[fix]
+    c.acc_cmd[r, :2] = cands[fix, pick[fix]]
+    sim.stats["guard_overrides"] = sim.stats.get("guard_overrides", 0) + int(fix.size)
