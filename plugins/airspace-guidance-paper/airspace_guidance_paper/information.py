@@ -4,9 +4,10 @@ Two models, both vectorised over agents (paper Eqs. 1-9, ``experiments/higuchi20
 
 * :func:`wall_corner_info` -- the paper's analytic trapezoid behind one wall corner. Kept as the
   reference; exact for a wall perpendicular to the body x axis (the paper's scenario at psi = 0).
-* :func:`ray_fan_info` -- works in any world: a fan of horizontal rays across the focused
-  triangle at flight altitude against the world's building meshes (``Geometry.ray_distance``);
-  I_L = visible area / focused area, and f0, f_x, f_y by finite differences of predicted states.
+* :func:`ray_fan_info` -- works in any world: a fan of rays across the focused triangle in the
+  plane of the flight path against the world's building meshes (``Geometry.ray_distance``);
+  I_L = visible area / focused area (or / the airspace in it, ``basis="airspace"``), and f0,
+  f_x, f_y by finite differences of predicted states.
 
 Frames: body x_B along the heading, y_B to the left; headings CCW from +x. SI units.
 This module imports nothing from the engine and keeps no state.
@@ -183,8 +184,10 @@ def ray_fan_il(
     theta_p_rad: float,
     n_rays: int = 128,
     n_bisect: int = 14,
+    gamma: F64 | None = None,
+    basis: str = "focus",
 ) -> F64:
-    """I_L = visible area / focused area from a fan of horizontal rays at flight altitude.
+    """I_L = visible area / focused area from a fan of rays along the flight path.
 
     The visible part of the focused triangle is star-shaped from the apex, so in polar
     coordinates its area is ``1/2 int r(alpha)^2 d alpha``. Each of the ``n_rays`` wedges
@@ -197,12 +200,25 @@ def ray_fan_il(
     error of O(n_rays^-2) from smooth parts plus one silhouette per building edge located to
     ``2 theta_P / n_rays / 2^n_bisect``.
 
+    The fan lies in the plane of the flight path: spanned by the velocity direction (heading
+    ``psi``, flight-path angle ``gamma`` above the horizontal) and the horizontal body y axis,
+    so that in a climb or a descent roofs ahead occlude it as they occlude the path. With
+    ``gamma = 0`` (the default) it is the horizontal fan at flight altitude. The ground is not
+    an occluder (no traffic hides below it).
+
+    ``basis`` is the area the visible area is measured against (see the plugin README,
+    "Information between walls"): ``"focus"``, the paper's rule, the whole focused triangle
+    S_E; ``"airspace"``, the part of it that is airspace, S_E minus the area inside buildings
+    (what the aircraft could see at best from that point). Along each ray the stretches inside
+    buildings beyond the first hit are found by casting on through the building (exit) and to
+    the next building (entry), up to ``_MAX_LAYERS`` buildings deep.
+
     Parameters
     ----------
     geometry : Geometry or None
         Anything with ``ray_distance(origins (k, 3), dirs (k, 3), tmax) -> (k,)``.
     pos : (m, 3) float64
-        Apexes (agent positions) [m]; rays are horizontal at ``pos[:, 2]``.
+        Apexes (agent positions) [m].
     psi : (m,) float64
         Headings [rad].
     x_p : (m,) float64
@@ -213,6 +229,10 @@ def ray_fan_il(
         Rays per fan.
     n_bisect : int
         Bisection steps per silhouette.
+    gamma : (m,) float64 or None
+        Flight-path angles, positive climbing [rad]; None: 0 (horizontal fans).
+    basis : {"focus", "airspace"}
+        Denominator of I_L (above).
 
     Returns
     -------
@@ -225,17 +245,22 @@ def ray_fan_il(
         return np.ones(m)
     rows = np.flatnonzero(ok)
     p, h, xp = pos[rows], psi[rows], x_p[rows]
+    g = np.zeros(rows.size) if gamma is None else np.asarray(gamma, dtype=float)[rows]
     k = rows.size
     edges = np.linspace(-theta_p_rad, theta_p_rad, n_rays + 1)  # (n+1,)
     alpha = 0.5 * (edges[1:] + edges[:-1])  # (n,) centre rays
     wedge = 0.5 * (np.tan(edges[1:]) - np.tan(edges[:-1]))  # (n,) wedge area / x_P^2
 
+    def direction(rr: NDArray[np.int64], ang: F64) -> F64:
+        """Unit vectors at body angle ``ang`` in the flight-path plane of fan ``rr``."""
+        ch, sh, cg, sg = np.cos(h[rr]), np.sin(h[rr]), np.cos(g[rr]), np.sin(g[rr])
+        ca, sa = np.cos(ang), np.sin(ang)
+        return np.stack([ca * cg * ch - sa * sh, ca * cg * sh + sa * ch, ca * sg], 1)
+
     def depth(rr: NDArray[np.int64], ang: F64) -> F64:
         """Visible depth of rays at body angle ``ang`` from fan ``rr`` (flat arrays)."""
         far = xp[rr] / np.cos(ang)
-        th = h[rr] + ang
-        dirs = np.stack([np.cos(th), np.sin(th), np.zeros_like(th)], 1)
-        hit = np.asarray(geometry.ray_distance(p[rr], dirs, far), dtype=float)
+        hit = np.asarray(geometry.ray_distance(p[rr], direction(rr, ang), far), dtype=float)
         return np.minimum(hit, far)
 
     # Centre rays plus the two edge rays: a building entering the fan from a side edge is
@@ -246,6 +271,12 @@ def ray_fan_il(
     far = xp[:, None] / np.cos(ang)[None, :]
     q = (r / far) ** 2  # (k, n + 2) visible fraction along each ray
     area = (q[:, 1:-1] * wedge[None, :]).sum(1)  # (k,) visible area / x_P^2
+    solid_q = None
+    if basis == "airspace":
+        solid_q = _solid_fraction(
+            geometry, p[rr], direction(rr, np.tile(ang, k)), r.ravel(), far.ravel()
+        ).reshape(k, n_rays + 2)
+        solid = (solid_q[:, 1:-1] * wedge[None, :]).sum(1)  # (k,) area inside buildings
 
     # Silhouettes: neighbouring rays whose depths differ by more than 5 % of the far edge; a
     # smooth wall seen at grazing incidence changes by far less between two rays. The plain
@@ -269,14 +300,77 @@ def ray_fan_il(
         # Move the part between ``split`` and the silhouette to the correct side's fraction.
         dq = q[fj, jj] - q[fj, jj + 1]
         np.add.at(area, fj, dq * 0.5 * (np.tan(a_star) - np.tan(split[jj])))
-    il = np.clip(area / np.tan(theta_p_rad), 0.0, 1.0)
+        if solid_q is not None:  # the solid part changes at the same silhouettes
+            ds = solid_q[fj, jj] - solid_q[fj, jj + 1]
+            np.add.at(solid, fj, ds * 0.5 * (np.tan(a_star) - np.tan(split[jj])))
+    total = np.full(k, np.tan(theta_p_rad))
+    if solid_q is not None:
+        total = total - np.clip(solid, 0.0, None)
+    il = np.where(total > 1e-9, np.clip(area / np.maximum(total, 1e-9), 0.0, 1.0), 1.0)
     out = np.ones(m)
     out[rows] = il
     return out
 
 
+#: ``basis="airspace"``: buildings followed along a ray beyond its first hit.
+_MAX_LAYERS = 3
+#: Step past a surface before casting on [m] (the ray scene is float32).
+_EPS_M = 0.02
+
+
+def _solid_fraction(geometry, origins: F64, dirs: F64, r: F64, far: F64) -> F64:
+    """Share ``sum(t_out^2 - t_in^2) / far^2`` of each ray's area weight inside buildings.
+
+    A ray's wedge area grows as ``t^2``, so a stretch ``[t_in, t_out]`` of the ray inside a
+    building stands for ``(t_out^2 - t_in^2) / far^2`` of its wedge. The first entry is the
+    visible depth ``r``; exits and further entries come from casting on, batched over rays
+    (at most ``2 * _MAX_LAYERS`` ray casts, each only for the rays still inside the focus).
+    """
+    out = np.zeros(len(r))
+    far0 = far
+    # Below the ground is no airspace either: a descending ray's stretch under the ground
+    # (beyond t_ground) counts as solid where it is hidden, and the search stops there.
+    ground = getattr(geometry, "ground_z_m", None)
+    if ground is not None:
+        down = dirs[:, 2] < -1e-9
+        t_g = np.where(down, (origins[:, 2] - ground) / np.where(down, -dirs[:, 2], 1.0), np.inf)
+        t_g = np.maximum(t_g, 0.0)
+        under = t_g < far
+        hidden = under & (r < t_g)
+        out[hidden] += far[hidden] ** 2 - t_g[hidden] ** 2
+        far = np.where(under, np.maximum(t_g, r), far)
+    t_in = r.copy()
+    live = np.flatnonzero(t_in < far - _EPS_M)
+    for _ in range(_MAX_LAYERS):  # building layers along the rays, not agents
+        if live.size == 0:
+            break
+        start = t_in[live] + _EPS_M
+        hit = np.asarray(
+            geometry.ray_distance(
+                origins[live] + dirs[live] * start[:, None], dirs[live], far[live] - start
+            ),
+            dtype=float,
+        )
+        t_out = np.minimum(start + hit, far[live])
+        out[live] += t_out**2 - t_in[live] ** 2
+        nxt = t_out + _EPS_M
+        go = nxt < far[live]
+        live, t_out, nxt = live[go], t_out[go], nxt[go]
+        if live.size == 0:
+            break
+        hit = np.asarray(
+            geometry.ray_distance(
+                origins[live] + dirs[live] * nxt[:, None], dirs[live], far[live] - nxt
+            ),
+            dtype=float,
+        )
+        t_in[live] = np.minimum(nxt + hit, far[live])
+        live = live[t_in[live] < far[live] - _EPS_M]
+    return np.clip(out / far0**2, 0.0, 1.0)
+
+
 def predict_states(
-    pos: F64, psi: F64, v0: F64, acc_b: F64, h_s: float
+    pos: F64, psi: F64, v0: F64, acc_b: F64, h_s: float, vz: F64 | None = None
 ) -> tuple[F64, F64, F64]:
     """Second-order prediction of the point-mass state after ``h_s`` with constant inputs.
 
@@ -290,6 +384,8 @@ def predict_states(
         Body-axis inputs (a_x, a_y) [m/s^2].
     h_s : float
         Horizon, may be negative [s].
+    vz : (m,) float64 or None
+        Vertical speeds [m/s], held (None: the altitude is held).
 
     Returns
     -------
@@ -302,6 +398,8 @@ def predict_states(
     new = pos.copy()
     new[:, 0] += h_s * v_mid * np.cos(psi_mid)
     new[:, 1] += h_s * v_mid * np.sin(psi_mid)
+    if vz is not None:
+        new[:, 2] += h_s * vz
     return new, psi + acc_b[:, 1] / vs * h_s, v0 + acc_b[:, 0] * h_s
 
 
@@ -315,6 +413,8 @@ def ray_fan_info(
     n_rays: int = 128,
     fd_step_s: float = 0.05,
     fd_acc_mps2: float = 1.0,
+    vz: F64 | None = None,
+    basis: str = "focus",
 ) -> InfoRate:
     """I_L from the ray fan and its rate model by finite differences of predicted states.
 
@@ -343,6 +443,11 @@ def ray_fan_info(
         Finite-difference time step h [s].
     fd_acc_mps2 : float
         Input perturbation d [m/s^2].
+    vz : (m,) float64 or None
+        Vertical speeds [m/s]: the fans follow the flight path's elevation
+        ``atan2(vz, v0)`` (held over the finite-difference step); None: horizontal fans.
+    basis : {"focus", "airspace"}
+        What I_L is measured against (:func:`ray_fan_il`).
 
     Returns
     -------
@@ -359,10 +464,16 @@ def ray_fan_info(
         for sh in (1.0, -1.0)
     ]
     ps, hs, vs = zip(
-        *(predict_states(pos, psi, v0, np.tile([ax, ay], (m, 1)), hh) for hh, ax, ay in cases),
+        *(
+            predict_states(pos, psi, v0, np.tile([ax, ay], (m, 1)), hh, vz)
+            for hh, ax, ay in cases
+        ),
         strict=True,
     )
     v_all = np.concatenate(vs)
+    gamma = None
+    if vz is not None:
+        gamma = np.tile(np.arctan2(vz, np.maximum(v0, 1e-6)), 9)
     il_all = ray_fan_il(
         geometry,
         np.concatenate(ps),
@@ -370,6 +481,8 @@ def ray_fan_info(
         np.maximum(v_all, 0.0) * focus_time_s,
         theta_p_rad,
         n_rays,
+        gamma=gamma,
+        basis=basis,
     ).reshape(9, m)
     i0, xpp, xpm, xmp, xmm, ypp, ypm, ymp, ymm = il_all  # e.g. xpm: +d e_x, -h
     fx = (xpp - xmp - xpm + xmm) / (4.0 * h * d)

@@ -126,6 +126,12 @@ class IafbParams(AvoidanceParams):
     wall_dir: tuple[float, float] = (0.0, 1.0)  # ... and the direction the wall extends from A
     n_rays: PositiveInt = 128  # info_model "rays": rays per fan
     fd_step_s: PositiveFloat = 0.05  # ... finite-difference step of the rate coefficients
+    # ... what I_L is measured against: "focus", the whole focused triangle (the paper's rule,
+    # the default of ``defaults: paper``), or "airspace", its part outside buildings (the
+    # default of ``defaults: scenario``); see the README, "Information between walls"
+    info_basis: Literal["focus", "airspace"] | None = None
+    # ... the fan follows the flight path's elevation (False: horizontal at flight altitude)
+    fan_follows_path: bool = True
 
 
 class NoParams(BaseModel):
@@ -255,9 +261,11 @@ class _PaperGuidance:
                 batch.pos[:, :2], psi, v0, np.array(p.wall_corner_m), np.array(p.wall_dir),
                 p.focus_time_s, theta,
             )
+        basis = p.info_basis or ("focus" if p.defaults == "paper" else "airspace")
         return ray_fan_info(
-            self.city, batch.pos, psi, v0, p.focus_time_s, theta, p.n_rays, p.fd_step_s
-        )
+            self.city, batch.pos, psi, v0, p.focus_time_s, theta, p.n_rays, p.fd_step_s,
+            vz=batch.vel[:, 2] if p.fan_follows_path else None, basis=basis,
+        )  # fmt: skip
 
     # ---------------------------------------------------------------------------------------
     def decide(self, batch: GuidanceBatch, out: GuidanceOutput) -> None:
