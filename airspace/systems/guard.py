@@ -12,9 +12,10 @@ plugins (``run_guidance``) and before the envelope (ACT), on every agent of ever
    clipped to the envelope and flown ahead for the horizon ``H = clip(V / a_max + 1 s,
    GUARD_HORIZON_MIN_S, GUARD_HORIZON_MAX_S)`` (the time to stop from the present speed, plus a
    second) with the same point-mass model as the dynamics, at the present altitude.
-3. Each predicted path is cut into ``GUARD_SEGMENTS`` segments and three rays per segment (the
+3. Each predicted path is cut into ``GUARD_SEGMENTS`` segments and five rays per segment (the
    centre line and two lines ``radius + GUARD_MARGIN_M`` to either side, each extended by that
-   much ahead) go to the city's Embree scene in one batched any-hit call.
+   much ahead, and two whiskers of that length across the path) go to the city's Embree scene
+   in one batched any-hit call.
 4. The plugin's command is kept when its path is clear. Otherwise the clear alternative closest
    to it (Euclidean distance of the horizontal inputs) replaces it; when none is clear, the one
    whose first contact is latest (then the closest). The vertical input is the plugin's.
@@ -37,7 +38,7 @@ GUARD_HORIZON_MIN_S = 3.0
 GUARD_HORIZON_MAX_S = 12.0
 #: Clearance kept from walls beyond the rotor radius [m].
 GUARD_MARGIN_M = 1.0
-#: Segments per predicted path (rays: three per segment and candidate).
+#: Segments per predicted path (rays: five per segment and candidate).
 GUARD_SEGMENTS = 8
 #: Integration sub-steps per segment of the prediction.
 _SUBSTEPS = 2
@@ -93,17 +94,25 @@ def predict_paths(
         spd = np.hypot(v[..., 0], v[..., 1])
         moving = spd > _V_HOVER
         hd = np.where(moving, np.arctan2(v[..., 1], v[..., 0]), hd)
-        ay = np.where(moving, np.clip(acc[..., 1], -wmax * spd, wmax * spd), acc[..., 1])
         ax = acc[..., 0]
+        # moving: speed and heading (turn rate a_y / V, limited), position on the mid heading
+        ay = np.clip(acc[..., 1], -wmax * spd, wmax * spd)
+        w = ay / np.maximum(spd, _V_HOVER)
+        spd1 = np.clip(spd + ax * dt, np.maximum(vmin, 0.0), vmax)
+        hm, h1 = hd + 0.5 * w * dt, hd + w * dt
+        step_m = (0.5 * (spd + spd1) * dt)[..., None] * np.stack([np.cos(hm), np.sin(hm)], -1)
+        v_m = spd1[..., None] * np.stack([np.cos(h1), np.sin(h1)], -1)
+        # hovering: the body-axis command as a vector in the heading's frame
         cos, sin = np.cos(hd), np.sin(hd)
-        a_w = np.stack([ax * cos - ay * sin, ax * sin + ay * cos], -1)
-        v_new = v + a_w * dt[..., None]
-        spd_new = np.hypot(v_new[..., 0], v_new[..., 1])
-        lo = np.where(moving, np.maximum(vmin, 0.0), 0.0)
-        scale = np.clip(spd_new, lo, vmax) / np.maximum(spd_new, 1e-12)
-        v_new = np.where((spd_new > 1e-12)[..., None], v_new * scale[..., None], v_new)
-        p = p + 0.5 * (v + v_new) * dt[..., None]
-        v = v_new
+        ayh = acc[..., 1]
+        a_w = np.stack([ax * cos - ayh * sin, ax * sin + ayh * cos], -1)
+        v_h = v + a_w * dt[..., None]
+        sh = np.hypot(v_h[..., 0], v_h[..., 1])
+        v_h = v_h * (np.minimum(sh, vmax) / np.maximum(sh, 1e-12))[..., None]
+        step_h = 0.5 * (v + v_h) * dt[..., None]
+        mv = moving[..., None]
+        p = p + np.where(mv, step_m, step_h)
+        v = np.where(mv, v_m, v_h)
         if (s + 1) % _SUBSTEPS == 0:
             out[:, :, (s + 1) // _SUBSTEPS] = p
     return out
@@ -112,9 +121,10 @@ def predict_paths(
 def first_contact(city, path_xy: np.ndarray, z: np.ndarray, clearance: np.ndarray) -> np.ndarray:
     """Index of the first path segment that comes within ``clearance`` of a wall, (m, C).
 
-    ``segments`` where the whole path is clear. Three horizontal rays per segment at altitude
+    ``segments`` where the whole path is clear. Five horizontal rays per segment at altitude
     ``z`` (m,): the centre line and two parallels ``clearance`` (m,) to either side, each
-    extended by ``clearance`` ahead; one batched any-hit call for all of them.
+    extended by ``clearance`` ahead, and two whiskers of that length across the path at the
+    segment's end; one batched any-hit call for all of them.
     """
     m, c, k1, _ = path_xy.shape
     segs = k1 - 1
@@ -127,12 +137,14 @@ def first_contact(city, path_xy: np.ndarray, z: np.ndarray, clearance: np.ndarra
     n = np.stack([-u[..., 1], u[..., 0]], -1)
     cl = clearance[:, None, None, None]
     b_ext = b + u * cl
-    starts = np.stack([a, a + n * cl, a - n * cl], 3)  # (m, C, S, 3, 2)
-    ends = np.stack([b_ext, b_ext + n * cl, b_ext - n * cl], 3)
-    zz = np.broadcast_to(z[:, None, None, None, None], (m, c, segs, 3, 1))
+    # centre line, two parallels, and two whiskers across the path at the segment's end (a
+    # parallel that runs inside a building crosses no surface; the whisker to it does)
+    starts = np.stack([a, a + n * cl, a - n * cl, b, b], 3)  # (m, C, S, 5, 2)
+    ends = np.stack([b_ext, b_ext + n * cl, b_ext - n * cl, b + n * cl, b - n * cl], 3)
+    zz = np.broadcast_to(z[:, None, None, None, None], (m, c, segs, 5, 1))
     a3 = np.concatenate([starts, zz], -1).reshape(-1, 3)
     b3 = np.concatenate([ends, zz], -1).reshape(-1, 3)
-    hit = np.asarray(city.occluded(a3, b3)).reshape(m, c, segs, 3).any(-1)
+    hit = np.asarray(city.occluded(a3, b3)).reshape(m, c, segs, 5).any(-1)
     hit &= ~still  # a segment with no motion meets nothing new
     first = np.where(hit.any(-1), hit.argmax(-1), segs)
     return first

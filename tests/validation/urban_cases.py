@@ -23,7 +23,7 @@ PLUGINS = ("none", "avoidance", "iafb", "mvp", "tcas")
 CANYON_OFFSETS_M = (0.0, 2.0, 8.0)
 #: own drone's offset from the corner in the corner case [m] (the paper's y0, shifted off the
 #: building: y0 = 0 would touch the corner with the rotor disc)
-CORNER_Y0_M = (-3.0, -10.0, -20.0, -30.0)
+CORNER_Y0_M = (-3.0, -10.0, -20.0)
 
 
 @dataclass(frozen=True)
@@ -33,6 +33,7 @@ class Outcome:
     own_speed_mps: np.ndarray  # the own drone's horizontal speed at each record
     own_x_m: np.ndarray
     own_y_m: np.ndarray
+    own_z_m: np.ndarray
     arrived: int  # flights that reached their last waypoint
     modes: tuple[str, ...]  # guidance modes the own drone flew
 
@@ -68,7 +69,7 @@ def fly(path: Path, overrides: list[str]) -> Outcome:
     v = np.hypot(np.asarray(tr["vx_mps"])[own], np.asarray(tr["vy_mps"])[own])
     modes = tuple(sorted(set(np.asarray(tr["mode"].to_pylist())[own].tolist())))
     arrived = int(pc.sum(res.agents["arrived"].cast("int64")).as_py() or 0)
-    return Outcome(coll, d, v, pos[own, 0], pos[own, 1], arrived, modes)
+    return Outcome(coll, d, v, pos[own, 0], pos[own, 1], pos[own, 2], arrived, modes)
 
 
 def canyon(

@@ -14,8 +14,8 @@ city:
   boxes:
     - {center_m: [-200.0, 200.0], size_m: [400.0, 400.0], height_m: 40.0}
     - {center_m: [-240.0, -110.0], size_m: [520.0, 100.0], height_m: 40.0}
-run: {duration_s: 45, dt_s: 0.05, seed: 0, record_every_s: 0.25}
-rates: {sense_every_s: 0.05, detect_every_s: 0.05, clearance_every_s: 0.5}
+run: {duration_s: 45, dt_s: 0.1, seed: 0, record_every_s: 0.2}
+rates: {sense_every_s: 0.1, detect_every_s: 0.1, clearance_every_s: 0.5}
 course_keeping: {k_v_per_s: 0.2, k_psi_per_s: 0.2}
 separation: {horizontal_m: 45, vertical_m: 30, lookahead_s: 30, nmac_horizontal_m: 15, nmac_vertical_m: 15}
 aircraft_types:

@@ -1,0 +1,106 @@
+"""The building guard (airspace/systems/guard.py): prediction, contact search, selection.
+
+Oracles: the engine's own integrator for the predicted paths; hand-placed walls for the
+contact search; scenario runs of one drone whose route goes through a building.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import airspace
+from airspace.city.build import build_city
+from airspace.city.config import parse_city
+from airspace.kernels import dynamics
+from airspace.systems import guard
+
+pytest.importorskip("embreex")
+
+
+def _wall_city():
+    # a wall across the x axis: x in [100, 110], y in [-500, 500], 40 m tall
+    return build_city(parse_city({"kind": "boxes", "extent_m": [2000, 2000], "boxes": [
+        {"center_m": [105.0, 0.0], "size_m": [10.0, 1000.0], "height_m": 40.0}]}))  # fmt: skip
+
+
+@pytest.mark.parametrize("acc", [(0.0, 0.0), (-1.0, 0.0), (0.5, 1.0), (0.0, -2.0), (-1.0, 1.5)])
+def test_predicted_path_matches_the_engine_integrator(acc):
+    horizon, segs = 6.0, 12
+    pos = np.array([[10.0, -5.0, 20.0]])
+    vel = np.array([[8.0, 3.0, 0.0]])
+    hd = np.array([np.arctan2(3.0, 8.0)])
+    a = np.array([[acc]])
+    got = guard.predict_paths(pos[:, :2], vel[:, :2], hd, a, np.array([horizon]),
+                              np.zeros(1), np.full(1, 30.0), np.full(1, 10.0), segs)  # fmt: skip
+    # the engine: many small steps of the same held body command
+    p, v, h = pos.copy(), vel.copy(), hd.copy()
+    cmd = np.array([[acc[0], acc[1], 0.0]])
+    n = 600
+    want = [p[0, :2].copy()]
+    for i in range(n):  # time steps of the oracle
+        dynamics.integrate(p, v, h, cmd, horizon / n, np.full(1, 30.0), np.full(1, 5.0),
+                           np.full(1, 5.0), np.zeros(1))  # fmt: skip
+        if (i + 1) % (n // segs) == 0:
+            want.append(p[0, :2].copy())
+    # within half the clearance the guard keeps beyond the rotor radius
+    np.testing.assert_allclose(got[0, 0], np.array(want), atol=0.5 * guard.GUARD_MARGIN_M)
+
+
+def test_first_contact_is_the_segment_that_reaches_the_wall():
+    c = _wall_city()
+    # straight east at 10 m/s from x = 0 for 12 s: 8 segments of 15 m; with 2 m clearance the
+    # path comes within reach of the facade (x = 100) in the segment ending at 105 -> index 6
+    path = np.zeros((1, 2, 9, 2))
+    path[0, 0, :, 0] = np.linspace(0.0, 120.0, 9)
+    path[0, 1, :, 1] = np.linspace(0.0, 120.0, 9)  # north, parallel to the wall: clear
+    first = guard.first_contact(c, path, np.array([20.0]), np.array([2.0]))
+    assert first.tolist() == [[6, 8]]
+    # 87 m from the facade the centre line ends short of it but the clearance reaches it
+    path[0, 0, :, 0] = np.linspace(0.0, 98.5, 9)
+    assert guard.first_contact(c, path, np.array([20.0]), np.array([2.0]))[0, 0] == 7
+    # above the roof: nothing to meet
+    assert guard.first_contact(c, path, np.array([45.0]), np.array([2.0]))[0, 0] == 8
+    # parallel to the wall 1.5 m from the facade: a whisker reaches it in the first segment
+    path[0, 1, :, 0] = 98.5
+    assert guard.first_contact(c, path, np.array([20.0]), np.array([2.0]))[0, 1] == 0
+    # ... 2.5 m from it: clear
+    path[0, 1, :, 0] = 97.5
+    assert guard.first_contact(c, path, np.array([20.0]), np.array([2.0]))[0, 1] == 8
+
+
+SCENARIO = """\
+city:
+  kind: boxes
+  extent_m: [2000, 2000]
+  boxes: [{center_m: [105.0, 0.0], size_m: [10.0, 1000.0], height_m: 40.0}]
+run: {duration_s: 50, dt_s: 0.1, seed: 0, record_every_s: 0.5}
+aircraft_types:
+  drone: {accel_max_mps2: 2.0, v_min_mps: 0.0, v_max_mps: 20.0, turn_rate_max_dps: 90.0,
+          radius_m: 1.0}
+fleets:
+  - name: own
+    count: 1
+    aircraft: drone
+    guidance: none
+    building_guard: GUARD
+    replace_on_arrival: false
+    routes: {kind: explicit, start_m: [-100.0, 0.0, 20.0], start_speed_mps: 10.0,
+             start_heading_deg: 0.0, waypoints: [[400.0, 0.0, 20.0, 10.0]]}
+"""
+
+
+@pytest.mark.parametrize("on", [True, False])
+def test_a_route_through_a_building_is_stopped_at_the_facade(tmp_path, on):
+    path = tmp_path / "wall.yaml"
+    path.write_text(SCENARIO.replace("GUARD", "true" if on else "false"))
+    res = airspace.run(path)
+    kinds = res.events["kind"].to_pylist()
+    x = np.asarray(res.trajectories["x_m"])
+    if on:
+        assert "collision" not in kinds
+        # it stays in front of the facade (rotor radius 1 m), and it got close to it
+        assert x.max() < 100.0 - 1.0
+        assert x.max() > 80.0
+    else:
+        assert kinds.count("collision") == 1
