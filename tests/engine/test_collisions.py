@@ -18,6 +18,7 @@ fleets:
     count: 1
     aircraft: ec135
     replace_on_arrival: false
+    building_guard: false  # the collision detector is under test, not the guard
     routes:
       kind: explicit
       start_m: [-300, {y}, 30]
