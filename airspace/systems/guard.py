@@ -23,15 +23,18 @@ plugins (``run_guidance``) and before the envelope (ACT), on every agent of ever
 The guard limits the horizontal command only: altitude (roofs below a descending aircraft,
 rooftop landings) is left to course keeping's vertical loop. Its cost is zero for traffic above
 the rooftops (step 1), and a few hundred rays per guarded agent and step below them. How often it
-intervened is counted in ``Sim.stats["guard_overrides"]`` (agent-steps).
+intervened is counted in the run counters (``RunStats["guard_overrides"]``, agent-steps).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from airspace.city.city import City
 from airspace.components import Agent, Control, Envelope, Kinematics
 from airspace.ecs.schedule import Phase, system
+from airspace.interop.timed import TimedTraffic, ghosts
+from airspace.systems.resources import Fleets, RunStats
 
 #: Shortest and longest look-ahead of the guard [s].
 GUARD_HORIZON_MIN_S = 3.0
@@ -153,24 +156,21 @@ def first_contact(city, path_xy: np.ndarray, z: np.ndarray, clearance: np.ndarra
 @system(
     Phase.DECIDE,
     after=("run_guidance",),
-    reads={"kinematics.*", "envelope.*", "control.acc_ck", "agent.fleet", "City"},
-    writes={"control.acc_cmd", "Stats"},
-)
+    reads={"kinematics.*", "envelope.*", "control.acc_ck", "agent.fleet", City, Fleets,
+           TimedTraffic},
+    writes={"control.acc_cmd", RunStats},
+)  # fmt: skip
 def building_guard(world) -> None:
     """Replace commands that lead into a building within the horizon (module docstring)."""
-    from airspace.systems.sim import Sim
-
-    sim: Sim = world.resources[Sim]
     f = world.fleet
-    city = sim.city
+    city = world.resources[City]
     if f.n == 0 or city is None or not city.building_count:
         return
     k, e, c, a = f.view(Kinematics), f.view(Envelope), f.view(Control), f.view(Agent)
-    on_fleet = np.array([getattr(fl, "building_guard", True) for fl in sim.scenario.fleets])
+    specs = world.resources[Fleets].specs
+    on_fleet = np.array([getattr(fl, "building_guard", True) for fl in specs])
     z = k.pos[:, 2]
     cand = on_fleet[a.fleet.astype(np.int64)] & (z < float(city.heights_m.max()))
-    from airspace.interop.timed import ghosts
-
     cand &= ~ghosts(world, a.fleet)
     rows = np.flatnonzero(cand)
     if rows.size == 0:
@@ -204,4 +204,15 @@ def building_guard(world) -> None:
     fix = np.flatnonzero(~keep)
     r = rows[fix]
     c.acc_cmd[r, :2] = cands[fix, pick[fix]]
-    sim.stats["guard_overrides"] = sim.stats.get("guard_overrides", 0) + int(fix.size)
+    stats = world.resources[RunStats]
+    stats["guard_overrides"] = stats.get("guard_overrides", 0) + int(fix.size)
+
+
+class BuildingGuard:
+    """The feature: the guard between the plugins and the envelope (always on; per fleet
+    ``building_guard`` switches it for that fleet's aircraft)."""
+
+    name, section = "building_guard", None
+
+    def build(self, b) -> None:
+        b.add_system(building_guard)

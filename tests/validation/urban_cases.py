@@ -73,7 +73,12 @@ def fly(path: Path, overrides: list[str]) -> Outcome:
 
 
 def canyon(
-    plugin: str, offset_m: float, *, params: str | None = None, guard=None, solo=False,
+    plugin: str,
+    offset_m: float,
+    *,
+    params: str | None = None,
+    guard=None,
+    solo=False,
     duration_s: float | None = None,
 ) -> Outcome:
     """Two drones head-on in the canyon, both flying ``plugin`` (``solo``: the east one alone)."""

@@ -22,8 +22,8 @@ from airspace_guidance_paper.information import ray_fan_il, ray_fan_info
 from shapely.geometry import Polygon
 
 pytest.importorskip("embreex")
-from airspace.city.build import build_city  # noqa: E402
-from airspace.city.config import parse_city  # noqa: E402
+from airspace.city.build import build_city
+from airspace.city.config import parse_city
 
 TH = np.pi / 4
 XP = 120.0
