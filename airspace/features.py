@@ -9,11 +9,11 @@ system declares exists.
 The core features, always on, in build order: :class:`Traffic` (demand, routes, departures,
 arrivals, collisions, timed fleets), :class:`Sensing` (sensors, tracks, track conflicts),
 :class:`Safety` (losses of separation, NMACs, encounters on the truth), :class:`Control`
-(course keeping, guidance plugins, envelope, dynamics) and :class:`Recording` (trajectories and
-the agents' rows). Optional features (the Doctor-heli missions, :mod:`airspace.missions.feature`)
-are on when their section is in the scenario. Adding a feature: write it, add it to
-:func:`features` (and its section, if any, to ``config.sections.FEATURE_SECTIONS``); the runner
-does not change.
+(course keeping, guidance plugins, building guard, envelope, dynamics) and :class:`Recording`
+(trajectories and the agents' rows). Optional features (the Doctor-heli missions,
+:mod:`airspace.missions.feature`) are on when their section is in the scenario. Adding a
+feature: write it, add it to :func:`features` (and its section, if any, to
+``config.sections.FEATURE_SECTIONS``); the runner does not change.
 """
 
 from __future__ import annotations
@@ -186,7 +186,8 @@ class Safety:
 
 
 class Control:
-    """Course keeping, the guidance plugins (one slot per fleet share), envelope, dynamics."""
+    """Course keeping, the guidance plugins (one slot per fleet share), the building guard,
+    envelope, dynamics."""
 
     name, section = "control", None
 
@@ -200,6 +201,9 @@ class Control:
         for fn in (control.course_keeping, control.run_guidance, control.apply_envelope,
                    control.integrate_kinematics):  # fmt: skip
             b.add_system(fn)
+        from airspace.systems.guard import building_guard
+
+        b.add_system(building_guard)  # between the plugins and the envelope (per fleet switch)
 
 
 class Recording:
@@ -224,10 +228,7 @@ class Recording:
 def features(resolved: Resolved) -> list[Feature]:
     """The features of a run, in build order: the core ones, then those whose section is set."""
     from airspace.missions.feature import Missions
-    from airspace.systems.guard import BuildingGuard
-
-    core: list[Feature] = [Traffic(), Sensing(), Safety(), Control(), BuildingGuard(),
-                           Recording()]  # fmt: skip
+    core: list[Feature] = [Traffic(), Sensing(), Safety(), Control(), Recording()]
     optional: list[Feature] = [Missions()]
     return core + [f for f in optional if f.section in resolved.sections]
 

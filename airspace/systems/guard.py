@@ -207,12 +207,3 @@ def building_guard(world) -> None:
     stats = world.resources[RunStats]
     stats["guard_overrides"] = stats.get("guard_overrides", 0) + int(fix.size)
 
-
-class BuildingGuard:
-    """The feature: the guard between the plugins and the envelope (always on; per fleet
-    ``building_guard`` switches it for that fleet's aircraft)."""
-
-    name, section = "building_guard", None
-
-    def build(self, b) -> None:
-        b.add_system(building_guard)
