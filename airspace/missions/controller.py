@@ -322,7 +322,7 @@ K_POS_PER_S, K_VEL_PER_S = 0.25, 0.5
 APPROACH_RADIUS_M = 600.0  # inside this horizontal distance of its pad a helicopter lands
 
 
-@system(Phase.DECIDE, after=("run_guidance",),
+@system(Phase.DECIDE, after=("run_guidance", "building_guard"),  # its pad approach wins
         reads={"missions.stage", "missions.mission", "control.acc_ck", "kinematics.*", "route.*",
                "envelope.*", "agent.*", CourseKeeping},
         writes={"control.acc_cmd", "agent.mode"})  # fmt: skip
