@@ -12,6 +12,7 @@ Kernels are pure: arrays in, preallocated arrays out, no exceptions on data.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numba as nb
 import numpy as np
@@ -132,6 +133,126 @@ def _max_along(grid, x0, y0, cell, a, b, radius, floor_z, out):  # pragma: no co
         out[k] = best
 
 
+#: Side [cells] of the blocks of the block-maximum grid that long corridor queries read.
+BLOCK = 8
+
+
+@nb.njit(cache=True)
+def _block_max(grid, b, out):  # pragma: no cover - compiled
+    """``out[J, I]`` = max of ``grid`` over the ``b x b`` block of cells at block ``(J, I)``."""
+    ny, nx = grid.shape
+    for j in range(ny):
+        bj = j // b
+        for i in range(nx):
+            v = grid[j, i]
+            if v > out[bj, i // b]:
+                out[bj, i // b] = v
+
+
+@nb.njit(cache=True)
+def _row_spans(ay, dx, dy, ax, r, tol, y0, x0, cell, nx, ny, j0, j1, u_star, lo, hi):
+    """Column span ``[lo[j - j0], hi[j - j0]]`` of the capsule in each row (``lo > hi``: none)."""
+    ys = np.empty(6)
+    for j in range(j0, j1 + 1):
+        sy0 = y0 + j * cell
+        sy1 = sy0 + cell
+        # x-range of (capsule of radius r around the segment) within this row's strip:
+        # min / max over t of x(t) -+ sqrt(r^2 - dist_y(t)^2), convex / concave in t, so
+        # attained at a region boundary (segment ends, y = sy0, sy1, sy0 - r, sy1 + r) or
+        # at the stationary points y = sy1 + u*, sy0 - u*.
+        ys[0] = sy0
+        ys[1] = sy1
+        ys[2] = sy0 - r
+        ys[3] = sy1 + r
+        ys[4] = sy1 + u_star
+        ys[5] = sy0 - u_star
+        xl = np.inf
+        xr = -np.inf
+        for c in range(8):
+            if c == 6:
+                t = 0.0
+            elif c == 7:
+                t = 1.0
+            elif dy != 0.0:
+                t = min(max((ys[c] - ay) / dy, 0.0), 1.0)
+            else:
+                continue
+            px = ax + t * dx
+            py = ay + t * dy
+            dist = max(sy0 - py, 0.0, py - sy1)
+            if dist > r + tol:
+                continue
+            w = np.sqrt(max(r * r - dist * dist, 0.0))
+            xl = min(xl, px - w)
+            xr = max(xr, px + w)
+        if xl > xr:
+            lo[j - j0], hi[j - j0] = 1, 0
+            continue
+        lo[j - j0] = max(int(np.floor((xl - tol - x0) / cell)), 0)
+        hi[j - j0] = min(int(np.floor((xr + tol - x0) / cell)), nx - 1)
+
+
+@nb.njit(cache=True)
+def _max_along_blocks(grid, bmax, b, x0, y0, cell, a, bb, radius, floor_z, out):  # pragma: no cover
+    """:func:`_max_along` on the same cells, reading whole ``b x b`` blocks from ``bmax``.
+
+    Per block row, the block columns covered in every one of its ``b`` rows are read as block
+    maxima; the rest of each row's span cell by cell. The cells visited are exactly those of
+    the row spans, so the result is bit for bit that of the cell-by-cell scan (a maximum does
+    not depend on the order it is taken in).
+    """
+    ny, nx = grid.shape
+    r = radius
+    tol = 1e-9 * cell
+    cap = ny + 1
+    lo = np.empty(cap, np.int64)
+    hi = np.empty(cap, np.int64)
+    for k in range(a.shape[0]):
+        ax, ay = a[k, 0], a[k, 1]
+        dx = bb[k, 0] - ax
+        dy = bb[k, 1] - ay
+        length = np.sqrt(dx * dx + dy * dy)
+        u_star = r * abs(dx) / length if length > 0.0 else 0.0
+        best = floor_z
+        j0 = max(int(np.floor((min(ay, ay + dy) - r - tol - y0) / cell)), 0)
+        j1 = min(int(np.floor((max(ay, ay + dy) + r + tol - y0) / cell)), ny - 1)
+        if j1 < j0:
+            out[k] = best
+            continue
+        _row_spans(ay, dx, dy, ax, r, tol, y0, x0, cell, nx, ny, j0, j1, u_star, lo, hi)
+        jb = j0
+        while jb <= j1:
+            je = min((jb // b + 1) * b - 1, j1)  # last row of this block row within j0..j1
+            bl, br = 1, 0  # full block columns covered by every row of a complete block row
+            if jb % b == 0 and je - jb == b - 1:
+                left, right = 0, nx - 1
+                for j in range(jb, je + 1):
+                    left = max(left, lo[j - j0])
+                    right = min(right, hi[j - j0])
+                bl = (left + b - 1) // b
+                br = (right + 1) // b - 1
+                if bl <= br:
+                    bj = jb // b
+                    for ib in range(bl, br + 1):
+                        if bmax[bj, ib] > best:
+                            best = bmax[bj, ib]
+            for j in range(jb, je + 1):
+                i0, i1 = lo[j - j0], hi[j - j0]
+                if bl <= br:
+                    for i in range(i0, bl * b):
+                        if grid[j, i] > best:
+                            best = grid[j, i]
+                    for i in range((br + 1) * b, i1 + 1):
+                        if grid[j, i] > best:
+                            best = grid[j, i]
+                else:
+                    for i in range(i0, i1 + 1):
+                        if grid[j, i] > best:
+                            best = grid[j, i]
+            jb = je + 1
+        out[k] = best
+
+
 @dataclass(frozen=True)
 class HeightGrid:
     """Rooftop heights on a regular grid; cell ``(j, i)`` spans ``x0 + i*cell``, ``y0 + j*cell``."""
@@ -160,9 +281,16 @@ class HeightGrid:
         a = np.ascontiguousarray(a_xy, dtype=np.float64).reshape(-1, 2)
         b = np.ascontiguousarray(b_xy, dtype=np.float64).reshape(-1, 2)
         out = np.empty(len(a))
-        _max_along(
-            self.heights, self.x0, self.y0, self.cell_m, a, b, float(radius_m), self.floor_z, out
-        )
+        _max_along_blocks(self.heights, self.block_max, BLOCK, self.x0, self.y0, self.cell_m, a, b,
+                          float(radius_m), self.floor_z, out)  # fmt: skip
+        return out
+
+    @cached_property
+    def block_max(self) -> F64:
+        """Maximum of each ``BLOCK x BLOCK`` block of cells (the corridor queries' shortcut)."""
+        ny, nx = self.heights.shape
+        out = np.full((-(-ny // BLOCK), -(-nx // BLOCK)), -np.inf)
+        _block_max(self.heights, BLOCK, out)
         return out
 
     def at(self, xy: F64) -> F64:

@@ -286,17 +286,14 @@ def detect_conflicts(
     vel = _states(vel, "vel", n)
     r_h, h = _positive(r_h_m, "r_h_m"), _positive(h_m, "h_m")
     look = _positive(lookahead_s, "lookahead_s", allow_zero=True)
-    # Pad a little beyond r/2 so that rounding in the box bounds can never drop a pair the
-    # narrow phase would call a conflict.
-    scale = float(np.abs(pos).max(initial=0.0) + look * np.abs(vel).max(initial=0.0))
-    pad_h = 0.5 * r_h * (1.0 + 1e-9) + 64.0 * _EPS * scale
-    pad_v = 0.5 * h * (1.0 + 1e-9) + 64.0 * _EPS * scale
+    pad_h, pad_v = conflict_pads(pos, vel, r_h, h, look)
     cap = _capacity(capacity, 2 * n + 64, max_pairs)
+    band = _band_m(pos, vel, look, pad_h)
     for _ in range(_MAX_TRIES):
         out = Conflicts(
             np.empty(cap, np.int64), np.empty(cap, np.int64), *(np.empty(cap) for _ in range(4))
         )
-        c = _cpa.sweep_conflicts(pos, vel, r_h, h, look, pad_h, pad_v, *out)
+        c = _cpa.band_sweep_conflicts(pos, vel, r_h, h, look, pad_h, pad_v, band, *out)
         if c <= cap:
             break
         cap = _grow(cap, c, max_pairs, "detect_conflicts")
@@ -304,6 +301,26 @@ def detect_conflicts(
         raise CapacityError(f"detect_conflicts: conflict buffer kept overflowing ({c} > {cap})")
     order = np.argsort(out.i[:c] * np.int64(n) + out.j[:c], kind="stable")
     return Conflicts(*(a[:c][order] for a in out))
+
+
+def conflict_pads(pos: np.ndarray, vel: np.ndarray, r_h: float, h: float, look: float):
+    """Horizontal and vertical padding of the swept boxes of the conflict broad phase [m]."""
+    # Pad a little beyond r/2 so that rounding in the box bounds can never drop a pair the
+    # narrow phase would call a conflict.
+    scale = float(np.abs(pos).max(initial=0.0) + look * np.abs(vel).max(initial=0.0))
+    pad_h = 0.5 * r_h * (1.0 + 1e-9) + 64.0 * _EPS * scale
+    pad_v = 0.5 * h * (1.0 + 1e-9) + 64.0 * _EPS * scale
+    return pad_h, pad_v
+
+
+def _band_m(pos: np.ndarray, vel: np.ndarray, look: float, pad_h: float) -> float:
+    """Band height of the banded sweep: the mean y-extent of the swept boxes (each box then
+    lies in about two bands), at least ``4 pad_h`` and at most 4,096 bands over the world."""
+    if pos.shape[0] == 0:
+        return 1.0
+    ext = float(np.abs(vel[:, 1]).mean()) * look + 2.0 * pad_h
+    span = float(np.ptp(pos[:, 1])) + float(np.abs(vel[:, 1]).max()) * look + 2.0 * pad_h
+    return max(ext, 4.0 * pad_h, span / 4096.0, 1e-6)
 
 
 def pairs_within(
@@ -314,6 +331,7 @@ def pairs_within(
     capacity: int | None = None,
     max_pairs: int = _MAX_PAIRS,
     out: tuple[np.ndarray, np.ndarray] | None = None,
+    vertical_m: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Find all unordered pairs of points closer than a range, through a cell list.
 
@@ -335,6 +353,10 @@ def pairs_within(
         pairs, touching freshly allocated memory costs more than the search itself. When the
         pairs fit, ``i`` and ``j`` are views into them (and change when the buffers are reused);
         otherwise new buffers are allocated as without ``out``. ``capacity`` is then ignored.
+    vertical_m : float, optional
+        Keep only pairs whose vertical distance is also strictly below this [m] (with
+        ``horizontal``: the pairs inside a cylinder of radius ``r_m``). The search is the same;
+        fewer pairs are written, which is what costs at high density.
 
     Returns
     -------
@@ -381,10 +403,15 @@ def pairs_within(
             raise ValueError("out must be two contiguous 1-D int64 arrays of equal length")
         cap = len(out_i)
     else:
-        cap = _capacity(capacity, 1.1 * _uniform_pairs(n, r, a, b) + n, max_pairs)
+        est = 1.1 * _uniform_pairs(n, r, a, b)
+        if vertical_m is not None:  # uniform in height over the points' vertical span
+            dz = float(np.ptp(pos[:, 2]))
+            est *= min(1.0, 2.0 * dz_max / dz) if dz > 0 else 1.0
+        cap = _capacity(capacity, est + n, max_pairs)
         out_i, out_j = np.empty(cap, np.int64), np.empty(cap, np.int64)
+    dz_max = math.inf if vertical_m is None else _positive(vertical_m, "vertical_m", allow_zero=True)
     for _ in range(_MAX_TRIES):
-        c = broadphase.cell_pairs(pos, r, bool(horizontal), m, cell, out_i, out_j)
+        c = broadphase.cell_pairs(pos, r, bool(horizontal), m, cell, out_i, out_j, dz_max)
         if c <= cap:
             if out is None and c < cap // 2:  # do not pin a mostly empty buffer
                 return out_i[:c].copy(), out_j[:c].copy()

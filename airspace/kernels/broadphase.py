@@ -17,7 +17,7 @@ import numpy as np
 
 
 @nb.njit(cache=True)
-def cell_pairs(pos, r, horizontal, m, cell, out_i, out_j):
+def cell_pairs(pos, r, horizontal, m, cell, out_i, out_j, dz_max=math.inf):
     """Write all pairs ``i < j`` closer than ``r`` to the outputs; return their count.
 
     Parameters
@@ -36,6 +36,9 @@ def cell_pairs(pos, r, horizontal, m, cell, out_i, out_j):
         Output rows, sorted by ``(i, j)`` on return. When there are more than ``cap`` pairs,
         the outputs hold garbage and the return value is the exact count, so the caller can
         regrow once to the right size.
+    dz_max : float
+        Keep only pairs whose vertical distance is also strictly below this [m] (a cylinder
+        when ``horizontal``); ``inf`` keeps all.
 
     """
     n = pos.shape[0]
@@ -78,7 +81,7 @@ def cell_pairs(pos, r, horizontal, m, cell, out_i, out_j):
                 if not horizontal:
                     ez = sz[s] - zj
                     d2 += ez * ez
-                if d2 < r2:
+                if d2 < r2 and abs(sz[s] - zj) < dz_max:
                     if c < cap:
                         out_i[c] = i
                     start[i + 1] += 1

@@ -272,3 +272,164 @@ def sweep_conflicts(
                     t_in[c], t_out[c], t_cpa[c], d_cpa_h[c] = ti, to, tc, dc
                 c += 1
     return c
+
+
+@nb.njit(cache=True)
+def band_sweep_conflicts(
+    pos, vel, r_h, h, lookahead, pad_h, pad_v, band_m, out_i, out_j, t_in, t_out, t_cpa, d_cpa_h
+):
+    """:func:`sweep_conflicts` with the sweep run in horizontal bands of ``band_m`` in y.
+
+    Each swept box is listed in every band its y-range touches; each band is swept along x on
+    its own, and a pair is tested only in the band that holds the larger of its two lower y
+    bounds (the first band both boxes are in), so it is found once. A sweep along x alone
+    tests every box whose x-range overlaps, over the whole height of the world: at a fixed
+    traffic density that grows with the world's side, so the cost per agent grew with N. In
+    bands it does not. The pairs and their values are those of :func:`sweep_conflicts` (the
+    narrow phase is oriented from the lower row); only their order differs.
+    """
+    n = pos.shape[0]
+    xlo, xhi = np.empty(n), np.empty(n)
+    ylo, yhi = np.empty(n), np.empty(n)
+    zlo, zhi = np.empty(n), np.empty(n)
+    y_min = math.inf
+    for a in range(n):
+        x1 = pos[a, 0] + vel[a, 0] * lookahead
+        y1 = pos[a, 1] + vel[a, 1] * lookahead
+        z1 = pos[a, 2] + vel[a, 2] * lookahead
+        xlo[a] = min(pos[a, 0], x1) - pad_h
+        xhi[a] = max(pos[a, 0], x1) + pad_h
+        ylo[a] = min(pos[a, 1], y1) - pad_h
+        yhi[a] = max(pos[a, 1], y1) + pad_h
+        zlo[a] = min(pos[a, 2], z1) - pad_v
+        zhi[a] = max(pos[a, 2], z1) + pad_v
+        y_min = min(y_min, ylo[a])
+    b_lo = np.empty(n, np.int64)
+    b_hi = np.empty(n, np.int64)
+    n_bands = 1
+    for a in range(n):
+        b_lo[a] = np.int64(math.floor((ylo[a] - y_min) / band_m))
+        b_hi[a] = np.int64(math.floor((yhi[a] - y_min) / band_m))
+        n_bands = max(n_bands, b_hi[a] + 1)
+    # CSR of band -> boxes, boxes in ascending row order within each band
+    start = np.zeros(n_bands + 1, np.int64)
+    for a in range(n):
+        for b in range(b_lo[a], b_hi[a] + 1):
+            start[b + 1] += 1
+    for b in range(n_bands):
+        start[b + 1] += start[b]
+    fill = start[:-1].copy()
+    members = np.empty(start[n_bands], np.int64)
+    for a in range(n):
+        for b in range(b_lo[a], b_hi[a] + 1):
+            members[fill[b]] = a
+            fill[b] += 1
+    cap = out_i.shape[0]
+    c = 0
+    width = 0
+    for b in range(n_bands):
+        width = max(width, start[b + 1] - start[b])
+    cand = np.empty(width, np.int64)
+    sxlo, sxhi = np.empty(width), np.empty(width)
+    sylo, syhi, szlo, szhi = np.empty(width), np.empty(width), np.empty(width), np.empty(width)
+    sblo = np.empty(width, np.int64)
+    for b in range(n_bands):
+        m = start[b + 1] - start[b]
+        if m < 2:
+            continue
+        rows = members[start[b] : start[b + 1]]
+        order = rows[np.argsort(xlo[rows], kind="mergesort")]
+        for s in range(m):
+            a = order[s]
+            sxlo[s], sxhi[s] = xlo[a], xhi[a]
+            sylo[s], syhi[s] = ylo[a], yhi[a]
+            szlo[s], szhi[s] = zlo[a], zhi[a]
+            sblo[s] = b_lo[a]
+        for s in range(m):
+            x_end, y0, y1, z0, z1 = sxhi[s], sylo[s], syhi[s], szlo[s], szhi[s]
+            bs = sblo[s]
+            end = np.searchsorted(sxlo[:m], x_end, side="right")
+            k = 0
+            for u in range(s + 1, end):
+                cand[k] = u
+                # overlap on y and z, and this band is the first band of the pair
+                k += ((sylo[u] <= y1) & (syhi[u] >= y0) & (szlo[u] <= z1) & (szhi[u] >= z0)
+                      & (max(sblo[u], bs) == b))  # fmt: skip
+            for q in range(k):
+                u = cand[q]
+                a, bb = order[s], order[u]
+                lo, hi = (a, bb) if a < bb else (bb, a)
+                hit, ti, to, tc, dc = _pair_conflict(
+                    pos[hi, 0] - pos[lo, 0],
+                    pos[hi, 1] - pos[lo, 1],
+                    pos[hi, 2] - pos[lo, 2],
+                    vel[hi, 0] - vel[lo, 0],
+                    vel[hi, 1] - vel[lo, 1],
+                    vel[hi, 2] - vel[lo, 2],
+                    r_h,
+                    h,
+                    lookahead,
+                )
+                if hit:
+                    if c < cap:
+                        out_i[c], out_j[c] = lo, hi
+                        t_in[c], t_out[c], t_cpa[c], d_cpa_h[c] = ti, to, tc, dc
+                    c += 1
+    return c
+
+
+@nb.njit(cache=True)
+def new_conflict_flags(pos, vel, m, r_h, h, lookahead, pad_h, pad_v, out):
+    """Flag the new rows ``0..m-1`` that conflict with an old row (``>= m``) or an earlier new one.
+
+    ``out[q]`` becomes True when row ``q < m`` and some row ``e >= m``, or some row ``e < q``,
+    lose separation within the look-ahead (the test of :func:`detect_conflicts`, on the same
+    swept boxes). Only pairs with a new row are tested: each row's box is looked up among the
+    new boxes sorted by their lower x bound, so the cost is O(n log m) plus the candidate
+    pairs, not the all-pairs sweep of the old rows among themselves.
+    """
+    n = pos.shape[0]
+    xlo, xhi = np.empty(n), np.empty(n)
+    ylo, yhi = np.empty(n), np.empty(n)
+    zlo, zhi = np.empty(n), np.empty(n)
+    for a in range(n):
+        x1 = pos[a, 0] + vel[a, 0] * lookahead
+        y1 = pos[a, 1] + vel[a, 1] * lookahead
+        z1 = pos[a, 2] + vel[a, 2] * lookahead
+        xlo[a] = min(pos[a, 0], x1) - pad_h
+        xhi[a] = max(pos[a, 0], x1) + pad_h
+        ylo[a] = min(pos[a, 1], y1) - pad_h
+        yhi[a] = max(pos[a, 1], y1) + pad_h
+        zlo[a] = min(pos[a, 2], z1) - pad_v
+        zhi[a] = max(pos[a, 2], z1) + pad_v
+    if m == 0:
+        return
+    order = np.argsort(xlo[:m], kind="mergesort")
+    sx = xlo[:m][order]
+    width = 0.0
+    for q in range(m):
+        width = max(width, xhi[q] - xlo[q])
+    for e in range(n):
+        lo = np.searchsorted(sx, xlo[e] - width, side="left")
+        hi = np.searchsorted(sx, xhi[e], side="right")
+        for t in range(lo, hi):
+            q = order[t]
+            if out[q] or (e < m and q <= e):
+                continue
+            if (xhi[q] < xlo[e] or ylo[q] > yhi[e] or yhi[q] < ylo[e] or zlo[q] > zhi[e]
+                    or zhi[q] < zlo[e]):  # fmt: skip
+                continue
+            a, b = (e, q) if e < q else (q, e)
+            hit, _ti, _to, _tc, _dc = _pair_conflict(
+                pos[b, 0] - pos[a, 0],
+                pos[b, 1] - pos[a, 1],
+                pos[b, 2] - pos[a, 2],
+                vel[b, 0] - vel[a, 0],
+                vel[b, 1] - vel[a, 1],
+                vel[b, 2] - vel[a, 2],
+                r_h,
+                h,
+                lookahead,
+            )
+            if hit:
+                out[q] = True

@@ -47,7 +47,10 @@ def monitor_separation(world) -> None:
     if f.n < 2:
         i = j = np.zeros(0, np.int64)
     else:
-        i, j = pairs_within(pos, sep.horizontal_m, horizontal=True)
+        # only pairs that can be a LOS or an NMAC (the NMAC cylinder is tested on the same
+        # horizontal pairs): vertically within the taller of the two cylinders
+        dz = max(sep.vertical_m, sep.nmac_vertical_m)
+        i, j = pairs_within(pos, sep.horizontal_m, horizontal=True, vertical_m=dz)
         # nearest neighbour of every agent (3-D) for its minimum separation: O(n)
         nn_i, nn_d = np.empty((f.n, 1), np.int64), np.empty((f.n, 1))
         span = float(np.ptp(pos[:, :2], axis=0).max()) + 1.0

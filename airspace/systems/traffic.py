@@ -54,6 +54,33 @@ class Demand:
     # first state of every flight not managed by a mission controller (for unimpeded_flights):
     # column -> list of per-step chunks (eid, pos, vel, heading, wp, idx, n, and the envelope)
     first_states: dict[str, list[np.ndarray]] = field(default_factory=dict)
+    # per fleet: (sorted flight keys, rooftop maxima along their legs) of the flights that wait
+    # to depart (a pure function of the flight, so a wait does not query the city again)
+    corridor: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+
+    def corridor_top(self, fi, slot, flight, compute) -> np.ndarray:
+        """``compute(rows)`` for the flights not cached, cached values for the others."""
+        key = (np.asarray(slot, np.int64) << np.int64(32)) | np.asarray(flight, np.int64)
+        keys, vals = self.corridor.get(fi, (np.zeros(0, np.int64), np.zeros(0)))
+        at = np.minimum(np.searchsorted(keys, key), max(keys.size - 1, 0))
+        hit = (keys[at] == key) if keys.size else np.zeros(key.size, bool)
+        out = np.empty(key.size)
+        out[hit] = vals[at[hit]]
+        miss = np.flatnonzero(~hit)
+        if miss.size:
+            out[miss] = compute(miss)
+            k2, first = np.unique(np.concatenate([keys, key[miss]]), return_index=True)
+            self.corridor[fi] = (k2, np.concatenate([vals, out[miss]])[first])
+        return out
+
+    def keep_corridor(self, fi, slot, flight) -> None:
+        """Forget the cached corridors of every flight of fleet ``fi`` but these (still waiting)."""
+        if fi not in self.corridor:
+            return
+        keys, vals = self.corridor[fi]
+        key = np.sort((np.asarray(slot, np.int64) << np.int64(32)) | np.asarray(flight, np.int64))
+        keep = np.isin(keys, key, assume_unique=False)
+        self.corridor[fi] = (keys[keep], vals[keep])
 
     def push(self, fleet, slot, flight, warm) -> None:
         self.fleet = np.concatenate([self.fleet, np.asarray(fleet, np.int64)])
@@ -135,7 +162,8 @@ def plan_random(sim, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.nda
     pick = np.where(ok.any(axis=1), ok.argmax(axis=1), miss.argmin(axis=1))
     dest = cand[np.arange(n), pick]
     ground = sim.city.ground_z_m
-    top = sim.city.max_height_along(o, dest, radius_m=rt.clearance_radius_m)
+    top = sim.demand.corridor_top(fi, slot, flight, lambda rows: sim.city.max_height_along(
+        o[rows], dest[rows], radius_m=rt.clearance_radius_m))  # fmt: skip
     course = np.arctan2(dest[:, 1] - o[:, 1], dest[:, 0] - o[:, 0])
     quadrant = np.floor(np.mod(course, 2 * np.pi) / (np.pi / 2)).astype(np.int64) % 4
     z_c = np.maximum(top + rt.cruise_clearance_m, rt.cruise_alt_min_m) + rt.layer_step_m * quadrant
@@ -231,9 +259,10 @@ def spawn_conflicts(existing: np.ndarray, new: np.ndarray, horizontal_m: float,
     an existing aircraft or of a new one earlier in ``new`` at some time in
     ``[0, lookahead_s]`` (0: now only). Of two new aircraft in conflict with each other the
     first may go. Vectorised: the existing aircraft within reach of the new ones' bounding box
-    enter one sort-and-sweep conflict search (``kernels.api.detect_conflicts``).
+    are tested against the new ones (the test of ``kernels.api.detect_conflicts``).
     """
-    from airspace.kernels.api import detect_conflicts
+    from airspace.kernels import cpa
+    from airspace.kernels.api import conflict_pads
 
     m = len(new)
     out = np.zeros(m, bool)
@@ -249,11 +278,10 @@ def spawn_conflicts(existing: np.ndarray, new: np.ndarray, horizontal_m: float,
     vel = np.ascontiguousarray(np.concatenate([nv, ev[near]]), dtype=np.float64)
     if len(pos) < 2:
         return out
-    c = detect_conflicts(pos, vel, horizontal_m, vertical_m, lookahead_s)
-    a, b = np.minimum(c.i, c.j), np.maximum(c.i, c.j)
-    # b is new (b < m): it conflicts with a new aircraft before it or, if a >= m, an existing one
-    out[b[b < m]] = True
-    out[a[(a < m) & (b >= m)]] = True
+    # only the pairs with a new aircraft (the others' conflicts among themselves do not matter)
+    pad_h, pad_v = conflict_pads(pos, vel, horizontal_m, vertical_m, lookahead_s)
+    cpa.new_conflict_flags(pos, vel, m, float(horizontal_m), float(vertical_m),
+                           float(lookahead_s), pad_h, pad_v, out)  # fmt: skip
     return out
 
 
@@ -333,6 +361,7 @@ def spawn_flights(world) -> None:
             wait[offs[q] + r[ok]] = False
     for q, (fi, s, k, w, plan, extra) in enumerate(plans):
         go = ~wait[offs[q] : offs[q + 1]]
+        sim.demand.keep_corridor(fi, s[~go], k[~go])
         if not go.all():
             sim.demand.push(np.full(int((~go).sum()), fi), s[~go], k[~go], w[~go])
             sim.stats["spawn_waits"] = sim.stats.get("spawn_waits", 0) + int((~go).sum())
