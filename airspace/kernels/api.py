@@ -391,6 +391,7 @@ def pairs_within(
     # cap the grid at 2^24 cells per axis so the int64 cell key cannot overflow.
     scale = float(np.abs(pos[:, :2]).max())
     cell = max(r / m * (1.0 + 1e-9) + 64.0 * _EPS * scale, max(a, b) / float(1 << 24))
+    dz_max = math.inf if vertical_m is None else _positive(vertical_m, "vertical_m", allow_zero=True)
     if out is not None:
         out_i, out_j = out
         if not all(
@@ -409,7 +410,6 @@ def pairs_within(
             est *= min(1.0, 2.0 * dz_max / dz) if dz > 0 else 1.0
         cap = _capacity(capacity, est + n, max_pairs)
         out_i, out_j = np.empty(cap, np.int64), np.empty(cap, np.int64)
-    dz_max = math.inf if vertical_m is None else _positive(vertical_m, "vertical_m", allow_zero=True)
     for _ in range(_MAX_TRIES):
         c = broadphase.cell_pairs(pos, r, bool(horizontal), m, cell, out_i, out_j, dz_max)
         if c <= cap:

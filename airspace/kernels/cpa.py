@@ -384,9 +384,9 @@ def new_conflict_flags(pos, vel, m, r_h, h, lookahead, pad_h, pad_v, out):
 
     ``out[q]`` becomes True when row ``q < m`` and some row ``e >= m``, or some row ``e < q``,
     lose separation within the look-ahead (the test of :func:`detect_conflicts`, on the same
-    swept boxes). Only pairs with a new row are tested: each row's box is looked up among the
-    new boxes sorted by their lower x bound, so the cost is O(n log m) plus the candidate
-    pairs, not the all-pairs sweep of the old rows among themselves.
+    swept boxes). Only pairs with a new row are tested: each row's box is looked up in a grid
+    of the new boxes, so the cost is O(n) plus the candidate pairs, not the all-pairs sweep of
+    the old rows among themselves.
     """
     n = pos.shape[0]
     xlo, xhi = np.empty(n), np.empty(n)
@@ -404,32 +404,62 @@ def new_conflict_flags(pos, vel, m, r_h, h, lookahead, pad_h, pad_v, out):
         zhi[a] = max(pos[a, 2], z1) + pad_v
     if m == 0:
         return
-    order = np.argsort(xlo[:m], kind="mergesort")
-    sx = xlo[:m][order]
-    width = 0.0
+    # The new boxes in a grid of cells at least as large as any new box, each box in the cell of
+    # its lower corner: a box overlapping row e's box has its corner in the cells from
+    # (lower bound of e - cell) to (upper bound of e).
+    wx, wy = 0.0, 0.0
+    x0, y0 = math.inf, math.inf
     for q in range(m):
-        width = max(width, xhi[q] - xlo[q])
+        wx = max(wx, xhi[q] - xlo[q])
+        wy = max(wy, yhi[q] - ylo[q])
+        x0 = min(x0, xlo[q])
+        y0 = min(y0, ylo[q])
+    x1, y1 = -math.inf, -math.inf
+    for q in range(m):
+        x1 = max(x1, xlo[q])
+        y1 = max(y1, ylo[q])
+    cell = max(wx, wy, 1e-6)
+    nx = min(int((x1 - x0) / cell) + 1, 4096)
+    ny = min(int((y1 - y0) / cell) + 1, 4096)
+    cell = max(cell, (x1 - x0) / nx * (1.0 + 1e-12), (y1 - y0) / ny * (1.0 + 1e-12))
+    start = np.zeros(nx * ny + 1, np.int64)
+    cq = np.empty(m, np.int64)
+    for q in range(m):
+        cx = min(int((xlo[q] - x0) / cell), nx - 1)
+        cy = min(int((ylo[q] - y0) / cell), ny - 1)
+        cq[q] = cy * nx + cx
+        start[cq[q] + 1] += 1
+    for c in range(nx * ny):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    members = np.empty(m, np.int64)
+    for q in range(m):  # ascending q within a cell
+        members[fill[cq[q]]] = q
+        fill[cq[q]] += 1
     for e in range(n):
-        lo = np.searchsorted(sx, xlo[e] - width, side="left")
-        hi = np.searchsorted(sx, xhi[e], side="right")
-        for t in range(lo, hi):
-            q = order[t]
-            if out[q] or (e < m and q <= e):
-                continue
-            if (xhi[q] < xlo[e] or ylo[q] > yhi[e] or yhi[q] < ylo[e] or zlo[q] > zhi[e]
-                    or zhi[q] < zlo[e]):  # fmt: skip
-                continue
-            a, b = (e, q) if e < q else (q, e)
-            hit, _ti, _to, _tc, _dc = _pair_conflict(
-                pos[b, 0] - pos[a, 0],
-                pos[b, 1] - pos[a, 1],
-                pos[b, 2] - pos[a, 2],
-                vel[b, 0] - vel[a, 0],
-                vel[b, 1] - vel[a, 1],
-                vel[b, 2] - vel[a, 2],
-                r_h,
-                h,
-                lookahead,
-            )
-            if hit:
-                out[q] = True
+        gx0 = max(int(math.floor((xlo[e] - cell - x0) / cell)) - 1, 0)  # - 1: rounding
+        gx1 = min(int(math.floor((xhi[e] - x0) / cell)), nx - 1)
+        gy0 = max(int(math.floor((ylo[e] - cell - y0) / cell)) - 1, 0)
+        gy1 = min(int(math.floor((yhi[e] - y0) / cell)), ny - 1)
+        for gy in range(gy0, gy1 + 1):
+            for t in range(start[gy * nx + gx0], start[gy * nx + gx1 + 1]):
+                q = members[t]
+                if out[q] or (e < m and q <= e):
+                    continue
+                if (xhi[q] < xlo[e] or xlo[q] > xhi[e] or ylo[q] > yhi[e] or yhi[q] < ylo[e]
+                        or zlo[q] > zhi[e] or zhi[q] < zlo[e]):  # fmt: skip
+                    continue
+                a, b = (e, q) if e < q else (q, e)
+                hit, _ti, _to, _tc, _dc = _pair_conflict(
+                    pos[b, 0] - pos[a, 0],
+                    pos[b, 1] - pos[a, 1],
+                    pos[b, 2] - pos[a, 2],
+                    vel[b, 0] - vel[a, 0],
+                    vel[b, 1] - vel[a, 1],
+                    vel[b, 2] - vel[a, 2],
+                    r_h,
+                    h,
+                    lookahead,
+                )
+                if hit:
+                    out[q] = True
