@@ -59,6 +59,18 @@ PILOT = {"densities": [0, 50, 150, 500], "seeds": [1, 2], "duration_s": 480.0, "
 #: chosen so that every cell has at least 100 dispatches (``--estimate`` counts them).
 FULL = {"densities": [0, 150, 500], "seeds": list(range(1, 13)), "duration_s": 1200.0,
         "plugins": ["none", "tcas", "mvp"], "worlds": list(WORLDS), "extra": []}  # fmt: skip
+#: The headline comparison within one machine's budget: none, tcas and mvp at two background
+#: densities (and none, for the paired "vs no traffic" differences) on both worlds, with the
+#: mission load raised so that each 30-minute run serves about 50 missions: dispatches three
+#: times as often (135 per hour) and three times the Doctor-heli aircraft at every base, so
+#: that the queue stays short. Two seeds give at least 100 missions on scene per cell.
+HEADLINE = {"densities": [0, 50, 150], "seeds": [1, 2], "duration_s": 1800.0,
+            "plugins": ["none", "tcas", "mvp"], "worlds": list(WORLDS),
+            "extra": ["missions.dispatch_rate_per_h=135"],
+            "world_extra": {"city": ["missions.bases.0.aircraft=6", "missions.bases.1.aircraft=6",
+                                     "missions.bases.2.aircraft=6"],
+                            "helsinki": ["missions.bases.0.aircraft=9",
+                                         "missions.bases.1.aircraft=9"]}}  # fmt: skip
 #: The quick mode adds one dispatch at t = 0 with a short lift-off delay, so that a mission
 #: reaches the scene within its 150 s.
 QUICK = {"densities": [0, 4], "seeds": [1], "duration_s": 150.0, "plugins": ["none", "mvp"],
@@ -114,7 +126,10 @@ def study(cfg: dict, name: str = "doctor_heli") -> dict:
     rel = {w: os.path.relpath(WORLDS[w], HERE) for w in cfg["worlds"]}
     return {
         "name": name,
-        "scenarios": {w: {"path": rel[w], "set": WORLD_STUDY[w]} for w in cfg["worlds"]},
+        "scenarios": {
+            w: {"path": rel[w], "set": [*WORLD_STUDY[w], *cfg.get("world_extra", {}).get(w, [])]}
+            for w in cfg["worlds"]
+        },
         "set": [*STUDY, *cfg["extra"], f"run.duration_s={cfg['duration_s']}"],
         "grid": {
             "density": {str(n): density_overrides(n) for n in cfg["densities"]},
@@ -183,6 +198,72 @@ def boot_mean(x: np.ndarray, rng: np.random.Generator, b: int = 2000) -> tuple[f
     return float(x.mean()), float(lo), float(hi)
 
 
+#: Horizon of the restricted mean response time [s]: the mean of min(response, tau).
+RESPONSE_TAU_S = 900.0
+
+
+def response_observations(g: list[dict]) -> tuple[np.ndarray, np.ndarray]:
+    """(time, on scene) per dispatch: the response time where the aircraft landed on scene,
+    else the time from the dispatch to the end of the run (censored: never dropped)."""
+    resp = col(g, "response_time_s")
+    seen = np.isfinite(resp)
+    t = np.where(seen, resp, col(g, "run_end_s") - col(g, "t_dispatch_s"))
+    return np.maximum(t, 0.0), seen
+
+
+#: Horizon of the restricted mean flight time from lift-off to on scene [s].
+FLIGHT_TAU_S = 600.0
+
+
+def flight_observations(g: list[dict]) -> tuple[np.ndarray, np.ndarray]:
+    """(time, on scene) per mission that lifted off: lift-off to landing on scene, else
+    lift-off to the end of the run (censored). Missions never assigned an aircraft (the queue)
+    are not in it: this is the guidance's share of the response time."""
+    lift = col(g, "t_liftoff_s")
+    keep = np.isfinite(lift)
+    on = col(g, "t_on_scene_s")[keep]
+    seen = np.isfinite(on)
+    t = np.where(seen, on, col(g, "run_end_s")[keep]) - lift[keep]
+    return np.maximum(t, 0.0), seen
+
+
+def _km_boot(t, e, tau, rng, b, prefix) -> dict:
+    from airspace.results import survival
+
+    out = {f"{prefix}_km_median_s": survival.km_median(t, e),
+           f"{prefix}_rmst_s": survival.restricted_mean(t, e, tau)}  # fmt: skip
+    nan = {f"{prefix}_km_median_lo_s": np.nan, f"{prefix}_km_median_hi_s": np.nan,
+           f"{prefix}_rmst_lo_s": np.nan, f"{prefix}_rmst_hi_s": np.nan}  # fmt: skip
+    if t.size < 2:
+        return {**out, **nan}
+    idx = rng.integers(0, t.size, (b, t.size))
+    med = np.array([survival.km_median(t[i], e[i]) for i in idx])
+    rm = np.array([survival.restricted_mean(t[i], e[i], tau) for i in idx])
+    lo_m, hi_m = (np.percentile(med, [2.5, 97.5]) if np.isfinite(med).all()
+                  else (np.nan, np.nan))  # fmt: skip
+    lo_r, hi_r = np.percentile(rm, [2.5, 97.5])
+    return {**out, f"{prefix}_km_median_lo_s": float(lo_m),
+            f"{prefix}_km_median_hi_s": float(hi_m), f"{prefix}_rmst_lo_s": float(lo_r),
+            f"{prefix}_rmst_hi_s": float(hi_r)}  # fmt: skip
+
+
+def censored_flight(g: list[dict], rng: np.random.Generator, b: int = 1000) -> dict:
+    """Kaplan-Meier median and restricted mean (to :data:`FLIGHT_TAU_S`) of the flight from
+    lift-off to on scene, missions still airborne at the end censored, with 95 % bootstrap
+    intervals over missions (seeded)."""
+    t, e = flight_observations(g)
+    return {**_km_boot(t, e, FLIGHT_TAU_S, rng, b, "fly"), "lifted_off": int(t.size),
+            "never_assigned": int(np.sum(~np.isfinite(col(g, "t_assigned_s"))))}  # fmt: skip
+
+
+def censored_response(g: list[dict], rng: np.random.Generator, b: int = 1000) -> dict:
+    """Kaplan-Meier median and restricted mean (to :data:`RESPONSE_TAU_S`) of the response
+    time over the dispatches of ``g``, unfinished missions censored, with 95 % percentile
+    bootstrap intervals over dispatches (seeded)."""
+    t, e = response_observations(g)
+    return _km_boot(t, e, RESPONSE_TAU_S, rng, b, "resp")
+
+
 def poisson_rate(k: int, exposure: float) -> tuple[float, float, float]:
     """Rate k / exposure with the exact (Garwood) 95 % interval."""
     from scipy.stats import chi2
@@ -217,7 +298,8 @@ def collect(cfg: dict, out: Path) -> tuple[list[dict], list[dict] | None]:
             **{f"dh_{k}": v for k, v in sorted(ms.items())},
         })  # fmt: skip
         for m in pq.read_table(d / "missions.parquet").to_pylist():
-            missions.append({"world": world, "plugin": plugin, "density": n, "seed": seed, **m})
+            missions.append({"world": world, "plugin": plugin, "density": n, "seed": seed,
+                             "run_end_s": float(s["sim_seconds"]), **m})  # fmt: skip
     return runs, (missions or None)
 
 
@@ -279,6 +361,8 @@ def summarise(cfg: dict, out: Path):
                "dispatched": len(g), "on_scene": int(np.isfinite(col(g, "response_time_s")).sum()),
                "dh_flight_hours": fh, "dh_lost": sum(x["status"] == "lost" for x in g),
                "all_collisions": int(sum(x["all_collisions"] for x in r))}  # fmt: skip
+        row.update(censored_response(g, rng))
+        row.update(censored_flight(g, rng))
         for key in ("response_time_s", "flight_to_scene_s", "delay_to_scene_s", "wait_s",
                     "time_avoiding_s"):  # fmt: skip
             v, lo, hi = boot_mean(col(g, key), rng)
@@ -318,7 +402,7 @@ def plot(s, out: Path) -> None:
     worlds = list(dict.fromkeys(r["world"] for r in s))
     panels = [("los_per_fh", "LoS with background / DH flight hour"),
               ("nmac_per_fh", "NMAC with background / DH flight hour"),
-              ("response_time", "response time, dispatch to on scene [s]"),
+              ("resp_rmst", "response time, restricted mean to 900 s (censored) [s]"),
               ("nmac_heli_per_fh", "NMAC with helicopters / DH flight hour"),
               ("fly_vs_empty", "flight time to scene vs no traffic [s]"),
               ("on_scene", "missions on scene (of those dispatched)")]  # fmt: skip
@@ -364,7 +448,12 @@ def findings(s, runs, out: Path, cfg: dict, wall_s: float | None) -> None:
              f"{len(runs)} runs, run wall time sum {sum(r['wall_s'] for r in runs):.0f} s"
              + (f", sweep wall time {wall_s:.0f} s." if wall_s else "."), "",
              "Rates are per Doctor-heli airborne flight hour with exact Poisson 95 % CIs; "
-             "times are means with bootstrap 95 % CIs.", ""]  # fmt: skip
+             "times are means with bootstrap 95 % CIs. The response time counts every "
+             "dispatch: one whose aircraft had not landed on scene when the run ended is "
+             "censored there (Kaplan-Meier median; restricted mean to "
+             f"{RESPONSE_TAU_S:.0f} s), never dropped; the on-scene-only mean is biased "
+             "towards the missions that were fast enough to finish and is read beside "
+             "'missions on scene'.", ""]  # fmt: skip
 
     def ci(v, lo, hi, f="{:.1f}"):
         if not np.isfinite(v):
@@ -375,17 +464,25 @@ def findings(s, runs, out: Path, cfg: dict, wall_s: float | None) -> None:
 
     for world in dict.fromkeys(r["world"] for r in s):
         lines += [f"## {world}", "",
-                  "| density | plugin | missions on scene | DH flight h | LoS/FH | NMAC/FH | "
-                  "NMAC with helicopters/FH | response s | wait s | flight to scene s | "
-                  "flight vs none s | flight vs no traffic s | avoiding s/mission | DH lost | "
-                  "all collisions |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+                  "| density | plugin | missions on scene | never assigned | DH flight h | "
+                  f"flight lift-off to scene, KM median s | restricted mean s (to "
+                  f"{FLIGHT_TAU_S:.0f} s) | LoS/FH | NMAC/FH | "
+                  "NMAC with helicopters/FH | response KM median s | response restricted "
+                  f"mean s (to {RESPONSE_TAU_S:.0f} s) | response s, on-scene only | wait s | "
+                  "flight to scene s | flight vs none s | flight vs no traffic s | "
+                  "avoiding s/mission | DH lost | all collisions |",
+                  "|---" * 19 + "|"]  # fmt: skip
         for r in map(_Row, select(s, world=world)):
             lines.append(
                 f"| {r.density} | {r.plugin} | {r.on_scene}/{r.dispatched} | "
-                f"{r.dh_flight_hours:.2f} | {ci(r.los_per_fh, r.los_per_fh_lo, r.los_per_fh_hi)} | "
+                f"{r.never_assigned} | {r.dh_flight_hours:.2f} | "
+                f"{ci(r.fly_km_median_s, r.fly_km_median_lo_s, r.fly_km_median_hi_s)} | "
+                f"{ci(r.fly_rmst_s, r.fly_rmst_lo_s, r.fly_rmst_hi_s)} | "
+                f"{ci(r.los_per_fh, r.los_per_fh_lo, r.los_per_fh_hi)} | "
                 f"{ci(r.nmac_per_fh, r.nmac_per_fh_lo, r.nmac_per_fh_hi)} | "
                 f"{ci(r.nmac_heli_per_fh, r.nmac_heli_per_fh_lo, r.nmac_heli_per_fh_hi)} | "
+                f"{ci(r.resp_km_median_s, r.resp_km_median_lo_s, r.resp_km_median_hi_s)} | "
+                f"{ci(r.resp_rmst_s, r.resp_rmst_lo_s, r.resp_rmst_hi_s)} | "
                 f"{ci(r.response_time_mean_s, r.response_time_lo_s, r.response_time_hi_s)} | "
                 f"{ci(r.wait_mean_s, r.wait_lo_s, r.wait_hi_s)} | "
                 f"{ci(r.flight_to_scene_mean_s, r.flight_to_scene_lo_s, r.flight_to_scene_hi_s)} | "
@@ -412,7 +509,7 @@ def estimate(cfg: dict, out: Path, workers: int) -> dict:
 def estimate_from(cfg: dict, out: Path) -> dict:
     """:func:`estimate` from calibration runs already in ``out`` (its ``sweep.json`` times)."""
     import airspace
-    from airspace.systems.sim import Sim
+    from airspace.missions.controller import MissionState
 
     cal = {**cfg, "seeds": cfg["seeds"][:1], "duration_s": CALIBRATION_S}
     times = json.loads((out / "sweep.json").read_text())["run_times"]  # kept across reruns
@@ -434,7 +531,7 @@ def estimate_from(cfg: dict, out: Path) -> dict:
         for task in plan({**cfg, "worlds": [world], "plugins": ["none"],
                           "densities": [min(cfg["densities"])]}, out).tasks:  # fmt: skip
             sim = airspace.Simulation(task.path, task.overrides, backend="embree")
-            n += int(sim.world.resources[Sim].missions.n)
+            n += int(sim.world.resources[MissionState].n)
         per_world[world] = n
     cells = len(cfg["worlds"]) * len(cfg["plugins"]) * len(cfg["densities"])
     pilot = HERE / "results" / "runs.csv"
@@ -483,6 +580,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="tiny sweep (tests)")
     ap.add_argument("--full", action="store_true", help="the full design (FULL)")
+    ap.add_argument("--headline", action="store_true",
+                    help="the headline comparison sized for one machine (HEADLINE)")
     ap.add_argument("--estimate", action="store_true",
                     help="measure one short run per FULL cell; write sweep_full.yaml with the "
                     "estimated CPU hours")  # fmt: skip
@@ -500,7 +599,8 @@ def main(argv: list[str] | None = None) -> int:
         write_spec(FULL, HERE / "sweep_full.yaml", est)
         print(json.dumps(est, indent=2))
         return 0
-    cfg = dict(QUICK if args.quick else FULL if args.full else PILOT)
+    cfg = dict(QUICK if args.quick else FULL if args.full else HEADLINE if args.headline
+               else PILOT)  # fmt: skip
     for key, arg, conv in (("plugins", args.plugins, str), ("densities", args.densities, int)):
         if arg:
             pick = [conv(x) for x in arg.split(",") if x.strip()]
@@ -508,7 +608,8 @@ def main(argv: list[str] | None = None) -> int:
             if unknown:
                 ap.error(f"--{key}: {unknown[0]} is not in the design ({cfg[key]})")
             cfg[key] = pick
-    name = "quick" if args.quick else "full" if args.full else "results"
+    name = ("quick" if args.quick else "full" if args.full else "headline" if args.headline
+            else "results")  # fmt: skip
     out = args.out or (HERE / name)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
