@@ -441,6 +441,8 @@ def new_conflict_flags(pos, vel, m, r_h, h, lookahead, pad_h, pad_v, out):
         gx1 = min(int(math.floor((xhi[e] - x0) / cell)), nx - 1)
         gy0 = max(int(math.floor((ylo[e] - cell - y0) / cell)) - 1, 0)
         gy1 = min(int(math.floor((yhi[e] - y0) / cell)), ny - 1)
+        if gx0 > gx1 or gy0 > gy1:
+            continue  # no new box can overlap (and the cell range would leave the grid)
         for gy in range(gy0, gy1 + 1):
             for t in range(start[gy * nx + gx0], start[gy * nx + gx1 + 1]):
                 q = members[t]

@@ -78,3 +78,11 @@ def test_block_corridor_maximum_equals_the_cell_scan(radius):
     g._max_along(hg.heights, hg.x0, hg.y0, hg.cell_m, a, b, radius, hg.floor_z, want)
     assert np.array_equal(hg.max_along(a, b, radius), want)
     assert (want > -1.0).sum() > k // 2
+
+
+def test_spawn_conflicts_with_aircraft_far_outside_the_new_ones_grid():
+    # existing aircraft beyond every side of the new ones' grid (its cell range is empty)
+    new = np.array([[0.0, 0.0, 100.0], [50.0, 0.0, 100.0], [5000.0, 0.0, 100.0]])
+    ex = np.array([[x, y, 100.0] for x in (-9e4, 0.0, 9e4) for y in (-9e4, 9e4)] + [[5100.0, 0, 100]])
+    got = spawn_conflicts(ex, new, 300.0, 60.0)
+    assert got.tolist() == [False, True, True]
