@@ -68,6 +68,33 @@ class Demand:
     # traffic.unimpeded_flights):
     # column -> list of per-step chunks (eid, pos, vel, heading, wp, idx, n, and the envelope)
     first_states: dict[str, list[np.ndarray]] = field(default_factory=dict)
+    # per fleet: (sorted flight keys, rooftop maxima along their legs) of the flights that wait
+    # to depart (a pure function of the flight, so a wait does not query the city again)
+    corridor: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+
+    def corridor_top(self, fi, slot, flight, compute) -> np.ndarray:
+        """``compute(rows)`` for the flights not cached, cached values for the others."""
+        key = (np.asarray(slot, np.int64) << np.int64(32)) | np.asarray(flight, np.int64)
+        keys, vals = self.corridor.get(fi, (np.zeros(0, np.int64), np.zeros(0)))
+        at = np.minimum(np.searchsorted(keys, key), max(keys.size - 1, 0))
+        hit = (keys[at] == key) if keys.size else np.zeros(key.size, bool)
+        out = np.empty(key.size)
+        out[hit] = vals[at[hit]]
+        miss = np.flatnonzero(~hit)
+        if miss.size:
+            out[miss] = compute(miss)
+            k2, first = np.unique(np.concatenate([keys, key[miss]]), return_index=True)
+            self.corridor[fi] = (k2, np.concatenate([vals, out[miss]])[first])
+        return out
+
+    def keep_corridor(self, fi, slot, flight) -> None:
+        """Forget the cached corridors of every flight of fleet ``fi`` but these (still waiting)."""
+        if fi not in self.corridor:
+            return
+        keys, vals = self.corridor[fi]
+        key = (np.asarray(slot, np.int64) << np.int64(32)) | np.asarray(flight, np.int64)
+        keep = np.isin(keys, key)
+        self.corridor[fi] = (keys[keep], vals[keep])
 
     def push(self, fleet, slot, flight, warm) -> None:
         self.fleet = np.concatenate([self.fleet, np.asarray(fleet, np.int64)])

@@ -102,7 +102,8 @@ def plan_random(world, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.n
     pick = np.where(ok.any(axis=1), ok.argmax(axis=1), miss.argmin(axis=1))
     dest = cand[np.arange(n), pick]
     ground = city.ground_z_m
-    top = city.max_height_along(o, dest, radius_m=rt.clearance_radius_m)
+    top = res[Demand].corridor_top(fi, slot, flight, lambda rows: city.max_height_along(
+        o[rows], dest[rows], radius_m=rt.clearance_radius_m))  # fmt: skip
     course = np.arctan2(dest[:, 1] - o[:, 1], dest[:, 0] - o[:, 0])
     quadrant = np.floor(np.mod(course, 2 * np.pi) / (np.pi / 2)).astype(np.int64) % 4
     z_c = np.maximum(top + rt.cruise_clearance_m, rt.cruise_alt_min_m) + rt.layer_step_m * quadrant
@@ -199,9 +200,10 @@ def spawn_conflicts(existing: np.ndarray, new: np.ndarray, horizontal_m: float,
     an existing aircraft or of a new one earlier in ``new`` at some time in
     ``[0, lookahead_s]`` (0: now only). Of two new aircraft in conflict with each other the
     first may go. Vectorised: the existing aircraft within reach of the new ones' bounding box
-    enter one sort-and-sweep conflict search (``kernels.api.detect_conflicts``).
+    are tested against the new ones (the test of ``kernels.api.detect_conflicts``).
     """
-    from airspace.kernels.api import detect_conflicts
+    from airspace.kernels import cpa
+    from airspace.kernels.api import conflict_pads
 
     m = len(new)
     out = np.zeros(m, bool)
@@ -217,11 +219,10 @@ def spawn_conflicts(existing: np.ndarray, new: np.ndarray, horizontal_m: float,
     vel = np.ascontiguousarray(np.concatenate([nv, ev[near]]), dtype=np.float64)
     if len(pos) < 2:
         return out
-    c = detect_conflicts(pos, vel, horizontal_m, vertical_m, lookahead_s)
-    a, b = np.minimum(c.i, c.j), np.maximum(c.i, c.j)
-    # b is new (b < m): it conflicts with a new aircraft before it or, if a >= m, an existing one
-    out[b[b < m]] = True
-    out[a[(a < m) & (b >= m)]] = True
+    # only the pairs with a new aircraft (the others' conflicts among themselves do not matter)
+    pad_h, pad_v = conflict_pads(pos, vel, horizontal_m, vertical_m, lookahead_s)
+    cpa.new_conflict_flags(pos, vel, m, float(horizontal_m), float(vertical_m),
+                           float(lookahead_s), pad_h, pad_v, out)  # fmt: skip
     return out
 
 
@@ -305,6 +306,7 @@ def spawn_flights(world) -> None:
             wait[offs[q] + r[ok]] = False
     for q, (fi, s, k, w, plan, extra) in enumerate(plans):
         go = ~wait[offs[q] : offs[q + 1]]
+        demand.keep_corridor(fi, s[~go], k[~go])
         if not go.all():
             demand.push(np.full(int((~go).sum()), fi), s[~go], k[~go], w[~go])
             stats["spawn_waits"] = stats.get("spawn_waits", 0) + int((~go).sum())
