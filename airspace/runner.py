@@ -82,9 +82,16 @@ def build_world(resolved: Resolved, *, backend: str = "embree") -> World:
 
     if timed.has_timed(scn):  # explicit flights with departure times, replayed recordings
         systems.append(timed.timed_traffic)
+    from airspace.systems import streets
+
+    if streets.has_streets(scn):  # street routes: their long routes are paged
+        systems.append(streets.page_system(("spawn_flights",) + (("timed_traffic",)
+                                           if timed.has_timed(scn) else ())))  # fmt: skip
     world = World(COMPONENTS, systems, scn.run.dt_s, on_despawn=_on_despawn)
     if timed.has_timed(scn):
         world.fleet.add_columns("plan", timed.PLAN_COLUMNS)
+    if streets.has_streets(scn):
+        world.fleet.add_columns("street", streets.COLUMNS)
     plugins, mode_names = build_plugins(resolved, city, world.fleet)
     sim = Sim(
         resolved=resolved,
@@ -101,6 +108,8 @@ def build_world(resolved: Resolved, *, backend: str = "embree") -> World:
     sim.demand = traffic.build_demand(sim, world)
     if timed.has_timed(scn):
         timed.setup(world, sim)
+    if streets.has_streets(scn):
+        streets.setup(world, sim)
     if missions is not None:
         missions.setup(world, sim)
     sim.recorder = record.Recorder(

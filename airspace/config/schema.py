@@ -25,6 +25,7 @@ from pydantic import (
 
 from airspace.city.config import CitySpec, ProceduralCity
 from airspace.config import yamlio
+from airspace.config.streets import StreetRoutes
 from airspace.errors import ConfigError, PluginError
 from airspace.units import FT
 
@@ -247,11 +248,12 @@ class ReplayRoutes(Frozen):
 
 
 Routes = Annotated[
-    RandomRoutes | ExplicitRoute | FlightList | ReplayRoutes, Field(discriminator="kind")
+    RandomRoutes | ExplicitRoute | FlightList | ReplayRoutes | StreetRoutes,
+    Field(discriminator="kind"),
 ]
 yamlio.register_union_tags(
     "random", "explicit", "procedural", "geojson", "mesh", "boxes", "none", "osm_pbf",
-    "flights", "replay",
+    "flights", "replay", "streets",
 )  # fmt: skip
 
 
@@ -393,7 +395,7 @@ def _cross_checks(scn: Scenario) -> list[tuple[tuple, str]]:
             out.append((("fleets", i, "decide_every_s"), f"{f.decide_every_s} s is not a multiple "
                         f"of run.dt_s = {dt} s"))  # fmt: skip
         vmax = scn.aircraft_types[f.aircraft].v_max_mps
-        if isinstance(f.routes, RandomRoutes) and f.routes.cruise_speed_mps > vmax:
+        if isinstance(f.routes, RandomRoutes | StreetRoutes) and f.routes.cruise_speed_mps > vmax:
             out.append((("fleets", i, "routes", "cruise_speed_mps"),
                         f"{f.routes.cruise_speed_mps} m/s exceeds the {f.aircraft!r} v_max_mps of "
                         f"{vmax} m/s"))  # fmt: skip

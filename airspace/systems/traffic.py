@@ -16,8 +16,10 @@ import numpy as np
 
 from airspace.components import ROUTE_K, Agent, Kinematics, Route
 from airspace.config.schema import ExplicitRoute, Fleet, RandomRoutes
+from airspace.config.streets import StreetRoutes
 from airspace.ecs.schedule import Phase, system
 from airspace.kernels import dynamics
+from airspace.systems import streets
 
 _M64 = np.uint64(0xFFFFFFFFFFFFFFFF)
 
@@ -100,7 +102,7 @@ def build_demand(sim, world) -> Demand:
             if ep == "mixed" and len(pads):
                 pool = np.concatenate([free, np.repeat(pads, max(1, 512 // len(pads)), axis=0)])
         d.pools.append(pool)
-        warm = isinstance(fleet.routes, RandomRoutes) and fleet.routes.warm_start
+        warm = isinstance(fleet.routes, RandomRoutes | StreetRoutes) and fleet.routes.warm_start
         n0 = 0 if fleet.routes.kind in ("flights", "replay") else fleet.count  # released by time
         d.push(np.full(n0, fi), np.arange(n0), np.zeros(n0), np.full(n0, warm))
     return d
@@ -290,6 +292,8 @@ def spawn_flights(world) -> None:
         extra = {}
         if isinstance(fleet.routes, RandomRoutes):
             plan = plan_random(sim, fi, s, k, w)
+        elif isinstance(fleet.routes, StreetRoutes):
+            plan, extra = streets.plan(world, sim, fi, s, k, w)
         elif fleet.routes.kind in ("flights", "replay"):
             *plan, extra = timed.plan(world, sim, fi, s, t)
         else:
@@ -318,8 +322,8 @@ def spawn_flights(world) -> None:
         go = [~wait[offs[q] : offs[q + 1]] for q in range(len(plans))]
         flying = np.concatenate([here] + [p[4][0][g] for p, g in zip(plans, go, strict=True)])
         flying_v = np.concatenate([here_v] + [p[4][1][g] for p, g in zip(plans, go, strict=True)])
-        alt = [plan_random(sim, p[0], p[1][r], p[2][r], p[3][r], np.full(r.size, d))
-               if r.size else None for p, r in zip(plans, retry, strict=True)]  # fmt: skip
+        alt = [_replan(world, sim, p, r, d) if r.size else None
+               for p, r in zip(plans, retry, strict=True)]  # fmt: skip
         still = conflicts(flying, flying_v, np.concatenate([a[0] for a in alt if a is not None]),
                           np.concatenate([a[1] for a in alt if a is not None]))  # fmt: skip
         at = 0
@@ -330,6 +334,8 @@ def spawn_flights(world) -> None:
             at += r.size
             for x, y in zip(plans[q][4], a, strict=True):
                 x[r[ok]] = y[ok]
+            for c, y in getattr(a, "extra", {}).items():  # street flights: their paging columns
+                plans[q][5][c][r[ok]] = y[ok]
             wait[offs[q] + r[ok]] = False
     for q, (fi, s, k, w, plan, extra) in enumerate(plans):
         go = ~wait[offs[q] : offs[q + 1]]
@@ -349,7 +355,7 @@ def spawn_flights(world) -> None:
         tx = sim.types.coop_tx[ti] if fleet.transponder is None else fleet.transponder
         v_cruise = (
             fleet.routes.cruise_speed_mps
-            if isinstance(fleet.routes, RandomRoutes)
+            if isinstance(fleet.routes, RandomRoutes | StreetRoutes)
             else max(float(np.max(wp[0, :, 3])), 1e-3)
         )
         init = spawn_columns(sim, n, t, fleet=fi, actype=ti, slot=slot_base + share,
@@ -360,6 +366,22 @@ def spawn_flights(world) -> None:
         init.update(extra)
         world.commands.spawn(n, init)
         sim.stats["departures"] = sim.stats.get("departures", 0) + n
+
+
+class _Plan(tuple):
+    """A plan tuple that carries extra spawn columns (street flights' paging columns)."""
+
+
+def _replan(world, sim, p, r, d):
+    """Another warm-start draw ``d`` for rows ``r`` of plan ``p`` (random or street routes)."""
+    fi = p[0]
+    draw = np.full(r.size, d)
+    if isinstance(sim.scenario.fleets[fi].routes, StreetRoutes):
+        plan, extra = streets.plan(world, sim, fi, p[1][r], p[2][r], p[3][r], draw)
+        out = _Plan(plan)
+        out.extra = extra
+        return out
+    return plan_random(sim, fi, p[1][r], p[2][r], p[3][r], draw)
 
 
 @system(

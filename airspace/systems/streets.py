@@ -1,0 +1,409 @@
+"""Street-routed flights: planning on the street graph and paging of their long routes.
+
+A fleet with ``routes: {kind: streets}`` (:class:`~airspace.config.streets.StreetRoutes`) flies
+origin-destination flights between nodes of its street graph (:mod:`airspace.city.streets`):
+climb over the origin node to the layer of the first street, follow the shortest open path with
+a waypoint at every node (a turn sharper than ``turn_angle_deg`` adds a slow exit point on the
+new street), change layer at the nodes where the heading sector changes, and land on the
+destination node. The origin of flight ``k`` of slot ``s`` and its destination candidates are a
+pure function of ``(seed, fleet, s, k)``, as for random routes.
+
+At a node between two streets the waypoint takes the lower of the two layers, so a descent into
+a lower layer happens on the street being left and a climb on the street being entered: every
+segment of a route stays at or below the layer of the street it follows, hence below that
+street's roofs by at least ``roof_margin_m``.
+
+Routes have any number of waypoints; the engine's route window holds ``ROUTE_K``. Every
+flight's whole waypoint list is kept in :class:`StreetTraffic` and the window is paged forward
+by :func:`page_street_routes` (one gather for all rows near the end of their window).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from airspace.components import ROUTE_K, Route
+from airspace.config.streets import StreetRoutes
+from airspace.ecs.column import col
+from airspace.ecs.schedule import Phase, system
+from airspace.errors import AirspaceError, ConfigError
+
+#: Columns this module adds to the fleet table (owner ``street``).
+COLUMNS = {
+    "ptr": col(np.int64),  # offset of the flight's waypoint 0 in StreetTraffic.wp
+    "cnt": col(np.int64),  # waypoints of the whole route (0: not a street flight)
+    "base": col(np.int64),  # route index of window slot 0
+}
+
+#: Destination candidates drawn per flight (the first whose path length is in range is taken).
+CANDIDATES = 8
+#: Warm-start positions tried along the route before a flight of the initial traffic waits.
+WARM_DRAWS = 16
+
+
+def has_streets(scn) -> bool:
+    return any(isinstance(f.routes, StreetRoutes) for f in scn.fleets)
+
+
+@dataclass
+class StreetTraffic:
+    """Street graphs of the street fleets and the waypoint lists of their flights."""
+
+    graphs: dict[int, object] = field(default_factory=dict)  # fleet -> StreetGraph
+    wp: np.ndarray = field(default_factory=lambda: np.zeros((1024, 4)))
+    used: int = 0
+
+    def store(self, lists: np.ndarray) -> int:
+        """Append waypoints (m, 4); return the offset of the first."""
+        m = len(lists)
+        if self.used + m > len(self.wp):
+            grow = np.zeros((max(2 * len(self.wp), self.used + m), 4))
+            grow[: self.used] = self.wp[: self.used]
+            self.wp = grow
+        at = self.used
+        self.wp[at : at + m] = lists
+        self.used += m
+        return at
+
+
+def network_of(scn, fi: int, base_dir):
+    """The street network of fleet ``fi`` (``ConfigError`` located at its routes)."""
+    from pathlib import Path
+
+    from airspace.city.config import ProceduralCity
+    from airspace.city.geodesy import LocalProjection
+    from airspace.city.streets import geojson_network, grid_network, osm_network
+
+    rt: StreetRoutes = scn.fleets[fi].routes
+    at = f"fleets.{fi}.routes"
+    city = scn.city
+    kind = rt.network
+    if kind in ("auto", "grid"):
+        if not isinstance(city, ProceduralCity):
+            raise ConfigError(f"{at}.network: the street grid exists only in a procedural city; "
+                              f"give network: osm_pbf or geojson with a path")  # fmt: skip
+        return grid_network(city.extent_m, city.block_m, city.street_m)
+    path = Path(rt.path)
+    path = path if path.is_absolute() else Path(base_dir) / path
+    if not path.is_file():
+        raise ConfigError(f"{at}.path: no such file: {path}")
+    proj = LocalProjection(city.origin.lat_deg, city.origin.lon_deg)
+    try:
+        if kind == "osm_pbf":
+            return osm_network(path, proj, rt.highways)
+        return geojson_network(path, proj)
+    except AirspaceError as exc:
+        msg = str(exc)
+        raise ConfigError(msg if msg.startswith(at) else f"{at}.path: {msg}") from None
+
+
+def setup(world, sim) -> None:
+    """Build the street graph of every street fleet (errors name the scenario position)."""
+    from airspace.city.streets import build_street_graph
+
+    scn = sim.scenario
+    st = StreetTraffic()
+    for fi, fleet in enumerate(scn.fleets):
+        rt = fleet.routes
+        if not isinstance(rt, StreetRoutes):
+            continue
+        try:
+            net = network_of(scn, fi, sim.resolved.base_dir)
+            radius = scn.aircraft_types[fleet.aircraft].radius_m
+            g = build_street_graph(net, sim.city, clearance_m=radius + rt.wall_clearance_m,
+                                   corridor_m=rt.corridor_m, layer_z=rt.layer_z(),
+                                   roof_margin_m=rt.roof_margin_m)  # fmt: skip
+            if g.endpoints.size < 2:
+                raise ConfigError(
+                    f"fleets.{fi}.routes: no street of {net.source} is open for "
+                    f"{fleet.aircraft!r} (radius {radius} m + wall_clearance_m "
+                    f"{rt.wall_clearance_m} m, layers {rt.layer_z()} m below the roofs by "
+                    f"roof_margin_m {rt.roof_margin_m} m); lower them or check the network"
+                )
+        except ConfigError as exc:
+            msg = str(exc)
+            dotted = msg.split(":", 1)[0]
+            loc = tuple(int(p) if p.isdigit() else p for p in dotted.split("."))
+            raise ConfigError(f"{sim.resolved.where(loc)}: {msg}") from None
+        st.graphs[fi] = g
+    world.resources[StreetTraffic] = st
+
+
+def plan(world, sim, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.ndarray,
+         draw: np.ndarray | None = None):  # fmt: skip
+    """Spawn state, first route window and paging columns of new street flights.
+
+    Returns ``((pos, vel, heading, wp, nwp, idx, length), extra)`` like the other planners;
+    ``draw`` picks another warm-start position along the same route.
+    """
+    from airspace.systems.traffic import uniforms
+
+    st: StreetTraffic = world.resources[StreetTraffic]
+    g = st.graphs[fi]
+    scn = sim.scenario
+    fleet = scn.fleets[fi]
+    rt: StreetRoutes = fleet.routes
+    n = slot.size
+    u = uniforms(scn.run.seed, fleet.name, slot, flight, 2 + CANDIDATES + WARM_DRAWS)
+    ep = g.endpoints
+    o = ep[(u[:, 0] * ep.size).astype(np.int64)]
+    cand = ep[(u[:, 1 : 1 + CANDIDATES] * ep.size).astype(np.int64)]
+    paths, count = _routes(g, o, cand, rt.min_length_m, rt.max_length_m)
+    ground = sim.city.ground_z_m
+    ti = list(scn.aircraft_types).index(fleet.aircraft)
+    a_dec = scn.course_keeping.decel_fraction * sim.types.envelope["accel_max"][ti]
+    wps, ptr_local, cnt = waypoints(g, paths, count, rt, ground, a_dec)
+    col = 1 + CANDIDATES if draw is None else 1 + CANDIDATES + np.asarray(draw, np.int64)
+    s01 = u[np.arange(n), np.broadcast_to(col, (n,))]
+    pos, vel, heading, base, idx, length = _start(wps, ptr_local, cnt, warm, s01, a_dec, ground)
+    at = st.store(wps)
+    ptr = at + ptr_local
+    k = np.arange(ROUTE_K)
+    take = ptr[:, None] + base[:, None] + np.minimum(k[None, :], (cnt - base - 1)[:, None])
+    wp = st.wp[take].copy()
+    nwp = np.minimum(cnt - base, ROUTE_K).astype(np.int16)
+    extra = {"street.ptr": ptr, "street.cnt": cnt, "street.base": base}
+    return (pos, vel, heading, wp, nwp, idx, length), extra
+
+
+def _routes(g, o, cand, lo_m: float, hi_m: float):
+    """Shortest paths from ``o`` to the first candidate with a path length in range (else the
+    nearest to the range). Returns padded node paths and node counts."""
+    n = o.size
+    uo, inv = np.unique(o, return_inverse=True)
+    from scipy.sparse.csgraph import dijkstra
+
+    nn = g.nodes.shape[0]
+    chunk = max(1, 2_000_000 // max(nn, 1))
+    dest = np.zeros(n, np.int64)
+    pieces = []
+    for c0 in range(0, uo.size, chunk):  # chunks of distinct origins, never single flights
+        src = uo[c0 : c0 + chunk]
+        d, p = dijkstra(g.matrix, directed=True, indices=src, return_predecessors=True)
+        rows = np.flatnonzero((inv >= c0) & (inv < c0 + src.size))
+        r = inv[rows] - c0
+        dc = d[r[:, None], cand[rows]]  # (m, C) path lengths
+        ok = (dc >= lo_m) & (dc <= hi_m)
+        miss = np.abs(np.clip(dc, lo_m, hi_m) - dc)
+        miss[~np.isfinite(dc) | (dc <= 0)] = np.inf
+        pick = np.where(ok.any(axis=1), ok.argmax(axis=1), miss.argmin(axis=1))
+        dd = cand[rows, pick]
+        # a flight whose every candidate is its own origin takes the farthest reachable node
+        bad = ~np.isfinite(miss[np.arange(rows.size), pick])
+        if bad.any():
+            far = np.where(np.isfinite(d[r[bad]]), d[r[bad]], -1.0)
+            dd[bad] = far.argmax(axis=1)
+        dest[rows] = dd
+        # walk back from the destinations, all flights of the chunk at once
+        back = [dd.copy()]
+        cur = dd.copy()
+        start = src[r]
+        live = cur != start
+        while live.any():  # over path steps, vectorised over flights
+            cur = np.where(live, p[r, np.maximum(cur, 0)], -1)
+            back.append(cur)
+            live = live & (cur != start) & (cur >= 0)
+        pieces.append((rows, np.stack(back, axis=1)))
+    width = max(pc[1].shape[1] for pc in pieces)
+    rev = np.full((n, width), -1, np.int64)
+    for rows, b in pieces:
+        rev[rows, : b.shape[1]] = b
+    count = (rev >= 0).sum(axis=1)
+    paths = np.full_like(rev, -1)
+    c = count[:, None] - 1 - np.arange(width)[None, :]
+    valid = c >= 0
+    paths[valid] = rev[np.nonzero(valid)[0], c[valid]]
+    return paths, count
+
+
+def waypoints(g, paths: np.ndarray, count: np.ndarray, rt: StreetRoutes, ground: float,
+              a_dec: float | None = None):
+    """Whole waypoint lists ``(x, y, z, v)`` of flights along node ``paths``.
+
+    Returns ``(wp, ptr, cnt)``: all flights' waypoints back to back (M, 4), the offset of each
+    flight's first waypoint and its count. Per flight: the climb point over the origin node,
+    for each street segment an exit point after a sharp turn (``turn_speed_mps``) and the
+    segment's end node (``cruise_speed_mps``), then the landing point on the destination node.
+    With ``a_dec``, speeds are lowered so that every turn is reached slow enough
+    (:func:`slow_down`).
+    """
+    n, width = paths.shape
+    m = np.maximum(count - 1, 0)  # segments per flight
+    fr, j = np.nonzero(np.arange(max(width - 1, 1))[None, :] < m[:, None])  # sorted by flight
+    u, v = paths[fr, j], paths[fr, j + 1]
+    arc = g.arcs_between(u, v)
+    if np.any(arc < 0):  # pragma: no cover - a path only follows open arcs
+        raise RuntimeError("street route left the open graph")
+    z_arc = g.z[arc]
+    hd = g.heading[arc]
+    first = np.r_[True, fr[1:] != fr[:-1]]  # first segment of its flight
+    last = np.r_[fr[1:] != fr[:-1], True]
+    z_prev = np.where(first, z_arc, np.roll(z_arc, 1))
+    z_next = np.where(last, z_arc, np.roll(z_arc, -1))
+    z_start = np.minimum(z_prev, z_arc)  # node waypoints take the lower adjacent layer
+    z_end = np.minimum(z_arc, z_next)
+    turn = np.abs(np.angle(np.exp(1j * (hd - np.roll(hd, 1)))))
+    sharp = ~first & (np.rad2deg(turn) > rt.turn_angle_deg) & (rt.turn_exit_m > 0)
+    p0, p1 = g.nodes[u], g.nodes[v]
+    seg = np.hypot(*(p1 - p0).T)
+    e = np.minimum(rt.turn_exit_m, 0.5 * seg)
+    exit_xy = p0 + (e / np.maximum(seg, 1e-9))[:, None] * (p1 - p0)
+    # rows: climb (order 0), exit of segment j (2j + 1), end of segment j (2j + 2), landing
+    org = paths[:, 0]
+    dst = paths[np.arange(n), np.maximum(count - 1, 0)]
+    z0 = np.full(n, ground + rt.layer_base_m)
+    z0[fr[first]] = z_start[first]
+    z_last = np.full(n, ground + rt.layer_base_m)
+    z_last[fr[last]] = z_end[last]
+    vc, vt = rt.cruise_speed_mps, rt.turn_speed_mps
+    rows_f = [np.arange(n), fr[sharp], fr, np.arange(n)]
+    rows_o = [np.zeros(n), 2 * j[sharp] + 1, 2 * j + 2, 2 * m + 3]
+    rows_w = [
+        np.column_stack([g.nodes[org], z0, np.zeros(n)]),
+        np.column_stack([exit_xy[sharp], z_start[sharp], np.full(int(sharp.sum()), vt)]),
+        np.column_stack([p1, z_end, np.full(fr.size, vc)]),
+        np.column_stack([g.nodes[dst], np.full(n, ground), np.zeros(n)]),
+    ]
+    f_all = np.concatenate(rows_f)
+    o_all = np.concatenate(rows_o)
+    w_all = np.concatenate(rows_w)
+    order = np.lexsort((o_all, f_all))
+    cnt = np.bincount(f_all, minlength=n).astype(np.int64)
+    ptr = np.concatenate([[0], np.cumsum(cnt)[:-1]]).astype(np.int64)
+    w = w_all[order]
+    # every waypoint within turn_exit_m (along the route) after a sharp turn is flown at the
+    # turn speed: street nodes can be closer than that, and the turn is not over at the first
+    is_turn = np.zeros(len(w), bool)
+    turn_rows = np.r_[np.zeros(n, bool), np.zeros(int(sharp.sum()), bool),
+                      np.r_[sharp[1:], False] & ~last, np.zeros(n, bool)]  # fmt: skip
+    is_turn[np.argsort(order)[turn_rows]] = True  # the node waypoint where a sharp turn is
+    step = np.zeros(len(w))
+    step[1:] = np.hypot(*(w[1:, :2] - w[:-1, :2]).T)
+    step[ptr[cnt > 0]] = 1e7  # flights apart
+    s_along = np.cumsum(step)
+    since = s_along - np.maximum.accumulate(np.where(is_turn, s_along, -np.inf))
+    slow = (since <= rt.turn_exit_m) & (w[:, 3] > 0)
+    w[slow, 3] = np.minimum(w[slow, 3], vt)
+    if a_dec is not None:
+        slow_down(w, ptr, cnt, a_dec)
+    return w, ptr, cnt
+
+
+def slow_down(wp: np.ndarray, ptr: np.ndarray, cnt: np.ndarray, a_dec: float) -> None:
+    """Lower each waypoint's speed so that a turn or stop any number of waypoints ahead can be
+    reached at its speed decelerating at ``a_dec``: ``v_k <= sqrt(v_{k+1}^2 + 2 a_dec d_k)``
+    with ``d_k`` the horizontal leg after waypoint ``k`` (course keeping looks one waypoint
+    ahead only, and street nodes can be a few metres apart). In place; a backward pass over
+    waypoint positions, vectorised over flights."""
+    n = ptr.size
+    if n == 0:
+        return
+    for j in range(int(cnt.max()) - 2, 0, -1):  # waypoint positions from the end, not flights
+        rows = np.flatnonzero(cnt > j + 1)
+        k = ptr[rows] + j
+        d = np.hypot(wp[k + 1, 0] - wp[k, 0], wp[k + 1, 1] - wp[k, 1])
+        cap = np.sqrt(wp[k + 1, 3] ** 2 + 2.0 * a_dec * d)
+        moving = wp[k, 3] > 0  # hover points keep their 0
+        wp[k[moving], 3] = np.minimum(wp[k[moving], 3], cap[moving])
+
+
+def _start(wps, ptr, cnt, warm, s01, a_dec: float, ground: float):
+    """First state of each flight: on the ground at the origin, or (warm) mid-route.
+
+    A warm flight starts at fraction ``0.05 + 0.9 s01`` of its horizontal route length, on its
+    leg at the leg's altitude, flying along it at the leg's speed (no faster than it can slow
+    to the next waypoint's speed); its window starts at the leg's first waypoint.
+    """
+    n = ptr.size
+    xy0 = wps[ptr, :2]
+    second = wps[ptr + 1]
+    heading = np.arctan2(second[:, 1] - xy0[:, 1], second[:, 0] - xy0[:, 0])
+    pos = np.column_stack([xy0, np.full(n, ground)])
+    vel = np.zeros((n, 3))
+    base = np.zeros(n, np.int64)
+    idx = np.zeros(n, np.int16)
+    # leg q of a flight: waypoint q-1 -> q (q >= 1); horizontal lengths
+    flight = np.repeat(np.arange(n), cnt)
+    d = np.zeros(len(wps))
+    d[1:] = np.hypot(*(wps[1:, :2] - wps[:-1, :2]).T)
+    d[ptr] = 0.0
+    d3 = np.zeros(len(wps))
+    d3[1:] = np.sqrt(d[1:] ** 2 + (wps[1:, 2] - wps[:-1, 2]) ** 2)
+    d3[ptr] = 0.0
+    d3[ptr + 1] = wps[ptr + 1, 2] - ground + d[ptr + 1]  # the climb and the first leg
+    cum = np.cumsum(d)
+    cum0 = cum[ptr]
+    total = cum[ptr + cnt - 1] - cum0
+    length = np.bincount(flight, weights=d3, minlength=n) + (wps[ptr + cnt - 2, 2] - ground)
+    w = np.asarray(warm, bool) & (total > 0)
+    if w.any():
+        rows = np.flatnonzero(w)
+        target = cum0[rows] + (0.05 + 0.9 * s01[rows]) * total[rows]
+        q = np.searchsorted(cum, target, side="left")  # global index of the leg's end
+        q = np.clip(q, ptr[rows] + 1, ptr[rows] + cnt[rows] - 2)
+        a, b = wps[q - 1], wps[q]
+        lh = np.maximum(d[q], 1e-9)
+        frac = np.clip((target - (cum[q] - d[q])) / lh, 0.0, 1.0)
+        p = a[:, :3] + frac[:, None] * (b[:, :3] - a[:, :3])
+        hd = np.arctan2(b[:, 1] - a[:, 1], b[:, 0] - a[:, 0])
+        nxt = np.where(q + 1 < ptr[rows] + cnt[rows], wps[np.minimum(q + 1, len(wps) - 1), 3], 0)
+        v0 = np.minimum(b[:, 3], np.sqrt(nxt**2 + 2.0 * a_dec * (1 - frac) * lh))
+        pos[rows] = p
+        vel[rows, 0], vel[rows, 1] = v0 * np.cos(hd), v0 * np.sin(hd)
+        heading[rows] = hd
+        base[rows] = q - 1 - ptr[rows]
+        idx[rows] = 1
+        rest = cum[ptr[rows] + cnt[rows] - 1] - target
+        length[rows] = rest + (b[:, 2] - ground)
+    return pos, vel, heading, base, idx, length
+
+
+def page_system(after: tuple[str, ...]):
+    """The paging system, ordered after the named SPAWN systems."""
+
+    @system(
+        Phase.SPAWN,
+        after=after,
+        reads={"street.*", "route.*"},
+        writes={"route.wp", "route.idx", "route.n", "street.base"},
+    )
+    def page_street_routes(world) -> None:
+        """Move the route window of street flights near its end forward (one gather)."""
+        st: StreetTraffic | None = world.resources.get(StreetTraffic)
+        f = world.fleet
+        if st is None or f.n == 0:
+            return
+        r = f.view(Route)
+        cnt = f.column("street.cnt")
+        base = f.column("street.base")
+        rows = np.flatnonzero((cnt > 0) & (r.idx >= ROUTE_K - 2) & (base + r.n < cnt))
+        if rows.size == 0:
+            return
+        ptr = f.column("street.ptr")[rows]
+        nb = base[rows] + r.idx[rows].astype(np.int64) - 1
+        left = cnt[rows] - nb
+        k = np.arange(ROUTE_K)
+        take = ptr[:, None] + nb[:, None] + np.minimum(k[None, :], left[:, None] - 1)
+        r.wp[rows] = st.wp[take]
+        r.n[rows] = np.minimum(left, ROUTE_K)
+        r.idx[rows] = 1
+        base[rows] = nb
+
+    return page_street_routes
+
+
+def page_windows(st: StreetTraffic, wp, idx, nwp, ptr, cnt, base) -> None:
+    """The same paging for plain arrays (the unimpeded-flight baseline); in place."""
+    rows = np.flatnonzero((cnt > 0) & (idx >= ROUTE_K - 2) & (base + nwp < cnt))
+    if rows.size == 0:
+        return
+    nb = base[rows] + idx[rows].astype(np.int64) - 1
+    left = cnt[rows] - nb
+    k = np.arange(ROUTE_K)
+    take = ptr[rows][:, None] + nb[:, None] + np.minimum(k[None, :], left[:, None] - 1)
+    wp[rows] = st.wp[take]
+    nwp[rows] = np.minimum(left, ROUTE_K)
+    idx[rows] = 1
+    base[rows] = nb
