@@ -99,12 +99,14 @@ def _overrides(
             for i, f in enumerate(fleets)
             if isinstance(f, dict)
             and isinstance(f.get("routes") or {}, dict)
-            and (f.get("routes") or {}).get("kind", "random") == "random"
+            and (f.get("routes") or {}).get("kind", "random") in ("random", "streets")
         ]
         if not scalable:
             from airspace.errors import ConfigError
 
-            raise ConfigError(f"{path}:1:1: --agents: no fleet with random routes to scale")
+            raise ConfigError(
+                f"{path}:1:1: --agents: no fleet with random or street routes to scale"
+            )
         total = sum(counts[i] for i in scalable) or len(scalable)
         new = [round(agents * (counts[i] or 1) / total) for i in scalable]
         new[0] += agents - sum(new)

@@ -113,12 +113,12 @@ def plan(
         switch = [
             i
             for i, f in enumerate(all_fleets)
-            if ((f or {}).get("routes") or {}).get("kind", "random") == "random"
+            if ((f or {}).get("routes") or {}).get("kind", "random") in ("random", "streets")
         ]
     if not switch:
         raise ConfigError(
-            f"{world}:1:1: fleets: no fleet with random routes to switch plugins on; name the "
-            f"fleets to switch with --fleet (fleets: {', '.join(names)})"
+            f"{world}:1:1: fleets: no fleet with random or street routes to switch plugins on; "
+            f"name the fleets to switch with --fleet (fleets: {', '.join(names)})"
         )
 
     jobs = []

@@ -161,8 +161,8 @@ def _plugin_sets(spec: StudySpec, scenario: Path, pre: list[str]) -> list[tuple[
         for item in pre:
             yamlio.apply_override(doc, item)
         all_fleets = doc.data.get("fleets") or [{}]
-        fleets = [i for i, f in enumerate(all_fleets)
-                  if ((f or {}).get("routes") or {}).get("kind", "random") == "random"]  # fmt: skip
+        kinds = [((f or {}).get("routes") or {}).get("kind", "random") for f in all_fleets]
+        fleets = [i for i, k in enumerate(kinds) if k in ("random", "streets")]
     out = []
     for name in p.names:
         ov = []

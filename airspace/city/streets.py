@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
+from itertools import pairwise
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +36,7 @@ __all__ = [
     "build_street_graph",
     "geojson_network",
     "grid_network",
+    "heading_sector",
     "osm_network",
 ]
 
@@ -70,8 +72,8 @@ class StreetNetwork:
         inv = inv.ravel()
         sizes = np.array([len(x) for x in lines])
         start = np.concatenate([[0], np.cumsum(sizes)])
-        a = np.concatenate([inv[s : e - 1] for s, e in zip(start[:-1], start[1:], strict=True)])
-        b = np.concatenate([inv[s + 1 : e] for s, e in zip(start[:-1], start[1:], strict=True)])
+        a = np.concatenate([inv[s : e - 1] for s, e in pairwise(start)])
+        b = np.concatenate([inv[s + 1 : e] for s, e in pairwise(start)])
         return StreetNetwork(pts[first], _unique_edges(a, b), source)
 
 
@@ -199,6 +201,9 @@ class StreetGraph:
 
     def arcs_between(self, u: I64, v: I64) -> I64:
         """Open arc index of each node pair (u[i] -> v[i])."""
+        u, v = np.asarray(u, np.int64), np.asarray(v, np.int64)
+        if u.size == 0:
+            return np.zeros(0, np.int64)
         return np.asarray(self.arc_of[u, v]).ravel().astype(np.int64) - 1
 
     def shortest_paths(self, origins: I64, dests: I64, max_nodes: int = 100_000):
@@ -242,6 +247,14 @@ class StreetGraph:
         return paths, count, dist
 
 
+def heading_sector(heading: F64, k: int) -> I64:
+    """Sector of each heading (rad, CCW from east) among ``k`` equal sectors centred on the
+    directions ``i * 360 / k`` deg: for four, east is sector 0 (-45 to 45 deg), north 1, west 2,
+    south 3, so streets along the cardinal directions sit in the middle of their sector."""
+    w = 2 * np.pi / k
+    return (np.floor(np.mod(np.asarray(heading) + 0.5 * w, 2 * np.pi) / w).astype(np.int64)) % k
+
+
 def _median_by(group: I64, value: F64, n: int) -> F64:
     """Median of ``value`` per ``group`` in ``0..n-1`` (``inf`` for empty groups)."""
     out = np.full(n, np.inf)
@@ -263,8 +276,8 @@ def build_street_graph(net: StreetNetwork, city, *, clearance_m: float, corridor
     plus the wall clearance) from its centre line; the rooftop height of its street is the
     median roof (``city.heights_m``) of the footprints within ``corridor_m`` (the median, so
     that one kiosk does not close a street of six-storey blocks). Its direction
-    with heading ``h`` flies layer ``k = floor((h mod 2 pi) / (2 pi / K))`` at ``layer_z[k]``
-    above the ground and is open when ``ground + layer_z[k] + roof_margin_m <= roof``.
+    with heading ``h`` flies layer ``k = heading_sector(h, K)`` at ``layer_z[k]`` above the
+    ground and is open when ``ground + layer_z[k] + roof_margin_m <= roof``.
     """
     nodes = np.asarray(net.nodes, float).reshape(-1, 2)
     e = np.asarray(net.edges, np.int64).reshape(-1, 2)
@@ -294,7 +307,7 @@ def build_street_graph(net: StreetNetwork, city, *, clearance_m: float, corridor
     heading = np.arctan2(d[:, 1], d[:, 0])
     zl = np.asarray(layer_z, float)
     nk = zl.size
-    layer = np.floor(np.mod(heading, 2 * np.pi) / (2 * np.pi / nk)).astype(np.int64) % nk
+    layer = heading_sector(heading, nk)
     z = ground + zl[layer]
     opened = (z + roof_margin_m <= roof) & (length > 0)
     n = nodes.shape[0]

@@ -1,4 +1,4 @@
-"""``routes: {kind: streets}``: origin-destination flights along the street network, below the roofs.
+"""``routes: {kind: streets}``: origin-destination flights along streets, below the roofs.
 
 Declared apart from the core schema (which adds it to its ``Routes`` union); the graph and the
 routing live in :mod:`airspace.city.streets` and :mod:`airspace.systems.streets`.
@@ -26,13 +26,16 @@ class StreetRoutes(BaseModel):
     package) or GeoJSON ``LineString`` features in lon/lat (``network: geojson``). A street
     segment is used only where the aircraft's rotor disc keeps ``wall_clearance_m`` from every
     building footprint. Each directed street segment flies at the **layer of its heading**:
-    sector ``k = floor(heading / (360 deg / layers))`` (heading counter-clockwise from east)
-    cruises at ``layer_base_m + k * layer_step_m`` above the ground, and a segment is open in a
+    of ``layers`` equal heading sectors centred on ``k * 360 / layers`` deg (counter-clockwise
+    from east; for four: east 0, north 1, west 2, south 3, each +-45 deg), sector ``k`` cruises
+    at ``layer_base_m + k * layer_step_m`` above the ground, and a segment is open in a
     direction only when that layer is at least ``roof_margin_m`` below the **rooftop height of
     the street** (the median roof of the buildings within ``corridor_m`` of the segment; a
     segment with no building that near has no roof and is open at every layer). Turns sharper
     than ``turn_angle_deg`` are flown at ``turn_speed_mps`` over the first ``turn_exit_m`` of
-    the new street.
+    the new street. Where two streets of different layers meet, the node is flown at the lower
+    layer and the climb or descent over ``layer_change_m`` of the higher street, so no part of a
+    route is above the layer of the street it follows.
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
@@ -49,6 +52,8 @@ class StreetRoutes(BaseModel):
     turn_speed_mps: float = Field(3.0, gt=0.0, le=500.0)
     turn_angle_deg: float = Field(15.0, ge=0.0, le=180.0)
     turn_exit_m: float = Field(10.0, ge=0.0, le=1e4)
+    # a change of layer at a node is flown over this length of the higher street
+    layer_change_m: float = Field(15.0, gt=0.0, le=1e4)
     layers: int = Field(4, ge=1, le=36)  # heading sectors, one altitude layer each
     layer_base_m: float = Field(3.0, gt=0.0, le=2e4)  # above the ground
     layer_step_m: float = Field(2.0, ge=0.0, le=2e4)

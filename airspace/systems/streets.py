@@ -37,6 +37,11 @@ COLUMNS = {
     "base": col(np.int64),  # route index of window slot 0
 }
 
+#: Shortest leg between two waypoints of a street route [m] (closer node waypoints are left
+#: out: the engine takes two waypoints within 1 m of each other for a hover point).
+MIN_LEG_M = 1.05
+#: Paging columns kept with a flight's first state (its unimpeded flight pages the same way).
+FIRST_STATE = ("street.ptr", "street.cnt", "street.base")
 #: Destination candidates drawn per flight (the first whose path length is in range is taken).
 CANDIDATES = 8
 #: Warm-start positions tried along the route before a flight of the initial traffic waits.
@@ -54,6 +59,8 @@ class StreetTraffic:
     graphs: dict[int, object] = field(default_factory=dict)  # fleet -> StreetGraph
     wp: np.ndarray = field(default_factory=lambda: np.zeros((1024, 4)))
     used: int = 0
+    # fleet -> (sorted keys slot * 2**32 + flight, ptr, cnt) of the routes planned so far
+    cache: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=dict)
 
     def store(self, lists: np.ndarray) -> int:
         """Append waypoints (m, 4); return the offset of the first."""
@@ -129,6 +136,7 @@ def setup(world, sim) -> None:
             raise ConfigError(f"{sim.resolved.where(loc)}: {msg}") from None
         st.graphs[fi] = g
     world.resources[StreetTraffic] = st
+    sim.demand.streets = st
 
 
 def plan(world, sim, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.ndarray,
@@ -147,19 +155,38 @@ def plan(world, sim, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.nda
     rt: StreetRoutes = fleet.routes
     n = slot.size
     u = uniforms(scn.run.seed, fleet.name, slot, flight, 2 + CANDIDATES + WARM_DRAWS)
-    ep = g.endpoints
-    o = ep[(u[:, 0] * ep.size).astype(np.int64)]
-    cand = ep[(u[:, 1 : 1 + CANDIDATES] * ep.size).astype(np.int64)]
-    paths, count = _routes(g, o, cand, rt.min_length_m, rt.max_length_m)
-    ground = sim.city.ground_z_m
     ti = list(scn.aircraft_types).index(fleet.aircraft)
     a_dec = scn.course_keeping.decel_fraction * sim.types.envelope["accel_max"][ti]
-    wps, ptr_local, cnt = waypoints(g, paths, count, rt, ground, a_dec)
+    ground = sim.city.ground_z_m
+    # the route of (slot, flight) is planned once: a departure that waits, or tries another
+    # warm-start position, reuses it
+    key = np.asarray(slot, np.int64) * (1 << 32) + np.asarray(flight, np.int64)
+    ck, cp, cc = st.cache.get(fi, (np.zeros(0, np.int64),) * 3)
+    at = np.minimum(np.searchsorted(ck, key), max(ck.size - 1, 0))
+    hit = (ck.size > 0) & (ck[at] == key) if ck.size else np.zeros(n, bool)
+    new = np.flatnonzero(~hit)
+    ptr = np.where(hit, cp[at] if ck.size else 0, 0).astype(np.int64)
+    cnt = np.where(hit, cc[at] if ck.size else 0, 0).astype(np.int64)
+    if new.size:
+        ep = g.endpoints
+        o = ep[(u[new, 0] * ep.size).astype(np.int64)]
+        cand = ep[(u[new, 1 : 1 + CANDIDATES] * ep.size).astype(np.int64)]
+        paths, count = _routes(g, o, cand, rt.min_length_m, rt.max_length_m)
+        wps, ptr_local, cnt_new = waypoints(g, paths, count, rt, ground, a_dec)
+        ptr[new] = st.store(wps) + ptr_local
+        cnt[new] = cnt_new
+        ck, cp, cc = (np.concatenate(x) for x in ((ck, key[new]), (cp, ptr[new]), (cc, cnt[new])))
+        order = np.argsort(ck, kind="stable")
+        _, first = np.unique(ck[order], return_index=True)
+        st.cache[fi] = tuple(x[order][first] for x in (ck, cp, cc))
+    # this batch's waypoint lists back to back
+    rows = np.repeat(np.arange(n), cnt)
+    local0 = np.concatenate([[0], np.cumsum(cnt)[:-1]]).astype(np.int64)
+    gather = ptr[rows] + (np.arange(rows.size) - local0[rows])
+    wps = st.wp[gather]
     col = 1 + CANDIDATES if draw is None else 1 + CANDIDATES + np.asarray(draw, np.int64)
     s01 = u[np.arange(n), np.broadcast_to(col, (n,))]
-    pos, vel, heading, base, idx, length = _start(wps, ptr_local, cnt, warm, s01, a_dec, ground)
-    at = st.store(wps)
-    ptr = at + ptr_local
+    pos, vel, heading, base, idx, length = _start(wps, local0, cnt, warm, s01, a_dec, ground)
     k = np.arange(ROUTE_K)
     take = ptr[:, None] + base[:, None] + np.minimum(k[None, :], (cnt - base - 1)[:, None])
     wp = st.wp[take].copy()
@@ -219,14 +246,19 @@ def _routes(g, o, cand, lo_m: float, hi_m: float):
 
 
 def waypoints(g, paths: np.ndarray, count: np.ndarray, rt: StreetRoutes, ground: float,
-              a_dec: float | None = None):
+              a_dec: float | None = None):  # fmt: skip
     """Whole waypoint lists ``(x, y, z, v)`` of flights along node ``paths``.
 
     Returns ``(wp, ptr, cnt)``: all flights' waypoints back to back (M, 4), the offset of each
-    flight's first waypoint and its count. Per flight: the climb point over the origin node,
-    for each street segment an exit point after a sharp turn (``turn_speed_mps``) and the
-    segment's end node (``cruise_speed_mps``), then the landing point on the destination node.
-    With ``a_dec``, speeds are lowered so that every turn is reached slow enough
+    flight's first waypoint and its count. Per flight: the climb point over the origin node;
+    per street segment its end node, at the lower of the layers of the two segments that meet
+    there, and where needed an entry point (after a sharp turn, ``turn_exit_m`` in and flown at
+    ``turn_speed_mps``; after a lower node, ``layer_change_m`` in, where the climb to the
+    segment's layer ends) and a leave point (``layer_change_m`` before a lower end node, where
+    the descent starts), both at the segment's layer; then the landing point on the
+    destination node. Node waypoints less than ``MIN_LEG_M`` after the previous waypoint are
+    left out (the engine would take two waypoints that close for a hover point). With
+    ``a_dec``, speeds are lowered so that every turn and stop ahead is reached slow enough
     (:func:`slow_down`).
     """
     n, width = paths.shape
@@ -248,42 +280,65 @@ def waypoints(g, paths: np.ndarray, count: np.ndarray, rt: StreetRoutes, ground:
     sharp = ~first & (np.rad2deg(turn) > rt.turn_angle_deg) & (rt.turn_exit_m > 0)
     p0, p1 = g.nodes[u], g.nodes[v]
     seg = np.hypot(*(p1 - p0).T)
-    e = np.minimum(rt.turn_exit_m, 0.5 * seg)
-    exit_xy = p0 + (e / np.maximum(seg, 1e-9))[:, None] * (p1 - p0)
-    # rows: climb (order 0), exit of segment j (2j + 1), end of segment j (2j + 2), landing
+    unit = (p1 - p0) / np.maximum(seg, 1e-9)[:, None]
+    climb = z_start < z_arc - 1e-9
+    descend = z_end < z_arc - 1e-9
+    e_in = np.minimum(np.maximum(np.where(sharp, rt.turn_exit_m, 0.0),
+                                 np.where(climb, rt.layer_change_m, 0.0)), 0.5 * seg)  # fmt: skip
+    e_out = np.minimum(np.where(descend, rt.layer_change_m, 0.0), seg - e_in)
+    has_in = (sharp | climb) & (e_in >= MIN_LEG_M)
+    has_out = descend & (e_out >= MIN_LEG_M) & (seg - e_out - e_in >= MIN_LEG_M)
+    in_xy = p0 + e_in[:, None] * unit
+    out_xy = p1 - e_out[:, None] * unit
     org = paths[:, 0]
     dst = paths[np.arange(n), np.maximum(count - 1, 0)]
     z0 = np.full(n, ground + rt.layer_base_m)
     z0[fr[first]] = z_start[first]
-    z_last = np.full(n, ground + rt.layer_base_m)
-    z_last[fr[last]] = z_end[last]
     vc, vt = rt.cruise_speed_mps, rt.turn_speed_mps
-    rows_f = [np.arange(n), fr[sharp], fr, np.arange(n)]
-    rows_o = [np.zeros(n), 2 * j[sharp] + 1, 2 * j + 2, 2 * m + 3]
-    rows_w = [
-        np.column_stack([g.nodes[org], z0, np.zeros(n)]),
-        np.column_stack([exit_xy[sharp], z_start[sharp], np.full(int(sharp.sum()), vt)]),
-        np.column_stack([p1, z_end, np.full(fr.size, vc)]),
-        np.column_stack([g.nodes[dst], np.full(n, ground), np.zeros(n)]),
-    ]
-    f_all = np.concatenate(rows_f)
-    o_all = np.concatenate(rows_o)
-    w_all = np.concatenate(rows_w)
+    v_in = np.where(sharp, vt, vc)
+    # rows: climb (order 0), per segment j entry (3j + 1), leave (3j + 2), end node (3j + 3),
+    # landing (3m + 4); kind 1 marks the node waypoints where a sharp turn is
+    is_turn_end = np.r_[sharp[1:], False] & ~last
+    parts = [
+        (np.arange(n), np.zeros(n), np.column_stack([g.nodes[org], z0, np.zeros(n)]), 0),
+        (fr[has_in], 3 * j[has_in] + 1,
+         np.column_stack([in_xy[has_in], z_arc[has_in], v_in[has_in]]), 0),
+        (fr[has_out], 3 * j[has_out] + 2,
+         np.column_stack([out_xy[has_out], z_arc[has_out], np.full(int(has_out.sum()), vc)]), 0),
+        (fr, 3 * j + 3, np.column_stack([p1, z_end, np.full(fr.size, vc)]), 1),
+        (np.arange(n), 3 * m + 4, np.column_stack([g.nodes[dst], np.full(n, ground),
+                                                  np.zeros(n)]), 0),
+    ]  # fmt: skip
+    f_all = np.concatenate([x[0] for x in parts])
+    o_all = np.concatenate([x[1] for x in parts])
+    w_all = np.concatenate([x[2] for x in parts])
+    node = np.concatenate([np.full(len(x[0]), x[3] == 1) for x in parts])
+    turn_all = np.zeros(len(f_all), bool)
+    n_head = n + int(has_in.sum()) + int(has_out.sum())
+    turn_all[n_head : n_head + fr.size] = is_turn_end
+    last_node = np.zeros(len(f_all), bool)
+    last_node[n_head : n_head + fr.size] = last
     order = np.lexsort((o_all, f_all))
-    cnt = np.bincount(f_all, minlength=n).astype(np.int64)
+    w, f_s, node, turn_s, last_node = (x[order] for x in (w_all, f_all, node, turn_all,
+                                                           last_node))  # fmt: skip
+    # node waypoints too close after the previous waypoint are left out (not the last node
+    # before the landing, which the landing needs)
+    gap = np.full(len(w), np.inf)
+    gap[1:] = np.hypot(*(w[1:, :2] - w[:-1, :2]).T)
+    same = np.r_[False, f_s[1:] == f_s[:-1]]
+    drop = node & same & (gap < MIN_LEG_M) & ~last_node
+    keep = ~drop
+    turn_s[:-1] |= drop[1:] & turn_s[1:]  # a left-out turn node hands its turn back
+    w, f_s, turn_s = w[keep], f_s[keep], turn_s[keep]
+    cnt = np.bincount(f_s, minlength=n).astype(np.int64)
     ptr = np.concatenate([[0], np.cumsum(cnt)[:-1]]).astype(np.int64)
-    w = w_all[order]
     # every waypoint within turn_exit_m (along the route) after a sharp turn is flown at the
     # turn speed: street nodes can be closer than that, and the turn is not over at the first
-    is_turn = np.zeros(len(w), bool)
-    turn_rows = np.r_[np.zeros(n, bool), np.zeros(int(sharp.sum()), bool),
-                      np.r_[sharp[1:], False] & ~last, np.zeros(n, bool)]  # fmt: skip
-    is_turn[np.argsort(order)[turn_rows]] = True  # the node waypoint where a sharp turn is
     step = np.zeros(len(w))
     step[1:] = np.hypot(*(w[1:, :2] - w[:-1, :2]).T)
     step[ptr[cnt > 0]] = 1e7  # flights apart
     s_along = np.cumsum(step)
-    since = s_along - np.maximum.accumulate(np.where(is_turn, s_along, -np.inf))
+    since = s_along - np.maximum.accumulate(np.where(turn_s, s_along, -np.inf))
     slow = (since <= rt.turn_exit_m) & (w[:, 3] > 0)
     w[slow, 3] = np.minimum(w[slow, 3], vt)
     if a_dec is not None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import zlib
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -56,6 +57,7 @@ class Demand:
     # first state of every flight not managed by a mission controller (for unimpeded_flights):
     # column -> list of per-step chunks (eid, pos, vel, heading, wp, idx, n, and the envelope)
     first_states: dict[str, list[np.ndarray]] = field(default_factory=dict)
+    streets: Any = None  # the street flights' waypoint store (airspace.systems.streets), if any
 
     def push(self, fleet, slot, flight, warm) -> None:
         self.fleet = np.concatenate([self.fleet, np.asarray(fleet, np.int64)])
@@ -293,6 +295,7 @@ def spawn_flights(world) -> None:
         if isinstance(fleet.routes, RandomRoutes):
             plan = plan_random(sim, fi, s, k, w)
         elif isinstance(fleet.routes, StreetRoutes):
+            w = w & (t <= 0.0)  # initial traffic that found no free place departs from its node
             plan, extra = streets.plan(world, sim, fi, s, k, w)
         elif fleet.routes.kind in ("flights", "replay"):
             *plan, extra = timed.plan(world, sim, fi, s, t)
@@ -509,7 +512,7 @@ def announce_departures(world) -> None:
         own = rows[~a.managed[rows]]  # a mission controller re-plans its routes: no baseline
         f = world.fleet
         store = sim.demand.first_states
-        for key in FIRST_STATE:
+        for key in FIRST_STATE + (streets.FIRST_STATE if "street.cnt" in f.spec else ()):
             store.setdefault(key, []).append(
                 f.eid[own].copy() if key == "eid" else f.column(key)[own].copy()
             )
@@ -558,6 +561,7 @@ def unimpeded_flights(sim, eids: np.ndarray, max_s: float) -> tuple[np.ndarray, 
     pos, vel, hd = c["kinematics.pos"], c["kinematics.vel"], c["kinematics.heading"]
     wp, idx, nwp = c["route.wp"], c["route.idx"], c["route.n"]
     env = {k.split(".")[1]: v for k, v in c.items() if k.startswith("envelope.")}
+    paged = [c[k] for k in streets.FIRST_STATE] if "street.cnt" in c else []
     for step in range(1, int(np.ceil(max_s / dt)) + 1):  # over time steps, not flights
         if live.size == 0:
             break
@@ -573,6 +577,8 @@ def unimpeded_flights(sim, eids: np.ndarray, max_s: float) -> tuple[np.ndarray, 
         arrived = np.zeros(live.size, bool)
         dynamics.advance_routes(pos, wp, idx, nwp, ck.switch_radius_m, ck.dz_switch_m,
                                 ck.arrive_radius_m, ck.arrive_dz_m, arrived)  # fmt: skip
+        if paged:  # street routes: their windows page forward as in the run
+            streets.page_windows(sim.demand.streets, wp, idx, nwp, *paged)
         if arrived.any():
             t_out[dest[live[arrived]]] = step * dt
             d_out[dest[live[arrived]]] = flown[arrived]
@@ -583,6 +589,7 @@ def unimpeded_flights(sim, eids: np.ndarray, max_s: float) -> tuple[np.ndarray, 
                 for x in (pos, vel, hd, wp, idx, nwp, flown, acc_ck, acc, psi_ref, v_ref)
             )
             env = {k: np.ascontiguousarray(v[keep]) for k, v in env.items()}
+            paged = [np.ascontiguousarray(x[keep]) for x in paged]
     return t_out, d_out
 
 
