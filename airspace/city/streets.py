@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
+from functools import cached_property
 from itertools import pairwise
 from pathlib import Path
 
@@ -195,16 +196,45 @@ class StreetGraph:
     width: F64  # (A,) free half-width [m]
     open: NDArray[np.bool_]  # (A,)
     matrix: csr_matrix  # (N, N) open arc lengths
-    arc_of: csr_matrix  # (N, N) 1 + open arc index
+    arc_key: I64  # sorted tail * N + head of the open arcs
+    arc_sorted: I64  # their arc indices
     endpoints: I64  # (P,) node ids usable as origins and destinations
     source: str
+
+    #: graphs up to this many nodes keep all shortest paths (predecessors int32, lengths
+    #: float32: 8 bytes per node pair, 72 MB at the limit)
+    ALL_PAIRS_MAX = 3000
+
+    @cached_property
+    def all_pairs(self) -> tuple[NDArray[np.float32], NDArray[np.int32]] | None:
+        """``(dist, pred)`` (N, N) of every shortest open path, or None for large graphs."""
+        n = self.nodes.shape[0]
+        if n > self.ALL_PAIRS_MAX or self.endpoints.size == 0:
+            return None
+        dist = np.full((n, n), np.inf, np.float32)
+        pred = np.full((n, n), -9999, np.int32)
+        src = self.endpoints
+        d, p = dijkstra(self.matrix, directed=True, indices=src, return_predecessors=True)
+        dist[src], pred[src] = d, p
+        return dist, pred
+
+    def from_origins(self, src: I64):
+        """``(dist, pred)`` rows of the shortest open paths from ``src`` (distinct nodes)."""
+        ap = self.all_pairs
+        if ap is not None:
+            return ap[0][src].astype(np.float64), ap[1][src]
+        return dijkstra(self.matrix, directed=True, indices=src, return_predecessors=True)
 
     def arcs_between(self, u: I64, v: I64) -> I64:
         """Open arc index of each node pair (u[i] -> v[i])."""
         u, v = np.asarray(u, np.int64), np.asarray(v, np.int64)
         if u.size == 0:
             return np.zeros(0, np.int64)
-        return np.asarray(self.arc_of[u, v]).ravel().astype(np.int64) - 1
+        key = u * self.nodes.shape[0] + v
+        at = np.minimum(np.searchsorted(self.arc_key, key), max(self.arc_key.size - 1, 0))
+        if self.arc_key.size == 0:
+            return np.full(u.size, -1, np.int64)
+        return np.where(self.arc_key[at] == key, self.arc_sorted[at], -1)
 
     def shortest_paths(self, origins: I64, dests: I64, max_nodes: int = 100_000):
         """Node sequences of the shortest open paths ``origins[i] -> dests[i]``.
@@ -222,7 +252,7 @@ class StreetGraph:
         chunk = max(1, 2_000_000 // max(self.nodes.shape[0], 1))
         for c0 in range(0, uo.size, chunk):  # chunks of origins, never single flights
             src = uo[c0 : c0 + chunk]
-            d, p = dijkstra(self.matrix, directed=True, indices=src, return_predecessors=True)
+            d, p = self.from_origins(src)
             rows = np.flatnonzero((inv >= c0) & (inv < c0 + src.size))
             pred_rows[rows] = p[inv[rows] - c0]
             dist[rows] = d[inv[rows] - c0, dests[rows]]
@@ -313,7 +343,8 @@ def build_street_graph(net: StreetNetwork, city, *, clearance_m: float, corridor
     n = nodes.shape[0]
     oa = np.flatnonzero(opened)
     matrix = csr_matrix((length[oa], (tail[oa], head[oa])), shape=(n, n))
-    arc_of = csr_matrix((oa + 1.0, (tail[oa], head[oa])), shape=(n, n))
+    key = tail[oa] * n + head[oa]
+    srt = np.argsort(key)
     endpoints = np.zeros(0, np.int64)
     if oa.size:
         _, lab = connected_components(matrix, directed=True, connection="strong")
@@ -322,4 +353,4 @@ def build_street_graph(net: StreetNetwork, city, *, clearance_m: float, corridor
         big = np.bincount(lab[used]).argmax()
         endpoints = np.flatnonzero(used & (lab == big)).astype(np.int64)
     return StreetGraph(nodes, tail, head, length, heading, layer, z, roof, width, opened, matrix,
-                       arc_of, endpoints, net.source)  # fmt: skip
+                       key[srt], oa[srt].astype(np.int64), endpoints, net.source)  # fmt: skip

@@ -192,6 +192,11 @@ class RandomRoutes(Frozen):
     # so crossing and head-on traffic is vertically layered (0 disables).
     layer_step_m: float = Field(75.0, ge=0.0, le=Z_MAX_M)
     warm_start: bool = True  # initial flights start mid-cruise, not on the ground
+    # below_roofs: cruise at cruise_alt_min_m (+ the layer of the course) wherever the straight
+    # corridor allows it: no roof within the rotor radius + wall_clearance_m of the leg higher
+    # than wall_clearance_m below that altitude; other legs cruise above the roofs as usual
+    cruise: Literal["above_roofs", "below_roofs"] = "above_roofs"
+    wall_clearance_m: float = Field(10.0, ge=0.0, le=1e4)
 
     @model_validator(mode="after")
     def _lengths(self) -> RandomRoutes:

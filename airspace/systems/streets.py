@@ -20,8 +20,10 @@ by :func:`page_street_routes` (one gather for all rows near the end of their win
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
+import numba as nb
 import numpy as np
 
 from airspace.components import ROUTE_K, Route
@@ -200,15 +202,13 @@ def _routes(g, o, cand, lo_m: float, hi_m: float):
     nearest to the range). Returns padded node paths and node counts."""
     n = o.size
     uo, inv = np.unique(o, return_inverse=True)
-    from scipy.sparse.csgraph import dijkstra
-
     nn = g.nodes.shape[0]
     chunk = max(1, 2_000_000 // max(nn, 1))
     dest = np.zeros(n, np.int64)
     pieces = []
     for c0 in range(0, uo.size, chunk):  # chunks of distinct origins, never single flights
         src = uo[c0 : c0 + chunk]
-        d, p = dijkstra(g.matrix, directed=True, indices=src, return_predecessors=True)
+        d, p = g.from_origins(src)
         rows = np.flatnonzero((inv >= c0) & (inv < c0 + src.size))
         r = inv[rows] - c0
         dc = d[r[:, None], cand[rows]]  # (m, C) path lengths
@@ -342,26 +342,25 @@ def waypoints(g, paths: np.ndarray, count: np.ndarray, rt: StreetRoutes, ground:
     slow = (since <= rt.turn_exit_m) & (w[:, 3] > 0)
     w[slow, 3] = np.minimum(w[slow, 3], vt)
     if a_dec is not None:
-        slow_down(w, ptr, cnt, a_dec)
+        slow_down(w, ptr, cnt, float(a_dec))
     return w, ptr, cnt
 
 
-def slow_down(wp: np.ndarray, ptr: np.ndarray, cnt: np.ndarray, a_dec: float) -> None:
+@nb.njit(cache=True)
+def slow_down(wp, ptr, cnt, a_dec):
     """Lower each waypoint's speed so that a turn or stop any number of waypoints ahead can be
     reached at its speed decelerating at ``a_dec``: ``v_k <= sqrt(v_{k+1}^2 + 2 a_dec d_k)``
     with ``d_k`` the horizontal leg after waypoint ``k`` (course keeping looks one waypoint
     ahead only, and street nodes can be a few metres apart). In place; a backward pass over
     waypoint positions, vectorised over flights."""
-    n = ptr.size
-    if n == 0:
-        return
-    for j in range(int(cnt.max()) - 2, 0, -1):  # waypoint positions from the end, not flights
-        rows = np.flatnonzero(cnt > j + 1)
-        k = ptr[rows] + j
-        d = np.hypot(wp[k + 1, 0] - wp[k, 0], wp[k + 1, 1] - wp[k, 1])
-        cap = np.sqrt(wp[k + 1, 3] ** 2 + 2.0 * a_dec * d)
-        moving = wp[k, 3] > 0  # hover points keep their 0
-        wp[k[moving], 3] = np.minimum(wp[k[moving], 3], cap[moving])
+    for f in range(ptr.size):  # a numba kernel over flights
+        for k in range(ptr[f] + cnt[f] - 2, ptr[f], -1):
+            if wp[k, 3] <= 0.0:  # hover points keep their 0
+                continue
+            d = math.hypot(wp[k + 1, 0] - wp[k, 0], wp[k + 1, 1] - wp[k, 1])
+            cap = math.sqrt(wp[k + 1, 3] * wp[k + 1, 3] + 2.0 * a_dec * d)
+            if cap < wp[k, 3]:
+                wp[k, 3] = cap
 
 
 def _start(wps, ptr, cnt, warm, s01, a_dec: float, ground: float):

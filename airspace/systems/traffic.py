@@ -137,6 +137,13 @@ def plan_random(sim, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.nda
     ok = (length >= rt.min_length_m) & (length <= rt.max_length_m)
     miss = np.abs(np.clip(length, rt.min_length_m, rt.max_length_m) - length)
     pick = np.where(ok.any(axis=1), ok.argmax(axis=1), miss.argmin(axis=1))
+    low = np.zeros(n, bool)
+    if rt.cruise == "below_roofs":  # the first candidate whose straight corridor allows it
+        z_low, free = below_roof_legs(sim, fi, o, cand)
+        good = ok & free
+        low = good.any(axis=1)
+        pick = np.where(low, good.argmax(axis=1), pick)
+        sim.stats["below_roof_legs"] = sim.stats.get("below_roof_legs", 0) + int(low.sum())
     dest = cand[np.arange(n), pick]
     ground = sim.city.ground_z_m
     top = sim.city.max_height_along(o, dest, radius_m=rt.clearance_radius_m)
@@ -144,6 +151,8 @@ def plan_random(sim, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.nda
     quadrant = np.floor(np.mod(course, 2 * np.pi) / (np.pi / 2)).astype(np.int64) % 4
     z_c = np.maximum(top + rt.cruise_clearance_m, rt.cruise_alt_min_m) + rt.layer_step_m * quadrant
     z_c = np.minimum(z_c, rt.cruise_alt_max_m)
+    if low.any():
+        z_c[low] = z_low[np.arange(n), pick][low]
     v = rt.cruise_speed_mps
     wp = np.zeros((n, ROUTE_K, 4))
     wp[:, 0, :2], wp[:, 0, 2], wp[:, 0, 3] = o, z_c, 0.0
@@ -171,6 +180,30 @@ def plan_random(sim, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.nda
         idx[w] = 1
         length3[w] = (1 - s[w]) * lh[w] + (z_c[w] - ground)
     return pos, vel, heading, wp, nwp, idx, length3
+
+
+def below_roof_legs(sim, fi: int, o: np.ndarray, cand: np.ndarray):
+    """Below-roof cruise altitude of each candidate leg ``o -> cand`` and whether it is free.
+
+    The altitude is ``cruise_alt_min_m`` plus the layer of the leg's course (as above the
+    roofs); the leg is free when no roof within the rotor radius plus ``wall_clearance_m`` of
+    the straight leg (the conservative height grid) is higher than ``wall_clearance_m`` below
+    it, so the rotor disc keeps ``wall_clearance_m`` from every wall and roof on the way, the
+    vertical climb and descent over the end points included. Returns (n, C) arrays.
+    """
+    rt: RandomRoutes = sim.scenario.fleets[fi].routes
+    n, c = cand.shape[:2]
+    ti = list(sim.scenario.aircraft_types).index(sim.scenario.fleets[fi].aircraft)
+    reach = float(sim.types.envelope["radius"][ti]) + rt.wall_clearance_m
+    a = np.repeat(o, c, axis=0)
+    b = cand.reshape(-1, 2)
+    top = sim.city.max_height_along(a, b, radius_m=reach).reshape(n, c)
+    course = np.arctan2(b[:, 1] - a[:, 1], b[:, 0] - a[:, 0])
+    quadrant = (np.floor(np.mod(course, 2 * np.pi) / (np.pi / 2)).astype(np.int64) % 4).reshape(
+        n, c
+    )
+    z = np.minimum(rt.cruise_alt_min_m + rt.layer_step_m * quadrant, rt.cruise_alt_max_m)
+    return z, top + rt.wall_clearance_m <= z
 
 
 def plan_explicit(rt: ExplicitRoute, n: int):
