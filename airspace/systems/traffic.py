@@ -143,7 +143,6 @@ def plan_random(sim, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.nda
         good = ok & free
         low = good.any(axis=1)
         pick = np.where(low, good.argmax(axis=1), pick)
-        sim.stats["below_roof_legs"] = sim.stats.get("below_roof_legs", 0) + int(low.sum())
     dest = cand[np.arange(n), pick]
     ground = sim.city.ground_z_m
     top = sim.city.max_height_along(o, dest, radius_m=rt.clearance_radius_m)

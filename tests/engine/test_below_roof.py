@@ -44,7 +44,6 @@ def test_below_roof_legs_keep_their_clearance_and_others_climb_over(tmp_path):
     assert low.sum() >= 10  # legs along the avenue and beyond the rows fly low
     assert (~low).sum() >= 5  # legs across a row climb over it (60 m + 30 m)
     assert np.all(z[~low] >= 60.0 + 30.0 - 1e-9)
-    assert s.stats["below_roof_legs"] == low.sum()
     # the low legs, from where each flight is now to its destination: the rotor disc keeps
     # the wall clearance everywhere (exact prism distances), the vertical descent included
     a = np.column_stack([pos[low, :2], z[low]])
@@ -57,7 +56,8 @@ def test_below_roof_legs_keep_their_clearance_and_others_climb_over(tmp_path):
     assert city.disc_clearance(down, 6.0).min() >= 15.0 - 1e-6
     # and they do fly below the roofs of the towers beside them
     assert np.any(z[low] < 60.0)
-    res = sim.step(10**6) or sim.result()
+    sim.step(10**6)
+    res = sim.result()
     kinds = res.events["kind"].to_pylist()
     assert kinds.count("collision") == 0
     assert res.summary.arrivals >= 10
