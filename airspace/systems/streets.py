@@ -108,20 +108,21 @@ def network_of(scn, fi: int, base_dir):
         raise ConfigError(msg if msg.startswith(at) else f"{at}.path: {msg}") from None
 
 
-def setup(world, sim) -> None:
-    """Build the street graph of every street fleet (errors name the scenario position)."""
+def setup(resolved, city) -> StreetTraffic:
+    """The street graph of every street fleet (errors name the scenario position); a resource
+    of every run (empty without street fleets)."""
     from airspace.city.streets import build_street_graph
 
-    scn = sim.scenario
+    scn = resolved.scenario
     st = StreetTraffic()
     for fi, fleet in enumerate(scn.fleets):
         rt = fleet.routes
         if not isinstance(rt, StreetRoutes):
             continue
         try:
-            net = network_of(scn, fi, sim.resolved.base_dir)
+            net = network_of(scn, fi, resolved.base_dir)
             radius = scn.aircraft_types[fleet.aircraft].radius_m
-            g = build_street_graph(net, sim.city, clearance_m=radius + rt.wall_clearance_m,
+            g = build_street_graph(net, city, clearance_m=radius + rt.wall_clearance_m,
                                    corridor_m=rt.corridor_m, layer_z=rt.layer_z(),
                                    roof_margin_m=rt.roof_margin_m)  # fmt: skip
             if g.endpoints.size < 2:
@@ -135,13 +136,12 @@ def setup(world, sim) -> None:
             msg = str(exc)
             dotted = msg.split(":", 1)[0]
             loc = tuple(int(p) if p.isdigit() else p for p in dotted.split("."))
-            raise ConfigError(f"{sim.resolved.where(loc)}: {msg}") from None
+            raise ConfigError(f"{resolved.where(loc)}: {msg}") from None
         st.graphs[fi] = g
-    world.resources[StreetTraffic] = st
-    sim.demand.streets = st
+    return st
 
 
-def plan(world, sim, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.ndarray,
+def plan(world, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.ndarray,
          draw: np.ndarray | None = None):  # fmt: skip
     """Spawn state, first route window and paging columns of new street flights.
 
@@ -150,16 +150,21 @@ def plan(world, sim, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.nda
     """
     from airspace.systems.traffic import uniforms
 
-    st: StreetTraffic = world.resources[StreetTraffic]
+    from airspace.city.city import City
+    from airspace.config.schema import CourseKeeping, Run
+    from airspace.systems.resources import Fleets, TypeTable
+
+    res = world.resources
+    st: StreetTraffic = res[StreetTraffic]
     g = st.graphs[fi]
-    scn = sim.scenario
-    fleet = scn.fleets[fi]
+    fleet = res[Fleets].specs[fi]
     rt: StreetRoutes = fleet.routes
     n = slot.size
-    u = uniforms(scn.run.seed, fleet.name, slot, flight, 2 + CANDIDATES + WARM_DRAWS)
-    ti = list(scn.aircraft_types).index(fleet.aircraft)
-    a_dec = scn.course_keeping.decel_fraction * sim.types.envelope["accel_max"][ti]
-    ground = sim.city.ground_z_m
+    u = uniforms(res[Run].seed, fleet.name, slot, flight, 2 + CANDIDATES + WARM_DRAWS)
+    types = res[TypeTable]
+    ti = types.names.index(fleet.aircraft)
+    a_dec = res[CourseKeeping].decel_fraction * types.envelope["accel_max"][ti]
+    ground = res[City].ground_z_m
     # the route of (slot, flight) is planned once: a departure that waits, or tries another
     # warm-start position, reuses it
     key = np.asarray(slot, np.int64) * (1 << 32) + np.asarray(flight, np.int64)
@@ -420,7 +425,7 @@ def page_system(after: tuple[str, ...]):
     @system(
         Phase.SPAWN,
         after=after,
-        reads={"street.*", "route.*"},
+        reads={"street.*", "route.*", StreetTraffic},
         writes={"route.wp", "route.idx", "route.n", "street.base"},
     )
     def page_street_routes(world) -> None:

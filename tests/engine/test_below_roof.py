@@ -7,7 +7,7 @@ import pytest
 
 import airspace
 from airspace.config import schema
-from airspace.systems.sim import Sim
+from airspace.city.city import City
 
 # An avenue 160 m wide between two rows of 60 m towers, open ground beyond: legs along the
 # avenue (or outside the rows) can cruise at 20 m, legs across a row must climb over it.
@@ -34,8 +34,7 @@ def test_below_roof_legs_keep_their_clearance_and_others_climb_over(tmp_path):
     p.write_text(WORLD)
     sim = airspace.Simulation(schema.load(p))
     sim.step(1)
-    s = sim.world.resources[Sim]
-    city = s.city
+    city = sim.world.resources[City]
     f = sim.world.fleet
     wp = f.column("route.wp")
     pos = f.column("kinematics.pos")

@@ -14,7 +14,8 @@ import airspace
 from airspace import runner
 from airspace.config import schema
 from airspace.errors import ConfigError
-from airspace.systems.sim import Sim
+from airspace.city.city import City
+from airspace.config.schema import Resolved
 from airspace.systems.streets import StreetTraffic
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -74,10 +75,10 @@ def check_routes(sim: airspace.Simulation, routes) -> int:
 
     Returns the number of level street legs checked against the layer of their heading.
     """
-    s = sim.world.resources[Sim]
-    city = s.city
-    rt = s.scenario.fleets[0].routes
-    radius = s.scenario.aircraft_types[s.scenario.fleets[0].aircraft].radius_m
+    scn = sim.world.resources[Resolved].scenario
+    city = sim.world.resources[City]
+    rt = scn.fleets[0].routes
+    radius = scn.aircraft_types[scn.fleets[0].aircraft].radius_m
     ground = city.ground_z_m
     a = np.concatenate([r[:-1, :3] for r in routes])
     b = np.concatenate([r[1:, :3] for r in routes])
