@@ -148,7 +148,7 @@ def plan(world, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.ndarray,
     Returns ``((pos, vel, heading, wp, nwp, idx, length), extra)`` like the other planners;
     ``draw`` picks another warm-start position along the same route.
     """
-    from airspace.systems.traffic import uniforms
+    from airspace.systems.hashing import uniforms
 
     from airspace.city.city import City
     from airspace.config.schema import CourseKeeping, Run
