@@ -152,6 +152,13 @@ class Traffic:
         if timed.has_timed(scn):  # explicit flights with departure times, replayed recordings
             b.add_system(timed.timed_traffic)
             b.add_columns("plan", timed.PLAN_COLUMNS)
+        from airspace.systems import streets
+
+        b.insert(streets.setup(b.resolved, b.resources[City]))
+        if streets.has_streets(scn):  # street routes: their long routes are paged
+            b.add_system(streets.page_system(("spawn_flights",) + (("timed_traffic",)
+                                             if timed.has_timed(scn) else ())))  # fmt: skip
+            b.add_columns("street", streets.COLUMNS)
 
 
 class Sensing:

@@ -26,6 +26,7 @@ from pydantic import (
 from airspace.city.config import CitySpec, ProceduralCity
 from airspace.config import yamlio
 from airspace.config.sections import FEATURE_SECTIONS, spec_model
+from airspace.config.streets import StreetRoutes
 from airspace.errors import ConfigError, PluginError
 from airspace.units import FT
 
@@ -192,6 +193,11 @@ class RandomRoutes(Frozen):
     # so crossing and head-on traffic is vertically layered (0 disables).
     layer_step_m: float = Field(75.0, ge=0.0, le=Z_MAX_M)
     warm_start: bool = True  # initial flights start mid-cruise, not on the ground
+    # below_roofs: cruise at cruise_alt_min_m (+ the layer of the course) wherever the straight
+    # corridor allows it: no roof within the rotor radius + wall_clearance_m of the leg higher
+    # than wall_clearance_m below that altitude; other legs cruise above the roofs as usual
+    cruise: Literal["above_roofs", "below_roofs"] = "above_roofs"
+    wall_clearance_m: float = Field(10.0, ge=0.0, le=1e4)
 
     @model_validator(mode="after")
     def _lengths(self) -> RandomRoutes:
@@ -248,11 +254,12 @@ class ReplayRoutes(Frozen):
 
 
 Routes = Annotated[
-    RandomRoutes | ExplicitRoute | FlightList | ReplayRoutes, Field(discriminator="kind")
+    RandomRoutes | ExplicitRoute | FlightList | ReplayRoutes | StreetRoutes,
+    Field(discriminator="kind"),
 ]
 yamlio.register_union_tags(
     "random", "explicit", "procedural", "geojson", "mesh", "boxes", "none", "osm_pbf",
-    "flights", "replay",
+    "flights", "replay", "streets",
 )  # fmt: skip
 
 
@@ -417,7 +424,7 @@ def _cross_checks(scn: Scenario) -> list[tuple[tuple, str]]:
             out.append((("fleets", i, "decide_every_s"), f"{f.decide_every_s} s is not a multiple "
                         f"of run.dt_s = {dt} s"))  # fmt: skip
         vmax = scn.aircraft_types[f.aircraft].v_max_mps
-        if isinstance(f.routes, RandomRoutes) and f.routes.cruise_speed_mps > vmax:
+        if isinstance(f.routes, RandomRoutes | StreetRoutes) and f.routes.cruise_speed_mps > vmax:
             out.append((("fleets", i, "routes", "cruise_speed_mps"),
                         f"{f.routes.cruise_speed_mps} m/s exceeds the {f.aircraft!r} v_max_mps of "
                         f"{vmax} m/s"))  # fmt: skip

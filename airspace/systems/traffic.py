@@ -9,16 +9,17 @@ flies exactly the same routes, and an extra fleet never changes another fleet's 
 
 from __future__ import annotations
 
-import zlib
-
 import numpy as np
 
 from airspace.city.city import City
 from airspace.components import ROUTE_K, Agent, Kinematics, Route
 from airspace.config.schema import CourseKeeping, ExplicitRoute, RandomRoutes, Run, Separation
+from airspace.config.streets import StreetRoutes
 from airspace.ecs.schedule import Phase, system
 from airspace.interop.timed import TimedTraffic
 from airspace.kernels import dynamics
+from airspace.systems import streets
+from airspace.systems.streets import StreetTraffic
 from airspace.systems.flights import (
     END_FLIGHT_READS,
     END_FLIGHT_WRITES,
@@ -27,26 +28,7 @@ from airspace.systems.flights import (
 )
 from airspace.systems.resources import Demand, EventLog, Fleets, RunStats, TypeTable
 
-_M64 = np.uint64(0xFFFFFFFFFFFFFFFF)
-
-
-def splitmix64(x: np.ndarray) -> np.ndarray:
-    """Counter-based hash (SplitMix64 finaliser) of uint64 arrays; wraps modulo 2**64."""
-    with np.errstate(over="ignore"):
-        z = (np.asarray(x, np.uint64) + np.uint64(0x9E3779B97F4A7C15)) & _M64
-        z = ((z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)) & _M64
-        z = ((z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)) & _M64
-        return z ^ (z >> np.uint64(31))
-
-
-def uniforms(seed: int, fleet: str, slot: np.ndarray, k: np.ndarray, n: int) -> np.ndarray:
-    """(len(slot), n) uniforms in [0, 1) keyed by (seed, fleet, slot, k, column)."""
-    base = splitmix64(np.uint64(seed & 0xFFFFFFFFFFFFFFFF) ^ np.uint64(zlib.crc32(fleet.encode())))
-    with np.errstate(over="ignore"):
-        h = splitmix64(base ^ (np.asarray(slot, np.uint64) * np.uint64(0x100000001B3)))
-        h = splitmix64(h ^ np.asarray(k, np.uint64))
-        cols = splitmix64(h[:, None] ^ (np.arange(n, dtype=np.uint64)[None, :] + np.uint64(1)))
-    return (cols >> np.uint64(11)).astype(np.float64) * (1.0 / (1 << 53))
+from airspace.systems.hashing import splitmix64, uniforms  # noqa: F401 (re-exported)
 
 
 def build_demand(scn, city) -> Demand:
@@ -66,7 +48,7 @@ def build_demand(scn, city) -> Demand:
             if ep == "mixed" and len(pads):
                 pool = np.concatenate([free, np.repeat(pads, max(1, 512 // len(pads)), axis=0)])
         d.pools.append(pool)
-        warm = isinstance(fleet.routes, RandomRoutes) and fleet.routes.warm_start
+        warm = isinstance(fleet.routes, RandomRoutes | StreetRoutes) and fleet.routes.warm_start
         n0 = 0 if fleet.routes.kind in ("flights", "replay") else fleet.count  # released by time
         d.push(np.full(n0, fi), np.arange(n0), np.zeros(n0), np.full(n0, warm))
     return d
@@ -100,6 +82,12 @@ def plan_random(world, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.n
     ok = (length >= rt.min_length_m) & (length <= rt.max_length_m)
     miss = np.abs(np.clip(length, rt.min_length_m, rt.max_length_m) - length)
     pick = np.where(ok.any(axis=1), ok.argmax(axis=1), miss.argmin(axis=1))
+    low = np.zeros(n, bool)
+    if rt.cruise == "below_roofs":  # the first candidate whose straight corridor allows it
+        z_low, free = below_roof_legs(world, fi, o, cand)
+        good = ok & free
+        low = good.any(axis=1)
+        pick = np.where(low, good.argmax(axis=1), pick)
     dest = cand[np.arange(n), pick]
     ground = city.ground_z_m
     top = res[Demand].corridor_top(fi, slot, flight, lambda rows: city.max_height_along(
@@ -108,6 +96,8 @@ def plan_random(world, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.n
     quadrant = np.floor(np.mod(course, 2 * np.pi) / (np.pi / 2)).astype(np.int64) % 4
     z_c = np.maximum(top + rt.cruise_clearance_m, rt.cruise_alt_min_m) + rt.layer_step_m * quadrant
     z_c = np.minimum(z_c, rt.cruise_alt_max_m)
+    if low.any():
+        z_c[low] = z_low[np.arange(n), pick][low]
     v = rt.cruise_speed_mps
     wp = np.zeros((n, ROUTE_K, 4))
     wp[:, 0, :2], wp[:, 0, 2], wp[:, 0, 3] = o, z_c, 0.0
@@ -135,6 +125,31 @@ def plan_random(world, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.n
         idx[w] = 1
         length3[w] = (1 - s[w]) * lh[w] + (z_c[w] - ground)
     return pos, vel, heading, wp, nwp, idx, length3
+
+
+def below_roof_legs(world, fi: int, o: np.ndarray, cand: np.ndarray):
+    """Below-roof cruise altitude of each candidate leg ``o -> cand`` and whether it is free.
+
+    The altitude is ``cruise_alt_min_m`` plus the layer of the leg's course (as above the
+    roofs); the leg is free when no roof within the rotor radius plus ``wall_clearance_m`` of
+    the straight leg (the conservative height grid) is higher than ``wall_clearance_m`` below
+    it, so the rotor disc keeps ``wall_clearance_m`` from every wall and roof on the way, the
+    vertical climb and descent over the end points included. Returns (n, C) arrays.
+    """
+    res = world.resources
+    fleet = res[Fleets].specs[fi]
+    rt: RandomRoutes = fleet.routes
+    n, c = cand.shape[:2]
+    types = res[TypeTable]
+    reach = float(types.envelope["radius"][types.names.index(fleet.aircraft)]) + rt.wall_clearance_m
+    a = np.repeat(o, c, axis=0)
+    b = cand.reshape(-1, 2)
+    top = res[City].max_height_along(a, b, radius_m=reach).reshape(n, c)
+    course = np.arctan2(b[:, 1] - a[:, 1], b[:, 0] - a[:, 0])
+    quadrant = np.floor(np.mod(course, 2 * np.pi) / (np.pi / 2)).astype(np.int64) % 4
+    z = np.minimum(rt.cruise_alt_min_m + rt.layer_step_m * quadrant.reshape(n, c),
+                   rt.cruise_alt_max_m)  # fmt: skip
+    return z, top + rt.wall_clearance_m <= z
 
 
 def plan_explicit(rt: ExplicitRoute, n: int):
@@ -230,7 +245,7 @@ def spawn_conflicts(existing: np.ndarray, new: np.ndarray, horizontal_m: float,
     Phase.SPAWN,
     reads={City, Fleets, Run, Separation, CourseKeeping, TypeTable, "kinematics.pos",
            "kinematics.vel", TimedTraffic},
-    writes={Demand, RunStats, "Commands", EventLog},
+    writes={Demand, RunStats, "Commands", EventLog, StreetTraffic},
 )  # fmt: skip
 def spawn_flights(world) -> None:
     """Turn pending departures into spawn commands (one batch per fleet).
@@ -263,6 +278,9 @@ def spawn_flights(world) -> None:
         extra = {}
         if isinstance(fleet.routes, RandomRoutes):
             plan = plan_random(world, fi, s, k, w)
+        elif isinstance(fleet.routes, StreetRoutes):
+            w = w & (t <= 0.0)  # initial traffic that found no free place departs from its node
+            plan, extra = streets.plan(world, fi, s, k, w)
         elif fleet.routes.kind in ("flights", "replay"):
             *plan, extra = timed.plan(world, fi, s, t)
         else:
@@ -291,8 +309,8 @@ def spawn_flights(world) -> None:
         go = [~wait[offs[q] : offs[q + 1]] for q in range(len(plans))]
         flying = np.concatenate([here] + [p[4][0][g] for p, g in zip(plans, go, strict=True)])
         flying_v = np.concatenate([here_v] + [p[4][1][g] for p, g in zip(plans, go, strict=True)])
-        alt = [plan_random(world, p[0], p[1][r], p[2][r], p[3][r], np.full(r.size, d))
-               if r.size else None for p, r in zip(plans, retry, strict=True)]  # fmt: skip
+        alt = [_replan(world, p, r, d) if r.size else None
+               for p, r in zip(plans, retry, strict=True)]  # fmt: skip
         still = conflicts(flying, flying_v, np.concatenate([a[0] for a in alt if a is not None]),
                           np.concatenate([a[1] for a in alt if a is not None]))  # fmt: skip
         at = 0
@@ -303,6 +321,8 @@ def spawn_flights(world) -> None:
             at += r.size
             for x, y in zip(plans[q][4], a, strict=True):
                 x[r[ok]] = y[ok]
+            for c, y in getattr(a, "extra", {}).items():  # street flights: their paging columns
+                plans[q][5][c][r[ok]] = y[ok]
             wait[offs[q] + r[ok]] = False
     for q, (fi, s, k, w, plan, extra) in enumerate(plans):
         go = ~wait[offs[q] : offs[q + 1]]
@@ -323,7 +343,7 @@ def spawn_flights(world) -> None:
         tx = types.coop_tx[ti] if fleet.transponder is None else fleet.transponder
         v_cruise = (
             fleet.routes.cruise_speed_mps
-            if isinstance(fleet.routes, RandomRoutes)
+            if isinstance(fleet.routes, RandomRoutes | StreetRoutes)
             else max(float(np.max(wp[0, :, 3])), 1e-3)
         )
         init = spawn_columns(types, n, t, fleet=fi, actype=ti, slot=slot_base + share,
@@ -334,6 +354,22 @@ def spawn_flights(world) -> None:
         init.update(extra)
         world.commands.spawn(n, init)
         stats["departures"] = stats.get("departures", 0) + n
+
+
+class _Plan(tuple):
+    """A plan tuple that carries extra spawn columns (street flights' paging columns)."""
+
+
+def _replan(world, p, r, d):
+    """Another warm-start draw ``d`` for rows ``r`` of plan ``p`` (random or street routes)."""
+    fi = p[0]
+    draw = np.full(r.size, d)
+    if isinstance(world.resources[Fleets].specs[fi].routes, StreetRoutes):
+        plan, extra = streets.plan(world, fi, p[1][r], p[2][r], p[3][r], draw)
+        out = _Plan(plan)
+        out.extra = extra
+        return out
+    return plan_random(world, fi, p[1][r], p[2][r], p[3][r], draw)
 
 
 @system(
@@ -426,7 +462,7 @@ FIRST_STATE = ("eid", "kinematics.pos", "kinematics.vel", "kinematics.heading", 
 
 @system(
     Phase.SENSE,
-    reads={"agent.t_spawn", "route.managed", *FIRST_STATE[1:]},
+    reads={"agent.t_spawn", "route.managed", "street.*", *FIRST_STATE[1:]},
     writes={"agent.announced", EventLog, Demand},
 )
 def announce_departures(world) -> None:
@@ -444,7 +480,7 @@ def announce_departures(world) -> None:
         own = rows[~world.fleet.column("route.managed")[rows]]  # re-planned routes: no baseline
         f = world.fleet
         store = world.resources[Demand].first_states
-        for key in FIRST_STATE:
+        for key in FIRST_STATE + (streets.FIRST_STATE if "street.cnt" in f.spec else ()):
             store.setdefault(key, []).append(
                 f.eid[own].copy() if key == "eid" else f.column(key)[own].copy()
             )
@@ -487,6 +523,7 @@ def unimpeded_flights(world, eids: np.ndarray, max_s: float) -> tuple[np.ndarray
     pos, vel, hd = c["kinematics.pos"], c["kinematics.vel"], c["kinematics.heading"]
     wp, idx, nwp = c["route.wp"], c["route.idx"], c["route.n"]
     env = {k.split(".")[1]: v for k, v in c.items() if k.startswith("envelope.")}
+    paged = [c[k] for k in streets.FIRST_STATE] if "street.cnt" in c else []
     for step in range(1, int(np.ceil(max_s / dt)) + 1):  # over time steps, not flights
         if live.size == 0:
             break
@@ -502,6 +539,8 @@ def unimpeded_flights(world, eids: np.ndarray, max_s: float) -> tuple[np.ndarray
         arrived = np.zeros(live.size, bool)
         dynamics.advance_routes(pos, wp, idx, nwp, ck.switch_radius_m, ck.dz_switch_m,
                                 ck.arrive_radius_m, ck.arrive_dz_m, arrived)  # fmt: skip
+        if paged:  # street routes: their windows page forward as in the run
+            streets.page_windows(world.resources[StreetTraffic], wp, idx, nwp, *paged)
         if arrived.any():
             t_out[dest[live[arrived]]] = step * dt
             d_out[dest[live[arrived]]] = flown[arrived]
@@ -512,6 +551,7 @@ def unimpeded_flights(world, eids: np.ndarray, max_s: float) -> tuple[np.ndarray
                 for x in (pos, vel, hd, wp, idx, nwp, flown, acc_ck, acc, psi_ref, v_ref)
             )
             env = {k: np.ascontiguousarray(v[keep]) for k, v in env.items()}
+            paged = [np.ascontiguousarray(x[keep]) for x in paged]
     return t_out, d_out
 
 

@@ -1,0 +1,468 @@
+"""Street-routed flights: planning on the street graph and paging of their long routes.
+
+A fleet with ``routes: {kind: streets}`` (:class:`~airspace.config.streets.StreetRoutes`) flies
+origin-destination flights between nodes of its street graph (:mod:`airspace.city.streets`):
+climb over the origin node to the layer of the first street, follow the shortest open path with
+a waypoint at every node (a turn sharper than ``turn_angle_deg`` adds a slow exit point on the
+new street), change layer at the nodes where the heading sector changes, and land on the
+destination node. The origin of flight ``k`` of slot ``s`` and its destination candidates are a
+pure function of ``(seed, fleet, s, k)``, as for random routes.
+
+At a node between two streets the waypoint takes the lower of the two layers, so a descent into
+a lower layer happens on the street being left and a climb on the street being entered: every
+segment of a route stays at or below the layer of the street it follows, hence below that
+street's roofs by at least ``roof_margin_m``.
+
+Routes have any number of waypoints; the engine's route window holds ``ROUTE_K``. Every
+flight's whole waypoint list is kept in :class:`StreetTraffic` and the window is paged forward
+by :func:`page_street_routes` (one gather for all rows near the end of their window).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numba as nb
+import numpy as np
+
+from airspace.components import ROUTE_K, Route
+from airspace.config.streets import StreetRoutes
+from airspace.ecs.column import col
+from airspace.ecs.schedule import Phase, system
+from airspace.errors import AirspaceError, ConfigError
+
+#: Columns this module adds to the fleet table (owner ``street``).
+COLUMNS = {
+    "ptr": col(np.int64),  # offset of the flight's waypoint 0 in StreetTraffic.wp
+    "cnt": col(np.int64),  # waypoints of the whole route (0: not a street flight)
+    "base": col(np.int64),  # route index of window slot 0
+}
+
+#: Shortest leg between two waypoints of a street route [m] (closer node waypoints are left
+#: out: the engine takes two waypoints within 1 m of each other for a hover point).
+MIN_LEG_M = 1.05
+#: Paging columns kept with a flight's first state (its unimpeded flight pages the same way).
+FIRST_STATE = ("street.ptr", "street.cnt", "street.base")
+#: Destination candidates drawn per flight (the first whose path length is in range is taken).
+CANDIDATES = 8
+#: Warm-start positions tried along the route before a flight of the initial traffic waits.
+WARM_DRAWS = 16
+
+
+def has_streets(scn) -> bool:
+    return any(isinstance(f.routes, StreetRoutes) for f in scn.fleets)
+
+
+@dataclass
+class StreetTraffic:
+    """Street graphs of the street fleets and the waypoint lists of their flights."""
+
+    graphs: dict[int, object] = field(default_factory=dict)  # fleet -> StreetGraph
+    wp: np.ndarray = field(default_factory=lambda: np.zeros((1024, 4)))
+    used: int = 0
+    # fleet -> (sorted keys slot * 2**32 + flight, ptr, cnt) of the routes planned so far
+    cache: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=dict)
+
+    def store(self, lists: np.ndarray) -> int:
+        """Append waypoints (m, 4); return the offset of the first."""
+        m = len(lists)
+        if self.used + m > len(self.wp):
+            grow = np.zeros((max(2 * len(self.wp), self.used + m), 4))
+            grow[: self.used] = self.wp[: self.used]
+            self.wp = grow
+        at = self.used
+        self.wp[at : at + m] = lists
+        self.used += m
+        return at
+
+
+def network_of(scn, fi: int, base_dir):
+    """The street network of fleet ``fi`` (``ConfigError`` located at its routes)."""
+    from pathlib import Path
+
+    from airspace.city.config import ProceduralCity
+    from airspace.city.geodesy import LocalProjection
+    from airspace.city.streets import geojson_network, grid_network, osm_network
+
+    rt: StreetRoutes = scn.fleets[fi].routes
+    at = f"fleets.{fi}.routes"
+    city = scn.city
+    kind = rt.network
+    if kind in ("auto", "grid"):
+        if not isinstance(city, ProceduralCity):
+            raise ConfigError(f"{at}.network: the street grid exists only in a procedural city; "
+                              f"give network: osm_pbf or geojson with a path")  # fmt: skip
+        return grid_network(city.extent_m, city.block_m, city.street_m)
+    path = Path(rt.path)
+    path = path if path.is_absolute() else Path(base_dir) / path
+    if not path.is_file():
+        raise ConfigError(f"{at}.path: no such file: {path}")
+    proj = LocalProjection(city.origin.lat_deg, city.origin.lon_deg)
+    try:
+        if kind == "osm_pbf":
+            return osm_network(path, proj, rt.highways)
+        return geojson_network(path, proj)
+    except AirspaceError as exc:
+        msg = str(exc)
+        raise ConfigError(msg if msg.startswith(at) else f"{at}.path: {msg}") from None
+
+
+def setup(resolved, city) -> StreetTraffic:
+    """The street graph of every street fleet (errors name the scenario position); a resource
+    of every run (empty without street fleets)."""
+    from airspace.city.streets import build_street_graph
+
+    scn = resolved.scenario
+    st = StreetTraffic()
+    for fi, fleet in enumerate(scn.fleets):
+        rt = fleet.routes
+        if not isinstance(rt, StreetRoutes):
+            continue
+        try:
+            net = network_of(scn, fi, resolved.base_dir)
+            radius = scn.aircraft_types[fleet.aircraft].radius_m
+            g = build_street_graph(net, city, clearance_m=radius + rt.wall_clearance_m,
+                                   corridor_m=rt.corridor_m, layer_z=rt.layer_z(),
+                                   roof_margin_m=rt.roof_margin_m)  # fmt: skip
+            if g.endpoints.size < 2:
+                raise ConfigError(
+                    f"fleets.{fi}.routes: no street of {net.source} is open for "
+                    f"{fleet.aircraft!r} (radius {radius} m + wall_clearance_m "
+                    f"{rt.wall_clearance_m} m, layers {rt.layer_z()} m below the roofs by "
+                    f"roof_margin_m {rt.roof_margin_m} m); lower them or check the network"
+                )
+        except ConfigError as exc:
+            msg = str(exc)
+            dotted = msg.split(":", 1)[0]
+            loc = tuple(int(p) if p.isdigit() else p for p in dotted.split("."))
+            raise ConfigError(f"{resolved.where(loc)}: {msg}") from None
+        st.graphs[fi] = g
+    return st
+
+
+def plan(world, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.ndarray,
+         draw: np.ndarray | None = None):  # fmt: skip
+    """Spawn state, first route window and paging columns of new street flights.
+
+    Returns ``((pos, vel, heading, wp, nwp, idx, length), extra)`` like the other planners;
+    ``draw`` picks another warm-start position along the same route.
+    """
+    from airspace.systems.hashing import uniforms
+
+    from airspace.city.city import City
+    from airspace.config.schema import CourseKeeping, Run
+    from airspace.systems.resources import Fleets, TypeTable
+
+    res = world.resources
+    st: StreetTraffic = res[StreetTraffic]
+    g = st.graphs[fi]
+    fleet = res[Fleets].specs[fi]
+    rt: StreetRoutes = fleet.routes
+    n = slot.size
+    u = uniforms(res[Run].seed, fleet.name, slot, flight, 2 + CANDIDATES + WARM_DRAWS)
+    types = res[TypeTable]
+    ti = types.names.index(fleet.aircraft)
+    a_dec = res[CourseKeeping].decel_fraction * types.envelope["accel_max"][ti]
+    ground = res[City].ground_z_m
+    # the route of (slot, flight) is planned once: a departure that waits, or tries another
+    # warm-start position, reuses it
+    key = np.asarray(slot, np.int64) * (1 << 32) + np.asarray(flight, np.int64)
+    ck, cp, cc = st.cache.get(fi, (np.zeros(0, np.int64),) * 3)
+    at = np.minimum(np.searchsorted(ck, key), max(ck.size - 1, 0))
+    hit = (ck.size > 0) & (ck[at] == key) if ck.size else np.zeros(n, bool)
+    new = np.flatnonzero(~hit)
+    ptr = np.where(hit, cp[at] if ck.size else 0, 0).astype(np.int64)
+    cnt = np.where(hit, cc[at] if ck.size else 0, 0).astype(np.int64)
+    if new.size:
+        ep = g.endpoints
+        o = ep[(u[new, 0] * ep.size).astype(np.int64)]
+        cand = ep[(u[new, 1 : 1 + CANDIDATES] * ep.size).astype(np.int64)]
+        paths, count = _routes(g, o, cand, rt.min_length_m, rt.max_length_m)
+        wps, ptr_local, cnt_new = waypoints(g, paths, count, rt, ground, a_dec)
+        ptr[new] = st.store(wps) + ptr_local
+        cnt[new] = cnt_new
+        ck, cp, cc = (np.concatenate(x) for x in ((ck, key[new]), (cp, ptr[new]), (cc, cnt[new])))
+        order = np.argsort(ck, kind="stable")
+        _, first = np.unique(ck[order], return_index=True)
+        st.cache[fi] = tuple(x[order][first] for x in (ck, cp, cc))
+    # this batch's waypoint lists back to back
+    rows = np.repeat(np.arange(n), cnt)
+    local0 = np.concatenate([[0], np.cumsum(cnt)[:-1]]).astype(np.int64)
+    gather = ptr[rows] + (np.arange(rows.size) - local0[rows])
+    wps = st.wp[gather]
+    col = 1 + CANDIDATES if draw is None else 1 + CANDIDATES + np.asarray(draw, np.int64)
+    s01 = u[np.arange(n), np.broadcast_to(col, (n,))]
+    pos, vel, heading, base, idx, length = _start(wps, local0, cnt, warm, s01, a_dec, ground)
+    k = np.arange(ROUTE_K)
+    take = ptr[:, None] + base[:, None] + np.minimum(k[None, :], (cnt - base - 1)[:, None])
+    wp = st.wp[take].copy()
+    nwp = np.minimum(cnt - base, ROUTE_K).astype(np.int16)
+    extra = {"street.ptr": ptr, "street.cnt": cnt, "street.base": base}
+    return (pos, vel, heading, wp, nwp, idx, length), extra
+
+
+def _routes(g, o, cand, lo_m: float, hi_m: float):
+    """Shortest paths from ``o`` to the first candidate with a path length in range (else the
+    nearest to the range). Returns padded node paths and node counts."""
+    n = o.size
+    uo, inv = np.unique(o, return_inverse=True)
+    nn = g.nodes.shape[0]
+    chunk = max(1, 2_000_000 // max(nn, 1))
+    dest = np.zeros(n, np.int64)
+    pieces = []
+    for c0 in range(0, uo.size, chunk):  # chunks of distinct origins, never single flights
+        src = uo[c0 : c0 + chunk]
+        d, p = g.from_origins(src)
+        rows = np.flatnonzero((inv >= c0) & (inv < c0 + src.size))
+        r = inv[rows] - c0
+        dc = d[r[:, None], cand[rows]]  # (m, C) path lengths
+        ok = (dc >= lo_m) & (dc <= hi_m)
+        miss = np.abs(np.clip(dc, lo_m, hi_m) - dc)
+        miss[~np.isfinite(dc) | (dc <= 0)] = np.inf
+        pick = np.where(ok.any(axis=1), ok.argmax(axis=1), miss.argmin(axis=1))
+        dd = cand[rows, pick]
+        # a flight whose every candidate is its own origin takes the farthest reachable node
+        bad = ~np.isfinite(miss[np.arange(rows.size), pick])
+        if bad.any():
+            far = np.where(np.isfinite(d[r[bad]]), d[r[bad]], -1.0)
+            dd[bad] = far.argmax(axis=1)
+        dest[rows] = dd
+        # walk back from the destinations, all flights of the chunk at once
+        back = [dd.copy()]
+        cur = dd.copy()
+        start = src[r]
+        live = cur != start
+        while live.any():  # over path steps, vectorised over flights
+            cur = np.where(live, p[r, np.maximum(cur, 0)], -1)
+            back.append(cur)
+            live = live & (cur != start) & (cur >= 0)
+        pieces.append((rows, np.stack(back, axis=1)))
+    width = max(pc[1].shape[1] for pc in pieces)
+    rev = np.full((n, width), -1, np.int64)
+    for rows, b in pieces:
+        rev[rows, : b.shape[1]] = b
+    count = (rev >= 0).sum(axis=1)
+    paths = np.full_like(rev, -1)
+    c = count[:, None] - 1 - np.arange(width)[None, :]
+    valid = c >= 0
+    paths[valid] = rev[np.nonzero(valid)[0], c[valid]]
+    return paths, count
+
+
+def waypoints(g, paths: np.ndarray, count: np.ndarray, rt: StreetRoutes, ground: float,
+              a_dec: float | None = None):  # fmt: skip
+    """Whole waypoint lists ``(x, y, z, v)`` of flights along node ``paths``.
+
+    Returns ``(wp, ptr, cnt)``: all flights' waypoints back to back (M, 4), the offset of each
+    flight's first waypoint and its count. Per flight: the climb point over the origin node;
+    per street segment its end node, at the lower of the layers of the two segments that meet
+    there, and where needed an entry point (after a sharp turn, ``turn_exit_m`` in and flown at
+    ``turn_speed_mps``; after a lower node, ``layer_change_m`` in, where the climb to the
+    segment's layer ends) and a leave point (``layer_change_m`` before a lower end node, where
+    the descent starts), both at the segment's layer; then the landing point on the
+    destination node. Node waypoints less than ``MIN_LEG_M`` after the previous waypoint are
+    left out (the engine would take two waypoints that close for a hover point). With
+    ``a_dec``, speeds are lowered so that every turn and stop ahead is reached slow enough
+    (:func:`slow_down`).
+    """
+    n, width = paths.shape
+    m = np.maximum(count - 1, 0)  # segments per flight
+    fr, j = np.nonzero(np.arange(max(width - 1, 1))[None, :] < m[:, None])  # sorted by flight
+    u, v = paths[fr, j], paths[fr, j + 1]
+    arc = g.arcs_between(u, v)
+    if np.any(arc < 0):  # pragma: no cover - a path only follows open arcs
+        raise RuntimeError("street route left the open graph")
+    z_arc = g.z[arc]
+    hd = g.heading[arc]
+    first = np.r_[True, fr[1:] != fr[:-1]]  # first segment of its flight
+    last = np.r_[fr[1:] != fr[:-1], True]
+    z_prev = np.where(first, z_arc, np.roll(z_arc, 1))
+    z_next = np.where(last, z_arc, np.roll(z_arc, -1))
+    z_start = np.minimum(z_prev, z_arc)  # node waypoints take the lower adjacent layer
+    z_end = np.minimum(z_arc, z_next)
+    turn = np.abs(np.angle(np.exp(1j * (hd - np.roll(hd, 1)))))
+    sharp = ~first & (np.rad2deg(turn) > rt.turn_angle_deg) & (rt.turn_exit_m > 0)
+    p0, p1 = g.nodes[u], g.nodes[v]
+    seg = np.hypot(*(p1 - p0).T)
+    unit = (p1 - p0) / np.maximum(seg, 1e-9)[:, None]
+    climb = z_start < z_arc - 1e-9
+    descend = z_end < z_arc - 1e-9
+    e_in = np.minimum(np.maximum(np.where(sharp, rt.turn_exit_m, 0.0),
+                                 np.where(climb, rt.layer_change_m, 0.0)), 0.5 * seg)  # fmt: skip
+    e_out = np.minimum(np.where(descend, rt.layer_change_m, 0.0), seg - e_in)
+    has_in = (sharp | climb) & (e_in >= MIN_LEG_M)
+    has_out = descend & (e_out >= MIN_LEG_M) & (seg - e_out - e_in >= MIN_LEG_M)
+    in_xy = p0 + e_in[:, None] * unit
+    out_xy = p1 - e_out[:, None] * unit
+    org = paths[:, 0]
+    dst = paths[np.arange(n), np.maximum(count - 1, 0)]
+    z0 = np.full(n, ground + rt.layer_base_m)
+    z0[fr[first]] = z_start[first]
+    vc, vt = rt.cruise_speed_mps, rt.turn_speed_mps
+    v_in = np.where(sharp, vt, vc)
+    # rows: climb (order 0), per segment j entry (3j + 1), leave (3j + 2), end node (3j + 3),
+    # landing (3m + 4); kind 1 marks the node waypoints where a sharp turn is
+    is_turn_end = np.r_[sharp[1:], False] & ~last
+    parts = [
+        (np.arange(n), np.zeros(n), np.column_stack([g.nodes[org], z0, np.zeros(n)]), 0),
+        (fr[has_in], 3 * j[has_in] + 1,
+         np.column_stack([in_xy[has_in], z_arc[has_in], v_in[has_in]]), 0),
+        (fr[has_out], 3 * j[has_out] + 2,
+         np.column_stack([out_xy[has_out], z_arc[has_out], np.full(int(has_out.sum()), vc)]), 0),
+        (fr, 3 * j + 3, np.column_stack([p1, z_end, np.full(fr.size, vc)]), 1),
+        (np.arange(n), 3 * m + 4, np.column_stack([g.nodes[dst], np.full(n, ground),
+                                                  np.zeros(n)]), 0),
+    ]  # fmt: skip
+    f_all = np.concatenate([x[0] for x in parts])
+    o_all = np.concatenate([x[1] for x in parts])
+    w_all = np.concatenate([x[2] for x in parts])
+    node = np.concatenate([np.full(len(x[0]), x[3] == 1) for x in parts])
+    turn_all = np.zeros(len(f_all), bool)
+    n_head = n + int(has_in.sum()) + int(has_out.sum())
+    turn_all[n_head : n_head + fr.size] = is_turn_end
+    last_node = np.zeros(len(f_all), bool)
+    last_node[n_head : n_head + fr.size] = last
+    order = np.lexsort((o_all, f_all))
+    w, f_s, node, turn_s, last_node = (x[order] for x in (w_all, f_all, node, turn_all,
+                                                           last_node))  # fmt: skip
+    # node waypoints too close after the previous waypoint are left out (not the last node
+    # before the landing, which the landing needs)
+    gap = np.full(len(w), np.inf)
+    gap[1:] = np.hypot(*(w[1:, :2] - w[:-1, :2]).T)
+    same = np.r_[False, f_s[1:] == f_s[:-1]]
+    drop = node & same & (gap < MIN_LEG_M) & ~last_node
+    keep = ~drop
+    turn_s[:-1] |= drop[1:] & turn_s[1:]  # a left-out turn node hands its turn back
+    w, f_s, turn_s = w[keep], f_s[keep], turn_s[keep]
+    cnt = np.bincount(f_s, minlength=n).astype(np.int64)
+    ptr = np.concatenate([[0], np.cumsum(cnt)[:-1]]).astype(np.int64)
+    # every waypoint within turn_exit_m (along the route) after a sharp turn is flown at the
+    # turn speed: street nodes can be closer than that, and the turn is not over at the first
+    step = np.zeros(len(w))
+    step[1:] = np.hypot(*(w[1:, :2] - w[:-1, :2]).T)
+    step[ptr[cnt > 0]] = 1e7  # flights apart
+    s_along = np.cumsum(step)
+    since = s_along - np.maximum.accumulate(np.where(turn_s, s_along, -np.inf))
+    slow = (since <= rt.turn_exit_m) & (w[:, 3] > 0)
+    w[slow, 3] = np.minimum(w[slow, 3], vt)
+    if a_dec is not None:
+        slow_down(w, ptr, cnt, float(a_dec))
+    return w, ptr, cnt
+
+
+@nb.njit(cache=True)
+def slow_down(wp, ptr, cnt, a_dec):
+    """Lower each waypoint's speed so that a turn or stop any number of waypoints ahead can be
+    reached at its speed decelerating at ``a_dec``: ``v_k <= sqrt(v_{k+1}^2 + 2 a_dec d_k)``
+    with ``d_k`` the horizontal leg after waypoint ``k`` (course keeping looks one waypoint
+    ahead only, and street nodes can be a few metres apart). In place; a backward pass over
+    waypoint positions, vectorised over flights."""
+    for f in range(ptr.size):  # a numba kernel over flights
+        for k in range(ptr[f] + cnt[f] - 2, ptr[f], -1):
+            if wp[k, 3] <= 0.0:  # hover points keep their 0
+                continue
+            d = math.hypot(wp[k + 1, 0] - wp[k, 0], wp[k + 1, 1] - wp[k, 1])
+            cap = math.sqrt(wp[k + 1, 3] * wp[k + 1, 3] + 2.0 * a_dec * d)
+            if cap < wp[k, 3]:
+                wp[k, 3] = cap
+
+
+def _start(wps, ptr, cnt, warm, s01, a_dec: float, ground: float):
+    """First state of each flight: on the ground at the origin, or (warm) mid-route.
+
+    A warm flight starts at fraction ``0.05 + 0.9 s01`` of its horizontal route length, on its
+    leg at the leg's altitude, flying along it at the leg's speed (no faster than it can slow
+    to the next waypoint's speed); its window starts at the leg's first waypoint.
+    """
+    n = ptr.size
+    xy0 = wps[ptr, :2]
+    second = wps[ptr + 1]
+    heading = np.arctan2(second[:, 1] - xy0[:, 1], second[:, 0] - xy0[:, 0])
+    pos = np.column_stack([xy0, np.full(n, ground)])
+    vel = np.zeros((n, 3))
+    base = np.zeros(n, np.int64)
+    idx = np.zeros(n, np.int16)
+    # leg q of a flight: waypoint q-1 -> q (q >= 1); horizontal lengths
+    flight = np.repeat(np.arange(n), cnt)
+    d = np.zeros(len(wps))
+    d[1:] = np.hypot(*(wps[1:, :2] - wps[:-1, :2]).T)
+    d[ptr] = 0.0
+    d3 = np.zeros(len(wps))
+    d3[1:] = np.sqrt(d[1:] ** 2 + (wps[1:, 2] - wps[:-1, 2]) ** 2)
+    d3[ptr] = 0.0
+    d3[ptr + 1] = wps[ptr + 1, 2] - ground + d[ptr + 1]  # the climb and the first leg
+    cum = np.cumsum(d)
+    cum0 = cum[ptr]
+    total = cum[ptr + cnt - 1] - cum0
+    length = np.bincount(flight, weights=d3, minlength=n) + (wps[ptr + cnt - 2, 2] - ground)
+    w = np.asarray(warm, bool) & (total > 0)
+    if w.any():
+        rows = np.flatnonzero(w)
+        target = cum0[rows] + (0.05 + 0.9 * s01[rows]) * total[rows]
+        q = np.searchsorted(cum, target, side="left")  # global index of the leg's end
+        q = np.clip(q, ptr[rows] + 1, ptr[rows] + cnt[rows] - 2)
+        a, b = wps[q - 1], wps[q]
+        lh = np.maximum(d[q], 1e-9)
+        frac = np.clip((target - (cum[q] - d[q])) / lh, 0.0, 1.0)
+        p = a[:, :3] + frac[:, None] * (b[:, :3] - a[:, :3])
+        hd = np.arctan2(b[:, 1] - a[:, 1], b[:, 0] - a[:, 0])
+        nxt = np.where(q + 1 < ptr[rows] + cnt[rows], wps[np.minimum(q + 1, len(wps) - 1), 3], 0)
+        v0 = np.minimum(b[:, 3], np.sqrt(nxt**2 + 2.0 * a_dec * (1 - frac) * lh))
+        pos[rows] = p
+        vel[rows, 0], vel[rows, 1] = v0 * np.cos(hd), v0 * np.sin(hd)
+        heading[rows] = hd
+        base[rows] = q - 1 - ptr[rows]
+        idx[rows] = 1
+        rest = cum[ptr[rows] + cnt[rows] - 1] - target
+        length[rows] = rest + (b[:, 2] - ground)
+    return pos, vel, heading, base, idx, length
+
+
+def page_system(after: tuple[str, ...]):
+    """The paging system, ordered after the named SPAWN systems."""
+
+    @system(
+        Phase.SPAWN,
+        after=after,
+        reads={"street.*", "route.*", StreetTraffic},
+        writes={"route.wp", "route.idx", "route.n", "street.base"},
+    )
+    def page_street_routes(world) -> None:
+        """Move the route window of street flights near its end forward (one gather)."""
+        st: StreetTraffic | None = world.resources.get(StreetTraffic)
+        f = world.fleet
+        if st is None or f.n == 0:
+            return
+        r = f.view(Route)
+        cnt = f.column("street.cnt")
+        base = f.column("street.base")
+        rows = np.flatnonzero((cnt > 0) & (r.idx >= ROUTE_K - 2) & (base + r.n < cnt))
+        if rows.size == 0:
+            return
+        ptr = f.column("street.ptr")[rows]
+        nb = base[rows] + r.idx[rows].astype(np.int64) - 1
+        left = cnt[rows] - nb
+        k = np.arange(ROUTE_K)
+        take = ptr[:, None] + nb[:, None] + np.minimum(k[None, :], left[:, None] - 1)
+        r.wp[rows] = st.wp[take]
+        r.n[rows] = np.minimum(left, ROUTE_K)
+        r.idx[rows] = 1
+        base[rows] = nb
+
+    return page_street_routes
+
+
+def page_windows(st: StreetTraffic, wp, idx, nwp, ptr, cnt, base) -> None:
+    """The same paging for plain arrays (the unimpeded-flight baseline); in place."""
+    rows = np.flatnonzero((cnt > 0) & (idx >= ROUTE_K - 2) & (base + nwp < cnt))
+    if rows.size == 0:
+        return
+    nb = base[rows] + idx[rows].astype(np.int64) - 1
+    left = cnt[rows] - nb
+    k = np.arange(ROUTE_K)
+    take = ptr[rows][:, None] + nb[:, None] + np.minimum(k[None, :], left[:, None] - 1)
+    wp[rows] = st.wp[take]
+    nwp[rows] = np.minimum(left, ROUTE_K)
+    idx[rows] = 1
+    base[rows] = nb
