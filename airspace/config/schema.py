@@ -26,7 +26,7 @@ from pydantic import (
 from airspace.city.config import CitySpec, ProceduralCity
 from airspace.config import yamlio
 from airspace.errors import ConfigError, PluginError
-from airspace.units import FT
+from airspace.guidance.protocol import SeparationContext
 
 SCHEMA_VERSION = 1
 
@@ -77,14 +77,18 @@ class Rates(Frozen):
     clearance_every_s: float = Field(2.0, gt=0.0, le=3600.0)
 
 
+_SEP = SeparationContext()
+
+
 class Separation(Frozen):
     """``separation:`` loss-of-separation cylinder, NMAC cylinder and look-ahead."""
 
-    horizontal_m: float = Field(300.0, gt=0.0, le=1e5)
-    vertical_m: float = Field(60.0, gt=0.0, le=1e4)  # half-height: |dz| < vertical_m
-    lookahead_s: float = Field(60.0, gt=0.0, le=600.0)
-    nmac_horizontal_m: PositiveFloat = 500 * FT
-    nmac_vertical_m: PositiveFloat = 100 * FT
+    # The defaults are the one set of separation defaults, SeparationContext's (what plugins see).
+    horizontal_m: float = Field(_SEP.horizontal_m, gt=0.0, le=1e5)
+    vertical_m: float = Field(_SEP.vertical_m, gt=0.0, le=1e4)  # half-height: |dz| < vertical_m
+    lookahead_s: float = Field(_SEP.lookahead_s, gt=0.0, le=600.0)
+    nmac_horizontal_m: PositiveFloat = _SEP.nmac_horizontal_m
+    nmac_vertical_m: PositiveFloat = _SEP.nmac_vertical_m
 
     @model_validator(mode="after")
     def _nmac_inside_los(self) -> Separation:

@@ -35,6 +35,7 @@ from numpy.typing import NDArray
 from pydantic import BaseModel
 
 from airspace.ecs.column import Col
+from airspace.units import FT
 
 API_VERSION = 1
 F64 = NDArray[np.float64]
@@ -120,24 +121,37 @@ class GuidanceOutput:
     intent: NDArray[np.int16]  # (m,) broadcast on the cooperative link; pre-filled 0
 
 
-_FT = 0.3048
-
-
 @dataclass(frozen=True, slots=True)
 class SeparationContext:
     """The scenario's separation standards (its ``separation:`` section), as plugins see them.
 
     One source of truth for plugins that size a protected zone, a risk radius or a horizon:
-    take them from here rather than copying numbers. The defaults are the scenario schema's
-    defaults, so a hand-built context (tests, other tools) sees what a scenario without a
-    ``separation:`` section would give.
+    take them from ``ctx.separation`` rather than copying numbers. These defaults are *the*
+    separation defaults: the scenario schema takes its own from them, so a hand-built context
+    (tests, the conformance suite, other tools) sees what a scenario without a
+    ``separation:`` section gives. :meth:`lost` and :meth:`nmac` are the cylinder test of
+    :func:`airspace.kernels.api.in_cylinder` with these cylinders.
     """
 
     horizontal_m: float = 300.0  # loss of separation: horizontal distance below this [m]
     vertical_m: float = 60.0  # ... and vertical distance below this (half height) [m]
-    nmac_horizontal_m: float = 500 * _FT  # near mid-air collision cylinder radius [m]
-    nmac_vertical_m: float = 100 * _FT  # ... and its half height [m]
+    nmac_horizontal_m: float = 500 * FT  # near mid-air collision cylinder radius [m]
+    nmac_vertical_m: float = 100 * FT  # ... and its half height [m]
     lookahead_s: float = 60.0  # conflict-prediction look-ahead of the DETECT phase [s]
+
+    def lost(self, dh_m: np.ndarray, dv_m: np.ndarray) -> NDArray[np.bool_]:
+        """Which pairs (horizontal, vertical distances [m]) are in loss of separation."""
+        return _in_cylinder(dh_m, dv_m, self.horizontal_m, self.vertical_m)
+
+    def nmac(self, dh_m: np.ndarray, dv_m: np.ndarray) -> NDArray[np.bool_]:
+        """Which pairs (horizontal, vertical distances [m]) are inside the NMAC cylinder."""
+        return _in_cylinder(dh_m, dv_m, self.nmac_horizontal_m, self.nmac_vertical_m)
+
+
+def _in_cylinder(dh_m, dv_m, radius_m, half_height_m):
+    from airspace.kernels.api import in_cylinder
+
+    return in_cylinder(dh_m, dv_m, radius_m, half_height_m)
 
 
 @dataclass(frozen=True, slots=True)

@@ -2,6 +2,10 @@
 
 Listing reads package metadata only and imports nothing; :func:`load` imports exactly the plugin
 a scenario names and checks its class-side contract, reporting every problem at once.
+
+The core's own laws (:mod:`airspace.guidance.builtin`: ``none``) are registered here without an
+entry point and take precedence over an entry point of the same name (an older plugin
+distribution that still declares ``none`` is shadowed, not an error).
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ from pydantic import BaseModel
 
 from airspace.ecs.column import Col
 from airspace.errors import PluginError
+from airspace.guidance.builtin import BUILTINS
 from airspace.guidance.protocol import API_VERSION
 
 GROUP = "airspace.guidance"
@@ -45,13 +50,25 @@ def unregister(name: str) -> None:
     _local.pop(name, None)
 
 
+def _core_version() -> str:
+    from airspace import __version__
+
+    return __version__
+
+
 def available() -> dict[str, PluginInfo]:
     """Every installed plugin, from package metadata alone: nothing is imported."""
     found = {
+        n: PluginInfo(n, f"{c.__module__}:{c.__qualname__}", "airspace", _core_version())
+        for n, c in BUILTINS.items()
+    }
+    found.update({
         n: PluginInfo(n, f"{c.__module__}:{c.__qualname__}", "(local)", "")
         for n, c in _local.items()
-    }
+    })  # fmt: skip
     for ep in entry_points(group=GROUP):
+        if ep.name in BUILTINS:
+            continue  # the core's own law wins
         dist, ver = (ep.dist.name, ep.dist.version) if ep.dist else ("(unknown)", "")
         if ep.name in found and found[ep.name].target != ep.value:
             other = found[ep.name]
@@ -68,6 +85,8 @@ def load(name: str) -> Any:
     """Import and validate exactly the plugin ``name``; no other plugin is imported."""
     if name in _local:
         return _local[name]
+    if name in BUILTINS:
+        return BUILTINS[name]
     eps = [ep for ep in entry_points(group=GROUP) if ep.name == name]
     if not eps:
         known = sorted(available())
@@ -141,7 +160,7 @@ def class_problems(cls: Any) -> list[str]:
                     problems.append(f"state column name {key!r} is not an identifier")
                 if not isinstance(spec, Col):
                     problems.append(
-                        f"state_columns[{key!r}] must be an airspace.ecs.column.Col "
+                        f"state_columns[{key!r}] must be an airspace.guidance.Col "
                         f"(use col(dtype, shape, default=..., unit=...)), got {type(spec).__name__}"
                     )
     if has("modes"):

@@ -34,6 +34,8 @@ __all__ = [
     "conflicts_for_pairs",
     "cpa",
     "detect_conflicts",
+    "in_cylinder",
+    "nearest_within",
     "pairs_within",
 ]
 
@@ -115,6 +117,74 @@ def _uniform_pairs(n: int, r: float, a: float, b: float) -> float:
     ab = a * b
     p = (math.pi * r * r * ab - 4.0 / 3.0 * r**3 * (a + b) + 0.5 * r**4) / (ab * ab)
     return 0.5 * n * (n - 1) * min(max(p, 0.0), 1.0)
+
+
+def in_cylinder(
+    dh_m: np.ndarray, dv_m: np.ndarray, radius_m: float, half_height_m: float
+) -> np.ndarray:
+    """The cylinder test of separation: which pairs are inside the cylinder.
+
+    A pair is inside while its horizontal distance is below ``radius_m`` **and** its vertical
+    distance below ``half_height_m`` (an open cylinder around the ownship: on the surface is
+    outside). With the scenario's ``separation.horizontal_m`` / ``vertical_m`` it is a loss of
+    separation, with ``nmac_horizontal_m`` / ``nmac_vertical_m`` an NMAC. This is the one
+    definition the safety monitors, the encounter store and the conflict kernels share (the
+    loss interval of :func:`detect_conflicts` is the set of times at which the straight-line
+    geometry is inside).
+
+    Parameters
+    ----------
+    dh_m, dv_m : (k,) float64
+        Horizontal and vertical (absolute) distances of k pairs [m].
+    radius_m, half_height_m : float
+        The cylinder [m].
+
+    Returns
+    -------
+    (k,) bool
+    """
+    return (np.asarray(dh_m) < radius_m) & (np.asarray(dv_m) < half_height_m)
+
+
+def nearest_within(
+    pos: np.ndarray, r_max_m: float, k: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The ``k`` nearest other aircraft (3-D distance) closer than ``r_max_m``, of every one.
+
+    Wraps the grid kernel :func:`airspace.kernels.sensing.knn_within` with its one cell-size
+    rule: about ``max(1, sqrt(k) / 2)`` times the mean spacing of the points over their
+    horizontal span (so a cell holds a few of the k wanted), at least 1/2048 of the span and at
+    most ``r_max_m``. The cell only changes the speed, never the result.
+
+    Parameters
+    ----------
+    pos : (n, 3) float64
+        Positions [m] (contiguous float64; not copied).
+    r_max_m : float
+        Range [m]; 0 (or fewer than two points) finds nothing.
+    k : int
+        Neighbours per point, >= 1.
+
+    Returns
+    -------
+    idx : (n, k) int64
+        Rows of the neighbours, nearest first, ties by row; -1 where there are fewer.
+    d_m : (n, k) float64
+        Their distances [m]; inf where ``idx`` is -1.
+    """
+    from airspace.kernels import sensing
+
+    n = pos.shape[0]
+    idx, d = np.empty((n, k), np.int64), np.empty((n, k))
+    if n < 2 or not r_max_m > 0.0:
+        idx[:] = -1
+        d[:] = np.inf
+        return idx, d
+    span = float(np.ptp(pos[:, :2], axis=0).max()) + 1.0
+    per_cell = max(1.0, math.sqrt(k) / 2.0)
+    cell = float(np.clip(span / np.sqrt(n) * per_cell, span / 2048, r_max_m))
+    sensing.knn_within(pos, float(r_max_m), k, cell, idx, d)
+    return idx, d
 
 
 def cpa(p_own: np.ndarray, v_own: np.ndarray, p_intr: np.ndarray, v_intr: np.ndarray) -> Cpa:

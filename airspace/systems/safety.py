@@ -15,7 +15,7 @@ import numpy as np
 from airspace.components import Agent, Kinematics
 from airspace.ecs.schedule import Phase, system
 from airspace.kernels import sensing
-from airspace.kernels.api import detect_conflicts, pairs_within
+from airspace.kernels.api import detect_conflicts, in_cylinder, nearest_within, pairs_within
 from airspace.systems.resources import pair_key
 
 MIN_SEP_RANGE_M = 1000.0  # agent.min_sep counts other agents within this 3-D range
@@ -49,16 +49,13 @@ def monitor_separation(world) -> None:
     else:
         i, j = pairs_within(pos, sep.horizontal_m, horizontal=True)
         # nearest neighbour of every agent (3-D) for its minimum separation: O(n)
-        nn_i, nn_d = np.empty((f.n, 1), np.int64), np.empty((f.n, 1))
-        span = float(np.ptp(pos[:, :2], axis=0).max()) + 1.0
-        cell = float(np.clip(span / np.sqrt(f.n), span / 2048, MIN_SEP_RANGE_M))
-        sensing.knn_within(pos, MIN_SEP_RANGE_M, 1, cell, nn_i, nn_d)
-        ms = f.view(Agent).min_sep
-        np.minimum(ms, nn_d[:, 0], out=ms)
+        _, nn_d = nearest_within(pos, MIN_SEP_RANGE_M, 1)
+        min_sep = f.view(Agent).min_sep
+        np.minimum(min_sep, nn_d[:, 0], out=min_sep)
     dh, dv = np.empty(i.size), np.empty(i.size)
     sensing.pair_separation(pos, i, j, dh, dv)
-    los = (dh < sep.horizontal_m) & (dv < sep.vertical_m)
-    nmac = (dh < sep.nmac_horizontal_m) & (dv < sep.nmac_vertical_m)
+    los = in_cylinder(dh, dv, sep.horizontal_m, sep.vertical_m)
+    nmac = in_cylinder(dh, dv, sep.nmac_horizontal_m, sep.nmac_vertical_m)
     ea, eb = f.eid[i], f.eid[j]
     lo, hi = np.minimum(ea, eb), np.maximum(ea, eb)
     for kind, mask, attr in (("los", los, "los_keys"), ("nmac", nmac, "nmac_keys")):
@@ -93,8 +90,8 @@ def predict_encounters(world) -> None:
         c = detect_conflicts(k.pos, k.vel, sep.horizontal_m, sep.vertical_m, sep.lookahead_s)
         rel = k.pos[c.j] - k.pos[c.i]
         dh, dv = np.hypot(rel[:, 0], rel[:, 1]), np.abs(rel[:, 2])
-        inside = (dh < sep.horizontal_m) & (dv < sep.vertical_m)
-        nmac = (dh < sep.nmac_horizontal_m) & (dv < sep.nmac_vertical_m)
+        inside = in_cylinder(dh, dv, sep.horizontal_m, sep.vertical_m)
+        nmac = in_cylinder(dh, dv, sep.nmac_horizontal_m, sep.nmac_vertical_m)
         sim.encounters.touch(t, f.eid[c.i], f.eid[c.j], dh, dv, inside, nmac)
     enc = sim.encounters
     gap = 1.5 * sim.scenario.rates.encounter_every_s
@@ -122,15 +119,15 @@ def episode_encounters(
 
     ``start_pair`` and ``end_pair`` are integer pair ids (the same id for the same pair).
     """
-    sp, st = np.asarray(start_pair, np.int64), np.asarray(start_t, float)
-    ep, et = np.asarray(end_pair, np.int64), np.asarray(end_t, float)
-    k = sp.size
+    s_pair, s_t = np.asarray(start_pair, np.int64), np.asarray(start_t, float)
+    e_pair, e_t = np.asarray(end_pair, np.int64), np.asarray(end_t, float)
+    k = s_pair.size
     if k == 0:
         return np.zeros(0, np.int64)
-    so = np.lexsort((st, sp))
-    eo = np.lexsort((et, ep))
-    sps, sts = sp[so], st[so]
-    eps, ets = ep[eo], et[eo]
+    so = np.lexsort((s_t, s_pair))
+    eo = np.lexsort((e_t, e_pair))
+    sps, sts = s_pair[so], s_t[so]
+    eps, ets = e_pair[eo], e_t[eo]
     first = np.concatenate([[True], sps[1:] != sps[:-1]])
     grp_start = np.maximum.accumulate(np.where(first, np.arange(k), 0))
     rank = np.arange(k) - grp_start  # episode number within the pair

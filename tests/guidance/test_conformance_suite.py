@@ -189,7 +189,7 @@ def test_bad_class_contract_details():
         "frozen=True",
         'modes[0] must be "course"',
         "duplicate",
-        "state_columns['x'] must be an airspace.ecs.column.Col",
+        "state_columns['x'] must be an airspace.guidance.Col",
     )
     for needle in needles:
         assert needle in msg, needle

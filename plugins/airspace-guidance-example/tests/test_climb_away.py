@@ -26,7 +26,7 @@ def test_entry_point_resolves_to_the_class():
 
     import pytest
 
-    from airspace.guidance.registry import load
+    from airspace.guidance import load
 
     if not [ep for ep in entry_points(group="airspace.guidance") if ep.name == ClimbAway.name]:
         pytest.skip("airspace-guidance-example is not installed (pip install -e plugins/...)")

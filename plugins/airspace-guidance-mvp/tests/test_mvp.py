@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from airspace_guidance_mvp import Mvp, mvp_velocity_change
 
-from airspace.guidance.protocol import SOURCE_COOPERATIVE, SeparationContext
+from airspace.guidance import SOURCE_COOPERATIVE, SeparationContext
 from airspace.testing import BoxCity, batch_from_states, check_guidance, simulate
 
 COURSE, RESOLVE, HOLD = (Mvp.modes.index(m) for m in ("course", "resolve", "hold"))
@@ -179,7 +179,7 @@ def test_hand_built_batch_with_no_conflicts_keeps_course():
 def test_entry_point_resolves_to_the_class():
     from importlib.metadata import entry_points
 
-    from airspace.guidance.registry import load
+    from airspace.guidance import load
 
     if not [ep for ep in entry_points(group="airspace.guidance") if ep.name == "mvp"]:
         pytest.skip("airspace-guidance-mvp is not installed (pip install -e plugins/...)")

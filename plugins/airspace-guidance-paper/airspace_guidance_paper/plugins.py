@@ -2,7 +2,8 @@
 
 * ``iafb``: collision avoidance > information gathering (IAFB) > course keeping (Fig. 1);
 * ``avoidance``: collision avoidance > course keeping (the paper's "w/o IAFB");
-* ``none``: course keeping only (leaves the engine's pre-filled command alone).
+* ``none``: course keeping only, the core's own law (:class:`airspace.guidance.NoGuidance`),
+  re-exported here for the entry point this distribution declared before the core had it.
 
 Each decides for all of its agents in one vectorised call. They share one implementation
 (:class:`_PaperGuidance`) that differs only by whether the information gathering layer is on.
@@ -16,12 +17,15 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt
 
-from airspace.ecs.column import Col, col
-from airspace.guidance.protocol import (
+from airspace.guidance import (
+    Col,
     GuidanceBatch,
     GuidanceOutput,
+    NoGuidance,
+    NoParams,
     PluginContext,
     SeparationContext,
+    col,
 )
 
 from .avoidance import min_norm_command, risk, risk_constraints, single_command
@@ -126,12 +130,6 @@ class IafbParams(AvoidanceParams):
     wall_dir: tuple[float, float] = (0.0, 1.0)  # ... and the direction the wall extends from A
     n_rays: PositiveInt = 128  # info_model "rays": rays per fan
     fd_step_s: PositiveFloat = 0.05  # ... finite-difference step of the rate coefficients
-
-
-class NoParams(BaseModel):
-    """``none`` takes no parameters."""
-
-    model_config = ConfigDict(frozen=True, extra="forbid")
 
 
 _AVOID_STATE: dict[str, Col] = {
@@ -324,21 +322,7 @@ class AvoidanceGuidance(_PaperGuidance):
     uses_iafb: ClassVar[bool] = False
 
 
-class NoGuidance:
-    """Course keeping only: the engine's pre-filled command is left as it is."""
-
-    name: ClassVar[str] = "none"
-    api_version: ClassVar[int] = 1
-    summary: ClassVar[str] = "Course keeping only (no avoidance, no information gathering)"
-    Params: ClassVar[type[BaseModel]] = NoParams
-    state_columns: ClassVar[dict[str, Col]] = {}
-    modes: ClassVar[tuple[str, ...]] = ("course",)
-    mode_kinds: ClassVar[dict[str, str]] = {"course": "course"}
-    uses_tracks: ClassVar[bool] = False  # the engine need not gather tracks for it
-
-    def __init__(self, params: NoParams, ctx: PluginContext) -> None:
-        self.p = params
-
-    def decide(self, batch: GuidanceBatch, out: GuidanceOutput) -> None:
-        return None
+# ``none`` is the core's own law (airspace.guidance.NoGuidance); it is re-exported here because
+# installed copies of this distribution still name it in their ``none`` entry point.
+__all__ = ["AvoidanceGuidance", "IafbGuidance", "NoGuidance", "NoParams"]
 

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from airspace.guidance.protocol import (
+from airspace.guidance import (
     SOURCE_VISUAL,
     GuidanceBatch,
     GuidanceOutput,

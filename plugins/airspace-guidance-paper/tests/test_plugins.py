@@ -14,7 +14,7 @@ from airspace_guidance_paper.plugins import AvoidanceGuidance, IafbGuidance, NoG
 from airspace_guidance_paper.wallworld import WallGeometry
 from pydantic import ValidationError
 
-from airspace.guidance.protocol import (
+from airspace.guidance import (
     SOURCE_VISUAL,
     GuidanceBatch,
     GuidanceOutput,

@@ -12,8 +12,8 @@ from airspace_guidance_tcas import (
     decode_intent,
 )
 
+from airspace.guidance import FT, G0, NM
 from airspace.testing import BoxCity, batch_from_states, check_guidance, simulate
-from airspace.units import FT, G0, NM
 
 MODES = {name: i for i, name in enumerate(Tcas.modes)}
 RA_MODES = [i for name, i in MODES.items() if name.startswith("ra_")]
@@ -277,7 +277,7 @@ def test_coordination_never_same_sense_in_random_encounters():
 def test_entry_point_resolves_to_the_class():
     from importlib.metadata import entry_points
 
-    from airspace.guidance.registry import load
+    from airspace.guidance import load
 
     if not [ep for ep in entry_points(group="airspace.guidance") if ep.name == "tcas"]:
         pytest.skip("airspace-guidance-tcas is not installed (pip install -e plugins/...)")

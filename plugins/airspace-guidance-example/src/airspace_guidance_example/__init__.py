@@ -16,12 +16,13 @@ from typing import ClassVar
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from airspace.ecs.column import Col, col
-from airspace.guidance.protocol import (
+from airspace.guidance import (
     SOURCE_COOPERATIVE,
+    Col,
     GuidanceBatch,
     GuidanceOutput,
     PluginContext,
+    col,
 )
 
 __all__ = ["ClimbAway"]

@@ -84,15 +84,16 @@ from typing import ClassVar
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from airspace import conflicts_for_pairs
-from airspace.ecs.column import Col, col
-from airspace.guidance.protocol import (
+from airspace.guidance import (
     SOURCE_COOPERATIVE,
     SOURCE_VISUAL,
+    Col,
     GuidanceBatch,
     GuidanceOutput,
     PluginContext,
     SeparationContext,
+    col,
+    conflicts_for_pairs,
 )
 
 __all__ = ["MAX_RESO", "Mvp", "mvp_velocity_change"]
@@ -122,8 +123,8 @@ class Mvp:
         """Parameters of :class:`Mvp`; defaults sized for helicopters in a city.
 
         The protected zone and look-ahead default to the scenario's ``separation`` (given in
-        the plugin context: the loss-of-separation cylinder, 300 m x +-60 m and 60 s unless the
-        scenario says otherwise; about twice the NMAC cylinder, since MVP puts the CPA on the
+        the plugin context, ``ctx.separation``: the loss-of-separation cylinder and look-ahead;
+        about twice the NMAC cylinder with the schema's defaults, since MVP puts the CPA on the
         zone edge); BlueSky's resolution factor 1.05; BlueSky's horizontal-only resolution.
         """
 

@@ -120,14 +120,16 @@ from typing import ClassVar, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from airspace.ecs.column import Col, col
-from airspace.guidance.protocol import (
+from airspace.guidance import (
+    FPM,
+    G0,
     SOURCE_COOPERATIVE,
+    Col,
     GuidanceBatch,
     GuidanceOutput,
     PluginContext,
+    col,
 )
-from airspace.units import FPM, G0
 from airspace_guidance_tcas.tables import thresholds
 
 __all__ = ["INTENT_EQUIPPED", "INTENT_RA_DOWN", "INTENT_RA_UP", "Tcas", "decode_intent"]

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from airspace.units import FT, NM
+from airspace.guidance import FT, NM
 
 
 @dataclass(frozen=True, slots=True)
