@@ -287,8 +287,8 @@ def test_simulate_with_unsteered_rows():
     pos = np.array([[0.0, 0.0, 200.0], [2000.0, 0.0, 200.0]])
     vel = np.array([[40.0, 0.0, 0.0], [-40.0, 0.0, 0.0]])
 
-    def push(t, pos, vel):
-        return np.tile([0.0, 0.0, -0.5], (2, 1))
+    def push(t, pos, vel):  # 90 m down in 30 s (the engine's ground is real)
+        return np.tile([0.0, 0.0, -0.2], (2, 1))
 
     traj = simulate(Good, pos=pos, vel=vel, duration_s=30.0, dt_s=0.5,
                     steered=np.array([True, False]), unsteered_acc=push)  # fmt: skip

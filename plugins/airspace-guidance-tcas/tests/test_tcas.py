@@ -242,7 +242,7 @@ def test_coordination_never_same_sense_in_random_encounters():
     n_pairs = 60
     pos, vel, floor, prio = [], [], [], []
     for i in range(n_pairs):  # building the scenario, not the plugin: a loop is fine here
-        center = np.array([i * 30_000.0, 0.0, rng.uniform(200.0, 500.0)])
+        center = np.array([i % 8 * 30_000.0, i // 8 * 30_000.0, rng.uniform(200.0, 500.0)])
         t_cpa = rng.uniform(35.0, 55.0)
         while True:  # closing at >= 40 m/s, so that the encounter starts >= 1.4 km apart
             speed = rng.uniform(20.0, 60.0, 2)
