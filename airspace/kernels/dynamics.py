@@ -17,7 +17,6 @@ from __future__ import annotations
 import math
 
 import numba as nb
-import numpy as np
 
 V_HOVER = 0.5  # m/s: below this the heading is held, not derived from the track
 
@@ -222,35 +221,3 @@ def advance_routes(pos, wp, idx, nwp, switch_m, dz_switch_m, arrive_m, arrive_dz
                 arrived[r] = True
             else:
                 idx[r] = k + 1
-
-
-def warm_up() -> None:
-    """Compile (or load from cache) every kernel of this module on tiny inputs."""
-    n = 1
-    pos, vel, acc = np.zeros((n, 3)), np.ones((n, 3)), np.zeros((n, 3))
-    one, head = np.ones(n), np.zeros(n)
-    wp = np.zeros((n, 2, 4))
-    idx, nwp = np.zeros(n, np.int16), np.full(n, 2, np.int16)
-    course_keeping(
-        pos,
-        vel,
-        head,
-        wp,
-        idx,
-        nwp,
-        one,
-        one,
-        one,
-        0.2,
-        0.2,
-        0.2,
-        1.0,
-        0.25,
-        60.0,
-        acc,
-        one.copy(),
-        one.copy(),
-    )
-    apply_envelope(acc, vel, one, np.zeros(n, np.bool_), head, one, one, one, 0.1, acc.copy())
-    integrate(pos, vel, head, acc, 0.1, one, one, one, head.copy())
-    advance_routes(pos, wp, idx, nwp, 10.0, 10.0, 10.0, 2.0, np.zeros(n, np.bool_))
