@@ -11,13 +11,13 @@ from __future__ import annotations
 from typing import Annotated, Literal
 
 from pydantic import (
-    BaseModel,
-    ConfigDict,
     Field,
     TypeAdapter,
     field_validator,
     model_validator,
 )
+
+from airspace.config.base import Frozen as _Model
 
 __all__ = [
     "BoxSpec",
@@ -46,10 +46,6 @@ Z = Annotated[float, Field(ge=-1e4, le=2e4)]
 
 
 MAX_HOSPITALS = 1000
-
-
-class _Model(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
 
 class GeoOrigin(_Model):

@@ -15,7 +15,6 @@ from typing import Annotated, Any, Literal
 
 from pydantic import (
     BaseModel,
-    ConfigDict,
     Field,
     PositiveFloat,
     ValidationError,
@@ -25,6 +24,7 @@ from pydantic import (
 
 from airspace.city.config import CitySpec, ProceduralCity
 from airspace.config import yamlio
+from airspace.config.base import Frozen
 from airspace.errors import ConfigError, PluginError
 from airspace.guidance.protocol import SeparationContext
 
@@ -39,12 +39,6 @@ MAX_FLEET = 1_000_000
 Coord = Annotated[float, Field(ge=-L_MAX_M, le=L_MAX_M)]
 Alt = Annotated[float, Field(ge=-1e4, le=Z_MAX_M)]
 Speed = Annotated[float, Field(ge=0.0, le=V_MAX_MPS)]
-
-
-class Frozen(BaseModel):
-    """Base of every config model."""
-
-    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
 
 class Run(Frozen):

@@ -21,8 +21,6 @@ from __future__ import annotations
 from typing import Literal
 
 from pydantic import (
-    BaseModel,
-    ConfigDict,
     Field,
     NonNegativeFloat,
     NonNegativeInt,
@@ -31,9 +29,7 @@ from pydantic import (
     model_validator,
 )
 
-
-class _Frozen(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+from airspace.config.base import Frozen as _Frozen
 
 
 class Hotspot(_Frozen):
