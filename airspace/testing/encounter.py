@@ -23,7 +23,7 @@ import tempfile
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from pydantic import BaseModel
@@ -72,16 +72,35 @@ def _params_dict(cls: Any, params: BaseModel | Mapping[str, Any] | None) -> dict
     return json.loads(json.dumps(dict(params)))
 
 
-def _rows(batch: GuidanceBatch, full: dict[str, Any]) -> np.ndarray:
-    """The simulate() row of each batch row; an aircraft seen first is where it started."""
-    row_of = full["row"]
-    for e, p in zip(batch.eid.tolist(), batch.pos.tolist(), strict=True):
-        if e not in row_of:
-            r = full["by_start"].get(tuple(p))
-            if r is None:
-                raise RuntimeError(f"aircraft {e} first seen at {p}, not where one was placed")
-            row_of[e] = r
-    return np.array([row_of[e] for e in batch.eid.tolist()], np.int64)
+class _Rows:
+    """Which simulate() row each engine entity id is: learnt where an aircraft is first seen."""
+
+    def __init__(self, start: np.ndarray) -> None:
+        self.start = start  # (n, 3) start positions
+        self.eid = np.zeros(0, np.int64)  # known ids, sorted
+        self.row = np.zeros(0, np.int64)  # their rows
+
+    def known(self, eid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(found, row)`` for each id (row -1 where unknown)."""
+        at = np.minimum(np.searchsorted(self.eid, eid), max(self.eid.size - 1, 0))
+        found = (self.eid[at] == eid) if self.eid.size else np.zeros(eid.size, bool)
+        return found, np.where(found, self.row[at] if self.eid.size else -1, -1)
+
+    def of(self, eid: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        """Rows of a batch's aircraft; one seen for the first time must be at its start."""
+        found, row = self.known(eid)
+        if not found.all():
+            new = ~found
+            same = (pos[new][:, None, :] == self.start[None]).all(axis=2)  # (u, n)
+            if not same.any(axis=1).all():
+                lost = eid[new][~same.any(axis=1)]
+                raise RuntimeError(f"aircraft {lost.tolist()} first seen away from every start")
+            ids = np.concatenate([self.eid, eid[new]])
+            rows = np.concatenate([self.row, same.argmax(axis=1)])
+            order = np.argsort(ids)
+            self.eid, self.row = ids[order], rows[order]
+            found, row = self.known(eid)
+        return row
 
 
 def _probe(cls: Any, log: _Log, full: dict[str, Any]) -> type:
@@ -89,7 +108,7 @@ def _probe(cls: Any, log: _Log, full: dict[str, Any]) -> type:
     name = f"testing-{getattr(cls, 'name', 'plugin')}-{next(_serial)}"
 
     def decide(self, batch: GuidanceBatch, out: GuidanceOutput) -> None:
-        rows = _rows(batch, full)
+        rows = full["rows"].of(batch.eid, batch.pos)
         if full["floor"] is not None:
             extra = full["floor"][rows]
             fl = np.maximum(batch.floor_m, extra)
@@ -118,7 +137,7 @@ def _scripted(log: _Log, acc: Callable | None, full: dict[str, Any]) -> type:
         api_version = 1
         summary = "scripted unequipped traffic of airspace.testing.simulate"
         Params = NoParams
-        state_columns: dict = {}  # noqa: RUF012
+        state_columns: ClassVar[dict] = {}
         modes = ("course",)
         uses_tracks = False
 
@@ -126,7 +145,7 @@ def _scripted(log: _Log, acc: Callable | None, full: dict[str, Any]) -> type:
             pass
 
         def decide(self, batch: GuidanceBatch, out: GuidanceOutput) -> None:
-            rows = _rows(batch, full)
+            rows = full["rows"].of(batch.eid, batch.pos)
             if acc is None:
                 out.acc_cmd[:] = 0.0
             else:
@@ -248,12 +267,11 @@ def simulate(
     if az_max_mps2 is not None:
         env["vz_accel_max"] = az_max_mps2
 
-    by_start = {tuple(pos[r].tolist()): r for r in range(n)}
-    if len(by_start) != n:
+    if np.unique(pos, axis=0).shape[0] != n:
         raise ValueError("two aircraft start at the same position")
     floors = None if floor_m is None else np.broadcast_to(np.asarray(floor_m, float), (n,))
     log = _Log()
-    full = {"row": {}, "by_start": by_start, "pos": pos, "vel": vel, "floor": floors}
+    full = {"rows": _Rows(pos), "pos": pos, "vel": vel, "floor": floors}
     probe = _probe(cls, log, full)
     scripted = _scripted(log, unsteered_acc, full)
     registry.register(probe)
@@ -312,8 +330,9 @@ def simulate(
             if k > 0 and unsteered_acc is not None:
                 full["pos"], full["vel"] = _truth(sim, full, n)
             sim.step(1)
-            if k == 0 and len(full["row"]) != n:
-                raise RuntimeError(f"{n - len(full['row'])} aircraft did not depart at t = 0")
+            if k == 0 and full["rows"].eid.size != n:
+                missing = n - full["rows"].eid.size
+                raise RuntimeError(f"{missing} aircraft did not depart at t = 0")
     finally:
         registry.unregister(probe.name)
         registry.unregister(scripted.name)
@@ -324,19 +343,17 @@ def _truth(sim: Any, full: dict, n: int) -> tuple[np.ndarray, np.ndarray]:
     """All n aircraft's truth now (NaN for those no longer flying)."""
     st = sim.states()
     p, v = np.full((n, 3), np.nan), np.full((n, 3), np.nan)
-    rows = np.array([full["row"].get(int(e), -1) for e in st["agent_id"].to_pylist()], int)
-    ok = rows >= 0
+    found, rows = full["rows"].known(st["agent_id"].to_numpy().astype(np.int64))
     cols = [st[c].to_numpy() for c in ("x_m", "y_m", "z_m", "vx_mps", "vy_mps", "vz_mps")]
-    p[rows[ok]] = np.column_stack(cols[:3])[ok]
-    v[rows[ok]] = np.column_stack(cols[3:])[ok]
+    p[rows[found]] = np.column_stack(cols[:3])[found]
+    v[rows[found]] = np.column_stack(cols[3:])[found]
     return p, v
 
 
 def _assemble(log: _Log, full: dict, cls: Any, n: int, n_steps: int, dt_s: float) -> Trajectory:
-    row_of = full["row"]
+    known = full["rows"]
     eid = np.zeros(n, np.int64)
-    for e, r in row_of.items():
-        eid[r] = e
+    eid[known.row] = known.eid
     pos = np.full((n_steps, n, 3), np.nan)
     vel = np.full((n_steps, n, 3), np.nan)
     acc = np.zeros((n_steps, n, 3))
@@ -350,7 +367,7 @@ def _assemble(log: _Log, full: dict, cls: Any, n: int, n_steps: int, dt_s: float
         k = round(call["t"] / dt_s)
         if k >= n_steps:
             continue
-        rows = np.array([row_of[int(e)] for e in call["eid"].tolist()], np.int64)
+        rows = known.known(call["eid"])[1]
         pos[k, rows], vel[k, rows], acc[k, rows] = call["pos"], call["vel"], call["acc"]
         mode[k, rows], intent[k, rows] = call["mode"], call["intent"]
         for key, v in call["state"].items():

@@ -1,6 +1,7 @@
 """Guidance plugins of Higuchi, Ueno & Iwama (2011) for airspace.
 
-Entry points (group ``airspace.guidance``): ``iafb``, ``avoidance``, ``none``. The law
+Entry points (group ``airspace.guidance``): ``iafb``, ``avoidance``, ``none`` (the core's own
+``airspace.guidance.NoGuidance``, which the registry provides itself). The law
 functions live in :mod:`.information`, :mod:`.avoidance` and :mod:`.iafb`; :mod:`.reference`
 is a standalone simulator of the paper's scenario that drives the plugin classes.
 """
