@@ -16,6 +16,105 @@ import numpy as np
 INDEX = 0xFFFFFFFF
 
 
+@nb.njit(cache=True)
+def observe_pairs(
+    pos,
+    cos_h,
+    sin_h,
+    i,
+    j,
+    r_vis,
+    cos_fov,
+    r_coop,
+    tx,
+    u,
+    drop_p,
+    vis_ij,
+    vis_ji,
+    coop_ij,
+    coop_ji,
+    dist,
+):
+    """Per unordered pair ``(i[p], j[p])``: can ``i`` see ``j`` (and ``j`` see ``i``)?
+
+    Visual: within the observer's range ``r_vis`` and field of view (``cos_fov`` = cosine of the
+    half angle about the heading, given as its cosine and sine; line of sight is tested
+    afterwards). Cooperative: within the
+    observer's receiver range ``r_coop`` (0: no receiver), the observed aircraft transmits
+    (``tx``), and the uniform ``u[2p]`` / ``u[2p + 1]`` exceeds the observer's dropout
+    probability. ``dist`` gets the 3-D distance.
+    """
+    for p in range(i.shape[0]):
+        a = i[p]
+        b = j[p]
+        dx = pos[b, 0] - pos[a, 0]
+        dy = pos[b, 1] - pos[a, 1]
+        dz = pos[b, 2] - pos[a, 2]
+        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+        dh = max(math.hypot(dx, dy), 1e-9)
+        dist[p] = d
+        ca = (dx * cos_h[a] + dy * sin_h[a]) / dh
+        cb = -(dx * cos_h[b] + dy * sin_h[b]) / dh
+        vis_ij[p] = d < r_vis[a] and ca >= cos_fov[a]
+        vis_ji[p] = d < r_vis[b] and cb >= cos_fov[b]
+        coop_ij[p] = d < r_coop[a] and tx[b] and u[2 * p] >= drop_p[a]
+        coop_ji[p] = d < r_coop[b] and tx[a] and u[2 * p + 1] >= drop_p[b]
+
+
+@nb.njit(cache=True)
+def directed_observations(n, i, j, dist, src_ij, src_ji, k_max):
+    """CSR by observer row of what each agent observed, the ``k_max`` nearest per observer.
+
+    Returns ``(ptr (n + 1,), other (c,), source (c,))``; an observer with more than ``k_max``
+    observations keeps those nearer than its ``k_max``-th nearest, then ties in row order.
+    """
+    counts = np.zeros(n, np.int64)
+    for p in range(i.shape[0]):
+        if src_ij[p]:
+            counts[i[p]] += 1
+        if src_ji[p]:
+            counts[j[p]] += 1
+    ptr = np.zeros(n + 1, np.int64)
+    for r in range(n):
+        ptr[r + 1] = ptr[r] + counts[r]
+    fill = ptr[:-1].copy()
+    other = np.empty(ptr[n], np.int64)
+    source = np.empty(ptr[n], np.int8)
+    dd = np.empty(ptr[n], np.float64)
+    for p in range(i.shape[0]):
+        if src_ij[p]:
+            q = fill[i[p]]
+            other[q], source[q], dd[q] = j[p], src_ij[p], dist[p]
+            fill[i[p]] += 1
+        if src_ji[p]:
+            q = fill[j[p]]
+            other[q], source[q], dd[q] = i[p], src_ji[p], dist[p]
+            fill[j[p]] += 1
+    optr = np.zeros(n + 1, np.int64)
+    for r in range(n):
+        optr[r + 1] = optr[r] + min(counts[r], k_max)
+    oo = np.empty(optr[n], np.int64)
+    os_ = np.empty(optr[n], np.int8)
+    for r in range(n):
+        lo, hi = ptr[r], ptr[r + 1]
+        q = optr[r]
+        if hi - lo <= k_max:
+            for e in range(lo, hi):
+                oo[q], os_[q] = other[e], source[e]
+                q += 1
+            continue
+        thr = np.partition(dd[lo:hi].copy(), k_max - 1)[k_max - 1]  # the k-th smallest distance
+        for e in range(lo, hi):
+            if dd[e] < thr:
+                oo[q], os_[q] = other[e], source[e]
+                q += 1
+        for e in range(lo, hi):  # ties at the threshold, in row order, until k_max are taken
+            if dd[e] == thr and q < optr[r + 1]:
+                oo[q], os_[q] = other[e], source[e]
+                q += 1
+    return optr, oo, os_
+
+
 #: Sources of a track, in the order of the per-source columns: bit ``1 << b`` of the source flags.
 N_SOURCES = 2
 
@@ -256,11 +355,8 @@ def observe_directed(
 ):
     """Per directed pair: can ``owner`` see ``other`` (visual, before line of sight) or hear it?
 
-    Visual: within the observer's range ``r_vis`` and field of view (``cos_fov`` = cosine of the
-    half angle about the heading, given as its cosine ``cos_h`` and sine ``sin_h``; line of
-    sight is tested afterwards). Cooperative: within the observer's receiver range ``r_coop``
-    (0: no receiver), the observed aircraft transmits (``tx``), and the pair's uniform ``u``
-    is at least the observer's dropout probability. ``dist`` is the 3-D distance of the pair.
+    The same tests as :func:`observe_pairs`, for one direction; ``u`` holds one uniform per
+    pair for the cooperative dropout.
     """
     for p in range(owner.shape[0]):
         a = owner[p]
@@ -281,3 +377,81 @@ def pair_separation(pos, i, j, dh, dv):
         b = j[p]
         dh[p] = math.hypot(pos[b, 0] - pos[a, 0], pos[b, 1] - pos[a, 1])
         dv[p] = abs(pos[b, 2] - pos[a, 2])
+
+
+def warm_up() -> None:
+    """Compile (or load from cache) the kernels of this module on tiny inputs."""
+    pos = np.zeros((2, 3))
+    pos[1, 0] = 10.0
+    z2, one2 = np.zeros(2), np.ones(2)
+    i, j = np.array([0], np.int64), np.array([1], np.int64)
+    b = np.zeros(1, np.bool_)
+    observe_pairs(
+        pos,
+        one2,
+        z2,
+        i,
+        j,
+        one2 * 100,
+        -one2,
+        one2 * 100,
+        np.ones(2, np.bool_),
+        np.ones(2),
+        z2,
+        b,
+        b.copy(),
+        b.copy(),
+        b.copy(),
+        np.zeros(1),
+    )
+    s = np.ones(1, np.int8)
+    ptr, oth, src = directed_observations(2, i, j, np.ones(1), s, s, 4)
+    k = 4
+    idx, dd = np.empty((2, 4), np.int64), np.empty((2, 4))
+    knn_within(pos, 100.0, 4, 50.0, idx, dd)
+    pair_separation(pos, i, j, np.zeros(1), np.zeros(1))
+    vb, cb = np.zeros(2, np.bool_), np.zeros(2, np.bool_)
+    observe_directed(
+        pos,
+        one2,
+        z2,
+        np.array([0, 1]),
+        np.array([1, 0]),
+        one2 * 100,
+        -one2,
+        one2 * 100,
+        np.ones(2, np.bool_),
+        np.ones(2),
+        z2,
+        one2 * 10,
+        vb,
+        cb,
+    )
+    merge_tracks(
+        0.0,
+        ptr,
+        oth,
+        np.zeros((oth.size, 3)),
+        np.zeros((oth.size, 3)),
+        src,
+        np.ones(oth.size, np.bool_),
+        np.zeros(oth.size, np.int8),
+        np.zeros(oth.size, np.int16),
+        pos,
+        np.ones((2, N_SOURCES)),
+        np.ones((2, k), np.bool_),
+        np.full((2, k), -1, np.int64),
+        np.zeros((2, k, 3)),
+        np.zeros((2, k, 3)),
+        np.zeros((2, k)),
+        np.zeros((2, k), np.int8),
+        np.zeros((2, k), np.bool_),
+        np.zeros((2, k), np.int8),
+        np.zeros((2, k), np.int16),
+        np.full((2, k, N_SOURCES), -np.inf),
+        np.zeros((2, k, N_SOURCES, 3)),
+        np.zeros((2, k, N_SOURCES, 3)),
+        np.zeros((2, k, N_SOURCES), np.int8),
+        np.zeros((2, k, N_SOURCES), np.int16),
+        np.zeros(oth.size, np.bool_),
+    )
