@@ -74,7 +74,7 @@ class Agent:
     fleet = col(np.int16)  # index into scenario.fleets
     actype = col(np.int16)  # index into the resolved aircraft types
     slot = col(np.int16, default=-1)  # guidance plugin instance
-    mode = col(np.int16)  # global mode id (see Runner.mode_names)
+    mode = col(np.int16)  # global mode id (index into GuidanceSlots.mode_names)
     priority = col(np.int8)
     cooperative = col(np.bool_, default=True)  # transponder on
     intent = col(np.int16)  # broadcast on the cooperative link

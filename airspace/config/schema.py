@@ -15,7 +15,6 @@ from typing import Annotated, Any, Literal
 
 from pydantic import (
     BaseModel,
-    ConfigDict,
     Field,
     PositiveFloat,
     ValidationError,
@@ -25,10 +24,11 @@ from pydantic import (
 
 from airspace.city.config import CitySpec, ProceduralCity
 from airspace.config import yamlio
+from airspace.config.base import Frozen
 from airspace.config.sections import FEATURE_SECTIONS, spec_model
 from airspace.config.streets import StreetRoutes
 from airspace.errors import ConfigError, PluginError
-from airspace.units import FT
+from airspace.guidance.protocol import SeparationContext
 
 SCHEMA_VERSION = 1
 
@@ -41,12 +41,6 @@ MAX_FLEET = 1_000_000
 Coord = Annotated[float, Field(ge=-L_MAX_M, le=L_MAX_M)]
 Alt = Annotated[float, Field(ge=-1e4, le=Z_MAX_M)]
 Speed = Annotated[float, Field(ge=0.0, le=V_MAX_MPS)]
-
-
-class Frozen(BaseModel):
-    """Base of every config model."""
-
-    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
 
 class Run(Frozen):
@@ -79,14 +73,18 @@ class Rates(Frozen):
     clearance_every_s: float = Field(2.0, gt=0.0, le=3600.0)
 
 
+_SEP = SeparationContext()
+
+
 class Separation(Frozen):
     """``separation:`` loss-of-separation cylinder, NMAC cylinder and look-ahead."""
 
-    horizontal_m: float = Field(300.0, gt=0.0, le=1e5)
-    vertical_m: float = Field(60.0, gt=0.0, le=1e4)  # half-height: |dz| < vertical_m
-    lookahead_s: float = Field(60.0, gt=0.0, le=600.0)
-    nmac_horizontal_m: PositiveFloat = 500 * FT
-    nmac_vertical_m: PositiveFloat = 100 * FT
+    # The defaults are the one set of separation defaults, SeparationContext's (what plugins see).
+    horizontal_m: float = Field(_SEP.horizontal_m, gt=0.0, le=1e5)
+    vertical_m: float = Field(_SEP.vertical_m, gt=0.0, le=1e4)  # half-height: |dz| < vertical_m
+    lookahead_s: float = Field(_SEP.lookahead_s, gt=0.0, le=600.0)
+    nmac_horizontal_m: PositiveFloat = _SEP.nmac_horizontal_m
+    nmac_vertical_m: PositiveFloat = _SEP.nmac_vertical_m
 
     @model_validator(mode="after")
     def _nmac_inside_los(self) -> Separation:
