@@ -14,6 +14,9 @@ ROUTE_K = 8
 #: Track slots per agent: the nearest TRACK_K observed aircraft are tracked (TCAS II tracks
 #: about 30 intruders; a see-and-avoid pilot far fewer).
 TRACK_K = 32
+#: Track sources (the per-source track columns): index ``b`` is bit ``1 << b`` of the source flags
+#: (``airspace.guidance.protocol.SOURCE_*``): visual, cooperative, radar, Remote ID.
+N_SOURCES = 4
 
 
 @component
@@ -102,14 +105,14 @@ class Trk:
     coop = col(np.bool_, (TRACK_K,))  # the tracked aircraft transmits
     prio = col(np.int8, (TRACK_K,))
     intent = col(np.int16, (TRACK_K,))  # the cooperative source's, while it is alive (else 0)
-    # Per source (index 0 visual, 1 cooperative): when it last observed the aircraft (-inf:
-    # never, or lost after its timeout) and what that observation said. pos, vel, t_obs, prio
-    # above are those of the freshest source still alive.
-    t_src = col(np.float64, (TRACK_K, 2), default=-np.inf, unit="s")
-    pos_src = col(np.float64, (TRACK_K, 2, 3), unit="m")
-    vel_src = col(np.float64, (TRACK_K, 2, 3), unit="m/s")
-    prio_src = col(np.int8, (TRACK_K, 2))
-    intent_src = col(np.int16, (TRACK_K, 2))
+    # Per source (index b of N_SOURCES, bit 1 << b): when it last observed the aircraft (-inf:
+    # never, or lost after its timeout) and what that observation said. pos, vel, t_obs above
+    # are those of the freshest source still alive, prio that of the freshest identifying one.
+    t_src = col(np.float64, (TRACK_K, N_SOURCES), default=-np.inf, unit="s")
+    pos_src = col(np.float64, (TRACK_K, N_SOURCES, 3), unit="m")
+    vel_src = col(np.float64, (TRACK_K, N_SOURCES, 3), unit="m/s")
+    prio_src = col(np.int8, (TRACK_K, N_SOURCES))
+    intent_src = col(np.int16, (TRACK_K, N_SOURCES))
     conflict = col(np.bool_, (TRACK_K,))  # DETECT on the track
     t_in = col(np.float64, (TRACK_K,), default=np.inf, unit="s")
     t_cpa = col(np.float64, (TRACK_K,), unit="s")

@@ -27,7 +27,7 @@ import numpy as np
 import pyarrow as pa
 from numba.core import event as _nb_event
 
-from airspace import __version__
+from airspace import __version__, sensors
 from airspace.components import COMPONENTS
 from airspace.config.schema import Resolved
 from airspace.ecs.schedule import with_rate
@@ -58,7 +58,7 @@ def build_world(resolved: Resolved, *, backend: str = "embree") -> World:
     systems = [
         traffic.spawn_flights,
         traffic.announce_departures,
-        with_rate(sense.sense_tracks, rates.sense_every_s),
+        *sensors.systems(scn),  # candidates, one system per sensor, the merge into tracks
         with_rate(sense.update_floor, rates.sense_every_s),
         with_rate(sense.building_clearance, rates.clearance_every_s),
         with_rate(sense.detect_track_conflicts, rates.detect_every_s),

@@ -121,6 +121,33 @@ class CooperativeSensor(Frozen):
     # a track keeps this source (and its intent) this long after the last message heard
     # (None: sensors.track_timeout_s)
     track_timeout_s: PositiveFloat | None = None
+    # buildings block this aircraft's reception (the link needs a clear line of sight)
+    line_of_sight: bool = False
+
+
+class RadarSensor(Frozen):
+    """On-board primary radar: range, field of view, scan period; needs nothing from the target
+    (no transponder, no visibility); no identity or intent (``airspace.sensors.radar``)."""
+
+    enabled: bool = False
+    range_m: float = Field(1000.0, gt=0.0, le=50_000.0)
+    fov_deg: float = Field(120.0, gt=0.0, le=360.0)  # centred on the heading
+    update_every_s: float = Field(1.0, gt=0.0, le=60.0)  # scan period
+    line_of_sight: bool = True  # buildings block the beam
+    track_timeout_s: PositiveFloat | None = None  # None: sensors.track_timeout_s
+
+
+class RemoteIdSensor(Frozen):
+    """Drone Remote ID broadcast: short range, blocked by buildings
+    (``airspace.sensors.remote_id``)."""
+
+    broadcast: bool = False  # this aircraft broadcasts (a fleet's ``remote_id`` overrides it)
+    receiver: bool = False  # this aircraft receives others' broadcasts
+    range_m: float = Field(300.0, gt=0.0, le=10_000.0)
+    update_every_s: float = Field(1.0, gt=0.0, le=60.0)  # broadcast period of this aircraft
+    dropout_p: float = Field(0.0, ge=0.0, le=1.0)  # per observation
+    line_of_sight: bool = True  # buildings block this aircraft's reception
+    track_timeout_s: PositiveFloat | None = None  # None: sensors.track_timeout_s
 
 
 class Sensors(Frozen):
@@ -132,6 +159,8 @@ class Sensors(Frozen):
 
     visual: VisualSensor = VisualSensor()
     cooperative: CooperativeSensor = CooperativeSensor()
+    radar: RadarSensor = RadarSensor()
+    remote_id: RemoteIdSensor = RemoteIdSensor()
     track_timeout_s: float = Field(5.0, gt=0.0, le=3600.0)
 
 
@@ -274,6 +303,7 @@ class Fleet(Frozen):
     decide_every_s: Annotated[float, Field(gt=0.0, le=3600.0)] | None = None  # None: every step
     priority: int = Field(0, ge=0, le=100)
     transponder: bool | None = None  # None: as the aircraft type says
+    remote_id: bool | None = None  # broadcasts Remote ID; None: as the aircraft type says
     routes: Routes = RandomRoutes()
     replace_on_arrival: bool = True
 

@@ -49,6 +49,8 @@ MODE_KINDS = ("course", "information", "resolution", "advisory")
 #: Track sources (bit flags in ``Tracks.source``).
 SOURCE_VISUAL = 1
 SOURCE_COOPERATIVE = 2
+SOURCE_RADAR = 4  # primary radar: position and velocity, no identity or intent
+SOURCE_REMOTE_ID = 8  # drone Remote ID broadcast: identity, position, velocity, no intent
 
 
 @dataclass(frozen=True, slots=True)

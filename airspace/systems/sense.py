@@ -1,114 +1,74 @@
-"""SENSE and DETECT on what agents know: sensors -> tracks -> predicted conflicts.
+"""SENSE and DETECT on what agents know: sensors -> observations -> tracks -> predicted conflicts.
 
-Each sensing step finds, for every agent, the ``TRACK_K`` nearest aircraft within its longest
-sensor range (a k-nearest grid search: memory O(n K) whatever the density), then decides per
-direction (owner sees other) what each sensor delivers:
-
-* **visual**: within the owner's visual range (limited by the weather visibility), inside its
-  field of view, and with a clear line of sight through the city (Embree, one batched call per
-  step for all candidates);
-* **cooperative** (transponder / ADS-B-like): the other has a working transponder that
-  broadcast since the last sensing step (``update_every_s``, each aircraft at its own phase),
-  the owner a receiver, within range, and the observation survives a random dropout. Not
-  blocked by buildings; carries the other's broadcast intent.
+Each sensing step finds the candidate pairs (every agent's ``TRACK_K`` nearest aircraft within
+the longest reach of its sensors), then one system per sensor (``airspace.sensors``: visual,
+transponder, primary radar, Remote ID) writes what it observes of them into the observation
+buffer, and :func:`merge_observations` folds the buffer into the tracks.
 
 Observations refresh tracks; a track keeps, per source, when that source last observed the
 aircraft and what it said (position, velocity, priority, intent), and loses the source after
-that source's ``track_timeout_s`` (the owner type's visual or cooperative one, by default its
-``sensors.track_timeout_s``). So a transponder heard at 1 Hz and a visual sighting at every
-0.5 s sensing step make one track that stays cooperative, with its intent, between messages.
-The track's source bits are the sources still alive; its state is the freshest of them,
-dead-reckoned between observations; it is dropped when no source is left. Each agent keeps up
-to ``TRACK_K`` tracks in fixed slots (``components.Trk``), so tracks are compacted with the
-rest of the fleet table: the candidates are the K nearest in range, and of those the ones some
-sensor observes are tracked (a nearer aircraft that no sensor observes still takes a candidate
-place: a capacity limit, documented).
+that source's ``track_timeout_s`` (the owner type's, by default its ``sensors.track_timeout_s``).
+So a transponder heard at 1 Hz and a visual sighting at every 0.5 s sensing step make one track
+that stays cooperative, with its intent, between messages. The track's source bits are the
+sources still alive; its state is the freshest of them, dead-reckoned between observations; its
+priority that of the freshest source that identifies the aircraft (not a primary radar); it is
+dropped when no source is left. Each agent keeps up to ``TRACK_K`` tracks in fixed slots
+(``components.Trk``), so tracks are compacted with the rest of the fleet table: the candidates
+are the K nearest in reach, and of those the ones some sensor observes are tracked (a nearer
+aircraft that no sensor observes still takes a candidate place: a capacity limit, documented).
 Guidance plugins see tracks only; the safety monitors (``systems.safety``) use the truth.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from airspace.components import TRACK_K, Agent, Envelope, Kinematics, Trk
+from airspace.components import N_SOURCES, Agent, Envelope, Kinematics, Trk
 from airspace.ecs.schedule import Phase, system
-from airspace.guidance.protocol import SOURCE_COOPERATIVE, SOURCE_VISUAL
 from airspace.kernels import cpa, sensing
+from airspace.sensors import Observations, resource, sensors
+
+
+@dataclass(frozen=True)
+class SourceTable:
+    """Per aircraft type and source: the track timeout [s]; the identifying sources' bits."""
+
+    timeout: np.ndarray  # (types, N_SOURCES)
+    ident: int
+
+
+def source_table(scn) -> SourceTable:
+    timeout = np.full((len(scn.aircraft_types), N_SOURCES), np.inf)
+    ident = 0
+    for s in sensors():
+        timeout[:, s.index] = s.timeout(scn)
+        ident |= (1 << s.index) if s.identifies else 0
+    return SourceTable(timeout, ident)
 
 
 @system(
     Phase.SENSE,
-    after=("announce_departures", "update_floor", "building_clearance"),
-    reads={"kinematics.*", "agent.*", "City"},
+    reads={"Observations.*", "kinematics.*", "agent.*"},
     writes={"trk.*", "Events"},
 )
-def sense_tracks(world) -> None:
-    """Observe every pair in sensor range, then merge the observations into the track slots."""
+def merge_observations(world) -> None:
+    """Fold every sensor's observations of this step into the track slots (one kernel call)."""
     from airspace.systems.sim import Sim
 
     sim: Sim = world.resources[Sim]
     f = world.fleet
     n = f.n
+    obs = resource(world, Observations, lambda s: Observations()).take()
     if n == 0:
         return
     t = world.clock.t_s
     k, a = f.view(Kinematics), f.view(Agent)
-    ty = sim.types
-    act = a.actype.astype(np.int64)
-    r_vis = np.where(ty.visual_on, ty.visual_range, 0.0)[act]
-    r_coop = np.where(ty.coop_rx, ty.coop_range, 0.0)[act]
-    r_max = float(max(r_vis.max(), r_coop.max(), 0.0))
-    nb_idx = np.empty((n, TRACK_K), np.int64)
-    nb_d = np.empty((n, TRACK_K))
-    if n >= 2 and r_max > 0:
-        span = np.ptp(k.pos[:, :2], axis=0).max() + 1.0
-        cell = float(np.clip(span / np.sqrt(n) * np.sqrt(TRACK_K) / 2, span / 2048, r_max))
-        sensing.knn_within(k.pos, r_max, TRACK_K, cell, nb_idx, nb_d)
-    else:
-        nb_idx[:] = -1
-    owner, slot = np.nonzero(nb_idx >= 0)
-    other, dist = nb_idx[owner, slot], nb_d[owner, slot]
-    vis, coop = np.empty(owner.size, bool), np.empty(owner.size, bool)
-    u = sim.stream("sense.dropout").random(owner.size)
-    # A transponder broadcasts once per period; each aircraft at its own phase (from its id),
-    # so a sensing step hears those whose broadcast fell within the last sensing interval.
-    period = ty.coop_period[act]
-    dt_sense = sim.scenario.rates.sense_every_s
-    phase = (
-        (f.eid.astype(np.uint64) * np.uint64(0x9E3779B97F4A7C15) >> np.uint64(11)).astype(
-            np.float64
-        )
-        / float(1 << 53)
-        * period
-    )
-    since = np.mod(t - phase, period)
-    tx = a.cooperative & ((since < dt_sense) | (period <= dt_sense))
-    sensing.observe_directed(
-        k.pos,
-        np.cos(k.heading),
-        np.sin(k.heading),
-        owner,
-        other,
-        r_vis,
-        ty.visual_cos_half_fov[act],
-        r_coop,
-        np.ascontiguousarray(tx),
-        u,
-        ty.coop_dropout[act],
-        dist,
-        vis,
-        coop,
-    )
-    if sim.city.building_count:
-        q = np.flatnonzero(vis)
-        if q.size:
-            vis[q] &= ~sim.city.occluded(k.pos[owner[q]], k.pos[other[q]])
-    src = (vis * SOURCE_VISUAL | coop * SOURCE_COOPERATIVE).astype(np.int8)
-    seen = src > 0
-    owner, other, src = owner[seen], other[seen], src[seen]
+    st = resource(world, SourceTable, lambda s: source_table(s.scenario))
+    owner, other = obs["owner"], obs["other"]
     ptr = np.zeros(n + 1, np.int64)
     np.cumsum(np.bincount(owner, minlength=n), out=ptr[1:])
-    coop_obs = (src & SOURCE_COOPERATIVE) != 0
     tk = f.view(Trk)
     alive = f.entities.alive(tk.other.ravel()).reshape(tk.other.shape)
     fresh = np.zeros(other.size, bool)
@@ -116,14 +76,16 @@ def sense_tracks(world) -> None:
         t,
         ptr,
         f.eid[other],
-        k.pos[other],
-        k.vel[other],
-        src,
+        obs["t_s"],
+        obs["pos"],
+        obs["vel"],
+        obs["src"],
         a.cooperative[other],
-        a.priority[other],
-        np.where(coop_obs, a.intent[other], 0).astype(np.int16),
+        obs["prio"],
+        obs["intent"],
+        st.ident,
         k.pos,
-        np.ascontiguousarray(ty.track_timeout[act]),
+        np.ascontiguousarray(st.timeout[a.actype.astype(np.int64)]),
         alive,
         tk.other,
         tk.pos,
@@ -141,17 +103,17 @@ def sense_tracks(world) -> None:
         fresh,
     )
     if fresh.any():
-        owner = np.repeat(np.arange(n), np.diff(ptr))[fresh]
+        own = owner[fresh]
         oth = other[fresh]
-        rel = k.pos[oth] - k.pos[owner]
+        rel = k.pos[oth] - k.pos[own]
         sim.events.add(
             t,
             "detection",
-            f.eid[owner],
+            f.eid[own],
             f.eid[oth],
             d_h=np.hypot(rel[:, 0], rel[:, 1]),
             d_v=np.abs(rel[:, 2]),
-            pos=k.pos[owner],
+            pos=k.pos[own],
         )
 
 

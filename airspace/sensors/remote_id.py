@@ -1,0 +1,111 @@
+"""Drone Remote ID: a short-range broadcast of identity, position and velocity, blocked by
+buildings.
+
+A broadcasting aircraft (``sensors.remote_id.broadcast`` of its type, or the fleet's
+``remote_id``, so equipage mixes per fleet) sends a message every ``update_every_s`` (1 Hz by
+default, as the broadcast Remote ID rules require at least; each aircraft at its own phase). An
+aircraft with a receiver (``sensors.remote_id.receiver``) gets it within ``range_m`` (a few
+hundred metres: a Bluetooth or Wi-Fi beacon) when the message does not drop out and, unless the
+receiving type sets ``line_of_sight: false``, no building stands between them (one Embree call
+per step). Observations carry position, velocity and priority (the broadcast identifies the
+aircraft), no intent.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from airspace.components import Agent, Kinematics
+from airspace.ecs.schedule import Phase, system
+from airspace.sensors import (
+    Candidates,
+    Observations,
+    Sensor,
+    broadcast_phase,
+    clear_line,
+    emits_now,
+    resource,
+)
+
+INDEX = 3  # SOURCE_REMOTE_ID
+SALT = 0xBF58476D1CE4E5B9
+
+
+@dataclass(frozen=True)
+class RemoteIdTable:
+    """Per aircraft type: receiver range [m] (0: none), dropout, broadcast period [s], LOS; per
+    fleet: broadcasts."""
+
+    range_m: np.ndarray
+    dropout_p: np.ndarray
+    period_s: np.ndarray
+    line_of_sight: np.ndarray
+    fleet_broadcast: np.ndarray
+
+
+def table(scn) -> RemoteIdTable:
+    rs = [t.sensors.remote_id for t in scn.aircraft_types.values()]
+    return RemoteIdTable(
+        range_m=np.array([r.range_m if r.receiver else 0.0 for r in rs], float),
+        dropout_p=np.array([r.dropout_p for r in rs], float),
+        period_s=np.array([r.update_every_s for r in rs], float),
+        line_of_sight=np.array([r.line_of_sight for r in rs], bool),
+        fleet_broadcast=np.array([_broadcasts(scn, f) for f in scn.fleets], bool),
+    )
+
+
+def _broadcasts(scn, fleet) -> bool:
+    if fleet.remote_id is not None:
+        return fleet.remote_id
+    return scn.aircraft_types[fleet.aircraft].sensors.remote_id.broadcast
+
+
+def reach(scn, w) -> np.ndarray:
+    return table(scn).range_m
+
+
+def timeout(scn) -> np.ndarray:
+    return np.array([t.sensors.remote_id.track_timeout_s or t.sensors.track_timeout_s
+                     for t in scn.aircraft_types.values()], float)  # fmt: skip
+
+
+@system(
+    Phase.SENSE,
+    after=("sense_candidates",),
+    reads={"Candidates", "kinematics.*", "agent.*", "City"},
+    writes={"Observations.remote_id"},
+)
+def sense_remote_id(world) -> None:
+    """Candidates whose Remote ID broadcast of this step reaches the receiver in the open."""
+    from airspace.systems.sim import Sim
+
+    sim = world.resources[Sim]
+    f = world.fleet
+    if f.n == 0:
+        return
+    cand = world.resources[Candidates]
+    tb = resource(world, RemoteIdTable, lambda s: table(s.scenario))
+    k, a = f.view(Kinematics), f.view(Agent)
+    act = a.actype.astype(np.int64)
+    owner, other = cand.owner, cand.other
+    t = world.clock.t_s
+    period = tb.period_s[act]
+    tx = tb.fleet_broadcast[a.fleet.astype(np.int64)] & emits_now(
+        t, sim.scenario.rates.sense_every_s, broadcast_phase(f.eid, period, SALT), period
+    )
+    heard = (cand.dist < tb.range_m[act][owner]) & tx[other]
+    if tb.dropout_p.any():
+        u = sim.stream("sense.remote_id.dropout").random(owner.size)
+        heard &= u >= tb.dropout_p[act][owner]
+    if tb.line_of_sight.any():
+        los = tb.line_of_sight[act][owner] & heard
+        heard &= ~(los & ~clear_line(sim.city, k.pos, owner, other, los.copy()))
+    o, b = owner[heard], other[heard]
+    resource(world, Observations, lambda s: Observations()).put(
+        INDEX, o, b, cand.dist[heard], t, k.pos[b], k.vel[b], a.priority[b]
+    )
+
+
+SENSOR = Sensor("remote_id", INDEX, sense_remote_id, reach, timeout, identifies=True)
