@@ -405,6 +405,16 @@ def _cross_checks(scn: Scenario) -> list[tuple[tuple, str]]:
         if not multiple(v):
             out.append((("rates", name), f"{v} s is not a multiple of run.dt_s = {dt} s; use e.g. "
                         f"{max(1, round(v / dt)) * dt:g}"))  # fmt: skip
+    sense = scn.rates.sense_every_s
+    for tn, ty in scn.aircraft_types.items():  # a sensing step delivers one update per sensor
+        rid = ty.sensors.remote_id
+        for sn, s, on in (("radar", ty.sensors.radar, ty.sensors.radar.enabled),
+                          ("remote_id", rid, rid.broadcast or rid.receiver)):  # fmt: skip
+            if on and s.update_every_s < sense - 1e-9:
+                out.append((("aircraft_types", tn, "sensors", sn, "update_every_s"),
+                            f"{s.update_every_s} s is shorter than rates.sense_every_s = {sense} "
+                            "s, so it could not update that often; raise it or sense more "
+                            "often"))  # fmt: skip
     names = [f.name for f in scn.fleets]
     for i, f in enumerate(scn.fleets):
         if names.count(f.name) > 1:

@@ -283,3 +283,45 @@ def test_walls_block_vision_but_not_transponders(tmp_path, actype):
         assert {(east, south), (south, east)} <= seen
     else:  # the transponder link ignores the wall
         assert {(west, east), (east, west), (south, east), (east, south)} <= seen
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(1, 5), k=st.integers(1, 6),
+       steps=st.integers(1, 8))  # fmt: skip
+def test_one_observation_per_sensor_merges_like_one_with_both_sources(seed, n, k, steps):
+    """The seam: a sighting seen by two sensors, as two adjacent observations (one per source),
+    gives the same tracks and the same first-detection flags as one observation with both
+    source bits (the fused sensing step it replaces)."""
+    rng = np.random.default_rng(seed)
+    own = rng.uniform(-500, 500, (n, 3))
+    timeout = rng.choice([0.4, 1.0, 2.5], (n, 2))
+    eids = rng.choice(40, 10, replace=False).astype(np.int64)
+    fused, split = _slots(n, k), _slots(n, k)
+    for i in range(steps):
+        t = 0.5 * i
+        owner, e, src = [], [], []
+        for r in range(n):
+            for x in rng.choice(eids, rng.integers(0, 7), replace=False):
+                owner.append(r), e.append(x), src.append(int(rng.integers(1, 4)))
+        owner, e, src = np.array(owner, np.int64), np.array(e, np.int64), np.array(src, np.int8)
+        pos, vel = rng.uniform(-2000, 2000, (e.size, 3)), rng.normal(0, 30, (e.size, 3))
+        prio = rng.integers(0, 3, e.size).astype(np.int8)
+        intent = rng.integers(0, 0x7FFF, e.size).astype(np.int16)
+        alive = np.ones((n, k), bool)
+        ptr = np.zeros(n + 1, np.int64)
+        np.cumsum(np.bincount(owner, minlength=n), out=ptr[1:])
+        f1 = _merge_rows(t, fused, ptr, e, pos, vel, src, prio, intent, own, timeout, alive)
+        # split: each observation with both bits becomes a visual and a cooperative one
+        rep = np.where(src == 3, 2, 1)
+        j = np.repeat(np.arange(e.size), rep)
+        first = np.ones(j.size, bool)
+        first[1:] = j[1:] != j[:-1]
+        s2 = np.where(src[j] == 3, np.where(first, 1, 2), src[j]).astype(np.int8)
+        ptr2 = np.zeros(n + 1, np.int64)
+        np.cumsum(np.bincount(owner[j], minlength=n), out=ptr2[1:])
+        f2 = _merge_rows(t, split, ptr2, e[j], pos[j], vel[j], s2, prio[j], intent[j], own,
+                         timeout, alive)  # fmt: skip
+        np.testing.assert_array_equal(f2[first], f1)
+        assert not f2[~first].any()
+        for c in COLS:
+            np.testing.assert_array_equal(split[c], fused[c], err_msg=c)
