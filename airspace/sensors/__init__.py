@@ -191,6 +191,15 @@ def reach(scenario, w: Weather) -> np.ndarray:
     return r
 
 
+@dataclass
+class _Reach:
+    """:func:`reach` for the weather it was computed in."""
+
+    scenario: object
+    visibility_m: float = np.nan
+    by_type: np.ndarray | None = None
+
+
 def weather(world) -> Weather:
     """The run's :class:`Weather` (from the scenario's ``weather:`` on first use)."""
     return resource(world, Weather, lambda sim: Weather(sim.scenario.weather.visibility_m))
@@ -209,11 +218,14 @@ def sense_candidates(world) -> None:
     cand = resource(world, Candidates, lambda sim: Candidates())
     cand.t_s = world.clock.t_s
     if n == 0:
-        cand.owner, cand.other, cand.dist = Candidates().owner, Candidates().other, np.zeros(0)
+        cand.owner = cand.other = np.zeros(0, np.int64)
+        cand.dist = np.zeros(0)
         return
-    from airspace.systems.sim import Sim
-
-    by_type = reach(world.resources[Sim].scenario, weather(world))
+    w = weather(world)
+    memo = resource(world, _Reach, lambda sim: _Reach(sim.scenario))
+    if memo.visibility_m != w.visibility_m:  # the weather changed: the visual reach with it
+        memo.visibility_m, memo.by_type = w.visibility_m, reach(memo.scenario, w)
+    by_type = memo.by_type
     k, a = f.view(Kinematics), f.view(Agent)
     r_max = float(by_type[a.actype.astype(np.int64)].max())
     nb_idx = np.empty((n, TRACK_K), np.int64)
