@@ -56,8 +56,8 @@ def merge_tracks(
     Observations ``ptr[r]:ptr[r + 1]`` belong to row ``r``; each has the observed aircraft's
     entity id, the time it was made (``obs_t``), what it said, and the sources it comes from
     (``obs_src`` bits; several observations of one aircraft in one call, e.g. one per sensor,
-    refresh one track). A track keeps, per source ``b`` (bit ``1 << b``; the number of sources
-    is ``tk_t_src.shape[2]``), when that source last observed the aircraft (``tk_t_src``,
+    refresh one track). A track keeps, per source ``b`` (bit ``1 << b``; the sources are the
+    first ``timeout.shape[1]`` of the per-source columns, the others are left alone), when that source last observed the aircraft (``tk_t_src``,
     -inf: not alive) and what it said (``tk_pos_src``, ``tk_vel_src``, ``tk_prio_src``,
     ``tk_intent_src``). A source is lost once it has not observed the aircraft for the row's
     ``timeout[r, b]``; a track survives while its aircraft is ``alive`` and one source is left.
@@ -74,7 +74,7 @@ def merge_tracks(
     entity index; empty slots have ``other = -1``.
     """
     n, k_max = tk_other.shape
-    ns = tk_t_src.shape[2]
+    ns = timeout.shape[1]
     ib = INTENT_SOURCE
     cap = k_max + (ptr[1:] - ptr[:-1]).max() if n else k_max
     c_eid = np.empty(cap, np.int64)

@@ -154,12 +154,18 @@ def systems(scenario) -> list[Callable]:
     from airspace.systems import sense
 
     every = scenario.rates.sense_every_s
-    w = Weather(scenario.weather.visibility_m)
-    used = [s for s in sensors() if s.index < 2 or np.any(s.reach(scenario, w) > 0)]
+    used = used_sensors(scenario)
     names = tuple(s.system.__system__.name for s in used)
     merge = _after(sense.merge_observations, names)
     return [with_rate(sense_candidates, every), *(with_rate(s.system, every) for s in used),
             with_rate(merge, every)]  # fmt: skip
+
+
+def used_sensors(scenario) -> list[Sensor]:
+    """The sensors a scenario equips: visual and transponder always, the others where an
+    aircraft type carries them."""
+    w = Weather(scenario.weather.visibility_m)
+    return [s for s in sensors() if s.index < 2 or np.any(s.reach(scenario, w) > 0)]
 
 
 def _after(fn: Callable, names: tuple[str, ...]) -> Callable:

@@ -28,23 +28,31 @@ import numpy as np
 from airspace.components import N_SOURCES, Agent, Envelope, Kinematics, Trk
 from airspace.ecs.schedule import Phase, system
 from airspace.kernels import cpa, sensing
-from airspace.sensors import Observations, resource, sensors
+from airspace.sensors import Observations, resource, used_sensors
 
 
 @dataclass(frozen=True)
 class SourceTable:
-    """Per aircraft type and source: the track timeout [s]; the identifying sources' bits."""
+    """Per aircraft type and source: the track timeout [s]; the identifying sources' bits.
 
-    timeout: np.ndarray  # (types, N_SOURCES)
+    Only the sources up to the highest one the scenario equips are merged (``timeout`` has that
+    many columns): a scenario without radar or Remote ID merges two sources, as before they
+    existed.
+    """
+
+    timeout: np.ndarray  # (types, sources merged <= N_SOURCES)
     ident: int
 
 
 def source_table(scn) -> SourceTable:
-    timeout = np.full((len(scn.aircraft_types), N_SOURCES), np.inf)
+    used = used_sensors(scn)
+    # a source no sensor feeds times out at once (a never-observed source is never alive)
+    timeout = np.zeros((len(scn.aircraft_types), 1 + max(s.index for s in used)))
     ident = 0
-    for s in sensors():
+    for s in used:
         timeout[:, s.index] = s.timeout(scn)
         ident |= (1 << s.index) if s.identifies else 0
+    assert timeout.shape[1] <= N_SOURCES
     return SourceTable(timeout, ident)
 
 

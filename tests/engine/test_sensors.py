@@ -132,7 +132,7 @@ aircraft_types:
     sensors:
       visual: {enabled: false}
       cooperative: {transponder: false, receiver: true, dropout_p: 0.0}
-      remote_id: {receiver: true, range_m: 300}
+      remote_id: {receiver: true, range_m: 300, track_timeout_s: 2}
   drone:
     v_max_mps: 20
     sensors: {visual: {enabled: false}, cooperative: {transponder: false, receiver: false}}
@@ -149,6 +149,8 @@ def _remote_id_run(tmp_path, hidden_transponder=False):
         _fleet("hidden", "drone", (200, 0, 30), 90, 2, extra=", remote_id: true" + tx),
         _fleet("open", "drone", (-50, -150, 30), 180, 1, extra=", remote_id: true"),
         _fleet("dark", "drone", (-100, 100, 30), 180, 1, extra=", remote_id: false"),
+        # out of the 300 m range once (21 t - 20)^2 + 60^2 > 300^2, t > 14.95 s
+        _fleet("leaving", "drone", (-20, -60, 30), 0, 20, extra=", remote_id: true"),
     ])  # fmt: skip
     return _track_log(tmp_path, text, 20.0)
 
@@ -168,6 +170,10 @@ def test_remote_id_is_not_received_behind_a_building_and_is_in_the_open(tmp_path
     assert in_open[0] <= 1.0
     assert len(in_open) >= 19
     np.testing.assert_allclose(np.diff(in_open), 1.0, atol=1e-9)
+    leaving = sorted({float(ts[RID]) for _, _, ts in by[4]})
+    assert 14.0 <= leaving[-1] < 14.95  # its last message in range
+    last_held = max(t for t, *_ in by[4])
+    assert last_held <= leaving[-1] + 2.0  # then the track goes after the 2 s timeout
 
 
 def test_the_transponder_is_heard_through_the_same_building(tmp_path):
