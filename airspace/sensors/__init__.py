@@ -8,15 +8,18 @@ A sensing step runs, at ``rates.sense_every_s``:
 2. one system per sensor (the modules of :data:`SENSORS`): each decides which candidate pairs it
    observes this step and writes what it observed (observer, target, source, position,
    velocity, priority, intent, time) into its own channel of the :class:`Observations` buffer;
-3. ``merge_observations`` (``airspace.systems.sense``): the observations of all sensors, in one
+3. :func:`merge_observations`: the observations of all sensors, in one
    order, folded into each agent's track slots with the per-source last-seen and timeout state
    of ``airspace.kernels.sensing.merge_tracks``.
 
 A sensor is a module with a :class:`Sensor` named ``SENSOR``: its source index (bit ``1 << index``
-of ``tracks.source``; one per-source column of the track table each), its system, its reach (the
-candidate search range, per aircraft type), its track timeout per type and whether its
-observations identify the aircraft (carry its priority). Adding one is a new module here and its
-name in :data:`SENSORS`; the runner, the merge and the other sensors stay as they are.
+of ``tracks.source``; one per-source column of the track table each), its system, its own
+observation channel (a :class:`Channel` resource type), its parameter table (a resource built
+from the scenario), its reach (the candidate search range, per aircraft type), its track timeout
+per type and whether its observations identify the aircraft (carry its priority). Adding one is
+a new module here and its name in :data:`SENSORS`; the runner, the merge and the other sensors
+stay as they are. :func:`build` adds the sensing resources and systems to the World (the
+``Sensing`` feature calls it).
 
 :class:`Weather` is a resource read by the sensors at every step (the visual sensor's range is
 limited by ``visibility_m``), so a system or a user may change it during a run.
@@ -31,9 +34,10 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from airspace.components import N_SOURCES, TRACK_K, Agent, Kinematics
-from airspace.ecs.schedule import Phase, system, with_rate
+from airspace.components import N_SOURCES, TRACK_K, Agent, Kinematics, Trk
+from airspace.ecs.schedule import Phase, system
 from airspace.kernels import sensing
+from airspace.systems.resources import EventLog
 
 #: Sensor modules of this package, in source-index order.
 SENSORS = ("visual", "transponder", "radar", "remote_id")
@@ -60,20 +64,20 @@ class Candidates:
     dist: np.ndarray = field(default_factory=lambda: np.zeros(0))  # 3-D [m]
 
 
-@dataclass
-class Observations:
-    """What each sensor observed this sensing step, one channel per sensor (cleared by the merge).
+class Channel:
+    """One sensor's observations of this sensing step (a resource; each sensor has its own
+    subclass, so sensors never share what they write).
 
-    A channel holds parallel arrays: ``owner``/``other`` fleet rows, ``dist`` [m] (the
-    candidate distance, the merge's order), ``t_s`` the time of the observation, ``pos`` (c, 3)
-    [m], ``vel`` (c, 3) [m/s], ``prio`` int8, ``intent`` int16; the source is the channel's.
+    Parallel arrays: ``owner``/``other`` fleet rows, ``dist`` [m] (the candidate distance, the
+    merge's order), ``t_s`` the time of the observation, ``pos`` (c, 3) [m], ``vel`` (c, 3)
+    [m/s], ``prio`` int8, ``intent`` int16; the source is the sensor's.
     """
 
-    channels: dict[int, dict[str, np.ndarray]] = field(default_factory=dict)
+    def __init__(self) -> None:
+        self.data: dict[str, np.ndarray] | None = None
 
     def put(
         self,
-        source: int,
         owner: np.ndarray,
         other: np.ndarray,
         dist: np.ndarray,
@@ -83,9 +87,9 @@ class Observations:
         prio: np.ndarray | None = None,
         intent: np.ndarray | None = None,
     ) -> None:
-        """Record the observations of source index ``source`` (replaces that channel)."""
+        """Record this step's observations (replaces the previous ones)."""
         c = owner.size
-        self.channels[source] = {
+        self.data = {
             "owner": np.asarray(owner, np.int64),
             "other": np.asarray(other, np.int64),
             "dist": np.asarray(dist, np.float64),
@@ -96,15 +100,26 @@ class Observations:
             "intent": np.zeros(c, np.int16) if intent is None else np.asarray(intent, np.int16),
         }
 
-    def take(self) -> dict[str, np.ndarray]:
+
+@dataclass
+class Observations:
+    """The observation buffer: the channel type of each source index of the run."""
+
+    channels: dict[int, type] = field(default_factory=dict)
+
+    def take(self, resources) -> dict[str, np.ndarray]:
         """All channels as one set of arrays (with ``src``, the source bits), then clear them.
 
         Ordered by owner row, distance, other row, source index: so the observations of one
         pair by several sensors are adjacent, and the order does not depend on which sensor
         ran first.
         """
-        chans = [(b, ch) for b, ch in sorted(self.channels.items()) if ch["owner"].size]
-        self.channels.clear()
+        chans = []
+        for b, typ in sorted(self.channels.items()):
+            ch = resources[typ]
+            if ch.data is not None and ch.data["owner"].size:
+                chans.append((b, ch.data))
+            ch.data = None
         if not chans:
             z = np.zeros(0, np.int64)
             return {"owner": z, "other": z, "dist": np.zeros(0), "t_s": np.zeros(0),
@@ -131,6 +146,8 @@ class Sensor:
     name: str
     index: int  # source index b: bit 1 << b of tracks.source, column b of the per-source state
     system: Callable
+    channel: type  # its Channel subclass
+    table: Callable  # table(resolved) -> its parameter resource(s), keyed by their types
     reach: Callable
     timeout: Callable
     identifies: bool = True
@@ -146,19 +163,34 @@ def sensors() -> tuple[Sensor, ...]:
     return out
 
 
-def systems(scenario) -> list[Callable]:
-    """The sensing systems of a run: candidates, one per sensor, the merge (at the sensing rate).
-
-    Sensors with an empty reach (no aircraft type carries them) are left out.
-    """
-    from airspace.systems import sense
-
-    every = scenario.rates.sense_every_s
-    used = used_sensors(scenario)
+def build(b) -> None:
+    """Add the sensing resources and systems of a run to a ``features.WorldBuilder``: the
+    candidate search, one system per sensor the scenario equips, the merge (at the sensing
+    rate)."""
+    scn = b.scenario
+    every = scn.rates.sense_every_s
+    used = used_sensors(scn)
+    b.insert(Weather(scn.weather.visibility_m))
+    b.insert(Candidates())
+    b.insert(_Reach(scn))
+    b.insert(Observations({s.index: s.channel for s in used}))
+    b.insert(source_table(scn))
+    b.add_system(sense_candidates, every)
+    for s in used:
+        b.insert(s.channel())
+        res = s.table(b.resolved)
+        for r in res if isinstance(res, tuple) else (res,):
+            b.insert(r)
+        b.add_system(s.system, every)
     names = tuple(s.system.__system__.name for s in used)
-    merge = _after(sense.merge_observations, names)
-    return [with_rate(sense_candidates, every), *(with_rate(s.system, every) for s in used),
-            with_rate(merge, every)]  # fmt: skip
+    chans = frozenset(s.channel for s in used)
+    spec = merge_observations.__system__
+
+    def merge(world) -> None:
+        merge_observations(world)
+
+    merge.__system__ = replace(spec, after=spec.after + names, res_writes=spec.res_writes | chans)
+    b.add_system(merge, every)
 
 
 def used_sensors(scenario) -> list[Sensor]:
@@ -166,27 +198,6 @@ def used_sensors(scenario) -> list[Sensor]:
     aircraft type carries them."""
     w = Weather(scenario.weather.visibility_m)
     return [s for s in sensors() if s.index < 2 or np.any(s.reach(scenario, w) > 0)]
-
-
-def _after(fn: Callable, names: tuple[str, ...]) -> Callable:
-    """A copy of system ``fn`` that also runs after ``names``."""
-
-    def wrapped(world) -> None:
-        fn(world)
-
-    s = fn.__system__
-    wrapped.__system__ = replace(s, after=s.after + names)
-    return wrapped
-
-
-def resource(world, cls, make: Callable):
-    """The run's resource of type ``cls``, made by ``make(sim)`` on first use."""
-    r = world.resources.get(cls)
-    if r is None:
-        from airspace.systems.sim import Sim
-
-        r = world.resources[cls] = make(world.resources[Sim])
-    return r
 
 
 def reach(scenario, w: Weather) -> np.ndarray:
@@ -206,29 +217,24 @@ class _Reach:
     by_type: np.ndarray | None = None
 
 
-def weather(world) -> Weather:
-    """The run's :class:`Weather` (from the scenario's ``weather:`` on first use)."""
-    return resource(world, Weather, lambda sim: Weather(sim.scenario.weather.visibility_m))
-
-
 @system(
     Phase.SENSE,
     after=("announce_departures", "update_floor", "building_clearance"),
-    reads={"kinematics.pos", "agent.actype", "Weather"},
-    writes={"Candidates"},
+    reads={"kinematics.pos", "agent.actype", Weather},
+    writes={Candidates, _Reach},
 )
 def sense_candidates(world) -> None:
     """The ``TRACK_K`` nearest aircraft of every agent within its type's longest reach."""
     f = world.fleet
     n = f.n
-    cand = resource(world, Candidates, lambda sim: Candidates())
+    cand = world.resources[Candidates]
     cand.t_s = world.clock.t_s
     if n == 0:
         cand.owner = cand.other = np.zeros(0, np.int64)
         cand.dist = np.zeros(0)
         return
-    w = weather(world)
-    memo = resource(world, _Reach, lambda sim: _Reach(sim.scenario))
+    w = world.resources[Weather]
+    memo = world.resources[_Reach]
     if memo.visibility_m != w.visibility_m:  # the weather changed: the visual reach with it
         memo.visibility_m, memo.by_type = w.visibility_m, reach(memo.scenario, w)
     by_type = memo.by_type
@@ -269,3 +275,97 @@ def clear_line(city, pos: np.ndarray, owner: np.ndarray, other: np.ndarray, ok: 
         if q.size:
             ok[q] &= ~city.occluded(pos[owner[q]], pos[other[q]])
     return ok
+
+
+@dataclass(frozen=True)
+class SourceTable:
+    """Per aircraft type and source: the track timeout [s]; the identifying sources' bits.
+
+    Only the sources up to the highest one the scenario equips are merged (``timeout`` has that
+    many columns): a scenario without radar or Remote ID merges two sources, as before they
+    existed.
+    """
+
+    timeout: np.ndarray  # (types, sources merged <= N_SOURCES)
+    ident: int
+
+
+def source_table(scn) -> SourceTable:
+    used = used_sensors(scn)
+    # a source no sensor feeds times out at once (a never-observed source is never alive)
+    timeout = np.zeros((len(scn.aircraft_types), 1 + max(s.index for s in used)))
+    ident = 0
+    for s in used:
+        timeout[:, s.index] = s.timeout(scn)
+        ident |= (1 << s.index) if s.identifies else 0
+    assert timeout.shape[1] <= N_SOURCES
+    return SourceTable(timeout, ident)
+
+
+@system(
+    Phase.SENSE,
+    reads={"kinematics.*", "agent.*", SourceTable},
+    writes={"trk.*", EventLog, Observations},
+)
+def merge_observations(world) -> None:
+    """Fold every sensor's observations of this step into the track slots (one kernel call).
+
+    It reads the observation channel of every sensor of the run (the seam adds them to its
+    declared reads when it schedules it)."""
+    f = world.fleet
+    n = f.n
+    obs = world.resources[Observations].take(world.resources)
+    if n == 0:
+        return
+    t = world.clock.t_s
+    k, a = f.view(Kinematics), f.view(Agent)
+    st = world.resources[SourceTable]
+    owner, other = obs["owner"], obs["other"]
+    ptr = np.zeros(n + 1, np.int64)
+    np.cumsum(np.bincount(owner, minlength=n), out=ptr[1:])
+    tk = f.view(Trk)
+    alive = f.entities.alive(tk.other.ravel()).reshape(tk.other.shape)
+    fresh = np.zeros(other.size, bool)
+    sensing.merge_tracks(
+        t,
+        ptr,
+        f.eid[other],
+        obs["t_s"],
+        obs["pos"],
+        obs["vel"],
+        obs["src"],
+        a.cooperative[other],
+        obs["prio"],
+        obs["intent"],
+        st.ident,
+        k.pos,
+        np.ascontiguousarray(st.timeout[a.actype.astype(np.int64)]),
+        alive,
+        tk.other,
+        tk.pos,
+        tk.vel,
+        tk.t_obs,
+        tk.source,
+        tk.coop,
+        tk.prio,
+        tk.intent,
+        tk.t_src,
+        tk.pos_src,
+        tk.vel_src,
+        tk.prio_src,
+        tk.intent_src,
+        fresh,
+    )
+    if fresh.any():
+        own = owner[fresh]
+        oth = other[fresh]
+        rel = k.pos[oth] - k.pos[own]
+        world.resources[EventLog].add(
+            t,
+            "detection",
+            f.eid[own],
+            f.eid[oth],
+            d_h=np.hypot(rel[:, 0], rel[:, 1]),
+            d_v=np.abs(rel[:, 2]),
+            pos=k.pos[own],
+        )

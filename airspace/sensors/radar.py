@@ -24,18 +24,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from airspace.city.city import City
 from airspace.components import Agent, Kinematics
+from airspace.config.schema import Rates
 from airspace.ecs.schedule import Phase, system
 from airspace.kernels import sensing
-from airspace.sensors import (
-    Candidates,
-    Observations,
-    Sensor,
-    broadcast_phase,
-    clear_line,
-    emits_now,
-    resource,
-)
+from airspace.sensors import Candidates, Channel, Sensor, broadcast_phase, clear_line, emits_now
 from airspace.systems.resources import pair_key
 
 INDEX = 2  # SOURCE_RADAR
@@ -52,6 +46,14 @@ class RadarTable:
     cos_half_fov: np.ndarray
     period_s: np.ndarray
     line_of_sight: np.ndarray
+
+
+class RadarObservations(Channel):
+    """What the radars reported this step."""
+
+
+def _resources(resolved) -> tuple[RadarTable, Plots]:
+    return table(resolved.scenario), Plots()
 
 
 def table(scn) -> RadarTable:
@@ -107,26 +109,23 @@ class Plots:
 @system(
     Phase.SENSE,
     after=("sense_candidates",),
-    reads={"Candidates", "kinematics.*", "agent.*", "City"},
-    writes={"Observations.radar", "RadarPlots"},
+    reads={Candidates, RadarTable, City, Rates, "kinematics.*", "agent.*"},
+    writes={Plots, RadarObservations},
 )
 def sense_radar(world) -> None:
     """Candidates in the beam of a radar that scanned this step; velocity from its plots."""
-    from airspace.systems.sim import Sim
-
-    sim = world.resources[Sim]
     f = world.fleet
     if f.n == 0:
         return
     cand = world.resources[Candidates]
-    tb = resource(world, RadarTable, lambda s: table(s.scenario))
-    plots = resource(world, Plots, lambda s: Plots())
+    tb = world.resources[RadarTable]
+    plots = world.resources[Plots]
     k, a = f.view(Kinematics), f.view(Agent)
     act = a.actype.astype(np.int64)
     t = world.clock.t_s
     period = tb.period_s[act]
     scan = (tb.range_m[act] > 0) & emits_now(
-        t, sim.scenario.rates.sense_every_s, broadcast_phase(f.eid, period, SALT), period
+        t, world.resources[Rates].sense_every_s, broadcast_phase(f.eid, period, SALT), period
     )
     pick = scan[cand.owner]
     owner, other, dist = cand.owner[pick], cand.other[pick], cand.dist[pick]
@@ -135,7 +134,7 @@ def sense_radar(world) -> None:
                     tb.range_m[act], tb.cos_half_fov[act], dist, hit)  # fmt: skip
     if tb.line_of_sight.any():
         los = tb.line_of_sight[act][owner] & hit
-        hit &= ~(los & ~clear_line(sim.city, k.pos, owner, other, los.copy()))
+        hit &= ~(los & ~clear_line(world.resources[City], k.pos, owner, other, los.copy()))
     owner, other, dist = owner[hit], other[hit], dist[hit]
     key = pair_key(f.eid[owner], f.eid[other])
     order = np.argsort(key, kind="stable")
@@ -144,9 +143,11 @@ def sense_radar(world) -> None:
     eids = np.stack([f.eid[owner], f.eid[other]], axis=1)
     vel = plots.update(t, key, eids, pos, PLOT_MEMORY_SCANS * period[owner])
     conf = ~np.isnan(vel[:, 0])  # confirmed: a second plot
-    resource(world, Observations, lambda s: Observations()).put(
-        INDEX, owner[conf], other[conf], dist[conf], t, pos[conf], vel[conf]
+    world.resources[RadarObservations].put(
+        owner[conf], other[conf], dist[conf], t, pos[conf], vel[conf]
     )
 
 
-SENSOR = Sensor("radar", INDEX, sense_radar, reach, timeout, identifies=False)
+SENSOR = Sensor(
+    "radar", INDEX, sense_radar, RadarObservations, _resources, reach, timeout, identifies=False
+)

@@ -17,17 +17,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from airspace.city.city import City
 from airspace.components import Agent, Kinematics
+from airspace.config.schema import Rates
 from airspace.ecs.schedule import Phase, system
-from airspace.sensors import (
-    Candidates,
-    Observations,
-    Sensor,
-    broadcast_phase,
-    clear_line,
-    emits_now,
-    resource,
-)
+from airspace.sensors import Candidates, Channel, Sensor, broadcast_phase, clear_line, emits_now
+from airspace.systems.resources import rng_stream
 
 INDEX = 3  # SOURCE_REMOTE_ID
 SALT = 0xBF58476D1CE4E5B9
@@ -43,11 +38,18 @@ class RemoteIdTable:
     period_s: np.ndarray
     line_of_sight: np.ndarray
     fleet_broadcast: np.ndarray
+    rng: np.random.Generator  # dropout draws
 
 
-def table(scn) -> RemoteIdTable:
+class RemoteIdObservations(Channel):
+    """What the Remote ID receivers got this step."""
+
+
+def table(resolved) -> RemoteIdTable:
+    scn = resolved.scenario
     rs = [t.sensors.remote_id for t in scn.aircraft_types.values()]
     return RemoteIdTable(
+        rng=rng_stream(scn.run.seed, "system", "sense.remote_id.dropout"),
         range_m=np.array([r.range_m if r.receiver else 0.0 for r in rs], float),
         dropout_p=np.array([r.dropout_p for r in rs], float),
         period_s=np.array([r.update_every_s for r in rs], float),
@@ -63,7 +65,8 @@ def _broadcasts(scn, fleet) -> bool:
 
 
 def reach(scn, w) -> np.ndarray:
-    return table(scn).range_m
+    rs = [t.sensors.remote_id for t in scn.aircraft_types.values()]
+    return np.array([r.range_m if r.receiver else 0.0 for r in rs], float)
 
 
 def timeout(scn) -> np.ndarray:
@@ -74,38 +77,44 @@ def timeout(scn) -> np.ndarray:
 @system(
     Phase.SENSE,
     after=("sense_candidates",),
-    reads={"Candidates", "kinematics.*", "agent.*", "City"},
-    writes={"Observations.remote_id"},
+    reads={Candidates, City, Rates, "kinematics.*", "agent.*"},
+    writes={RemoteIdTable, RemoteIdObservations},
 )
 def sense_remote_id(world) -> None:
     """Candidates whose Remote ID broadcast of this step reaches the receiver in the open."""
-    from airspace.systems.sim import Sim
-
-    sim = world.resources[Sim]
     f = world.fleet
     if f.n == 0:
         return
     cand = world.resources[Candidates]
-    tb = resource(world, RemoteIdTable, lambda s: table(s.scenario))
+    tb = world.resources[RemoteIdTable]
     k, a = f.view(Kinematics), f.view(Agent)
     act = a.actype.astype(np.int64)
     owner, other = cand.owner, cand.other
     t = world.clock.t_s
     period = tb.period_s[act]
     tx = tb.fleet_broadcast[a.fleet.astype(np.int64)] & emits_now(
-        t, sim.scenario.rates.sense_every_s, broadcast_phase(f.eid, period, SALT), period
+        t, world.resources[Rates].sense_every_s, broadcast_phase(f.eid, period, SALT), period
     )
     heard = (cand.dist < tb.range_m[act][owner]) & tx[other]
     if tb.dropout_p.any():
-        u = sim.stream("sense.remote_id.dropout").random(owner.size)
+        u = tb.rng.random(owner.size)
         heard &= u >= tb.dropout_p[act][owner]
     if tb.line_of_sight.any():
         los = tb.line_of_sight[act][owner] & heard
-        heard &= ~(los & ~clear_line(sim.city, k.pos, owner, other, los.copy()))
+        heard &= ~(los & ~clear_line(world.resources[City], k.pos, owner, other, los.copy()))
     o, b = owner[heard], other[heard]
-    resource(world, Observations, lambda s: Observations()).put(
-        INDEX, o, b, cand.dist[heard], t, k.pos[b], k.vel[b], a.priority[b]
+    world.resources[RemoteIdObservations].put(
+        o, b, cand.dist[heard], t, k.pos[b], k.vel[b], a.priority[b]
     )
 
 
-SENSOR = Sensor("remote_id", INDEX, sense_remote_id, reach, timeout, identifies=True)
+SENSOR = Sensor(
+    "remote_id",
+    INDEX,
+    sense_remote_id,
+    RemoteIdObservations,
+    table,
+    reach,
+    timeout,
+    identifies=True,
+)

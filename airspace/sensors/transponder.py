@@ -14,17 +14,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from airspace.city.city import City
 from airspace.components import Agent, Kinematics
+from airspace.config.schema import Rates
 from airspace.ecs.schedule import Phase, system
-from airspace.sensors import (
-    Candidates,
-    Observations,
-    Sensor,
-    broadcast_phase,
-    clear_line,
-    emits_now,
-    resource,
-)
+from airspace.sensors import Candidates, Channel, Sensor, broadcast_phase, clear_line, emits_now
+from airspace.systems.resources import rng_stream
 
 INDEX = 1  # SOURCE_COOPERATIVE
 SALT = 0x9E3779B97F4A7C15
@@ -32,17 +27,25 @@ SALT = 0x9E3779B97F4A7C15
 
 @dataclass(frozen=True)
 class LinkTable:
-    """Per aircraft type: receiver range [m] (0: none), dropout, broadcast period [s], LOS."""
+    """Per aircraft type: receiver range [m] (0: none), dropout, broadcast period [s], LOS; the
+    dropout draws."""
 
     range_m: np.ndarray
     dropout_p: np.ndarray
     period_s: np.ndarray
     line_of_sight: np.ndarray
+    rng: np.random.Generator
 
 
-def table(scn) -> LinkTable:
+class LinkObservations(Channel):
+    """What the cooperative link delivered this step."""
+
+
+def table(resolved) -> LinkTable:
+    scn = resolved.scenario
     cs = [t.sensors.cooperative for t in scn.aircraft_types.values()]
     return LinkTable(
+        rng=rng_stream(scn.run.seed, "system", "sense.dropout"),
         range_m=np.array([c.range_m if c.receiver else 0.0 for c in cs], float),
         dropout_p=np.array([c.dropout_p for c in cs], float),
         period_s=np.array([c.update_every_s for c in cs], float),
@@ -51,7 +54,8 @@ def table(scn) -> LinkTable:
 
 
 def reach(scn, w) -> np.ndarray:
-    return table(scn).range_m
+    return np.array([t.sensors.cooperative.range_m if t.sensors.cooperative.receiver else 0.0
+                     for t in scn.aircraft_types.values()], float)  # fmt: skip
 
 
 def timeout(scn) -> np.ndarray:
@@ -62,35 +66,41 @@ def timeout(scn) -> np.ndarray:
 @system(
     Phase.SENSE,
     after=("sense_candidates",),
-    reads={"Candidates", "kinematics.*", "agent.*", "City"},
-    writes={"Observations.transponder"},
+    reads={Candidates, City, Rates, "kinematics.*", "agent.*"},
+    writes={LinkTable, LinkObservations},
 )
 def sense_transponder(world) -> None:
     """Candidates heard on the cooperative link this step."""
-    from airspace.systems.sim import Sim
-
-    sim = world.resources[Sim]
     f = world.fleet
     if f.n == 0:
         return
     cand = world.resources[Candidates]
-    tb = resource(world, LinkTable, lambda s: table(s.scenario))
+    tb = world.resources[LinkTable]
     k, a = f.view(Kinematics), f.view(Agent)
     act = a.actype.astype(np.int64)
     owner, other = cand.owner, cand.other
-    u = sim.stream("sense.dropout").random(owner.size)
+    u = tb.rng.random(owner.size)
     period = tb.period_s[act]
     phase = broadcast_phase(f.eid, period, SALT)
-    tx = a.cooperative & emits_now(world.clock.t_s, sim.scenario.rates.sense_every_s, phase, period)
+    dt_sense = world.resources[Rates].sense_every_s
+    tx = a.cooperative & emits_now(world.clock.t_s, dt_sense, phase, period)
     heard = (cand.dist < tb.range_m[act][owner]) & tx[other] & (u >= tb.dropout_p[act][owner])
     if tb.line_of_sight.any():
         los = tb.line_of_sight[act][owner] & heard
-        blocked = los & ~clear_line(sim.city, k.pos, owner, other, los.copy())
+        blocked = los & ~clear_line(world.resources[City], k.pos, owner, other, los.copy())
         heard &= ~blocked
     o, b = owner[heard], other[heard]
-    buf = resource(world, Observations, lambda s: Observations())
-    buf.put(INDEX, o, b, cand.dist[heard], world.clock.t_s, k.pos[b], k.vel[b], a.priority[b],
-            a.intent[b])  # fmt: skip
+    world.resources[LinkObservations].put(o, b, cand.dist[heard], world.clock.t_s, k.pos[b],
+                                          k.vel[b], a.priority[b], a.intent[b])  # fmt: skip
 
 
-SENSOR = Sensor("transponder", INDEX, sense_transponder, reach, timeout, identifies=True)
+SENSOR = Sensor(
+    "transponder",
+    INDEX,
+    sense_transponder,
+    LinkObservations,
+    table,
+    reach,
+    timeout,
+    identifies=True,
+)

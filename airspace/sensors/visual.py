@@ -12,10 +12,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from airspace.city.city import City
 from airspace.components import Agent, Kinematics
 from airspace.ecs.schedule import Phase, system
 from airspace.kernels import sensing
-from airspace.sensors import Candidates, Observations, Sensor, clear_line, resource, weather
+from airspace.sensors import Candidates, Channel, Sensor, Weather, clear_line
 
 INDEX = 0  # SOURCE_VISUAL
 
@@ -38,6 +39,14 @@ def table(scn) -> VisualTable:
     )
 
 
+class VisualObservations(Channel):
+    """What the visual sensor saw this step."""
+
+
+def _table(resolved) -> VisualTable:
+    return table(resolved.scenario)
+
+
 def reach(scn, w) -> np.ndarray:
     tb = table(scn)
     return np.where(tb.on, np.minimum(tb.range_m, w.visibility_m), 0.0)
@@ -51,31 +60,30 @@ def timeout(scn) -> np.ndarray:
 @system(
     Phase.SENSE,
     after=("sense_candidates",),
-    reads={"Candidates", "Weather", "kinematics.*", "agent.*", "City"},
-    writes={"Observations.visual"},
+    reads={Candidates, Weather, VisualTable, City, "kinematics.*", "agent.*"},
+    writes={VisualObservations},
 )
 def sense_visual(world) -> None:
     """Candidates in visual range and field of view with a clear line of sight."""
-    from airspace.systems.sim import Sim
-
-    sim = world.resources[Sim]
     f = world.fleet
     if f.n == 0:
         return
     cand = world.resources[Candidates]
-    tb = resource(world, VisualTable, lambda s: table(s.scenario))
+    tb = world.resources[VisualTable]
     k, a = f.view(Kinematics), f.view(Agent)
     act = a.actype.astype(np.int64)
-    r = np.where(tb.on, np.minimum(tb.range_m, weather(world).visibility_m), 0.0)[act]
+    r = np.where(tb.on, np.minimum(tb.range_m, world.resources[Weather].visibility_m), 0.0)[act]
     owner, other = cand.owner, cand.other
     vis = np.empty(owner.size, bool)
     sensing.in_view(k.pos, np.cos(k.heading), np.sin(k.heading), owner, other, r,
                     tb.cos_half_fov[act], cand.dist, vis)  # fmt: skip
-    clear_line(sim.city, k.pos, owner, other, vis)
+    clear_line(world.resources[City], k.pos, owner, other, vis)
     o, b = owner[vis], other[vis]
-    resource(world, Observations, lambda s: Observations()).put(
-        INDEX, o, b, cand.dist[vis], world.clock.t_s, k.pos[b], k.vel[b], a.priority[b]
+    world.resources[VisualObservations].put(
+        o, b, cand.dist[vis], world.clock.t_s, k.pos[b], k.vel[b], a.priority[b]
     )
 
 
-SENSOR = Sensor("visual", INDEX, sense_visual, reach, timeout, identifies=True)
+SENSOR = Sensor(
+    "visual", INDEX, sense_visual, VisualObservations, _table, reach, timeout, identifies=True
+)

@@ -21,7 +21,7 @@ from airspace.guidance.protocol import (
     SOURCE_REMOTE_ID,
     SOURCE_VISUAL,
 )
-from airspace.sensors import Observations, Weather
+from airspace.sensors import Channel, Observations, Weather
 
 RADAR, RID, COOP = 2, 3, 1  # source indices (bit 1 << index)
 
@@ -210,15 +210,22 @@ fleets:
 
 
 def test_observations_are_ordered_whatever_order_the_sensors_ran_in():
-    buf = Observations()
+    class A(Channel):
+        pass
+
+    class B(Channel):
+        pass
+
+    res = {A: A(), B: B()}
+    buf = Observations({3: A, 0: B})
     z3 = np.zeros((2, 3))
-    buf.put(3, np.array([1, 0]), np.array([4, 5]), np.array([20.0, 30.0]), 1.0, z3, z3)
-    buf.put(0, np.array([0, 0]), np.array([6, 5]), np.array([10.0, 30.0]), 1.0, z3, z3)
-    out = buf.take()
+    res[A].put(np.array([1, 0]), np.array([4, 5]), np.array([20.0, 30.0]), 1.0, z3, z3)
+    res[B].put(np.array([0, 0]), np.array([6, 5]), np.array([10.0, 30.0]), 1.0, z3, z3)
+    out = buf.take(res)
     assert list(zip(out["owner"], out["other"], out["src"], strict=True)) == [
         (0, 6, SOURCE_VISUAL), (0, 5, SOURCE_VISUAL), (0, 5, SOURCE_REMOTE_ID),
         (1, 4, SOURCE_REMOTE_ID)]  # fmt: skip
-    assert buf.take()["owner"].size == 0  # taken: the buffer is empty
+    assert buf.take(res)["owner"].size == 0  # taken: the channels are empty
 
 
 LINE = re.compile(r"^(?P<file>[^:]+):(?P<line>\d+):(?P<col>\d+): (?P<path>[\w.()]+): (?P<msg>.+)$")
