@@ -162,16 +162,17 @@ class Traffic:
 
 
 class Sensing:
-    """Sensors to tracks (visual, cooperative), floors, building clearance, track conflicts."""
+    """Sensors to tracks (``airspace.sensors``), floors, building clearance, track conflicts."""
 
     name, section = "sensing", None
 
     def build(self, b: WorldBuilder) -> None:
+        from airspace import sensors
         from airspace.systems import sense
 
         rates = b.scenario.rates
         b.add_component(Trk)
-        b.add_system(sense.sense_tracks, rates.sense_every_s)
+        sensors.build(b)  # candidates, one system per sensor, the merge into the tracks
         b.add_system(sense.update_floor, rates.sense_every_s)
         b.add_system(sense.building_clearance, rates.clearance_every_s)
         b.add_system(sense.detect_track_conflicts, rates.detect_every_s)

@@ -121,6 +121,33 @@ class CooperativeSensor(Frozen):
     # a track keeps this source (and its intent) this long after the last message heard
     # (None: sensors.track_timeout_s)
     track_timeout_s: PositiveFloat | None = None
+    # buildings block this aircraft's reception (the link needs a clear line of sight)
+    line_of_sight: bool = False
+
+
+class RadarSensor(Frozen):
+    """On-board primary radar: range, field of view, scan period; needs nothing from the target
+    (no transponder, no visibility); no identity or intent (``airspace.sensors.radar``)."""
+
+    enabled: bool = False
+    range_m: float = Field(1000.0, gt=0.0, le=50_000.0)
+    fov_deg: float = Field(120.0, gt=0.0, le=360.0)  # centred on the heading
+    update_every_s: float = Field(1.0, gt=0.0, le=60.0)  # scan period
+    line_of_sight: bool = True  # buildings block the beam
+    track_timeout_s: PositiveFloat | None = None  # None: sensors.track_timeout_s
+
+
+class RemoteIdSensor(Frozen):
+    """Drone Remote ID broadcast: short range, blocked by buildings
+    (``airspace.sensors.remote_id``)."""
+
+    broadcast: bool = False  # this aircraft broadcasts (a fleet's ``remote_id`` overrides it)
+    receiver: bool = False  # this aircraft receives others' broadcasts
+    range_m: float = Field(300.0, gt=0.0, le=10_000.0)
+    update_every_s: float = Field(1.0, gt=0.0, le=60.0)  # broadcast period of this aircraft
+    dropout_p: float = Field(0.0, ge=0.0, le=1.0)  # per observation
+    line_of_sight: bool = True  # buildings block this aircraft's reception
+    track_timeout_s: PositiveFloat | None = None  # None: sensors.track_timeout_s
 
 
 class Sensors(Frozen):
@@ -132,6 +159,8 @@ class Sensors(Frozen):
 
     visual: VisualSensor = VisualSensor()
     cooperative: CooperativeSensor = CooperativeSensor()
+    radar: RadarSensor = RadarSensor()
+    remote_id: RemoteIdSensor = RemoteIdSensor()
     track_timeout_s: float = Field(5.0, gt=0.0, le=3600.0)
 
 
@@ -280,6 +309,7 @@ class Fleet(Frozen):
     decide_every_s: Annotated[float, Field(gt=0.0, le=3600.0)] | None = None  # None: every step
     priority: int = Field(0, ge=0, le=100)
     transponder: bool | None = None  # None: as the aircraft type says
+    remote_id: bool | None = None  # broadcasts Remote ID; None: as the aircraft type says
     routes: Routes = RandomRoutes()
     replace_on_arrival: bool = True
     # the engine's building guard (airspace/systems/guard.py): commands that lead into a
@@ -404,6 +434,16 @@ def _cross_checks(scn: Scenario) -> list[tuple[tuple, str]]:
         if not multiple(v):
             out.append((("rates", name), f"{v} s is not a multiple of run.dt_s = {dt} s; use e.g. "
                         f"{max(1, round(v / dt)) * dt:g}"))  # fmt: skip
+    sense = scn.rates.sense_every_s
+    for tn, ty in scn.aircraft_types.items():  # a sensing step delivers one update per sensor
+        rid = ty.sensors.remote_id
+        for sn, s, on in (("radar", ty.sensors.radar, ty.sensors.radar.enabled),
+                          ("remote_id", rid, rid.broadcast or rid.receiver)):  # fmt: skip
+            if on and s.update_every_s < sense - 1e-9:
+                out.append((("aircraft_types", tn, "sensors", sn, "update_every_s"),
+                            f"{s.update_every_s} s is shorter than rates.sense_every_s = {sense} "
+                            "s, so it could not update that often; raise it or sense more "
+                            "often"))  # fmt: skip
     names = [f.name for f in scn.fleets]
     for i, f in enumerate(scn.fleets):
         if names.count(f.name) > 1:
