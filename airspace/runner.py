@@ -311,34 +311,6 @@ def _reason(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}".splitlines()[0][:300]
 
 
-def _summary(out, status, sim, world, sim_s, peak, t_run, t_wall0, signum=None) -> Summary:
-    ev = sim.events if sim is not None else None
-    summary = Summary(
-        out_dir=str(out.path) if out is not None else "",
-        status=status,
-        agents=int(sim.stats.get("departures", 0)) if sim is not None else 0,
-        flight_hours=_flight_hours(sim) if sim is not None else 0.0,
-        los_events=ev.count("los_start") if ev else 0,
-        nmac_events=ev.count("nmac") if ev else 0,
-        collisions=ev.count("collision") + ev.count("ground_collision") if ev else 0,
-        arrivals=ev.count("arrival") if ev else 0,
-        departures=ev.count("departure") if ev else 0,
-        sim_seconds=sim_s,
-        wall_seconds=time.perf_counter() - t_wall0,
-        realtime_factor=sim_s / max(t_run, 1e-9),
-        peak_airborne=peak,
-        timings_s={k: round(v, 6) for k, v in sorted(world.timings.items())} if world else {},
-        guidance_by_fleet=_guidance_by_fleet(sim.scenario) if sim is not None else {},
-        signal=int(signum) if signum is not None else None,
-    )
-    if summary.flight_hours > 0:
-        fh = summary.flight_hours
-        summary.los_per_flight_hour = summary.los_events / fh
-        summary.nmac_per_flight_hour = summary.nmac_events / fh
-        summary.collisions_per_flight_hour = summary.collisions / fh
-    return summary
-
-
 def _summary(out, status, world, sim_s, peak, t_run, t_wall0, signum=None) -> Summary:
     ev = world.resources[EventLog] if world is not None else None
     summary = Summary(
