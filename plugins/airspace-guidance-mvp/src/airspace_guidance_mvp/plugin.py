@@ -195,7 +195,10 @@ class Mvp:
         )
         priority_rules: bool = Field(True, description="give way only to higher or equal priority")
         sources: int = Field(
-            SOURCE_VISUAL | SOURCE_COOPERATIVE, ge=1, le=3, description="track sources used (bits)"
+            SOURCE_VISUAL | SOURCE_COOPERATIVE,
+            ge=1,
+            le=15,
+            description="track sources used (bits: visual 1, cooperative 2, radar 4, Remote ID 8)",
         )
 
     def __init__(self, params: Params, ctx: PluginContext | None) -> None:
