@@ -77,10 +77,13 @@ def _raster_max(tri, zmax, x0, y0, cell, out):  # pragma: no cover - compiled
 
 @nb.njit(cache=True)
 def _max_along(grid, x0, y0, cell, a, b, radius, floor_z, out):  # pragma: no cover - compiled
+    """Highest cell of ``grid`` touched by the capsule of radius ``radius`` around each segment
+    ``a[k]``-``b[k]``, cell by cell (the reference of :func:`_max_along_blocks`)."""
     ny, nx = grid.shape
     r = radius
     tol = 1e-9 * cell
-    ys = np.empty(6)
+    lo = np.empty(ny + 1, np.int64)
+    hi = np.empty(ny + 1, np.int64)
     for k in range(a.shape[0]):
         ax, ay = a[k, 0], a[k, 1]
         dx = b[k, 0] - ax
@@ -91,43 +94,10 @@ def _max_along(grid, x0, y0, cell, a, b, radius, floor_z, out):  # pragma: no co
         best = floor_z
         j0 = max(int(np.floor((min(ay, ay + dy) - r - tol - y0) / cell)), 0)
         j1 = min(int(np.floor((max(ay, ay + dy) + r + tol - y0) / cell)), ny - 1)
+        if j1 >= j0:
+            _row_spans(ay, dx, dy, ax, r, tol, y0, x0, cell, nx, ny, j0, j1, u_star, lo, hi)
         for j in range(j0, j1 + 1):
-            sy0 = y0 + j * cell
-            sy1 = sy0 + cell
-            # x-range of (capsule of radius r around the segment) within this row's strip:
-            # min / max over t of x(t) -+ sqrt(r^2 - dist_y(t)^2), convex / concave in t, so
-            # attained at a region boundary (segment ends, y = sy0, sy1, sy0 - r, sy1 + r) or
-            # at the stationary points y = sy1 + u*, sy0 - u*.
-            ys[0] = sy0
-            ys[1] = sy1
-            ys[2] = sy0 - r
-            ys[3] = sy1 + r
-            ys[4] = sy1 + u_star
-            ys[5] = sy0 - u_star
-            xl = np.inf
-            xr = -np.inf
-            for c in range(8):
-                if c == 6:
-                    t = 0.0
-                elif c == 7:
-                    t = 1.0
-                elif dy != 0.0:
-                    t = min(max((ys[c] - ay) / dy, 0.0), 1.0)
-                else:
-                    continue
-                px = ax + t * dx
-                py = ay + t * dy
-                dist = max(sy0 - py, 0.0, py - sy1)
-                if dist > r + tol:
-                    continue
-                w = np.sqrt(max(r * r - dist * dist, 0.0))
-                xl = min(xl, px - w)
-                xr = max(xr, px + w)
-            if xl > xr:
-                continue
-            i0 = max(int(np.floor((xl - tol - x0) / cell)), 0)
-            i1 = min(int(np.floor((xr + tol - x0) / cell)), nx - 1)
-            for i in range(i0, i1 + 1):
+            for i in range(lo[j - j0], hi[j - j0] + 1):
                 if grid[j, i] > best:
                     best = grid[j, i]
         out[k] = best
