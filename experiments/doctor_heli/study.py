@@ -576,6 +576,20 @@ def write_spec(cfg: dict, path: Path, notes: dict | None = None) -> None:
     path.write_text(head + yaml.safe_dump(doc, sort_keys=False, width=100))
 
 
+def parse_seeds(text: str) -> list[int]:
+    """``"1-3,7"`` -> ``[1, 2, 3, 7]`` (ValueError on anything else)."""
+    seeds: list[int] = []
+    for part in (p.strip() for p in text.split(",")):
+        lo, sep, hi = part.partition("-")
+        a, b = int(lo), int(hi) if sep else int(lo)
+        if b < a:
+            raise ValueError(part)
+        seeds.extend(range(a, b + 1))
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise ValueError(text)
+    return seeds
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="tiny sweep (tests)")
@@ -593,6 +607,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="comma-separated subset of the design's plugins")  # fmt: skip
     ap.add_argument("--densities", default=None,
                     help="comma-separated subset of the design's densities")  # fmt: skip
+    ap.add_argument("--seeds", default=None,
+                    help="seeds to run instead of the design's: 1-8 or 1,2,5")  # fmt: skip
     args = ap.parse_args(argv)
     if args.estimate:
         est = estimate(FULL, args.out or HERE / "calibration", args.workers)
@@ -608,6 +624,11 @@ def main(argv: list[str] | None = None) -> int:
             if unknown:
                 ap.error(f"--{key}: {unknown[0]} is not in the design ({cfg[key]})")
             cfg[key] = pick
+    if args.seeds:
+        try:
+            cfg["seeds"] = parse_seeds(args.seeds)
+        except ValueError:
+            ap.error(f"--seeds: {args.seeds!r} is not a list like 1-8 or 1,2,5")
     name = ("quick" if args.quick else "full" if args.full else "headline" if args.headline
             else "results")  # fmt: skip
     out = args.out or (HERE / name)
