@@ -70,11 +70,14 @@ class Channel:
 
     Parallel arrays: ``owner``/``other`` fleet rows, ``dist`` [m] (the candidate distance, the
     merge's order), ``t_s`` the time of the observation, ``pos`` (c, 3) [m], ``vel`` (c, 3)
-    [m/s], ``prio`` int8, ``intent`` int16; the source is the sensor's.
+    [m/s], ``prio`` int8, ``intent`` int16; the source is the sensor's. ``cand``: the index of
+    each observation's pair in this step's :class:`Candidates` (None: not given), which lets the
+    merge order the observations by one stable integer sort instead of a four-key sort.
     """
 
     def __init__(self) -> None:
         self.data: dict[str, np.ndarray] | None = None
+        self.cand: np.ndarray | None = None
 
     def put(
         self,
@@ -86,9 +89,11 @@ class Channel:
         vel: np.ndarray,
         prio: np.ndarray | None = None,
         intent: np.ndarray | None = None,
+        cand: np.ndarray | None = None,
     ) -> None:
         """Record this step's observations (replaces the previous ones)."""
         c = owner.size
+        self.cand = None if cand is None else np.asarray(cand, np.int64)
         self.data = {
             "owner": np.asarray(owner, np.int64),
             "other": np.asarray(other, np.int64),
@@ -114,12 +119,13 @@ class Observations:
         pair by several sensors are adjacent, and the order does not depend on which sensor
         ran first.
         """
-        chans = []
+        chans, cands = [], []
         for b, typ in sorted(self.channels.items()):
             ch = resources[typ]
             if ch.data is not None and ch.data["owner"].size:
                 chans.append((b, ch.data))
-            ch.data = None
+                cands.append(ch.cand)
+            ch.data = ch.cand = None
         if not chans:
             z = np.zeros(0, np.int64)
             return {"owner": z, "other": z, "dist": np.zeros(0), "t_s": np.zeros(0),
@@ -127,7 +133,13 @@ class Observations:
                     "intent": z.astype(np.int16), "src": z.astype(np.int8)}  # fmt: skip
         out = {k: np.concatenate([ch[k] for _, ch in chans]) for k in chans[0][1]}
         b = np.concatenate([np.full(ch["owner"].size, b, np.int8) for b, ch in chans])
-        order = np.lexsort((b, out["other"], out["dist"], out["owner"]))
+        if all(c is not None for c in cands):
+            # The candidates are ordered by (owner, distance, other) with no two alike, so their
+            # index is that order; a stable sort keeps the source order within a pair (the
+            # channels are concatenated by source) and each channel is nearly sorted already.
+            order = np.argsort(np.concatenate(cands), kind="stable")
+        else:
+            order = np.lexsort((b, out["other"], out["dist"], out["owner"]))
         out = {k: v[order] for k, v in out.items()}
         out["src"] = (np.int8(1) << b[order]).astype(np.int8)
         return out

@@ -127,7 +127,7 @@ def sense_radar(world) -> None:
     scan = (tb.range_m[act] > 0) & emits_now(
         t, world.resources[Rates].sense_every_s, broadcast_phase(f.eid, period, SALT), period
     )
-    pick = scan[cand.owner]
+    pick = np.flatnonzero(scan[cand.owner])
     owner, other, dist = cand.owner[pick], cand.other[pick], cand.dist[pick]
     hit = np.empty(owner.size, bool)
     sensing.in_view(k.pos, np.cos(k.heading), np.sin(k.heading), owner, other,
@@ -135,16 +135,16 @@ def sense_radar(world) -> None:
     if tb.line_of_sight.any():
         los = tb.line_of_sight[act][owner] & hit
         hit &= ~(los & ~clear_line(world.resources[City], k.pos, owner, other, los.copy()))
-    owner, other, dist = owner[hit], other[hit], dist[hit]
+    owner, other, dist, pick = owner[hit], other[hit], dist[hit], pick[hit]
     key = pair_key(f.eid[owner], f.eid[other])
     order = np.argsort(key, kind="stable")
-    owner, other, dist, key = owner[order], other[order], dist[order], key[order]
+    owner, other, dist, key, pick = (x[order] for x in (owner, other, dist, key, pick))
     pos = k.pos[other]
     eids = np.stack([f.eid[owner], f.eid[other]], axis=1)
     vel = plots.update(t, key, eids, pos, PLOT_MEMORY_SCANS * period[owner])
     conf = ~np.isnan(vel[:, 0])  # confirmed: a second plot
     world.resources[RadarObservations].put(
-        owner[conf], other[conf], dist[conf], t, pos[conf], vel[conf]
+        owner[conf], other[conf], dist[conf], t, pos[conf], vel[conf], cand=pick[conf]
     )
 
 

@@ -102,9 +102,10 @@ def sense_remote_id(world) -> None:
     if tb.line_of_sight.any():
         los = tb.line_of_sight[act][owner] & heard
         heard &= ~(los & ~clear_line(world.resources[City], k.pos, owner, other, los.copy()))
+    heard = np.flatnonzero(heard)
     o, b = owner[heard], other[heard]
     world.resources[RemoteIdObservations].put(
-        o, b, cand.dist[heard], t, k.pos[b], k.vel[b], a.priority[b]
+        o, b, cand.dist[heard], t, k.pos[b], k.vel[b], a.priority[b], cand=heard
     )
 
 

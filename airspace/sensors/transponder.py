@@ -89,9 +89,11 @@ def sense_transponder(world) -> None:
         los = tb.line_of_sight[act][owner] & heard
         blocked = los & ~clear_line(world.resources[City], k.pos, owner, other, los.copy())
         heard &= ~blocked
+    heard = np.flatnonzero(heard)
     o, b = owner[heard], other[heard]
     world.resources[LinkObservations].put(o, b, cand.dist[heard], world.clock.t_s, k.pos[b],
-                                          k.vel[b], a.priority[b], a.intent[b])  # fmt: skip
+                                          k.vel[b], a.priority[b], a.intent[b],
+                                          cand=heard)  # fmt: skip
 
 
 SENSOR = Sensor(

@@ -78,9 +78,10 @@ def sense_visual(world) -> None:
     sensing.in_view(k.pos, np.cos(k.heading), np.sin(k.heading), owner, other, r,
                     tb.cos_half_fov[act], cand.dist, vis)  # fmt: skip
     clear_line(world.resources[City], k.pos, owner, other, vis)
-    o, b = owner[vis], other[vis]
+    seen = np.flatnonzero(vis)
+    o, b = owner[seen], other[seen]
     world.resources[VisualObservations].put(
-        o, b, cand.dist[vis], world.clock.t_s, k.pos[b], k.vel[b], a.priority[b]
+        o, b, cand.dist[seen], world.clock.t_s, k.pos[b], k.vel[b], a.priority[b], cand=seen
     )
 
 

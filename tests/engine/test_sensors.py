@@ -228,6 +228,33 @@ def test_observations_are_ordered_whatever_order_the_sensors_ran_in():
     assert buf.take(res)["owner"].size == 0  # taken: the channels are empty
 
 
+
+def test_ordering_by_candidate_index_is_the_four_key_order():
+    # candidates as the search gives them: by owner, distance (with ties), other row
+    rng = np.random.default_rng(5)
+    owner = np.sort(rng.integers(0, 40, 3000))
+    dist = rng.integers(0, 30, 3000).astype(float)  # many exact ties
+    other = rng.integers(0, 500, 3000)
+    cand = np.lexsort((other, dist, owner))
+    owner, dist, other = owner[cand], dist[cand], other[cand]
+    keep = np.unique(np.c_[owner, dist, other], axis=0, return_index=True)[1]  # no two alike
+    owner, dist, other = owner[np.sort(keep)], dist[np.sort(keep)], other[np.sort(keep)]
+    chans = {b: type(f"C{b}", (Channel,), {}) for b in range(3)}
+    picks = [np.flatnonzero(rng.random(owner.size) < 0.6) for _ in chans]
+    picks[2] = rng.permutation(picks[2])  # a sensor that reorders its pairs (as the radar does)
+    outs = []
+    for with_cand in (True, False):
+        res = {typ: typ() for typ in chans.values()}
+        for b, typ in chans.items():
+            pick = picks[b]
+            z = np.c_[pick, pick, -pick].astype(float)
+            res[typ].put(owner[pick], other[pick], dist[pick], 1.0, z, z,
+                         cand=pick if with_cand else None)  # fmt: skip
+        outs.append(Observations(dict(chans)).take(res))
+    assert outs[0]["owner"].size > 3000
+    for key in outs[0]:
+        assert np.array_equal(outs[0][key], outs[1][key]), key
+
 LINE = re.compile(r"^(?P<file>[^:]+):(?P<line>\d+):(?P<col>\d+): (?P<path>[\w.()]+): (?P<msg>.+)$")
 
 
