@@ -194,7 +194,8 @@ class Simulation:
         self.world = runner.build_world(self.resolved, backend=backend)
         self._manifest = runner._manifest(self.resolved, self.world, ["airspace.Simulation"])
         self._kept = runner.Kept()
-        self.world.resources[Recorder].writer = self._kept.tee(None, self.resolved)
+        rec = self.world.resources[Recorder]
+        rec.writer = self._kept.tee(None, self.resolved, rec.schema)
         scn = self.resolved.scenario
         self.n_steps = round(scn.run.duration_s / scn.run.dt_s)
         self.steps_done = 0
@@ -230,8 +231,8 @@ class Simulation:
         res = self.world.resources
         keep, own = runner.Kept(), res[record.Recorder]
         rec = record.Recorder(None, own.fleet_names, own.guidance_names, own.mode_names,
-                              own.phase_names)  # fmt: skip
-        rec.writer = keep.tee(None, self.resolved)
+                              own.phase_names, own.extra)  # fmt: skip
+        rec.writer = keep.tee(None, self.resolved, rec.schema)
         res[record.Recorder] = rec
         try:
             record.record_trajectories(self.world)

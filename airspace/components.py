@@ -24,8 +24,11 @@ class Kinematics:
     """Motion state. INTEGRATE is its only writer."""
 
     pos = col(np.float64, (3,), unit="m")
-    vel = col(np.float64, (3,), unit="m/s")
-    heading = col(np.float64, unit="rad")  # body x axis; follows the track above hover speed
+    vel = col(np.float64, (3,), unit="m/s")  # over the ground
+    heading = col(np.float64, unit="rad")  # body x axis; along the air velocity above hover
+    # the air's velocity at the aircraft, as last flown through (zero in still air): the
+    # velocity through the air is vel - wind (systems.air)
+    wind = col(np.float64, (3,), unit="m/s")
 
 
 @component

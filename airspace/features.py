@@ -11,7 +11,8 @@ arrivals, collisions, timed fleets), :class:`Sensing` (sensors, tracks, track co
 :class:`Safety` (losses of separation, NMACs, encounters on the truth), :class:`Control`
 (course keeping, guidance plugins, building guard, envelope, dynamics) and :class:`Recording`
 (trajectories and the agents' rows). Optional features (the Doctor-heli missions,
-:mod:`airspace.missions.feature`) are on when their section is in the scenario. Adding a
+:mod:`airspace.missions.feature`; the wind, :mod:`airspace.wind.feature`) are on when their
+section is in the scenario. Adding a
 feature: write it, add it to :func:`features` (and its section, if any, to
 ``config.sections.FEATURE_SECTIONS``); the runner does not change.
 """
@@ -32,6 +33,7 @@ from airspace.config.schema import CourseKeeping, Rates, Resolved, Run, Separati
 from airspace.ecs.column import Col
 from airspace.ecs.schedule import with_rate
 from airspace.ecs.world import Resources, World
+from airspace.systems.air import AirMass
 from airspace.systems.resources import (
     AgentRows,
     EncounterStore,
@@ -74,7 +76,8 @@ class WorldBuilder:
     (:class:`Resolved`), the city (:class:`City`), the scenario sections :class:`Run`,
     :class:`Rates`, :class:`Separation` and :class:`CourseKeeping`, the fleets
     (:class:`Fleets`), the aircraft-type table (``TypeTable``), the event log, the RNG streams,
-    the run counters and the flight phase names; and the components every agent has.
+    the run counters, the flight phase names and the air (still: :class:`AirMass`); and the
+    components every agent has.
     """
 
     def __init__(self, resolved: Resolved, city: Any) -> None:
@@ -97,6 +100,7 @@ class WorldBuilder:
         res.insert(Streams(scn.run.seed))
         res.insert(RunStats())
         res.insert(PhaseNames(["climb", "cruise", "descent"]))
+        res.insert(AirMass())  # still air; a wind feature inserts its field under this key
         self.hooks: Hooks = res.insert(Hooks())
 
     def spec(self, section: str) -> Any:
@@ -236,8 +240,10 @@ class Recording:
 def features(resolved: Resolved) -> list[Feature]:
     """The features of a run, in build order: the core ones, then those whose section is set."""
     from airspace.missions.feature import Missions
+    from airspace.wind.feature import Wind
+
     core: list[Feature] = [Traffic(), Sensing(), Safety(), Control(), Recording()]
-    optional: list[Feature] = [Missions()]
+    optional: list[Feature] = [Missions(), Wind()]
     return core + [f for f in optional if f.section in resolved.sections]
 
 

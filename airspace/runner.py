@@ -177,11 +177,11 @@ def _run(resolved, out, sig, progress, backend, argv, keep=None) -> Summary:
         if out is not None:
             meta = _meta(resolved)
             writer = tables.AtomicParquet(
-                out.path / "trajectories.parquet", tables.with_meta(tables.TRAJECTORIES, meta)
+                out.path / "trajectories.parquet", tables.with_meta(recorder.schema, meta)
             )
             recorder.writer = writer
         if keep is not None:
-            recorder.writer = keep.tee(writer, resolved)
+            recorder.writer = keep.tee(writer, resolved, recorder.schema)
         stage = "running"
         mark("running")
         n_steps = round(scn.run.duration_s / scn.run.dt_s)

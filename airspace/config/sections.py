@@ -17,6 +17,7 @@ from pydantic import BaseModel
 #: top-level key -> "module:Model" of its validated spec
 FEATURE_SECTIONS: dict[str, str] = {
     "missions": "airspace.missions.spec:MissionsSpec",
+    "wind": "airspace.wind.spec:WindSpec",
 }
 
 

@@ -46,6 +46,7 @@ def course_keeping(
     acc_ck,
     psi_ref,
     v_ref,
+    wind,
 ):
     """Eq. 13 of the paper plus an altitude loop: fill ``acc_ck`` (n, 3), ``psi_ref``, ``v_ref``.
 
@@ -55,6 +56,14 @@ def course_keeping(
     leg (climb or landing over one point) holds the previous altitude until the aircraft is
     within ``hold_radius`` of the point. Slow and within ``3 hold_radius`` of a stopping point,
     the horizontal command steers the velocity vector straight at the point instead.
+
+    In wind (``wind`` (n, 3): the air's velocity at each aircraft; ``vel`` is over the ground)
+    the waypoint speed is an airspeed (``V`` above is the speed through the air, ``vel - wind``)
+    and ``psi_R`` is the heading whose air velocity plus the wind points the ground track at the
+    waypoint: the course minus the wind correction angle ``asin(w_cross / V)``. The slowing
+    profile to a stopping point limits the ground speed along the course (the airspeed that
+    gives it), and the final approach, like any waypoint of speed below 1 m/s (hover climbs),
+    steers the ground velocity. Rows in still air take exactly the still-air arithmetic.
     """
     for r in range(pos.shape[0]):
         k = idx[r]
@@ -62,22 +71,40 @@ def course_keeping(
         dy = wp[r, k, 1] - pos[r, 1]
         dz = wp[r, k, 2] - pos[r, 2]
         dh = math.hypot(dx, dy)
-        speed = math.hypot(vel[r, 0], vel[r, 1])
+        wx = wind[r, 0]
+        wy = wind[r, 1]
+        windy = wx != 0.0 or wy != 0.0
+        speed = math.hypot(vel[r, 0] - wx, vel[r, 1] - wy)  # through the air
+        ground = math.hypot(vel[r, 0], vel[r, 1]) if windy else speed
         psi = heading[r]
         pr = math.atan2(dy, dx) if dh > 1.0 else psi
+        w_along = 0.0
+        w_cross = 0.0  # the wind's components along and to the left of the course
+        if windy and dh > 1.0:
+            cr, sr = dx / dh, dy / dh
+            w_along = wx * cr + wy * sr
+            w_cross = -wx * sr + wy * cr
         v_next = wp[r, k + 1, 3] if k + 1 < nwp[r] else 0.0
         vr = wp[r, k, 3]
         if v_next < vr:
-            vr = min(vr, math.sqrt(v_next * v_next + 2.0 * decel_frac * accel_max[r] * dh))
+            g = math.sqrt(v_next * v_next + 2.0 * decel_frac * accel_max[r] * dh)
+            if windy:  # g is a ground speed along the course: the airspeed that flies it
+                g = math.sqrt((g - w_along) * (g - w_along) + w_cross * w_cross)
+            vr = min(vr, g)
+        if windy and dh > 1.0:  # crab: the heading whose air velocity + wind tracks the course
+            pr = _wrap(pr - math.asin(min(max(w_cross / max(speed, V_HOVER), -1.0), 1.0)))
         # Far from a stopping point that is the current waypoint (a guidance manoeuvre pushed
         # the aircraft off its hover or landing point): its own speed of 0 would leave the
         # aircraft hovering there; fly back along the velocity-vector law instead.
         # (the first waypoint too: a departure pushed off its climb-out point)
         off_stop = vr < 1.0 and dh > 3.0 * hold_radius
+        # In wind a hover point is held over the ground: the velocity-vector law at any distance
+        # (the heading law at an airspeed of 0 would drift with the air)
+        hover_in_wind = windy and vr < 1.0
         psi_ref[r] = pr
         v_ref[r] = vr
-        if off_stop or (
-            v_next < 1.0 and dh < 3.0 * hold_radius and speed < 1.5 * hold_radius * k_v + V_HOVER
+        if off_stop or hover_in_wind or (
+            v_next < 1.0 and dh < 3.0 * hold_radius and ground < 1.5 * hold_radius * k_v + V_HOVER
         ):
             # Final approach to a stopping point, slow and close: steer the velocity vector at
             # the point (the heading law alone circles a point it overshot at low speed).

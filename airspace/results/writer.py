@@ -217,9 +217,11 @@ class Kept:
     tables: dict[str, pa.Table] = field(default_factory=dict)
     manifest: dict[str, Any] = field(default_factory=dict)
 
-    def tee(self, writer: tables.AtomicParquet | None, resolved: Resolved) -> _Tee:
-        """A trajectory writer that keeps every batch (and passes it on to ``writer``)."""
-        self.schema = tables.with_meta(tables.TRAJECTORIES, _meta(resolved))
+    def tee(self, writer: tables.AtomicParquet | None, resolved: Resolved,
+            schema: pa.Schema | None = None) -> _Tee:  # fmt: skip
+        """A trajectory writer that keeps every batch (and passes it on to ``writer``);
+        ``schema``: the recorder's (features may add columns; default the core columns)."""
+        self.schema = tables.with_meta(schema or tables.TRAJECTORIES, _meta(resolved))
         return _Tee(writer, self)
 
     def trajectories(self) -> pa.Table:

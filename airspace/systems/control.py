@@ -15,6 +15,7 @@ from airspace.ecs.schedule import Phase, system
 from airspace.errors import PluginError
 from airspace.guidance.protocol import GuidanceBatch, GuidanceOutput, Tracks
 from airspace.kernels import dynamics
+from airspace.systems.air import AirMass, fly
 from airspace.systems.resources import EventLog
 from airspace.systems.slots import GuidanceSlots
 
@@ -48,6 +49,7 @@ def course_keeping(world) -> None:
         c.acc_ck,
         c.psi_ref,
         c.v_ref,
+        k.wind,
     )
 
 
@@ -205,15 +207,17 @@ def _ro(x: np.ndarray) -> np.ndarray:
 
 
 @system(
-    Phase.ACT, reads={"control.acc_cmd", "kinematics.vel", "envelope.*"}, writes={"control.acc"}
+    Phase.ACT,
+    reads={"control.acc_cmd", "kinematics.vel", "kinematics.wind", "envelope.*"},
+    writes={"control.acc"},
 )
 def apply_envelope(world) -> None:
-    """Clip every command into its aircraft's flight envelope."""
+    """Clip every command into its aircraft's flight envelope (limits on the air velocity)."""
     f = world.fleet
     k, e, c = f.view(Kinematics), f.view(Envelope), f.view(Control)
     dynamics.apply_envelope(
         c.acc_cmd,
-        k.vel,
+        k.vel - k.wind,  # through the air (exactly vel in still air)
         e.accel_max,
         e.accel_box,
         e.v_min,
@@ -226,16 +230,21 @@ def apply_envelope(world) -> None:
 
 
 @system(
-    Phase.INTEGRATE, reads={"control.acc", "envelope.*"}, writes={"kinematics.*", "agent.flown"}
+    Phase.INTEGRATE,
+    reads={"control.acc", "envelope.*", AirMass},
+    writes={"kinematics.*", "agent.flown"},
 )
 def integrate_kinematics(world) -> None:
-    """Advance every agent by one step under its held, clipped acceleration."""
+    """Advance every agent by one step under its held, clipped acceleration, through the air."""
     f = world.fleet
     k, e, c, a = f.view(Kinematics), f.view(Envelope), f.view(Control), f.view(Agent)
-    dynamics.integrate(
+    fly(
+        world.resources[AirMass],
+        world.clock.t_s,
         k.pos,
         k.vel,
         k.heading,
+        k.wind,
         c.acc,
         world.clock.dt_s,
         e.v_max,

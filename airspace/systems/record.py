@@ -6,13 +6,16 @@ for ``agents.parquet`` are taken when agents are despawned (their final state) a
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+import pyarrow as pa
 
 from airspace.components import Agent, Kinematics, Route
 from airspace.ecs.schedule import Phase, system
-from airspace.results.tables import AtomicParquet, dict_array
+from airspace.results.tables import TRAJECTORIES, AtomicParquet, dict_array
 from airspace.systems.resources import AgentRows
 
 FLUSH_ROWS = 500_000
@@ -27,9 +30,17 @@ class Recorder:
     guidance_names: list[str]
     mode_names: list[str]
     phase_names: list[str]
+    #: extra trajectory columns a feature adds (the wind's air and ground speeds): name ->
+    #: (its Parquet field, fn(kinematics view) -> (n,) array), after the core columns
+    extra: dict[str, tuple[pa.Field, Callable[[Any], np.ndarray]]] = field(default_factory=dict)
     chunks: dict[str, list[np.ndarray]] = field(default_factory=dict)
     rows: int = 0
     total_rows: int = 0
+
+    @property
+    def schema(self) -> pa.Schema:
+        """The trajectories' schema: the core columns and the features' extra ones."""
+        return pa.schema([*TRAJECTORIES, *(fld for fld, _ in self.extra.values())])
 
     def add(self, cols: dict[str, np.ndarray]) -> None:
         for k, v in cols.items():
@@ -61,6 +72,7 @@ class Recorder:
             "guidance": dict_array(cat["guidance"], self.guidance_names),
             "mode": dict_array(cat["mode"], self.mode_names),
             "phase": dict_array(cat["phase"], self.phase_names),
+            **{k: cat[k] for k in self.extra},
         }
         if self.writer is not None:
             self.writer.write(cols)
@@ -77,7 +89,8 @@ def record_trajectories(world) -> None:
         return
     k, a = f.view(Kinematics), f.view(Agent)
     f32 = np.float32
-    world.resources[Recorder].add(
+    rec = world.resources[Recorder]
+    rec.add(
         {
             "t_s": np.full(f.n, world.clock.t_s),
             "agent_id": f.eid.copy(),
@@ -92,6 +105,7 @@ def record_trajectories(world) -> None:
             "guidance": a.slot.astype(np.int16),
             "mode": a.mode.astype(np.int16),
             "phase": a.phase.astype(np.int16),
+            **{name: fn(k) for name, (_, fn) in rec.extra.items()},
         }
     )
 

@@ -19,6 +19,7 @@ from airspace.ecs.schedule import Phase, system
 from airspace.interop.timed import TimedTraffic
 from airspace.kernels import dynamics
 from airspace.systems import streets
+from airspace.systems.air import AirMass, fly
 from airspace.systems.streets import StreetTraffic
 from airspace.systems.flights import (
     END_FLIGHT_READS,
@@ -457,7 +458,7 @@ def check_collisions(world) -> None:
 FIRST_STATE = ("eid", "kinematics.pos", "kinematics.vel", "kinematics.heading", "route.wp",
                "route.idx", "route.n", *(f"envelope.{c}" for c in (
                    "accel_max", "accel_box", "v_min", "v_max", "climb_max", "descent_max",
-                   "vz_accel_max", "turn_rate_max")))  # fmt: skip
+                   "vz_accel_max", "turn_rate_max")), "agent.t_spawn")  # fmt: skip
 
 
 @system(
@@ -520,6 +521,8 @@ def unimpeded_flights(world, eids: np.ndarray, max_s: float) -> tuple[np.ndarray
     acc_ck, acc = np.zeros((m, 3)), np.zeros((m, 3))
     psi_ref, v_ref = np.zeros(m), np.zeros(m)
     live = np.arange(m)  # positions in dest of the flights still flying
+    air = world.resources.get(AirMass) or AirMass()  # the run's air: the same wind
+    t0, wind = c["agent.t_spawn"], np.zeros((m, 3))
     pos, vel, hd = c["kinematics.pos"], c["kinematics.vel"], c["kinematics.heading"]
     wp, idx, nwp = c["route.wp"], c["route.idx"], c["route.n"]
     env = {k.split(".")[1]: v for k, v in c.items() if k.startswith("envelope.")}
@@ -530,12 +533,12 @@ def unimpeded_flights(world, eids: np.ndarray, max_s: float) -> tuple[np.ndarray
         dynamics.course_keeping(pos, vel, hd, wp, idx, nwp, env["accel_max"], env["climb_max"],
                                 env["descent_max"], ck.k_v_per_s, ck.k_psi_per_s, ck.k_z_per_s,
                                 ck.k_vz_per_s, ck.decel_fraction, ck.arrive_radius_m, acc_ck,
-                                psi_ref, v_ref)  # fmt: skip
-        dynamics.apply_envelope(acc_ck, vel, env["accel_max"], env["accel_box"], env["v_min"],
-                                env["v_max"], env["vz_accel_max"], env["turn_rate_max"], dt,
-                                acc)  # fmt: skip
-        dynamics.integrate(pos, vel, hd, acc, dt, env["v_max"], env["climb_max"],
-                           env["descent_max"], flown)  # fmt: skip
+                                psi_ref, v_ref, wind)  # fmt: skip
+        dynamics.apply_envelope(acc_ck, vel - wind, env["accel_max"], env["accel_box"],
+                                env["v_min"], env["v_max"], env["vz_accel_max"],
+                                env["turn_rate_max"], dt, acc)  # fmt: skip
+        fly(air, t0 + (step - 1) * dt, pos, vel, hd, wind, acc, dt, env["v_max"],
+            env["climb_max"], env["descent_max"], flown)  # fmt: skip
         arrived = np.zeros(live.size, bool)
         dynamics.advance_routes(pos, wp, idx, nwp, ck.switch_radius_m, ck.dz_switch_m,
                                 ck.arrive_radius_m, ck.arrive_dz_m, arrived)  # fmt: skip
@@ -546,9 +549,10 @@ def unimpeded_flights(world, eids: np.ndarray, max_s: float) -> tuple[np.ndarray
             d_out[dest[live[arrived]]] = flown[arrived]
             keep = ~arrived
             live = live[keep]
-            pos, vel, hd, wp, idx, nwp, flown, acc_ck, acc, psi_ref, v_ref = (
+            pos, vel, hd, wp, idx, nwp, flown, acc_ck, acc, psi_ref, v_ref, wind, t0 = (
                 np.ascontiguousarray(x[keep])
-                for x in (pos, vel, hd, wp, idx, nwp, flown, acc_ck, acc, psi_ref, v_ref)
+                for x in (pos, vel, hd, wp, idx, nwp, flown, acc_ck, acc, psi_ref, v_ref, wind,
+                          t0)  # fmt: skip
             )
             env = {k: np.ascontiguousarray(v[keep]) for k, v in env.items()}
             paged = [np.ascontiguousarray(x[keep]) for x in paged]

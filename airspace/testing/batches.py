@@ -138,7 +138,7 @@ def course_keeping(
         pos, vel, per_row(heading_rad), wp, np.zeros(m, np.int16), np.ones(m, np.int16),
         per_row(accel_max), per_row(climb_max), per_row(descent_max), ck.k_v_per_s,
         ck.k_psi_per_s, ck.k_z_per_s, ck.k_vz_per_s, ck.decel_fraction, ck.arrive_radius_m,
-        acc, psi_ref, v_ref,
+        acc, psi_ref, v_ref, np.zeros((m, 3)),  # still air
     )  # fmt: skip
     return acc
 

@@ -11,6 +11,7 @@ from airspace.config.sections import FEATURE_SECTIONS, spec_model
 from airspace.ecs.schedule import Phase, system
 from airspace.missions.feature import Missions
 from airspace.systems.resources import EventLog
+from airspace.wind.feature import Wind
 
 CITY = "worlds/city.yaml"
 SMALL = ["fleets.0.count=6", "run.duration_s=3", "city.extent_m=[1500, 1500]"]
@@ -22,10 +23,13 @@ def test_optional_features_follow_their_sections():
         "traffic", "sensing", "safety", "control", "recording"]  # fmt: skip
     dh = schema.load("worlds/doctor_heli_city.yaml")
     assert [f.name for f in features.features(dh)][-1] == "missions"
-    assert isinstance(Missions(), features.Feature)
-    # the config layer names the same spec model as the feature
-    assert spec_model(Missions.section) is Missions.spec
-    assert set(FEATURE_SECTIONS) == {Missions.section}
+    windy = schema.load(CITY, [*SMALL, "wind.speed_mps=5"])
+    assert [f.name for f in features.features(windy)][-1] == "wind"
+    for feature in (Missions, Wind):
+        assert isinstance(feature(), features.Feature)
+        # the config layer names the same spec model as the feature
+        assert spec_model(feature.section) is feature.spec
+    assert set(FEATURE_SECTIONS) == {Missions.section, Wind.section}
 
 
 class Counter:

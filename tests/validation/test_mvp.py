@@ -100,7 +100,8 @@ def test_aircraft_pushed_off_its_landing_point_flies_back_and_lands():
     dt, t = 0.1, 0.0
     while not arrived[0] and t < 300.0:
         dynamics.course_keeping(pos, vel, head, wp, idx, nwp, one, 7.6 * one, 7.6 * one, 0.2,
-                                0.2, 0.2, 1.0, 0.6, 30.0, acc_ck, psi_ref, v_ref)  # fmt: skip
+                                0.2, 0.2, 1.0, 0.6, 30.0, acc_ck, psi_ref, v_ref,
+                                np.zeros((1, 3)))  # fmt: skip
         dynamics.apply_envelope(acc_ck, vel, one, np.zeros(1, bool), 0 * one, 72 * one,
                                 2 * one, np.deg2rad(20) * one, dt, acc)  # fmt: skip
         dynamics.integrate(pos, vel, head, acc, dt, 72 * one, 7.6 * one, 7.6 * one, flown)
