@@ -59,8 +59,8 @@ def install() -> bool:
         def __init__(self, py_func, py_file):
             self._py_file = py_file
             self._lineno = py_func.__code__.co_firstlineno
-            st = os.stat(py_file)
-            sub = f"{py_func.__module__}-{_digest(py_file, st.st_mtime_ns, st.st_size)}"
+            info = os.stat(py_file)
+            sub = f"{py_func.__module__}-{_digest(py_file, info.st_mtime_ns, info.st_size)}"
             self._cache_path = os.path.join(cache_root(), sub)
 
         def get_cache_path(self):

@@ -516,13 +516,13 @@ def view(
         raise typer.Exit(2)
     with user_errors():
         city = _city_of_run(run_dir)
-        st = write_view(run_dir, out or run_dir / "view.html", city, max_points=max_points,
+        stats = write_view(run_dir, out or run_dir / "view.html", city, max_points=max_points,
                         tiles=tiles)  # fmt: skip
-    kept = "all" if st.stride == 1 else f"every {st.stride}th per flight"
-    typer.echo(f"{st.agents:,} flights, {st.points_drawn:,} of {st.points_recorded:,} samples "
-               f"({kept}), {st.events:,} events, {st.buildings:,} buildings, "
-               f"{st.bytes / 1e6:.1f} MB", err=True)  # fmt: skip
-    typer.echo(str(st.path))
+    kept = "all" if stats.stride == 1 else f"every {stats.stride}th per flight"
+    typer.echo(f"{stats.agents:,} flights, {stats.points_drawn:,} of {stats.points_recorded:,} samples "
+               f"({kept}), {stats.events:,} events, {stats.buildings:,} buildings, "
+               f"{stats.bytes / 1e6:.1f} MB", err=True)  # fmt: skip
+    typer.echo(str(stats.path))
 
 
 @app.command()

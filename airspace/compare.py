@@ -308,7 +308,7 @@ def _plots(out: Path, rows, summary, guidance, sep: dict[str, float]) -> list[st
     names.append("metrics.png")
     fig, ax = plt.subplots(figsize=(8, 5))
     for g in guidance:
-        ms = []
+        values = []
         for r in rows:
             if r["guidance"] == g:
                 col = (
@@ -318,9 +318,9 @@ def _plots(out: Path, rows, summary, guidance, sep: dict[str, float]) -> list[st
                     .column(0)
                     .to_pylist()
                 )
-                ms += [v for v in col if v is not None]
-        if ms:
-            v = np.sort(ms)
+                values += [v for v in col if v is not None]
+        if values:
+            v = np.sort(values)
             ax.step(v, np.arange(1, v.size + 1) / v.size, where="post", label=g)
     lines = (
         (sep["nmac_vertical_m"], "NMAC half-height", ":"),

@@ -100,8 +100,10 @@ class Agent:
 
 
 @component
-class Trk:
+class TrackSlots:
     """Each agent's tracks of others: TRACK_K slots, ``other = -1`` when empty (systems.sense)."""
+
+    __key__ = "trk"  # its columns: trk.other, trk.pos, ...
 
     other = col(np.int64, (TRACK_K,), default=-1)  # entity id of the tracked aircraft
     pos = col(np.float64, (TRACK_K, 3), unit="m")  # observed position, at t_obs
@@ -125,4 +127,4 @@ class Trk:
     d_cpa_h = col(np.float64, (TRACK_K,), default=np.inf, unit="m")
 
 
-COMPONENTS = (Kinematics, Envelope, Route, Control, Agent, Trk)
+COMPONENTS = (Kinematics, Envelope, Route, Control, Agent, TrackSlots)

@@ -27,7 +27,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from airspace.city.city import City
-from airspace.components import Agent, Envelope, Kinematics, Route, Trk
+from airspace.components import Agent, Envelope, Kinematics, Route, TrackSlots
 from airspace.components import Control as ControlColumns
 from airspace.config.schema import CourseKeeping, Rates, Resolved, Run, Separation
 from airspace.ecs.column import Col
@@ -175,7 +175,7 @@ class Sensing:
         from airspace.systems import sense
 
         rates = b.scenario.rates
-        b.add_component(Trk)
+        b.add_component(TrackSlots)
         sensors.build(b)  # candidates, one system per sensor, the merge into the tracks
         b.add_system(sense.update_floor, rates.sense_every_s)
         b.add_system(sense.building_clearance, rates.clearance_every_s)

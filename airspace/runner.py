@@ -99,7 +99,6 @@ class Summary:
     los_per_flight_hour: float | None = None  # None when nothing flew
     nmac_per_flight_hour: float | None = None
     collisions_per_flight_hour: float | None = None
-    missions: dict[str, Any] | None = None  # mission metrics, when the scenario has missions
     signal: int | None = None  # the signal that interrupted the run
 
     def to_dict(self) -> dict[str, Any]:
@@ -340,7 +339,8 @@ def _summary(out, status, world, sim_s, peak, t_run, t_wall0, signum=None) -> Su
 
 
 def _feature_summaries(world: World, summary: Summary) -> None:
-    """The features' entries of a complete run's summary (``missions``)."""
+    """The features' entries of a complete run's summary, as attributes under their names
+    (the missions feature's ``missions``); the core summary declares none of them."""
     for name, fn in world.resources[Hooks].summaries.items():
         setattr(summary, name, fn(world))
 

@@ -361,11 +361,6 @@ class Resolved:
     sections: dict[str, BaseModel] = field(default_factory=dict)  # feature sections present
     doc: yamlio.Located | None = None  # the parsed file, for error positions
 
-    @property
-    def missions(self) -> BaseModel | None:
-        """The validated ``missions:`` section (the Doctor-heli feature's spec), if any."""
-        return self.sections.get("missions")
-
     def where(self, loc: tuple) -> str:
         """``file:line:col`` of a dotted place in the scenario file."""
         return self.doc.where(loc) if self.doc is not None else f"{self.path}:1:1"
@@ -435,12 +430,12 @@ def _cross_checks(scn: Scenario) -> list[tuple[tuple, str]]:
             out.append((("rates", name), f"{v} s is not a multiple of run.dt_s = {dt} s; use e.g. "
                         f"{max(1, round(v / dt)) * dt:g}"))  # fmt: skip
     sense = scn.rates.sense_every_s
-    for tn, ty in scn.aircraft_types.items():  # a sensing step delivers one update per sensor
-        rid = ty.sensors.remote_id
-        for sn, s, on in (("radar", ty.sensors.radar, ty.sensors.radar.enabled),
+    for type_name, actype in scn.aircraft_types.items():  # a sensing step delivers one update per sensor
+        rid = actype.sensors.remote_id
+        for sn, s, on in (("radar", actype.sensors.radar, actype.sensors.radar.enabled),
                           ("remote_id", rid, rid.broadcast or rid.receiver)):  # fmt: skip
             if on and s.update_every_s < sense - 1e-9:
-                out.append((("aircraft_types", tn, "sensors", sn, "update_every_s"),
+                out.append((("aircraft_types", type_name, "sensors", sn, "update_every_s"),
                             f"{s.update_every_s} s is shorter than rates.sense_every_s = {sense} "
                             "s, so it could not update that often; raise it or sense more "
                             "often"))  # fmt: skip

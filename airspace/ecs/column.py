@@ -27,9 +27,10 @@ def col(dtype, shape=(), *, default=0, unit="") -> Col:
 
 
 def component(cls: type) -> type:
-    """Collect the :class:`Col` attributes of ``cls``; the key is the lower-cased class name."""
+    """Collect the :class:`Col` attributes of ``cls``; the key (the column prefix) is the
+    lower-cased class name unless the class sets ``__key__``."""
     cls.__columns__ = {k: v for k, v in vars(cls).items() if isinstance(v, Col)}
     if not cls.__columns__:
         raise TypeError(f"component {cls.__name__} declares no columns")
-    cls.__key__ = cls.__name__.lower()
+    cls.__key__ = vars(cls).get("__key__", cls.__name__.lower())
     return cls

@@ -165,7 +165,7 @@ def setup(spec: MissionsSpec, scn, city, types: TypeTable, phase_names: list[str
     d2 = ((site[:, None, :] - recv_xyz[None, :, :2]) ** 2).sum(-1)
     hospital = np.argmin(d2, axis=1) if m else np.zeros(0, np.int64)
     site_z = np.full(m, city.ground_z_m)
-    ms = MissionState(
+    state = MissionState(
         spec=spec, fleet=fi, actype=ti, slot=slot, priority=int(fleet.priority), transponder=tx,
         envelope=env, phase_base=len(phase_names), base_names=base_names, base_xyz=base_xyz,
         recv_names=recv_names, recv_xyz=recv_xyz, ac_base=ac_base,
@@ -177,7 +177,7 @@ def setup(spec: MissionsSpec, scn, city, types: TypeTable, phase_names: list[str
         loop_fleets=loop_fleets,
     )  # fmt: skip
     phase_names.extend(STAGES)
-    return ms
+    return state
 
 
 # ---------------------------------------------------------------------------- spawning
@@ -195,18 +195,18 @@ def _init(types: TypeTable, n: int, t: float, fleet: int, actype: int, slot: int
     return init
 
 
-def _assign(ms: MissionState, t: float) -> None:
+def _assign(state: MissionState, t: float) -> None:
     """Give due dispatches (FIFO) the nearest free aircraft; O(dispatches this step)."""
-    due = np.flatnonzero((ms.status == PENDING) & (ms.t_dispatch <= t))
+    due = np.flatnonzero((state.status == PENDING) & (state.t_dispatch <= t))
     for m in due:  # dispatches, not agents
-        free = np.flatnonzero(~ms.ac_busy)
+        free = np.flatnonzero(~state.ac_busy)
         if free.size == 0:
             return
-        d = np.linalg.norm(ms.base_xyz[ms.ac_base[free], :2] - ms.site[m], axis=1)
+        d = np.linalg.norm(state.base_xyz[state.ac_base[free], :2] - state.site[m], axis=1)
         a = free[np.argmin(d)]
-        ms.ac_busy[a] = True
-        ms.aircraft[m], ms.base[m], ms.status[m] = a, ms.ac_base[a], ASSIGNED
-        ms.times["t_assigned_s"][m] = t
+        state.ac_busy[a] = True
+        state.aircraft[m], state.base[m], state.status[m] = a, state.ac_base[a], ASSIGNED
+        state.times["t_assigned_s"][m] = t
 
 
 @system(Phase.SPAWN, after=("spawn_flights",),
@@ -215,54 +215,54 @@ def _assign(ms: MissionState, t: float) -> None:
 def dispatch_missions(world) -> None:
     """Assign dispatches to aircraft; spawn the ones whose lift-off delay is over; loops at t=0."""
     res = world.resources
-    ms: MissionState = res[MissionState]
+    state: MissionState = res[MissionState]
     stats = res[RunStats]
-    spec = ms.spec
+    spec = state.spec
     t = world.clock.t_s
     if world.clock.step == 0 and spec.loops:
-        _spawn_loops(world, ms)
-    new = np.flatnonzero((ms.status == PENDING) & (ms.t_dispatch <= t)
-                         & ~(ms.t_dispatch <= t - world.clock.dt_s))  # fmt: skip
+        _spawn_loops(world, state)
+    new = np.flatnonzero((state.status == PENDING) & (state.t_dispatch <= t)
+                         & ~(state.t_dispatch <= t - world.clock.dt_s))  # fmt: skip
     if new.size:
         res[EventLog].add(t, "mission_dispatch", np.full(new.size, -1),
-                       pos=np.column_stack([ms.site[new], ms.site_z[new]]))  # fmt: skip
-    _assign(ms, t)
-    ready = ms.times["t_assigned_s"] + spec.liftoff_delay_s <= t + 1e-9
-    go = np.flatnonzero((ms.status == ASSIGNED) & ready)
+                       pos=np.column_stack([state.site[new], state.site_z[new]]))  # fmt: skip
+    _assign(state, t)
+    ready = state.times["t_assigned_s"] + spec.liftoff_delay_s <= t + 1e-9
+    go = np.flatnonzero((state.status == ASSIGNED) & ready)
     if go.size and spec.departure_separation_m > 0:
-        go = _sequence(world, ms, go)
+        go = _sequence(world, state, go)
     if go.size == 0:
         return
     n = go.size
-    o = ms.base_xyz[ms.base[go]]
+    o = state.base_xyz[state.base[go]]
     o_z = o[:, 2] + spec.pad_clearance_m
-    wp, length, z_c = plan_legs(res[City], spec, o[:, :2], o[:, 2], ms.site[go], ms.site_z[go])
-    dh = np.linalg.norm(ms.site[go] - o[:, :2], axis=1)
-    ms.dist_to_scene_m[go] = dh
-    ms.nominal_to_scene_s[go] = nominal_leg_s(dh, o_z, z_c, ms.site_z[go] + spec.pad_clearance_m,
-                                              ms.envelope, res[CourseKeeping],
+    wp, length, z_c = plan_legs(res[City], spec, o[:, :2], o[:, 2], state.site[go], state.site_z[go])
+    dh = np.linalg.norm(state.site[go] - o[:, :2], axis=1)
+    state.dist_to_scene_m[go] = dh
+    state.nominal_to_scene_s[go] = nominal_leg_s(dh, o_z, z_c, state.site_z[go] + spec.pad_clearance_m,
+                                              state.envelope, res[CourseKeeping],
                                               spec.cruise_speed_mps)  # fmt: skip
-    leg = ms.site[go] - o[:, :2]
-    init = _init(res[TypeTable], n, t, ms.fleet, ms.actype, ms.slot, ms.priority, ms.transponder,
+    leg = state.site[go] - o[:, :2]
+    init = _init(res[TypeTable], n, t, state.fleet, state.actype, state.slot, state.priority, state.transponder,
                  np.column_stack([o[:, :2], o_z]), np.zeros((n, 3)),
                  np.arctan2(leg[:, 1], leg[:, 0]), wp, np.full(n, 3, np.int16),
                  np.zeros(n, np.int16), length, spec.cruise_speed_mps)  # fmt: skip
     init.update({"missions.mission": go, "missions.stage": np.full(n, LIFTOFF, np.int8),
-                 "missions.z_origin": o[:, 2], "agent.demand_slot": ms.aircraft[go],
+                 "missions.z_origin": o[:, 2], "agent.demand_slot": state.aircraft[go],
                  "agent.flight": go})  # fmt: skip
     world.commands.spawn(n, init)
-    ms.status[go] = AIRBORNE
-    ms.times["t_liftoff_s"][go] = t
+    state.status[go] = AIRBORNE
+    state.times["t_liftoff_s"][go] = t
     stats["departures"] = stats.get("departures", 0) + n
 
 
-def _sequence(world, ms: MissionState, go: np.ndarray) -> np.ndarray:
+def _sequence(world, state: MissionState, go: np.ndarray) -> np.ndarray:
     """Departures whose pad is clear: no mission helicopter (flying, or departing earlier in
     this batch) within ``departure_separation_m`` of it. O(departures x mission helicopters)."""
     f = world.fleet
     busy = f.column("kinematics.pos")[f.column("missions.mission")[: f.n] >= 0, :2]
-    pads = ms.base_xyz[ms.base[go], :2]
-    r2 = ms.spec.departure_separation_m**2
+    pads = state.base_xyz[state.base[go], :2]
+    r2 = state.spec.departure_separation_m**2
     clear = ((pads[:, None, :] - busy[None, :, :]) ** 2).sum(-1).min(axis=1, initial=np.inf) > r2
     keep = np.zeros(go.size, bool)
     for i in np.flatnonzero(clear):  # departures of this step (a handful), not agents
@@ -271,12 +271,12 @@ def _sequence(world, ms: MissionState, go: np.ndarray) -> np.ndarray:
     return go[keep]
 
 
-def _spawn_loops(world, ms: MissionState) -> None:
+def _spawn_loops(world, state: MissionState) -> None:
     """All loop agents at t = 0, airborne on their loops (one batch per loop spec)."""
     res = world.resources
     city, types, fleets, stats = res[City], res[TypeTable], res[Fleets].specs, res[RunStats]
     lo, hi = city.bounds[0, :2], city.bounds[1, :2]
-    for li, (lp, fi) in enumerate(zip(ms.spec.loops, ms.loop_fleets, strict=True)):  # specs
+    for li, (lp, fi) in enumerate(zip(state.spec.loops, state.loop_fleets, strict=True)):  # specs
         n = lp.count
         if n == 0:
             continue
@@ -306,11 +306,11 @@ def _spawn_loops(world, ms: MissionState) -> None:
         init = _init(types, n, 0.0, fi, ti, slot, int(fleet.priority), tx, pos, vel,
                      heading, wp, np.full(n, ROUTE_K, np.int16), np.ones(n, np.int16), length,
                      lp.speed_mps)  # fmt: skip
-        init.update({"missions.loop": ms.loop_count + np.arange(n),
+        init.update({"missions.loop": state.loop_count + np.arange(n),
                      "missions.stage": np.full(n, LOOP, np.int8),
                      "agent.demand_slot": np.arange(n)})  # fmt: skip
         world.commands.spawn(n, init)
-        ms.loop_count += n
+        state.loop_count += n
         stats["departures"] = stats.get("departures", 0) + n
 
 
@@ -343,9 +343,9 @@ def approach_and_park(world) -> None:
     f = world.fleet
     if f.n == 0:
         return
-    st = f.column("missions.stage")
+    stages = f.column("missions.stage")
     a = f.view(Agent)
-    ground = (st == ON_SCENE) | (st == AT_HOSPITAL)
+    ground = (stages == ON_SCENE) | (stages == AT_HOSPITAL)
     rows = np.flatnonzero(f.column("route.managed") & (f.column("missions.mission") >= 0))
     if rows.size == 0:
         return
@@ -381,11 +381,11 @@ def _park(r, rows: np.ndarray) -> None:
     r.idx[rows] = 0
 
 
-def _new_leg(ms, world, rows, mission, o_xyz, d_xy, d_z, stage) -> None:
+def _new_leg(state, world, rows, mission, o_xyz, d_xy, d_z, stage) -> None:
     """Start the next leg of ``rows``: route from the pad they stand on to ``d``."""
     f = world.fleet
     r, a = f.view(Route), f.view(Agent)
-    spec = ms.spec
+    spec = state.spec
     wp, length, _ = plan_legs(world.resources[City], spec, o_xyz[:, :2], o_xyz[:, 2], d_xy, d_z)
     r.wp[rows], r.n[rows], r.idx[rows] = wp, 3, 0
     r.length[rows] += length
@@ -401,36 +401,36 @@ def _new_leg(ms, world, rows, mission, o_xyz, d_xy, d_z, stage) -> None:
                 *traffic.END_FLIGHT_WRITES})  # fmt: skip
 def mission_step(world) -> None:
     """Stage of every managed row; leg ends, ground timers and the next legs; loop wrap-around."""
-    ms: MissionState = world.resources[MissionState]
+    state: MissionState = world.resources[MissionState]
     events = world.resources[EventLog]
     f = world.fleet
     if f.n == 0:
         return
-    spec = ms.spec
+    spec = state.spec
     t = world.clock.t_s + world.clock.dt_s  # the state now held is that of t + dt
     k, r, a = f.view(Kinematics), f.view(Route), f.view(Agent)
     mis = f.column("missions.mission")
-    st = f.column("missions.stage")
+    stages = f.column("missions.stage")
     until = f.column("missions.t_until")
     rows = np.flatnonzero(mis >= 0)
     if rows.size:
         m = mis[rows]
-        ms.eid[m] = f.eid[rows]
-        s = st[rows]
+        state.eid[m] = f.eid[rows]
+        s = stages[rows]
         # collided: the engine removes them; the mission is lost, its aircraft stays busy
         lost = a.collided[rows]
         if lost.any():
-            ms.status[m[lost]] = LOST
-            ms.times["t_end_s"][m[lost]] = t
+            state.status[m[lost]] = LOST
+            state.times["t_end_s"][m[lost]] = t
             rl = rows[lost]
-            ms.avoid_s[m[lost]] += a.t_avoid[rl] - f.column("missions.avoid_mark")[rl]
+            state.avoid_s[m[lost]] += a.t_avoid[rl] - f.column("missions.avoid_mark")[rl]
         ok = ~lost
         out = ok & (s <= DESCENT)
         if out.any():  # phases of the outbound leg from the route position
             ro = rows[out]
             idx = r.idx[ro]
             low = k.pos[ro, 2] < f.column("missions.z_origin")[ro] + spec.liftoff_height_m
-            st[ro] = np.where(idx == 0, np.where(low, LIFTOFF, CLIMB),
+            stages[ro] = np.where(idx == 0, np.where(low, LIFTOFF, CLIMB),
                               np.where(idx == 1, CRUISE, DESCENT))  # fmt: skip
         done = ok & r.leg_done[rows]
         landed = rows[done & (s <= DESCENT)]
@@ -440,47 +440,47 @@ def mission_step(world) -> None:
                                      (at_hosp, AT_HOSPITAL, spec.handover_s, "t_at_hospital_s")):
             if grp.size:
                 mm = mis[grp]
-                ms.times[key][mm] = t
-                ms.avoid_s[mm] += a.t_avoid[grp] - f.column("missions.avoid_mark")[grp]
-                st[grp] = stage
+                state.times[key][mm] = t
+                state.avoid_s[mm] += a.t_avoid[grp] - f.column("missions.avoid_mark")[grp]
+                stages[grp] = stage
                 until[grp] = t + dur
                 _park(r, grp)
                 events.add(t, "mission_" + STAGES[stage][3:], f.eid[grp], pos=k.pos[grp])
         # ground timers
-        s = st[rows]
+        s = stages[rows]
         leave_scene = rows[ok & (s == ON_SCENE) & (until[rows] <= t + 1e-9)]
         if leave_scene.size:
             mm = mis[leave_scene]
-            ms.times["t_leave_scene_s"][mm] = t
-            o = np.column_stack([ms.site[mm], ms.site_z[mm]])
-            h = ms.recv_xyz[ms.hospital[mm]]
-            _new_leg(ms, world, leave_scene, mm, o, h[:, :2], h[:, 2], TO_HOSPITAL)
+            state.times["t_leave_scene_s"][mm] = t
+            o = np.column_stack([state.site[mm], state.site_z[mm]])
+            h = state.recv_xyz[state.hospital[mm]]
+            _new_leg(state, world, leave_scene, mm, o, h[:, :2], h[:, 2], TO_HOSPITAL)
         leave_hosp = rows[ok & (s == AT_HOSPITAL) & (until[rows] <= t + 1e-9)]
         end = [home]
         if leave_hosp.size:
             mm = mis[leave_hosp]
-            ms.times["t_leave_hospital_s"][mm] = t
-            same = np.all(ms.recv_xyz[ms.hospital[mm]] == ms.base_xyz[ms.base[mm]], axis=1)
+            state.times["t_leave_hospital_s"][mm] = t
+            same = np.all(state.recv_xyz[state.hospital[mm]] == state.base_xyz[state.base[mm]], axis=1)
             end.append(leave_hosp[same])
             go = leave_hosp[~same]
             if go.size:
                 mg = mis[go]
-                b = ms.base_xyz[ms.base[mg]]
-                _new_leg(ms, world, go, mg, ms.recv_xyz[ms.hospital[mg]], b[:, :2], b[:, 2],
+                b = state.base_xyz[state.base[mg]]
+                _new_leg(state, world, go, mg, state.recv_xyz[state.hospital[mg]], b[:, :2], b[:, 2],
                          RETURN)  # fmt: skip
         fin = np.concatenate(end)
         if fin.size:
             mm = mis[fin]
-            ms.times["t_end_s"][mm] = t
+            state.times["t_end_s"][mm] = t
             home_m = mis[home]
-            ms.avoid_s[home_m] += a.t_avoid[home] - f.column("missions.avoid_mark")[home]
-            ms.status[mm] = DONE
-            ms.ac_busy[ms.aircraft[mm]] = False
+            state.avoid_s[home_m] += a.t_avoid[home] - f.column("missions.avoid_mark")[home]
+            state.status[mm] = DONE
+            state.ac_busy[state.aircraft[mm]] = False
             a.arrived[fin] = True
             events.add(t, "mission_end", f.eid[fin], pos=k.pos[fin])
             traffic.end_flights(world, fin)
         live = rows[ok]
-        a.phase[live] = ms.phase_base + st[live]
+        a.phase[live] = state.phase_base + stages[live]
     lrows = np.flatnonzero(f.column("missions.loop") >= 0)
     if lrows.size:  # keep the target off the last waypoint: no braking, the loop never ends
         wrap = lrows[r.idx[lrows] >= 3]
@@ -489,4 +489,4 @@ def mission_step(world) -> None:
             j = (np.arange(ROUTE_K)[None, :] + shift[:, None]) % ROUTE_K
             r.wp[wrap] = r.wp[wrap[:, None], j]
             r.idx[wrap] = 1
-        a.phase[lrows] = ms.phase_base + LOOP
+        a.phase[lrows] = state.phase_base + LOOP

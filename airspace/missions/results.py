@@ -63,14 +63,14 @@ MISSIONS = pa.schema([
 ])  # fmt: skip
 
 
-def _airborne_intervals(ms: MissionState, t_end: float) -> np.ndarray:
+def _airborne_intervals(state: MissionState, t_end: float) -> np.ndarray:
     """(M, 3, 2) airborne [start, end) intervals of each mission (NaN-free; empty = [x, x])."""
-    tt = ms.times
+    tt = state.times
     starts = np.stack([tt["t_liftoff_s"], tt["t_leave_scene_s"], tt["t_leave_hospital_s"]], 1)
     ends = np.stack([tt["t_on_scene_s"], tt["t_at_hospital_s"], tt["t_end_s"]], 1)
     # a hospital that is the base: t_end_s follows the handover without a flight
     ends = np.where(np.isnan(ends) & ~np.isnan(starts), t_end, ends)
-    lost = ms.status == 4
+    lost = state.status == 4
     ends = np.where(np.isnan(ends), starts, ends)
     ends[lost] = np.minimum(ends[lost], tt["t_end_s"][lost, None])
     starts = np.where(np.isnan(starts), 0.0, starts)
@@ -80,12 +80,12 @@ def _airborne_intervals(ms: MissionState, t_end: float) -> np.ndarray:
 
 def compute(world) -> dict[str, np.ndarray]:
     """Per-mission metric columns (numpy, aligned with the missions)."""
-    ms: MissionState = world.resources[MissionState]
+    state: MissionState = world.resources[MissionState]
     events = world.resources[EventLog]
     t_end = world.clock.t_s
-    tt = ms.times
-    m = ms.n
-    iv = _airborne_intervals(ms, t_end)
+    tt = state.times
+    m = state.n
+    iv = _airborne_intervals(state, t_end)
     airborne = (iv[:, :, 1] - iv[:, :, 0]).sum(axis=1)
     ev = events.columns()
     kinds = events.kinds
@@ -93,7 +93,7 @@ def compute(world) -> dict[str, np.ndarray]:
               for k in ("los", "nmac", "los_drone", "nmac_drone", "los_dh", "nmac_dh")}
     if m and ev["t_s"].size:
         coop = _cooperative_by_eid(world)
-        eids = ms.eid
+        eids = state.eid
         order = np.argsort(eids)
         se = eids[order]
         for kind, key in (("los_start", "los"), ("nmac", "nmac")):
@@ -115,30 +115,30 @@ def compute(world) -> dict[str, np.ndarray]:
                 np.add.at(counts[key], mi, 1)
                 drone = ~coop(oth)
                 np.add.at(counts[key + "_drone"], mi[drone], 1)
-    avoid = ms.avoid_s.copy()
+    avoid = state.avoid_s.copy()
     f = world.fleet
     mis = f.column("missions.mission")
-    st = f.column("missions.stage")
-    live = np.flatnonzero((mis >= 0) & (st != ON_SCENE) & (st != AT_HOSPITAL))
+    stages = f.column("missions.stage")
+    live = np.flatnonzero((mis >= 0) & (stages != ON_SCENE) & (stages != AT_HOSPITAL))
     if live.size:  # still airborne at the end: add the current leg's avoiding time
         np.add.at(avoid, mis[live], f.column("agent.t_avoid")[live]
                   - f.column("missions.avoid_mark")[live])  # fmt: skip
-    resp = tt["t_on_scene_s"] - ms.t_dispatch
+    resp = tt["t_on_scene_s"] - state.t_dispatch
     fly = tt["t_on_scene_s"] - tt["t_liftoff_s"]
     return {
         "mission_id": np.arange(m, dtype=np.int64),
-        "t_dispatch_s": ms.t_dispatch.copy(),
-        "site_x_m": ms.site[:, 0].copy(), "site_y_m": ms.site[:, 1].copy(),
-        "status": ms.status.astype(np.int16),
-        "base": ms.base.copy(), "hospital": ms.hospital.astype(np.int64),
-        "aircraft": ms.aircraft.astype(np.int32), "agent_id": ms.eid.copy(),
+        "t_dispatch_s": state.t_dispatch.copy(),
+        "site_x_m": state.site[:, 0].copy(), "site_y_m": state.site[:, 1].copy(),
+        "status": state.status.astype(np.int16),
+        "base": state.base.copy(), "hospital": state.hospital.astype(np.int64),
+        "aircraft": state.aircraft.astype(np.int32), "agent_id": state.eid.copy(),
         **{k: tt[k].copy() for k in TIMES},
-        "wait_s": tt["t_assigned_s"] - ms.t_dispatch,
+        "wait_s": tt["t_assigned_s"] - state.t_dispatch,
         "response_time_s": resp,
         "flight_to_scene_s": fly,
-        "nominal_to_scene_s": ms.nominal_to_scene_s.copy(),
-        "delay_to_scene_s": fly - ms.nominal_to_scene_s,
-        "distance_to_scene_m": ms.dist_to_scene_m.copy(),
+        "nominal_to_scene_s": state.nominal_to_scene_s.copy(),
+        "delay_to_scene_s": fly - state.nominal_to_scene_s,
+        "distance_to_scene_m": state.dist_to_scene_m.copy(),
         "time_avoiding_s": avoid,
         "airborne_s": airborne,
         "los_events": counts["los"], "nmac_events": counts["nmac"],
@@ -174,14 +174,14 @@ def _null_nan(x: np.ndarray) -> pa.Array:
 
 def write_results(out_dir: Path, world) -> None:
     """``missions.parquet`` and ``missions_summary.json`` (atomic)."""
-    ms: MissionState = world.resources[MissionState]
+    state: MissionState = world.resources[MissionState]
     resolved = world.resources[Resolved]
     cols: dict[str, Any] = compute(world)
     cols["status"] = tables.dict_array(cols["status"], list(STATUS))
     base = cols["base"]
     cols["base"] = pa.DictionaryArray.from_arrays(
-        pa.array(np.maximum(base, 0).astype(np.int16), mask=base < 0), pa.array(ms.base_names))
-    cols["hospital"] = tables.dict_array(cols["hospital"], ms.recv_names)
+        pa.array(np.maximum(base, 0).astype(np.int16), mask=base < 0), pa.array(state.base_names))
+    cols["hospital"] = tables.dict_array(cols["hospital"], state.recv_names)
     for fld in MISSIONS:
         if fld.type == F64:
             cols[fld.name] = _null_nan(np.asarray(cols[fld.name], float))
@@ -201,18 +201,18 @@ def _stat(x: np.ndarray) -> dict[str, float | None]:
 
 def summary(world) -> dict[str, Any]:
     """Run-level mission metrics (JSON-ready), units in the keys."""
-    ms: MissionState = world.resources[MissionState]
+    state: MissionState = world.resources[MissionState]
     c = compute(world)
-    st = ms.status
+    status = state.status
     fh = float(c["airborne_s"].sum()) / 3600.0
     los, nmac = int(c["los_events"].sum()), int(c["nmac_events"].sum())
     served = np.isfinite(c["response_time_s"])
     out = {
-        "dispatched": int(ms.n),
-        "dispatched_by_now": int((ms.t_dispatch <= world.clock.t_s).sum()),
+        "dispatched": int(state.n),
+        "dispatched_by_now": int((state.t_dispatch <= world.clock.t_s).sum()),
         "on_scene": int(served.sum()),
-        "completed": int((st == 3).sum()),
-        "lost": int((st == 4).sum()),
+        "completed": int((status == 3).sum()),
+        "lost": int((status == 4).sum()),
         "doctor_heli_flight_hours": fh,
         "los_events": los,
         "nmac_events": nmac,
@@ -223,7 +223,7 @@ def summary(world) -> dict[str, Any]:
         "los_per_flight_hour": los / fh if fh > 0 else None,
         "nmac_per_flight_hour": nmac / fh if fh > 0 else None,
         "time_avoiding_s_total": float(c["time_avoiding_s"].sum()),
-        "loop_aircraft": int(ms.loop_count),
+        "loop_aircraft": int(state.loop_count),
     }
     for key in ("response_time_s", "wait_s", "flight_to_scene_s", "delay_to_scene_s"):
         for stat, v in _stat(np.asarray(c[key], float)).items():

@@ -96,7 +96,7 @@ def run_metrics(run_dir: Path) -> dict[str, float]:
     enc = count_encounters({k: np.asarray(v) for k, v in ev.items()})
     kinds = ev["kind"]
     coll = kinds.count("collision") + kinds.count("ground_collision")
-    ms = np.array([x for x in ag["min_separation_m"] if x is not None], float)
+    min_seps = np.array([x for x in ag["min_separation_m"] if x is not None], float)
     done = np.asarray(ag["arrived"], bool)
 
     def arrived_mean(col: str) -> float:
@@ -126,8 +126,8 @@ def run_metrics(run_dir: Path) -> dict[str, float]:
         "los_events_per_fh": per_fh(enc["los_events"]),
         "nmac_events_per_fh": per_fh(enc["nmac_events"]),
         # flights that never came within range of anyone count as far apart
-        "min_sep_p05_m": float(np.percentile(ms, 5)) if ms.size else float("nan"),
-        "min_sep_median_m": float(np.median(ms)) if ms.size else float("nan"),
+        "min_sep_p05_m": float(np.percentile(min_seps, 5)) if min_seps.size else float("nan"),
+        "min_sep_median_m": float(np.median(min_seps)) if min_seps.size else float("nan"),
         "arrival_fraction": float(done.sum()) / n if n else float("nan"),
         "arrivals_per_fh": per_fh(float(done.sum())),
         "flight_time_rmst_s": survival.restricted_mean(ft, done, duration),

@@ -34,9 +34,10 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from airspace.components import N_SOURCES, TRACK_K, Agent, Kinematics, Trk
+from airspace.components import N_SOURCES, TRACK_K, Agent, Kinematics, TrackSlots
 from airspace.ecs.schedule import Phase, system
 from airspace.kernels import sensing
+from airspace.kernels.api import nearest_within
 from airspace.systems.resources import EventLog
 
 #: Sensor modules of this package, in source-index order.
@@ -252,14 +253,7 @@ def sense_candidates(world) -> None:
     by_type = memo.by_type
     k, a = f.view(Kinematics), f.view(Agent)
     r_max = float(by_type[a.actype.astype(np.int64)].max())
-    nb_idx = np.empty((n, TRACK_K), np.int64)
-    nb_d = np.empty((n, TRACK_K))
-    if n >= 2 and r_max > 0:
-        span = np.ptp(k.pos[:, :2], axis=0).max() + 1.0
-        cell = float(np.clip(span / np.sqrt(n) * np.sqrt(TRACK_K) / 2, span / 2048, r_max))
-        sensing.knn_within(k.pos, r_max, TRACK_K, cell, nb_idx, nb_d)
-    else:
-        nb_idx[:] = -1
+    nb_idx, nb_d = nearest_within(k.pos, r_max, TRACK_K)  # the grid's one cell-size rule
     owner, slot = np.nonzero(nb_idx >= 0)
     cand.owner, cand.other, cand.dist = owner, nb_idx[owner, slot], nb_d[owner, slot]
 
@@ -331,11 +325,11 @@ def merge_observations(world) -> None:
         return
     t = world.clock.t_s
     k, a = f.view(Kinematics), f.view(Agent)
-    st = world.resources[SourceTable]
+    sources = world.resources[SourceTable]
     owner, other = obs["owner"], obs["other"]
     ptr = np.zeros(n + 1, np.int64)
     np.cumsum(np.bincount(owner, minlength=n), out=ptr[1:])
-    tk = f.view(Trk)
+    tk = f.view(TrackSlots)
     alive = f.entities.alive(tk.other.ravel()).reshape(tk.other.shape)
     fresh = np.zeros(other.size, bool)
     sensing.merge_tracks(
@@ -349,9 +343,9 @@ def merge_observations(world) -> None:
         a.cooperative[other],
         obs["prio"],
         obs["intent"],
-        st.ident,
+        sources.ident,
         k.pos,
-        np.ascontiguousarray(st.timeout[a.actype.astype(np.int64)]),
+        np.ascontiguousarray(sources.timeout[a.actype.astype(np.int64)]),
         alive,
         tk.other,
         tk.pos,

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from airspace.components import Agent, Control, Envelope, Kinematics, Route, Trk
+from airspace.components import Agent, Control, Envelope, Kinematics, Route, TrackSlots
 from airspace.config.schema import CourseKeeping
 from airspace.ecs.schedule import Phase, system
 from airspace.errors import PluginError
@@ -173,7 +173,7 @@ def gather_tracks(world, slots, rows: np.ndarray, m: int | None = None) -> Track
     for a plugin that declares ``uses_tracks = False``: it gets empty tracks, at no cost.
     """
     m = rows.size if m is None else m
-    tk = world.fleet.view(Trk)
+    tk = world.fleet.view(TrackSlots)
     valid = tk.other[rows] >= 0  # (m', K)
     rr, ss = np.nonzero(valid)
     full = rows[rr]

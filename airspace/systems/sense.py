@@ -13,7 +13,7 @@ that stays cooperative, with its intent, between messages. The track's source bi
 sources still alive; its state is the freshest of them, dead-reckoned between observations; its
 priority that of the freshest source that identifies the aircraft (not a primary radar); it is
 dropped when no source is left. Each agent keeps up to ``TRACK_K`` tracks in fixed slots
-(``components.Trk``), so tracks are compacted with the rest of the fleet table: the candidates
+(``components.TrackSlots``), so tracks are compacted with the rest of the fleet table: the candidates
 are the K nearest in reach, and of those the ones some sensor observes are tracked (a nearer
 aircraft that no sensor observes still takes a candidate place: a capacity limit, documented).
 Guidance plugins see tracks only; the safety monitors (``systems.safety``) use the truth.
@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from airspace.city.city import City
-from airspace.components import Agent, Envelope, Kinematics, Trk
+from airspace.components import Agent, Envelope, Kinematics, TrackSlots
 from airspace.config.schema import Separation
 from airspace.ecs.schedule import Phase, system
 from airspace.kernels import cpa
@@ -40,7 +40,7 @@ def detect_track_conflicts(world) -> None:
     f = world.fleet
     if f.n == 0:
         return
-    k, tk = f.view(Kinematics), f.view(Trk)
+    k, tk = f.view(Kinematics), f.view(TrackSlots)
     sep = world.resources[Separation]
     # the same straight-line cylinder test as airspace.conflicts_for_pairs, on the slots
     cpa.track_conflicts(k.pos, k.vel, tk.other, tk.pos, tk.vel, tk.t_obs, world.clock.t_s,

@@ -114,7 +114,7 @@ def setup(resolved, city) -> StreetTraffic:
     from airspace.city.streets import build_street_graph
 
     scn = resolved.scenario
-    st = StreetTraffic()
+    street = StreetTraffic()
     for fi, fleet in enumerate(scn.fleets):
         rt = fleet.routes
         if not isinstance(rt, StreetRoutes):
@@ -137,8 +137,8 @@ def setup(resolved, city) -> StreetTraffic:
             dotted = msg.split(":", 1)[0]
             loc = tuple(int(p) if p.isdigit() else p for p in dotted.split("."))
             raise ConfigError(f"{resolved.where(loc)}: {msg}") from None
-        st.graphs[fi] = g
-    return st
+        street.graphs[fi] = g
+    return street
 
 
 def plan(world, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.ndarray,
@@ -155,8 +155,8 @@ def plan(world, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.ndarray,
     from airspace.systems.resources import Fleets, TypeTable
 
     res = world.resources
-    st: StreetTraffic = res[StreetTraffic]
-    g = st.graphs[fi]
+    street: StreetTraffic = res[StreetTraffic]
+    g = street.graphs[fi]
     fleet = res[Fleets].specs[fi]
     rt: StreetRoutes = fleet.routes
     n = slot.size
@@ -168,7 +168,7 @@ def plan(world, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.ndarray,
     # the route of (slot, flight) is planned once: a departure that waits, or tries another
     # warm-start position, reuses it
     key = np.asarray(slot, np.int64) * (1 << 32) + np.asarray(flight, np.int64)
-    ck, cp, cc = st.cache.get(fi, (np.zeros(0, np.int64),) * 3)
+    ck, cp, cc = street.cache.get(fi, (np.zeros(0, np.int64),) * 3)
     at = np.minimum(np.searchsorted(ck, key), max(ck.size - 1, 0))
     hit = (ck.size > 0) & (ck[at] == key) if ck.size else np.zeros(n, bool)
     new = np.flatnonzero(~hit)
@@ -180,23 +180,23 @@ def plan(world, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.ndarray,
         cand = ep[(u[new, 1 : 1 + CANDIDATES] * ep.size).astype(np.int64)]
         paths, count = _routes(g, o, cand, rt.min_length_m, rt.max_length_m)
         wps, ptr_local, cnt_new = waypoints(g, paths, count, rt, ground, a_dec)
-        ptr[new] = st.store(wps) + ptr_local
+        ptr[new] = street.store(wps) + ptr_local
         cnt[new] = cnt_new
         ck, cp, cc = (np.concatenate(x) for x in ((ck, key[new]), (cp, ptr[new]), (cc, cnt[new])))
         order = np.argsort(ck, kind="stable")
         _, first = np.unique(ck[order], return_index=True)
-        st.cache[fi] = tuple(x[order][first] for x in (ck, cp, cc))
+        street.cache[fi] = tuple(x[order][first] for x in (ck, cp, cc))
     # this batch's waypoint lists back to back
     rows = np.repeat(np.arange(n), cnt)
     local0 = np.concatenate([[0], np.cumsum(cnt)[:-1]]).astype(np.int64)
     gather = ptr[rows] + (np.arange(rows.size) - local0[rows])
-    wps = st.wp[gather]
+    wps = street.wp[gather]
     col = 1 + CANDIDATES if draw is None else 1 + CANDIDATES + np.asarray(draw, np.int64)
     s01 = u[np.arange(n), np.broadcast_to(col, (n,))]
     pos, vel, heading, base, idx, length = _start(wps, local0, cnt, warm, s01, a_dec, ground)
     k = np.arange(ROUTE_K)
     take = ptr[:, None] + base[:, None] + np.minimum(k[None, :], (cnt - base - 1)[:, None])
-    wp = st.wp[take].copy()
+    wp = street.wp[take].copy()
     nwp = np.minimum(cnt - base, ROUTE_K).astype(np.int16)
     extra = {"street.ptr": ptr, "street.cnt": cnt, "street.base": base}
     return (pos, vel, heading, wp, nwp, idx, length), extra
@@ -430,9 +430,9 @@ def page_system(after: tuple[str, ...]):
     )
     def page_street_routes(world) -> None:
         """Move the route window of street flights near its end forward (one gather)."""
-        st: StreetTraffic | None = world.resources.get(StreetTraffic)
+        street: StreetTraffic | None = world.resources.get(StreetTraffic)
         f = world.fleet
-        if st is None or f.n == 0:
+        if street is None or f.n == 0:
             return
         r = f.view(Route)
         cnt = f.column("street.cnt")
@@ -445,7 +445,7 @@ def page_system(after: tuple[str, ...]):
         left = cnt[rows] - nb
         k = np.arange(ROUTE_K)
         take = ptr[:, None] + nb[:, None] + np.minimum(k[None, :], left[:, None] - 1)
-        r.wp[rows] = st.wp[take]
+        r.wp[rows] = street.wp[take]
         r.n[rows] = np.minimum(left, ROUTE_K)
         r.idx[rows] = 1
         base[rows] = nb
@@ -453,7 +453,7 @@ def page_system(after: tuple[str, ...]):
     return page_street_routes
 
 
-def page_windows(st: StreetTraffic, wp, idx, nwp, ptr, cnt, base) -> None:
+def page_windows(street: StreetTraffic, wp, idx, nwp, ptr, cnt, base) -> None:
     """The same paging for plain arrays (the unimpeded-flight baseline); in place."""
     rows = np.flatnonzero((cnt > 0) & (idx >= ROUTE_K - 2) & (base + nwp < cnt))
     if rows.size == 0:
@@ -462,7 +462,7 @@ def page_windows(st: StreetTraffic, wp, idx, nwp, ptr, cnt, base) -> None:
     left = cnt[rows] - nb
     k = np.arange(ROUTE_K)
     take = ptr[rows][:, None] + nb[:, None] + np.minimum(k[None, :], left[:, None] - 1)
-    wp[rows] = st.wp[take]
+    wp[rows] = street.wp[take]
     nwp[rows] = np.minimum(left, ROUTE_K)
     idx[rows] = 1
     base[rows] = nb

@@ -505,15 +505,15 @@ def unimpeded_flights(world, eids: np.ndarray, max_s: float) -> tuple[np.ndarray
     store = demand.first_states if demand is not None else {}
     if not eids.size or not store.get("eid"):
         return t_out, d_out
-    st = {k: np.concatenate(v) for k, v in store.items()}
-    if not st["eid"].size:
+    first = {k: np.concatenate(v) for k, v in store.items()}
+    if not first["eid"].size:
         return t_out, d_out
-    order = np.argsort(st["eid"])
-    at = np.minimum(np.searchsorted(st["eid"], eids, sorter=order), order.size - 1)
-    found = st["eid"][order[at]] == eids
+    order = np.argsort(first["eid"])
+    at = np.minimum(np.searchsorted(first["eid"], eids, sorter=order), order.size - 1)
+    found = first["eid"][order[at]] == eids
     src = order[at[found]]
     dest = np.flatnonzero(found)
-    c = {k: np.ascontiguousarray(v[src]) for k, v in st.items()}
+    c = {k: np.ascontiguousarray(v[src]) for k, v in first.items()}
     ck = world.resources[CourseKeeping]
     dt = world.resources[Run].dt_s
     m = dest.size

@@ -341,10 +341,10 @@ def simulate(
 
 def _truth(sim: Any, full: dict, n: int) -> tuple[np.ndarray, np.ndarray]:
     """All n aircraft's truth now (NaN for those no longer flying)."""
-    st = sim.states()
+    states = sim.states()
     p, v = np.full((n, 3), np.nan), np.full((n, 3), np.nan)
-    found, rows = full["rows"].known(st["agent_id"].to_numpy().astype(np.int64))
-    cols = [st[c].to_numpy() for c in ("x_m", "y_m", "z_m", "vx_mps", "vy_mps", "vz_mps")]
+    found, rows = full["rows"].known(states["agent_id"].to_numpy().astype(np.int64))
+    cols = [states[c].to_numpy() for c in ("x_m", "y_m", "z_m", "vx_mps", "vy_mps", "vz_mps")]
     p[rows[found]] = np.column_stack(cols[:3])[found]
     v[rows[found]] = np.column_stack(cols[3:])[found]
     return p, v

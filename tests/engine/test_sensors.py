@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import airspace
-from airspace.components import Trk
+from airspace.components import TrackSlots
 from airspace.config import schema
 from airspace.errors import ConfigError
 from airspace.guidance.protocol import (
@@ -55,7 +55,7 @@ def _track_log(tmp_path, text, until_s, every=5):
         fleet = f.column("agent.fleet")
         fleet_of = dict(zip(f.eid.tolist(), fleet.tolist(), strict=True))
         own = int(np.flatnonzero(fleet == 0)[0])
-        tk = f.view(Trk)
+        tk = f.view(TrackSlots)
         for s in np.flatnonzero(tk.other[own] >= 0):
             row = (t, fleet_of[int(tk.other[own, s])], int(tk.source[own, s]))
             out.append((*row, tk.t_src[own, s].copy(), tk.vel[own, s].copy(), int(tk.prio[own, s])))
@@ -202,10 +202,10 @@ fleets:
     p.write_text(text)
     sim = airspace.Simulation(str(p))
     sim.step(20)
-    assert (sim.world.fleet.view(Trk).other[0] < 0).all()  # 800 m apart in 500 m visibility
+    assert (sim.world.fleet.view(TrackSlots).other[0] < 0).all()  # 800 m apart in 500 m visibility
     sim.world.resources[Weather].visibility_m = 1000.0
     sim.step(5)  # the next sensing step
-    tk = sim.world.fleet.view(Trk)
+    tk = sim.world.fleet.view(TrackSlots)
     assert (tk.source[0][tk.other[0] >= 0] == SOURCE_VISUAL).sum() == 1
 
 

@@ -7,7 +7,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from airspace import runner
-from airspace.components import ROUTE_K, Agent, Trk
+from airspace.components import ROUTE_K, Agent, TrackSlots
 from airspace.config import schema
 from airspace.errors import ConfigError
 
@@ -74,7 +74,7 @@ def test_replay_is_seen_by_the_other_aircraft(tmp_path):
         f = world.fleet
         a = f.view(Agent)
         rp_eid = f.eid[a.fleet == 1]
-        others = f.view(Trk).other[a.fleet == 0]
+        others = f.view(TrackSlots).other[a.fleet == 0]
         seen |= bool(np.isin(rp_eid, others).any())
     assert seen
 

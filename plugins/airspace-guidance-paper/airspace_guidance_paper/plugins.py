@@ -270,11 +270,11 @@ class _PaperGuidance:
         m = batch.pos.shape[0]
         if m == 0:
             return
-        st = batch.state
+        state = batch.state
         psi = np.asarray(batch.heading_rad, dtype=float)
         v0 = np.hypot(batch.vel[:, 0], batch.vel[:, 1])
-        hold = st["ca_hold"].astype(bool)
-        was_avoiding = st["last_mode"] == self._avoid_code
+        hold = state["ca_hold"].astype(bool)
+        was_avoiding = state["last_mode"] == self._avoid_code
 
         acc_ca, avoiding, passed, risk_row, tcpa_row = self._avoidance(
             batch, psi, hold, was_avoiding
@@ -286,8 +286,8 @@ class _PaperGuidance:
             acc_ig, on = iafb_command(info, batch.acc_ck[:, :2], self.p.i_r, self.p.k_e_per_s)
             acc = np.where(on[:, None], acc_ig, acc)
             mode[on] = self._iafb_code
-            st["il"][:] = info.il
-            st["il_rate_ck"][:] = (
+            state["il"][:] = info.il
+            state["il_rate_ck"][:] = (
                 info.f0 + info.fx * batch.acc_ck[:, 0] + info.fy * batch.acc_ck[:, 1]
             )
         acc = np.where(avoiding[:, None], acc_ca, acc)  # Fig. 1: high risk overrides all
@@ -295,11 +295,11 @@ class _PaperGuidance:
 
         out.acc_cmd[:, :2] = acc
         out.mode[:] = mode
-        st["risk"][:] = risk_row
-        st["tcpa_s"][:] = tcpa_row
-        st["ca_hold"][:] = next_hold(hold, was_avoiding, avoiding, passed)
-        st["last_mode"][:] = mode
-        st["avoid_t0_s"][:] = np.where(avoiding & ~was_avoiding, batch.t_s, st["avoid_t0_s"])
+        state["risk"][:] = risk_row
+        state["tcpa_s"][:] = tcpa_row
+        state["ca_hold"][:] = next_hold(hold, was_avoiding, avoiding, passed)
+        state["last_mode"][:] = mode
+        state["avoid_t0_s"][:] = np.where(avoiding & ~was_avoiding, batch.t_s, state["avoid_t0_s"])
 
 
 class IafbGuidance(_PaperGuidance):

@@ -188,27 +188,27 @@ def test_stale_and_far_above_tracks_are_not_recognised():
 
 def test_rearm_latch_after_passing_the_cpa():
     cls = AvoidanceGuidance
-    st = fresh_state(cls, 1)
+    state = fresh_state(cls, 1)
     plugin = make(cls)
     # just past the CPA (TCPA < 0) while avoiding: stop, and latch
-    st["last_mode"][:] = cls.modes.index("avoid")
+    state["last_mode"][:] = cls.modes.index("avoid")
     b, o = make_batch([[0, 0, 50.0]], [[10.0, 0, 0]], [0], [[-1.0, 20.0, 50.0]], [[-10, 0, 0]],
-                      state_cols=st)
+                      state_cols=state)
     plugin.decide(b, o)
     assert o.mode[0] == 0
-    assert st["ca_hold"][0]
+    assert state["ca_hold"][0]
     # TCPA = 0.5 s > 0 but < 1 s: still latched
     b, o = make_batch([[0, 0, 50.0]], [[10.0, 0, 0]], [0], [[10.0, 20.0, 50.0]], [[-10, 0, 0]],
-                      state_cols=st)
+                      state_cols=state)
     plugin.decide(b, o)
     assert o.mode[0] == 0
-    assert st["ca_hold"][0]
+    assert state["ca_hold"][0]
     # TCPA = 2 s: re-engages and releases the latch
     b, o = make_batch([[0, 0, 50.0]], [[10.0, 0, 0]], [0], [[40.0, 20.0, 50.0]], [[-10, 0, 0]],
-                      state_cols=st)
+                      state_cols=state)
     plugin.decide(b, o)
     assert cls.modes[o.mode[0]] == "avoid"
-    assert not st["ca_hold"][0]
+    assert not state["ca_hold"][0]
 
 
 def test_iafb_plugin_wall_corner_equals_the_law_functions():

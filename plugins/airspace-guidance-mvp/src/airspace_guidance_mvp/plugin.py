@@ -303,12 +303,12 @@ class Mvp:
         hold &= ~resolve
         # minimum resolution time: a manoeuvre started less than min_resolve_s ago is held
         # (the resolved velocity kept) rather than dropped back to course keeping
-        st = batch.state
-        hold |= st["steering"] & ~resolve & (batch.t_s - st["steer_t0_s"] < p.min_resolve_s)
+        state = batch.state
+        hold |= state["steering"] & ~resolve & (batch.t_s - state["steer_t0_s"] < p.min_resolve_s)
         _remember(reso, active, det["t_cpa"], tr.eid, o)
-        st["steer_t0_s"][:] = np.where((resolve | hold) & ~st["steering"], batch.t_s,
-                                       st["steer_t0_s"])  # fmt: skip
-        st["steering"][:] = resolve | hold
+        state["steer_t0_s"][:] = np.where((resolve | hold) & ~state["steering"], batch.t_s,
+                                       state["steer_t0_s"])  # fmt: skip
+        state["steering"][:] = resolve | hold
 
         # ---- commands ------------------------------------------------------------------------
         steer = np.flatnonzero(resolve | hold)

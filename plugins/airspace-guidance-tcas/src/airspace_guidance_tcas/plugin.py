@@ -278,7 +278,7 @@ class Tcas:
         """
         p = self.p
         m = batch.eid.shape[0]
-        st = batch.state
+        state = batch.state
         if m == 0:
             return
         tr = batch.tracks
@@ -338,34 +338,34 @@ class Tcas:
         # range diverges. A threat missing from the tracks (or without its cooperative source)
         # is coasted for coast_s: the RA is flown on, unchanged.
         t = batch.t_s
-        sense = st["ra_sense"]
+        sense = state["ra_sense"]
         in_ra = sense != 0
-        same = use & (tr.eid == st["threat_eid"][o]) & in_ra[o]
+        same = use & (tr.eid == state["threat_eid"][o]) & in_ra[o]
         present = np.zeros(m, bool)
         np.logical_or.at(present, o, same)
         kept = _first_per_owner(same & ra_cont, t_eval, tr.eid, o, m)
         newest = _first_per_owner(ra_e, t_eval, tr.eid, o, m)
         threat = np.where(kept >= 0, kept, newest)  # (m,) entry index, -1: none
 
-        coasting = in_ra & ~present & (threat < 0) & (t - st["threat_seen_s"] <= p.coast_s)
+        coasting = in_ra & ~present & (threat < 0) & (t - state["threat_seen_s"] <= p.coast_s)
         cleared = in_ra & (threat < 0) & ~coasting
-        _reset(st, cleared)
+        _reset(state, cleared)
         new = ~in_ra & (threat >= 0)
         cont = in_ra & (threat >= 0)
-        st["threat_seen_s"][threat >= 0] = t
+        state["threat_seen_s"][threat >= 0] = t
 
         rows = np.flatnonzero(threat >= 0)
         if rows.size:
             self._resolve(batch, rows, threat[rows], new[rows], cont[rows], t_eval, ~moving, th)
 
         # ---- commands, modes, intents --------------------------------------------------------
-        sense = st["ra_sense"]
+        sense = state["ra_sense"]
         ra_rows = np.flatnonzero(sense != 0)
         if ra_rows.size:
             out.acc_cmd[ra_rows, 2] = self._vertical_command(
                 batch, ra_rows, out.acc_cmd[ra_rows, 2]
             )
-        strength = st["ra_strength"]
+        strength = state["ra_strength"]
         ta = any_ta & active & p.report_ta
         mode = np.where(ta, _MODE["ta"], _MODE["course"]).astype(np.int8)
         up, down = sense > 0, sense < 0
@@ -393,7 +393,7 @@ class Tcas:
         th: dict[str, np.ndarray],
     ) -> None:
         """Choose, coordinate, strengthen or reverse the RA of ``rows`` against threats ``e``."""
-        p, st, tr, t = self.p, batch.state, batch.tracks, batch.t_s
+        p, state, tr, t = self.p, batch.state, batch.tracks, batch.t_s
         z, vz = batch.pos[rows, 2], batch.vel[rows, 2]
         zi, vzi = tr.pos[e, 2], tr.vel[e, 2]
         te = t_eval_all[e]
@@ -438,23 +438,23 @@ class Tcas:
                                         ch[k])  # fmt: skip
             strength = np.where((sn < 0) & ~desc_ok[k], LEVEL_OFF, strength)
             r = rows[k]
-            st["ra_sense"][r] = sn
-            st["ra_strength"][r] = strength
-            st["ra_t0_s"][r] = t
-            st["reversals"][r] = 0
-            st["resp_t0_s"][r] = t
-            st["resp_delay_s"][r] = init[0]
-            st["resp_accel_mps2"][r] = init[1]
-            st["vz_target_mps"][r] = sn * np.where(strength == LEVEL_OFF, 0.0, rate)
-            st["prev_sense"][r] = 0
+            state["ra_sense"][r] = sn
+            state["ra_strength"][r] = strength
+            state["ra_t0_s"][r] = t
+            state["reversals"][r] = 0
+            state["resp_t0_s"][r] = t
+            state["resp_delay_s"][r] = init[0]
+            state["resp_accel_mps2"][r] = init[1]
+            state["vz_target_mps"][r] = sn * np.where(strength == LEVEL_OFF, 0.0, rate)
+            state["prev_sense"][r] = 0
 
         # ---- continuing RAs ------------------------------------------------------------------
         if cont.any():
             k = np.flatnonzero(cont)
             r = rows[k]
-            sn = st["ra_sense"][r].astype(np.int64)
-            strength = st["ra_strength"][r].astype(np.int64)
-            started = t >= st["resp_t0_s"][r] + st["resp_delay_s"][r]
+            sn = state["ra_sense"][r].astype(np.int64)
+            strength = state["ra_strength"][r].astype(np.int64)
+            started = t >= state["resp_t0_s"][r] + state["resp_delay_s"][r]
 
             # Coordination clash: the slave takes the complement.
             flip = (int_sense[k] == sn) & ~master[k]
@@ -466,9 +466,9 @@ class Tcas:
             coord = equipped[k] & (int_sense[k] == -sn)
             # Predictions fly the demand being flown (its target at its acceleration) now, and
             # through the pilot delay of any new demand.
-            flown = (_goal(vz[k], st["vz_target_mps"][r], sn), st["resp_accel_mps2"][r])
+            flown = (_goal(vz[k], state["vz_target_mps"][r], sn), state["resp_accel_mps2"][r])
             sep_cur = _separation(sn, z[k], vz[k], zi[k], vzi[k], te[k], cur_rate, 0.0,
-                                  st["resp_accel_mps2"][r], coord, rate_i[k], init[1],
+                                  state["resp_accel_mps2"][r], coord, rate_i[k], init[1],
                                   chase=ch[k])  # fmt: skip
             short = check & (sep_cur < alim[k])
             can_inc = (sn > 0) | inc_desc_ok[k]
@@ -479,7 +479,7 @@ class Tcas:
             to_inc |= to_cor & (sep_cor < alim[k]) & can_inc
             to_cor &= ~to_inc
             may_reverse = short & ((strength == INCREASE) | ((strength == CORRECTIVE) & ~can_inc))
-            may_reverse &= (st["reversals"][r] < p.max_reversals) & (master[k] | ~equipped[k])
+            may_reverse &= (state["reversals"][r] < p.max_reversals) & (master[k] | ~equipped[k])
             may_reverse &= (sn < 0) | desc_ok[k]  # reversing an up sense means descending
             may_reverse &= te[k] >= p.reversal_min_time_s  # not too late before CPA (t_eval)
             sep_rev = _separation(-sn, z[k], vz[k], zi[k], vzi[k], te[k], rate, *quick,
@@ -521,31 +521,31 @@ class Tcas:
             # after, it is a new demand with the quick response, the old one flown meanwhile.
             demand = changed & started
             rd = r[demand]
-            st["prev_sense"][rd] = sn[demand]
-            st["prev_vz_target_mps"][rd] = st["vz_target_mps"][rd]
-            st["prev_accel_mps2"][rd] = st["resp_accel_mps2"][rd]
-            st["resp_t0_s"][rd] = t
-            st["resp_delay_s"][rd] = quick[0]
-            st["resp_accel_mps2"][rd] = quick[1]
+            state["prev_sense"][rd] = sn[demand]
+            state["prev_vz_target_mps"][rd] = state["vz_target_mps"][rd]
+            state["prev_accel_mps2"][rd] = state["resp_accel_mps2"][rd]
+            state["resp_t0_s"][rd] = t
+            state["resp_delay_s"][rd] = quick[0]
+            state["resp_accel_mps2"][rd] = quick[1]
             tgt_rate = np.where(new_strength == LEVEL_OFF, 0.0,
                                 np.where(new_strength == INCREASE, rate_inc, rate))  # fmt: skip
-            st["vz_target_mps"][r] = new_sense * tgt_rate
-            st["ra_sense"][r] = new_sense
-            st["ra_strength"][r] = new_strength
-            st["reversals"][r] += reverse.astype(np.int8)
-        st["threat_eid"][rows] = tr.eid[e]
+            state["vz_target_mps"][r] = new_sense * tgt_rate
+            state["ra_sense"][r] = new_sense
+            state["ra_strength"][r] = new_strength
+            state["reversals"][r] += reverse.astype(np.int8)
+        state["threat_eid"][rows] = tr.eid[e]
 
     def _vertical_command(
         self, batch: GuidanceBatch, rows: np.ndarray, a_ck: np.ndarray
     ) -> np.ndarray:
         """Vertical acceleration (k,) [m/s^2] for RA ``rows``, from the pilot-response model."""
-        p, st, t = self.p, batch.state, batch.t_s
+        p, state, t = self.p, batch.state, batch.t_s
         vz = batch.vel[rows, 2]
-        started = t >= st["resp_t0_s"][rows] + st["resp_delay_s"][rows]
-        prev = ~started & (st["prev_sense"][rows] != 0)
-        sense = np.where(started, st["ra_sense"][rows], st["prev_sense"][rows])
-        target = np.where(started, st["vz_target_mps"][rows], st["prev_vz_target_mps"][rows])
-        acc = np.where(started, st["resp_accel_mps2"][rows], st["prev_accel_mps2"][rows])
+        started = t >= state["resp_t0_s"][rows] + state["resp_delay_s"][rows]
+        prev = ~started & (state["prev_sense"][rows] != 0)
+        sense = np.where(started, state["ra_sense"][rows], state["prev_sense"][rows])
+        target = np.where(started, state["vz_target_mps"][rows], state["prev_vz_target_mps"][rows])
+        acc = np.where(started, state["resp_accel_mps2"][rows], state["prev_accel_mps2"][rows])
         vz_des = _goal(vz, target, sense)
         # A level off with a rate not against its sense is preventive ("don't descend" for an
         # upward sense, "don't climb" downward): course keeping, but never against the sense.
@@ -722,9 +722,9 @@ def _choose_strength(sense, z, vz, zi, vzi, t, alim, rate, delay, acc, chase=Non
     return np.where(sep_lvl >= alim, LEVEL_OFF, CORRECTIVE).astype(np.int8)
 
 
-def _reset(st, rows: np.ndarray) -> None:
+def _reset(state, rows: np.ndarray) -> None:
     """Clear of conflict: back to the column defaults."""
     if not rows.any():
         return
     for key, spec in Tcas.state_columns.items():
-        st[key][rows] = spec.default
+        state[key][rows] = spec.default
