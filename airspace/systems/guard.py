@@ -7,7 +7,8 @@ plugins (``run_guidance``) and before the envelope (ACT), on every agent of ever
 
 1. Rows that could reach a building at all are picked with the 2.5-D height grid: the agent is
    lower than the highest roof within the distance it can fly in the horizon.
-2. For those rows, the plugin's command and a fixed set of alternatives (course keeping; full
+2. For those rows the plugin's command is flown ahead first (as in 3 below); where its path is
+   not clear, the plugin's command and a fixed set of alternatives (course keeping; full
    and no braking combined with the plugin's, half, no and full left/right lateral input) are
    clipped to the envelope and flown ahead for the horizon ``H = clip(V / a_max + 1 s,
    GUARD_HORIZON_MIN_S, GUARD_HORIZON_MAX_S)`` (the time to stop from the present speed, plus a
@@ -34,6 +35,7 @@ from airspace.city.city import City
 from airspace.components import Agent, Control, Envelope, Kinematics
 from airspace.ecs.schedule import Phase, system
 from airspace.interop.timed import TimedTraffic, ghosts
+from airspace.kernels import guard as _kernel
 from airspace.systems.resources import Fleets, RunStats
 
 #: Shortest and longest look-ahead of the guard [s].
@@ -69,6 +71,26 @@ def _clip(acc: np.ndarray, amax: np.ndarray, box: np.ndarray) -> np.ndarray:
 
 
 def predict_paths(
+    pos_xy: np.ndarray,
+    vel_xy: np.ndarray,
+    heading: np.ndarray,
+    acc: np.ndarray,
+    horizon_s: np.ndarray,
+    v_min: np.ndarray,
+    v_max: np.ndarray,
+    turn_rate_max: np.ndarray,
+    segments: int = GUARD_SEGMENTS,
+) -> np.ndarray:
+    """Horizontal positions along the path under held body inputs, (m, C, segments + 1, 2).
+
+    The compiled kernel :func:`airspace.kernels.guard.predict_paths`; the numpy
+    :func:`predict_paths_reference` is its oracle.
+    """
+    return _kernel.predict_paths(pos_xy, vel_xy, heading, acc, horizon_s, v_min, v_max,
+                                 turn_rate_max, segments, _SUBSTEPS, _V_HOVER)  # fmt: skip
+
+
+def predict_paths_reference(
     pos_xy: np.ndarray,
     vel_xy: np.ndarray,
     heading: np.ndarray,
@@ -153,6 +175,15 @@ def first_contact(city, path_xy: np.ndarray, z: np.ndarray, clearance: np.ndarra
     return first
 
 
+def _first_contacts(city, k, e, rows, cands, horizon, clearance) -> np.ndarray:
+    """:func:`first_contact` of candidate inputs ``cands`` (m, C, 2) of agents ``rows``."""
+    paths = predict_paths(
+        k.pos[rows, :2], k.vel[rows, :2], k.heading[rows], cands, horizon,
+        e.v_min[rows], e.v_max[rows], e.turn_rate_max[rows],
+    )  # fmt: skip
+    return first_contact(city, paths, k.pos[rows, 2], clearance)
+
+
 @system(
     Phase.DECIDE,
     after=("run_guidance",),
@@ -185,25 +216,27 @@ def building_guard(world) -> None:
     rows, v, amax, horizon, clearance = (x[near] for x in (rows, v, amax, horizon, clearance))
     if rows.size == 0:
         return
+    # the plugin's command alone first: the alternatives are flown only for the rows where it
+    # is not clear (every path is independent of the others, so the outcome is the same as
+    # flying all candidates for all rows)
     cmd = c.acc_cmd[rows]
-    cands = _clip(_candidates(cmd, c.acc_ck[rows], amax), amax, e.accel_box[rows])
-    paths = predict_paths(
-        k.pos[rows, :2], k.vel[rows, :2], k.heading[rows], cands, horizon,
-        e.v_min[rows], e.v_max[rows], e.turn_rate_max[rows],
-    )  # fmt: skip
-    first = first_contact(city, paths, k.pos[rows, 2], clearance)
-    clear = first == GUARD_SEGMENTS
-    keep = clear[:, 0]
-    if keep.all():
+    own = _clip(cmd[:, None, :2], amax, e.accel_box[rows])
+    first = _first_contacts(city, k, e, rows, own, horizon, clearance)
+    blocked = first[:, 0] < GUARD_SEGMENTS
+    if not blocked.any():
         return
+    rows, cmd, amax, horizon, clearance = (
+        x[blocked] for x in (rows, cmd, amax, horizon, clearance)
+    )
+    cands = _clip(_candidates(cmd, c.acc_ck[rows], amax), amax, e.accel_box[rows])
+    first = _first_contacts(city, k, e, rows, cands, horizon, clearance)
+    clear = first == GUARD_SEGMENTS  # column 0, the plugin's command, is blocked in every row
     dev = np.linalg.norm(cands - cands[:, :1], axis=-1)  # (m, C) from the plugin's (clipped)
     # clear candidates first (by deviation); else the latest first contact, then deviation
     big = 1e6
     score = np.where(clear, dev, big * (1 + GUARD_SEGMENTS - first) + dev)
     pick = np.argmin(score, axis=1)
-    fix = np.flatnonzero(~keep)
-    r = rows[fix]
-    c.acc_cmd[r, :2] = cands[fix, pick[fix]]
+    c.acc_cmd[rows, :2] = cands[np.arange(rows.size), pick]
     stats = world.resources[RunStats]
-    stats["guard_overrides"] = stats.get("guard_overrides", 0) + int(fix.size)
+    stats["guard_overrides"] = stats.get("guard_overrides", 0) + int(rows.size)
 

@@ -255,7 +255,8 @@ def spawn_flights(world) -> None:
     within the NMAC cylinder within ``SPAWN_LOOKAHEAD_S`` on straight lines, waits and is
     tried again at the next step
     (``stats["spawn_waits"]`` counts these flight-steps); the initial traffic first tries up
-    to ``WARM_DRAWS`` points along its leg. So no run starts with a loss of separation or an
+    to ``WARM_DRAWS`` points along its leg, and one that finds none waits and departs from its
+    origin like any other flight. So no run starts with a loss of separation or an
     NMAC made by its own spawning.
     """
     from airspace.interop import timed
@@ -279,7 +280,6 @@ def spawn_flights(world) -> None:
         if isinstance(fleet.routes, RandomRoutes):
             plan = plan_random(world, fi, s, k, w)
         elif isinstance(fleet.routes, StreetRoutes):
-            w = w & (t <= 0.0)  # initial traffic that found no free place departs from its node
             plan, extra = streets.plan(world, fi, s, k, w)
         elif fleet.routes.kind in ("flights", "replay"):
             *plan, extra = timed.plan(world, fi, s, t)
@@ -328,8 +328,11 @@ def spawn_flights(world) -> None:
         go = ~wait[offs[q] : offs[q + 1]]
         demand.keep_corridor(fi, s[~go], k[~go])
         if not go.all():
-            demand.push(np.full(int((~go).sum()), fi), s[~go], k[~go], w[~go])
-            stats["spawn_waits"] = stats.get("spawn_waits", 0) + int((~go).sum())
+            n_wait = int((~go).sum())
+            # initial traffic that found no free place along its leg departs from its origin
+            # like any other flight (it does not draw its leg again at every step)
+            demand.push(np.full(n_wait, fi), s[~go], k[~go], np.zeros(n_wait, bool))
+            stats["spawn_waits"] = stats.get("spawn_waits", 0) + n_wait
         if not go.any():
             continue
         fleet = fleets[fi]

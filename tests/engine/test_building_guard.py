@@ -47,6 +47,26 @@ def test_predicted_path_matches_the_engine_integrator(acc):
     np.testing.assert_allclose(got[0, 0], np.array(want), atol=0.5 * guard.GUARD_MARGIN_M)
 
 
+def test_compiled_prediction_equals_the_numpy_reference():
+    # moving, hovering and starting-from-rest rows; candidates that brake, turn and push past
+    # the speed and turn-rate limits
+    rng = np.random.default_rng(7)
+    m, c = 64, 9
+    vel = rng.normal(0.0, 8.0, (m, 2))
+    vel[:12] *= 0.03  # below the hover speed
+    vel[12:16] = 0.0
+    pos = rng.uniform(-500.0, 500.0, (m, 2))
+    hd = rng.uniform(-np.pi, np.pi, m)
+    acc = rng.normal(0.0, 2.0, (m, c, 2))
+    horizon = rng.uniform(3.0, 12.0, m)
+    vmin, vmax = rng.uniform(-1.0, 2.0, m), rng.uniform(10.0, 30.0, m)
+    wmax = rng.uniform(0.1, 0.6, m)
+    got = guard.predict_paths(pos, vel, hd, acc, horizon, vmin, vmax, wmax, 8)
+    want = guard.predict_paths_reference(pos, vel, hd, acc, horizon, vmin, vmax, wmax, 8)
+    assert got.shape == (m, c, 9, 2)
+    np.testing.assert_allclose(got, want, rtol=0.0, atol=1e-9)
+
+
 def test_first_contact_is_the_segment_that_reaches_the_wall():
     c = _wall_city()
     # straight east at 10 m/s from x = 0 for 12 s: 8 segments of 15 m; with 2 m clearance the

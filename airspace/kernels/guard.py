@@ -1,0 +1,85 @@
+"""Look-ahead kernel of the building guard: paths flown under held body-axis inputs.
+
+One compiled loop over agents, candidate inputs and time steps; it replaces a numpy loop over
+the time steps whose per-step overhead dominated the guard (``airspace.systems.guard``
+keeps the numpy version, ``predict_paths_reference``, as the oracle of the tests).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+
+@nb.njit(cache=True)
+def predict_paths_kernel(pos_xy, vel_xy, heading, acc, horizon_s, v_min, v_max, turn_rate_max,
+                         segments, substeps, v_hover, out):  # fmt: skip
+    """Fill ``out`` (m, C, segments + 1, 2) with the horizontal positions along each path.
+
+    ``acc`` (m, C, 2) holds (along-track, lateral-left) inputs [m/s^2]. Each path is integrated
+    with ``substeps`` explicit midpoint steps per segment over ``horizon_s[i]``: above
+    ``v_hover`` as speed and heading (turn rate ``a_y / V`` within ``turn_rate_max``, speed
+    within ``[max(v_min, 0), v_max]``), below it as the body-axis input rotated into the
+    heading's frame with the speed capped at ``v_max``. Point 0 is the present position.
+    """
+    m, c = acc.shape[0], acc.shape[1]
+    n_steps = segments * substeps
+    for i in range(m):
+        dt = horizon_s[i] / n_steps
+        vmin = max(v_min[i], 0.0)
+        vmax = v_max[i]
+        wmax = turn_rate_max[i]
+        for j in range(c):
+            px, py = pos_xy[i, 0], pos_xy[i, 1]
+            vx, vy = vel_xy[i, 0], vel_xy[i, 1]
+            hd = heading[i]
+            ax, ay_cmd = acc[i, j, 0], acc[i, j, 1]
+            out[i, j, 0, 0] = px
+            out[i, j, 0, 1] = py
+            for s in range(n_steps):
+                spd = math.hypot(vx, vy)
+                if spd > v_hover:
+                    hd = math.atan2(vy, vx)
+                    lim = wmax * spd
+                    ay = min(max(ay_cmd, -lim), lim)
+                    w = ay / max(spd, v_hover)
+                    spd1 = min(max(spd + ax * dt, vmin), vmax)
+                    hm = hd + 0.5 * w * dt
+                    h1 = hd + w * dt
+                    step = 0.5 * (spd + spd1) * dt
+                    px += step * math.cos(hm)
+                    py += step * math.sin(hm)
+                    vx = spd1 * math.cos(h1)
+                    vy = spd1 * math.sin(h1)
+                else:
+                    co, si = math.cos(hd), math.sin(hd)
+                    hx = vx + (ax * co - ay_cmd * si) * dt
+                    hy = vy + (ax * si + ay_cmd * co) * dt
+                    sh = math.hypot(hx, hy)
+                    scale = min(sh, vmax) / max(sh, 1e-12)
+                    hx *= scale
+                    hy *= scale
+                    px += 0.5 * (vx + hx) * dt
+                    py += 0.5 * (vy + hy) * dt
+                    vx, vy = hx, hy
+                if (s + 1) % substeps == 0:
+                    k = (s + 1) // substeps
+                    out[i, j, k, 0] = px
+                    out[i, j, k, 1] = py
+
+
+def predict_paths(pos_xy, vel_xy, heading, acc, horizon_s, v_min, v_max, turn_rate_max,
+                  segments, substeps, v_hover) -> np.ndarray:  # fmt: skip
+    """Allocate and fill the (m, C, segments + 1, 2) path array (see the kernel)."""
+    f = np.ascontiguousarray
+    acc = f(acc, dtype=np.float64)
+    out = np.empty((acc.shape[0], acc.shape[1], segments + 1, 2))
+    predict_paths_kernel(
+        f(pos_xy, dtype=np.float64), f(vel_xy, dtype=np.float64), f(heading, dtype=np.float64),
+        acc, f(horizon_s, dtype=np.float64), f(v_min, dtype=np.float64),
+        f(v_max, dtype=np.float64), f(turn_rate_max, dtype=np.float64),
+        int(segments), int(substeps), float(v_hover), out,
+    )  # fmt: skip
+    return out
