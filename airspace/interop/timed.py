@@ -104,8 +104,6 @@ def setup(scn, city, base_dir, demand) -> TimedTraffic:
 
     Without timed fleets this is an empty :class:`TimedTraffic` (releases nothing, no ghosts).
     """
-    from airspace.interop.recorded import load_tracks
-
     nf = len(scn.fleets)
     tt = TimedTraffic(
         n_fleets=nf,
@@ -135,6 +133,8 @@ def setup(scn, city, base_dir, demand) -> TimedTraffic:
         elif isinstance(rt, ReplayRoutes):
             tt.base[fi] = len(tracks)
             try:
+                from airspace.interop.recorded import load_tracks  # pyarrow.compute: lazily
+
                 got = load_tracks(rt, city, scn.city, base_dir)
             except AssetError as exc:  # located by the CLI at fleets.<i>.routes.path
                 raise AssetError(f"fleets.{fi}.{exc}") from None

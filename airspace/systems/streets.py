@@ -111,8 +111,6 @@ def network_of(scn, fi: int, base_dir):
 def setup(resolved, city) -> StreetTraffic:
     """The street graph of every street fleet (errors name the scenario position); a resource
     of every run (empty without street fleets)."""
-    from airspace.city.streets import build_street_graph
-
     scn = resolved.scenario
     st = StreetTraffic()
     for fi, fleet in enumerate(scn.fleets):
@@ -122,6 +120,8 @@ def setup(resolved, city) -> StreetTraffic:
         try:
             net = network_of(scn, fi, resolved.base_dir)
             radius = scn.aircraft_types[fleet.aircraft].radius_m
+            from airspace.city.streets import build_street_graph  # scipy: only when used
+
             g = build_street_graph(net, city, clearance_m=radius + rt.wall_clearance_m,
                                    corridor_m=rt.corridor_m, layer_z=rt.layer_z(),
                                    roof_margin_m=rt.roof_margin_m)  # fmt: skip
