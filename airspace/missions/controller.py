@@ -20,6 +20,9 @@ dh_to_hospital the whole leg from the scene to the receiving hospital
 dh_at_hospital patient handover, ``handover_s`` (parked)
 dh_return      the leg back to base; the agent is removed when it lands
 loop           loop traffic (sightseeing / news / police)
+dh_approach    with ``missions.approach``: below the roofs along the streets to the scene,
+               and the landing there (after ``dh_descent`` over the entry node)
+dh_climbout    with ``missions.approach``: from the scene below the roofs to the exit node
 =============  ========================================================================
 
 Python loops here run over the dispatches being assigned in a step (O(dispatches) over a run),
@@ -41,12 +44,15 @@ from airspace.errors import ConfigError
 from airspace.missions.dispatch import draw_sites, poisson_times, site_pool
 from airspace.missions.profile import nominal_leg_s, plan_legs
 from airspace.missions.spec import MissionsSpec
-from airspace.systems import traffic
+from airspace.systems import streets, traffic
 from airspace.systems.resources import EventLog, Fleets, RunStats, TypeTable, rng_stream
 
 STAGES = ("dh_liftoff", "dh_climb", "dh_cruise", "dh_descent", "dh_on_scene", "dh_to_hospital",
           "dh_at_hospital", "dh_return", "loop")  # fmt: skip
 LIFTOFF, CLIMB, CRUISE, DESCENT, ON_SCENE, TO_HOSPITAL, AT_HOSPITAL, RETURN, LOOP = range(9)
+#: Stages of the low-level approach (their phases exist only with ``missions.approach``).
+LOW_STAGES = ("dh_approach", "dh_climbout")
+APPROACH, CLIMBOUT = 9, 10
 
 #: Mission status codes (``MissionState.status``).
 STATUS = ("pending", "assigned", "airborne", "done", "lost")
@@ -59,6 +65,17 @@ COLUMNS = {
     "t_until": col(np.float64, unit="s"),  # end of the current ground stage
     "z_origin": col(np.float64, unit="m"),  # pad height of the current leg's origin
     "avoid_mark": col(np.float64, unit="s"),  # agent.t_avoid at the last lift-off
+}
+#: Columns of legs with a low part (``missions.approach``): their whole waypoint list in
+#: ``ApproachPlan.store`` (``cnt`` 0: a leg of the default profile), the window's base, the
+#: global route indices of the low part and the first one where the pad approach may engage.
+LOW_COLUMNS = {
+    "ptr": col(np.int64),
+    "cnt": col(np.int64),
+    "base": col(np.int64),
+    "low_from": col(np.int64),
+    "low_to": col(np.int64),
+    "gate": col(np.int64),
 }
 
 
@@ -96,6 +113,7 @@ class MissionState:
     # loops
     loop_fleets: list[int]
     loop_count: int = 0
+    approach: object = None  # airspace.missions.approach.ApproachPlan (missions.approach)
 
     @property
     def n(self) -> int:
@@ -131,8 +149,11 @@ def _pads(city, names: list[str], what: str) -> np.ndarray:
     return city.helipads[np.asarray(idx, np.int64)].reshape(-1, 3)
 
 
-def setup(spec: MissionsSpec, scn, city, types: TypeTable, phase_names: list[str]) -> MissionState:
+def setup(spec: MissionsSpec, scn, city, types: TypeTable, phase_names: list[str],
+          resolved=None) -> MissionState:  # fmt: skip
     """Check cross references, draw the dispatches, append the mission phases to ``phase_names``.
+
+    ``resolved`` (the scenario with its file) is needed for ``missions.approach``.
 
     Returns the :class:`MissionState` (the missions feature adds the ``missions.*`` columns)."""
     fi = _fleet_index(scn, spec.fleet, "missions.fleet")
@@ -177,6 +198,12 @@ def setup(spec: MissionsSpec, scn, city, types: TypeTable, phase_names: list[str
         loop_fleets=loop_fleets,
     )  # fmt: skip
     phase_names.extend(STAGES)
+    if spec.approach is not None:
+        from airspace.missions import approach
+
+        ms.approach = approach.setup(spec, resolved, city, env["radius"], env["accel_max"],
+                                     scn.course_keeping, site)  # fmt: skip
+        phase_names.extend(LOW_STAGES)
     return ms
 
 
@@ -250,10 +277,38 @@ def dispatch_missions(world) -> None:
     init.update({"missions.mission": go, "missions.stage": np.full(n, LIFTOFF, np.int8),
                  "missions.z_origin": o[:, 2], "agent.demand_slot": ms.aircraft[go],
                  "agent.flight": go})  # fmt: skip
+    if ms.approach is not None:
+        _low_outbound(ms, res, init, go, o)
     world.commands.spawn(n, init)
     ms.status[go] = AIRBORNE
     ms.times["t_liftoff_s"][go] = t
     stats["departures"] = stats.get("departures", 0) + n
+
+
+def _low_init(init: dict, low: np.ndarray, leg: dict) -> None:
+    """Write a low leg's route window and paging columns into ``init`` rows ``low``."""
+    init["route.wp"][low] = leg["wp"]
+    init["route.n"][low] = leg["nwp"]
+    init["route.length"][low] = leg["length"]
+    for key in ("ptr", "cnt", "low_from", "low_to", "gate"):
+        init.setdefault(f"missions.{key}", np.zeros(len(init["route.n"]), np.int64))
+        init[f"missions.{key}"][low] = leg[key]
+
+
+def _low_outbound(ms: MissionState, res, init: dict, go: np.ndarray, o: np.ndarray) -> None:
+    """Missions of ``go`` whose scene has a street link fly the low approach."""
+    from airspace.missions import approach
+
+    ap = ms.approach
+    low = np.flatnonzero(ap.scene_node[go] >= 0)
+    if low.size == 0:
+        return
+    m = go[low]
+    leg = approach.outbound(ap, res[City], ms.spec, ms.envelope, res[CourseKeeping], o[low],
+                            ms.site[m], ms.site_z[m], ap.scene_node[m])  # fmt: skip
+    _low_init(init, low, leg)
+    ms.nominal_to_scene_s[m] = leg["nominal"]
+    ap.low[m] = True
 
 
 def _sequence(world, ms: MissionState, go: np.ndarray) -> np.ndarray:
@@ -323,8 +378,8 @@ APPROACH_RADIUS_M = 600.0  # inside this horizontal distance of its pad a helico
 
 
 @system(Phase.DECIDE, after=("run_guidance", "building_guard"),  # its pad approach wins
-        reads={"missions.stage", "missions.mission", "control.acc_ck", "kinematics.*", "route.*",
-               "envelope.*", "agent.*", CourseKeeping},
+        reads={"missions.*", "control.acc_ck", "control.v_ref", "kinematics.*", "route.*",
+               "envelope.*", "agent.*", CourseKeeping, MissionState, City},
         writes={"control.acc_cmd", "agent.mode"})  # fmt: skip
 def approach_and_park(world) -> None:
     """Precision approach and pad hold of managed helicopters.
@@ -354,7 +409,17 @@ def approach_and_park(world) -> None:
     e = last[:, :2] - k.pos[rows, :2]
     d = np.hypot(e[:, 0], e[:, 1])
     ck_h = np.all(c.acc_cmd[rows, :2] == c.acc_ck[rows, :2], axis=1)
-    use = ground[rows] | ((r.idx[rows] >= 1) & (d < APPROACH_RADIUS_M) & ck_h)
+    near = (r.idx[rows] >= 1) & (d < APPROACH_RADIUS_M) & ck_h
+    if world.resources[MissionState].approach is not None:
+        # legs with a low part: only from their gate on (the final landing of the leg to the
+        # scene, the cruise and landing at the hospital), on the window that ends the leg
+        cnt, base = f.column("missions.cnt")[rows], f.column("missions.base")[rows]
+        gi = base + r.idx[rows]
+        near &= (cnt == 0) | ((base + r.n[rows] >= cnt) & (gi >= f.column("missions.gate")[rows]))
+    use = ground[rows] | near
+    if world.resources[MissionState].approach is not None:
+        # course keeping's command, or the plugin in course mode (the guard may have changed it)
+        _street_loop(world, rows[~use & (ck_h | (a.mode[rows] == 0))])
     rows, e, d = rows[use], e[use], d[use]
     if rows.size == 0:
         return
@@ -372,13 +437,76 @@ def approach_and_park(world) -> None:
     a.mode[g] = 0
 
 
-def _park(r, rows: np.ndarray) -> None:
+#: Gain of the velocity loop that flies the low part of a leg [1/s].
+K_STREET_PER_S = 1.0
+
+
+def _street_loop(world, rows: np.ndarray) -> None:
+    """The low part of legs (``missions.approach``) flown by a velocity-vector loop.
+
+    Course keeping's heading law turns a slow helicopter only as it moves along its heading,
+    so leaving a hover point or turning at a street node it drifts ahead towards the walls. On
+    the low part of a leg, rows whose horizontal command is still course keeping fly
+    ``v_des = e_hat v_ref`` (``e_hat`` towards the current waypoint, ``v_ref`` course keeping's
+    speed with its slow-downs), ``a = K_STREET (v_des - v)`` in body axes. The command is kept
+    only where the building guard's own test (its prediction and rays) finds it clear;
+    elsewhere the command the guard left stands.
+    """
+    from airspace.systems import guard
+
+    f = world.fleet
+    r, k, c = f.view(Route), f.view(Kinematics), f.view(Control)
+    gi = f.column("missions.base")[rows] + r.idx[rows]
+    low = ((f.column("missions.cnt")[rows] > 0) & (gi >= f.column("missions.low_from")[rows])
+           & (gi <= f.column("missions.low_to")[rows]))  # fmt: skip
+    rows = rows[low]
+    if rows.size == 0:
+        return
+    tgt = r.wp[rows, r.idx[rows].astype(np.int64), :2]
+    e = tgt - k.pos[rows, :2]
+    d = np.hypot(e[:, 0], e[:, 1])
+    u = e / np.maximum(d, 1e-9)[:, None]
+    v_des = u * np.minimum(c.v_ref[rows], K_POS_PER_S * 4.0 * d)[:, None]
+    aw = K_STREET_PER_S * (v_des - k.vel[rows, :2])
+    h = k.heading[rows]
+    ch, sh = np.cos(h), np.sin(h)
+    cmd = np.column_stack([aw[:, 0] * ch + aw[:, 1] * sh, -aw[:, 0] * sh + aw[:, 1] * ch])
+    env = {x: f.column(f"envelope.{x}")[rows] for x in ("accel_max", "accel_box", "v_min",
+                                                           "v_max", "turn_rate_max", "radius")}
+    cand = guard._clip(cmd[:, None, :], env["accel_max"], env["accel_box"])
+    v = np.hypot(k.vel[rows, 0], k.vel[rows, 1])
+    horizon = np.clip(v / np.maximum(env["accel_max"], 1e-6) + 1.0, guard.GUARD_HORIZON_MIN_S,
+                      guard.GUARD_HORIZON_MAX_S)  # fmt: skip
+    paths = guard.predict_paths(k.pos[rows, :2], k.vel[rows, :2], h, cand, horizon,
+                                env["v_min"], env["v_max"], env["turn_rate_max"])  # fmt: skip
+    city = world.resources[City]
+    clear = guard.first_contact(city, paths, k.pos[rows, 2],
+                                env["radius"] + guard.GUARD_MARGIN_M)[:, 0] == guard.GUARD_SEGMENTS
+    c.acc_cmd[rows[clear], :2] = cand[clear, 0]
+
+
+def _low_stages(f, r, ro: np.ndarray, low: np.ndarray) -> None:
+    """Stages of outbound rows on a leg with a low part, from the global route index."""
+    lo = f.column("missions.cnt")[ro] > 0
+    if not lo.any():
+        return
+    rl = ro[lo]
+    gi = f.column("missions.base")[rl] + r.idx[rl]
+    f.column("missions.stage")[rl] = np.select(
+        [gi == 0, gi == 1, gi < f.column("missions.low_from")[rl]],
+        [np.where(low[lo], LIFTOFF, CLIMB), CRUISE, DESCENT], APPROACH)
+
+
+def _park(r, rows: np.ndarray, f=None) -> None:
     """Replace the route of ``rows`` by one hover point: their landing point."""
     land = r.wp[rows, r.n[rows].astype(np.int64) - 1].copy()
     r.wp[rows] = 0.0
     r.wp[rows, 0] = land
     r.n[rows] = 1
     r.idx[rows] = 0
+    if f is not None:  # missions.approach: the parked route is not paged
+        f.column("missions.cnt")[rows] = 0
+        f.column("missions.base")[rows] = 0
 
 
 def _new_leg(ms, world, rows, mission, o_xyz, d_xy, d_z, stage) -> None:
@@ -388,6 +516,24 @@ def _new_leg(ms, world, rows, mission, o_xyz, d_xy, d_z, stage) -> None:
     spec = ms.spec
     wp, length, _ = plan_legs(world.resources[City], spec, o_xyz[:, :2], o_xyz[:, 2], d_xy, d_z)
     r.wp[rows], r.n[rows], r.idx[rows] = wp, 3, 0
+    ap = ms.approach
+    if ap is not None and stage == TO_HOSPITAL and ap.spec.departure == "streets":
+        from airspace.missions import approach
+
+        low = np.flatnonzero(ap.low[mission])  # scenes reached low are left low
+        if low.size:
+            leg = approach.departure(ap, world.resources[City], spec, o_xyz[low, :2],
+                                     o_xyz[low, 2], ap.scene_node[mission[low]],
+                                     np.column_stack([d_xy[low], d_z[low]]))  # fmt: skip
+            rl = rows[low]
+            r.wp[rl], r.n[rl] = leg["wp"], leg["nwp"]
+            length = length.copy()
+            length[low] = leg["length"]
+            for key in ("ptr", "cnt", "low_from", "low_to", "gate"):
+                f.column(f"missions.{key}")[rl] = leg[key]
+            f.column("missions.base")[rl] = 0
+            stage = np.full(rows.size, stage, np.int8)
+            stage[low] = CLIMBOUT
     r.length[rows] += length
     f.column("missions.stage")[rows] = stage
     f.column("missions.z_origin")[rows] = o_xyz[:, 2]
@@ -425,16 +571,21 @@ def mission_step(world) -> None:
             rl = rows[lost]
             ms.avoid_s[m[lost]] += a.t_avoid[rl] - f.column("missions.avoid_mark")[rl]
         ok = ~lost
-        out = ok & (s <= DESCENT)
+        outbound, to_hosp = s <= DESCENT, s == TO_HOSPITAL
+        if ms.approach is not None:
+            outbound, to_hosp = outbound | (s == APPROACH), to_hosp | (s == CLIMBOUT)
+        out = ok & outbound
         if out.any():  # phases of the outbound leg from the route position
             ro = rows[out]
             idx = r.idx[ro]
             low = k.pos[ro, 2] < f.column("missions.z_origin")[ro] + spec.liftoff_height_m
             st[ro] = np.where(idx == 0, np.where(low, LIFTOFF, CLIMB),
                               np.where(idx == 1, CRUISE, DESCENT))  # fmt: skip
+            if ms.approach is not None:
+                _low_stages(f, r, ro, low)
         done = ok & r.leg_done[rows]
-        landed = rows[done & (s <= DESCENT)]
-        at_hosp = rows[done & (s == TO_HOSPITAL)]
+        landed = rows[done & outbound]
+        at_hosp = rows[done & to_hosp]
         home = rows[done & (s == RETURN)]
         for grp, stage, dur, key in ((landed, ON_SCENE, spec.on_scene_s, "t_on_scene_s"),
                                      (at_hosp, AT_HOSPITAL, spec.handover_s, "t_at_hospital_s")):
@@ -444,7 +595,7 @@ def mission_step(world) -> None:
                 ms.avoid_s[mm] += a.t_avoid[grp] - f.column("missions.avoid_mark")[grp]
                 st[grp] = stage
                 until[grp] = t + dur
-                _park(r, grp)
+                _park(r, grp, f if ms.approach is not None else None)
                 events.add(t, "mission_" + STAGES[stage][3:], f.eid[grp], pos=k.pos[grp])
         # ground timers
         s = st[rows]
@@ -480,6 +631,12 @@ def mission_step(world) -> None:
             events.add(t, "mission_end", f.eid[fin], pos=k.pos[fin])
             traffic.end_flights(world, fin)
         live = rows[ok]
+        if ms.approach is not None:
+            climb = live[st[live] == CLIMBOUT]  # the climb-out ends after the exit node
+            gi = f.column("missions.base")[climb] + r.idx[climb]
+            st[climb[gi > f.column("missions.low_to")[climb]]] = TO_HOSPITAL
+            streets.page_windows(ms.approach.store, r.wp, r.idx, r.n, f.column("missions.ptr"),
+                                 f.column("missions.cnt"), f.column("missions.base"))  # fmt: skip
         a.phase[live] = ms.phase_base + st[live]
     lrows = np.flatnonzero(f.column("missions.loop") >= 0)
     if lrows.size:  # keep the target off the last waypoint: no braking, the loop never ends

@@ -25,8 +25,12 @@ class Missions:
     def build(self, b) -> None:
         spec: MissionsSpec = b.spec(self.section)
         res = b.resources
-        b.insert(controller.setup(spec, b.scenario, res[City], res[TypeTable], res[PhaseNames]))
-        b.add_columns("missions", controller.COLUMNS)
+        b.insert(controller.setup(spec, b.scenario, res[City], res[TypeTable], res[PhaseNames],
+                                  b.resolved))  # fmt: skip
+        cols = dict(controller.COLUMNS)
+        if spec.approach is not None:  # legs with a low part (missions.approach)
+            cols.update(controller.LOW_COLUMNS)
+        b.add_columns("missions", cols)
         for fn in (controller.dispatch_missions, controller.approach_and_park,
                    controller.mission_step):  # fmt: skip
             b.add_system(fn)

@@ -27,6 +27,7 @@ from pydantic import (
     NonNegativeInt,
     PositiveFloat,
     PositiveInt,
+    model_serializer,
     model_validator,
 )
 
@@ -102,6 +103,70 @@ class Loop(_Frozen):
         return self
 
 
+class Approach(_Frozen):
+    """Low-level scene approach and departure, below the roofs along the street network.
+
+    A mission with an approach cruises above the rooftops only to an **entry node** of the
+    street graph (the node within ``distance_m`` along the streets of the scene that is nearest
+    the origin pad), descends over it vertically into the street to ``height_m`` above the
+    ground, follows the shortest open street path at that level (turns, speeds and corner
+    slow-downs as street routes fly them) to the **scene node** and flies the straight link from
+    it to the scene, where it lands. The scene node is the nearest node of the graph within
+    ``link_m`` of the site whose straight link at ``height_m`` keeps the rotor disc
+    ``wall_clearance_m`` from every wall. With ``departure: streets`` the leg from the scene to
+    the hospital is the mirror image (climb over the site to ``height_m``, the link, the
+    streets to the **exit node** nearest the hospital within ``distance_m``, a vertical climb
+    there to cruise). A mission whose site has no such link flies the default profile. The
+    street graph is built as for ``routes: {kind: streets}`` (same ``network``, ``path`` and
+    ``highways``) for the mission aircraft, with one layer at ``height_m``: a street is open
+    when the disc keeps ``wall_clearance_m`` from its walls and ``height_m + roof_margin_m``
+    is below the street's rooftop height (median roof within ``corridor_m``).
+    Street flying needs tight course keeping: ``course_keeping.switch_radius_m`` and
+    ``arrive_radius_m`` may not exceed ``wall_clearance_m`` (a waypoint switch cuts a corner by
+    up to the switch radius).
+    """
+
+    network: Literal["auto", "grid", "osm_pbf", "geojson"] = "auto"
+    path: str | None = None  # .osm.pbf or .geojson, relative to the scenario file
+    highways: list[str] | None = None  # OSM highway values (None: those of street routes)
+    distance_m: PositiveFloat = 600.0  # longest street path flown below the roofs
+    height_m: PositiveFloat = 12.0  # level of the below-roof flight above the ground
+    speed_mps: PositiveFloat = 10.0  # along the streets
+    turn_speed_mps: PositiveFloat = 3.0  # through turns sharper than turn_angle_deg
+    turn_angle_deg: NonNegativeFloat = 15.0
+    turn_exit_m: NonNegativeFloat = 15.0
+    roof_margin_m: NonNegativeFloat = 3.0
+    corridor_m: NonNegativeFloat = 15.0
+    wall_clearance_m: NonNegativeFloat = 3.0  # rotor disc edge to walls
+    link_m: PositiveFloat = 150.0  # longest straight link from the scene node to the site
+    departure: Literal["streets", "vertical"] = "streets"
+
+    @model_validator(mode="after")
+    def _check(self) -> Approach:
+        if self.network in ("osm_pbf", "geojson") and not self.path:
+            raise ValueError(f"network {self.network!r} needs a path")
+        if self.network in ("auto", "grid") and self.path:
+            raise ValueError("a path needs network: osm_pbf or geojson")
+        if self.turn_speed_mps > self.speed_mps:
+            raise ValueError("turn_speed_mps must not exceed speed_mps")
+        return self
+
+    def street_routes(self):
+        """The :class:`~airspace.config.streets.StreetRoutes` whose graph and waypoint rules the
+        approach flies: one layer at ``height_m``."""
+        from airspace.config.streets import StreetRoutes
+
+        extra = {} if self.highways is None else {"highways": list(self.highways)}
+        return StreetRoutes(network=self.network, path=self.path, min_length_m=1.0,
+                            max_length_m=1e6, cruise_speed_mps=self.speed_mps,
+                            turn_speed_mps=self.turn_speed_mps,
+                            turn_angle_deg=self.turn_angle_deg, turn_exit_m=self.turn_exit_m,
+                            layers=1, layer_base_m=self.height_m, layer_step_m=0.0,
+                            roof_margin_m=self.roof_margin_m, corridor_m=self.corridor_m,
+                            wall_clearance_m=self.wall_clearance_m, warm_start=False,
+                            **extra)  # fmt: skip
+
+
 class MissionsSpec(_Frozen):
     """Doctor-heli missions: bases, Poisson dispatches, mission timing and flight profile.
 
@@ -134,3 +199,13 @@ class MissionsSpec(_Frozen):
     # horizontal distance of the pad (0: no sequencing)
     departure_separation_m: NonNegativeFloat = 300.0
     loops: list[Loop] = []
+    approach: Approach | None = None  # low-level scene approach (None: vertical, from cruise)
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler):
+        # without an approach the dump (and so the config hash) is that of a section that has
+        # no approach key at all: scenarios written before it keep their identity
+        doc = handler(self)
+        if isinstance(doc, dict) and doc.get("approach", 0) is None:
+            doc.pop("approach")
+        return doc

@@ -77,16 +77,18 @@ class StreetTraffic:
         return at
 
 
-def network_of(scn, fi: int, base_dir):
-    """The street network of fleet ``fi`` (``ConfigError`` located at its routes)."""
+def network_of(scn, fi: int | None, base_dir, rt: StreetRoutes | None = None,
+               at: str | None = None):  # fmt: skip
+    """The street network of fleet ``fi`` (``ConfigError`` located at its routes), or of the
+    street rules ``rt`` located at ``at`` (the missions' low-level approach)."""
     from pathlib import Path
 
     from airspace.city.config import ProceduralCity
     from airspace.city.geodesy import LocalProjection
     from airspace.city.streets import geojson_network, grid_network, osm_network
 
-    rt: StreetRoutes = scn.fleets[fi].routes
-    at = f"fleets.{fi}.routes"
+    rt = scn.fleets[fi].routes if rt is None else rt
+    at = f"fleets.{fi}.routes" if at is None else at
     city = scn.city
     kind = rt.network
     if kind in ("auto", "grid"):
