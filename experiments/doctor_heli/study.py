@@ -76,6 +76,25 @@ HEADLINE = {"densities": [0, 50, 150], "seeds": [1, 2], "duration_s": 1800.0,
 QUICK = {"densities": [0, 4], "seeds": [1], "duration_s": 150.0, "plugins": ["none", "mvp"],
          "worlds": ["city"], "extra": ["missions.liftoff_delay_s=5",
                                        "missions.dispatches.0={t_s: 0, site_m: [300, 400]}"]}
+#: The low-level variant (``--lowlevel``): the Doctor-heli's scene approach and departure fly
+#: below the roofs along the streets (``missions.approach``) in the procedural city of
+#: ``worlds/doctor_heli_lowlevel_city.yaml``, whose streets carry drones at 3-9 m that never
+#: avoid. Worlds: ``city_low`` (drones without Remote ID: the Doctor-heli sees them only
+#: visually, through the line of sight) and ``city_low_rid`` (drones broadcast Remote ID, blocked
+#: by buildings, which the Doctor-heli receives). Densities are street drones; the plugin flies
+#: the Doctor-heli only. Sized for one shared 2-core machine (about 25 CPU minutes).
+LOWLEVEL_WORLDS = {"city_low": ROOT / "worlds/doctor_heli_lowlevel_city.yaml",
+                   "city_low_rid": ROOT / "worlds/doctor_heli_lowlevel_city.yaml"}  # fmt: skip
+LOWLEVEL = {"densities": [0, 300], "seeds": [1, 2], "duration_s": 600.0,
+            "plugins": ["none", "avoidance", "iafb", "mvp", "tcas"],
+            "worlds": list(LOWLEVEL_WORLDS), "extra": [], "lowlevel": True}  # fmt: skip
+#: Mission settings of the low-level variant: short timing, and many dispatches so that each
+#: 10-minute run holds several approaches.
+LOWLEVEL_STUDY = ["missions.liftoff_delay_s=30", "missions.on_scene_s=60",
+                  "missions.handover_s=30", "missions.dispatch_rate_per_h=60",
+                  "missions.dispatch_until_s=420", "run.record_every_s=5"]  # fmt: skip
+LOWLEVEL_WORLD_STUDY = {"city_low": ["fleets.1.remote_id=false"],
+                        "city_low_rid": ["fleets.1.remote_id=true"]}  # fmt: skip
 #: Calibration for ``--estimate``: one seed of every FULL cell, this long.
 CALIBRATION_S = 120.0
 
@@ -121,8 +140,31 @@ def plugin_overrides(label: str) -> list[str]:
     return out
 
 
+def lowlevel_study(cfg: dict, name: str) -> dict:
+    """The sweep study file of the low-level variant (``LOWLEVEL``)."""
+    rel = {w: os.path.relpath(LOWLEVEL_WORLDS[w], HERE) for w in cfg["worlds"]}
+    def plugin(label):
+        name_, params = plugin_of(label)
+        return [f"fleets.0.guidance={name_}",
+                *[f"fleets.0.guidance_params.{k}={v}" for k, v in params.items()]]
+
+    return {
+        "name": name,
+        "scenarios": {w: {"path": rel[w], "set": LOWLEVEL_WORLD_STUDY[w]} for w in cfg["worlds"]},
+        "set": [*LOWLEVEL_STUDY, *cfg["extra"], f"run.duration_s={cfg['duration_s']}"],
+        "grid": {
+            "density": {str(n): [f"fleets.1.count={n}"] for n in cfg["densities"]},
+            "plugin": {p: plugin(p) for p in cfg["plugins"]},
+        },
+        "seeds": list(cfg["seeds"]),
+        "tables": ["events", "agents", "encounters", "missions"],
+    }
+
+
 def study(cfg: dict, name: str = "doctor_heli") -> dict:
     """The :mod:`airspace.sweep` study file of ``cfg`` (paths relative to this folder)."""
+    if cfg.get("lowlevel"):
+        return lowlevel_study(cfg, name)
     rel = {w: os.path.relpath(WORLDS[w], HERE) for w in cfg["worlds"]}
     return {
         "name": name,
@@ -288,7 +330,7 @@ def collect(cfg: dict, out: Path) -> tuple[list[dict], list[dict] | None]:
         man = json.loads((d / "manifest.json").read_text())
         ms = json.loads((d / "missions_summary.json").read_text())
         s = man["summary"]
-        heli, loops, drones = split(n)
+        heli, loops, drones = (0, 0, n) if cfg.get("lowlevel") else split(n)
         runs.append({
             "world": world, "plugin": plugin, "density": n, "seed": seed,
             "helicopters": heli, "loops": loops, "drones": drones,
@@ -596,6 +638,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--full", action="store_true", help="the full design (FULL)")
     ap.add_argument("--headline", action="store_true",
                     help="the headline comparison sized for one machine (HEADLINE)")
+    ap.add_argument("--lowlevel", action="store_true",
+                    help="the low-level variant: approaches below the roofs among street "
+                    "drones (LOWLEVEL)")  # fmt: skip
     ap.add_argument("--estimate", action="store_true",
                     help="measure one short run per FULL cell; write sweep_full.yaml with the "
                     "estimated CPU hours")  # fmt: skip
@@ -616,7 +661,7 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(est, indent=2))
         return 0
     cfg = dict(QUICK if args.quick else FULL if args.full else HEADLINE if args.headline
-               else PILOT)  # fmt: skip
+               else LOWLEVEL if args.lowlevel else PILOT)  # fmt: skip
     for key, arg, conv in (("plugins", args.plugins, str), ("densities", args.densities, int)):
         if arg:
             pick = [conv(x) for x in arg.split(",") if x.strip()]
@@ -630,7 +675,7 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError:
             ap.error(f"--seeds: {args.seeds!r} is not a list like 1-8 or 1,2,5")
     name = ("quick" if args.quick else "full" if args.full else "headline" if args.headline
-            else "results")  # fmt: skip
+            else "lowlevel" if args.lowlevel else "results")  # fmt: skip
     out = args.out or (HERE / name)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
