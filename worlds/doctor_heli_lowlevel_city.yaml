@@ -1,6 +1,6 @@
 # Doctor-heli (HEMS) missions with a low-level scene approach in a procedural city whose streets
 # carry drone traffic below the rooftops (worlds/city_streets.yaml's drones). The Doctor-heli
-# cruises above the roofs, descends into the street over an entry node at most 600 m (along the
+# cruises above the roofs, descends into the street over an entry node at most 300 m (along the
 # streets) from the scene, follows the streets 12 m above the ground to the scene and lands
 # there; it leaves the scene the same way (missions.approach). Drones fly layers 3-9 m above
 # the ground by heading and never avoid. Street flying needs tight course keeping (as in the
@@ -76,6 +76,9 @@ fleets:
     aircraft: drone
     guidance: none
     remote_id: false
+    # course keeping along the streets, no plugin: the building guard would only re-check
+    # course keeping's commands (no collision without it in 150 drones x 300 s), at a cost
+    building_guard: false
     routes:
       kind: streets
       min_length_m: 500
@@ -89,9 +92,9 @@ fleets:
 missions:
   fleet: doctor_heli
   bases:
-    - {helipad: Hospital A helipad, aircraft: 2}
-    - {helipad: Hospital B helipad, aircraft: 2}
-    - {helipad: Hospital C helipad, aircraft: 2}
+    - {helipad: Hospital A helipad, aircraft: 4}
+    - {helipad: Hospital B helipad, aircraft: 4}
+    - {helipad: Hospital C helipad, aircraft: 4}
   dispatch_rate_per_h: 4.0
   incidents:
     distribution: density
@@ -105,7 +108,7 @@ missions:
   cruise_speed_mps: 60
   cruise_agl_m: 300
   approach:
-    distance_m: 600
+    distance_m: 300
     height_m: 12
     speed_mps: 10
     turn_speed_mps: 3

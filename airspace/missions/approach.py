@@ -130,15 +130,21 @@ def _paths(ap: ApproachPlan, src: np.ndarray, dst: np.ndarray):
     return [w[p : p + c - 1].copy() for p, c in zip(ptr, cnt, strict=True)]  # drop the landing
 
 
-def _pick(ap: ApproachPlan, scene: np.ndarray, toward: np.ndarray, reverse: bool) -> np.ndarray:
+def _pick(ap: ApproachPlan, scene: np.ndarray, site: np.ndarray, toward: np.ndarray,
+          reverse: bool) -> np.ndarray:  # fmt: skip
     """Per mission, the node within ``distance_m`` along the streets of its scene node (to it
-    when ``reverse``, else from it) that is nearest ``toward`` (n, 2)."""
+    when ``reverse``, else from it) nearest the point ``distance_m`` from the site towards
+    ``toward`` (n, 2), or half way there when that is closer (a scene near the base is not
+    reached along the streets all the way)."""
     g = ap.graph
     mat = g.matrix.T.tocsr() if reverse else g.matrix
     u, inv = np.unique(scene, return_inverse=True)
     d = dijkstra(mat, directed=True, indices=u)[inv.ravel()]  # (n, N)
     ok = np.isfinite(d) & (d <= ap.spec.distance_m)
-    far = ((g.nodes[None, :, :] - toward[:, None, :]) ** 2).sum(-1)
+    e = toward - site
+    dist = np.hypot(e[:, 0], e[:, 1])
+    aim = site + e * (np.minimum(ap.spec.distance_m, 0.5 * dist) / np.maximum(dist, 1e-9))[:, None]
+    far = ((g.nodes[None, :, :] - aim[:, None, :]) ** 2).sum(-1)
     return np.where(ok, far, np.inf).argmin(axis=1)
 
 
@@ -174,7 +180,7 @@ def outbound(ap: ApproachPlan, city, spec, env: dict, ck, o: np.ndarray, site: n
     columns, the 3-D lengths, the nominal traffic-free times and the horizontal distances.
     """
     n = o.shape[0]
-    entry = _pick(ap, scene, o[:, :2], reverse=True)
+    entry = _pick(ap, scene, site, o[:, :2], reverse=True)
     wp3, _, z_c = plan_legs(city, spec, o[:, :2], o[:, 2], ap.graph.nodes[entry],
                             np.full(n, city.ground_z_m))  # fmt: skip
     street = _paths(ap, entry, scene)
@@ -212,7 +218,7 @@ def departure(ap: ApproachPlan, city, spec, site: np.ndarray, site_z: np.ndarray
               scene: np.ndarray, h: np.ndarray) -> dict:  # fmt: skip
     """Legs scene -> hospital pad ``h`` (n, 3) with the low climb-out."""
     n = site.shape[0]
-    exit_ = _pick(ap, scene, h[:, :2], reverse=False)
+    exit_ = _pick(ap, scene, site, h[:, :2], reverse=False)
     xy = ap.graph.nodes[exit_]
     wp3, _, z_c = plan_legs(city, spec, xy, np.full(n, city.ground_z_m), h[:, :2], h[:, 2])
     street = _paths(ap, scene, exit_)

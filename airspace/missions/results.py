@@ -225,6 +225,9 @@ def summary(world) -> dict[str, Any]:
         "time_avoiding_s_total": float(c["time_avoiding_s"].sum()),
         "loop_aircraft": int(ms.loop_count),
     }
+    if ms.approach is not None:  # missions.approach: legs to the scene flown below the roofs
+        out["approach_low"] = int(ms.approach.low.sum())
+        out["approach_no_link"] = int((ms.approach.scene_node < 0).sum())
     for key in ("response_time_s", "wait_s", "flight_to_scene_s", "delay_to_scene_s"):
         for stat, v in _stat(np.asarray(c[key], float)).items():
             out[f"{key[:-2]}_{stat}_s"] = v

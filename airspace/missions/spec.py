@@ -107,15 +107,16 @@ class Approach(_Frozen):
     """Low-level scene approach and departure, below the roofs along the street network.
 
     A mission with an approach cruises above the rooftops only to an **entry node** of the
-    street graph (the node within ``distance_m`` along the streets of the scene that is nearest
-    the origin pad), descends over it vertically into the street to ``height_m`` above the
+    street graph (of the nodes within ``distance_m`` along the streets of the scene, the one
+    nearest the point ``distance_m`` from the site towards the origin pad, or half way to the
+    pad when that is closer), descends over it vertically into the street to ``height_m`` above the
     ground, follows the shortest open street path at that level (turns, speeds and corner
     slow-downs as street routes fly them) to the **scene node** and flies the straight link from
     it to the scene, where it lands. The scene node is the nearest node of the graph within
     ``link_m`` of the site whose straight link at ``height_m`` keeps the rotor disc
     ``wall_clearance_m`` from every wall. With ``departure: streets`` the leg from the scene to
     the hospital is the mirror image (climb over the site to ``height_m``, the link, the
-    streets to the **exit node** nearest the hospital within ``distance_m``, a vertical climb
+    streets to the **exit node** (chosen the same way towards the hospital), a vertical climb
     there to cruise). A mission whose site has no such link flies the default profile. The
     street graph is built as for ``routes: {kind: streets}`` (same ``network``, ``path`` and
     ``highways``) for the mission aircraft, with one layer at ``height_m``: a street is open

@@ -7,9 +7,9 @@ plugins (``run_guidance``) and before the envelope (ACT), on every agent of ever
 
 1. Rows that could reach a building at all are picked with the 2.5-D height grid: the agent is
    lower than the highest roof within the distance it can fly in the horizon.
-2. For those rows, the plugin's command and a fixed set of alternatives (course keeping; full
-   and no braking combined with the plugin's, half, no and full left/right lateral input) are
-   clipped to the envelope and flown ahead for the horizon ``H = clip(V / a_max + 1 s,
+2. For those rows, the plugin's command and (only where it is not clear) a fixed set of
+   alternatives (course keeping; full and no braking combined with the plugin's, half, no and
+   full left/right lateral input) are clipped to the envelope and flown ahead for the horizon ``H = clip(V / a_max + 1 s,
    GUARD_HORIZON_MIN_S, GUARD_HORIZON_MAX_S)`` (the time to stop from the present speed, plus a
    second) with the same point-mass model as the dynamics, at the present altitude.
 3. Each predicted path is cut into ``GUARD_SEGMENTS`` segments and five rays per segment (the
@@ -153,6 +153,14 @@ def first_contact(city, path_xy: np.ndarray, z: np.ndarray, clearance: np.ndarra
     return first
 
 
+def _paths(k, e, rows: np.ndarray, cands: np.ndarray, horizon: np.ndarray) -> np.ndarray:
+    """:func:`predict_paths` of candidate inputs ``cands`` (m, C, 2) of ``rows``."""
+    return predict_paths(
+        k.pos[rows, :2], k.vel[rows, :2], k.heading[rows], cands, horizon,
+        e.v_min[rows], e.v_max[rows], e.turn_rate_max[rows],
+    )  # fmt: skip
+
+
 @system(
     Phase.DECIDE,
     after=("run_guidance",),
@@ -187,15 +195,22 @@ def building_guard(world) -> None:
         return
     cmd = c.acc_cmd[rows]
     cands = _clip(_candidates(cmd, c.acc_ck[rows], amax), amax, e.accel_box[rows])
-    paths = predict_paths(
-        k.pos[rows, :2], k.vel[rows, :2], k.heading[rows], cands, horizon,
-        e.v_min[rows], e.v_max[rows], e.turn_rate_max[rows],
-    )  # fmt: skip
-    first = first_contact(city, paths, k.pos[rows, 2], clearance)
-    clear = first == GUARD_SEGMENTS
-    keep = clear[:, 0]
+    # the plugin's command first, for every row; the alternatives only where it is not clear
+    # (each candidate's path and rays are computed on their own, so the outcome is the same as
+    # testing all candidates of every row)
+    first0 = first_contact(city, _paths(k, e, rows, cands[:, :1], horizon), k.pos[rows, 2],
+                           clearance)[:, 0]  # fmt: skip
+    keep = first0 == GUARD_SEGMENTS
     if keep.all():
         return
+    bad = np.flatnonzero(~keep)
+    rows, cands, horizon, clearance = rows[bad], cands[bad], horizon[bad], clearance[bad]
+    first = np.empty(cands.shape[:2], np.int64)
+    first[:, 0] = first0[bad]
+    first[:, 1:] = first_contact(city, _paths(k, e, rows, cands[:, 1:], horizon),
+                                 k.pos[rows, 2], clearance)  # fmt: skip
+    clear = first == GUARD_SEGMENTS
+    keep = clear[:, 0]
     dev = np.linalg.norm(cands - cands[:, :1], axis=-1)  # (m, C) from the plugin's (clipped)
     # clear candidates first (by deviation); else the latest first contact, then deviation
     big = 1e6

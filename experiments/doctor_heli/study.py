@@ -85,14 +85,14 @@ QUICK = {"densities": [0, 4], "seeds": [1], "duration_s": 150.0, "plugins": ["no
 #: the Doctor-heli only. Sized for one shared 2-core machine (about 25 CPU minutes).
 LOWLEVEL_WORLDS = {"city_low": ROOT / "worlds/doctor_heli_lowlevel_city.yaml",
                    "city_low_rid": ROOT / "worlds/doctor_heli_lowlevel_city.yaml"}  # fmt: skip
-LOWLEVEL = {"densities": [0, 300], "seeds": [1, 2], "duration_s": 600.0,
+LOWLEVEL = {"densities": [0, 150], "seeds": [1], "duration_s": 360.0,
             "plugins": ["none", "avoidance", "iafb", "mvp", "tcas"],
             "worlds": list(LOWLEVEL_WORLDS), "extra": [], "lowlevel": True}  # fmt: skip
-#: Mission settings of the low-level variant: short timing, and many dispatches so that each
-#: 10-minute run holds several approaches.
-LOWLEVEL_STUDY = ["missions.liftoff_delay_s=30", "missions.on_scene_s=60",
-                  "missions.handover_s=30", "missions.dispatch_rate_per_h=60",
-                  "missions.dispatch_until_s=420", "run.record_every_s=5"]  # fmt: skip
+#: Mission settings of the low-level variant: short timing, and many dispatches (in the first 3
+#: minutes, so that most reach the scene within the 6-minute run) for several approaches per run.
+LOWLEVEL_STUDY = ["missions.liftoff_delay_s=20", "missions.on_scene_s=60",
+                  "missions.handover_s=30", "missions.dispatch_rate_per_h=240",
+                  "missions.dispatch_until_s=180", "run.record_every_s=5"]  # fmt: skip
 LOWLEVEL_WORLD_STUDY = {"city_low": ["fleets.1.remote_id=false"],
                         "city_low_rid": ["fleets.1.remote_id=true"]}  # fmt: skip
 #: Calibration for ``--estimate``: one seed of every FULL cell, this long.
