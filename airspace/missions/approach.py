@@ -150,7 +150,6 @@ def _pick(ap: ApproachPlan, scene: np.ndarray, site: np.ndarray, toward: np.ndar
 
 def _store(ap: ApproachPlan, lists: list[np.ndarray]):
     """Store whole lists; return (wp window (n, ROUTE_K, 4), nwp, ptr, cnt)."""
-    n = len(lists)
     cnt = np.array([len(x) for x in lists], np.int64)
     ptr = np.array([ap.store.store(x) for x in lists], np.int64)  # one per leg of this step
     k = np.arange(ROUTE_K)
@@ -220,7 +219,7 @@ def departure(ap: ApproachPlan, city, spec, site: np.ndarray, site_z: np.ndarray
     n = site.shape[0]
     exit_ = _pick(ap, scene, site, h[:, :2], reverse=False)
     xy = ap.graph.nodes[exit_]
-    wp3, _, z_c = plan_legs(city, spec, xy, np.full(n, city.ground_z_m), h[:, :2], h[:, 2])
+    wp3, _, _ = plan_legs(city, spec, xy, np.full(n, city.ground_z_m), h[:, :2], h[:, 2])
     street = _paths(ap, scene, exit_)
     vt = ap.spec.turn_speed_mps
     lists, length, low_to = [], np.zeros(n), np.zeros(n, np.int64)
@@ -235,4 +234,4 @@ def departure(ap: ApproachPlan, city, spec, site: np.ndarray, site_z: np.ndarray
         low_to[i] = low.shape[0] - 1
     wp, nwp, ptr, cnt = _store(ap, lists)
     return {"wp": wp, "nwp": nwp, "ptr": ptr, "cnt": cnt, "length": length,
-            "low_from": np.zeros(n, np.int64), "low_to": low_to, "gate": cnt - 2}
+            "low_from": np.zeros(n, np.int64), "low_to": low_to, "gate": cnt - 2}  # fmt: skip

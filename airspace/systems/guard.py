@@ -9,9 +9,10 @@ plugins (``run_guidance``) and before the envelope (ACT), on every agent of ever
    lower than the highest roof within the distance it can fly in the horizon.
 2. For those rows, the plugin's command and (only where it is not clear) a fixed set of
    alternatives (course keeping; full and no braking combined with the plugin's, half, no and
-   full left/right lateral input) are clipped to the envelope and flown ahead for the horizon ``H = clip(V / a_max + 1 s,
-   GUARD_HORIZON_MIN_S, GUARD_HORIZON_MAX_S)`` (the time to stop from the present speed, plus a
-   second) with the same point-mass model as the dynamics, at the present altitude.
+   full left/right lateral input) are clipped to the envelope and flown ahead for the horizon
+   ``H = clip(V / a_max + 1 s, GUARD_HORIZON_MIN_S, GUARD_HORIZON_MAX_S)`` (the time to stop
+   from the present speed, plus a second) with the same point-mass model as the dynamics, at
+   the present altitude.
 3. Each predicted path is cut into ``GUARD_SEGMENTS`` segments and five rays per segment (the
    centre line and two lines ``radius + GUARD_MARGIN_M`` to either side, each extended by that
    much ahead, and two whiskers of that length across the path) go to the city's Embree scene
@@ -28,6 +29,9 @@ intervened is counted in the run counters (``RunStats["guard_overrides"]``, agen
 
 from __future__ import annotations
 
+import math
+
+import numba as nb
 import numpy as np
 
 from airspace.city.city import City
@@ -80,6 +84,76 @@ def predict_paths(
     segments: int = GUARD_SEGMENTS,
 ) -> np.ndarray:
     """Horizontal positions along the path under held body inputs, (m, C, segments + 1, 2).
+
+    ``acc`` (m, C, 2) is (along-track, lateral-left) [m/s^2], clipped to the turn-rate and speed
+    limits as the envelope does; integrated with ``_SUBSTEPS`` explicit midpoint steps per
+    segment over ``horizon_s`` (m,). Point 0 is the present position. One numba kernel over
+    rows and candidates (:func:`predict_paths_numpy` is the same model in numpy).
+    """
+    m, c = acc.shape[:2]
+    out = np.empty((m, c, segments + 1, 2))
+    f = np.ascontiguousarray
+    _predict_kernel(f(pos_xy, np.float64), f(vel_xy, np.float64), f(heading, np.float64),
+                    f(acc, np.float64), f(horizon_s, np.float64), f(v_min, np.float64),
+                    f(v_max, np.float64), f(turn_rate_max, np.float64), segments, _SUBSTEPS,
+                    _V_HOVER, out)  # fmt: skip
+    return out
+
+
+@nb.njit(cache=True)
+def _predict_kernel(pos, vel, heading, acc, horizon, vmin, vmax, wmax, segments, substeps,
+                    v_hover, out):  # fmt: skip
+    m, c = acc.shape[0], acc.shape[1]
+    n = segments * substeps
+    for i in range(m):  # a numba kernel over rows and candidates
+        dt = horizon[i] / n
+        lo = max(vmin[i], 0.0)
+        for j in range(c):
+            px, py = pos[i, 0], pos[i, 1]
+            vx, vy = vel[i, 0], vel[i, 1]
+            hd = heading[i]
+            out[i, j, 0, 0], out[i, j, 0, 1] = px, py
+            ax, ay_in = acc[i, j, 0], acc[i, j, 1]
+            for s in range(n):
+                spd = math.hypot(vx, vy)
+                if spd > v_hover:
+                    hd = math.atan2(vy, vx)
+                    lim = wmax[i] * spd
+                    ay = min(max(ay_in, -lim), lim)
+                    w = ay / max(spd, v_hover)
+                    spd1 = min(max(spd + ax * dt, lo), vmax[i])
+                    hm, h1 = hd + 0.5 * w * dt, hd + w * dt
+                    step = 0.5 * (spd + spd1) * dt
+                    px += step * math.cos(hm)
+                    py += step * math.sin(hm)
+                    vx, vy = spd1 * math.cos(h1), spd1 * math.sin(h1)
+                else:
+                    ch, sh = math.cos(hd), math.sin(hd)
+                    hx = vx + (ax * ch - ay_in * sh) * dt
+                    hy = vy + (ax * sh + ay_in * ch) * dt
+                    sp = math.hypot(hx, hy)
+                    k = min(sp, vmax[i]) / max(sp, 1e-12)
+                    hx, hy = hx * k, hy * k
+                    px += 0.5 * (vx + hx) * dt
+                    py += 0.5 * (vy + hy) * dt
+                    vx, vy = hx, hy
+                if (s + 1) % substeps == 0:
+                    q = (s + 1) // substeps
+                    out[i, j, q, 0], out[i, j, q, 1] = px, py
+
+
+def predict_paths_numpy(
+    pos_xy: np.ndarray,
+    vel_xy: np.ndarray,
+    heading: np.ndarray,
+    acc: np.ndarray,
+    horizon_s: np.ndarray,
+    v_min: np.ndarray,
+    v_max: np.ndarray,
+    turn_rate_max: np.ndarray,
+    segments: int = GUARD_SEGMENTS,
+) -> np.ndarray:
+    """:func:`predict_paths` in numpy (the reference the kernel is tested against).
 
     ``acc`` (m, C, 2) is (along-track, lateral-left) [m/s^2], clipped to the turn-rate and speed
     limits as the envelope does; integrated with ``_SUBSTEPS`` explicit midpoint steps per
@@ -221,4 +295,3 @@ def building_guard(world) -> None:
     c.acc_cmd[r, :2] = cands[fix, pick[fix]]
     stats = world.resources[RunStats]
     stats["guard_overrides"] = stats.get("guard_overrides", 0) + int(fix.size)
-

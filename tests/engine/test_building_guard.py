@@ -104,3 +104,20 @@ def test_a_route_through_a_building_is_stopped_at_the_facade(tmp_path, on):
         assert x.max() > 80.0
     else:
         assert kinds.count("collision") == 1
+
+
+def test_predict_kernel_matches_the_numpy_model():
+    """The numba path prediction is the numpy model, row by row and candidate by candidate."""
+    import numpy as np
+
+    from airspace.systems import guard
+
+    rng = np.random.default_rng(7)
+    m, c = 64, 5
+    vel = rng.normal(0.0, 8.0, (m, 2))
+    vel[:8] *= 0.01  # hovering rows integrate the velocity vector
+    args = (rng.uniform(-500, 500, (m, 2)), vel, rng.uniform(-3, 3, m), rng.normal(0, 2, (m, c, 2)),
+            rng.uniform(3, 12, m), np.zeros(m), np.full(m, 20.0), np.full(m, 2.0))  # fmt: skip
+    a, b = guard.predict_paths(*args), guard.predict_paths_numpy(*args)
+    assert a.shape == (m, c, guard.GUARD_SEGMENTS + 1, 2)
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)

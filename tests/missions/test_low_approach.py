@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
@@ -66,7 +68,8 @@ def test_reaches_the_street_scene_below_the_roofs_clear_of_walls(flown):
     scn, city, out = flown
     ev = pq.read_table(out / "events.parquet").to_pydict()
     kinds = ev["kind"]
-    assert "mission_on_scene" in kinds and "collision" not in kinds
+    assert "mission_on_scene" in kinds
+    assert "collision" not in kinds
     i = kinds.index("mission_on_scene")
     assert np.hypot(ev["x_m"][i] - 0.0, ev["y_m"][i] - 97.5) < 3.5  # on the site
     tr = pq.read_table(out / "trajectories.parquet").to_pydict()
@@ -91,7 +94,8 @@ def test_reaches_the_street_scene_below_the_roofs_clear_of_walls(flown):
     cruise = ph == "dh_cruise"
     assert np.all(p[cruise, 2] > city.height_grid.max_along(p[cruise, :2], p[cruise, :2], 10.0))
     ms = pq.read_table(out / "missions.parquet").to_pylist()[0]
-    assert ms["t_on_scene_s"] is not None and ms["nominal_to_scene_s"] > 0
+    assert ms["t_on_scene_s"] is not None
+    assert ms["nominal_to_scene_s"] > 0
 
 
 def test_default_dump_has_no_approach_key():
@@ -103,14 +107,16 @@ def test_default_dump_has_no_approach_key():
 
 
 def test_bad_approach_is_one_located_error(tmp_path):
-    with pytest.raises(ConfigError, match="approach.*turn_speed_mps"):
+    with pytest.raises(ConfigError, match=r"approach.*turn_speed_mps"):
         _scenario(tmp_path, LOW.replace("height_m: 12}", "height_m: 12, turn_speed_mps: 20}"))
     with pytest.raises(ConfigError, match="approach"):
         _scenario(tmp_path, LOW.replace("height_m: 12}", "height_m: 12, speed: 3}"))
     # street flying needs tight course keeping: the helicopter default of 60 m is refused
     scn = _scenario(tmp_path, LOW.replace("switch_radius_m: 2", "switch_radius_m: 60"))
-    with pytest.raises(ConfigError, match="missions.approach.wall_clearance_m: "
-                                          "course_keeping.switch_radius_m"):
+    with pytest.raises(
+        ConfigError,
+        match=re.escape("missions.approach.wall_clearance_m: course_keeping.switch_radius_m"),
+    ):
         build_world(scn)
 
 
