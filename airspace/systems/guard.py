@@ -201,6 +201,53 @@ def first_contact(city, path_xy: np.ndarray, z: np.ndarray, clearance: np.ndarra
     ``segments`` where the whole path is clear. Five horizontal rays per segment at altitude
     ``z`` (m,): the centre line and two parallels ``clearance`` (m,) to either side, each
     extended by ``clearance`` ahead, and two whiskers of that length across the path at the
+    segment's end; one batched any-hit call for all of them (the rays are built by one numba
+    kernel, :func:`first_contact_numpy` builds the same ones in numpy).
+    """
+    m, c, k1, _ = path_xy.shape
+    segs = k1 - 1
+    a3 = np.empty((m, c, segs, 5, 3))
+    b3 = np.empty((m, c, segs, 5, 3))
+    still = np.empty((m, c, segs), np.bool_)
+    _guard_rays(np.ascontiguousarray(path_xy, np.float64), np.ascontiguousarray(z, np.float64),
+                np.ascontiguousarray(clearance, np.float64), a3, b3, still)  # fmt: skip
+    hit = np.asarray(city.occluded(a3.reshape(-1, 3), b3.reshape(-1, 3))).reshape(m, c, segs, 5)
+    hit = hit.any(-1) & ~still  # a segment with no motion meets nothing new
+    return np.where(hit.any(-1), hit.argmax(-1), segs)
+
+
+@nb.njit(cache=True)
+def _guard_rays(path, z, clearance, a3, b3, still):
+    m, c, k1 = path.shape[0], path.shape[1], path.shape[2]
+    for i in range(m):  # a numba kernel over rows, candidates and segments
+        cl = clearance[i]
+        for j in range(c):
+            for s in range(k1 - 1):
+                ax, ay = path[i, j, s, 0], path[i, j, s, 1]
+                bx, by = path[i, j, s + 1, 0], path[i, j, s + 1, 1]
+                dx, dy = bx - ax, by - ay
+                length = math.hypot(dx, dy)
+                ln = max(length, 1e-9)
+                ux, uy = dx / ln, dy / ln
+                still[i, j, s] = length < 1e-6
+                nx, ny = -uy, ux
+                ex, ey = bx + ux * cl, by + uy * cl
+                sx = (ax, ax + nx * cl, ax - nx * cl, bx, bx)
+                sy = (ay, ay + ny * cl, ay - ny * cl, by, by)
+                tx = (ex, ex + nx * cl, ex - nx * cl, bx + nx * cl, bx - nx * cl)
+                ty = (ey, ey + ny * cl, ey - ny * cl, by + ny * cl, by - ny * cl)
+                for r in range(5):
+                    a3[i, j, s, r, 0], a3[i, j, s, r, 1], a3[i, j, s, r, 2] = sx[r], sy[r], z[i]
+                    b3[i, j, s, r, 0], b3[i, j, s, r, 1], b3[i, j, s, r, 2] = tx[r], ty[r], z[i]
+
+
+def first_contact_numpy(city, path_xy: np.ndarray, z: np.ndarray,
+                        clearance: np.ndarray) -> np.ndarray:  # fmt: skip
+    """:func:`first_contact` with the rays built in numpy (the reference of the kernel).
+
+    ``segments`` where the whole path is clear. Five horizontal rays per segment at altitude
+    ``z`` (m,): the centre line and two parallels ``clearance`` (m,) to either side, each
+    extended by ``clearance`` ahead, and two whiskers of that length across the path at the
     segment's end; one batched any-hit call for all of them.
     """
     m, c, k1, _ = path_xy.shape
@@ -268,17 +315,18 @@ def building_guard(world) -> None:
     if rows.size == 0:
         return
     cmd = c.acc_cmd[rows]
-    cands = _clip(_candidates(cmd, c.acc_ck[rows], amax), amax, e.accel_box[rows])
     # the plugin's command first, for every row; the alternatives only where it is not clear
-    # (each candidate's path and rays are computed on their own, so the outcome is the same as
+    # (each candidate is clipped, flown and ray-tested on its own, so the outcome is the same as
     # testing all candidates of every row)
-    first0 = first_contact(city, _paths(k, e, rows, cands[:, :1], horizon), k.pos[rows, 2],
+    own = _clip(cmd[:, None, :2], amax, e.accel_box[rows])
+    first0 = first_contact(city, _paths(k, e, rows, own, horizon), k.pos[rows, 2],
                            clearance)[:, 0]  # fmt: skip
     keep = first0 == GUARD_SEGMENTS
     if keep.all():
         return
     bad = np.flatnonzero(~keep)
-    rows, cands, horizon, clearance = rows[bad], cands[bad], horizon[bad], clearance[bad]
+    rows, horizon, clearance, amax = rows[bad], horizon[bad], clearance[bad], amax[bad]
+    cands = _clip(_candidates(c.acc_cmd[rows], c.acc_ck[rows], amax), amax, e.accel_box[rows])
     first = np.empty(cands.shape[:2], np.int64)
     first[:, 0] = first0[bad]
     first[:, 1:] = first_contact(city, _paths(k, e, rows, cands[:, 1:], horizon),

@@ -121,3 +121,20 @@ def test_predict_kernel_matches_the_numpy_model():
     a, b = guard.predict_paths(*args), guard.predict_paths_numpy(*args)
     assert a.shape == (m, c, guard.GUARD_SEGMENTS + 1, 2)
     np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
+
+
+def test_ray_kernel_matches_the_numpy_rays():
+    """The numba-built guard rays give the numpy reference's first contacts, path by path."""
+    from airspace.systems import guard
+
+    rng = np.random.default_rng(11)
+    m, c = 200, 3
+    vel = rng.normal(0.0, 8.0, (m, 2))
+    vel[:20] = 0.0  # rows that do not move: no contact
+    args = (rng.uniform(-60, 60, (m, 2)), vel, rng.uniform(-3, 3, m), rng.normal(0, 2, (m, c, 2)),
+            rng.uniform(3, 12, m), np.zeros(m), np.full(m, 20.0), np.full(m, 2.0))  # fmt: skip
+    paths = guard.predict_paths(*args)
+    city, z, cl = _wall_city(), rng.uniform(5, 45, m), np.full(m, 2.0)
+    a = guard.first_contact(city, paths, z, cl)
+    np.testing.assert_array_equal(a, guard.first_contact_numpy(city, paths, z, cl))
+    assert 0 < (a < guard.GUARD_SEGMENTS).sum() < a.size  # both outcomes occur
