@@ -7,12 +7,12 @@ plugins (``run_guidance``) and before the envelope (ACT), on every agent of ever
 
 1. Rows that could reach a building at all are picked with the 2.5-D height grid: the agent is
    lower than the highest roof within the distance it can fly in the horizon.
-2. For those rows, the plugin's command and (only where it is not clear) a fixed set of
-   alternatives (course keeping; full and no braking combined with the plugin's, half, no and
-   full left/right lateral input) are clipped to the envelope and flown ahead for the horizon
-   ``H = clip(V / a_max + 1 s, GUARD_HORIZON_MIN_S, GUARD_HORIZON_MAX_S)`` (the time to stop
-   from the present speed, plus a second) with the same point-mass model as the dynamics, at
-   the present altitude.
+2. For those rows the plugin's command is flown ahead first (as in 3 below); where its path is
+   not clear, the plugin's command and a fixed set of alternatives (course keeping; full
+   and no braking combined with the plugin's, half, no and full left/right lateral input) are
+   clipped to the envelope and flown ahead for the horizon ``H = clip(V / a_max + 1 s,
+   GUARD_HORIZON_MIN_S, GUARD_HORIZON_MAX_S)`` (the time to stop from the present speed, plus a
+   second) with the same point-mass model as the dynamics, at the present altitude.
 3. Each predicted path is cut into ``GUARD_SEGMENTS`` segments and five rays per segment (the
    centre line and two lines ``radius + GUARD_MARGIN_M`` to either side, each extended by that
    much ahead, and two whiskers of that length across the path) go to the city's Embree scene
@@ -29,15 +29,13 @@ intervened is counted in the run counters (``RunStats["guard_overrides"]``, agen
 
 from __future__ import annotations
 
-import math
-
-import numba as nb
 import numpy as np
 
 from airspace.city.city import City
 from airspace.components import Agent, Control, Envelope, Kinematics
 from airspace.ecs.schedule import Phase, system
 from airspace.interop.timed import TimedTraffic, ghosts
+from airspace.kernels import guard as _kernel
 from airspace.systems.resources import Fleets, RunStats
 
 #: Shortest and longest look-ahead of the guard [s].
@@ -85,64 +83,14 @@ def predict_paths(
 ) -> np.ndarray:
     """Horizontal positions along the path under held body inputs, (m, C, segments + 1, 2).
 
-    ``acc`` (m, C, 2) is (along-track, lateral-left) [m/s^2], clipped to the turn-rate and speed
-    limits as the envelope does; integrated with ``_SUBSTEPS`` explicit midpoint steps per
-    segment over ``horizon_s`` (m,). Point 0 is the present position. One numba kernel over
-    rows and candidates (:func:`predict_paths_numpy` is the same model in numpy).
+    The compiled kernel :func:`airspace.kernels.guard.predict_paths`; the numpy
+    :func:`predict_paths_reference` is its oracle.
     """
-    m, c = acc.shape[:2]
-    out = np.empty((m, c, segments + 1, 2))
-    f = np.ascontiguousarray
-    _predict_kernel(f(pos_xy, np.float64), f(vel_xy, np.float64), f(heading, np.float64),
-                    f(acc, np.float64), f(horizon_s, np.float64), f(v_min, np.float64),
-                    f(v_max, np.float64), f(turn_rate_max, np.float64), segments, _SUBSTEPS,
-                    _V_HOVER, out)  # fmt: skip
-    return out
+    return _kernel.predict_paths(pos_xy, vel_xy, heading, acc, horizon_s, v_min, v_max,
+                                 turn_rate_max, segments, _SUBSTEPS, _V_HOVER)  # fmt: skip
 
 
-@nb.njit(cache=True)
-def _predict_kernel(pos, vel, heading, acc, horizon, vmin, vmax, wmax, segments, substeps,
-                    v_hover, out):  # fmt: skip
-    m, c = acc.shape[0], acc.shape[1]
-    n = segments * substeps
-    for i in range(m):  # a numba kernel over rows and candidates
-        dt = horizon[i] / n
-        lo = max(vmin[i], 0.0)
-        for j in range(c):
-            px, py = pos[i, 0], pos[i, 1]
-            vx, vy = vel[i, 0], vel[i, 1]
-            hd = heading[i]
-            out[i, j, 0, 0], out[i, j, 0, 1] = px, py
-            ax, ay_in = acc[i, j, 0], acc[i, j, 1]
-            for s in range(n):
-                spd = math.hypot(vx, vy)
-                if spd > v_hover:
-                    hd = math.atan2(vy, vx)
-                    lim = wmax[i] * spd
-                    ay = min(max(ay_in, -lim), lim)
-                    w = ay / max(spd, v_hover)
-                    spd1 = min(max(spd + ax * dt, lo), vmax[i])
-                    hm, h1 = hd + 0.5 * w * dt, hd + w * dt
-                    step = 0.5 * (spd + spd1) * dt
-                    px += step * math.cos(hm)
-                    py += step * math.sin(hm)
-                    vx, vy = spd1 * math.cos(h1), spd1 * math.sin(h1)
-                else:
-                    ch, sh = math.cos(hd), math.sin(hd)
-                    hx = vx + (ax * ch - ay_in * sh) * dt
-                    hy = vy + (ax * sh + ay_in * ch) * dt
-                    sp = math.hypot(hx, hy)
-                    k = min(sp, vmax[i]) / max(sp, 1e-12)
-                    hx, hy = hx * k, hy * k
-                    px += 0.5 * (vx + hx) * dt
-                    py += 0.5 * (vy + hy) * dt
-                    vx, vy = hx, hy
-                if (s + 1) % substeps == 0:
-                    q = (s + 1) // substeps
-                    out[i, j, q, 0], out[i, j, q, 1] = px, py
-
-
-def predict_paths_numpy(
+def predict_paths_reference(
     pos_xy: np.ndarray,
     vel_xy: np.ndarray,
     heading: np.ndarray,
@@ -153,7 +101,7 @@ def predict_paths_numpy(
     turn_rate_max: np.ndarray,
     segments: int = GUARD_SEGMENTS,
 ) -> np.ndarray:
-    """:func:`predict_paths` in numpy (the reference the kernel is tested against).
+    """Horizontal positions along the path under held body inputs, (m, C, segments + 1, 2).
 
     ``acc`` (m, C, 2) is (along-track, lateral-left) [m/s^2], clipped to the turn-rate and speed
     limits as the envelope does; integrated with ``_SUBSTEPS`` explicit midpoint steps per
@@ -201,49 +149,26 @@ def first_contact(city, path_xy: np.ndarray, z: np.ndarray, clearance: np.ndarra
     ``segments`` where the whole path is clear. Five horizontal rays per segment at altitude
     ``z`` (m,): the centre line and two parallels ``clearance`` (m,) to either side, each
     extended by ``clearance`` ahead, and two whiskers of that length across the path at the
-    segment's end; one batched any-hit call for all of them (the rays are built by one numba
-    kernel, :func:`first_contact_numpy` builds the same ones in numpy).
+    segment's end; one batched any-hit call for all of them. The rays are built by the compiled
+    :func:`airspace.kernels.guard.guard_rays_kernel` (:func:`first_contact_reference` builds
+    the same ones in numpy).
     """
     m, c, k1, _ = path_xy.shape
     segs = k1 - 1
     a3 = np.empty((m, c, segs, 5, 3))
     b3 = np.empty((m, c, segs, 5, 3))
     still = np.empty((m, c, segs), np.bool_)
-    _guard_rays(np.ascontiguousarray(path_xy, np.float64), np.ascontiguousarray(z, np.float64),
-                np.ascontiguousarray(clearance, np.float64), a3, b3, still)  # fmt: skip
+    f = np.ascontiguousarray
+    _kernel.guard_rays_kernel(f(path_xy, np.float64), f(z, np.float64), f(clearance, np.float64),
+                              a3, b3, still)  # fmt: skip
     hit = np.asarray(city.occluded(a3.reshape(-1, 3), b3.reshape(-1, 3))).reshape(m, c, segs, 5)
     hit = hit.any(-1) & ~still  # a segment with no motion meets nothing new
     return np.where(hit.any(-1), hit.argmax(-1), segs)
 
 
-@nb.njit(cache=True)
-def _guard_rays(path, z, clearance, a3, b3, still):
-    m, c, k1 = path.shape[0], path.shape[1], path.shape[2]
-    for i in range(m):  # a numba kernel over rows, candidates and segments
-        cl = clearance[i]
-        for j in range(c):
-            for s in range(k1 - 1):
-                ax, ay = path[i, j, s, 0], path[i, j, s, 1]
-                bx, by = path[i, j, s + 1, 0], path[i, j, s + 1, 1]
-                dx, dy = bx - ax, by - ay
-                length = math.hypot(dx, dy)
-                ln = max(length, 1e-9)
-                ux, uy = dx / ln, dy / ln
-                still[i, j, s] = length < 1e-6
-                nx, ny = -uy, ux
-                ex, ey = bx + ux * cl, by + uy * cl
-                sx = (ax, ax + nx * cl, ax - nx * cl, bx, bx)
-                sy = (ay, ay + ny * cl, ay - ny * cl, by, by)
-                tx = (ex, ex + nx * cl, ex - nx * cl, bx + nx * cl, bx - nx * cl)
-                ty = (ey, ey + ny * cl, ey - ny * cl, by + ny * cl, by - ny * cl)
-                for r in range(5):
-                    a3[i, j, s, r, 0], a3[i, j, s, r, 1], a3[i, j, s, r, 2] = sx[r], sy[r], z[i]
-                    b3[i, j, s, r, 0], b3[i, j, s, r, 1], b3[i, j, s, r, 2] = tx[r], ty[r], z[i]
-
-
-def first_contact_numpy(city, path_xy: np.ndarray, z: np.ndarray,
-                        clearance: np.ndarray) -> np.ndarray:  # fmt: skip
-    """:func:`first_contact` with the rays built in numpy (the reference of the kernel).
+def first_contact_reference(city, path_xy: np.ndarray, z: np.ndarray,
+                            clearance: np.ndarray) -> np.ndarray:  # fmt: skip
+    """:func:`first_contact` with the rays built in numpy (the oracle of its kernel).
 
     ``segments`` where the whole path is clear. Five horizontal rays per segment at altitude
     ``z`` (m,): the centre line and two parallels ``clearance`` (m,) to either side, each
@@ -274,12 +199,13 @@ def first_contact_numpy(city, path_xy: np.ndarray, z: np.ndarray,
     return first
 
 
-def _paths(k, e, rows: np.ndarray, cands: np.ndarray, horizon: np.ndarray) -> np.ndarray:
-    """:func:`predict_paths` of candidate inputs ``cands`` (m, C, 2) of ``rows``."""
-    return predict_paths(
+def _first_contacts(city, k, e, rows, cands, horizon, clearance) -> np.ndarray:
+    """:func:`first_contact` of candidate inputs ``cands`` (m, C, 2) of agents ``rows``."""
+    paths = predict_paths(
         k.pos[rows, :2], k.vel[rows, :2], k.heading[rows], cands, horizon,
         e.v_min[rows], e.v_max[rows], e.turn_rate_max[rows],
     )  # fmt: skip
+    return first_contact(city, paths, k.pos[rows, 2], clearance)
 
 
 @system(
@@ -314,32 +240,27 @@ def building_guard(world) -> None:
     rows, v, amax, horizon, clearance = (x[near] for x in (rows, v, amax, horizon, clearance))
     if rows.size == 0:
         return
+    # the plugin's command alone first: the alternatives are flown only for the rows where it
+    # is not clear (every path is independent of the others, so the outcome is the same as
+    # flying all candidates for all rows)
     cmd = c.acc_cmd[rows]
-    # the plugin's command first, for every row; the alternatives only where it is not clear
-    # (each candidate is clipped, flown and ray-tested on its own, so the outcome is the same as
-    # testing all candidates of every row)
     own = _clip(cmd[:, None, :2], amax, e.accel_box[rows])
-    first0 = first_contact(city, _paths(k, e, rows, own, horizon), k.pos[rows, 2],
-                           clearance)[:, 0]  # fmt: skip
-    keep = first0 == GUARD_SEGMENTS
-    if keep.all():
+    first = _first_contacts(city, k, e, rows, own, horizon, clearance)
+    blocked = first[:, 0] < GUARD_SEGMENTS
+    if not blocked.any():
         return
-    bad = np.flatnonzero(~keep)
-    rows, horizon, clearance, amax = rows[bad], horizon[bad], clearance[bad], amax[bad]
-    cands = _clip(_candidates(c.acc_cmd[rows], c.acc_ck[rows], amax), amax, e.accel_box[rows])
-    first = np.empty(cands.shape[:2], np.int64)
-    first[:, 0] = first0[bad]
-    first[:, 1:] = first_contact(city, _paths(k, e, rows, cands[:, 1:], horizon),
-                                 k.pos[rows, 2], clearance)  # fmt: skip
-    clear = first == GUARD_SEGMENTS
-    keep = clear[:, 0]
+    rows, cmd, amax, horizon, clearance = (
+        x[blocked] for x in (rows, cmd, amax, horizon, clearance)
+    )
+    cands = _clip(_candidates(cmd, c.acc_ck[rows], amax), amax, e.accel_box[rows])
+    first = _first_contacts(city, k, e, rows, cands, horizon, clearance)
+    clear = first == GUARD_SEGMENTS  # column 0, the plugin's command, is blocked in every row
     dev = np.linalg.norm(cands - cands[:, :1], axis=-1)  # (m, C) from the plugin's (clipped)
     # clear candidates first (by deviation); else the latest first contact, then deviation
     big = 1e6
     score = np.where(clear, dev, big * (1 + GUARD_SEGMENTS - first) + dev)
     pick = np.argmin(score, axis=1)
-    fix = np.flatnonzero(~keep)
-    r = rows[fix]
-    c.acc_cmd[r, :2] = cands[fix, pick[fix]]
+    c.acc_cmd[rows, :2] = cands[np.arange(rows.size), pick]
     stats = world.resources[RunStats]
-    stats["guard_overrides"] = stats.get("guard_overrides", 0) + int(fix.size)
+    stats["guard_overrides"] = stats.get("guard_overrides", 0) + int(rows.size)
+
