@@ -9,6 +9,7 @@ dynamics-only, the per-system cost and the peak resident memory.
 
     python tools/bench_streets.py                       # Helsinki, 2,000 drones, 120 s
     python tools/bench_streets.py --cases helsinki:2000,city:2000 --sim-s 60
+    python tools/bench_streets.py --set fleets.0.building_guard=false   # without the guard
 
 Shared machines are noisy: compare ratios from one run, and rerun before trusting an absolute
 figure.
@@ -31,8 +32,13 @@ RATES = ("sense_every_s", "detect_every_s", "monitor_every_s", "encounter_every_
          "clearance_every_s")  # fmt: skip
 
 
+#: Extra ``--set`` overrides of every run of a case (``--set``), e.g. the guard switched off.
+EXTRA: list[str] = []
+
+
 def _overrides(agents: int, sim_s: float, off: bool) -> list[str]:
-    out = [f"fleets.0.count={agents}", "fleets.0.guidance=none", f"run.duration_s={sim_s}"]
+    out = [f"fleets.0.count={agents}", "fleets.0.guidance=none", f"run.duration_s={sim_s}",
+           *EXTRA]  # fmt: skip
     if off:  # dynamics only: every periodic system once per run
         out += [f"rates.{r}={sim_s}" for r in RATES]
     return out
@@ -72,14 +78,18 @@ def main() -> None:
     ap.add_argument("--cases", default="helsinki:2000")
     ap.add_argument("--sim-s", type=float, default=120.0)
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
+                    help="scenario override for every run, e.g. fleets.0.building_guard=false")
     args = ap.parse_args()
+    EXTRA[:] = args.set
     if args.child is not None:
         w, n = args.child.split(":")
         child(w, int(n), args.sim_s)
         return
     results = []
     for case in args.cases.split(","):
-        cmd = [sys.executable, __file__, "--child", case, "--sim-s", str(args.sim_s)]
+        cmd = [sys.executable, __file__, "--child", case, "--sim-s", str(args.sim_s),
+               *[f"--set={x}" for x in args.set]]  # fmt: skip
         out = subprocess.run(cmd, capture_output=True, text=True, check=True, cwd=ROOT)
         r = json.loads(out.stdout.strip().splitlines()[-1])
         results.append(r)
