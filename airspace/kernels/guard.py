@@ -83,3 +83,35 @@ def predict_paths(pos_xy, vel_xy, heading, acc, horizon_s, v_min, v_max, turn_ra
         int(segments), int(substeps), float(v_hover), out,
     )  # fmt: skip
     return out
+
+
+@nb.njit(cache=True)
+def guard_rays_kernel(path, z, clearance, a3, b3, still):
+    """Fill the five rays per path segment of ``airspace.systems.guard.first_contact``.
+
+    ``path`` (m, C, S + 1, 2), ``z`` and ``clearance`` (m,); ``a3``, ``b3`` (m, C, S, 5, 3) get
+    the starts and ends of the centre line and the two parallels ``clearance`` to either side
+    (each extended by ``clearance`` ahead) and the two whiskers across the path at the
+    segment's end; ``still`` (m, C, S) marks segments without motion.
+    """
+    m, c, k1 = path.shape[0], path.shape[1], path.shape[2]
+    for i in range(m):  # over agents, candidates and segments
+        cl = clearance[i]
+        for j in range(c):
+            for s in range(k1 - 1):
+                ax, ay = path[i, j, s, 0], path[i, j, s, 1]
+                bx, by = path[i, j, s + 1, 0], path[i, j, s + 1, 1]
+                dx, dy = bx - ax, by - ay
+                length = math.hypot(dx, dy)
+                ln = max(length, 1e-9)
+                ux, uy = dx / ln, dy / ln
+                still[i, j, s] = length < 1e-6
+                nx, ny = -uy, ux
+                ex, ey = bx + ux * cl, by + uy * cl
+                sx = (ax, ax + nx * cl, ax - nx * cl, bx, bx)
+                sy = (ay, ay + ny * cl, ay - ny * cl, by, by)
+                tx = (ex, ex + nx * cl, ex - nx * cl, bx + nx * cl, bx - nx * cl)
+                ty = (ey, ey + ny * cl, ey - ny * cl, by + ny * cl, by - ny * cl)
+                for r in range(5):
+                    a3[i, j, s, r, 0], a3[i, j, s, r, 1], a3[i, j, s, r, 2] = sx[r], sy[r], z[i]
+                    b3[i, j, s, r, 0], b3[i, j, s, r, 1], b3[i, j, s, r, 2] = tx[r], ty[r], z[i]

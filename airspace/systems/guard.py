@@ -149,6 +149,30 @@ def first_contact(city, path_xy: np.ndarray, z: np.ndarray, clearance: np.ndarra
     ``segments`` where the whole path is clear. Five horizontal rays per segment at altitude
     ``z`` (m,): the centre line and two parallels ``clearance`` (m,) to either side, each
     extended by ``clearance`` ahead, and two whiskers of that length across the path at the
+    segment's end; one batched any-hit call for all of them. The rays are built by the compiled
+    :func:`airspace.kernels.guard.guard_rays_kernel` (:func:`first_contact_reference` builds
+    the same ones in numpy).
+    """
+    m, c, k1, _ = path_xy.shape
+    segs = k1 - 1
+    a3 = np.empty((m, c, segs, 5, 3))
+    b3 = np.empty((m, c, segs, 5, 3))
+    still = np.empty((m, c, segs), np.bool_)
+    f = np.ascontiguousarray
+    _kernel.guard_rays_kernel(f(path_xy, np.float64), f(z, np.float64), f(clearance, np.float64),
+                              a3, b3, still)  # fmt: skip
+    hit = np.asarray(city.occluded(a3.reshape(-1, 3), b3.reshape(-1, 3))).reshape(m, c, segs, 5)
+    hit = hit.any(-1) & ~still  # a segment with no motion meets nothing new
+    return np.where(hit.any(-1), hit.argmax(-1), segs)
+
+
+def first_contact_reference(city, path_xy: np.ndarray, z: np.ndarray,
+                            clearance: np.ndarray) -> np.ndarray:  # fmt: skip
+    """:func:`first_contact` with the rays built in numpy (the oracle of its kernel).
+
+    ``segments`` where the whole path is clear. Five horizontal rays per segment at altitude
+    ``z`` (m,): the centre line and two parallels ``clearance`` (m,) to either side, each
+    extended by ``clearance`` ahead, and two whiskers of that length across the path at the
     segment's end; one batched any-hit call for all of them.
     """
     m, c, k1, _ = path_xy.shape
