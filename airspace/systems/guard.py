@@ -16,18 +16,21 @@ plugins (``run_guidance``) and before the envelope (ACT), on every agent of ever
    centre line and two lines ``radius + GUARD_MARGIN_M`` to either side, each extended by that
    much ahead, and two whiskers of that length across the path) go to the city's Embree scene
    in one batched any-hit call.
-4. The plugin's command is kept when its path is clear. Otherwise the clear alternative closest
+4. The plugin's command is kept when its path is clear (its path alone is traced first; the
+   alternatives only for the rows where it meets a wall). Otherwise the clear alternative closest
    to it (Euclidean distance of the horizontal inputs) replaces it; when none is clear, the one
    whose first contact is latest (then the closest). The vertical input is the plugin's.
 
 The guard limits the horizontal command only: altitude (roofs below a descending aircraft,
 rooftop landings) is left to course keeping's vertical loop. Its cost is zero for traffic above
-the rooftops (step 1), and a few hundred rays per guarded agent and step below them. How often it
+the rooftops (step 1), 40 rays per guarded agent and step below them while the plugin's
+command is clear, and a few hundred more where it is not. How often it
 intervened is counted in the run counters (``RunStats["guard_overrides"]``, agent-steps).
 """
 
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 
 from airspace.city.city import City
@@ -86,39 +89,60 @@ def predict_paths(
     segment over ``horizon_s`` (m,). Point 0 is the present position.
     """
     m, c = acc.shape[:2]
-    dt = (horizon_s / (segments * _SUBSTEPS))[:, None]  # (m, 1)
-    p = np.broadcast_to(pos_xy[:, None, :], (m, c, 2)).copy()
-    v = np.broadcast_to(vel_xy[:, None, :], (m, c, 2)).copy()
-    hd = np.broadcast_to(heading[:, None], (m, c)).copy()
     out = np.empty((m, c, segments + 1, 2))
-    out[:, :, 0] = p
-    vmin, vmax, wmax = v_min[:, None], v_max[:, None], turn_rate_max[:, None]
-    for s in range(segments * _SUBSTEPS):  # time steps, not agents
-        spd = np.hypot(v[..., 0], v[..., 1])
-        moving = spd > _V_HOVER
-        hd = np.where(moving, np.arctan2(v[..., 1], v[..., 0]), hd)
-        ax = acc[..., 0]
-        # moving: speed and heading (turn rate a_y / V, limited), position on the mid heading
-        ay = np.clip(acc[..., 1], -wmax * spd, wmax * spd)
-        w = ay / np.maximum(spd, _V_HOVER)
-        spd1 = np.clip(spd + ax * dt, np.maximum(vmin, 0.0), vmax)
-        hm, h1 = hd + 0.5 * w * dt, hd + w * dt
-        step_m = (0.5 * (spd + spd1) * dt)[..., None] * np.stack([np.cos(hm), np.sin(hm)], -1)
-        v_m = spd1[..., None] * np.stack([np.cos(h1), np.sin(h1)], -1)
-        # hovering: the body-axis command as a vector in the heading's frame
-        cos, sin = np.cos(hd), np.sin(hd)
-        ayh = acc[..., 1]
-        a_w = np.stack([ax * cos - ayh * sin, ax * sin + ayh * cos], -1)
-        v_h = v + a_w * dt[..., None]
-        sh = np.hypot(v_h[..., 0], v_h[..., 1])
-        v_h = v_h * (np.minimum(sh, vmax) / np.maximum(sh, 1e-12))[..., None]
-        step_h = 0.5 * (v + v_h) * dt[..., None]
-        mv = moving[..., None]
-        p = p + np.where(mv, step_m, step_h)
-        v = np.where(mv, v_m, v_h)
-        if (s + 1) % _SUBSTEPS == 0:
-            out[:, :, (s + 1) // _SUBSTEPS] = p
+    _predict_kernel(
+        np.ascontiguousarray(pos_xy, np.float64), np.ascontiguousarray(vel_xy, np.float64),
+        np.ascontiguousarray(heading, np.float64), np.ascontiguousarray(acc, np.float64),
+        np.ascontiguousarray(horizon_s, np.float64), np.ascontiguousarray(v_min, np.float64),
+        np.ascontiguousarray(v_max, np.float64), np.ascontiguousarray(turn_rate_max, np.float64),
+        segments, _SUBSTEPS, _V_HOVER, out,
+    )  # fmt: skip
     return out
+
+
+@nb.njit(cache=True)
+def _predict_kernel(pos, vel, heading, acc, horizon, v_min, v_max, wmax, segments, substeps,
+                    v_hover, out):  # fmt: skip
+    """Per agent and candidate: the integration of :func:`predict_paths`, written into ``out``."""
+    m, c = acc.shape[0], acc.shape[1]
+    for i in range(m):
+        dt = horizon[i] / (segments * substeps)
+        vlo = max(v_min[i], 0.0)
+        for j in range(c):
+            px, py = pos[i, 0], pos[i, 1]
+            vx, vy = vel[i, 0], vel[i, 1]
+            hd = heading[i]
+            ax, ayc = acc[i, j, 0], acc[i, j, 1]
+            out[i, j, 0, 0], out[i, j, 0, 1] = px, py
+            for s in range(segments * substeps):
+                spd = np.hypot(vx, vy)
+                if spd > v_hover:
+                    # moving: speed and heading (turn rate a_y / V, limited), position on the
+                    # mid heading
+                    hd = np.arctan2(vy, vx)
+                    lim = wmax[i] * spd
+                    ay = min(max(ayc, -lim), lim)
+                    w = ay / max(spd, v_hover)
+                    spd1 = min(max(spd + ax * dt, vlo), v_max[i])
+                    hm, h1 = hd + 0.5 * w * dt, hd + w * dt
+                    step = 0.5 * (spd + spd1) * dt
+                    px += step * np.cos(hm)
+                    py += step * np.sin(hm)
+                    vx, vy = spd1 * np.cos(h1), spd1 * np.sin(h1)
+                else:
+                    # hovering: the body-axis command as a vector in the heading's frame
+                    co, si = np.cos(hd), np.sin(hd)
+                    hx = vx + (ax * co - ayc * si) * dt
+                    hy = vy + (ax * si + ayc * co) * dt
+                    sh = np.hypot(hx, hy)
+                    f = min(sh, v_max[i]) / max(sh, 1e-12)
+                    hx, hy = hx * f, hy * f
+                    px += 0.5 * (vx + hx) * dt
+                    py += 0.5 * (vy + hy) * dt
+                    vx, vy = hx, hy
+                if (s + 1) % substeps == 0:
+                    k = (s + 1) // substeps
+                    out[i, j, k, 0], out[i, j, k, 1] = px, py
 
 
 def first_contact(city, path_xy: np.ndarray, z: np.ndarray, clearance: np.ndarray) -> np.ndarray:
@@ -187,15 +211,24 @@ def building_guard(world) -> None:
         return
     cmd = c.acc_cmd[rows]
     cands = _clip(_candidates(cmd, c.acc_ck[rows], amax), amax, e.accel_box[rows])
-    paths = predict_paths(
-        k.pos[rows, :2], k.vel[rows, :2], k.heading[rows], cands, horizon,
-        e.v_min[rows], e.v_max[rows], e.turn_rate_max[rows],
-    )  # fmt: skip
-    first = first_contact(city, paths, k.pos[rows, 2], clearance)
-    clear = first == GUARD_SEGMENTS
-    keep = clear[:, 0]
+
+    def contact(sel: np.ndarray, cset: np.ndarray) -> np.ndarray:
+        paths = predict_paths(
+            k.pos[rows[sel], :2], k.vel[rows[sel], :2], k.heading[rows[sel]], cset,
+            horizon[sel], e.v_min[rows[sel]], e.v_max[rows[sel]], e.turn_rate_max[rows[sel]],
+        )  # fmt: skip
+        return first_contact(city, paths, k.pos[rows[sel], 2], clearance[sel])
+
+    # the plugin's command alone first (each candidate's path is independent of the others),
+    # the alternatives only for the rows where it meets a wall
+    keep = contact(slice(None), cands[:, :1])[:, 0] == GUARD_SEGMENTS
     if keep.all():
         return
+    bad = np.flatnonzero(~keep)
+    first = contact(bad, cands[bad])
+    rows, cands = rows[bad], cands[bad]
+    clear = first == GUARD_SEGMENTS
+    keep = clear[:, 0]
     dev = np.linalg.norm(cands - cands[:, :1], axis=-1)  # (m, C) from the plugin's (clipped)
     # clear candidates first (by deviation); else the latest first contact, then deviation
     big = 1e6
