@@ -36,6 +36,11 @@ class Outcome:
     own_z_m: np.ndarray
     arrived: int  # flights that reached their last waypoint
     modes: tuple[str, ...]  # guidance modes the own drone flew
+    # the own drone's first track of the other one (its first ``detection`` event): time [s]
+    # and horizontal distance [m]; NaN when it never saw it
+    first_seen_s: float = float("nan")
+    first_seen_m: float = float("nan")
+    t_min_s: float = float("nan")  # time of the closest approach [s]
 
 
 def _pairs(plugin: str, params: str | None, guard: bool | None, fleets: tuple[int, ...]):
@@ -60,16 +65,29 @@ def fly(path: Path, overrides: list[str]) -> Outcome:
     own_name = "own" if "own" in fleet else "east"
     own = fleet == own_name
     other = ~own
-    d = np.inf
+    d, t_min = np.inf, float("nan")
     if other.any():
         to, tt = t[own], t[other]
         common, io, it = np.intersect1d(to, tt, return_indices=True)
         if common.size:
-            d = float(np.linalg.norm(pos[own][io] - pos[other][it], axis=1).min())
+            dist = np.linalg.norm(pos[own][io] - pos[other][it], axis=1)
+            d, t_min = float(dist.min()), float(common[int(dist.argmin())])
+    seen_s = seen_m = float("nan")
+    ids = np.asarray(tr["agent_id"])
+    own_ids = np.unique(ids[own])
+    det = np.flatnonzero(
+        (np.asarray(ev["kind"].to_pylist()) == "detection")
+        & np.isin(np.asarray(ev["agent_a"]), own_ids)
+        & ~np.isin(np.asarray(ev["agent_b"]), own_ids)
+    )
+    if det.size:
+        seen_s = float(np.asarray(ev["t_s"])[det[0]])
+        seen_m = float(np.asarray(ev["d_h_m"])[det[0]])
     v = np.hypot(np.asarray(tr["vx_mps"])[own], np.asarray(tr["vy_mps"])[own])
     modes = tuple(sorted(set(np.asarray(tr["mode"].to_pylist())[own].tolist())))
     arrived = int(pc.sum(res.agents["arrived"].cast("int64")).as_py() or 0)
-    return Outcome(coll, d, v, pos[own, 0], pos[own, 1], pos[own, 2], arrived, modes)
+    return Outcome(coll, d, v, pos[own, 0], pos[own, 1], pos[own, 2], arrived, modes,
+                   seen_s, seen_m, t_min)  # fmt: skip
 
 
 def canyon(
@@ -97,11 +115,32 @@ def canyon(
     return fly(CANYON, ov)
 
 
-def corner(plugin: str, y0_m: float, *, params: str | None = None, guard=None) -> Outcome:
-    """The own drone (``plugin``) past the corner at offset ``y0_m``; the intruder flies none."""
+def corner(
+    plugin: str,
+    y0_m: float,
+    *,
+    params: str | None = None,
+    guard=None,
+    intruder_speed_mps: float | None = None,
+    intruder_start_y_m: float | None = None,
+    duration_s: float | None = None,
+) -> Outcome:
+    """The own drone (``plugin``) past the corner at offset ``y0_m``; the intruder flies none.
+
+    ``intruder_speed_mps`` and ``intruder_start_y_m`` move the intruder along its side street
+    (x = 40 m, southbound; default the scenario's 2.5 m/s from y = 50 m).
+    """
     ov = [
         f"fleets.0.routes.start_m=[-150,{y0_m},20]",
         f"fleets.0.routes.waypoints=[[600,{y0_m},20,10]]",
         *_pairs(plugin, params, guard, (0,)),
     ]
+    if intruder_start_y_m is not None:
+        ov.append(f"fleets.1.routes.start_m=[40,{intruder_start_y_m},20]")
+    if intruder_speed_mps is not None:
+        v = intruder_speed_mps
+        ov += [f"fleets.1.routes.start_speed_mps={v}",
+               f"fleets.1.routes.waypoints=[[40,-100000,20,{v}]]"]  # fmt: skip
+    if duration_s is not None:
+        ov.append(f"run.duration_s={duration_s}")
     return fly(CORNER, ov)
