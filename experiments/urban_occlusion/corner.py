@@ -22,6 +22,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[2]
 
 #: the own drone reaches the intruder's street (x = 40 m) at 10 m/s after this time [s]
@@ -38,8 +40,15 @@ VARIANTS = {
     "avoidance": ("avoidance", None),
     "iafb": ("iafb", None),  # information against the airspace of the triangle (default)
     "iafb_focus": ("iafb", "{info_basis: focus}"),  # the paper's rule: the whole triangle
+    # the same laws against an intruder timed onto a collision course with the own drone as
+    # IAFB flies it (its arrival at x = 40 m flown alone), not as it would fly unimpeded: the
+    # worst timing for IAFB's slower approach
+    "iafb_matched": ("iafb", None),
+    "iafb_focus_matched": ("iafb", "{info_basis: focus}"),
 }
 DURATION_S = 40.0
+#: the scenario's record period [s]
+RECORD_S = 0.2
 
 
 def cases_module():
@@ -71,6 +80,7 @@ class Row:
     variant: str
     y0_m: float
     intruder_v_mps: float
+    meet_s: float  # when the intruder reaches the own lane: the own drone's arrival there
     miss_m: float  # closest 3-D distance between the two drones
     t_min_s: float  # when
     first_seen_s: float  # own drone's first track of the intruder
@@ -84,13 +94,32 @@ class Row:
     cpu_s: float
 
 
+_SOLO: dict[tuple[str, float], float] = {}
+
+
+def solo_meet_s(variant: str, y0_m: float) -> float:
+    """When the own drone, flying ``variant`` alone, reaches the intruder's street (x = 40 m)."""
+    key = (variant, y0_m)
+    if key not in _SOLO:
+        plugin, params = VARIANTS[variant]
+        o = cases_module().corner(plugin, y0_m, params=params, solo=True, duration_s=60.0)
+        i = int(np.argmax(o.own_x_m >= 40.0))
+        if o.own_x_m[i] < 40.0:
+            raise RuntimeError(f"{variant} at y0 = {y0_m} m never reached x = 40 m alone")
+        # linear between the two records around the crossing (records every 0.2 s from 0)
+        x0, x1 = o.own_x_m[i - 1], o.own_x_m[i]
+        _SOLO[key] = RECORD_S * (i - 1 + (40.0 - x0) / (x1 - x0))
+    return _SOLO[key]
+
+
 def fly(variant: str, y0_m: float, v_mps: float, duration_s: float = DURATION_S) -> Row:
     u = cases_module()
     plugin, params = VARIANTS[variant]
     t0 = time.process_time()
+    meet = solo_meet_s(variant, y0_m) if variant.endswith("_matched") else T_MEET_S
     o = u.corner(
         plugin, y0_m, params=params, intruder_speed_mps=v_mps,
-        intruder_start_y_m=intruder_start_y_m(y0_m, v_mps), duration_s=duration_s,
+        intruder_start_y_m=y0_m + v_mps * meet, duration_s=max(duration_s, meet + 20.0),
     )  # fmt: skip
     cpu = time.process_time() - t0
     seen = o.first_seen_s
@@ -100,7 +129,7 @@ def fly(variant: str, y0_m: float, v_mps: float, duration_s: float = DURATION_S)
         i = min(int(round(seen / 0.2)), len(o.own_speed_mps) - 1)
         v_seen = float(o.own_speed_mps[i])
     return Row(
-        variant, y0_m, v_mps, o.min_distance_m, o.t_min_s, seen, o.first_seen_m,
+        variant, y0_m, v_mps, meet, o.min_distance_m, o.t_min_s, seen, o.first_seen_m,
         o.t_min_s - seen if math.isfinite(seen) else float("nan"), v_seen,
         float(o.own_speed_mps.min()), bool(o.min_distance_m < NMAC_M), o.collisions,
         ",".join(o.modes), cpu,

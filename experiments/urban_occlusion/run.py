@@ -40,7 +40,9 @@ B_METRICS = (
     "resolution_fraction", "avoiding_fraction", "min_sep_p05_m",
 )  # fmt: skip
 VARIANT_LABEL = {"none": "none", "avoidance": "avoidance", "iafb": "iafb",
-                 "iafb_focus": "iafb (paper rule: focus)"}  # fmt: skip
+                 "iafb_focus": "iafb (paper rule: focus)",
+                 "iafb_matched": "iafb, intruder timed on it",
+                 "iafb_focus_matched": "iafb focus, intruder timed on it"}  # fmt: skip
 
 
 # ------------------------------------------------------------------------------ helpers
@@ -73,7 +75,7 @@ def f1(x: float) -> str:
 
 def corner_part(out: Path, quick: bool) -> dict:
     if quick:
-        variants, offsets, speeds = ("avoidance", "iafb"), (-3.0,), (2.5,)
+        variants, offsets, speeds = ("avoidance", "iafb", "iafb_matched"), (-3.0,), (2.5,)
     else:
         variants, offsets, speeds = tuple(cn.VARIANTS), cn.OFFSETS_M, cn.SPEEDS_MPS
     t0 = time.process_time()
@@ -123,6 +125,12 @@ def corner_tables(rows, variants, offsets, speeds, worst) -> str:
             cells = [f"{f1(by[(var, v, y)].warning_s)} / {f1(by[(var, v, y)].first_seen_m)}"
                      for y in offsets]  # fmt: skip
             lines.append(f"| {v:g} | {VARIANT_LABEL[var]} | " + " | ".join(cells) + " |")
+    lines.append("\n## Intruder timing: when it reaches the own lane [s] (the own drone's "
+                 "arrival at x = 40 m: unimpeded 19 s, or as IAFB flies alone)\n")  # fmt: skip
+    lines += [head + " |", "|---|---|" + "---|" * len(offsets)]
+    for var in variants:
+        cells = [f1(by[(var, speeds[0], y)].meet_s) for y in offsets]
+        lines.append(f"| all | {VARIANT_LABEL[var]} | " + " | ".join(cells) + " |")
     lines.append("\n## Own speed at first sight [m/s] (unimpeded: 10)\n")
     lines += [head + " |", "|---|---|" + "---|" * len(offsets)]
     for v in speeds:
@@ -141,9 +149,15 @@ def corner_figures(rows, variants, offsets, speeds, fig: Path) -> None:
     fig.mkdir(parents=True, exist_ok=True)
     by = {(r.variant, r.intruder_v_mps, r.y0_m): r for r in rows}
     # 1. heat maps of the miss distance
-    fh, axs = plt.subplots(1, len(variants), figsize=(3.6 * len(variants), 3.4), sharey=True)
+    ncol = min(3, len(variants))
+    nrow = math.ceil(len(variants) / ncol)
+    fh, axs = plt.subplots(nrow, ncol, figsize=(3.8 * ncol, 3.2 * nrow), sharey=True,
+                           squeeze=False)  # fmt: skip
+    axs = axs.ravel()
+    for ax in axs[len(variants):]:
+        ax.set_visible(False)
     vmax = max(r.miss_m for r in rows)
-    for ax, var in zip(axs, variants, strict=True):
+    for ax, var in zip(axs, variants, strict=False):
         m = np.array([[by[(var, v, y)].miss_m for y in offsets] for v in speeds])
         im = ax.imshow(m, origin="lower", aspect="auto", cmap="viridis", vmin=0, vmax=vmax)
         for i in range(len(speeds)):
@@ -154,14 +168,16 @@ def corner_figures(rows, variants, offsets, speeds, fig: Path) -> None:
         ax.set_yticks(range(len(speeds)), [f"{v:g}" for v in speeds])
         ax.set_xlabel("own offset from the corner y0 [m]")
         ax.set_title(VARIANT_LABEL[var], fontsize=10)
-    axs[0].set_ylabel("intruder speed [m/s]")
-    fh.colorbar(im, ax=axs, label="miss distance [m]", shrink=0.9)
+    for ax in axs[::ncol]:
+        ax.set_ylabel("intruder speed [m/s]")
+    fh.colorbar(im, ax=list(axs[: len(variants)]), label="miss distance [m]", shrink=0.9)
     fh.suptitle("Street corner: closest approach to the hidden intruder (NMAC below 15 m)",
                 fontsize=10)  # fmt: skip
     fh.savefig(fig / "corner_miss_heatmap.png", dpi=110, bbox_inches="tight")
     plt.close(fh)
     # 2. miss distance against the offset, one panel per intruder speed (Fig. 11 transplanted)
-    colors = {"none": "0.5", "avoidance": "#D55E00", "iafb": "#0072B2", "iafb_focus": "#009E73"}
+    colors = {"none": "0.5", "avoidance": "#D55E00", "iafb": "#0072B2", "iafb_focus": "#009E73",
+              "iafb_matched": "#56B4E9", "iafb_focus_matched": "#CC79A7"}  # fmt: skip
     fh, axs = plt.subplots(1, len(speeds), figsize=(3.3 * len(speeds), 3.2), sharey=True)
     for ax, v in zip(axs, speeds, strict=True):
         for var in variants:
@@ -185,12 +201,12 @@ def corner_figures(rows, variants, offsets, speeds, fig: Path) -> None:
     a1.set_ylabel("worst-case miss distance over y0 [m]")
     a1.grid(alpha=0.3)
     a1.legend(fontsize=7)
-    for var in variants:
+    for var in [x for x in variants if x in ("avoidance", "iafb_matched")]:
         for v, mk in zip(speeds, "osD^", strict=False):
             a2.plot(offsets, [by[(var, v, y)].warning_s for y in offsets], marker=mk, ms=3,
                     color=colors[var], lw=0.8,
-                    label=f"{VARIANT_LABEL[var]}, {v:g} m/s" if var in ("avoidance", "iafb")
-                    else None)  # fmt: skip
+                    label=f"{VARIANT_LABEL[var]}, {v:g} m/s"
+                    if var in ("avoidance", "iafb_matched") else None)  # fmt: skip
     a2.set_xlabel("own offset from the corner y0 [m]")
     a2.set_ylabel("first sight before closest approach [s]")
     a2.grid(alpha=0.3)

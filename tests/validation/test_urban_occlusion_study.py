@@ -37,6 +37,11 @@ def test_quick_study_runs_and_iafb_keeps_its_corner_gain(tmp_path):
     assert float(corner["iafb"]["miss_m"]) > 1.5 * float(corner["avoidance"]["miss_m"])
     assert float(corner["iafb"]["warning_s"]) > float(corner["avoidance"]["warning_s"])
     assert float(corner["iafb"]["own_v_at_seen_mps"]) < 0.8 * 10.0
+    # the gain is not only IAFB arriving late: an intruder timed onto IAFB's own (slower)
+    # arrival at the side street still passes farther than avoidance's
+    m = corner["iafb_matched"]
+    assert float(m["meet_s"]) > 19.0 + 5.0
+    assert float(m["miss_m"]) > 1.5 * float(corner["avoidance"]["miss_m"])
     summ = list(csv.DictReader((tmp_path / "streets_summary.csv").open()))
     info = {r["plugin"]: float(r["mean"]) for r in summ if r["metric"] == "information_fraction"}
     assert info["none"] == 0.0 and info["iafb"] > 0.0  # IAFB's information mode is flown

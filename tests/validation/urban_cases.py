@@ -124,11 +124,13 @@ def corner(
     intruder_speed_mps: float | None = None,
     intruder_start_y_m: float | None = None,
     duration_s: float | None = None,
+    solo: bool = False,
 ) -> Outcome:
     """The own drone (``plugin``) past the corner at offset ``y0_m``; the intruder flies none.
 
     ``intruder_speed_mps`` and ``intruder_start_y_m`` move the intruder along its side street
-    (x = 40 m, southbound; default the scenario's 2.5 m/s from y = 50 m).
+    (x = 40 m, southbound; default the scenario's 2.5 m/s from y = 50 m); ``solo``: the own
+    drone alone.
     """
     ov = [
         f"fleets.0.routes.start_m=[-150,{y0_m},20]",
@@ -143,4 +145,6 @@ def corner(
                f"fleets.1.routes.waypoints=[[40,-100000,20,{v}]]"]  # fmt: skip
     if duration_s is not None:
         ov.append(f"run.duration_s={duration_s}")
+    if solo:
+        ov.append("fleets.1.count=0")
     return fly(CORNER, ov)
