@@ -234,10 +234,36 @@ def streets_spec(quick: bool) -> dict:
     return spec
 
 
-def streets_part(out: Path, raw: Path, quick: bool) -> dict:
+#: what the runs' results depend on: a complete run made at a commit that differs from this one
+#: in none of these paths (and has the same config sha256) is reused
+ENGINE_PATHS = ("airspace", "plugins", "worlds")
+
+
+def reusable(task, code: dict) -> bool:
+    """A complete run of the same config whose commit has the same engine code as this one."""
+    from airspace import sweep as sw
+
+    if sw.is_complete(task, code):
+        return True
+    if not sw.is_complete(task, same_code=False):
+        return False
+    import subprocess
+
+    man = json.loads((Path(task.run_dir) / "manifest.json").read_text())
+    commit = str(man.get("git_commit") or "")
+    if not commit or commit.endswith("-dirty") or code["git_commit"].endswith("-dirty"):
+        return False
+    same = subprocess.run(["git", "diff", "--quiet", commit, "HEAD", "--", *ENGINE_PATHS],
+                          cwd=ROOT, capture_output=True, check=False)  # fmt: skip
+    return same.returncode == 0
+
+
+def streets_part(out: Path, raw: Path, quick: bool, seeds: list[int] | None = None) -> dict:
     from airspace import sweep as sw
 
     spec_doc = streets_spec(quick)
+    if seeds:
+        spec_doc["seeds"] = seeds
     spec, base = sw.load_spec(spec_doc, HERE)
     pl = sw.plan(spec, base, raw)
     code = sw.code_identity()
@@ -246,8 +272,11 @@ def streets_part(out: Path, raw: Path, quick: bool) -> dict:
     tf = raw / "run_times.json"
     if tf.exists():
         times = json.loads(tf.read_text())
-    for i, t in enumerate(pl.tasks):
-        if sw.is_complete(t, code):
+    # seed by seed: whenever the sweep stops, every cell has the same seeds done (paired)
+    order = sorted(range(len(pl.tasks)), key=lambda i: (int(dict(pl.tasks[i].labels)["seed"]), i))
+    for i in order:
+        t = pl.tasks[i]
+        if reusable(t, code):
             continue
         r = sw.run_task(t)
         cpu += r["cpu_s"]
@@ -421,6 +450,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--part", choices=("all", "corner", "streets"), default="all")
     ap.add_argument("--quick", action="store_true", help="a tiny version of both (tests)")
     ap.add_argument("--out", type=Path, default=None, help="tables and figures [this folder]")
+    ap.add_argument("--seeds", default=None,
+                    help="part B: only these seeds of streets.yaml (e.g. 1,2,3)")  # fmt: skip
     ap.add_argument("--raw", type=Path, default=None,
                     help="run folders [results/urban_occlusion/streets]")  # fmt: skip
     a = ap.parse_args(argv)
@@ -435,7 +466,8 @@ def main(argv: list[str] | None = None) -> int:
         r = corner_part(out, a.quick)
         res["corner"] = {"cpu_s": r["cpu_s"], "runs": r["runs"]}
     if a.part in ("all", "streets"):
-        r = streets_part(out, raw, a.quick)
+        seeds = [int(x) for x in a.seeds.split(",")] if a.seeds else None
+        r = streets_part(out, raw, a.quick, seeds)
         res["streets"] = {"cpu_s_this_call": r["cpu_s_this_call"], "cpu_s_runs": r["cpu_s_runs"],
                           "runs": r["runs"]}  # fmt: skip
     prev = {}
