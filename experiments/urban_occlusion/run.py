@@ -95,10 +95,8 @@ def corner_part(out: Path, quick: bool) -> dict:
             sub = [r for r in rows if r.variant == var and r.intruder_v_mps == v]
             w = min(sub, key=lambda r: r.miss_m)
             worst[(var, v)] = w
-    md = [corner_tables(rows, variants, offsets, speeds, worst)]
-    write_text(out / "corner.md", "\n".join(md))
-    if not quick:
-        corner_figures(rows, variants, offsets, speeds, out / "figures")
+    # the tables and figures from the CSV as written (so --replot gives the same)
+    replot(out, figures=not quick)
     return {"cpu_s": cpu, "runs": len(rows), "rows": rows, "worst": worst}
 
 
@@ -151,8 +149,8 @@ def corner_figures(rows, variants, offsets, speeds, fig: Path) -> None:
     # 1. heat maps of the miss distance
     ncol = min(3, len(variants))
     nrow = math.ceil(len(variants) / ncol)
-    fh, axs = plt.subplots(nrow, ncol, figsize=(3.8 * ncol, 3.2 * nrow), sharey=True,
-                           squeeze=False)  # fmt: skip
+    fh, axs = plt.subplots(nrow, ncol, figsize=(3.8 * ncol, 3.6 * nrow), sharey=True,
+                           squeeze=False, gridspec_kw={"hspace": 0.45})  # fmt: skip
     axs = axs.ravel()
     for ax in axs[len(variants):]:
         ax.set_visible(False)
@@ -213,6 +211,30 @@ def corner_figures(rows, variants, offsets, speeds, fig: Path) -> None:
     a2.legend(fontsize=6, ncol=2)
     fh.savefig(fig / "corner_worst_and_warning.png", dpi=110, bbox_inches="tight")
     plt.close(fh)
+
+
+def replot(out: Path, figures: bool = True) -> None:
+    """Tables and figures of part A from ``corner.csv``."""
+    import dataclasses
+
+    types = {f.name: f.type for f in dataclasses.fields(cn.Row)}
+    rows = []
+    with (out / "corner.csv").open() as f:
+        for rec in csv.DictReader(f):
+            conv = {}
+            for k, v in rec.items():
+                t = types[k]
+                conv[k] = (v == "True") if t == "bool" else int(v) if t == "int" else (
+                    float(v) if t == "float" else v)  # fmt: skip
+            rows.append(cn.Row(**conv))
+    variants = list(dict.fromkeys(r.variant for r in rows))
+    offsets = list(dict.fromkeys(r.y0_m for r in rows))
+    speeds = list(dict.fromkeys(r.intruder_v_mps for r in rows))
+    worst = {(v, s): min((r for r in rows if r.variant == v and r.intruder_v_mps == s),
+                         key=lambda r: r.miss_m) for v in variants for s in speeds}  # fmt: skip
+    write_text(out / "corner.md", corner_tables(rows, variants, offsets, speeds, worst))
+    if figures:
+        corner_figures(rows, variants, offsets, speeds, out / "figures")
 
 
 # ------------------------------------------------------------------------------ part B
@@ -450,6 +472,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--part", choices=("all", "corner", "streets"), default="all")
     ap.add_argument("--quick", action="store_true", help="a tiny version of both (tests)")
     ap.add_argument("--out", type=Path, default=None, help="tables and figures [this folder]")
+    ap.add_argument("--replot", action="store_true",
+                    help="part A: figures and tables again from corner.csv (no runs)")  # fmt: skip
     ap.add_argument("--seeds", default=None,
                     help="part B: only these seeds of streets.yaml (e.g. 1,2,3)")  # fmt: skip
     ap.add_argument("--raw", type=Path, default=None,
@@ -461,6 +485,9 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)  # fmt: skip
         return 2
     raw = a.raw or (out / "runs" if a.quick else ROOT / "results" / "urban_occlusion" / "streets")
+    if a.replot:
+        replot(out)
+        return 0
     res = {"date_utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime())}
     if a.part in ("all", "corner"):
         r = corner_part(out, a.quick)
