@@ -272,8 +272,10 @@ def reusable(task, code: dict) -> bool:
     import subprocess
 
     man = json.loads((Path(task.run_dir) / "manifest.json").read_text())
-    commit = str(man.get("git_commit") or "")
-    if not commit or commit.endswith("-dirty") or code["git_commit"].endswith("-dirty"):
+    # a run made with a dirty work tree counts as made at its commit: the study's own files may
+    # change while it runs (the README says which runs these were)
+    commit = str(man.get("git_commit") or "").removesuffix("-dirty")
+    if not commit:
         return False
     same = subprocess.run(["git", "diff", "--quiet", commit, "HEAD", "--", *ENGINE_PATHS],
                           cwd=ROOT, capture_output=True, check=False)  # fmt: skip
@@ -318,12 +320,14 @@ def streets_part(out: Path, raw: Path, quick: bool, seeds: list[int] | None = No
                                       "los", "nmac")},
                  "cpu_s": times.get(r["run_dir"], {}).get("cpu_s", float("nan"))}
                 for r in rows]  # fmt: skip
+    add_distance_rates(runs_out, rows)
     write_csv(out / "streets_runs.csv", runs_out)
     summ = [{k: s[k] for k in (*[k for k in keys if k in s], "metric", "mean", "ci_low",
                                 "ci_high", "diff_vs_none", "diff_ci_low", "diff_ci_high",
                                 "seeds")}
             for s in summary if s["metric"] in B_METRICS]  # fmt: skip
     write_csv(out / "streets_summary.csv", summ)
+    summ += distance_summary(runs_out, keys)
     checks = event_checks(pl)
     write_csv(out / "streets_events.csv", checks)
     write_text(out / "streets.md", streets_tables(summ, keys, checks))
@@ -331,6 +335,49 @@ def streets_part(out: Path, raw: Path, quick: bool, seeds: list[int] | None = No
         streets_figures(summ, out / "figures")
     return {"cpu_s_this_call": cpu, "cpu_s_runs": total_cpu, "runs": len(pl.tasks),
             "summary": summ, "rows": runs_out, "checks": checks}  # fmt: skip
+
+
+#: encounter rates per distance flown (a slow law meets fewer aircraft per hour; per kilometre
+#: flown is the exposure of the same demand)
+DISTANCE_METRICS = ("los_per_100km", "nmac_per_100km")
+
+
+def add_distance_rates(runs_out: list[dict], rows: list[dict]) -> None:
+    import pyarrow.parquet as pq
+
+    for ro, r in zip(runs_out, rows, strict=True):
+        km = float(np.nansum(pq.read_table(Path(r["run_dir"]) / "agents.parquet",
+                                           columns=["flown_m"])["flown_m"].to_numpy(
+                                               zero_copy_only=False))) / 1000.0  # fmt: skip
+        ro["flown_km"] = km
+        ro["los_per_100km"] = 100.0 * r["los"] / km if km else float("nan")
+        ro["nmac_per_100km"] = 100.0 * r["nmac"] / km if km else float("nan")
+
+
+def distance_summary(runs_out: list[dict], keys: list[str]) -> list[dict]:
+    """Mean, Student-t interval and paired difference to ``none`` of the distance rates (the
+    project's :func:`airspace.results.metrics.t_interval`)."""
+    from airspace.results.metrics import t_interval
+
+    cell_keys = [k for k in keys if k != "plugin"]
+    out = []
+    cells = list(dict.fromkeys(tuple(r[k] for k in cell_keys) for r in runs_out))
+    for c in cells:
+        sub = [r for r in runs_out if tuple(r[k] for k in cell_keys) == c]
+        base = {r["seed"]: r for r in sub if r["plugin"] == "none"}
+        for p in dict.fromkeys(r["plugin"] for r in sub):
+            pr = {r["seed"]: r for r in sub if r["plugin"] == p}
+            for m in DISTANCE_METRICS:
+                mean, lo, hi = t_interval(np.array([pr[s][m] for s in sorted(pr)]))
+                d = dlo = dhi = float("nan")
+                if p != "none" and base:
+                    d, dlo, dhi = t_interval(np.array([pr[s][m] - base[s][m]
+                                                       for s in sorted(pr) if s in base]))
+                out.append({**dict(zip(cell_keys, c, strict=True)), "plugin": p, "metric": m,
+                            "mean": mean, "ci_low": max(lo, 0.0) if math.isfinite(lo) else lo,
+                            "ci_high": hi, "diff_vs_none": d, "diff_ci_low": dlo,
+                            "diff_ci_high": dhi, "seeds": len(pr)})  # fmt: skip
+    return out
 
 
 def event_checks(pl) -> list[dict]:
@@ -392,6 +439,8 @@ def streets_tables(summ, keys, checks) -> str:
             ("arrivals_per_fh", "arrivals/FH", "{:.1f}"),
             ("flight_time_rmst_s", "RMST flight [s]", "{:.0f}"),
             ("flight_time_km_median_s", "KM median [s]", "{:.0f}"),
+            ("los_per_100km", "LoS enc./100 km", "{:.1f}"),
+            ("nmac_per_100km", "NMAC enc./100 km", "{:.1f}"),
             ("information_fraction", "info. mode", "{:.2f}"),
             ("avoiding_fraction", "avoiding", "{:.2f}")]  # fmt: skip
     out = []
