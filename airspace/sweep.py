@@ -42,8 +42,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import Field, field_validator
 
+from airspace.config.base import Frozen
 from airspace.errors import ConfigError
 
 TABLES = ("trajectories", "events", "agents", "encounters", "missions")
@@ -54,27 +55,23 @@ _LABEL = re.compile(r"^[A-Za-z0-9_.+-]+$")
 # ------------------------------------------------------------------------------ study file
 
 
-class _Frozen(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class ScenarioRef(_Frozen):
+class ScenarioRef(Frozen):
     path: str
     set: list[str] = Field(default_factory=list, description="overrides of this scenario")
 
 
-class Case(_Frozen):
+class Case(Frozen):
     labels: dict[str, str | int | float] = Field(description="axis -> label of this case")
     set: list[str] = Field(default_factory=list)
 
 
-class Plugins(_Frozen):
+class Plugins(Frozen):
     names: list[str]
     fleets: list[int] | None = Field(None, description="fleet indices [default: random routes]")
     params: dict[str, dict[str, Any]] = Field(default_factory=dict, description="plugin -> params")
 
 
-class Replicate(_Frozen):
+class Replicate(Frozen):
     metric: str = Field(description="a metric of airspace.compare.run_metrics")
     half_width: float = Field(gt=0, description="target half-width of the 95 % interval")
     relative: bool = Field(False, description="half_width is a fraction of |mean|")
@@ -82,13 +79,13 @@ class Replicate(_Frozen):
     step: int = Field(5, ge=1, description="seeds added per round to a cell still too wide")
 
 
-class JobQueue(_Frozen):
+class JobQueue(Frozen):
     kind: Literal["slurm", "pbs", "sge", "lsf", "htcondor"]
     jobs: int = Field(1, ge=1, description="batch jobs (each one worker process)")
     options: dict[str, Any] = Field(default_factory=dict, description="dask-jobqueue kwargs")
 
 
-class StudySpec(_Frozen):
+class StudySpec(Frozen):
     """A study file (``airspace sweep``)."""
 
     name: str = "sweep"

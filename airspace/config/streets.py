@@ -8,7 +8,9 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
+
+from airspace.config.base import Frozen
 
 #: OpenStreetMap ``highway`` values that are streets (open to the sky, between buildings).
 DEFAULT_HIGHWAYS = (
@@ -18,7 +20,7 @@ DEFAULT_HIGHWAYS = (
 )  # fmt: skip
 
 
-class StreetRoutes(BaseModel):
+class StreetRoutes(Frozen):
     """Flights between street nodes along shortest paths of the street graph.
 
     The graph comes from the city's own street grid (``network: grid``, procedural cities), the
@@ -38,7 +40,6 @@ class StreetRoutes(BaseModel):
     route is above the layer of the street it follows.
     """
 
-    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     kind: Literal["streets"] = "streets"
     # auto: the procedural city's own grid; other cities need network and path
