@@ -90,22 +90,14 @@ def predict_paths(
                                  turn_rate_max, segments, _SUBSTEPS, _V_HOVER)  # fmt: skip
 
 
-def predict_paths_reference(
-    pos_xy: np.ndarray,
-    vel_xy: np.ndarray,
-    heading: np.ndarray,
-    acc: np.ndarray,
-    horizon_s: np.ndarray,
-    v_min: np.ndarray,
-    v_max: np.ndarray,
-    turn_rate_max: np.ndarray,
-    segments: int = GUARD_SEGMENTS,
-) -> np.ndarray:
-    """Horizontal positions along the path under held body inputs, (m, C, segments + 1, 2).
+def predict_paths_reference(pos_xy, vel_xy, heading, acc, horizon_s, v_min, v_max, turn_rate_max,
+                            segments=GUARD_SEGMENTS) -> np.ndarray:  # fmt: skip
+    """:func:`predict_paths` in numpy, the oracle of the compiled kernel.
 
-    ``acc`` (m, C, 2) is (along-track, lateral-left) [m/s^2], clipped to the turn-rate and speed
-    limits as the envelope does; integrated with ``_SUBSTEPS`` explicit midpoint steps per
-    segment over ``horizon_s`` (m,). Point 0 is the present position.
+    Arguments as :func:`predict_paths`. ``acc`` (m, C, 2) is (along-track, lateral-left)
+    [m/s^2], clipped to the turn-rate and speed limits as the envelope does; integrated with
+    ``_SUBSTEPS`` explicit midpoint steps per segment over ``horizon_s`` (m,). Point 0 is the
+    present position.
     """
     m, c = acc.shape[:2]
     dt = (horizon_s / (segments * _SUBSTEPS))[:, None]  # (m, 1)
@@ -263,4 +255,3 @@ def building_guard(world) -> None:
     c.acc_cmd[rows, :2] = cands[np.arange(rows.size), pick]
     stats = world.resources[RunStats]
     stats["guard_overrides"] = stats.get("guard_overrides", 0) + int(rows.size)
-
