@@ -20,7 +20,7 @@ import shapely
 from numpy.typing import NDArray
 
 from airspace.city.geodesy import LocalProjection
-from airspace.city.grid import HeightGrid, build_height_grid
+from airspace.city.grid import HeightGrid, WallDistance, build_height_grid, grid_shape
 from airspace.city.rays import EmbreeRays, NoRays, NumpyRays, embree_available
 from airspace.errors import ConfigError
 
@@ -66,6 +66,10 @@ class CityData:
     defaults_applied: int = 0  # buildings that got the default height
     ground_z_m: float = 0.0
     height_grid_cell_m: float = 5.0
+
+
+#: Cell side [m] of the wall-distance field (the building guard's shortcut).
+WALL_CELL_M = 1.0
 
 
 class City:
@@ -186,6 +190,26 @@ class City:
             self._data.height_grid_cell_m,
             self.ground_z_m,
         )
+
+    @cached_property
+    def wall_distance(self) -> WallDistance:
+        """Lower bounds of the horizontal distance to the buildings, by altitude.
+
+        On its own conservative height grid of ``WALL_CELL_M`` cells (coarser where the world
+        would need more than ``2**24`` cells), computed in tiles as traffic reaches them; see
+        :class:`~airspace.city.grid.WallDistance`. The building guard reads it to skip the rays
+        of path segments far from every wall.
+        """
+        hg = self.height_grid
+        lo = np.array([hg.x0, hg.y0])
+        hi = lo + np.array(hg.heights.shape[::-1], dtype=np.float64) * hg.cell_m
+        cell, nx, ny = grid_shape(lo, hi, WALL_CELL_M, 2**24)
+
+        def fine() -> HeightGrid:
+            return build_height_grid(self._data.vertices[self._data.faces], lo, hi, WALL_CELL_M,
+                                     self.ground_z_m, max_cells=2**24)  # fmt: skip
+
+        return WallDistance(fine, lo[0], lo[1], cell, (ny, nx), self.ground_z_m)
 
     # ------------------------------------------------------------------ frame
     def to_latlon(self, x: F64, y: F64) -> F64:

@@ -11,6 +11,7 @@ Kernels are pure: arrays in, preallocated arrays out, no exceptions on data.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -20,7 +21,7 @@ from numpy.typing import NDArray
 
 import airspace.kernels  # noqa: F401  (the numba cache locator, before the kernels below)
 
-__all__ = ["HeightGrid", "build_height_grid"]
+__all__ = ["HeightGrid", "WallDistance", "build_height_grid"]
 
 F64 = NDArray[np.float64]
 
@@ -275,6 +276,16 @@ class HeightGrid:
         return out
 
 
+def grid_shape(lo_xy: F64, hi_xy: F64, cell_m: float, max_cells: int = 2**22) -> tuple[float, int, int]:
+    """Cell side [m] and ``(nx, ny)`` of the grid :func:`build_height_grid` makes for an area."""
+    span = np.maximum(np.asarray(hi_xy, float) - np.asarray(lo_xy, float), cell_m)
+    cell = float(cell_m)
+    if np.prod(np.ceil(span / cell)) > max_cells:
+        cell = float(np.sqrt(np.prod(span) / max_cells)) * 1.01
+    nx, ny = (int(v) + 1 for v in np.ceil(span / cell))
+    return cell, nx, ny
+
+
 def build_height_grid(
     triangles: F64, lo_xy: F64, hi_xy: F64, cell_m: float, floor_z: float, max_cells: int = 2**22
 ) -> HeightGrid:
@@ -291,13 +302,156 @@ def build_height_grid(
     floor_z : float
         Value of cells without buildings [m].
     """
-    span = np.maximum(np.asarray(hi_xy, float) - np.asarray(lo_xy, float), cell_m)
-    cell = float(cell_m)
-    if np.prod(np.ceil(span / cell)) > max_cells:
-        cell = float(np.sqrt(np.prod(span) / max_cells)) * 1.01
-    nx, ny = (int(v) + 1 for v in np.ceil(span / cell))
+    cell, nx, ny = grid_shape(lo_xy, hi_xy, cell_m, max_cells)
     heights = np.full((ny, nx), float(floor_z))
     tri = np.ascontiguousarray(triangles, dtype=np.float64).reshape(-1, 3, 3)
     if len(tri):
         _raster_max(tri, tri[:, :, 2].max(axis=1), float(lo_xy[0]), float(lo_xy[1]), cell, heights)
     return HeightGrid(heights, float(lo_xy[0]), float(lo_xy[1]), cell, float(floor_z))
+
+
+#: Altitude levels [m above the ground] of the wall-distance slices (a slice serves every
+#: altitude above it, up to one step above the last): the street level, where traffic flies
+#: between walls. Higher up the bound is 0 (no shortcut): traffic there is above most roofs and
+#: meets few walls. Few levels: every level and tile that traffic keeps visiting costs a
+#: distance transform.
+WALL_LEVELS_M = np.array([0.0, 10.0, 20.0])
+#: Side [cells] of a wall-distance tile, and the distance [m] up to which tiles are exact.
+WALL_TILE = 128
+WALL_CAP_M = 24.0
+#: Queries a tile must receive before it is computed (a tile costs about as much as tracing
+#: the rays of a thousand path segments; tiles few queries visit are never worth building).
+WALL_TILE_AFTER = 2000
+
+
+class WallDistance:
+    """Lower bounds of the horizontal distance to any building part at a given altitude.
+
+    Built on a fine conservative height grid (``grid``, see :class:`HeightGrid`; ``make_grid``
+    makes it when the first tile is needed, with the geometry given here). For the
+    slice ``z_s`` (one of ``WALL_LEVELS_M`` above ``floor_z``) the obstacle cells are those
+    whose highest roof is above ``z_s``; the bound at a cell is the Euclidean distance between
+    its centre and the centre of the nearest obstacle cell, less ``cell * sqrt(2)``, clipped to
+    ``[0, WALL_CAP_M]``. A point ``p`` at altitude ``z`` is at least :meth:`lower_bound`
+    ``(p, z)`` from every triangle point at altitude ``z``: such a point lies in a cell whose
+    highest roof is at least ``z`` (the rasterisation never under-estimates), ``z`` is above
+    the slice read (the highest level strictly below ``z``), and both points are within
+    ``cell / sqrt(2)`` of their cells' centres. Outside the grid, below the first level, more
+    than one level step above the last level and for NaN input the bound is 0.
+
+    The field is computed in tiles of ``WALL_TILE`` cells (a distance transform of the tile
+    and a margin of ``WALL_CAP_M``, which holds every obstacle that can lower a value below
+    the cap) once a tile has received ``WALL_TILE_AFTER`` queries, and kept; until then its
+    bound is 0. A run pays only for the tiles and slices its traffic keeps visiting.
+    """
+
+    def __init__(self, make_grid: Callable[[], HeightGrid], x0: float, y0: float, cell_m: float,
+                 shape: tuple[int, int], floor_z: float) -> None:  # fmt: skip
+        self._make_grid = make_grid  # the fine grid, rasterised when the first tile is built
+        self.x0, self.y0, self.cell_m, self.shape = float(x0), float(y0), float(cell_m), shape
+        self.floor_z = float(floor_z)  # ground level [m] the slice levels are measured from
+        ny, nx = shape
+        self._nty, self._ntx = -(-ny // WALL_TILE), -(-nx // WALL_TILE)
+        self._map = np.full((len(WALL_LEVELS_M), self._nty, self._ntx), -1, np.int64)
+        self._asked = np.zeros_like(self._map)
+        self._pool = np.zeros((16, WALL_TILE, WALL_TILE), np.float32)
+        self._used = 0
+        self.tiles_built = 0
+
+    @property
+    def top_m(self) -> float:
+        """Height above the ground [m] up to which the bound can be positive."""
+        return float(WALL_LEVELS_M[-1] + (WALL_LEVELS_M[-1] - WALL_LEVELS_M[-2]))
+
+    @cached_property
+    def grid(self) -> HeightGrid:
+        """The fine conservative height grid the tiles are computed from."""
+        g = self._make_grid()
+        assert g.heights.shape == self.shape and g.cell_m == self.cell_m
+        return g
+
+    def _build(self, s: int, ty: int, tx: int) -> None:
+        from scipy import ndimage  # lazy: only runs whose guard meets traffic near walls
+
+        g = self.grid
+        ny, nx = g.heights.shape
+        halo = int(np.ceil((WALL_CAP_M + np.sqrt(2.0) * g.cell_m) / g.cell_m)) + 1
+        j0, i0 = ty * WALL_TILE, tx * WALL_TILE
+        j1, i1 = min(j0 + WALL_TILE, ny), min(i0 + WALL_TILE, nx)
+        wj0, wi0 = max(j0 - halo, 0), max(i0 - halo, 0)
+        wj1, wi1 = min(j1 + halo, ny), min(i1 + halo, nx)
+        free = ~(g.heights[wj0:wj1, wi0:wi1] > g.floor_z + WALL_LEVELS_M[s])
+        tile = np.full((WALL_TILE, WALL_TILE), WALL_CAP_M, np.float32)
+        if not free.all():
+            d = ndimage.distance_transform_edt(free) * g.cell_m - np.sqrt(2.0) * g.cell_m
+            part = np.clip(d[j0 - wj0 : j1 - wj0, i0 - wi0 : i1 - wi0], 0.0, WALL_CAP_M)
+            tile[: j1 - j0, : i1 - i0] = part
+        if self._used == len(self._pool):
+            self._pool = np.concatenate([self._pool, np.zeros_like(self._pool)])
+        self._pool[self._used] = tile
+        self._map[s, ty, tx] = self._used
+        self._used += 1
+        self.tiles_built += 1
+
+    def lower_bound(self, xy: F64, z: F64) -> F64:
+        """Lower bound [m] of the distance from points at altitudes ``z``, at most ``WALL_CAP_M``.
+
+        Parameters
+        ----------
+        xy : (m, ..., 2) float64
+            Points [m]; everything between the first and the last axis shares ``z[i]``.
+        z : (m,) float64 or float
+            Altitude of each leading row [m].
+
+        Returns
+        -------
+        (m, ...) float64
+        """
+        q = np.ascontiguousarray(xy, dtype=np.float64)
+        shape = q.shape[:-1]
+        q = q.reshape(shape[0] if shape else 1, -1, 2)
+        zz = np.broadcast_to(np.asarray(z, dtype=np.float64), (q.shape[0],))
+        # the highest level strictly below z (-1: none, and above the levels' reach)
+        h = np.nan_to_num(zz - self.floor_z, nan=-1.0)
+        s = np.searchsorted(WALL_LEVELS_M, h, "left") - 1
+        s[h > self.top_m] = -1
+        s = np.ascontiguousarray(s, dtype=np.int64)
+        out = np.empty(q.shape[:2])
+        missing = np.empty((q.shape[0] * q.shape[1], 3), np.int64)
+        n = _gather_bound(self._map, self._asked, self._pool, *self.shape, self.x0, self.y0,
+                          self.cell_m, WALL_TILE, WALL_TILE_AFTER, q, s, out, missing)  # fmt: skip
+        if n:
+            for key in np.unique(missing[:n], axis=0):  # tiles that now pay (from the next call)
+                self._build(int(key[0]), int(key[1]), int(key[2]))
+        return out.reshape(shape)
+
+
+@nb.njit(cache=True)
+def _gather_bound(tmap, asked, pool, ny, nx, x0, y0, cell, tsz, after, q, s, out, missing):  # pragma: no cover
+    """``out[r, n]``: the tile value at ``q[r, n]`` on slice ``s[r]``; 0 outside the grid,
+    below the first slice and in tiles not built yet. Tiles not built count their queries in
+    ``asked``; those that reach ``after`` go to ``missing`` (slice, tile row, tile column, the
+    same tile possibly more than once); returns how many rows of ``missing`` are filled."""
+    ns, nty, ntx = tmap.shape
+    nm = 0
+    for r in range(q.shape[0]):
+        sr = s[r]
+        for n in range(q.shape[1]):
+            fx = np.floor((q[r, n, 0] - x0) / cell)
+            fy = np.floor((q[r, n, 1] - y0) / cell)
+            out[r, n] = 0.0
+            if sr < 0 or not (fx >= 0.0 and fy >= 0.0):  # also NaN
+                continue
+            i, j = int(fx), int(fy)
+            if i >= nx or j >= ny:
+                continue
+            tx, ty = i // tsz, j // tsz
+            k = tmap[sr, ty, tx]
+            if k < 0:
+                asked[sr, ty, tx] += 1
+                if asked[sr, ty, tx] >= after:
+                    missing[nm, 0], missing[nm, 1], missing[nm, 2] = sr, ty, tx
+                    nm += 1
+                continue
+            out[r, n] = pool[k, j - ty * tsz, i - tx * tsz]
+    return nm

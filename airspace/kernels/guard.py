@@ -86,13 +86,15 @@ def predict_paths(pos_xy, vel_xy, heading, acc, horizon_s, v_min, v_max, turn_ra
 
 
 @nb.njit(cache=True)
-def guard_rays_kernel(path, z, clearance, a3, b3, still):
+def guard_rays_kernel(path, z, clearance, a3, b3, still, mid, reach):
     """Fill the five rays per path segment of ``airspace.systems.guard.first_contact``.
 
     ``path`` (m, C, S + 1, 2), ``z`` and ``clearance`` (m,); ``a3``, ``b3`` (m, C, S, 5, 3) get
     the starts and ends of the centre line and the two parallels ``clearance`` to either side
     (each extended by ``clearance`` ahead) and the two whiskers across the path at the
-    segment's end; ``still`` (m, C, S) marks segments without motion.
+    segment's end; ``still`` (m, C, S) marks segments without motion; ``mid`` (m, C, S, 2) gets
+    each segment's midpoint and ``reach`` (m, C, S) the distance from it within which all five
+    rays lie, ``sqrt((L / 2 + clearance)^2 + clearance^2)``.
     """
     m, c, k1 = path.shape[0], path.shape[1], path.shape[2]
     for i in range(m):  # over agents, candidates and segments
@@ -106,6 +108,9 @@ def guard_rays_kernel(path, z, clearance, a3, b3, still):
                 ln = max(length, 1e-9)
                 ux, uy = dx / ln, dy / ln
                 still[i, j, s] = length < 1e-6
+                mid[i, j, s, 0] = 0.5 * (ax + bx)
+                mid[i, j, s, 1] = 0.5 * (ay + by)
+                reach[i, j, s] = math.sqrt((0.5 * length + cl) ** 2 + cl * cl)
                 nx, ny = -uy, ux
                 ex, ey = bx + ux * cl, by + uy * cl
                 sx = (ax, ax + nx * cl, ax - nx * cl, bx, bx)

@@ -6,7 +6,9 @@ plugins (``run_guidance``) and before the envelope (ACT), on every agent of ever
 ``building_guard`` is on (the default; ``fleets.N.building_guard: false`` switches it off):
 
 1. Rows that could reach a building at all are picked with the 2.5-D height grid: the agent is
-   lower than the highest roof within the distance it can fly in the horizon.
+   lower than the highest roof within the distance it can fly in the horizon (at street
+   level, below ``City.wall_distance.top_m``, every row goes on: the wall-distance field of
+   step 3 sorts out their segments for less).
 2. For those rows the plugin's command is flown ahead first (as in 3 below); where its path is
    not clear, the plugin's command and a fixed set of alternatives (course keeping; full
    and no braking combined with the plugin's, half, no and full left/right lateral input) are
@@ -16,7 +18,8 @@ plugins (``run_guidance``) and before the envelope (ACT), on every agent of ever
 3. Each predicted path is cut into ``GUARD_SEGMENTS`` segments and five rays per segment (the
    centre line and two lines ``radius + GUARD_MARGIN_M`` to either side, each extended by that
    much ahead, and two whiskers of that length across the path) go to the city's Embree scene
-   in one batched any-hit call.
+   in one batched any-hit call; segments whose midpoint is farther from every wall than the
+   rays reach (the city's wall-distance lower bound) are clear without tracing.
 4. The plugin's command is kept when its path is clear. Otherwise the clear alternative closest
    to it (Euclidean distance of the horizontal inputs) replaces it; when none is clear, the one
    whose first contact is latest (then the closest). The vertical input is the plugin's.
@@ -49,6 +52,9 @@ GUARD_SEGMENTS = 8
 _SUBSTEPS = 2
 #: Hover speed below which the prediction integrates the velocity vector (as the dynamics).
 _V_HOVER = 0.5
+#: Added to the reach of a segment's rays before the wall-distance bound clears it [m] (the
+#: ray tracer works in float32).
+_FIELD_TOL_M = 0.01
 
 
 def _candidates(cmd: np.ndarray, ck: np.ndarray, amax: np.ndarray) -> np.ndarray:
@@ -143,7 +149,14 @@ def first_contact(city, path_xy: np.ndarray, z: np.ndarray, clearance: np.ndarra
     extended by ``clearance`` ahead, and two whiskers of that length across the path at the
     segment's end; one batched any-hit call for all of them. The rays are built by the compiled
     :func:`airspace.kernels.guard.guard_rays_kernel` (:func:`first_contact_reference` builds
-    the same ones in numpy).
+    the same ones in numpy and traces all of them).
+
+    Segments far from every wall skip the rays: every point of a segment's five rays lies
+    within ``sqrt((L / 2 + clearance)^2 + clearance^2)`` of the segment's midpoint (``L`` its
+    length), so where the city's wall-distance bound at the midpoint
+    (:attr:`airspace.city.city.City.wall_distance`) is larger than that, no ray can meet a
+    building and the segment is clear without tracing. The outcome is the same as tracing
+    every ray.
     """
     m, c, k1, _ = path_xy.shape
     segs = k1 - 1
@@ -151,10 +164,16 @@ def first_contact(city, path_xy: np.ndarray, z: np.ndarray, clearance: np.ndarra
     b3 = np.empty((m, c, segs, 5, 3))
     still = np.empty((m, c, segs), np.bool_)
     f = np.ascontiguousarray
+    mid = np.empty((m, c, segs, 2))
+    reach = np.empty((m, c, segs))
     _kernel.guard_rays_kernel(f(path_xy, np.float64), f(z, np.float64), f(clearance, np.float64),
-                              a3, b3, still)  # fmt: skip
-    hit = np.asarray(city.occluded(a3.reshape(-1, 3), b3.reshape(-1, 3))).reshape(m, c, segs, 5)
-    hit = hit.any(-1) & ~still  # a segment with no motion meets nothing new
+                              a3, b3, still, mid, reach)  # fmt: skip
+    bound = city.wall_distance.lower_bound(mid, z)
+    need = (bound <= reach + _FIELD_TOL_M) & ~still  # a still segment meets nothing new
+    hit = np.zeros((m, c, segs), np.bool_)
+    if need.any():
+        hit[need] = np.asarray(city.occluded(a3[need].reshape(-1, 3),
+                                             b3[need].reshape(-1, 3))).reshape(-1, 5).any(-1)  # fmt: skip
     return np.where(hit.any(-1), hit.argmax(-1), segs)
 
 
@@ -227,8 +246,13 @@ def building_guard(world) -> None:
     horizon = np.clip(v / np.maximum(amax, 1e-6) + 1.0, GUARD_HORIZON_MIN_S, GUARD_HORIZON_MAX_S)
     clearance = e.radius[rows] + GUARD_MARGIN_M
     reach = float((v * horizon + clearance).max()) + 1.0
-    xy = k.pos[rows, :2]
-    near = z[rows] < city.height_grid.max_along(xy, xy, reach)
+    # street level: the wall-distance field sorts the segments (no corridor query); above it
+    # the rows far from every roof higher than themselves are dropped
+    near = z[rows] - city.ground_z_m <= city.wall_distance.top_m
+    high = np.flatnonzero(~near)
+    if high.size:
+        xy = k.pos[rows[high], :2]
+        near[high] = z[rows[high]] < city.height_grid.max_along(xy, xy, reach)
     rows, v, amax, horizon, clearance = (x[near] for x in (rows, v, amax, horizon, clearance))
     if rows.size == 0:
         return

@@ -141,3 +141,80 @@ def test_ray_kernel_matches_the_numpy_rays():
     a = guard.first_contact(city, paths, z, cl)
     np.testing.assert_array_equal(a, guard.first_contact_reference(city, paths, z, cl))
     assert 0 < (a < guard.GUARD_SEGMENTS).sum() < a.size  # both outcomes occur
+
+
+def _street_city():
+    # a street grid: 30 m blocks of 12, 20 and 35 m height, 14 m streets, over 600 m x 600 m
+    boxes = []
+    for i, x in enumerate(np.arange(-264.0, 265.0, 44.0)):
+        for j, y in enumerate(np.arange(-264.0, 265.0, 44.0)):
+            boxes.append({"center_m": [float(x), float(y)], "size_m": [30.0, 30.0],
+                          "height_m": [12.0, 20.0, 35.0][(i + 2 * j) % 3]})  # fmt: skip
+    return build_city(parse_city({"kind": "boxes", "extent_m": [600, 600], "boxes": boxes}))
+
+
+def _box_distance(city_boxes, xy, z):
+    """Exact horizontal distance from points to the boxes taller than z (inf when none)."""
+    out = np.full(len(xy), np.inf)
+    for (cx, cy), (sx, sy), h in city_boxes:
+        dx = np.maximum(np.abs(xy[:, 0] - cx) - sx / 2, 0.0)
+        dy = np.maximum(np.abs(xy[:, 1] - cy) - sy / 2, 0.0)
+        d = np.where(z <= h, np.hypot(dx, dy), np.inf)
+        out = np.minimum(out, d)
+    return out
+
+
+def test_wall_distance_is_a_lower_bound_of_the_exact_distance(monkeypatch):
+    from airspace.city import grid as grid_mod
+
+    monkeypatch.setattr(grid_mod, "WALL_TILE_AFTER", 1)  # build every tile at its first query
+    city = _street_city()
+    boxes = [((float(x), float(y)), (30.0, 30.0), [12.0, 20.0, 35.0][(i + 2 * j) % 3])
+             for i, x in enumerate(np.arange(-264.0, 265.0, 44.0))
+             for j, y in enumerate(np.arange(-264.0, 265.0, 44.0))]  # fmt: skip
+    rng = np.random.default_rng(5)
+    xy = rng.uniform(-320.0, 320.0, (4000, 2))
+    z = rng.choice([0.5, 3.0, 11.0, 15.0, 25.0, 31.0, 40.0], 4000)
+    wd = city.wall_distance
+    wd.lower_bound(xy[:, None, :], z)  # first query: tiles built
+    got = wd.lower_bound(xy[:, None, :], z)[:, 0]
+    exact = _box_distance(boxes, xy, z)
+    assert wd.tiles_built > 0
+    assert np.all(got <= exact + 1e-9)  # never above the truth
+    # ... and tight: against the exact distance to the boxes taller than the level the field
+    # reads (the highest level below z), at most the two cells' half diagonals less, up to the
+    # cap, in the streets (3 m or more from those walls) below the field's top, inside the grid
+    lv = grid_mod.WALL_LEVELS_M[np.searchsorted(grid_mod.WALL_LEVELS_M, z) - 1]
+    exact_lv = _box_distance(boxes, xy, lv + 1e-6)
+    street = (exact_lv >= 3.0) & (z <= wd.top_m) & (np.abs(xy) < 295.0).all(1)
+    loss = np.minimum(exact_lv[street], grid_mod.WALL_CAP_M) - got[street]
+    assert street.sum() > 1000
+    assert loss.max() <= np.sqrt(2.0) * wd.cell_m * 2 + 1e-6
+    # above the street level, outside the grid and for NaN: no shortcut
+    assert np.all(wd.lower_bound(xy[:50, None, :], np.full(50, 80.0)) == 0.0)
+    assert wd.lower_bound(np.array([[[5000.0, 0.0]]]), np.array([5.0]))[0, 0] == 0.0
+    assert wd.lower_bound(np.array([[[0.0, 0.0]]]), np.array([np.nan]))[0, 0] == 0.0
+
+
+@pytest.mark.parametrize("after", [1, 10**9])
+def test_first_contact_with_the_wall_field_equals_tracing_every_ray(monkeypatch, after):
+    """The field only skips rays that cannot hit: first contacts equal the all-rays oracle."""
+    from airspace.city import grid as grid_mod
+
+    monkeypatch.setattr(grid_mod, "WALL_TILE_AFTER", after)
+    city = _street_city()
+    rng = np.random.default_rng(3)
+    m, c = 400, 4
+    # start in the streets and near walls, at street level and above some of the roofs
+    pos = rng.uniform(-250.0, 250.0, (m, 2))
+    vel = rng.normal(0.0, 6.0, (m, 2))
+    args = (pos, vel, rng.uniform(-3, 3, m), rng.normal(0, 2, (m, c, 2)), rng.uniform(3, 12, m),
+            np.zeros(m), np.full(m, 20.0), np.full(m, 2.0))  # fmt: skip
+    paths = guard.predict_paths(*args)
+    z, cl = rng.choice([3.0, 9.0, 14.0, 25.0, 33.0], m), rng.uniform(1.0, 3.0, m)
+    for _ in range(2):  # the second call reads the tiles the first one built
+        got = guard.first_contact(city, paths, z, cl)
+    want = guard.first_contact_reference(city, paths, z, cl)
+    np.testing.assert_array_equal(got, want)
+    assert (want < guard.GUARD_SEGMENTS).sum() > 100  # many paths meet a wall
+    assert (want == guard.GUARD_SEGMENTS).sum() > 100  # and many do not
