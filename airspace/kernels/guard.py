@@ -34,27 +34,31 @@ def predict_paths_kernel(pos_xy, vel_xy, heading, acc, horizon_s, v_min, v_max, 
         for j in range(c):
             px, py = pos_xy[i, 0], pos_xy[i, 1]
             vx, vy = vel_xy[i, 0], vel_xy[i, 1]
-            hd = heading[i]
+            # the heading as a unit vector: atan2 and four cosines/sines per step become two
+            # (the half-angle of the turn) and a few products
+            ch, sh_ = math.cos(heading[i]), math.sin(heading[i])
             ax, ay_cmd = acc[i, j, 0], acc[i, j, 1]
             out[i, j, 0, 0] = px
             out[i, j, 0, 1] = py
             for s in range(n_steps):
                 spd = math.hypot(vx, vy)
                 if spd > v_hover:
-                    hd = math.atan2(vy, vx)
+                    ch, sh_ = vx / spd, vy / spd
                     lim = wmax * spd
                     ay = min(max(ay_cmd, -lim), lim)
                     w = ay / max(spd, v_hover)
                     spd1 = min(max(spd + ax * dt, vmin), vmax)
-                    hm = hd + 0.5 * w * dt
-                    h1 = hd + w * dt
+                    half = 0.5 * w * dt
+                    c2, s2 = math.cos(half), math.sin(half)
+                    cm, sm = ch * c2 - sh_ * s2, sh_ * c2 + ch * s2  # heading + half the turn
+                    c1, s1 = cm * c2 - sm * s2, sm * c2 + cm * s2  # heading + the turn
                     step = 0.5 * (spd + spd1) * dt
-                    px += step * math.cos(hm)
-                    py += step * math.sin(hm)
-                    vx = spd1 * math.cos(h1)
-                    vy = spd1 * math.sin(h1)
+                    px += step * cm
+                    py += step * sm
+                    vx = spd1 * c1
+                    vy = spd1 * s1
                 else:
-                    co, si = math.cos(hd), math.sin(hd)
+                    co, si = ch, sh_
                     hx = vx + (ax * co - ay_cmd * si) * dt
                     hy = vy + (ax * si + ay_cmd * co) * dt
                     sh = math.hypot(hx, hy)
