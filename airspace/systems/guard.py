@@ -22,7 +22,10 @@ plugins (``run_guidance``) and before the envelope (ACT), on every agent of ever
    rays reach (the city's wall-distance lower bound) are clear without tracing.
 4. The plugin's command is kept when its path is clear. Otherwise the clear alternative closest
    to it (Euclidean distance of the horizontal inputs) replaces it; when none is clear, the one
-   whose first contact is latest (then the closest). The vertical input is the plugin's.
+   whose first contact is latest, then the one with the fewest segments in contact (so an
+   aircraft that is already within its clearance of a wall, where every path is in contact
+   from the first segment, takes the one that leaves the wall), then the closest. The vertical
+   input is the plugin's.
 
 The guard limits the horizontal command only: altitude (roofs below a descending aircraft,
 rooftop landings) is left to course keeping's vertical loop. Its cost is zero for traffic above
@@ -144,6 +147,15 @@ def predict_paths_reference(pos_xy, vel_xy, heading, acc, horizon_s, v_min, v_ma
 def first_contact(city, path_xy: np.ndarray, z: np.ndarray, clearance: np.ndarray) -> np.ndarray:
     """Index of the first path segment that comes within ``clearance`` of a wall, (m, C).
 
+    See :func:`contacts`, of which this is the first result.
+    """
+    return contacts(city, path_xy, z, clearance)[0]
+
+
+def contacts(city, path_xy: np.ndarray, z: np.ndarray,
+             clearance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """First contact (as :func:`first_contact`) and number of segments in contact, (m, C) each.
+
     ``segments`` where the whole path is clear. Five horizontal rays per segment at altitude
     ``z`` (m,): the centre line and two parallels ``clearance`` (m,) to either side, each
     extended by ``clearance`` ahead, and two whiskers of that length across the path at the
@@ -174,7 +186,7 @@ def first_contact(city, path_xy: np.ndarray, z: np.ndarray, clearance: np.ndarra
     if need.any():
         hit[need] = np.asarray(city.occluded(a3[need].reshape(-1, 3),
                                              b3[need].reshape(-1, 3))).reshape(-1, 5).any(-1)  # fmt: skip
-    return np.where(hit.any(-1), hit.argmax(-1), segs)
+    return np.where(hit.any(-1), hit.argmax(-1), segs), hit.sum(-1)
 
 
 def first_contact_reference(city, path_xy: np.ndarray, z: np.ndarray,
@@ -210,13 +222,13 @@ def first_contact_reference(city, path_xy: np.ndarray, z: np.ndarray,
     return first
 
 
-def _first_contacts(city, k, e, rows, cands, horizon, clearance) -> np.ndarray:
-    """:func:`first_contact` of candidate inputs ``cands`` (m, C, 2) of agents ``rows``."""
+def _contacts(city, k, e, rows, cands, horizon, clearance) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`contacts` of candidate inputs ``cands`` (m, C, 2) of agents ``rows``."""
     paths = predict_paths(
         k.pos[rows, :2], k.vel[rows, :2], k.heading[rows], cands, horizon,
         e.v_min[rows], e.v_max[rows], e.turn_rate_max[rows],
     )  # fmt: skip
-    return first_contact(city, paths, k.pos[rows, 2], clearance)
+    return contacts(city, paths, k.pos[rows, 2], clearance)
 
 
 @system(
@@ -261,7 +273,7 @@ def building_guard(world) -> None:
     # flying all candidates for all rows)
     cmd = c.acc_cmd[rows]
     own = _clip(cmd[:, None, :2], amax, e.accel_box[rows])
-    first = _first_contacts(city, k, e, rows, own, horizon, clearance)
+    first, _ = _contacts(city, k, e, rows, own, horizon, clearance)
     blocked = first[:, 0] < GUARD_SEGMENTS
     if not blocked.any():
         return
@@ -269,12 +281,14 @@ def building_guard(world) -> None:
         x[blocked] for x in (rows, cmd, amax, horizon, clearance)
     )
     cands = _clip(_candidates(cmd, c.acc_ck[rows], amax), amax, e.accel_box[rows])
-    first = _first_contacts(city, k, e, rows, cands, horizon, clearance)
+    first, touching = _contacts(city, k, e, rows, cands, horizon, clearance)
     clear = first == GUARD_SEGMENTS  # column 0, the plugin's command, is blocked in every row
     dev = np.linalg.norm(cands - cands[:, :1], axis=-1)  # (m, C) from the plugin's (clipped)
-    # clear candidates first (by deviation); else the latest first contact, then deviation
+    # clear candidates first (by deviation); else the latest first contact, then the fewest
+    # segments in contact (an aircraft already within the clearance of a wall has every path
+    # in contact at once: the one that leaves the wall soonest gets it out), then deviation
     big = 1e6
-    score = np.where(clear, dev, big * (1 + GUARD_SEGMENTS - first) + dev)
+    score = np.where(clear, dev, big * (1 + GUARD_SEGMENTS - first) + 1e3 * touching + dev)
     pick = np.argmin(score, axis=1)
     c.acc_cmd[rows, :2] = cands[np.arange(rows.size), pick]
     stats = world.resources[RunStats]

@@ -218,3 +218,29 @@ def test_first_contact_with_the_wall_field_equals_tracing_every_ray(monkeypatch,
     np.testing.assert_array_equal(got, want)
     assert (want < guard.GUARD_SEGMENTS).sum() > 100  # many paths meet a wall
     assert (want == guard.GUARD_SEGMENTS).sum() > 100  # and many do not
+
+
+ALONG_THE_WALL = SCENARIO.replace(
+    "routes: {kind: explicit, start_m: [-100.0, 0.0, 20.0], start_speed_mps: 10.0,\n"
+    "             start_heading_deg: 0.0, waypoints: [[400.0, 0.0, 20.0, 10.0]]}",
+    "routes: {kind: explicit, start_m: [98.8, -300.0, 20.0], start_speed_mps: 5.0,\n"
+    "             start_heading_deg: 90.0, waypoints: [[98.8, 400.0, 20.0, 5.0]]}",
+)
+
+
+def test_an_aircraft_inside_its_clearance_is_taken_out_of_it(tmp_path):
+    """Starting 1.2 m from the facade (rotor radius 1 m, clearance 2 m), flying along it: every
+    path is in contact from the first segment; the guard takes the one that leaves the wall,
+    and the aircraft then keeps about its clearance while course keeping pulls it back."""
+    assert "98.8" in ALONG_THE_WALL
+    path = tmp_path / "along.yaml"
+    path.write_text(ALONG_THE_WALL.replace("GUARD", "true"))
+    res = airspace.run(path)
+    assert "collision" not in res.events["kind"].to_pylist()
+    tr = res.trajectories
+    t, x = np.asarray(tr["t_s"]), np.asarray(tr["x_m"])
+    gap = 100.0 - x - 1.0  # facade to rotor tip [m]
+    assert gap[0] < 0.5
+    later = t > 5.0
+    assert gap[later].min() > 0.5  # out of the first contact, and never back so close
+    assert np.median(gap[later]) > 1.0  # beyond the 1 m margin
