@@ -27,10 +27,23 @@ plugins (``run_guidance``) and before the envelope (ACT), on every agent of ever
    from the first segment, takes the one that leaves the wall), then the closest. The vertical
    input is the plugin's.
 
-The guard limits the horizontal command only: altitude (roofs below a descending aircraft,
-rooftop landings) is left to course keeping's vertical loop. Its cost is zero for traffic above
-the rooftops (step 1), and a few hundred rays per guarded agent and step below them. How often it
-intervened is counted in the run counters (``RunStats["guard_overrides"]``, agent-steps).
+5. Descents are checked where a plugin set its own vertical input, and for course keeping's
+   away from the terminal descent of a free route (a law that pushed an aircraft up and
+   sideways over a building hands it back to course keeping, whose descent to its altitude
+   layer would cross that roof): the altitude under the held input over the horizon (the
+   integrator's vertical speed limits, in closed form) along the horizontal path of the
+   guarded command, with five vertical segments per path point (at the point and
+   ``radius + GUARD_MARGIN_M`` to the four sides) from the present altitude down to that
+   altitude less the same clearance. When one meets a surface, the first clear input of: the
+   command's with its downward part removed (no downward acceleration), half and full upward
+   acceleration replaces it (full upward acceleration when none is clear).
+
+The terminal descent of a free route and the approaches of missions are left alone: they
+land, on roofs too, on purpose. Rows that do not descend, or are far from every roof the descent
+could reach, are skipped (the 2.5-D height grid, as in step 1). Its cost is zero for traffic above the rooftops
+(step 1), and a few hundred rays per guarded agent and step below them. How often it
+intervened is counted in the run counters (``RunStats["guard_overrides"]`` horizontal,
+``RunStats["guard_vertical_overrides"]`` vertical, agent-steps).
 """
 
 from __future__ import annotations
@@ -38,7 +51,7 @@ from __future__ import annotations
 import numpy as np
 
 from airspace.city.city import City
-from airspace.components import Agent, Control, Envelope, Kinematics
+from airspace.components import Agent, Control, Envelope, Kinematics, Route
 from airspace.ecs.schedule import Phase, system
 from airspace.interop.timed import TimedTraffic, ghosts
 from airspace.kernels import guard as _kernel
@@ -55,6 +68,10 @@ GUARD_SEGMENTS = 8
 _SUBSTEPS = 2
 #: Hover speed below which the prediction integrates the velocity vector (as the dynamics).
 _V_HOVER = 0.5
+#: Descent over the horizon [m] below which the vertical check (step 5) does not look.
+_DESCENT_MIN_M = 0.1
+#: Flight phase id of the terminal descent of a free route (``airspace.systems.traffic.PHASES``).
+_PHASE_DESCENT = 2
 #: Added to the reach of a segment's rays before the wall-distance bound clears it [m] (the
 #: ray tracer works in float32).
 _FIELD_TOL_M = 0.01
@@ -234,8 +251,8 @@ def _contacts(city, k, e, rows, cands, horizon, clearance) -> tuple[np.ndarray, 
 @system(
     Phase.DECIDE,
     after=("run_guidance",),
-    reads={"kinematics.*", "envelope.*", "control.acc_ck", "agent.fleet", City, Fleets,
-           TimedTraffic},
+    reads={"kinematics.*", "envelope.*", "control.acc_ck", "agent.fleet", "agent.phase",
+           "route.managed", City, Fleets, TimedTraffic},
     writes={"control.acc_cmd", RunStats},
 )  # fmt: skip
 def building_guard(world) -> None:
@@ -247,9 +264,16 @@ def building_guard(world) -> None:
     k, e, c, a = f.view(Kinematics), f.view(Envelope), f.view(Control), f.view(Agent)
     specs = world.resources[Fleets].specs
     on_fleet = np.array([getattr(fl, "building_guard", True) for fl in specs])
+    guarded = on_fleet[a.fleet.astype(np.int64)] & ~ghosts(world, a.fleet)
+    stats = world.resources[RunStats]
+    _horizontal(city, k, e, c, guarded, stats)
+    _vertical(city, k, e, c, f.view(Route), a, guarded, stats)
+
+
+def _horizontal(city, k, e, c, guarded, stats) -> None:
+    """Steps 1-4 of the module docstring: the horizontal command."""
     z = k.pos[:, 2]
-    cand = on_fleet[a.fleet.astype(np.int64)] & (z < float(city.heights_m.max()))
-    cand &= ~ghosts(world, a.fleet)
+    cand = guarded & (z < float(city.heights_m.max()))
     rows = np.flatnonzero(cand)
     if rows.size == 0:
         return
@@ -291,5 +315,97 @@ def building_guard(world) -> None:
     score = np.where(clear, dev, big * (1 + GUARD_SEGMENTS - first) + 1e3 * touching + dev)
     pick = np.argmin(score, axis=1)
     c.acc_cmd[rows, :2] = cands[np.arange(rows.size), pick]
-    stats = world.resources[RunStats]
     stats["guard_overrides"] = stats.get("guard_overrides", 0) + int(rows.size)
+
+
+def predict_heights(z: np.ndarray, vz: np.ndarray, az: np.ndarray, horizon_s: np.ndarray,
+                    climb_max: np.ndarray, descent_max: np.ndarray,
+                    segments: int = GUARD_SEGMENTS) -> np.ndarray:  # fmt: skip
+    """Altitudes (m, C, segments + 1) under held vertical inputs ``az`` (m, C) [m/s^2].
+
+    The vertical speed is ``clip(vz + az t, -descent_max, climb_max)`` as in the integrator
+    (exact: the speed is piecewise linear in time, integrated in closed form per piece).
+    """
+    t = horizon_s[:, None, None] * np.arange(segments + 1)[None, None, :] / segments
+    vz0, a = vz[:, None, None], az[..., None]
+    lo, hi = -descent_max[:, None, None], climb_max[:, None, None]
+    v0 = np.clip(vz0, lo, hi)
+    # time at which the speed reaches its limit (inf when it never does)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_lim = np.where(a > 0, (hi - v0) / a, np.where(a < 0, (lo - v0) / a, np.inf))
+    t_lim = np.maximum(t_lim, 0.0)
+    v_lim = np.where(a > 0, hi, lo)
+    t1 = np.minimum(t, t_lim)
+    dz = v0 * t1 + 0.5 * a * t1**2 + np.where(t > t_lim, v_lim * (t - t_lim), 0.0)
+    return z[:, None, None] + dz
+
+
+def _vertical(city, k, e, c, r, ag, guarded, stats) -> None:
+    """Step 5 of the module docstring: a descent onto a roof."""
+    # the plugin's own vertical input, and course keeping's away from the end of a free route
+    # (the terminal descent lands on purpose, on a roof where the route ends there; missions
+    # fly their own approaches)
+    own = c.acc_cmd[:, 2] != c.acc_ck[:, 2]
+    rows = np.flatnonzero(guarded & (own | (~r.managed & (ag.phase != _PHASE_DESCENT))))
+    if rows.size == 0:
+        return
+    v = np.hypot(k.vel[rows, 0], k.vel[rows, 1])
+    amax = e.accel_max[rows]
+    horizon = np.clip(v / np.maximum(amax, 1e-6) + 1.0, GUARD_HORIZON_MIN_S, GUARD_HORIZON_MAX_S)
+    clearance = e.radius[rows] + GUARD_MARGIN_M
+    z0 = k.pos[rows, 2]
+    zk = predict_heights(z0, k.vel[rows, 2], c.acc_cmd[rows, 2][:, None], horizon,
+                         e.climb_max[rows], e.descent_max[rows])[:, 0]  # fmt: skip
+    low = zk.min(-1)  # the lowest the aircraft gets
+    reach = float((v * horizon + clearance).max()) + 1.0
+    xy = k.pos[rows, :2]
+    sel = low < z0 - _DESCENT_MIN_M
+    if sel.any():
+        sel[sel] = low[sel] - clearance[sel] < city.height_grid.max_along(xy[sel], xy[sel], reach)
+    rows, horizon, clearance, z0 = rows[sel], horizon[sel], clearance[sel], z0[sel]
+    if rows.size == 0:
+        return
+    # the horizontal path of the (guarded) horizontal command; the command's own descent first,
+    # the alternatives only where it meets a roof: the command's without its downward
+    # acceleration, half and full upward acceleration
+    path = predict_paths(
+        k.pos[rows, :2], k.vel[rows, :2], k.heading[rows], c.acc_cmd[rows, None, :2], horizon,
+        e.v_min[rows], e.v_max[rows], e.turn_rate_max[rows],
+    )[:, 0]  # fmt: skip
+    args = (k.vel[rows, 2], horizon, e.climb_max[rows], e.descent_max[rows])
+    cmd = c.acc_cmd[rows, 2]
+    blocked = ~_descent_clear(city, path, z0, clearance, cmd[:, None], *args)[:, 0]
+    if not blocked.any():
+        return
+    b = np.flatnonzero(blocked)
+    azmax = e.vz_accel_max[rows[b]]
+    az = np.stack([np.maximum(cmd[b], 0.0), 0.5 * azmax, azmax], axis=1)
+    ok = _descent_clear(city, path[b], z0[b], clearance[b], az, *(x[b] for x in args))
+    # the first clear alternative in that order (the least upward change); none: full climb
+    pick = np.where(ok.any(1), ok.argmax(1), az.shape[1] - 1)
+    c.acc_cmd[rows[b], 2] = az[np.arange(b.size), pick]
+    stats["guard_vertical_overrides"] = stats.get("guard_vertical_overrides", 0) + int(b.size)
+
+
+def _descent_clear(city, path, z0, clearance, az, vz, horizon, climb_max, descent_max):
+    """(m, C): whether the descent under each vertical input ``az`` (m, C) meets no surface.
+
+    Five vertical segments per path point (``path`` (m, S + 1, 2)), at the point and
+    ``clearance`` east, north, west and south of it, from the present altitude ``z0`` down to
+    the point's predicted altitude less ``clearance``.
+    """
+    zk = predict_heights(z0, vz, az, horizon, climb_max, descent_max)  # (m, C, S + 1)
+    m, nc, k1 = zk.shape
+    bottom = zk - clearance[:, None, None]
+    down = bottom < z0[:, None, None]
+    off = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
+    a3 = np.empty((m, nc, k1, 5, 3))
+    a3[..., :2] = path[:, None, :, None, :] + clearance[:, None, None, None, None] * off
+    a3[..., 2] = z0[:, None, None, None]
+    b3 = a3.copy()
+    b3[..., 2] = bottom[..., None]
+    hit = np.zeros((m, nc, k1), np.bool_)
+    if down.any():
+        hit[down] = np.asarray(city.occluded(a3[down].reshape(-1, 3),
+                                             b3[down].reshape(-1, 3))).reshape(-1, 5).any(-1)  # fmt: skip
+    return ~hit.any(-1)

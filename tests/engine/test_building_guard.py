@@ -6,8 +6,11 @@ contact search; scenario runs of one drone whose route goes through a building.
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 import pytest
+from pydantic import BaseModel, ConfigDict
 
 import airspace
 from airspace.city.build import build_city
@@ -244,3 +247,43 @@ def test_an_aircraft_inside_its_clearance_is_taken_out_of_it(tmp_path):
     later = t > 5.0
     assert gap[later].min() > 0.5  # out of the first contact, and never back so close
     assert np.median(gap[later]) > 1.0  # beyond the 1 m margin
+
+
+class _Diver:
+    """Test plugin: course keeping's horizontal command, and a steady descent of 1 m/s^2."""
+
+    name = "diver-test"
+    api_version = 1
+    summary = "descend at 1 m/s^2 (test plugin)"
+    modes = ("course", "descend")
+    state_columns: ClassVar[dict] = {}
+
+    class Params(BaseModel):
+        model_config = ConfigDict(frozen=True, extra="forbid")
+
+    def __init__(self, params, ctx) -> None:
+        pass
+
+    def decide(self, batch, out) -> None:
+        out.acc_cmd[:, 2] = -1.0
+        out.mode[:] = 1
+
+
+def test_a_plugin_descent_onto_a_roof_is_held_above_it():
+    """At 19 m over a 10 m roof (rotor radius 6 m, clearance 7 m), a plugin commands a steady
+    descent; the guard holds the aircraft at its clearance above the roof while the rotor is
+    over it, and lets the plugin descend again once it has passed the roof's edge."""
+    from airspace.testing import BoxCity, simulate
+
+    city = BoxCity(np.array([[40.0, -20.0, 80.0, 20.0, 10.0]]))
+    tr = simulate(_Diver, pos=np.array([[45.0, 0.0, 19.0]]), vel=np.array([[3.0, 0.0, 0.0]]),
+                  duration_s=19.0, dt_s=0.1, city=city,
+                  envelope={"descent_max": 3.0, "vz_accel_max": 2.0})  # fmt: skip
+    x, z = tr.pos[:, 0, 0], tr.pos[:, 0, 2]
+    assert np.isfinite(z).all()  # never hit the building (nor the ground)
+    over = x < 80.0 + 6.0  # some of the rotor disc over the roof
+    assert over.sum() > 100
+    assert (z[over] - 10.0).min() > 6.0  # rotor clear of the roof
+    assert z.max() < 19.5  # held, not sent up
+    assert z[-1] < 10.0  # below the roof's height again, in the street past the edge
+    assert (tr.acc_cmd[:, 0, 2] == -1.0).all()  # the plugin kept asking for the descent
