@@ -93,10 +93,11 @@ def predict_paths(pos_xy, vel_xy, heading, acc, horizon_s, v_min, v_max, turn_ra
 def guard_rays_kernel(path, z, clearance, a3, b3, still, mid, reach):
     """Fill the five rays per path segment of ``airspace.systems.guard.first_contact``.
 
-    ``path`` (m, C, S + 1, 2), ``z`` and ``clearance`` (m,); ``a3``, ``b3`` (m, C, S, 5, 3) get
-    the starts and ends of the centre line and the two parallels ``clearance`` to either side
-    (each extended by ``clearance`` ahead) and the two whiskers across the path at the
-    segment's end; ``still`` (m, C, S) marks segments without motion; ``mid`` (m, C, S, 2) gets
+    ``path`` (m, C, S + 1, 2), ``z`` (m, C, S + 1) the altitude at each path point and
+    ``clearance`` (m,); ``a3``, ``b3`` (m, C, S, 5, 3) get the starts and ends of the centre
+    line and the two parallels ``clearance`` to either side (each extended by ``clearance``
+    ahead, from the segment's start altitude to its end altitude) and the two whiskers across
+    the path at the segment's end (at its end altitude); ``still`` (m, C, S) marks segments without motion; ``mid`` (m, C, S, 2) gets
     each segment's midpoint and ``reach`` (m, C, S) the distance from it within which all five
     rays lie, ``sqrt((L / 2 + clearance)^2 + clearance^2)``.
     """
@@ -121,6 +122,8 @@ def guard_rays_kernel(path, z, clearance, a3, b3, still, mid, reach):
                 sy = (ay, ay + ny * cl, ay - ny * cl, by, by)
                 tx = (ex, ex + nx * cl, ex - nx * cl, bx + nx * cl, bx - nx * cl)
                 ty = (ey, ey + ny * cl, ey - ny * cl, by + ny * cl, by - ny * cl)
+                za, zb = z[i, j, s], z[i, j, s + 1]
                 for r in range(5):
-                    a3[i, j, s, r, 0], a3[i, j, s, r, 1], a3[i, j, s, r, 2] = sx[r], sy[r], z[i]
-                    b3[i, j, s, r, 0], b3[i, j, s, r, 1], b3[i, j, s, r, 2] = tx[r], ty[r], z[i]
+                    zs = za if r < 3 else zb
+                    a3[i, j, s, r, 0], a3[i, j, s, r, 1], a3[i, j, s, r, 2] = sx[r], sy[r], zs
+                    b3[i, j, s, r, 0], b3[i, j, s, r, 1], b3[i, j, s, r, 2] = tx[r], ty[r], zb

@@ -5,38 +5,38 @@ gain distance from an intruder can turn into a facade. This system runs in DECID
 plugins (``run_guidance``) and before the envelope (ACT), on every agent of every fleet whose
 ``building_guard`` is on (the default; ``fleets.N.building_guard: false`` switches it off):
 
-1. Rows that could reach a building at all are picked with the 2.5-D height grid: the agent is
-   lower than the highest roof within the distance it can fly in the horizon (at street
-   level, below ``City.wall_distance.top_m``, every row goes on: the wall-distance field of
-   step 3 sorts out their segments for less).
-2. For those rows the plugin's command is flown ahead first (as in 3 below); where its path is
+1. **The vertical input first.** Descents are checked where a plugin set its own vertical
+   input, and for course keeping's away from the terminal descent of a free route (a law that
+   pushed an aircraft up and sideways over a building hands it back to course keeping, whose
+   descent to its altitude layer would cross that roof): the altitude under the held input
+   over the horizon (below; the integrator's vertical speed limits, in closed form) along the
+   horizontal path of the plugin's command, with five vertical segments per path point (at the
+   point and ``radius + GUARD_MARGIN_M`` to the four sides) from the present altitude down to
+   that altitude less the same clearance. When one meets a surface, the first clear input of:
+   the input with its downward part removed (no downward acceleration), half and full upward
+   acceleration replaces it (full upward acceleration when none is clear).
+2. Rows that could reach a building horizontally are picked with the 2.5-D height grid: the
+   agent is lower than the highest roof within the distance it can fly in the horizon (at
+   street level, below ``City.wall_distance.top_m``, every row goes on: the wall-distance field
+   of step 4 sorts out their segments for less).
+3. For those rows the plugin's command is flown ahead first (as in 4 below); where its path is
    not clear, the plugin's command and a fixed set of alternatives (course keeping; full
    and no braking combined with the plugin's, half, no and full left/right lateral input) are
    clipped to the envelope and flown ahead for the horizon ``H = clip(V / a_max + 1 s,
    GUARD_HORIZON_MIN_S, GUARD_HORIZON_MAX_S)`` (the time to stop from the present speed, plus a
-   second) with the same point-mass model as the dynamics, at the present altitude.
-3. Each predicted path is cut into ``GUARD_SEGMENTS`` segments and five rays per segment (the
+   second) with the same point-mass model as the dynamics, climbing or descending as the
+   vertical input of step 1 makes it.
+4. Each predicted path is cut into ``GUARD_SEGMENTS`` segments and five rays per segment (the
    centre line and two lines ``radius + GUARD_MARGIN_M`` to either side, each extended by that
-   much ahead, and two whiskers of that length across the path) go to the city's Embree scene
-   in one batched any-hit call; segments whose midpoint is farther from every wall than the
-   rays reach (the city's wall-distance lower bound) are clear without tracing.
-4. The plugin's command is kept when its path is clear. Otherwise the clear alternative closest
+   much ahead, from the segment's start altitude to its end altitude, and two whiskers of that
+   length across the path at its end) go to the city's Embree scene in one batched any-hit
+   call; segments whose midpoint is farther from every wall than the rays reach (the city's
+   wall-distance lower bound, at the segment's lower end) are clear without tracing.
+5. The plugin's command is kept when its path is clear. Otherwise the clear alternative closest
    to it (Euclidean distance of the horizontal inputs) replaces it; when none is clear, the one
    whose first contact is latest, then the one with the fewest segments in contact (so an
    aircraft that is already within its clearance of a wall, where every path is in contact
-   from the first segment, takes the one that leaves the wall), then the closest. The vertical
-   input is the plugin's.
-
-5. Descents are checked where a plugin set its own vertical input, and for course keeping's
-   away from the terminal descent of a free route (a law that pushed an aircraft up and
-   sideways over a building hands it back to course keeping, whose descent to its altitude
-   layer would cross that roof): the altitude under the held input over the horizon (the
-   integrator's vertical speed limits, in closed form) along the horizontal path of the
-   guarded command, with five vertical segments per path point (at the point and
-   ``radius + GUARD_MARGIN_M`` to the four sides) from the present altitude down to that
-   altitude less the same clearance. When one meets a surface, the first clear input of: the
-   command's with its downward part removed (no downward acceleration), half and full upward
-   acceleration replaces it (full upward acceleration when none is clear).
+   from the first segment, takes the one that leaves the wall), then the closest.
 
 The terminal descent of a free route and the approaches of missions are left alone: they
 land, on roofs too, on purpose. Rows that do not descend, or are far from every roof the descent
@@ -173,10 +173,12 @@ def contacts(city, path_xy: np.ndarray, z: np.ndarray,
              clearance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """First contact (as :func:`first_contact`) and number of segments in contact, (m, C) each.
 
-    ``segments`` where the whole path is clear. Five horizontal rays per segment at altitude
-    ``z`` (m,): the centre line and two parallels ``clearance`` (m,) to either side, each
-    extended by ``clearance`` ahead, and two whiskers of that length across the path at the
-    segment's end; one batched any-hit call for all of them. The rays are built by the compiled
+    ``segments`` where the whole path is clear. Five rays per segment: the centre line and two
+    parallels ``clearance`` (m,) to either side, each extended by ``clearance`` ahead, and two
+    whiskers of that length across the path at the segment's end; one batched any-hit call for
+    all of them. ``z`` is the altitude, one per row (m,) (level rays) or one per path point
+    (m, C, S + 1) (each ray from its segment's start altitude to its end altitude, the
+    whiskers at the end altitude). The rays are built by the compiled
     :func:`airspace.kernels.guard.guard_rays_kernel` (:func:`first_contact_reference` builds
     the same ones in numpy and traces all of them).
 
@@ -189,15 +191,20 @@ def contacts(city, path_xy: np.ndarray, z: np.ndarray,
     """
     m, c, k1, _ = path_xy.shape
     segs = k1 - 1
+    zp = _point_heights(z, m, c, k1)
     a3 = np.empty((m, c, segs, 5, 3))
     b3 = np.empty((m, c, segs, 5, 3))
     still = np.empty((m, c, segs), np.bool_)
     f = np.ascontiguousarray
     mid = np.empty((m, c, segs, 2))
     reach = np.empty((m, c, segs))
-    _kernel.guard_rays_kernel(f(path_xy, np.float64), f(z, np.float64), f(clearance, np.float64),
+    _kernel.guard_rays_kernel(f(path_xy, np.float64), zp, f(clearance, np.float64),
                               a3, b3, still, mid, reach)  # fmt: skip
-    bound = city.wall_distance.lower_bound(mid, z)
+    # each segment's rays run between its end altitudes: the lower one reads the field (more
+    # walls stand at lower altitudes, so the bound holds for the whole segment)
+    z_low = np.minimum(zp[:, :, :-1], zp[:, :, 1:]).reshape(-1)
+    bound = city.wall_distance.lower_bound(mid.reshape(-1, 1, 2), z_low).reshape(m, c, segs)
+    still &= zp[:, :, 1:] == zp[:, :, :-1]
     need = (bound <= reach + _FIELD_TOL_M) & ~still  # a still segment meets nothing new
     hit = np.zeros((m, c, segs), np.bool_)
     if need.any():
@@ -206,14 +213,19 @@ def contacts(city, path_xy: np.ndarray, z: np.ndarray,
     return np.where(hit.any(-1), hit.argmax(-1), segs), hit.sum(-1)
 
 
+def _point_heights(z: np.ndarray, m: int, c: int, k1: int) -> np.ndarray:
+    """Altitude at each path point, (m, C, S + 1) float64, from one per row (m,) or per point."""
+    z = np.asarray(z, dtype=np.float64)
+    if z.ndim == 1:
+        z = z[:, None, None]
+    return np.ascontiguousarray(np.broadcast_to(z, (m, c, k1)))
+
+
 def first_contact_reference(city, path_xy: np.ndarray, z: np.ndarray,
                             clearance: np.ndarray) -> np.ndarray:  # fmt: skip
     """:func:`first_contact` with the rays built in numpy (the oracle of its kernel).
 
-    ``segments`` where the whole path is clear. Five horizontal rays per segment at altitude
-    ``z`` (m,): the centre line and two parallels ``clearance`` (m,) to either side, each
-    extended by ``clearance`` ahead, and two whiskers of that length across the path at the
-    segment's end; one batched any-hit call for all of them.
+    Arguments and result as :func:`first_contact`; every ray is traced.
     """
     m, c, k1, _ = path_xy.shape
     segs = k1 - 1
@@ -230,22 +242,27 @@ def first_contact_reference(city, path_xy: np.ndarray, z: np.ndarray,
     # parallel that runs inside a building crosses no surface; the whisker to it does)
     starts = np.stack([a, a + n * cl, a - n * cl, b, b], 3)  # (m, C, S, 5, 2)
     ends = np.stack([b_ext, b_ext + n * cl, b_ext - n * cl, b + n * cl, b - n * cl], 3)
-    zz = np.broadcast_to(z[:, None, None, None, None], (m, c, segs, 5, 1))
-    a3 = np.concatenate([starts, zz], -1).reshape(-1, 3)
-    b3 = np.concatenate([ends, zz], -1).reshape(-1, 3)
+    zp = _point_heights(z, m, c, k1)
+    za, zb = zp[:, :, :-1, None, None], zp[:, :, 1:, None, None]
+    z_start = np.concatenate([np.broadcast_to(za, (m, c, segs, 3, 1)),
+                              np.broadcast_to(zb, (m, c, segs, 2, 1))], 3)  # fmt: skip
+    z_end = np.broadcast_to(zb, (m, c, segs, 5, 1))
+    a3 = np.concatenate([starts, z_start], -1).reshape(-1, 3)
+    b3 = np.concatenate([ends, z_end], -1).reshape(-1, 3)
     hit = np.asarray(city.occluded(a3, b3)).reshape(m, c, segs, 5).any(-1)
-    hit &= ~still  # a segment with no motion meets nothing new
+    hit &= ~(still & (zp[:, :, 1:] == zp[:, :, :-1]))  # no motion meets nothing new
     first = np.where(hit.any(-1), hit.argmax(-1), segs)
     return first
 
 
-def _contacts(city, k, e, rows, cands, horizon, clearance) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`contacts` of candidate inputs ``cands`` (m, C, 2) of agents ``rows``."""
+def _contacts(city, k, e, rows, cands, horizon, clearance, zk) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`contacts` of candidate inputs ``cands`` (m, C, 2) of agents ``rows`` whose
+    altitudes along the path are ``zk`` (m, 1, S + 1)."""
     paths = predict_paths(
         k.pos[rows, :2], k.vel[rows, :2], k.heading[rows], cands, horizon,
         e.v_min[rows], e.v_max[rows], e.turn_rate_max[rows],
     )  # fmt: skip
-    return contacts(city, paths, k.pos[rows, 2], clearance)
+    return contacts(city, paths, np.broadcast_to(zk, paths.shape[:3]), clearance)
 
 
 @system(
@@ -266,12 +283,12 @@ def building_guard(world) -> None:
     on_fleet = np.array([getattr(fl, "building_guard", True) for fl in specs])
     guarded = on_fleet[a.fleet.astype(np.int64)] & ~ghosts(world, a.fleet)
     stats = world.resources[RunStats]
-    _horizontal(city, k, e, c, guarded, stats)
     _vertical(city, k, e, c, f.view(Route), a, guarded, stats)
+    _horizontal(city, k, e, c, guarded, stats)
 
 
 def _horizontal(city, k, e, c, guarded, stats) -> None:
-    """Steps 1-4 of the module docstring: the horizontal command."""
+    """Steps 2-5 of the module docstring: the horizontal command."""
     z = k.pos[:, 2]
     cand = guarded & (z < float(city.heights_m.max()))
     rows = np.flatnonzero(cand)
@@ -297,15 +314,19 @@ def _horizontal(city, k, e, c, guarded, stats) -> None:
     # flying all candidates for all rows)
     cmd = c.acc_cmd[rows]
     own = _clip(cmd[:, None, :2], amax, e.accel_box[rows])
-    first, _ = _contacts(city, k, e, rows, own, horizon, clearance)
+    # the altitude along the path under the (checked) vertical input: rays climb and descend
+    zk = predict_heights(z[rows], k.vel[rows, 2],
+                         np.clip(cmd[:, 2], -e.vz_accel_max[rows], e.vz_accel_max[rows])[:, None],
+                         horizon, e.climb_max[rows], e.descent_max[rows])  # fmt: skip
+    first, _ = _contacts(city, k, e, rows, own, horizon, clearance, zk)
     blocked = first[:, 0] < GUARD_SEGMENTS
     if not blocked.any():
         return
-    rows, cmd, amax, horizon, clearance = (
-        x[blocked] for x in (rows, cmd, amax, horizon, clearance)
+    rows, cmd, amax, horizon, clearance, zk = (
+        x[blocked] for x in (rows, cmd, amax, horizon, clearance, zk)
     )
     cands = _clip(_candidates(cmd, c.acc_ck[rows], amax), amax, e.accel_box[rows])
-    first, touching = _contacts(city, k, e, rows, cands, horizon, clearance)
+    first, touching = _contacts(city, k, e, rows, cands, horizon, clearance, zk)
     clear = first == GUARD_SEGMENTS  # column 0, the plugin's command, is blocked in every row
     dev = np.linalg.norm(cands - cands[:, :1], axis=-1)  # (m, C) from the plugin's (clipped)
     # clear candidates first (by deviation); else the latest first contact, then the fewest
@@ -341,7 +362,7 @@ def predict_heights(z: np.ndarray, vz: np.ndarray, az: np.ndarray, horizon_s: np
 
 
 def _vertical(city, k, e, c, r, ag, guarded, stats) -> None:
-    """Step 5 of the module docstring: a descent onto a roof."""
+    """Step 1 of the module docstring: a descent onto a roof."""
     # the plugin's own vertical input, and course keeping's away from the end of a free route
     # (the terminal descent lands on purpose, on a roof where the route ends there; missions
     # fly their own approaches)
@@ -354,8 +375,9 @@ def _vertical(city, k, e, c, r, ag, guarded, stats) -> None:
     horizon = np.clip(v / np.maximum(amax, 1e-6) + 1.0, GUARD_HORIZON_MIN_S, GUARD_HORIZON_MAX_S)
     clearance = e.radius[rows] + GUARD_MARGIN_M
     z0 = k.pos[rows, 2]
-    zk = predict_heights(z0, k.vel[rows, 2], c.acc_cmd[rows, 2][:, None], horizon,
-                         e.climb_max[rows], e.descent_max[rows])[:, 0]  # fmt: skip
+    azc = np.clip(c.acc_cmd[rows, 2], -e.vz_accel_max[rows], e.vz_accel_max[rows])
+    zk = predict_heights(z0, k.vel[rows, 2], azc[:, None], horizon, e.climb_max[rows],
+                         e.descent_max[rows])[:, 0]  # fmt: skip
     low = zk.min(-1)  # the lowest the aircraft gets
     reach = float((v * horizon + clearance).max()) + 1.0
     xy = k.pos[rows, :2]
@@ -373,7 +395,7 @@ def _vertical(city, k, e, c, r, ag, guarded, stats) -> None:
         e.v_min[rows], e.v_max[rows], e.turn_rate_max[rows],
     )[:, 0]  # fmt: skip
     args = (k.vel[rows, 2], horizon, e.climb_max[rows], e.descent_max[rows])
-    cmd = c.acc_cmd[rows, 2]
+    cmd = np.clip(c.acc_cmd[rows, 2], -e.vz_accel_max[rows], e.vz_accel_max[rows])
     blocked = ~_descent_clear(city, path, z0, clearance, cmd[:, None], *args)[:, 0]
     if not blocked.any():
         return

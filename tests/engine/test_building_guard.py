@@ -287,3 +287,36 @@ def test_a_plugin_descent_onto_a_roof_is_held_above_it():
     assert z.max() < 19.5  # held, not sent up
     assert z[-1] < 10.0  # below the roof's height again, in the street past the edge
     assert (tr.acc_cmd[:, 0, 2] == -1.0).all()  # the plugin kept asking for the descent
+
+
+def test_climbing_and_descending_paths_meet_the_roofs_they_cross(monkeypatch):
+    """Rays along climbing and descending paths: equal to tracing every ray, and a descent
+    towards a roof from above it meets the roof though a level path at the start altitude
+    does not."""
+    from airspace.city import grid as grid_mod
+
+    monkeypatch.setattr(grid_mod, "WALL_TILE_AFTER", 1)
+    city = _street_city()
+    rng = np.random.default_rng(8)
+    m, c = 300, 3
+    args = (rng.uniform(-250.0, 250.0, (m, 2)), rng.normal(0.0, 6.0, (m, 2)),
+            rng.uniform(-3, 3, m), rng.normal(0, 2, (m, c, 2)), rng.uniform(3, 12, m),
+            np.zeros(m), np.full(m, 20.0), np.full(m, 2.0))  # fmt: skip
+    paths = guard.predict_paths(*args)
+    z0 = rng.uniform(5.0, 40.0, m)
+    vz = rng.uniform(-3.0, 3.0, m)
+    zk = guard.predict_heights(z0, vz, rng.uniform(-1, 1, (m, 1)), args[4], np.full(m, 3.0),
+                               np.full(m, 3.0))  # fmt: skip
+    zk = np.broadcast_to(zk, paths.shape[:3])
+    cl = np.full(m, 1.5)
+    for _ in range(2):
+        got = guard.first_contact(city, paths, zk, cl)
+    np.testing.assert_array_equal(got, guard.first_contact_reference(city, paths, zk, cl))
+    # over the middle of a 12 m block (centre (-264, -264)... the first, (i + 2 j) % 3 == 0)
+    path = np.zeros((1, 1, 9, 2))
+    path[0, 0, :, 0] = np.linspace(-275.0, -255.0, 9)
+    path[0, 0, :, 1] = -264.0
+    level = guard.first_contact(city, path, np.array([14.0]), np.array([1.5]))
+    down = guard.first_contact(city, path, np.linspace(14.0, 8.0, 9)[None, None, :],
+                               np.array([1.5]))  # fmt: skip
+    assert level[0, 0] == guard.GUARD_SEGMENTS and down[0, 0] < guard.GUARD_SEGMENTS
