@@ -6,9 +6,11 @@ plugins (``run_guidance``) and before the envelope (ACT), on every agent of ever
 ``building_guard`` is on (the default; ``fleets.N.building_guard: false`` switches it off):
 
 1. **The vertical input first.** Descents are checked where a plugin set its own vertical
-   input, and for course keeping's away from the terminal descent of a free route (a law that
-   pushed an aircraft up and sideways over a building hands it back to course keeping, whose
-   descent to its altitude layer would cross that roof): the altitude under the held input
+   input, and for course keeping's where the aircraft is off its route (more than
+   ``radius + GUARD_MARGIN_M + _OFF_ROUTE_M`` from its present leg), away from the terminal
+   descent of a free route (a law that pushed an aircraft up and sideways over a building
+   hands it back to course keeping, whose descent to its altitude layer would cross that
+   roof; on the route, the legs are planned clear of the roofs): the altitude under the held input
    over the horizon (below; the integrator's vertical speed limits, in closed form) along the
    horizontal path of the plugin's command, with five vertical segments per path point (at the
    point and ``radius + GUARD_MARGIN_M`` to the four sides) from the present altitude down to
@@ -25,7 +27,8 @@ plugins (``run_guidance``) and before the envelope (ACT), on every agent of ever
    clipped to the envelope and flown ahead for the horizon ``H = clip(V / a_max + 1 s,
    GUARD_HORIZON_MIN_S, GUARD_HORIZON_MAX_S)`` (the time to stop from the present speed, plus a
    second) with the same point-mass model as the dynamics, climbing or descending as the
-   vertical input of step 1 makes it.
+   vertical input of step 1 makes it where step 1 looked at it (elsewhere, on the route, at
+   the present altitude: course keeping's climbs, descents and landings follow the route).
 4. Each predicted path is cut into ``GUARD_SEGMENTS`` segments and five rays per segment (the
    centre line and two lines ``radius + GUARD_MARGIN_M`` to either side, each extended by that
    much ahead, from the segment's start altitude to its end altitude, and two whiskers of that
@@ -70,6 +73,9 @@ _SUBSTEPS = 2
 _V_HOVER = 0.5
 #: Descent over the horizon [m] below which the vertical check (step 5) does not look.
 _DESCENT_MIN_M = 0.1
+#: Distance from the route's leg beyond the clearance [m] at which course keeping's descents
+#: are checked (on the route they are planned clear of the roofs).
+_OFF_ROUTE_M = 3.0
 #: Flight phase id of the terminal descent of a free route (``airspace.systems.traffic.PHASES``).
 _PHASE_DESCENT = 2
 #: Added to the reach of a segment's rays before the wall-distance bound clears it [m] (the
@@ -269,7 +275,7 @@ def _contacts(city, k, e, rows, cands, horizon, clearance, zk) -> tuple[np.ndarr
     Phase.DECIDE,
     after=("run_guidance",),
     reads={"kinematics.*", "envelope.*", "control.acc_ck", "agent.fleet", "agent.phase",
-           "route.managed", City, Fleets, TimedTraffic},
+           "route.managed", "route.wp", "route.idx", City, Fleets, TimedTraffic},
     writes={"control.acc_cmd", RunStats},
 )  # fmt: skip
 def building_guard(world) -> None:
@@ -283,12 +289,13 @@ def building_guard(world) -> None:
     on_fleet = np.array([getattr(fl, "building_guard", True) for fl in specs])
     guarded = on_fleet[a.fleet.astype(np.int64)] & ~ghosts(world, a.fleet)
     stats = world.resources[RunStats]
-    _vertical(city, k, e, c, f.view(Route), a, guarded, stats)
-    _horizontal(city, k, e, c, guarded, stats)
+    sloped = _vertical(city, k, e, c, f.view(Route), a, guarded, stats)
+    _horizontal(city, k, e, c, guarded, sloped, stats)
 
 
-def _horizontal(city, k, e, c, guarded, stats) -> None:
-    """Steps 2-5 of the module docstring: the horizontal command."""
+def _horizontal(city, k, e, c, guarded, sloped, stats) -> None:
+    """Steps 2-5 of the module docstring: the horizontal command; the rays of rows ``sloped``
+    (n,) climb and descend with the vertical input, the others' are level."""
     z = k.pos[:, 2]
     cand = guarded & (z < float(city.heights_m.max()))
     rows = np.flatnonzero(cand)
@@ -314,10 +321,15 @@ def _horizontal(city, k, e, c, guarded, stats) -> None:
     # flying all candidates for all rows)
     cmd = c.acc_cmd[rows]
     own = _clip(cmd[:, None, :2], amax, e.accel_box[rows])
-    # the altitude along the path under the (checked) vertical input: rays climb and descend
-    zk = predict_heights(z[rows], k.vel[rows, 2],
-                         np.clip(cmd[:, 2], -e.vz_accel_max[rows], e.vz_accel_max[rows])[:, None],
-                         horizon, e.climb_max[rows], e.descent_max[rows])  # fmt: skip
+    # the altitude along the path under the (checked) vertical input where step 1 checked it:
+    # rays climb and descend; level where course keeping flies its route (and lands)
+    zk = np.broadcast_to(z[rows, None, None], (rows.size, 1, GUARD_SEGMENTS + 1)).copy()
+    sl = np.flatnonzero(sloped[rows])
+    if sl.size:
+        rs = rows[sl]
+        zk[sl] = predict_heights(
+            z[rs], k.vel[rs, 2], np.clip(cmd[sl, 2], -e.vz_accel_max[rs], e.vz_accel_max[rs])[:, None],
+            horizon[sl], e.climb_max[rs], e.descent_max[rs])  # fmt: skip
     first, _ = _contacts(city, k, e, rows, own, horizon, clearance, zk)
     blocked = first[:, 0] < GUARD_SEGMENTS
     if not blocked.any():
@@ -361,15 +373,23 @@ def predict_heights(z: np.ndarray, vz: np.ndarray, az: np.ndarray, horizon_s: np
     return z[:, None, None] + dz
 
 
-def _vertical(city, k, e, c, r, ag, guarded, stats) -> None:
-    """Step 1 of the module docstring: a descent onto a roof."""
+def _vertical(city, k, e, c, r, ag, guarded, stats) -> np.ndarray:
+    """Step 1 of the module docstring: a descent onto a roof. Returns the (n,) rows it
+    looked at (the plugin's own vertical input, or off the route)."""
     # the plugin's own vertical input, and course keeping's away from the end of a free route
     # (the terminal descent lands on purpose, on a roof where the route ends there; missions
     # fly their own approaches)
     own = c.acc_cmd[:, 2] != c.acc_ck[:, 2]
+    looked = np.zeros(own.shape, np.bool_)
     rows = np.flatnonzero(guarded & (own | (~r.managed & (ag.phase != _PHASE_DESCENT))))
     if rows.size == 0:
-        return
+        return looked
+    # course keeping's descent is trusted on its route (planned clear of the roofs); off it
+    # (pushed aside by a law) it is checked
+    rows = rows[own[rows] | _off_route(k, r, rows, e.radius[rows] + GUARD_MARGIN_M + _OFF_ROUTE_M)]
+    looked[rows] = True
+    if rows.size == 0:
+        return looked
     v = np.hypot(k.vel[rows, 0], k.vel[rows, 1])
     amax = e.accel_max[rows]
     horizon = np.clip(v / np.maximum(amax, 1e-6) + 1.0, GUARD_HORIZON_MIN_S, GUARD_HORIZON_MAX_S)
@@ -386,7 +406,7 @@ def _vertical(city, k, e, c, r, ag, guarded, stats) -> None:
         sel[sel] = low[sel] - clearance[sel] < city.height_grid.max_along(xy[sel], xy[sel], reach)
     rows, horizon, clearance, z0 = rows[sel], horizon[sel], clearance[sel], z0[sel]
     if rows.size == 0:
-        return
+        return looked
     # the horizontal path of the (guarded) horizontal command; the command's own descent first,
     # the alternatives only where it meets a roof: the command's without its downward
     # acceleration, half and full upward acceleration
@@ -398,7 +418,7 @@ def _vertical(city, k, e, c, r, ag, guarded, stats) -> None:
     cmd = np.clip(c.acc_cmd[rows, 2], -e.vz_accel_max[rows], e.vz_accel_max[rows])
     blocked = ~_descent_clear(city, path, z0, clearance, cmd[:, None], *args)[:, 0]
     if not blocked.any():
-        return
+        return looked
     b = np.flatnonzero(blocked)
     azmax = e.vz_accel_max[rows[b]]
     az = np.stack([np.maximum(cmd[b], 0.0), 0.5 * azmax, azmax], axis=1)
@@ -407,6 +427,25 @@ def _vertical(city, k, e, c, r, ag, guarded, stats) -> None:
     pick = np.where(ok.any(1), ok.argmax(1), az.shape[1] - 1)
     c.acc_cmd[rows[b], 2] = az[np.arange(b.size), pick]
     stats["guard_vertical_overrides"] = stats.get("guard_vertical_overrides", 0) + int(b.size)
+    return looked
+
+
+def _off_route(k, r, rows, tol) -> np.ndarray:
+    """(m,) whether agents ``rows`` are more than ``tol`` (m,) [m] from their present leg.
+
+    The leg runs from the previous waypoint to the one flown to; on the first leg (no previous
+    waypoint in the route's window) an agent counts as on its route.
+    """
+    idx = r.idx[rows].astype(np.int64)
+    first = idx < 1
+    b = r.wp[rows, idx, :2]
+    a = r.wp[rows, np.maximum(idx - 1, 0), :2]
+    p = k.pos[rows, :2]
+    ab = b - a
+    t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab),
+                                                              1e-12), 0.0, 1.0)  # fmt: skip
+    d = np.hypot(*(p - a - t[:, None] * ab).T)
+    return ~first & (d > tol)
 
 
 def _descent_clear(city, path, z0, clearance, az, vz, horizon, climb_max, descent_max):
@@ -414,12 +453,18 @@ def _descent_clear(city, path, z0, clearance, az, vz, horizon, climb_max, descen
 
     Five vertical segments per path point (``path`` (m, S + 1, 2)), at the point and
     ``clearance`` east, north, west and south of it, from the present altitude ``z0`` down to
-    the point's predicted altitude less ``clearance``.
+    the point's predicted altitude less ``clearance``; points whose wall-distance bound at that
+    lowest altitude exceeds the clearance are clear without tracing.
     """
     zk = predict_heights(z0, vz, az, horizon, climb_max, descent_max)  # (m, C, S + 1)
     m, nc, k1 = zk.shape
     bottom = zk - clearance[:, None, None]
     down = bottom < z0[:, None, None]
+    if down.any():  # the five segments lie within the clearance of the point: the field skips
+        pts = np.broadcast_to(path[:, None, :, :], (m, nc, k1, 2))[down]
+        bound = city.wall_distance.lower_bound(pts[:, None, :], bottom[down])[:, 0]
+        far = bound > np.broadcast_to(clearance[:, None, None], down.shape)[down] + _FIELD_TOL_M
+        down[down] = ~far
     off = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
     a3 = np.empty((m, nc, k1, 5, 3))
     a3[..., :2] = path[:, None, :, None, :] + clearance[:, None, None, None, None] * off
