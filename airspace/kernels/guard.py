@@ -90,16 +90,11 @@ def predict_paths(pos_xy, vel_xy, heading, acc, horizon_s, v_min, v_max, turn_ra
 
 
 @nb.njit(cache=True)
-def guard_rays_kernel(path, z, clearance, a3, b3, still, mid, reach):
-    """Fill the five rays per path segment of ``airspace.systems.guard.first_contact``.
-
-    ``path`` (m, C, S + 1, 2), ``z`` (m, C, S + 1) the altitude at each path point and
-    ``clearance`` (m,); ``a3``, ``b3`` (m, C, S, 5, 3) get the starts and ends of the centre
-    line and the two parallels ``clearance`` to either side (each extended by ``clearance``
-    ahead, from the segment's start altitude to its end altitude) and the two whiskers across
-    the path at the segment's end (at its end altitude); ``still`` (m, C, S) marks segments without motion; ``mid`` (m, C, S, 2) gets
-    each segment's midpoint and ``reach`` (m, C, S) the distance from it within which all five
-    rays lie, ``sqrt((L / 2 + clearance)^2 + clearance^2)``.
+def guard_segments_kernel(path, clearance, still, mid, reach):
+    """Per path segment of ``airspace.systems.guard.contacts``: ``still`` (m, C, S) marks
+    segments without horizontal motion, ``mid`` (m, C, S, 2) gets the midpoint and ``reach``
+    (m, C, S) the horizontal distance from it within which all five of the segment's rays lie,
+    ``sqrt((L / 2 + clearance)^2 + clearance^2)``. ``path`` (m, C, S + 1, 2), ``clearance`` (m,).
     """
     m, c, k1 = path.shape[0], path.shape[1], path.shape[2]
     for i in range(m):  # over agents, candidates and segments
@@ -108,22 +103,40 @@ def guard_rays_kernel(path, z, clearance, a3, b3, still, mid, reach):
             for s in range(k1 - 1):
                 ax, ay = path[i, j, s, 0], path[i, j, s, 1]
                 bx, by = path[i, j, s + 1, 0], path[i, j, s + 1, 1]
-                dx, dy = bx - ax, by - ay
-                length = math.hypot(dx, dy)
-                ln = max(length, 1e-9)
-                ux, uy = dx / ln, dy / ln
+                length = math.hypot(bx - ax, by - ay)
                 still[i, j, s] = length < 1e-6
                 mid[i, j, s, 0] = 0.5 * (ax + bx)
                 mid[i, j, s, 1] = 0.5 * (ay + by)
                 reach[i, j, s] = math.sqrt((0.5 * length + cl) ** 2 + cl * cl)
-                nx, ny = -uy, ux
-                ex, ey = bx + ux * cl, by + uy * cl
-                sx = (ax, ax + nx * cl, ax - nx * cl, bx, bx)
-                sy = (ay, ay + ny * cl, ay - ny * cl, by, by)
-                tx = (ex, ex + nx * cl, ex - nx * cl, bx + nx * cl, bx - nx * cl)
-                ty = (ey, ey + ny * cl, ey - ny * cl, by + ny * cl, by - ny * cl)
-                za, zb = z[i, j, s], z[i, j, s + 1]
-                for r in range(5):
-                    zs = za if r < 3 else zb
-                    a3[i, j, s, r, 0], a3[i, j, s, r, 1], a3[i, j, s, r, 2] = sx[r], sy[r], zs
-                    b3[i, j, s, r, 0], b3[i, j, s, r, 1], b3[i, j, s, r, 2] = tx[r], ty[r], zb
+
+
+@nb.njit(cache=True)
+def guard_rays_kernel(path, z, clearance, sel, a3, b3):
+    """Fill the five rays of the path segments ``sel`` of ``airspace.systems.guard.contacts``.
+
+    ``path`` (m, C, S + 1, 2), ``z`` (m, C, S + 1) the altitude at each path point,
+    ``clearance`` (m,), ``sel`` (k, 3) the (agent, candidate, segment) of each segment to
+    build; ``a3``, ``b3`` (k, 5, 3) get the starts and ends of the centre line and the two
+    parallels ``clearance`` to either side (each extended by ``clearance`` ahead, from the
+    segment's start altitude to its end altitude) and the two whiskers across the path at the
+    segment's end (at its end altitude).
+    """
+    for q in range(sel.shape[0]):  # over the selected segments
+        i, j, s = sel[q, 0], sel[q, 1], sel[q, 2]
+        cl = clearance[i]
+        ax, ay = path[i, j, s, 0], path[i, j, s, 1]
+        bx, by = path[i, j, s + 1, 0], path[i, j, s + 1, 1]
+        dx, dy = bx - ax, by - ay
+        ln = max(math.hypot(dx, dy), 1e-9)
+        ux, uy = dx / ln, dy / ln
+        nx, ny = -uy, ux
+        ex, ey = bx + ux * cl, by + uy * cl
+        sx = (ax, ax + nx * cl, ax - nx * cl, bx, bx)
+        sy = (ay, ay + ny * cl, ay - ny * cl, by, by)
+        tx = (ex, ex + nx * cl, ex - nx * cl, bx + nx * cl, bx - nx * cl)
+        ty = (ey, ey + ny * cl, ey - ny * cl, by + ny * cl, by - ny * cl)
+        za, zb = z[i, j, s], z[i, j, s + 1]
+        for r in range(5):
+            zs = za if r < 3 else zb
+            a3[q, r, 0], a3[q, r, 1], a3[q, r, 2] = sx[r], sy[r], zs
+            b3[q, r, 0], b3[q, r, 1], b3[q, r, 2] = tx[r], ty[r], zb

@@ -198,14 +198,12 @@ def contacts(city, path_xy: np.ndarray, z: np.ndarray,
     m, c, k1, _ = path_xy.shape
     segs = k1 - 1
     zp = _point_heights(z, m, c, k1)
-    a3 = np.empty((m, c, segs, 5, 3))
-    b3 = np.empty((m, c, segs, 5, 3))
-    still = np.empty((m, c, segs), np.bool_)
     f = np.ascontiguousarray
+    path_xy, clearance = f(path_xy, np.float64), f(clearance, np.float64)
+    still = np.empty((m, c, segs), np.bool_)
     mid = np.empty((m, c, segs, 2))
     reach = np.empty((m, c, segs))
-    _kernel.guard_rays_kernel(f(path_xy, np.float64), zp, f(clearance, np.float64),
-                              a3, b3, still, mid, reach)  # fmt: skip
+    _kernel.guard_segments_kernel(path_xy, clearance, still, mid, reach)
     # each segment's rays run between its end altitudes: the lower one reads the field (more
     # walls stand at lower altitudes, so the bound holds for the whole segment)
     z_low = np.minimum(zp[:, :, :-1], zp[:, :, 1:]).reshape(-1)
@@ -213,9 +211,13 @@ def contacts(city, path_xy: np.ndarray, z: np.ndarray,
     still &= zp[:, :, 1:] == zp[:, :, :-1]
     need = (bound <= reach + _FIELD_TOL_M) & ~still  # a still segment meets nothing new
     hit = np.zeros((m, c, segs), np.bool_)
-    if need.any():
-        hit[need] = np.asarray(city.occluded(a3[need].reshape(-1, 3),
-                                             b3[need].reshape(-1, 3))).reshape(-1, 5).any(-1)  # fmt: skip
+    sel = np.argwhere(need)
+    if len(sel):
+        a3 = np.empty((len(sel), 5, 3))
+        b3 = np.empty((len(sel), 5, 3))
+        _kernel.guard_rays_kernel(path_xy, zp, clearance, sel, a3, b3)
+        hit[need] = np.asarray(city.occluded(a3.reshape(-1, 3),
+                                             b3.reshape(-1, 3))).reshape(-1, 5).any(-1)  # fmt: skip
     return np.where(hit.any(-1), hit.argmax(-1), segs), hit.sum(-1)
 
 
