@@ -393,7 +393,7 @@ class WallDistance:
         self._used += 1
         self.tiles_built += 1
 
-    def lower_bound(self, xy: F64, z: F64) -> F64:
+    def lower_bound(self, xy: F64, z: F64, build: bool = False) -> F64:
         """Lower bound [m] of the distance from points at altitudes ``z``, at most ``WALL_CAP_M``.
 
         Parameters
@@ -402,6 +402,9 @@ class WallDistance:
             Points [m]; everything between the first and the last axis shares ``z[i]``.
         z : (m,) float64 or float
             Altitude of each leading row [m].
+        build : bool
+            Compute every tile these points need now (instead of after ``WALL_TILE_AFTER``
+            queries), so that no point reads 0 for want of its tile.
 
         Returns
         -------
@@ -418,11 +421,15 @@ class WallDistance:
         s = np.ascontiguousarray(s, dtype=np.int64)
         out = np.empty(q.shape[:2])
         missing = np.empty((q.shape[0] * q.shape[1], 3), np.int64)
+        after = 1 if build else WALL_TILE_AFTER
         n = _gather_bound(self._map, self._asked, self._pool, *self.shape, self.x0, self.y0,
-                          self.cell_m, WALL_TILE, WALL_TILE_AFTER, q, s, out, missing)  # fmt: skip
+                          self.cell_m, WALL_TILE, after, q, s, out, missing)  # fmt: skip
         if n:
             for key in np.unique(missing[:n], axis=0):  # tiles that now pay (from the next call)
                 self._build(int(key[0]), int(key[1]), int(key[2]))
+            if build:
+                _gather_bound(self._map, self._asked, self._pool, *self.shape, self.x0, self.y0,
+                              self.cell_m, WALL_TILE, after, q, s, out, missing)  # fmt: skip
         return out.reshape(shape)
 
 

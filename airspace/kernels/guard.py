@@ -116,10 +116,11 @@ def guard_rays_kernel(path, z, clearance, sel, a3, b3):
 
     ``path`` (m, C, S + 1, 2), ``z`` (m, C, S + 1) the altitude at each path point,
     ``clearance`` (m,), ``sel`` (k, 3) the (agent, candidate, segment) of each segment to
-    build; ``a3``, ``b3`` (k, 5, 3) get the starts and ends of the centre line and the two
+    build; ``a3``, ``b3`` (k, 10, 3) get the starts and ends of the centre line and the two
     parallels ``clearance`` to either side (each extended by ``clearance`` ahead, from the
     segment's start altitude to its end altitude) and the two whiskers across the path at the
-    segment's end (at its end altitude).
+    segment's end (at its end altitude): rays 0-4 at the path's altitude, 5-9 the same
+    ``clearance`` lower (a roof edge just below the path is within the clearance too).
     """
     for q in range(sel.shape[0]):  # over the selected segments
         i, j, s = sel[q, 0], sel[q, 1], sel[q, 2]
@@ -135,8 +136,9 @@ def guard_rays_kernel(path, z, clearance, sel, a3, b3):
         sy = (ay, ay + ny * cl, ay - ny * cl, by, by)
         tx = (ex, ex + nx * cl, ex - nx * cl, bx + nx * cl, bx - nx * cl)
         ty = (ey, ey + ny * cl, ey - ny * cl, by + ny * cl, by - ny * cl)
-        za, zb = z[i, j, s], z[i, j, s + 1]
-        for r in range(5):
-            zs = za if r < 3 else zb
-            a3[q, r, 0], a3[q, r, 1], a3[q, r, 2] = sx[r], sy[r], zs
-            b3[q, r, 0], b3[q, r, 1], b3[q, r, 2] = tx[r], ty[r], zb
+        for lv in range(2):  # at the path's altitude, and ``clearance`` below it
+            za, zb = z[i, j, s] - lv * cl, z[i, j, s + 1] - lv * cl
+            for r in range(5):
+                zs = za if r < 3 else zb
+                a3[q, 5 * lv + r, 0], a3[q, 5 * lv + r, 1], a3[q, 5 * lv + r, 2] = sx[r], sy[r], zs
+                b3[q, 5 * lv + r, 0], b3[q, 5 * lv + r, 1], b3[q, 5 * lv + r, 2] = tx[r], ty[r], zb

@@ -29,17 +29,19 @@ plugins (``run_guidance``) and before the envelope (ACT), on every agent of ever
    second) with the same point-mass model as the dynamics, climbing or descending as the
    vertical input of step 1 makes it where step 1 looked at it (elsewhere, on the route, at
    the present altitude: course keeping's climbs, descents and landings follow the route).
-4. Each predicted path is cut into ``GUARD_SEGMENTS`` segments and five rays per segment (the
+4. Each predicted path is cut into ``GUARD_SEGMENTS`` segments and ten rays per segment (the
    centre line and two lines ``radius + GUARD_MARGIN_M`` to either side, each extended by that
    much ahead, from the segment's start altitude to its end altitude, and two whiskers of that
-   length across the path at its end) go to the city's Embree scene in one batched any-hit
-   call; segments whose midpoint is farther from every wall than the rays reach (the city's
+   length across the path at its end; the same five again that clearance lower, for roof
+   edges just below the path) go to the city's Embree scene in one batched any-hit call; segments whose midpoint is farther from every wall than the rays reach (the city's
    wall-distance lower bound, at the segment's lower end) are clear without tracing.
 5. The plugin's command is kept when its path is clear. Otherwise the clear alternative closest
    to it (Euclidean distance of the horizontal inputs) replaces it; when none is clear, the one
-   whose first contact is latest, then the one with the fewest segments in contact (so an
-   aircraft that is already within its clearance of a wall, where every path is in contact
-   from the first segment, takes the one that leaves the wall), then the closest.
+   that keeps farthest from the walls (the least wall-distance bound over its points, at street
+   level), then the one whose first contact is latest, then the one with the fewest segments
+   in contact (so an aircraft that is already within its clearance of a wall, where every path
+   is in contact from the first segment, takes the one that leaves the wall), then the
+   closest.
 
 The terminal descent of a free route and the approaches of missions are left alone: they
 land, on roofs too, on purpose. Rows that do not descend, or are far from every roof the descent
@@ -179,17 +181,18 @@ def contacts(city, path_xy: np.ndarray, z: np.ndarray,
              clearance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """First contact (as :func:`first_contact`) and number of segments in contact, (m, C) each.
 
-    ``segments`` where the whole path is clear. Five rays per segment: the centre line and two
+    ``segments`` where the whole path is clear. Ten rays per segment: the centre line and two
     parallels ``clearance`` (m,) to either side, each extended by ``clearance`` ahead, and two
-    whiskers of that length across the path at the segment's end; one batched any-hit call for
-    all of them. ``z`` is the altitude, one per row (m,) (level rays) or one per path point
+    whiskers of that length across the path at the segment's end, at the path's altitude and
+    the same five ``clearance`` lower (a roof edge just below the path); one batched any-hit
+    call for all of them. ``z`` is the altitude, one per row (m,) (level rays) or one per path point
     (m, C, S + 1) (each ray from its segment's start altitude to its end altitude, the
     whiskers at the end altitude). The rays are built by the compiled
     :func:`airspace.kernels.guard.guard_rays_kernel` (:func:`first_contact_reference` builds
     the same ones in numpy and traces all of them).
 
     Segments far from every wall skip the rays: every point of a segment's five rays lies
-    within ``sqrt((L / 2 + clearance)^2 + clearance^2)`` of the segment's midpoint (``L`` its
+    within ``sqrt((L / 2 + clearance)^2 + clearance^2)`` of the segment's midpoint (horizontally) (``L`` its
     length), so where the city's wall-distance bound at the midpoint
     (:attr:`airspace.city.city.City.wall_distance`) is larger than that, no ray can meet a
     building and the segment is clear without tracing. The outcome is the same as tracing
@@ -204,20 +207,20 @@ def contacts(city, path_xy: np.ndarray, z: np.ndarray,
     mid = np.empty((m, c, segs, 2))
     reach = np.empty((m, c, segs))
     _kernel.guard_segments_kernel(path_xy, clearance, still, mid, reach)
-    # each segment's rays run between its end altitudes: the lower one reads the field (more
-    # walls stand at lower altitudes, so the bound holds for the whole segment)
-    z_low = np.minimum(zp[:, :, :-1], zp[:, :, 1:]).reshape(-1)
+    # each segment's rays run between its end altitudes, and a clearance lower: the lowest
+    # reads the field (more walls stand at lower altitudes, so the bound holds for all rays)
+    z_low = (np.minimum(zp[:, :, :-1], zp[:, :, 1:]) - clearance[:, None, None]).reshape(-1)
     bound = city.wall_distance.lower_bound(mid.reshape(-1, 1, 2), z_low).reshape(m, c, segs)
     still &= zp[:, :, 1:] == zp[:, :, :-1]
     need = (bound <= reach + _FIELD_TOL_M) & ~still  # a still segment meets nothing new
     hit = np.zeros((m, c, segs), np.bool_)
     sel = np.argwhere(need)
     if len(sel):
-        a3 = np.empty((len(sel), 5, 3))
-        b3 = np.empty((len(sel), 5, 3))
+        a3 = np.empty((len(sel), 10, 3))
+        b3 = np.empty((len(sel), 10, 3))
         _kernel.guard_rays_kernel(path_xy, zp, clearance, sel, a3, b3)
         hit[need] = np.asarray(city.occluded(a3.reshape(-1, 3),
-                                             b3.reshape(-1, 3))).reshape(-1, 5).any(-1)  # fmt: skip
+                                             b3.reshape(-1, 3))).reshape(-1, 10).any(-1)  # fmt: skip
     return np.where(hit.any(-1), hit.argmax(-1), segs), hit.sum(-1)
 
 
@@ -255,22 +258,25 @@ def first_contact_reference(city, path_xy: np.ndarray, z: np.ndarray,
     z_start = np.concatenate([np.broadcast_to(za, (m, c, segs, 3, 1)),
                               np.broadcast_to(zb, (m, c, segs, 2, 1))], 3)  # fmt: skip
     z_end = np.broadcast_to(zb, (m, c, segs, 5, 1))
-    a3 = np.concatenate([starts, z_start], -1).reshape(-1, 3)
-    b3 = np.concatenate([ends, z_end], -1).reshape(-1, 3)
-    hit = np.asarray(city.occluded(a3, b3)).reshape(m, c, segs, 5).any(-1)
+    below = clearance[:, None, None, None, None]  # the same rays, ``clearance`` lower
+    a3 = np.stack([np.concatenate([starts, z_start], -1),
+                   np.concatenate([starts, z_start - below], -1)], 3).reshape(-1, 3)  # fmt: skip
+    b3 = np.stack([np.concatenate([ends, z_end], -1),
+                   np.concatenate([ends, z_end - below], -1)], 3).reshape(-1, 3)  # fmt: skip
+    hit = np.asarray(city.occluded(a3, b3)).reshape(m, c, segs, 10).any(-1)
     hit &= ~(still & (zp[:, :, 1:] == zp[:, :, :-1]))  # no motion meets nothing new
     first = np.where(hit.any(-1), hit.argmax(-1), segs)
     return first
 
 
-def _contacts(city, k, e, rows, cands, horizon, clearance, zk) -> tuple[np.ndarray, np.ndarray]:
+def _contacts(city, k, e, rows, cands, horizon, clearance, zk):
     """:func:`contacts` of candidate inputs ``cands`` (m, C, 2) of agents ``rows`` whose
-    altitudes along the path are ``zk`` (m, 1, S + 1)."""
+    altitudes along the path are ``zk`` (m, 1, S + 1), and the paths."""
     paths = predict_paths(
         k.pos[rows, :2], k.vel[rows, :2], k.heading[rows], cands, horizon,
         e.v_min[rows], e.v_max[rows], e.turn_rate_max[rows],
     )  # fmt: skip
-    return contacts(city, paths, np.broadcast_to(zk, paths.shape[:3]), clearance)
+    return (*contacts(city, paths, np.broadcast_to(zk, paths.shape[:3]), clearance), paths)
 
 
 @system(
@@ -332,7 +338,7 @@ def _horizontal(city, k, e, c, guarded, sloped, stats) -> None:
         zk[sl] = predict_heights(
             z[rs], k.vel[rs, 2], np.clip(cmd[sl, 2], -e.vz_accel_max[rs], e.vz_accel_max[rs])[:, None],
             horizon[sl], e.climb_max[rs], e.descent_max[rs])  # fmt: skip
-    first, _ = _contacts(city, k, e, rows, own, horizon, clearance, zk)
+    first, _, _ = _contacts(city, k, e, rows, own, horizon, clearance, zk)
     blocked = first[:, 0] < GUARD_SEGMENTS
     if not blocked.any():
         return
@@ -340,14 +346,19 @@ def _horizontal(city, k, e, c, guarded, sloped, stats) -> None:
         x[blocked] for x in (rows, cmd, amax, horizon, clearance, zk)
     )
     cands = _clip(_candidates(cmd, c.acc_ck[rows], amax), amax, e.accel_box[rows])
-    first, touching = _contacts(city, k, e, rows, cands, horizon, clearance, zk)
+    first, touching, paths = _contacts(city, k, e, rows, cands, horizon, clearance, zk)
     clear = first == GUARD_SEGMENTS  # column 0, the plugin's command, is blocked in every row
     dev = np.linalg.norm(cands - cands[:, :1], axis=-1)  # (m, C) from the plugin's (clipped)
-    # clear candidates first (by deviation); else the latest first contact, then the fewest
+    # clear candidates first (by deviation); else the path that keeps farthest from the walls
+    # (the least wall-distance bound over its points after the present one, a clearance below
+    # the lowest altitude, in 0.1 m steps), then the latest first contact, then the fewest
     # segments in contact (an aircraft already within the clearance of a wall has every path
     # in contact at once: the one that leaves the wall soonest gets it out), then deviation
+    low = zk.min(axis=(1, 2)) - clearance
+    far = city.wall_distance.lower_bound(paths[:, :, 1:, :], low, build=True).min(-1)
     big = 1e6
-    score = np.where(clear, dev, big * (1 + GUARD_SEGMENTS - first) + 1e3 * touching + dev)
+    score = np.where(clear, dev, -1e8 * np.floor(10.0 * far)
+                     + big * (1 + GUARD_SEGMENTS - first) + 1e3 * touching + dev)  # fmt: skip
     pick = np.argmin(score, axis=1)
     c.acc_cmd[rows, :2] = cands[np.arange(rows.size), pick]
     stats["guard_overrides"] = stats.get("guard_overrides", 0) + int(rows.size)
