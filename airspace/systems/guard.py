@@ -377,12 +377,13 @@ def predict_heights(z: np.ndarray, vz: np.ndarray, az: np.ndarray, horizon_s: np
     lo, hi = -descent_max[:, None, None], climb_max[:, None, None]
     v0 = np.clip(vz0, lo, hi)
     # time at which the speed reaches its limit (inf when it never does)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    # (a tiny input puts the limit beyond any float: the branches np.where drops overflow)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         t_lim = np.where(a > 0, (hi - v0) / a, np.where(a < 0, (lo - v0) / a, np.inf))
-    t_lim = np.maximum(t_lim, 0.0)
-    v_lim = np.where(a > 0, hi, lo)
-    t1 = np.minimum(t, t_lim)
-    dz = v0 * t1 + 0.5 * a * t1**2 + np.where(t > t_lim, v_lim * (t - t_lim), 0.0)
+        t_lim = np.maximum(t_lim, 0.0)
+        v_lim = np.where(a > 0, hi, lo)
+        t1 = np.minimum(t, t_lim)
+        dz = v0 * t1 + 0.5 * a * t1**2 + np.where(t > t_lim, v_lim * (t - t_lim), 0.0)
     return z[:, None, None] + dz
 
 
