@@ -85,7 +85,7 @@ QUICK = {"densities": [0, 4], "seeds": [1], "duration_s": 150.0, "plugins": ["no
 #: the Doctor-heli only. Sized for one shared 2-core machine (about 25 CPU minutes).
 LOWLEVEL_WORLDS = {"city_low": ROOT / "worlds/doctor_heli_lowlevel_city.yaml",
                    "city_low_rid": ROOT / "worlds/doctor_heli_lowlevel_city.yaml"}  # fmt: skip
-LOWLEVEL = {"densities": [0, 150], "seeds": [1], "duration_s": 360.0,
+LOWLEVEL = {"densities": [0, 150], "seeds": [1, 2, 3], "duration_s": 360.0,
             "plugins": ["none", "avoidance", "iafb", "mvp", "tcas"],
             "worlds": list(LOWLEVEL_WORLDS), "extra": [], "lowlevel": True}  # fmt: skip
 #: Mission settings of the low-level variant: short timing, and many dispatches (in the first 3
