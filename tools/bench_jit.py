@@ -125,12 +125,30 @@ def _env(code: Path, cache_dir: str) -> dict[str, str]:
     return env
 
 
+#: ``python -m airspace`` with the end of the first simulation step reported on stderr
+FIRST_STEP = r"""
+import sys, time, runpy
+from airspace.ecs import world as _w
+_plain = _w.World.step
+def _step(self):
+    _plain(self)
+    if not getattr(_w, "_first_done", False):
+        _w._first_done = True
+        print(f"bench_jit first_step_at {time.time():.6f}", file=sys.stderr, flush=True)
+_w.World.step = _step
+sys.argv = ["airspace", *sys.argv[1:]]
+runpy.run_module("airspace", run_name="__main__", alter_sys=True)
+"""
+
+
 def run_job(code: Path, cache_dir: str, out_dir: str) -> dict[str, float]:
-    """One fresh ``airspace run`` of the main job; return its wall and CPU seconds."""
+    """One fresh ``airspace run`` of the main job: wall seconds to the end of the first step
+    and in all, and the CPU seconds of the whole process."""
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t_epoch = time.time()
     t0 = time.perf_counter()
-    subprocess.run(
-        [sys.executable, "-m", "airspace", *RUN_ARGS, "--out", out_dir],
+    res = subprocess.run(
+        [sys.executable, "-c", FIRST_STEP, *RUN_ARGS, "--out", out_dir],
         env=_env(code, cache_dir),
         cwd=code,
         check=True,
@@ -140,7 +158,8 @@ def run_job(code: Path, cache_dir: str, out_dir: str) -> dict[str, float]:
     wall = time.perf_counter() - t0
     r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
-    return {"wall": wall, "cpu": cpu}
+    first = [ln.split()[-1] for ln in res.stderr.splitlines() if ln.startswith("bench_jit first")]
+    return {"wall": wall, "cpu": cpu, "first": float(first[0]) - t_epoch if first else float("nan")}
 
 
 def run_table(codes: list[Path], reps: int) -> None:
@@ -160,20 +179,24 @@ def run_table(codes: list[Path], reps: int) -> None:
         f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores, {reps} rep(s): median [min] s"
     )
     print()
-    print("| code | cold CPU | cold wall | warm CPU | warm wall | CPU vs first |")
-    print("|---|---|---|---|---|---|")
+    print("| code | cold: first step | cold CPU | cold wall | warm: first step | warm CPU "
+          "| warm wall | CPU vs first |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|")
     base = None
     for c, code in enumerate(codes):
         row = []
         for kind in ("cold", "warm"):
-            for key in ("cpu", "wall"):
+            for key in ("first", "cpu", "wall"):
                 v = [r[key] for r in res[(c, kind)]]
                 row.append(f"{statistics.median(v):.1f} [{min(v):.1f}]")
         cold_cpu = statistics.median(r["cpu"] for r in res[(c, "cold")])
         base = base or cold_cpu
         print(f"| {code} | {' | '.join(row)} | {cold_cpu / base:.2f} |")
     print()
-    print("CPU = user + sys of the child. Targets: cold < 30 s, warm < 2 s.")
+    print("first step = wall seconds from starting the process to the end of the first "
+          "simulation step (imports, config, world build, the first kernels' compiles or cache "
+          "loads); CPU = user + sys of the whole child; wall = the whole run (ten steps and the "
+          "results written). Targets: cold < 30 s, warm < 2 s.")  # fmt: skip
 
 
 def functions_table(code: Path) -> None:

@@ -1,26 +1,32 @@
 """Scaling curve: cost per aircraft from 1,000 to 100,000 aircraft at one traffic density.
 
-Every case is ``worlds/city.yaml`` (procedural street-grid city, helicopters on random
-origin-destination routes) with the city's side scaled so that the traffic density stays that
-of 100,000 aircraft over 30 km x 30 km (111 per km^2): 1,000 aircraft fly over 3 km x 3 km,
-10,000 over 9.5 km, 100,000 over 30 km (about 110,000 buildings). Guidance ``none`` (the engine's
-own cost; plugins are measured by ``tools/bench_bluesky.py``), the rates of the 10,000-aircraft
-case of ``tools/bench_engine.py`` (sensing and track conflicts every 1 s, separation monitor
-every 0.5 s, encounter prediction every 5 s, building clearance every 10 s) and a separation
-cylinder of 160 m / 32 m (see ``SEPARATION``). The CSV says how many aircraft were airborne.
+Every case is ``worlds/city_100k.yaml`` (procedural street-grid city, helicopters on random
+origin-destination routes, guidance ``none``, sensing and track conflicts every 1 s, separation
+monitor every 0.5 s, encounter prediction every 5 s, building clearance every 10 s, a 160 m /
+32 m separation cylinder) with ``fleets.0.count=N`` and the city's side scaled so that the
+traffic density stays that of the file, 100,000 aircraft over 30 km x 30 km (111 per km^2):
+1,000 aircraft fly over 3 km x 3 km, 10,000 over 9.5 km, 100,000 over the file's 30 km (about
+115,000 buildings). Constant density is what makes "cost per aircraft" comparable across N:
+at a fixed area the neighbours within sensor and conflict range grow with N, and so would any
+pairwise work, however well it scales.
 
-Each case runs in a fresh subprocess (its peak memory is its own): the world is built, then
-stepped for ``--sim-s`` simulated seconds; a small warm-up run before it loads the compiled
-kernels. Written: ``--out`` (default ``tools/scaling``) ``scaling.csv`` (one row per case: real-time
-factor, wall microseconds per aircraft per simulated second, per-system milliseconds per
-simulated second, peak RSS) and ``scaling.png`` (cost per aircraft and real-time factor
-against N).
+Each case runs in a fresh subprocess (its peak memory is its own): a small warm-up run loads the
+compiled kernels, then the world is built and stepped for ``--sim-s`` simulated seconds. Every
+step is timed (wall and this process's CPU time); the first step, which spawns the initial
+traffic, is reported apart, and the cost per aircraft is the CPU time of the other steps per
+airborne aircraft per simulated second. Written to ``--out`` (default ``tools/scaling``):
+``scaling.csv`` (one row per case: real-time factor, CPU and wall microseconds per aircraft per
+simulated second, first step, world build, per-system milliseconds per simulated second, peak
+RSS) and ``scaling.png`` (cost per aircraft, real-time factor and peak RSS against N). A
+Markdown table for the README is printed at the end.
 
     python tools/bench_scaling.py                           # 1k, 2k, 5k, 10k, 20k, 50k, 100k
     python tools/bench_scaling.py --ns 1000,10000 --sim-s 5
 
-Runs are sized for a shared 2-core machine (seconds of simulated time); compare the per-aircraft
-costs of one run, and read the load average the script prints.
+Runs are sized for a shared 2-core machine (seconds of simulated time; the 100,000 case needs
+about 3 GB and a few minutes); compare the per-aircraft costs of one run, and read the load
+average the script prints. Targets: 100,000 aircraft at 0.3x real time or better within 8 GB,
+the cost per aircraft not growing with N.
 """
 
 from __future__ import annotations
@@ -37,19 +43,9 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-DENSITY_PER_KM2 = 100_000 / 900.0
-RATES = {  # every_s
-    "sense_every_s": 1.0,
-    "detect_every_s": 1.0,
-    "monitor_every_s": 0.5,
-    "encounter_every_s": 5.0,
-    "clearance_every_s": 10.0,
-}
-
-# The smallest cylinder the NMAC one (500 ft / 100 ft) fits in: at 111 aircraft per km^2 in four
-# cruise layers, city.yaml's 300 m / 60 m cylinder holds about eight others around a random
-# point of the same layer, so most of the initial traffic could not depart free of conflict.
-SEPARATION = {"horizontal_m": 160.0, "vertical_m": 32.0}
+WORLD = ROOT / "worlds" / "city_100k.yaml"
+N_REF, SIDE_REF_M = 100_000, 30_000.0  # the world file's count and side
+DENSITY_PER_KM2 = N_REF / (SIDE_REF_M / 1000.0) ** 2
 
 
 def side_m(n: int) -> float:
@@ -59,30 +55,45 @@ def side_m(n: int) -> float:
 
 def overrides(n: int, sim_s: float) -> list[str]:
     s = side_m(n)
-    return [
-        f"fleets.0.count={n}",
-        "fleets.0.guidance=none",
-        f"run.duration_s={sim_s}",
-        f"city.extent_m=[{s},{s}]",
-        *(f"rates.{k}={v}" for k, v in RATES.items()),
-        *(f"separation.{k}={v}" for k, v in SEPARATION.items()),
-    ]
+    return [f"fleets.0.count={n}", f"run.duration_s={sim_s}", f"city.extent_m=[{s},{s}]"]
 
 
 def child(n: int, sim_s: float) -> dict:
+    """One case in this process: warm-up, then the timed run with every step timed."""
     from airspace import runner
     from airspace.config import schema
+    from airspace.ecs import world as ecs_world
 
-    world = ROOT / "worlds" / "city.yaml"
-    runner.run(schema.load(world, overrides(1000, 2.0)), None)  # compiled kernels, imports
+    runner.run(schema.load(WORLD, overrides(1000, 2.0)), None)  # compiled kernels, imports
+    steps: list[tuple[float, float, int]] = []  # (wall, cpu, airborne after) per step
+    plain = ecs_world.World.step
+
+    def timed(self) -> None:
+        w0, c0 = time.perf_counter(), time.process_time()
+        plain(self)
+        steps.append((time.perf_counter() - w0, time.process_time() - c0, self.fleet.n))
+
+    ecs_world.World.step = timed
     t0 = time.perf_counter()
-    s = runner.run(schema.load(world, overrides(n, sim_s)), None)
+    try:
+        s = runner.run(schema.load(WORLD, overrides(n, sim_s)), None)
+    finally:
+        ecs_world.World.step = plain
+    rest = steps[1:]
+    dt = s.sim_seconds / len(steps)
+    airborne = sum(x[2] for x in rest) / len(rest)
+    cpu, wall = sum(x[1] for x in rest), sum(x[0] for x in rest)
     return {
         "agents": n,
         "side_m": side_m(n),
         "sim_s": s.sim_seconds,
         "rtf": s.realtime_factor,
+        "airborne_mean": airborne,
+        "first_step_s": steps[0][0],
+        "cpu_us_per_agent_sim_s": 1e6 * cpu / (airborne * dt * len(rest)),
+        "wall_us_per_agent_sim_s": 1e6 * wall / (airborne * dt * len(rest)),
         "build_s": s.build_seconds,
+        "compile_s": s.compile_seconds,
         "total_wall_s": time.perf_counter() - t0,
         "peak_airborne": s.peak_airborne,
         "timings_s": s.timings_s,
@@ -97,23 +108,27 @@ def plot(rows: list[dict], path: Path, title: str) -> None:
     import matplotlib.pyplot as plt
 
     n = [r["agents"] for r in rows]
-    us = [r["us_per_agent_sim_s"] for r in rows]
-    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
-    ax[0].plot(n, us, "o-")
-    ax[0].set_xscale("log")
-    ax[0].set_ylim(0, max(us) * 1.2)
-    ax[0].set_xlabel("aircraft")
-    ax[0].set_ylabel("wall µs per aircraft per simulated s")
+    fig, ax = plt.subplots(1, 3, figsize=(13, 4))
+    ax[0].plot(n, [r["cpu_us_per_agent_sim_s"] for r in rows], "o-", label="CPU")
+    ax[0].plot(n, [r["wall_us_per_agent_sim_s"] for r in rows], "s--", label="wall", alpha=0.6)
+    ax[0].set_ylim(0, max(max(r["cpu_us_per_agent_sim_s"], r["wall_us_per_agent_sim_s"])
+                          for r in rows) * 1.2)  # fmt: skip
+    ax[0].set_ylabel("µs per airborne aircraft per simulated s")
     ax[0].set_title("cost per aircraft (flat = linear scaling)")
-    ax[0].grid(alpha=0.3)
+    ax[0].legend()
     ax[1].plot(n, [r["rtf"] for r in rows], "o-")
     ax[1].axhline(0.3, color="grey", ls="--", lw=1)
-    ax[1].set_xscale("log")
     ax[1].set_yscale("log")
-    ax[1].set_xlabel("aircraft")
     ax[1].set_ylabel("real-time factor")
     ax[1].set_title("real-time factor (dashed: 0.3x)")
-    ax[1].grid(alpha=0.3, which="both")
+    ax[2].plot(n, [r["peak_rss_mb"] / 1024 for r in rows], "o-")
+    ax[2].axhline(8.0, color="grey", ls="--", lw=1)
+    ax[2].set_ylabel("peak RSS [GB]")
+    ax[2].set_title("peak memory (dashed: 8 GB)")
+    for a in ax:
+        a.set_xscale("log")
+        a.set_xlabel("aircraft")
+        a.grid(alpha=0.3, which="both")
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     tmp = path.with_suffix(".tmp.png")
@@ -145,13 +160,14 @@ def main() -> None:
         if out.returncode != 0:
             sys.exit(f"bench_scaling: N={n} failed:\n{out.stderr[-3000:]}")
         r = json.loads(out.stdout.strip().splitlines()[-1])
-        r["us_per_agent_sim_s"] = 1e6 / (r["rtf"] * n)
+        r["load"] = os.getloadavg()[0]
         rows.append(r)
         top = sorted(r["timings_s"].items(), key=lambda kv: -kv[1])[:4]
         print(
-            f"{n:>7,} aircraft, {r['side_m'] / 1000:.1f} km: {r['rtf']:.2f}x real time, "
-            f"{r['us_per_agent_sim_s']:.1f} us/aircraft/sim s, build {r['build_s']:.0f} s, "
-            f"peak RSS {r['peak_rss_mb']:.0f} MB; "
+            f"{n:>7,} aircraft ({r['airborne_mean']:,.0f} airborne), {r['side_m'] / 1000:.1f} km: "
+            f"{r['rtf']:.2f}x real time, {r['cpu_us_per_agent_sim_s']:.1f} CPU us/aircraft/sim s, "
+            f"first step {r['first_step_s']:.1f} s, build {r['build_s']:.0f} s, peak RSS "
+            f"{r['peak_rss_mb']:.0f} MB; "
             + ", ".join(f"{k} {1000 * v / r['sim_s']:.0f}" for k, v in top)
             + " ms/sim s",
             flush=True,
@@ -161,18 +177,30 @@ def main() -> None:
     tmp = args.out / "scaling.csv.tmp"
     with open(tmp, "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["agents", "side_m", "sim_s", "realtime_factor", "us_per_agent_sim_s",
-                    "peak_rss_mb", "build_s", *(f"{k}_ms_per_sim_s" for k in names)])  # fmt: skip
+        w.writerow(["agents", "side_m", "sim_s", "airborne_mean", "realtime_factor",
+                    "cpu_us_per_agent_sim_s", "wall_us_per_agent_sim_s", "first_step_s",
+                    "build_s", "peak_rss_mb", "load_1min",
+                    *(f"{k}_ms_per_sim_s" for k in names)])  # fmt: skip
         for r in rows:
-            w.writerow([r["agents"], r["side_m"], r["sim_s"], f"{r['rtf']:.4f}",
-                        f"{r['us_per_agent_sim_s']:.2f}", f"{r['peak_rss_mb']:.0f}",
-                        f"{r['build_s']:.1f}",
+            w.writerow([r["agents"], r["side_m"], r["sim_s"], f"{r['airborne_mean']:.0f}",
+                        f"{r['rtf']:.4f}", f"{r['cpu_us_per_agent_sim_s']:.2f}",
+                        f"{r['wall_us_per_agent_sim_s']:.2f}", f"{r['first_step_s']:.2f}",
+                        f"{r['build_s']:.1f}", f"{r['peak_rss_mb']:.0f}", f"{r['load']:.2f}",
                         *(f"{1000 * r['timings_s'].get(k, 0.0) / r['sim_s']:.2f}"
                           for k in names)])  # fmt: skip
     os.replace(tmp, args.out / "scaling.csv")
-    title = (f"worlds/city.yaml at {DENSITY_PER_KM2:.0f} aircraft/km², guidance none; {stamp}, "
-             f"{os.cpu_count()} shared cores, load {load0:.1f}..{load1:.1f}")  # fmt: skip
+    title = (f"worlds/city_100k.yaml at {DENSITY_PER_KM2:.0f} aircraft/km², guidance none; "
+             f"{stamp}, {os.cpu_count()} shared cores, load {load0:.1f}..{load1:.1f}")  # fmt: skip
     plot(rows, args.out / "scaling.png", title)
+    print()
+    print("| aircraft | city | airborne | real time | CPU µs / aircraft / sim s | first step "
+          "| world build | peak RSS |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['agents']:,} | {r['side_m'] / 1000:.1f} km | {r['airborne_mean']:,.0f} "
+              f"| {r['rtf']:.2f}x | {r['cpu_us_per_agent_sim_s']:.0f} | {r['first_step_s']:.1f} s "
+              f"| {r['build_s']:.0f} s | {r['peak_rss_mb'] / 1024:.2f} GB |")  # fmt: skip
+    print()
     print(f"load average {load1:.2f} at end; wrote {args.out}/scaling.csv and scaling.png")
 
 
