@@ -2,11 +2,11 @@
 # 115,000 buildings of 10-150 m, taller towards the centre), 111 aircraft per km^2 on random
 # origin-destination routes, each replaced by a new flight when it lands. No guidance (the
 # engine's own cost); sensing and track conflict detection every 1 s, the separation monitor
-# every 0.5 s, encounter prediction every 5 s, building clearance every 10 s. At this density
-# the separation cylinder is the smallest one the NMAC cylinder (500 ft / 100 ft) fits in:
-# with city.yaml's 300 m / 60 m about eight others would sit inside the cylinder around a
-# random point of the same cruise layer, and most of the traffic could not depart free of
-# conflict. tools/bench_scaling.py flies this file from 1,000 to 100,000 aircraft at the same
+# every 0.5 s, encounter prediction every 5 s, building clearance every 10 s. The separation
+# cylinder is drone-sized (80 m / 20 m, NMAC 60 m / 15 m): at this density, in four cruise
+# layers, city.yaml's 300 m / 60 m cylinder would hold about eight others of the same layer
+# around a random point, and even 160 m / 32 m left 45 % of the initial traffic waiting on the
+# ground for a conflict-free departure; with 80 m / 20 m all depart within the first steps. tools/bench_scaling.py flies this file from 1,000 to 100,000 aircraft at the same
 # density (the city's side scaled with the count).
 #   airspace run worlds/city_100k.yaml --duration 5
 description: Procedural 30 km city, 100,000 helicopters at 111 per km^2, no guidance (scaling bench)
@@ -30,8 +30,10 @@ rates:
   encounter_every_s: 5.0
   clearance_every_s: 10.0
 separation:
-  horizontal_m: 160
-  vertical_m: 32
+  horizontal_m: 80
+  vertical_m: 20
+  nmac_horizontal_m: 60
+  nmac_vertical_m: 15
   lookahead_s: 60
 fleets:
   - name: traffic
