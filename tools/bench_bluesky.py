@@ -39,8 +39,9 @@ is not conflict-free: at these densities many pairs start inside each other's pr
 Both real-time factors count stepping only. BlueSky: after the scenario is loaded (every
 aircraft exists), whole detection intervals (ten steps, one detection and resolution) are
 stepped until ``--sim-s`` simulated seconds or ``--bluesky-wall-s`` wall seconds are reached
-(at least two intervals; its MVP loops over the conflict pairs in Python, so at these densities
-the wall budget decides). airspace:
+(at least two, or one that alone passes the budget; its MVP loops over the conflict pairs in
+Python, so at these densities the wall budget decides: about 25 s per interval at 2,000 and
+150 s at 5,000 on the 2-core machine). airspace:
 the run's own ``realtime_factor`` (world build and compiles excluded) after a warm-up run in the
 same process. The conflict figures show that BlueSky's detection and resolution are at work:
 conflict pairs per detection (mean, peak), aircraft with a resolution in effect, losses of
@@ -207,13 +208,14 @@ def bluesky_child(scn: Path, sim_s: float, wall_budget_s: float, workdir: Path) 
             return len(cd.confpairs_unique), len(cd.lospairs_unique), int(np.sum(cr.active))
 
         s0, samples = bs.sim.simt, []
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         while True:
             samples.append(interval())
             wall = time.perf_counter() - t0
             done = bs.sim.simt - s0 >= sim_s - 1e-9 or wall >= wall_budget_s
-            if len(samples) >= 2 and done:
+            if done and (len(samples) >= 2 or wall >= wall_budget_s):
                 break
+        cpu = time.process_time() - c0
         cd_name, cr_name = bs.traf.cd._selected().__name__, bs.traf.cr._selected().__name__
     simulated = float(bs.sim.simt - s0)
     conf = np.array(samples)
@@ -223,6 +225,7 @@ def bluesky_child(scn: Path, sim_s: float, wall_budget_s: float, workdir: Path) 
         "sim_s": simulated,
         "wall_s": wall,
         "rtf": simulated / wall,
+        "rtf_cpu": simulated / cpu,
         "simdt_s": float(bs.sim.simdt),
         "asas_dt_s": asas_dt,
         "cd": cd_name,
@@ -250,12 +253,23 @@ def airspace_child(world: Path) -> dict:
 
     from airspace import runner
     from airspace.config import schema
+    from airspace.ecs import world as ecs_world
 
     warm = ["fleets.0.count=200", "fleets.0.guidance=mvp", "run.duration_s=3"]
     runner.run(schema.load(WORLD, warm), None)  # imports, compiled kernels, the plugin
+    cpu = [0.0]
+    plain = ecs_world.World.step
+
+    def timed(self) -> None:  # this process's CPU seconds in the steps
+        c0 = time.process_time()
+        plain(self)
+        cpu[0] += time.process_time() - c0
+
+    ecs_world.World.step = timed
     out = {}
     for key, extra in (("default", []), ("decide_1s", ["fleets.0.decide_every_s=1.0"])):
         resolved = schema.load(world, extra)
+        cpu[0] = 0.0
         s = runner.run(resolved, None)
         out[key] = {
             "sim": "airspace",
@@ -263,6 +277,7 @@ def airspace_child(world: Path) -> dict:
             "sim_s": s.sim_seconds,
             "wall_s": s.sim_seconds / s.realtime_factor,
             "rtf": s.realtime_factor,
+            "rtf_cpu": s.sim_seconds / cpu[0],
             "peak_airborne": s.peak_airborne,
             "los_events": s.los_events,
             "nmac_events": s.nmac_events,
@@ -396,6 +411,17 @@ def main() -> None:
               f"| {a['rtf']:.2f}x ({a['sim_s']:.0f} s in {a['wall_s']:.1f} s) "
               f"| {a['rtf'] / b['rtf']:.0f} | {a1['rtf']:.2f}x "
               f"| {a1['rtf'] / b['rtf']:.0f} |")  # fmt: skip
+    print()
+    print("The same by CPU time (each process's own CPU seconds in the stepping; robust to the "
+          "other work on a shared machine):")  # fmt: skip
+    print()
+    print("| aircraft | BlueSky | airspace | airspace / BlueSky | airspace deciding every 1 s "
+          "| its ratio |")  # fmt: skip
+    print("|---|---|---|---|---|---|")
+    for n, _box, a, a1, b in rows:
+        print(f"| {n:,} | {b['rtf_cpu']:.3f}x | {a['rtf_cpu']:.2f}x "
+              f"| {a['rtf_cpu'] / b['rtf_cpu']:.0f} | {a1['rtf_cpu']:.2f}x "
+              f"| {a1['rtf_cpu'] / b['rtf_cpu']:.0f} |")  # fmt: skip
     print()
     for n, _box, a, _a1, b in rows:
         print(f"N={n:,}: BlueSky {b['version']} {b['cd']}+{b['cr']}, dt {b['simdt_s']} s, CD&R "
