@@ -108,6 +108,7 @@ def child(n: int, sim_s: float) -> dict:
         "timings_s": s.timings_s,
         "steady_timings_s": {k: v - after_first.get(k, 0.0) for k, v in s.timings_s.items()},
         "steady_rtf": dt * len(rest) / wall,
+        "first_step_timings_s": dict(after_first),
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     }
 
@@ -194,7 +195,7 @@ def main() -> None:
         w.writerow(["agents", "side_m", "sim_s", "airborne_mean", "realtime_factor",
                     "realtime_factor_after_first_step",
                     "cpu_us_per_agent_sim_s", "wall_us_per_agent_sim_s", "first_step_s",
-                    "build_s", "peak_rss_mb", "load_1min",
+                    "build_s", "peak_rss_mb", "load_1min", "first_step_top_s",
                     *(f"{k}_ms_per_sim_s" for k in names)])  # fmt: skip
         for r in rows:
             w.writerow([r["agents"], r["side_m"], r["sim_s"], f"{r['airborne_mean']:.0f}",
@@ -202,6 +203,8 @@ def main() -> None:
                         f"{r['cpu_us_per_agent_sim_s']:.2f}",
                         f"{r['wall_us_per_agent_sim_s']:.2f}", f"{r['first_step_s']:.2f}",
                         f"{r['build_s']:.1f}", f"{r['peak_rss_mb']:.0f}", f"{r['load']:.2f}",
+                        " ".join(f"{k}={v:.2f}" for k, v in sorted(
+                            r["first_step_timings_s"].items(), key=lambda kv: -kv[1])[:4]),
                         *(f"{1000 * r['steady_timings_s'].get(k, 0.0) / r['window_sim_s']:.2f}"
                           for k in names)])  # fmt: skip
     os.replace(tmp, args.out / "scaling.csv")
