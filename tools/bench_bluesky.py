@@ -108,6 +108,8 @@ def traffic(n: int, seed: int, box: float) -> dict:
         if not short.any():
             break
         d[short] = rng.uniform(-half, half, (int(short.sum()), 2))
+    else:
+        raise ValueError(f"a {box:.0f} m square leaves legs shorter than {MIN_LEG_M:.0f} m")
     course = np.arctan2(d[:, 1] - p[:, 1], d[:, 0] - p[:, 0])
     quadrant = np.floor(np.mod(course, 2 * np.pi) / (np.pi / 2)).astype(int) % 4
     z = ALT_BASE_M + LAYER_M * quadrant + rng.uniform(0.0, ALT_JITTER_M, n)
