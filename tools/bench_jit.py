@@ -16,7 +16,8 @@ Target: warm total (import plus first calls) under 2 s.
 ``--run`` also times the whole main job from a fresh process: ``python -m airspace run
 worlds/city.yaml --agents 200 --duration 1`` (ten 0.1 s steps; once compiled they take
 milliseconds, so this is the time to the first steps), cold and warm, alternating. It reports
-wall time and the CPU time (user + sys) of the child process. On a shared machine the wall time
+the wall time to the end of the first simulation step and to the end of the run, and the CPU
+time (user + sys) of the child process. On a shared machine the wall time
 mostly measures the other work; the CPU seconds are what the run itself costs, and on a quiet
 2-core machine the cold wall time is close to them (numba compiles on one thread). ``--code``
 runs the same table for other source trees (e.g. an export of an older commit), alternating with
@@ -24,11 +25,13 @@ this one, so the ratios come from one run. Targets: cold under 30 s, warm under 
 
 ``--functions`` runs the cold main job once in-process and lists every numba function that
 compiled, with its CPU seconds (exclusive of the functions it compiled in turn) and how many
-specialisations were built.
+specialisations were built. ``--imports`` runs the warm main job under ``python -X importtime``
+and lists the costliest imports with the module that brought each in.
 
 Usage::
 
     python tools/bench_jit.py --run [--reps 2] [--code /tmp/old-tree] [--functions] [--kernels]
+    python tools/bench_jit.py --imports
 """
 
 from __future__ import annotations
@@ -228,6 +231,48 @@ def functions_table(code: Path) -> None:
     print(f"| (others below 0.1 s) | {rest:.2f} | |")
 
 
+def imports_table(code: Path, top: int = 15) -> None:
+    """The warm main job under ``python -X importtime``: the costliest imports and who made them.
+
+    One run fills a fresh cache, the next is timed. Modules at the top two levels of the import
+    tree, by cumulative time, each with the module whose import (or call) brought it in.
+    """
+    with tempfile.TemporaryDirectory(prefix="airspace-bench-jit-") as tmp:
+        cache, out = os.path.join(tmp, "cache"), os.path.join(tmp, "out")
+        os.makedirs(cache)
+        run_job(code, cache, out)  # fills the cache
+        res = subprocess.run(
+            [sys.executable, "-X", "importtime", "-c", FIRST_STEP, *RUN_ARGS, "--out", out],
+            env=_env(code, cache),
+            cwd=code,
+            check=True,
+            capture_output=True,
+            text=True,
+        )
+    rows = []  # (cumulative us, depth, name), children before their parent as Python prints
+    for line in res.stderr.splitlines():
+        if not line.startswith("import time:") or "self [us]" in line:
+            continue
+        _, cum_us, raw = line.split(":", 1)[1].split("|")
+        rows.append((int(cum_us), (len(raw) - len(raw.lstrip()) - 1) // 2, raw.strip()))
+    total = sum(c for c, d, _ in rows if d == 0)
+    ranked = sorted(
+        (
+            (cum, name, next((r[2] for r in rows[i + 1 :] if r[1] < depth), "(a call)"))
+            for i, (cum, depth, name) in enumerate(rows)
+            if depth <= 1
+        ),
+        reverse=True,
+    )[:top]
+    print()
+    print(f"Warm main job under python -X importtime ({code}): {total / 1e6:.2f} s of imports")
+    print()
+    print("| module | cumulative [s] | imported by |")
+    print("|---|---|---|")
+    for cum, name, parent in ranked:
+        print(f"| {name} | {cum / 1e6:.3f} | {parent} |")
+
+
 def main() -> None:
     """Alternate cold and warm runs and print the tables."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -241,16 +286,19 @@ def main() -> None:
         help="another source tree to run alternately with this one (repeatable)",
     )
     ap.add_argument("--functions", action="store_true", help="CPU seconds per numba function, cold")
+    ap.add_argument("--imports", action="store_true", help="the warm job's costliest imports")
     ap.add_argument(
         "--kernels", action="store_true", help="the kernel table too (the default alone)"
     )
     args = ap.parse_args()
-    if args.kernels or not (args.run or args.functions):
+    if args.kernels or not (args.run or args.functions or args.imports):
         kernels_table(args.reps)
     if args.run:
         run_table([ROOT, *[c.resolve() for c in args.code]], args.reps)
     if args.functions:
         functions_table(ROOT)
+    if args.imports:
+        imports_table(ROOT)
 
 
 def kernels_table(reps: int) -> None:
