@@ -26,7 +26,7 @@ the README is printed at the end.
     python tools/bench_scaling.py --ns 1000,10000 --sim-s 5
 
 Runs are sized for a shared 2-core machine (seconds of simulated time; the 100,000 case needs
-about 3 GB and a few minutes); compare the per-aircraft costs of one run, and read the load
+about 4 GB and a few minutes); compare the per-aircraft costs of one run, and read the load
 average the script prints. Targets: 100,000 aircraft at 0.3x real time or better within 8 GB,
 the cost per aircraft not growing with N.
 """
