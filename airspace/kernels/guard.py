@@ -34,27 +34,31 @@ def predict_paths_kernel(pos_xy, vel_xy, heading, acc, horizon_s, v_min, v_max, 
         for j in range(c):
             px, py = pos_xy[i, 0], pos_xy[i, 1]
             vx, vy = vel_xy[i, 0], vel_xy[i, 1]
-            hd = heading[i]
+            # the heading as a unit vector: atan2 and four cosines/sines per step become two
+            # (the half-angle of the turn) and a few products
+            ch, sh_ = math.cos(heading[i]), math.sin(heading[i])
             ax, ay_cmd = acc[i, j, 0], acc[i, j, 1]
             out[i, j, 0, 0] = px
             out[i, j, 0, 1] = py
             for s in range(n_steps):
                 spd = math.hypot(vx, vy)
                 if spd > v_hover:
-                    hd = math.atan2(vy, vx)
+                    ch, sh_ = vx / spd, vy / spd
                     lim = wmax * spd
                     ay = min(max(ay_cmd, -lim), lim)
                     w = ay / max(spd, v_hover)
                     spd1 = min(max(spd + ax * dt, vmin), vmax)
-                    hm = hd + 0.5 * w * dt
-                    h1 = hd + w * dt
+                    half = 0.5 * w * dt
+                    c2, s2 = math.cos(half), math.sin(half)
+                    cm, sm = ch * c2 - sh_ * s2, sh_ * c2 + ch * s2  # heading + half the turn
+                    c1, s1 = cm * c2 - sm * s2, sm * c2 + cm * s2  # heading + the turn
                     step = 0.5 * (spd + spd1) * dt
-                    px += step * math.cos(hm)
-                    py += step * math.sin(hm)
-                    vx = spd1 * math.cos(h1)
-                    vy = spd1 * math.sin(h1)
+                    px += step * cm
+                    py += step * sm
+                    vx = spd1 * c1
+                    vy = spd1 * s1
                 else:
-                    co, si = math.cos(hd), math.sin(hd)
+                    co, si = ch, sh_
                     hx = vx + (ax * co - ay_cmd * si) * dt
                     hy = vy + (ax * si + ay_cmd * co) * dt
                     sh = math.hypot(hx, hy)
@@ -86,13 +90,11 @@ def predict_paths(pos_xy, vel_xy, heading, acc, horizon_s, v_min, v_max, turn_ra
 
 
 @nb.njit(cache=True)
-def guard_rays_kernel(path, z, clearance, a3, b3, still):
-    """Fill the five rays per path segment of ``airspace.systems.guard.first_contact``.
-
-    ``path`` (m, C, S + 1, 2), ``z`` and ``clearance`` (m,); ``a3``, ``b3`` (m, C, S, 5, 3) get
-    the starts and ends of the centre line and the two parallels ``clearance`` to either side
-    (each extended by ``clearance`` ahead) and the two whiskers across the path at the
-    segment's end; ``still`` (m, C, S) marks segments without motion.
+def guard_segments_kernel(path, clearance, still, mid, reach):
+    """Per path segment of ``airspace.systems.guard.contacts``: ``still`` (m, C, S) marks
+    segments without horizontal motion, ``mid`` (m, C, S, 2) gets the midpoint and ``reach``
+    (m, C, S) the horizontal distance from it within which all five of the segment's rays lie,
+    ``sqrt((L / 2 + clearance)^2 + clearance^2)``. ``path`` (m, C, S + 1, 2), ``clearance`` (m,).
     """
     m, c, k1 = path.shape[0], path.shape[1], path.shape[2]
     for i in range(m):  # over agents, candidates and segments
@@ -101,17 +103,42 @@ def guard_rays_kernel(path, z, clearance, a3, b3, still):
             for s in range(k1 - 1):
                 ax, ay = path[i, j, s, 0], path[i, j, s, 1]
                 bx, by = path[i, j, s + 1, 0], path[i, j, s + 1, 1]
-                dx, dy = bx - ax, by - ay
-                length = math.hypot(dx, dy)
-                ln = max(length, 1e-9)
-                ux, uy = dx / ln, dy / ln
+                length = math.hypot(bx - ax, by - ay)
                 still[i, j, s] = length < 1e-6
-                nx, ny = -uy, ux
-                ex, ey = bx + ux * cl, by + uy * cl
-                sx = (ax, ax + nx * cl, ax - nx * cl, bx, bx)
-                sy = (ay, ay + ny * cl, ay - ny * cl, by, by)
-                tx = (ex, ex + nx * cl, ex - nx * cl, bx + nx * cl, bx - nx * cl)
-                ty = (ey, ey + ny * cl, ey - ny * cl, by + ny * cl, by - ny * cl)
-                for r in range(5):
-                    a3[i, j, s, r, 0], a3[i, j, s, r, 1], a3[i, j, s, r, 2] = sx[r], sy[r], z[i]
-                    b3[i, j, s, r, 0], b3[i, j, s, r, 1], b3[i, j, s, r, 2] = tx[r], ty[r], z[i]
+                mid[i, j, s, 0] = 0.5 * (ax + bx)
+                mid[i, j, s, 1] = 0.5 * (ay + by)
+                reach[i, j, s] = math.sqrt((0.5 * length + cl) ** 2 + cl * cl)
+
+
+@nb.njit(cache=True)
+def guard_rays_kernel(path, z, clearance, sel, a3, b3):
+    """Fill the five rays of the path segments ``sel`` of ``airspace.systems.guard.contacts``.
+
+    ``path`` (m, C, S + 1, 2), ``z`` (m, C, S + 1) the altitude at each path point,
+    ``clearance`` (m,), ``sel`` (k, 3) the (agent, candidate, segment) of each segment to
+    build; ``a3``, ``b3`` (k, 10, 3) get the starts and ends of the centre line and the two
+    parallels ``clearance`` to either side (each extended by ``clearance`` ahead, from the
+    segment's start altitude to its end altitude) and the two whiskers across the path at the
+    segment's end (at its end altitude): rays 0-4 at the path's altitude, 5-9 the same
+    ``clearance`` lower (a roof edge just below the path is within the clearance too).
+    """
+    for q in range(sel.shape[0]):  # over the selected segments
+        i, j, s = sel[q, 0], sel[q, 1], sel[q, 2]
+        cl = clearance[i]
+        ax, ay = path[i, j, s, 0], path[i, j, s, 1]
+        bx, by = path[i, j, s + 1, 0], path[i, j, s + 1, 1]
+        dx, dy = bx - ax, by - ay
+        ln = max(math.hypot(dx, dy), 1e-9)
+        ux, uy = dx / ln, dy / ln
+        nx, ny = -uy, ux
+        ex, ey = bx + ux * cl, by + uy * cl
+        sx = (ax, ax + nx * cl, ax - nx * cl, bx, bx)
+        sy = (ay, ay + ny * cl, ay - ny * cl, by, by)
+        tx = (ex, ex + nx * cl, ex - nx * cl, bx + nx * cl, bx - nx * cl)
+        ty = (ey, ey + ny * cl, ey - ny * cl, by + ny * cl, by - ny * cl)
+        for lv in range(2):  # at the path's altitude, and ``clearance`` below it
+            za, zb = z[i, j, s] - lv * cl, z[i, j, s + 1] - lv * cl
+            for r in range(5):
+                zs = za if r < 3 else zb
+                a3[q, 5 * lv + r, 0], a3[q, 5 * lv + r, 1], a3[q, 5 * lv + r, 2] = sx[r], sy[r], zs
+                b3[q, 5 * lv + r, 0], b3[q, 5 * lv + r, 1], b3[q, 5 * lv + r, 2] = tx[r], ty[r], zb
