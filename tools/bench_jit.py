@@ -16,7 +16,8 @@ Target: warm total (import plus first calls) under 2 s.
 ``--run`` also times the whole main job from a fresh process: ``python -m airspace run
 worlds/city.yaml --agents 200 --duration 1`` (ten 0.1 s steps; once compiled they take
 milliseconds, so this is the time to the first steps), cold and warm, alternating. It reports
-wall time and the CPU time (user + sys) of the child process. On a shared machine the wall time
+the wall time to the end of the first simulation step and to the end of the run, and the CPU
+time (user + sys) of the child process. On a shared machine the wall time
 mostly measures the other work; the CPU seconds are what the run itself costs, and on a quiet
 2-core machine the cold wall time is close to them (numba compiles on one thread). ``--code``
 runs the same table for other source trees (e.g. an export of an older commit), alternating with
@@ -24,11 +25,13 @@ this one, so the ratios come from one run. Targets: cold under 30 s, warm under 
 
 ``--functions`` runs the cold main job once in-process and lists every numba function that
 compiled, with its CPU seconds (exclusive of the functions it compiled in turn) and how many
-specialisations were built.
+specialisations were built. ``--imports`` runs the warm main job under ``python -X importtime``
+and lists the costliest imports with the module that brought each in.
 
 Usage::
 
     python tools/bench_jit.py --run [--reps 2] [--code /tmp/old-tree] [--functions] [--kernels]
+    python tools/bench_jit.py --imports
 """
 
 from __future__ import annotations
@@ -125,12 +128,30 @@ def _env(code: Path, cache_dir: str) -> dict[str, str]:
     return env
 
 
+#: ``python -m airspace`` with the end of the first simulation step reported on stderr
+FIRST_STEP = r"""
+import sys, time, runpy
+from airspace.ecs import world as _w
+_plain = _w.World.step
+def _step(self):
+    _plain(self)
+    if not getattr(_w, "_first_done", False):
+        _w._first_done = True
+        print(f"bench_jit first_step_at {time.time():.6f}", file=sys.stderr, flush=True)
+_w.World.step = _step
+sys.argv = ["airspace", *sys.argv[1:]]
+runpy.run_module("airspace", run_name="__main__", alter_sys=True)
+"""
+
+
 def run_job(code: Path, cache_dir: str, out_dir: str) -> dict[str, float]:
-    """One fresh ``airspace run`` of the main job; return its wall and CPU seconds."""
+    """One fresh ``airspace run`` of the main job: wall seconds to the end of the first step
+    and in all, and the CPU seconds of the whole process."""
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t_epoch = time.time()
     t0 = time.perf_counter()
-    subprocess.run(
-        [sys.executable, "-m", "airspace", *RUN_ARGS, "--out", out_dir],
+    res = subprocess.run(
+        [sys.executable, "-c", FIRST_STEP, *RUN_ARGS, "--out", out_dir],
         env=_env(code, cache_dir),
         cwd=code,
         check=True,
@@ -140,7 +161,8 @@ def run_job(code: Path, cache_dir: str, out_dir: str) -> dict[str, float]:
     wall = time.perf_counter() - t0
     r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
-    return {"wall": wall, "cpu": cpu}
+    first = [ln.split()[-1] for ln in res.stderr.splitlines() if ln.startswith("bench_jit first")]
+    return {"wall": wall, "cpu": cpu, "first": float(first[0]) - t_epoch if first else float("nan")}
 
 
 def run_table(codes: list[Path], reps: int) -> None:
@@ -160,20 +182,24 @@ def run_table(codes: list[Path], reps: int) -> None:
         f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores, {reps} rep(s): median [min] s"
     )
     print()
-    print("| code | cold CPU | cold wall | warm CPU | warm wall | CPU vs first |")
-    print("|---|---|---|---|---|---|")
+    print("| code | cold: first step | cold CPU | cold wall | warm: first step | warm CPU "
+          "| warm wall | CPU vs first |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|")
     base = None
     for c, code in enumerate(codes):
         row = []
         for kind in ("cold", "warm"):
-            for key in ("cpu", "wall"):
+            for key in ("first", "cpu", "wall"):
                 v = [r[key] for r in res[(c, kind)]]
                 row.append(f"{statistics.median(v):.1f} [{min(v):.1f}]")
         cold_cpu = statistics.median(r["cpu"] for r in res[(c, "cold")])
         base = base or cold_cpu
         print(f"| {code} | {' | '.join(row)} | {cold_cpu / base:.2f} |")
     print()
-    print("CPU = user + sys of the child. Targets: cold < 30 s, warm < 2 s.")
+    print("first step = wall seconds from starting the process to the end of the first "
+          "simulation step (imports, config, world build, the first kernels' compiles or cache "
+          "loads); CPU = user + sys of the whole child; wall = the whole run (ten steps and the "
+          "results written). Targets: cold < 30 s, warm < 2 s.")  # fmt: skip
 
 
 def functions_table(code: Path) -> None:
@@ -205,6 +231,48 @@ def functions_table(code: Path) -> None:
     print(f"| (others below 0.1 s) | {rest:.2f} | |")
 
 
+def imports_table(code: Path, top: int = 15) -> None:
+    """The warm main job under ``python -X importtime``: the costliest imports and who made them.
+
+    One run fills a fresh cache, the next is timed. Modules at the top two levels of the import
+    tree, by cumulative time, each with the module whose import (or call) brought it in.
+    """
+    with tempfile.TemporaryDirectory(prefix="airspace-bench-jit-") as tmp:
+        cache, out = os.path.join(tmp, "cache"), os.path.join(tmp, "out")
+        os.makedirs(cache)
+        run_job(code, cache, out)  # fills the cache
+        res = subprocess.run(
+            [sys.executable, "-X", "importtime", "-c", FIRST_STEP, *RUN_ARGS, "--out", out],
+            env=_env(code, cache),
+            cwd=code,
+            check=True,
+            capture_output=True,
+            text=True,
+        )
+    rows = []  # (cumulative us, depth, name), children before their parent as Python prints
+    for line in res.stderr.splitlines():
+        if not line.startswith("import time:") or "self [us]" in line:
+            continue
+        _, cum_us, raw = line.split(":", 1)[1].split("|")
+        rows.append((int(cum_us), (len(raw) - len(raw.lstrip()) - 1) // 2, raw.strip()))
+    total = sum(c for c, d, _ in rows if d == 0)
+    ranked = sorted(
+        (
+            (cum, name, next((r[2] for r in rows[i + 1 :] if r[1] < depth), "(a call)"))
+            for i, (cum, depth, name) in enumerate(rows)
+            if depth <= 1
+        ),
+        reverse=True,
+    )[:top]
+    print()
+    print(f"Warm main job under python -X importtime ({code}): {total / 1e6:.2f} s of imports")
+    print()
+    print("| module | cumulative [s] | imported by |")
+    print("|---|---|---|")
+    for cum, name, parent in ranked:
+        print(f"| {name} | {cum / 1e6:.3f} | {parent} |")
+
+
 def main() -> None:
     """Alternate cold and warm runs and print the tables."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -218,16 +286,19 @@ def main() -> None:
         help="another source tree to run alternately with this one (repeatable)",
     )
     ap.add_argument("--functions", action="store_true", help="CPU seconds per numba function, cold")
+    ap.add_argument("--imports", action="store_true", help="the warm job's costliest imports")
     ap.add_argument(
         "--kernels", action="store_true", help="the kernel table too (the default alone)"
     )
     args = ap.parse_args()
-    if args.kernels or not (args.run or args.functions):
+    if args.kernels or not (args.run or args.functions or args.imports):
         kernels_table(args.reps)
     if args.run:
         run_table([ROOT, *[c.resolve() for c in args.code]], args.reps)
     if args.functions:
         functions_table(ROOT)
+    if args.imports:
+        imports_table(ROOT)
 
 
 def kernels_table(reps: int) -> None:
