@@ -88,14 +88,25 @@ def run_guidance(world) -> None:
     # also between their plugin's decisions (held outputs apply to the other modes only).
     follow = slots.mode_is_course[a.mode]
     c.acc_cmd[follow] = c.acc_ck[follow]
-    if f.n:
+    if f.n and len(slots.plugins) == 1:  # one plugin: its rows need no sorting
+        inst = slots.plugins[0]
+        if step % inst.stride == 0:
+            mine = a.slot == 0
+            if inst.passive:
+                _course_only(world, inst, mine if not mine.all() else slice(None))
+            else:
+                _decide(world, slots, inst, np.flatnonzero(mine))
+    elif f.n:
         order = np.argsort(a.slot, kind="stable")
         bounds = np.searchsorted(a.slot[order], np.arange(len(slots.plugins) + 1))
         for slot, inst in enumerate(slots.plugins):
             if step % inst.stride:
                 continue
             rows = order[bounds[slot] : bounds[slot + 1]]
-            _decide(world, slots, inst, rows)
+            if inst.passive:
+                _course_only(world, inst, rows)
+            else:
+                _decide(world, slots, inst, rows)
     changed = a.mode != mode_before
     if changed.any():
         rows = np.flatnonzero(changed)
@@ -109,6 +120,18 @@ def run_guidance(world) -> None:
     # avoiding: a plugin holds a mode of kind "resolution" with a command of its own (a traffic
     # advisory or information gathering does not count; see protocol.MODE_KINDS)
     a.t_avoid[a.overriding & (slots.mode_kind[a.slot, a.mode] == 2)] += world.clock.dt_s
+
+
+def _course_only(world, inst, rows) -> None:
+    """What :func:`_decide` does for a plugin whose decide() leaves its batch as it is (the
+    core's ``none``): course keeping's command, mode 0, no intent, not overriding; no batch
+    is gathered. ``rows``: an index array, a boolean mask or a slice of the fleet table."""
+    f = world.fleet
+    a, c = f.view(Agent), f.view(Control)
+    c.acc_cmd[rows] = c.acc_ck[rows]
+    a.overriding[rows] = False
+    a.mode[rows] = inst.mode_ids[0]
+    a.intent[rows] = 0
 
 
 def _decide(world, slots, inst, rows: np.ndarray) -> None:

@@ -71,6 +71,9 @@ class Demand:
     # per fleet: (sorted flight keys, rooftop maxima along their legs) of the flights that wait
     # to depart (a pure function of the flight, so a wait does not query the city again)
     corridor: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    # per fleet: (sorted flight keys, plan arrays) of the random-route flights that wait at
+    # their origin (a cold plan is a pure function of the flight: drawn once, not every step)
+    plans: dict[int, tuple[np.ndarray, tuple]] = field(default_factory=dict)
 
     def corridor_top(self, fi, slot, flight, compute) -> np.ndarray:
         """``compute(rows)`` for the flights not cached, cached values for the others."""
@@ -92,6 +95,11 @@ class Demand:
         if fi not in self.corridor:
             return
         keys, vals = self.corridor[fi]
+        if not keys.size:
+            return
+        if not np.size(slot):
+            self.corridor[fi] = (keys[:0], vals[:0])
+            return
         key = (np.asarray(slot, np.int64) << np.int64(32)) | np.asarray(flight, np.int64)
         keep = np.isin(keys, key)
         self.corridor[fi] = (keys[keep], vals[keep])

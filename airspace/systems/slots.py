@@ -15,6 +15,7 @@ import numpy as np
 
 from airspace.config.schema import Resolved
 from airspace.guidance import registry
+from airspace.guidance.builtin import NoGuidance
 from airspace.guidance.protocol import PluginContext, SeparationContext
 from airspace.systems.resources import rng_stream
 
@@ -36,6 +37,7 @@ class PluginInstance:
     dist: str  # "distribution version", for provenance
     uses_tracks: bool = True  # the plugin class may say False (course keeping only)
     kinds: tuple[str, ...] = ()  # kind of each of ``modes`` (protocol.MODE_KINDS)
+    passive: bool = False  # the core's ``none``: its decide() leaves the batch as it is
 
 
 @dataclass
@@ -125,6 +127,7 @@ def build_plugins(resolved: Resolved, city: Any, table) -> tuple[list[PluginInst
                     dist=f"{info.dist} {info.version}".strip() if info else "(local)",
                     uses_tracks=bool(getattr(cls, "uses_tracks", True)),
                     kinds=registry.mode_kinds(cls),
+                    passive=cls is NoGuidance,
                 )
             )
     return plugins, mode_names

@@ -242,6 +242,84 @@ def spawn_conflicts(existing: np.ndarray, new: np.ndarray, horizontal_m: float,
     return out
 
 
+def departure_conflicts(existing: np.ndarray, existing_vel: np.ndarray, new: np.ndarray,
+                        new_vel: np.ndarray, sep: Separation,
+                        lookahead_s: float = SPAWN_LOOKAHEAD_S) -> np.ndarray:  # fmt: skip
+    """Which of ``new`` would start in loss of separation now, or come within the NMAC
+    cylinder within ``lookahead_s`` on straight lines: (m,) bool.
+
+    Exactly ``spawn_conflicts(existing, new, h, v) | spawn_conflicts(existing, new, nmac_h,
+    nmac_v, existing_vel, new_vel, lookahead_s)``, with one gathering of the aircraft within
+    reach of the new ones for both tests, and the look-ahead test run only on the new aircraft
+    the first leaves free.
+    """
+    from airspace.kernels import cpa
+    from airspace.kernels.api import conflict_pads
+
+    m = len(new)
+    out = np.zeros(m, bool)
+    if m == 0:
+        return out
+    vmax = float(max(np.abs(new_vel).max(initial=0.0), np.abs(existing_vel).max(initial=0.0)))
+    # the larger of the two tests' reaches: an aircraft beyond it conflicts in neither
+    reach = max(sep.horizontal_m,
+                sep.nmac_horizontal_m + 2.0 * np.sqrt(2.0) * vmax * lookahead_s)  # fmt: skip
+    lo, hi = new[:, :2].min(axis=0) - reach, new[:, :2].max(axis=0) + reach
+    near = np.all((existing[:, :2] >= lo) & (existing[:, :2] <= hi), axis=1)
+    pos = np.ascontiguousarray(np.concatenate([new, existing[near]]), dtype=np.float64)
+    if len(pos) < 2:
+        return out
+    still = np.zeros_like(pos)  # the test now: as spawn_conflicts, without velocities
+    pad_h, pad_v = conflict_pads(pos, still, sep.horizontal_m, sep.vertical_m, 0.0)
+    cpa.new_conflict_flags(pos, still, m, float(sep.horizontal_m), float(sep.vertical_m), 0.0,
+                           pad_h, pad_v, out)  # fmt: skip
+    if out.all():
+        return out
+    vel = np.ascontiguousarray(np.concatenate([new_vel, existing_vel[near]]), dtype=np.float64)
+    pad_h, pad_v = conflict_pads(pos, vel, sep.nmac_horizontal_m, sep.nmac_vertical_m,
+                                 lookahead_s)  # fmt: skip
+    # rows already flagged are skipped (out[q] set): the flags are the union of the two tests
+    cpa.new_conflict_flags(pos, vel, m, float(sep.nmac_horizontal_m),
+                           float(sep.nmac_vertical_m), float(lookahead_s), pad_h, pad_v,
+                           out)  # fmt: skip
+    return out
+
+
+def random_plans(world, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.ndarray):
+    """:func:`plan_random` of these flights, with the cold plans of the flights that waited
+    at the previous step taken from ``Demand.plans`` (drawn once, not at every step)."""
+    keys, cached = world.resources[Demand].plans.get(fi, (np.zeros(0, np.int64), ()))
+    if not keys.size:
+        return plan_random(world, fi, slot, flight, warm)
+    key = (slot.astype(np.int64) << np.int64(32)) | flight.astype(np.int64)
+    at = np.minimum(np.searchsorted(keys, key), keys.size - 1)
+    hit = (keys[at] == key) & ~warm
+    if hit.all():
+        return tuple(x[at] for x in cached)
+    miss = np.flatnonzero(~hit)
+    fresh = plan_random(world, fi, slot[miss], flight[miss], warm[miss])
+    if miss.size == slot.size:
+        return fresh
+    out = []
+    for x, c in zip(fresh, cached, strict=True):
+        y = np.empty((slot.size, *x.shape[1:]), x.dtype)
+        y[miss] = x
+        y[hit] = c[at[hit]]
+        out.append(y)
+    return tuple(out)
+
+
+def keep_plans(world, fi: int, slot: np.ndarray, flight: np.ndarray, plan) -> None:
+    """Keep the cold plans of fleet ``fi``'s waiting flights (and only them) for the next step."""
+    demand = world.resources[Demand]
+    if not slot.size:
+        demand.plans.pop(fi, None)
+        return
+    key = (slot.astype(np.int64) << np.int64(32)) | flight.astype(np.int64)
+    order = np.argsort(key, kind="stable")
+    demand.plans[fi] = (key[order], tuple(x[order] for x in plan))
+
+
 @system(
     Phase.SPAWN,
     reads={City, Fleets, Run, Separation, CourseKeeping, TypeTable, "kinematics.pos",
@@ -279,7 +357,7 @@ def spawn_flights(world) -> None:
         n = s.size
         extra = {}
         if isinstance(fleet.routes, RandomRoutes):
-            plan = plan_random(world, fi, s, k, w)
+            plan = random_plans(world, fi, s, k, w)
         elif isinstance(fleet.routes, StreetRoutes):
             plan, extra = streets.plan(world, fi, s, k, w)
         elif fleet.routes.kind in ("flights", "replay"):
@@ -290,12 +368,9 @@ def spawn_flights(world) -> None:
     sep = res[Separation]
     here = world.fleet.column("kinematics.pos")
     here_v = world.fleet.column("kinematics.vel")
-    look = SPAWN_LOOKAHEAD_S
 
     def conflicts(pos, vel, new, new_vel):  # in LoS now, or an NMAC within the look-ahead
-        return spawn_conflicts(pos, new, sep.horizontal_m, sep.vertical_m) | spawn_conflicts(
-            pos, new, sep.nmac_horizontal_m, sep.nmac_vertical_m, vel, new_vel, look
-        )
+        return departure_conflicts(pos, vel, new, new_vel, sep, SPAWN_LOOKAHEAD_S)
 
     wait = conflicts(here, here_v, np.concatenate([p[4][0] for p in plans]),
                      np.concatenate([p[4][1] for p in plans]))  # fmt: skip
@@ -327,7 +402,14 @@ def spawn_flights(world) -> None:
             wait[offs[q] + r[ok]] = False
     for q, (fi, s, k, w, plan, extra) in enumerate(plans):
         go = ~wait[offs[q] : offs[q + 1]]
-        demand.keep_corridor(fi, s[~go], k[~go])
+        if isinstance(fleets[fi].routes, RandomRoutes):
+            cold = ~go & ~w  # waiting at the origin: the same plan at the next step
+            keep_plans(world, fi, s[cold], k[cold], tuple(x[cold] for x in plan))
+            # the corridors of the others (warm starts that found no place: their cold plan
+            # is drawn at the next step)
+            demand.keep_corridor(fi, s[~go & w], k[~go & w])
+        else:
+            demand.keep_corridor(fi, s[~go], k[~go])
         if not go.all():
             n_wait = int((~go).sum())
             # initial traffic that found no free place along its leg departs from its origin
