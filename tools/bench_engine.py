@@ -4,7 +4,7 @@ For each case (200, 2,000 and 10,000 aircraft) the scenario runs in a fresh subp
 peak memory is its own): a warm-up run first (numba cache loaded, city built), then the timed
 run, then the same traffic with only the dynamics (sensing, detection and monitors at a rate of
 once per run) as the in-process baseline. Printed per case: milliseconds of wall time per
-simulated second for every system, the real-time factor, the ratio full / dynamics-only, and the
+simulated second for every system (full run / dynamics only), the real-time factor, the ratio full / dynamics-only, and the
 peak resident memory.
 
     python tools/bench_engine.py                  # all three cases
@@ -76,6 +76,7 @@ def child(agents: int, sim_s: float) -> None:
                 "wall_full_s": wall_full,
                 "wall_base_s": wall_base,
                 "timings_s": s_full.timings_s,
+                "timings_base_s": s_base.timings_s,
                 "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
                 "los_events": s_full.los_events,
             }
@@ -108,15 +109,24 @@ def main() -> None:
         {k for r in results for k in r["timings_s"]},
         key=lambda k: -max(r["timings_s"].get(k, 0) / r["sim_s"] for r in results),
     )
-    head = "| system | " + " | ".join(f"{r['agents']:,} agents [ms/sim s]" for r in results) + " |"
+    head = "| system | " + " | ".join(
+        f"{r['agents']:,} agents [ms/sim s] full / dynamics only" for r in results
+    ) + " |"
     print()
     print(head)
     print("|---|" + "---|" * len(results))
+
+    def ms(r, key, k):
+        return 1000 * r[key].get(k, 0) / r["sim_s"]
+
     for k in names:
-        cells = [f"{1000 * r['timings_s'].get(k, 0) / r['sim_s']:.2f}" for r in results]
+        cells = [f"{ms(r, 'timings_s', k):.2f} / {ms(r, 'timings_base_s', k):.2f}" for r in results]
         print(f"| {k} | " + " | ".join(cells) + " |")
-    tot = [f"{1000 * sum(r['timings_s'].values()) / r['sim_s']:.1f}" for r in results]
+    tot = [f"{1000 * sum(r['timings_s'].values()) / r['sim_s']:.1f} / "
+           f"{1000 * sum(r['timings_base_s'].values()) / r['sim_s']:.1f}" for r in results]
     print("| **all systems** | " + " | ".join(tot) + " |")
+    wall = [f"{1000 / r['rtf']:.1f} / {1000 / r['rtf_dynamics_only']:.1f}" for r in results]
+    print("| **stepping, wall** | " + " | ".join(wall) + " |")  # systems and the step loop
     print("| **real-time factor** | " + " | ".join(f"{r['rtf']:.1f}x" for r in results) + " |")
     print(
         "| dynamics only | " + " | ".join(f"{r['rtf_dynamics_only']:.1f}x" for r in results) + " |"

@@ -20,10 +20,17 @@ INDEX = 0xFFFFFFFF
 INTENT_SOURCE = 1
 
 
+@nb.njit(cache=True, inline="always")
+def _after(a, b):
+    """Whether ``a`` sorts after ``b`` in numpy's ascending order (NaN last)."""
+    return a > b or (a != a and b == b)
+
+
 @nb.njit(cache=True)
 def merge_tracks(
     t,
     ptr,
+    order,
     obs_eid,
     obs_t,
     obs_pos,
@@ -53,7 +60,9 @@ def merge_tracks(
 ):
     """Merge each row's new observations into its K track slots, in place, at time ``t``.
 
-    Observations ``ptr[r]:ptr[r + 1]`` belong to row ``r``; each has the observed aircraft's
+    Observations ``ptr[r]:ptr[r + 1]`` (in merge order; observation ``o`` is element
+    ``order[o]`` of the ``obs_*`` arrays, so the caller need not gather them) belong to row
+    ``r``; each has the observed aircraft's
     entity id, the time it was made (``obs_t``), what it said, and the sources it comes from
     (``obs_src`` bits; several observations of one aircraft in one call, e.g. one per sensor,
     refresh one track). A track keeps, per source ``b`` (bit ``1 << b``; the sources are the
@@ -86,6 +95,9 @@ def merge_tracks(
     c_coop = np.empty(cap, np.bool_)
     c_best = np.empty(cap, np.int64)
     c_d = np.empty(cap)
+    perm = np.empty(cap, np.int64)  # candidate order (sorts in place: no allocation per row)
+    c_idx = np.empty(cap, np.int64)
+    c_ix0 = np.empty(cap, np.int64)  # entity index of the tracks carried over (the lookup)
     for r in range(n):
         m = 0
         for s in range(k_max):
@@ -105,12 +117,43 @@ def merge_tracks(
             if any_alive:
                 c_eid[m], c_coop[m] = tk_other[r, s], tk_coop[r, s]
                 m += 1
+        # The carried-over tracks are in entity-index order (as this kernel leaves the slots),
+        # with one track per aircraft: an observation's track is found by bisection among
+        # them, by a scan among the ones opened by this call (else, a scan of all).
+        m0 = m
+        by_index = True
+        for c in range(m0):
+            c_ix0[c] = c_eid[c] & INDEX
+            if c > 0 and c_ix0[c] <= c_ix0[c - 1]:
+                by_index = False
+        last = -1
         for o in range(ptr[r], ptr[r + 1]):
+            i = order[o]
+            e = obs_eid[i]
             q = -1
-            for c in range(m):
-                if c_eid[c] == obs_eid[o]:
-                    q = c
-                    break
+            if last >= 0 and c_eid[last] == e:  # the same aircraft by another sensor
+                q = last
+            elif by_index:
+                ix = e & INDEX
+                lo, hi = 0, m0
+                while lo < hi:
+                    mid = (lo + hi) >> 1
+                    if c_ix0[mid] < ix:
+                        lo = mid + 1
+                    else:
+                        hi = mid
+                if lo < m0 and c_eid[lo] == e:
+                    q = lo
+                else:
+                    for c in range(m0, m):
+                        if c_eid[c] == e:
+                            q = c
+                            break
+            else:
+                for c in range(m):
+                    if c_eid[c] == e:
+                        q = c
+                        break
             fresh[o] = q < 0
             if q < 0:
                 q = m
@@ -121,21 +164,24 @@ def merge_tracks(
                         c_ps[q, b, x] = 0.0
                         c_vs[q, b, x] = 0.0
                     c_prs[q, b], c_is[q, b] = 0, 0
-            c_eid[q], c_coop[q] = obs_eid[o], obs_coop[o]
+            last = q
+            c_eid[q], c_coop[q] = e, obs_coop[i]
             for b in range(ns):
-                if obs_src[o] & (1 << b):
-                    c_ts[q, b] = obs_t[o]
+                if obs_src[i] & (1 << b):
+                    c_ts[q, b] = obs_t[i]
                     for x in range(3):
-                        c_ps[q, b, x] = obs_pos[o, x]
-                        c_vs[q, b, x] = obs_vel[o, x]
-                    c_prs[q, b] = obs_prio[o]
-                    c_is[q, b] = obs_intent[o] if b == ib else 0  # only the link carries intent
+                        c_ps[q, b, x] = obs_pos[i, x]
+                        c_vs[q, b, x] = obs_vel[i, x]
+                    c_prs[q, b] = obs_prio[i]
+                    c_is[q, b] = obs_intent[i] if b == ib else 0  # only the link carries intent
         for c in range(m):  # the freshest source alive; the higher index on a tie
             best = 0
             for b in range(1, ns):
                 if c_ts[c, b] >= c_ts[c, best]:
                     best = b
             c_best[c] = best
+        for c in range(m):
+            perm[c] = c
         if m > k_max:  # keep the nearest, dead-reckoned to now
             for c in range(m):
                 bb = c_best[c]
@@ -145,16 +191,34 @@ def merge_tracks(
                     e = c_ps[c, bb, x] + c_vs[c, bb, x] * age - own_pos[r, x]
                     s2 += e * e
                 c_d[c] = s2
-            keep = np.argsort(c_d[:m], kind="mergesort")[:k_max]
+            # the K first of a stable sort by distance (NaN last, as numpy's) are kept: the
+            # m - K last of that order are dropped, the farthest first (the later on a tie)
+            for _ in range(m - k_max):
+                w = -1
+                for c in range(m):
+                    if perm[c] >= 0 and (w < 0 or not _after(c_d[w], c_d[c])):
+                        w = c
+                perm[w] = -1
+            j = 0
+            for c in range(m):  # the kept, in candidate order
+                if perm[c] >= 0:
+                    perm[j] = perm[c]
+                    j += 1
+            m_keep = k_max
         else:
-            keep = np.arange(m)
-        idx = np.empty(keep.size, np.int64)
-        for c in range(keep.size):
-            idx[c] = c_eid[keep[c]] & INDEX
-        order = keep[np.argsort(idx, kind="mergesort")]
+            m_keep = m
+        for c in range(m_keep):
+            c_idx[c] = c_eid[perm[c]] & INDEX
+        for c in range(1, m_keep):  # then a stable sort of the kept by entity index
+            v, key = perm[c], c_idx[c]
+            j = c
+            while j > 0 and c_idx[j - 1] > key:
+                perm[j], c_idx[j] = perm[j - 1], c_idx[j - 1]
+                j -= 1
+            perm[j], c_idx[j] = v, key
         for s in range(k_max):
-            if s < order.size:
-                c = order[s]
+            if s < m_keep:
+                c = perm[s]
                 bb = c_best[c]
                 tk_other[r, s] = c_eid[c]
                 src = 0

@@ -120,6 +120,11 @@ class Observations:
         pair by several sensors are adjacent, and the order does not depend on which sensor
         ran first.
         """
+        out, order = self.take_unordered(resources)
+        return {k: v[order] for k, v in out.items()}
+
+    def take_unordered(self, resources) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        """:meth:`take` as the channels' arrays concatenated and the order that sorts them."""
         chans, cands = [], []
         for b, typ in sorted(self.channels.items()):
             ch = resources[typ]
@@ -131,7 +136,7 @@ class Observations:
             z = np.zeros(0, np.int64)
             return {"owner": z, "other": z, "dist": np.zeros(0), "t_s": np.zeros(0),
                     "pos": np.zeros((0, 3)), "vel": np.zeros((0, 3)), "prio": z.astype(np.int8),
-                    "intent": z.astype(np.int16), "src": z.astype(np.int8)}  # fmt: skip
+                    "intent": z.astype(np.int16), "src": z.astype(np.int8)}, z  # fmt: skip
         out = {k: np.concatenate([ch[k] for _, ch in chans]) for k in chans[0][1]}
         b = np.concatenate([np.full(ch["owner"].size, b, np.int8) for b, ch in chans])
         if all(c is not None for c in cands):
@@ -141,9 +146,8 @@ class Observations:
             order = np.argsort(np.concatenate(cands), kind="stable")
         else:
             order = np.lexsort((b, out["other"], out["dist"], out["owner"]))
-        out = {k: v[order] for k, v in out.items()}
-        out["src"] = (np.int8(1) << b[order]).astype(np.int8)
-        return out
+        out["src"] = (np.int8(1) << b).astype(np.int8)
+        return out, order
 
 
 @dataclass(frozen=True)
@@ -320,13 +324,13 @@ def merge_observations(world) -> None:
     declared reads when it schedules it)."""
     f = world.fleet
     n = f.n
-    obs = world.resources[Observations].take(world.resources)
+    obs, order = world.resources[Observations].take_unordered(world.resources)
     if n == 0:
         return
     t = world.clock.t_s
     k, a = f.view(Kinematics), f.view(Agent)
     sources = world.resources[SourceTable]
-    owner, other = obs["owner"], obs["other"]
+    owner, other = obs["owner"], obs["other"]  # in the channels' order; merged in ``order``
     ptr = np.zeros(n + 1, np.int64)
     np.cumsum(np.bincount(owner, minlength=n), out=ptr[1:])
     tk = f.view(TrackSlots)
@@ -335,6 +339,7 @@ def merge_observations(world) -> None:
     sensing.merge_tracks(
         t,
         ptr,
+        order,
         f.eid[other],
         obs["t_s"],
         obs["pos"],
@@ -363,8 +368,9 @@ def merge_observations(world) -> None:
         fresh,
     )
     if fresh.any():
-        own = owner[fresh]
-        oth = other[fresh]
+        first = order[fresh]
+        own = owner[first]
+        oth = other[first]
         rel = k.pos[oth] - k.pos[own]
         world.resources[EventLog].add(
             t,

@@ -79,9 +79,9 @@ def _merge_rows(t, tk, ptr, eid, pos, vel, src, prio, intent, own, timeout, aliv
     """Call the kernel on prepared arrays (in place on ``tk``); returns the fresh flags."""
     m = eid.size
     fresh = np.zeros(m, bool)
-    sensing.merge_tracks(t, ptr, eid, np.full(m, t), pos, vel, src, np.ones(m, bool), prio,
-                         intent, 3, own, timeout, alive, *(tk[c] for c in COLS),
-                         fresh)  # fmt: skip
+    sensing.merge_tracks(t, ptr, np.arange(m), eid, np.full(m, t), pos, vel, src,
+                         np.ones(m, bool), prio, intent, 3, own, timeout, alive,
+                         *(tk[c] for c in COLS), fresh)  # fmt: skip
     return fresh
 
 
