@@ -152,7 +152,7 @@ def nearest_within(
     """The ``k`` nearest other aircraft (3-D distance) closer than ``r_max_m``, of every one.
 
     Wraps the grid kernel :func:`airspace.kernels.sensing.knn_within` with its one cell-size
-    rule: about ``max(1, sqrt(k) / 2)`` times the mean spacing of the points over their
+    rule: about ``max(1, 0.35 sqrt(k))`` times the mean spacing of the points over their
     horizontal span (so a cell holds a few of the k wanted), at least 1/2048 of the span and at
     most ``r_max_m``. The cell only changes the speed, never the result.
 
@@ -181,7 +181,7 @@ def nearest_within(
         d[:] = np.inf
         return idx, d
     span = float(np.ptp(pos[:, :2], axis=0).max()) + 1.0
-    per_cell = max(1.0, math.sqrt(k) / 2.0)
+    per_cell = max(1.0, 0.35 * math.sqrt(k))
     cell = float(np.clip(span / np.sqrt(n) * per_cell, span / 2048, r_max_m))
     sensing.knn_within(pos, float(r_max_m), k, cell, idx, d)
     return idx, d

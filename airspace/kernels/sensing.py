@@ -280,8 +280,13 @@ def knn_within(pos, r_max, k, cell, out_idx, out_d):
     for a in range(n):
         m = 0
         ring = 0
+        # the point's distances to the edges of its own cell: ring ``ring`` lies outside the
+        # square of the rings before it, at least this far plus (ring - 1) cells away
+        ex = min(pos[a, 0] - (x0 + cx[a] * cell), x0 + (cx[a] + 1) * cell - pos[a, 0])
+        ey = min(pos[a, 1] - (y0 + cy[a] * cell), y0 + (cy[a] + 1) * cell - pos[a, 1])
+        edge0 = max(min(ex, ey), 0.0)
         while ring <= rings:
-            lb = max(ring - 1, 0) * cell
+            lb = (ring - 1) * cell + edge0 if ring > 0 else 0.0
             if lb >= r_max or (m == k and lb > bd[k - 1]):
                 break
             for gy in range(cy[a] - ring, cy[a] + ring + 1):
