@@ -379,14 +379,15 @@ def band_sweep_conflicts(
 
 
 @nb.njit(cache=True)
-def new_conflict_flags(pos, vel, m, r_h, h, lookahead, pad_h, pad_v, out):
+def new_conflict_flags(pos, vel, m, r_h, h, lookahead, pad_h, pad_v, out, blocker):
     """Flag the new rows ``0..m-1`` that conflict with an old row (``>= m``) or an earlier new one.
 
     ``out[q]`` becomes True when row ``q < m`` and some row ``e >= m``, or some row ``e < q``,
     lose separation within the look-ahead (the test of :func:`detect_conflicts`, on the same
-    swept boxes). Only pairs with a new row are tested: each row's box is looked up in a grid
-    of the new boxes, so the cost is O(n) plus the candidate pairs, not the all-pairs sweep of
-    the old rows among themselves.
+    swept boxes), and ``blocker[q]`` that row ``e``. Only pairs with a new row are tested:
+    each row's box is looked up in a grid of the new boxes, so the cost is O(n) plus the
+    candidate pairs, not the all-pairs sweep of the old rows among themselves. Rows already
+    flagged on entry are left as they are (and not tested again); they still flag others.
     """
     n = pos.shape[0]
     xlo, xhi = np.empty(n), np.empty(n)
@@ -425,6 +426,8 @@ def new_conflict_flags(pos, vel, m, r_h, h, lookahead, pad_h, pad_v, out):
     start = np.zeros(nx * ny + 1, np.int64)
     cq = np.empty(m, np.int64)
     for q in range(m):
+        if out[q]:
+            continue  # flagged already: not looked up
         cx = min(int((xlo[q] - x0) / cell), nx - 1)
         cy = min(int((ylo[q] - y0) / cell), ny - 1)
         cq[q] = cy * nx + cx
@@ -434,6 +437,8 @@ def new_conflict_flags(pos, vel, m, r_h, h, lookahead, pad_h, pad_v, out):
     fill = start[:-1].copy()
     members = np.empty(m, np.int64)
     for q in range(m):  # ascending q within a cell
+        if out[q]:
+            continue
         members[fill[cq[q]]] = q
         fill[cq[q]] += 1
     for e in range(n):
@@ -465,3 +470,4 @@ def new_conflict_flags(pos, vel, m, r_h, h, lookahead, pad_h, pad_v, out):
                 )
                 if hit:
                     out[q] = True
+                    blocker[q] = e

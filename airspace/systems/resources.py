@@ -71,9 +71,16 @@ class Demand:
     # per fleet: (sorted flight keys, rooftop maxima along their legs) of the flights that wait
     # to depart (a pure function of the flight, so a wait does not query the city again)
     corridor: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
-    # per fleet: (sorted flight keys, plan arrays) of the random-route flights that wait at
-    # their origin (a cold plan is a pure function of the flight: drawn once, not every step)
-    plans: dict[int, tuple[np.ndarray, tuple]] = field(default_factory=dict)
+    # per fleet: (flight keys of the random-route flights that wait, in order; which of them
+    # wait at their origin; the plan arrays of those) (a cold plan is a pure function of the
+    # flight: drawn once, not every step)
+    plans: dict[int, tuple[np.ndarray, np.ndarray, tuple]] = field(default_factory=dict)
+    # (keys of the waiting departures, in order; for each, the place among them of an earlier
+    # one it was in loss of separation with at the previous step, or -1)
+    # (``traffic._known_blocked``)
+    blocked: tuple[np.ndarray, np.ndarray] = field(
+        default_factory=lambda: (np.zeros(0, np.int64), np.zeros(0, np.int64))
+    )
 
     def corridor_top(self, fi, slot, flight, compute) -> np.ndarray:
         """``compute(rows)`` for the flights not cached, cached values for the others."""

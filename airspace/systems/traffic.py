@@ -238,13 +238,15 @@ def spawn_conflicts(existing: np.ndarray, new: np.ndarray, horizontal_m: float,
     # only the pairs with a new aircraft (the others' conflicts among themselves do not matter)
     pad_h, pad_v = conflict_pads(pos, vel, horizontal_m, vertical_m, lookahead_s)
     cpa.new_conflict_flags(pos, vel, m, float(horizontal_m), float(vertical_m),
-                           float(lookahead_s), pad_h, pad_v, out)  # fmt: skip
+                           float(lookahead_s), pad_h, pad_v, out,
+                           np.full(m, -1, np.int64))  # fmt: skip
     return out
 
 
 def departure_conflicts(existing: np.ndarray, existing_vel: np.ndarray, new: np.ndarray,
                         new_vel: np.ndarray, sep: Separation,
-                        lookahead_s: float = SPAWN_LOOKAHEAD_S) -> np.ndarray:  # fmt: skip
+                        lookahead_s: float = SPAWN_LOOKAHEAD_S, known: np.ndarray | None = None,
+                        blocker: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
     """Which of ``new`` would start in loss of separation now, or come within the NMAC
     cylinder within ``lookahead_s`` on straight lines: (m,) bool.
 
@@ -252,27 +254,36 @@ def departure_conflicts(existing: np.ndarray, existing_vel: np.ndarray, new: np.
     nmac_v, existing_vel, new_vel, lookahead_s)``, with one gathering of the aircraft within
     reach of the new ones for both tests, and the look-ahead test run only on the new aircraft
     the first leaves free.
+
+    ``known``: (m,) bool, new aircraft already known to be in loss of separation now with an
+    earlier new one (not tested again). ``blocker``: (m,) int64, filled with the row the first
+    test found each flagged new aircraft in conflict with (``< m``: a new one; ``>= m``: an
+    aircraft flying; -1: none, or flagged by the look-ahead test only); rows of ``known`` keep
+    what the caller put there.
     """
     from airspace.kernels import cpa
     from airspace.kernels.api import conflict_pads
 
     m = len(new)
-    out = np.zeros(m, bool)
-    if m == 0:
+    out = np.zeros(m, bool) if known is None else known.copy()
+    blk = np.full(m, -1, np.int64) if blocker is None else blocker
+    if m == 0 or out.all():
         return out
     vmax = float(max(np.abs(new_vel).max(initial=0.0), np.abs(existing_vel).max(initial=0.0)))
     # the larger of the two tests' reaches: an aircraft beyond it conflicts in neither
     reach = max(sep.horizontal_m,
                 sep.nmac_horizontal_m + 2.0 * np.sqrt(2.0) * vmax * lookahead_s)  # fmt: skip
-    lo, hi = new[:, :2].min(axis=0) - reach, new[:, :2].max(axis=0) + reach
-    near = np.all((existing[:, :2] >= lo) & (existing[:, :2] <= hi), axis=1)
+    x, y = new[:, 0], new[:, 1]  # (column reductions: much faster than along an axis)
+    ex, ey = existing[:, 0], existing[:, 1]
+    near = (ex >= x.min() - reach) & (ex <= x.max() + reach)
+    near &= (ey >= y.min() - reach) & (ey <= y.max() + reach)
     pos = np.ascontiguousarray(np.concatenate([new, existing[near]]), dtype=np.float64)
     if len(pos) < 2:
         return out
     still = np.zeros_like(pos)  # the test now: as spawn_conflicts, without velocities
     pad_h, pad_v = conflict_pads(pos, still, sep.horizontal_m, sep.vertical_m, 0.0)
     cpa.new_conflict_flags(pos, still, m, float(sep.horizontal_m), float(sep.vertical_m), 0.0,
-                           pad_h, pad_v, out)  # fmt: skip
+                           pad_h, pad_v, out, blk)  # fmt: skip
     if out.all():
         return out
     vel = np.ascontiguousarray(np.concatenate([new_vel, existing_vel[near]]), dtype=np.float64)
@@ -281,43 +292,50 @@ def departure_conflicts(existing: np.ndarray, existing_vel: np.ndarray, new: np.
     # rows already flagged are skipped (out[q] set): the flags are the union of the two tests
     cpa.new_conflict_flags(pos, vel, m, float(sep.nmac_horizontal_m),
                            float(sep.nmac_vertical_m), float(lookahead_s), pad_h, pad_v,
-                           out)  # fmt: skip
+                           out, np.full(m, -1, np.int64))  # fmt: skip
     return out
 
 
 def random_plans(world, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.ndarray):
     """:func:`plan_random` of these flights, with the cold plans of the flights that waited
-    at the previous step taken from ``Demand.plans`` (drawn once, not at every step)."""
-    keys, cached = world.resources[Demand].plans.get(fi, (np.zeros(0, np.int64), ()))
-    if not keys.size:
+    at the previous step taken from ``Demand.plans`` (drawn once, not at every step).
+
+    The flights that waited depart again first, in the same order (they are pushed back in
+    order before any other departure of the fleet), so the cache is checked against the first
+    flights by key and used by position; anything else is planned afresh."""
+    cache = world.resources[Demand].plans.get(fi)
+    if cache is None:
         return plan_random(world, fi, slot, flight, warm)
-    key = (slot.astype(np.int64) << np.int64(32)) | flight.astype(np.int64)
-    at = np.minimum(np.searchsorted(keys, key), keys.size - 1)
-    hit = (keys[at] == key) & ~warm
-    if hit.all():
-        return tuple(x[at] for x in cached)
+    keys, have, cached = cache
+    w_n = keys.size
+    key = (slot[:w_n].astype(np.int64) << np.int64(32)) | flight[:w_n].astype(np.int64)
+    if slot.size < w_n or not np.array_equal(key, keys) or warm[:w_n].any():
+        return plan_random(world, fi, slot, flight, warm)
+    if slot.size == w_n and have.all():
+        return cached
+    hit = np.zeros(slot.size, bool)
+    hit[:w_n] = have
     miss = np.flatnonzero(~hit)
     fresh = plan_random(world, fi, slot[miss], flight[miss], warm[miss])
-    if miss.size == slot.size:
-        return fresh
     out = []
     for x, c in zip(fresh, cached, strict=True):
         y = np.empty((slot.size, *x.shape[1:]), x.dtype)
         y[miss] = x
-        y[hit] = c[at[hit]]
+        y[:w_n][have] = c
         out.append(y)
     return tuple(out)
 
 
-def keep_plans(world, fi: int, slot: np.ndarray, flight: np.ndarray, plan) -> None:
-    """Keep the cold plans of fleet ``fi``'s waiting flights (and only them) for the next step."""
+def keep_plans(world, fi: int, slot: np.ndarray, flight: np.ndarray, cold: np.ndarray,
+               plan) -> None:  # fmt: skip
+    """Keep, for the next step, the keys of fleet ``fi``'s waiting flights (in order) and the
+    plans of those waiting at their origin (``cold``, aligned with them)."""
     demand = world.resources[Demand]
     if not slot.size:
         demand.plans.pop(fi, None)
         return
     key = (slot.astype(np.int64) << np.int64(32)) | flight.astype(np.int64)
-    order = np.argsort(key, kind="stable")
-    demand.plans[fi] = (key[order], tuple(x[order] for x in plan))
+    demand.plans[fi] = (key, cold, plan)
 
 
 @system(
@@ -372,9 +390,12 @@ def spawn_flights(world) -> None:
     def conflicts(pos, vel, new, new_vel):  # in LoS now, or an NMAC within the look-ahead
         return departure_conflicts(pos, vel, new, new_vel, sep, SPAWN_LOOKAHEAD_S)
 
-    wait = conflicts(here, here_v, np.concatenate([p[4][0] for p in plans]),
-                     np.concatenate([p[4][1] for p in plans]))  # fmt: skip
     offs = np.cumsum([0] + [p[1].size for p in plans])
+    gkey, static = _flight_keys(plans, fleets)
+    known, blk = _known_blocked(demand, gkey, static, plans, offs)
+    wait = departure_conflicts(here, here_v, np.concatenate([p[4][0] for p in plans]),
+                               np.concatenate([p[4][1] for p in plans]), sep,
+                               SPAWN_LOOKAHEAD_S, known, blk)  # fmt: skip
     for q, p in enumerate(plans):  # timed flights and replays keep their recorded start
         if fleets[p[0]].routes.kind in ("flights", "replay"):
             wait[offs[q] : offs[q + 1]] = False
@@ -400,11 +421,13 @@ def spawn_flights(world) -> None:
             for c, y in getattr(a, "extra", {}).items():  # street flights: their paging columns
                 plans[q][5][c][r[ok]] = y[ok]
             wait[offs[q] + r[ok]] = False
+    _keep_blocked(demand, gkey, static, blk, wait)
     for q, (fi, s, k, w, plan, extra) in enumerate(plans):
         go = ~wait[offs[q] : offs[q + 1]]
         if isinstance(fleets[fi].routes, RandomRoutes):
             cold = ~go & ~w  # waiting at the origin: the same plan at the next step
-            keep_plans(world, fi, s[cold], k[cold], tuple(x[cold] for x in plan))
+            keep_plans(world, fi, s[~go], k[~go], ~w[~go],
+                       plan if cold.all() else tuple(x[cold] for x in plan))  # fmt: skip
             # the corridors of the others (warm starts that found no place: their cold plan
             # is drawn at the next step)
             demand.keep_corridor(fi, s[~go & w], k[~go & w])
@@ -440,6 +463,66 @@ def spawn_flights(world) -> None:
         init.update(extra)
         world.commands.spawn(n, init)
         stats["departures"] = stats.get("departures", 0) + n
+
+
+def _flight_keys(plans, fleets) -> tuple[np.ndarray, np.ndarray]:
+    """One int64 key per departing flight (fleet, slot, flight), and whether its start is
+    static: the origin of a random-route flight that is not a warm start (a pure function of
+    the flight, the same at every step while it waits)."""
+    gkey = np.concatenate([(np.int64(p[0]) << np.int64(56)) | (p[1].astype(np.int64) << np.int64(32))
+                           | p[2].astype(np.int64) for p in plans])  # fmt: skip
+    static = np.concatenate([np.full(p[1].size, isinstance(fleets[p[0]].routes, RandomRoutes))
+                             & ~p[3] for p in plans])  # fmt: skip
+    if len(fleets) >= 128 or any(p[1].size and (p[1].max() >= 1 << 24 or p[2].max() >= 1 << 32)
+                                 for p in plans):  # fmt: skip
+        static[:] = False  # the key cannot hold them: nothing is taken as known
+    return gkey, static
+
+
+def _known_blocked(demand, gkey, static, plans, offs) -> tuple[np.ndarray, np.ndarray]:
+    """The departures known to be in loss of separation now with an earlier departure.
+
+    A static departure that was, at the previous step, in loss of separation with an earlier
+    static departure (``Demand.blocked``) still is when that one departs again before it in
+    this step's order: both stand at the same place, and the test now is on positions only.
+    The flights that waited come first in their fleet's departures, in the same order (checked
+    by key); returns the (m,) known flags and the blocker row of each (-1: none)."""
+    m = gkey.size
+    known, blk = np.zeros(m, bool), np.full(m, -1, np.int64)
+    keys, pb = demand.blocked
+    if not keys.size or not (pb >= 0).any():
+        return known, blk
+    now = np.full(keys.size, -1, np.int64)  # row of each waiting flight in this step's order
+    fl_w = keys >> np.int64(56)
+    for q, p in enumerate(plans):  # over fleets
+        seg = np.flatnonzero(fl_w == p[0])
+        if seg.size and p[1].size >= seg.size:
+            rows = offs[q] + np.arange(seg.size)
+            if np.array_equal(gkey[rows], keys[seg]):
+                now[seg] = rows
+    w = np.flatnonzero(pb >= 0)
+    qr, er = now[w], now[pb[w]]
+    ok = (qr >= 0) & (er >= 0) & (er < qr)
+    qr, er = qr[ok], er[ok]
+    ok = static[qr] & static[er]
+    known[qr[ok]] = True
+    blk[qr[ok]] = er[ok]
+    return known, blk
+
+
+def _keep_blocked(demand, gkey, static, blk, wait) -> None:
+    """Remember the waiting departures (keys, in order) and, for the static ones in loss of
+    separation with an earlier static one that waits too, that one's place among them."""
+    m = gkey.size
+    rows = np.flatnonzero(wait)
+    at = np.full(m, -1, np.int64)
+    at[rows] = np.arange(rows.size)
+    b = blk[rows]
+    ok = static[rows] & (b >= 0) & (b < m)
+    ok[ok] &= static[b[ok]] & wait[b[ok]]
+    pb = np.full(rows.size, -1, np.int64)
+    pb[ok] = at[b[ok]]
+    demand.blocked = (gkey[rows], pb)
 
 
 class _Plan(tuple):
