@@ -601,9 +601,8 @@ def check_collisions(world) -> None:
     if city.building_count:
         # the 2.5-D height grid (an upper bound of the roofs within the largest disc) filters;
         # the exact disc test runs on candidates only
-        xy = k.pos[:, :2]
         radius = f.view(Envelope).radius
-        top = city.height_grid.max_along(xy, xy, float(radius.max()))
+        top = roof_bound(city.height_grid, k.pos, float(radius.max()))
         cand = np.flatnonzero(k.pos[:, 2] <= top)
         if cand.size:
             building[cand] = city.disc_collides(k.pos[cand], radius[cand])
@@ -620,6 +619,46 @@ def check_collisions(world) -> None:
         events.add(world.clock.t_s, "collision", f.eid[kind_b], pos=k.pos[kind_b])
         events.add(world.clock.t_s, "ground_collision", f.eid[kind_g], pos=k.pos[kind_g])
         end_flights(world, rows)
+
+
+_DILATED: dict[int, tuple] = {}  # id(height grid) -> (weak ref, cells, dilated heights)
+
+
+def roof_bound(grid, pos: np.ndarray, radius_m: float) -> np.ndarray:
+    """(n,) an upper bound of the roofs within ``radius_m`` of each point, never below
+    ``grid.max_along(xy, xy, radius_m)``: a lookup in the height grid dilated by the radius
+    (every cell holds the highest cell within ``ceil(radius / cell) + 1`` cells; built once per
+    grid and radius), so a filter on it passes every point that filter passes."""
+    import weakref
+
+    ny, nx = grid.heights.shape
+    reach = int(np.ceil(radius_m / grid.cell_m)) + 1
+    hit = _DILATED.get(id(grid))
+    if hit is None or hit[0]() is not grid or hit[1] < reach:
+        d = grid.heights.copy()
+        for axis in (0, 1):  # a separable maximum filter over (2 reach + 1) cells
+            src = d.copy()
+            for s in range(1, reach + 1):
+                a = np.moveaxis(d, axis, 0)
+                b = np.moveaxis(src, axis, 0)
+                np.maximum(a[s:], b[:-s], out=a[s:])
+                np.maximum(a[:-s], b[s:], out=a[:-s])
+        _DILATED.clear()  # one city per process at a time: no growth across runs
+        hit = _DILATED[id(grid)] = (weakref.ref(grid), reach, d)
+    d = hit[2]
+    x, y = pos[:, 0], pos[:, 1]
+    fx = np.floor((x - grid.x0) / grid.cell_m)
+    fy = np.floor((y - grid.y0) / grid.cell_m)
+    ok = np.isfinite(fx) & np.isfinite(fy)
+    i = np.clip(np.where(ok, fx, 0.0), 0, nx - 1).astype(np.int64)
+    j = np.clip(np.where(ok, fy, 0.0), 0, ny - 1).astype(np.int64)
+    out = d[j, i]
+    # beyond the grid by more than the reach: no cell is near
+    out[(fx < -reach) | (fx > nx - 1 + reach) | (fy < -reach) | (fy > ny - 1 + reach)] = grid.floor_z
+    if not ok.all():  # not a number: as the corridor query says
+        bad = np.flatnonzero(~ok)
+        out[bad] = grid.max_along(pos[bad, :2], pos[bad, :2], radius_m)
+    return out
 
 
 #: Columns of a flight's first state that define its unimpeded flight.
