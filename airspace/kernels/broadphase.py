@@ -102,3 +102,31 @@ def cell_pairs(pos, r, horizontal, m, cell, out_i, out_j, dz_max=math.inf):
     for i in range(n):
         out_i[start[i] : start[i + 1]] = i
     return c
+
+
+@nb.njit(cache=True)
+def roof_within_cells(heights, x0, y0, cell, reach, floor_z, pos, out):
+    """Highest cell of ``heights`` within ``reach`` cells (in x and in y) of each point's cell.
+
+    ``heights`` (ny, nx), cell ``(j, i)`` spanning ``x0 + i * cell``, ``y0 + j * cell``; a point
+    outside the grid reads the cells of the grid within ``reach`` of its (virtual) cell, and
+    ``floor_z`` when there are none; a point with a non-finite coordinate gets NaN. With
+    ``reach = ceil(r / cell) + 1`` this bounds from above every cell within ``r`` of the point.
+    """
+    ny, nx = heights.shape
+    for k in range(pos.shape[0]):
+        fx = math.floor((pos[k, 0] - x0) / cell)
+        fy = math.floor((pos[k, 1] - y0) / cell)
+        if not (math.isfinite(fx) and math.isfinite(fy)):
+            out[k] = math.nan
+            continue
+        if fx < -reach or fx > nx - 1 + reach or fy < -reach or fy > ny - 1 + reach:
+            out[k] = floor_z
+            continue
+        i, j = int(fx), int(fy)
+        best = floor_z
+        for jj in range(max(j - reach, 0), min(j + reach, ny - 1) + 1):
+            for ii in range(max(i - reach, 0), min(i + reach, nx - 1) + 1):
+                if heights[jj, ii] > best:
+                    best = heights[jj, ii]
+        out[k] = best

@@ -621,42 +621,19 @@ def check_collisions(world) -> None:
         end_flights(world, rows)
 
 
-_DILATED: dict[int, tuple] = {}  # id(height grid) -> (weak ref, cells, dilated heights)
-
-
 def roof_bound(grid, pos: np.ndarray, radius_m: float) -> np.ndarray:
     """(n,) an upper bound of the roofs within ``radius_m`` of each point, never below
-    ``grid.max_along(xy, xy, radius_m)``: a lookup in the height grid dilated by the radius
-    (every cell holds the highest cell within ``ceil(radius / cell) + 1`` cells; built once per
-    grid and radius), so a filter on it passes every point that filter passes."""
-    import weakref
+    ``grid.max_along(xy, xy, radius_m)``: the highest cell within ``ceil(radius / cell) + 1``
+    cells of the point's cell (a square of cells, no row spans), so a filter on it passes every
+    point that filter passes."""
+    from airspace.kernels.broadphase import roof_within_cells
 
-    ny, nx = grid.heights.shape
     reach = int(np.ceil(radius_m / grid.cell_m)) + 1
-    hit = _DILATED.get(id(grid))
-    if hit is None or hit[0]() is not grid or hit[1] < reach:
-        d = grid.heights.copy()
-        for axis in (0, 1):  # a separable maximum filter over (2 reach + 1) cells
-            src = d.copy()
-            for s in range(1, reach + 1):
-                a = np.moveaxis(d, axis, 0)
-                b = np.moveaxis(src, axis, 0)
-                np.maximum(a[s:], b[:-s], out=a[s:])
-                np.maximum(a[:-s], b[s:], out=a[:-s])
-        _DILATED.clear()  # one city per process at a time: no growth across runs
-        hit = _DILATED[id(grid)] = (weakref.ref(grid), reach, d)
-    d = hit[2]
-    x, y = pos[:, 0], pos[:, 1]
-    fx = np.floor((x - grid.x0) / grid.cell_m)
-    fy = np.floor((y - grid.y0) / grid.cell_m)
-    ok = np.isfinite(fx) & np.isfinite(fy)
-    i = np.clip(np.where(ok, fx, 0.0), 0, nx - 1).astype(np.int64)
-    j = np.clip(np.where(ok, fy, 0.0), 0, ny - 1).astype(np.int64)
-    out = d[j, i]
-    # beyond the grid by more than the reach: no cell is near
-    out[(fx < -reach) | (fx > nx - 1 + reach) | (fy < -reach) | (fy > ny - 1 + reach)] = grid.floor_z
-    if not ok.all():  # not a number: as the corridor query says
-        bad = np.flatnonzero(~ok)
+    out = np.empty(len(pos))
+    roof_within_cells(grid.heights, float(grid.x0), float(grid.y0), float(grid.cell_m), reach,
+                      float(grid.floor_z), np.ascontiguousarray(pos, np.float64), out)  # fmt: skip
+    if np.isnan(out).any():  # a coordinate that is not a number: as the corridor query says
+        bad = np.flatnonzero(np.isnan(out))
         out[bad] = grid.max_along(pos[bad, :2], pos[bad, :2], radius_m)
     return out
 
