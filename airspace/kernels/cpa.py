@@ -471,3 +471,72 @@ def new_conflict_flags(pos, vel, m, r_h, h, lookahead, pad_h, pad_v, out, blocke
                 if hit:
                     out[q] = True
                     blocker[q] = e
+
+
+_F64_EPS = float(np.finfo(np.float64).eps)
+
+
+@nb.njit(cache=True)
+def _box_pads(pos, vel, r_h, h, look):  # pragma: no cover - compiled
+    """``kernels.api.conflict_pads`` (the broad phase's margins; only their size matters)."""
+    pmax, vmax = 0.0, 0.0
+    for a in range(pos.shape[0]):
+        for x in range(3):
+            pmax = max(pmax, abs(pos[a, x]))
+            vmax = max(vmax, abs(vel[a, x]))
+    scale = pmax + look * vmax
+    return (0.5 * r_h * (1.0 + 1e-9) + 64.0 * _F64_EPS * scale,
+            0.5 * h * (1.0 + 1e-9) + 64.0 * _F64_EPS * scale)  # fmt: skip
+
+
+@nb.njit(cache=True)
+def departure_flags(new, new_vel, old, old_vel, h_los, v_los, h_nmac, v_nmac, look, out,
+                    blocker):  # pragma: no cover - compiled  # fmt: skip
+    """:func:`new_conflict_flags` twice, on the new rows and the old rows within reach of them:
+    loss of separation now (positions only), then the NMAC cylinder within ``look`` seconds
+    on the rows the first leaves free. ``out`` (m,) enters with the rows already known (left
+    as they are) and leaves with the union; ``blocker`` gets the first test's finds."""
+    m = new.shape[0]
+    if m == 0:
+        return
+    vmax = 0.0
+    for a in range(m):
+        for x in range(3):
+            vmax = max(vmax, abs(new_vel[a, x]))
+    for a in range(old.shape[0]):
+        for x in range(3):
+            vmax = max(vmax, abs(old_vel[a, x]))
+    # the larger of the two tests' reaches: an aircraft beyond it conflicts in neither
+    reach = max(h_los, h_nmac + 2.0 * math.sqrt(2.0) * vmax * look)
+    xlo, xhi, ylo, yhi = math.inf, -math.inf, math.inf, -math.inf
+    for a in range(m):
+        xlo, xhi = min(xlo, new[a, 0]), max(xhi, new[a, 0])
+        ylo, yhi = min(ylo, new[a, 1]), max(yhi, new[a, 1])
+    xlo, xhi, ylo, yhi = xlo - reach, xhi + reach, ylo - reach, yhi + reach
+    k = 0
+    for e in range(old.shape[0]):
+        if xlo <= old[e, 0] <= xhi and ylo <= old[e, 1] <= yhi:
+            k += 1
+    pos = np.empty((m + k, 3))
+    vel = np.empty((m + k, 3))
+    pos[:m] = new
+    vel[:m] = new_vel
+    k = m
+    for e in range(old.shape[0]):
+        if xlo <= old[e, 0] <= xhi and ylo <= old[e, 1] <= yhi:
+            pos[k] = old[e]
+            vel[k] = old_vel[e]
+            k += 1
+    if k < 2:
+        return
+    still = np.zeros_like(pos)
+    pad_h, pad_v = _box_pads(pos, still, h_los, v_los, 0.0)
+    new_conflict_flags(pos, still, m, h_los, v_los, 0.0, pad_h, pad_v, out, blocker)
+    free = False
+    for q in range(m):
+        free |= not out[q]
+    if not free:
+        return
+    pad_h, pad_v = _box_pads(pos, vel, h_nmac, v_nmac, look)
+    scratch = np.full(m, -1, np.int64)  # look-ahead finds are not the loss of separation now
+    new_conflict_flags(pos, vel, m, h_nmac, v_nmac, look, pad_h, pad_v, out, scratch)

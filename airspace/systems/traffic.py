@@ -262,37 +262,18 @@ def departure_conflicts(existing: np.ndarray, existing_vel: np.ndarray, new: np.
     what the caller put there.
     """
     from airspace.kernels import cpa
-    from airspace.kernels.api import conflict_pads
 
     m = len(new)
     out = np.zeros(m, bool) if known is None else known.copy()
     blk = np.full(m, -1, np.int64) if blocker is None else blocker
     if m == 0 or out.all():
         return out
-    vmax = float(max(np.abs(new_vel).max(initial=0.0), np.abs(existing_vel).max(initial=0.0)))
-    # the larger of the two tests' reaches: an aircraft beyond it conflicts in neither
-    reach = max(sep.horizontal_m,
-                sep.nmac_horizontal_m + 2.0 * np.sqrt(2.0) * vmax * lookahead_s)  # fmt: skip
-    x, y = new[:, 0], new[:, 1]  # (column reductions: much faster than along an axis)
-    ex, ey = existing[:, 0], existing[:, 1]
-    near = (ex >= x.min() - reach) & (ex <= x.max() + reach)
-    near &= (ey >= y.min() - reach) & (ey <= y.max() + reach)
-    pos = np.ascontiguousarray(np.concatenate([new, existing[near]]), dtype=np.float64)
-    if len(pos) < 2:
-        return out
-    still = np.zeros_like(pos)  # the test now: as spawn_conflicts, without velocities
-    pad_h, pad_v = conflict_pads(pos, still, sep.horizontal_m, sep.vertical_m, 0.0)
-    cpa.new_conflict_flags(pos, still, m, float(sep.horizontal_m), float(sep.vertical_m), 0.0,
-                           pad_h, pad_v, out, blk)  # fmt: skip
-    if out.all():
-        return out
-    vel = np.ascontiguousarray(np.concatenate([new_vel, existing_vel[near]]), dtype=np.float64)
-    pad_h, pad_v = conflict_pads(pos, vel, sep.nmac_horizontal_m, sep.nmac_vertical_m,
-                                 lookahead_s)  # fmt: skip
-    # rows already flagged are skipped (out[q] set): the flags are the union of the two tests
-    cpa.new_conflict_flags(pos, vel, m, float(sep.nmac_horizontal_m),
-                           float(sep.nmac_vertical_m), float(lookahead_s), pad_h, pad_v,
-                           out, np.full(m, -1, np.int64))  # fmt: skip
+    f64 = np.float64
+    cpa.departure_flags(np.ascontiguousarray(new, f64), np.ascontiguousarray(new_vel, f64),
+                        np.ascontiguousarray(existing, f64),
+                        np.ascontiguousarray(existing_vel, f64), float(sep.horizontal_m),
+                        float(sep.vertical_m), float(sep.nmac_horizontal_m),
+                        float(sep.nmac_vertical_m), float(lookahead_s), out, blk)  # fmt: skip
     return out
 
 
@@ -368,7 +349,7 @@ def spawn_flights(world) -> None:
         return
     t = world.clock.t_s
     plans = []
-    for fi in np.unique(fl):  # loops over fleets, never agents
+    for fi in np.flatnonzero(np.bincount(fl)):  # over fleets (in order), never agents
         sel = fl == fi
         fleet = fleets[fi]
         s, k, w = slot[sel], flight[sel], warm[sel]
