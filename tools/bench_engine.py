@@ -4,8 +4,8 @@ For each case (200, 2,000 and 10,000 aircraft) the scenario runs in a fresh subp
 peak memory is its own): a warm-up run first (numba cache loaded, city built), then the timed
 run, then the same traffic with only the dynamics (sensing, detection and monitors at a rate of
 once per run) as the in-process baseline. Printed per case: milliseconds of wall time per
-simulated second for every system (full run / dynamics only), the real-time factor, the ratio full / dynamics-only, and the
-peak resident memory.
+simulated second for every system (full run / dynamics only), the real-time factor, the ratio
+full / dynamics-only, and the peak resident memory.
 
     python tools/bench_engine.py                  # all three cases
     python tools/bench_engine.py --cases 200 --sim-s 120

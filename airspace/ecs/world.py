@@ -199,6 +199,14 @@ class World:
                         "no feature provides"
                     )
 
+    def _phases(self) -> list:
+        """The plan as ``[(phase, [(spec, stride, fn, name)])]`` (rebuilt if ``plan`` is)."""
+        key = (id(self.plan), sum(len(v) for v in self.plan.values()))
+        if getattr(self, "_flat_key", None) != key:
+            self._flat = [(p, [(s, k, s.fn, s.name) for s, k in self.plan[p]]) for p in Phase]
+            self._flat_key = key
+        return self._flat
+
     def _run_checked(self, spec: SystemSpec) -> None:
         self.fleet.running = self.resources.running = spec
         try:
@@ -208,20 +216,22 @@ class World:
 
     def step(self) -> None:
         """Advance by one ``dt``: every phase in order, with the two sync points."""
-        for phase in Phase:
-            for spec, stride in self.plan[phase]:
-                if self.clock.step % stride == 0:
-                    t0 = time.perf_counter()
-                    if self.check_access:
+        clock, timings, calls = self.clock, self.timings, self.calls
+        perf, checked = time.perf_counter, self.check_access
+        for phase, specs in self._phases():
+            for spec, stride, fn, name in specs:
+                if clock.step % stride == 0:
+                    t0 = perf()
+                    if checked:
                         self._run_checked(spec)
                     else:
-                        spec.fn(self)
-                    self.timings[spec.name] += time.perf_counter() - t0
-                    self.calls[spec.name] += 1
+                        fn(self)
+                    timings[name] += perf() - t0
+                    calls[name] += 1
             if phase is Phase.SPAWN:
                 self.commands.apply_spawns(self.fleet)
             elif phase is Phase.INTEGRATE:
-                self.clock.step += 1
+                clock.step += 1
         if self.commands.despawn and self._on_despawn is not None:
             self._on_despawn(self, np.unique(np.concatenate(self.commands.despawn)))
         self.commands.apply_despawns(self.fleet)

@@ -92,7 +92,7 @@ def run_guidance(world) -> None:
         inst = slots.plugins[0]
         if step % inst.stride == 0:
             mine = a.slot == 0
-            if inst.passive:
+            if _passive(inst):
                 _course_only(world, inst, mine if not mine.all() else slice(None))
             else:
                 _decide(world, slots, inst, np.flatnonzero(mine))
@@ -103,7 +103,7 @@ def run_guidance(world) -> None:
             if step % inst.stride:
                 continue
             rows = order[bounds[slot] : bounds[slot + 1]]
-            if inst.passive:
+            if _passive(inst):
                 _course_only(world, inst, rows)
             else:
                 _decide(world, slots, inst, rows)
@@ -120,6 +120,12 @@ def run_guidance(world) -> None:
     # avoiding: a plugin holds a mode of kind "resolution" with a command of its own (a traffic
     # advisory or information gathering does not count; see protocol.MODE_KINDS)
     a.t_avoid[a.overriding & (slots.mode_kind[a.slot, a.mode] == 2)] += world.clock.dt_s
+
+
+def _passive(inst) -> bool:
+    """Whether the instance is the core's ``none`` with its own decide() (not one replaced on
+    the instance, e.g. wrapped to watch its batches): its batch need not be gathered."""
+    return inst.passive and "decide" not in vars(inst.plugin)
 
 
 def _course_only(world, inst, rows) -> None:

@@ -450,8 +450,9 @@ def _flight_keys(plans, fleets) -> tuple[np.ndarray, np.ndarray]:
     """One int64 key per departing flight (fleet, slot, flight), and whether its start is
     static: the origin of a random-route flight that is not a warm start (a pure function of
     the flight, the same at every step while it waits)."""
-    gkey = np.concatenate([(np.int64(p[0]) << np.int64(56)) | (p[1].astype(np.int64) << np.int64(32))
-                           | p[2].astype(np.int64) for p in plans])  # fmt: skip
+    i64 = np.int64
+    gkey = np.concatenate([(i64(p[0]) << i64(56)) | (p[1].astype(i64) << i64(32))
+                           | p[2].astype(i64) for p in plans])  # fmt: skip
     static = np.concatenate([np.full(p[1].size, isinstance(fleets[p[0]].routes, RandomRoutes))
                              & ~p[3] for p in plans])  # fmt: skip
     if len(fleets) >= 128 or any(p[1].size and (p[1].max() >= 1 << 24 or p[2].max() >= 1 << 32)

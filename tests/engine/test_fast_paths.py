@@ -58,7 +58,8 @@ def test_departure_conflicts_is_the_union_of_the_two_spawn_tests():
             e = blk[q]
             assert e >= 40 or e < q
             d = allpos[e] - new[q]
-            assert np.hypot(d[0], d[1]) < sep.horizontal_m and abs(d[2]) < sep.vertical_m
+            assert np.hypot(d[0], d[1]) < sep.horizontal_m
+            assert abs(d[2]) < sep.vertical_m
         # rows given as known are not tested again, and change nothing when they are right
         known = (blk >= 0) & (blk < 40)
         again = traffic.departure_conflicts(ex, ev, new, nv, sep, known=known,
@@ -107,7 +108,8 @@ def test_waiting_departures_fly_as_if_planned_and_tested_at_every_step(tmp_path,
     p = tmp_path / "dense.yaml"
     p.write_text(DENSE)
     eid, cols, stats, known = _flown(p)
-    assert stats["spawn_waits"] > 1000 and known > 0  # the shortcuts were taken
+    assert stats["spawn_waits"] > 1000  # the shortcuts were taken
+    assert known > 0
     with monkeypatch.context() as m:
         eid0, cols0, stats0, _ = _flown(p, m, plain=True)
     assert stats == stats0
