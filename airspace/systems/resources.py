@@ -258,6 +258,7 @@ class EncounterStore:
     los: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
     nmac: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
     closed: dict[str, list[np.ndarray]] = field(default_factory=dict)
+    capacity_hint: int = 0  # conflict buffer for the next prediction (the last count, grown)
 
     FIELDS = ("key", "a", "b", "t_start", "t_last", "min_dh", "min_dv", "min_d3", "los", "nmac")
 

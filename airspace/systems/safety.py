@@ -89,7 +89,10 @@ def predict_encounters(world) -> None:
     enc = world.resources[EncounterStore]
     if f.n >= 2:
         k = f.view(Kinematics)
-        c = detect_conflicts(k.pos, k.vel, sep.horizontal_m, sep.vertical_m, sep.lookahead_s)
+        # sized from the previous call's count: a buffer that overflows costs a second sweep
+        c = detect_conflicts(k.pos, k.vel, sep.horizontal_m, sep.vertical_m, sep.lookahead_s,
+                             capacity=enc.capacity_hint or None)  # fmt: skip
+        enc.capacity_hint = int(1.25 * c.i.size) + 2 * f.n + 64
         rel = k.pos[c.j] - k.pos[c.i]
         dh, dv = np.hypot(rel[:, 0], rel[:, 1]), np.abs(rel[:, 2])
         inside = in_cylinder(dh, dv, sep.horizontal_m, sep.vertical_m)
