@@ -200,11 +200,11 @@ class World:
                     )
 
     def _phases(self) -> list:
-        """The plan as ``[(phase, [(spec, stride, fn, name)])]`` (rebuilt if ``plan`` is)."""
-        key = (id(self.plan), sum(len(v) for v in self.plan.values()))
-        if getattr(self, "_flat_key", None) != key:
+        """The plan as ``[(phase, [(spec, stride, fn, name)])]`` (rebuilt if ``plan`` is
+        replaced; the plan is built once, with the World)."""
+        if self.__dict__.get("_flat_of") is not self.plan:
             self._flat = [(p, [(s, k, s.fn, s.name) for s, k in self.plan[p]]) for p in Phase]
-            self._flat_key = key
+            self._flat_of = self.plan
         return self._flat
 
     def _run_checked(self, spec: SystemSpec) -> None:

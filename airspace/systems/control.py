@@ -119,7 +119,8 @@ def run_guidance(world) -> None:
         )
     # avoiding: a plugin holds a mode of kind "resolution" with a command of its own (a traffic
     # advisory or information gathering does not count; see protocol.MODE_KINDS)
-    a.t_avoid[a.overriding & (slots.mode_kind[a.slot, a.mode] == 2)] += world.clock.dt_s
+    if a.overriding.any():
+        a.t_avoid[a.overriding & (slots.mode_kind[a.slot, a.mode] == 2)] += world.clock.dt_s
 
 
 def _passive(inst) -> bool:
