@@ -5,26 +5,48 @@ gain distance from an intruder can turn into a facade. This system runs in DECID
 plugins (``run_guidance``) and before the envelope (ACT), on every agent of every fleet whose
 ``building_guard`` is on (the default; ``fleets.N.building_guard: false`` switches it off):
 
-1. Rows that could reach a building at all are picked with the 2.5-D height grid: the agent is
-   lower than the highest roof within the distance it can fly in the horizon.
-2. For those rows the plugin's command is flown ahead first (as in 3 below); where its path is
+1. **The vertical input first.** Descents are checked where a plugin set its own vertical
+   input, and for course keeping's where the aircraft is off its route (more than
+   ``radius + GUARD_MARGIN_M + _OFF_ROUTE_M`` from its present leg), away from the terminal
+   descent of a free route (a law that pushed an aircraft up and sideways over a building
+   hands it back to course keeping, whose descent to its altitude layer would cross that
+   roof; on the route, the legs are planned clear of the roofs): the altitude under the held input
+   over the horizon (below; the integrator's vertical speed limits, in closed form) along the
+   horizontal path of the plugin's command, with five vertical segments per path point (at the
+   point and ``radius + GUARD_MARGIN_M`` to the four sides) from the present altitude down to
+   that altitude less the same clearance. When one meets a surface, the first clear input of:
+   the input with its downward part removed (no downward acceleration), half and full upward
+   acceleration replaces it (full upward acceleration when none is clear).
+2. Rows that could reach a building horizontally are picked with the 2.5-D height grid: the
+   agent is lower than the highest roof within the distance it can fly in the horizon (at
+   street level, below ``City.wall_distance.top_m``, every row goes on: the wall-distance field
+   of step 4 sorts out their segments for less).
+3. For those rows the plugin's command is flown ahead first (as in 4 below); where its path is
    not clear, the plugin's command and a fixed set of alternatives (course keeping; full
    and no braking combined with the plugin's, half, no and full left/right lateral input) are
    clipped to the envelope and flown ahead for the horizon ``H = clip(V / a_max + 1 s,
    GUARD_HORIZON_MIN_S, GUARD_HORIZON_MAX_S)`` (the time to stop from the present speed, plus a
-   second) with the same point-mass model as the dynamics, at the present altitude.
-3. Each predicted path is cut into ``GUARD_SEGMENTS`` segments and five rays per segment (the
+   second) with the same point-mass model as the dynamics, climbing or descending as the
+   vertical input of step 1 makes it where step 1 looked at it (elsewhere, on the route, at
+   the present altitude: course keeping's climbs, descents and landings follow the route).
+4. Each predicted path is cut into ``GUARD_SEGMENTS`` segments and five rays per segment (the
    centre line and two lines ``radius + GUARD_MARGIN_M`` to either side, each extended by that
-   much ahead, and two whiskers of that length across the path) go to the city's Embree scene
-   in one batched any-hit call.
-4. The plugin's command is kept when its path is clear. Otherwise the clear alternative closest
+   much ahead, from the segment's start altitude to its end altitude, and two whiskers of that
+   length across the path at its end) go to the city's Embree scene in one batched any-hit
+   call; segments whose midpoint is farther from every wall than the rays reach (the city's
+   wall-distance lower bound, at the segment's lower end) are clear without tracing.
+5. The plugin's command is kept when its path is clear. Otherwise the clear alternative closest
    to it (Euclidean distance of the horizontal inputs) replaces it; when none is clear, the one
-   whose first contact is latest (then the closest). The vertical input is the plugin's.
+   whose first contact is latest, then the one with the fewest segments in contact (so an
+   aircraft that is already within its clearance of a wall, where every path is in contact
+   from the first segment, takes the one that leaves the wall), then the closest.
 
-The guard limits the horizontal command only: altitude (roofs below a descending aircraft,
-rooftop landings) is left to course keeping's vertical loop. Its cost is zero for traffic above
-the rooftops (step 1), and a few hundred rays per guarded agent and step below them. How often it
-intervened is counted in the run counters (``RunStats["guard_overrides"]``, agent-steps).
+The terminal descent of a free route and the approaches of missions are left alone: they
+land, on roofs too, on purpose. Rows that do not descend, or are far from every roof the descent
+could reach, are skipped (the 2.5-D height grid, as in step 1). Its cost is zero for traffic above the rooftops
+(step 1), and a few hundred rays per guarded agent and step below them. How often it
+intervened is counted in the run counters (``RunStats["guard_overrides"]`` horizontal,
+``RunStats["guard_vertical_overrides"]`` vertical, agent-steps).
 """
 
 from __future__ import annotations
@@ -32,7 +54,7 @@ from __future__ import annotations
 import numpy as np
 
 from airspace.city.city import City
-from airspace.components import Agent, Control, Envelope, Kinematics
+from airspace.components import Agent, Control, Envelope, Kinematics, Route
 from airspace.ecs.schedule import Phase, system
 from airspace.interop.timed import TimedTraffic, ghosts
 from airspace.kernels import guard as _kernel
@@ -49,6 +71,16 @@ GUARD_SEGMENTS = 8
 _SUBSTEPS = 2
 #: Hover speed below which the prediction integrates the velocity vector (as the dynamics).
 _V_HOVER = 0.5
+#: Descent over the horizon [m] below which the vertical check (step 5) does not look.
+_DESCENT_MIN_M = 0.1
+#: Distance from the route's leg beyond the clearance [m] at which course keeping's descents
+#: are checked (on the route they are planned clear of the roofs).
+_OFF_ROUTE_M = 3.0
+#: Flight phase id of the terminal descent of a free route (``airspace.systems.traffic.PHASES``).
+_PHASE_DESCENT = 2
+#: Added to the reach of a segment's rays before the wall-distance bound clears it [m] (the
+#: ray tracer works in float32).
+_FIELD_TOL_M = 0.01
 
 
 def _candidates(cmd: np.ndarray, ck: np.ndarray, amax: np.ndarray) -> np.ndarray:
@@ -138,34 +170,70 @@ def predict_paths_reference(pos_xy, vel_xy, heading, acc, horizon_s, v_min, v_ma
 def first_contact(city, path_xy: np.ndarray, z: np.ndarray, clearance: np.ndarray) -> np.ndarray:
     """Index of the first path segment that comes within ``clearance`` of a wall, (m, C).
 
-    ``segments`` where the whole path is clear. Five horizontal rays per segment at altitude
-    ``z`` (m,): the centre line and two parallels ``clearance`` (m,) to either side, each
-    extended by ``clearance`` ahead, and two whiskers of that length across the path at the
-    segment's end; one batched any-hit call for all of them. The rays are built by the compiled
+    See :func:`contacts`, of which this is the first result.
+    """
+    return contacts(city, path_xy, z, clearance)[0]
+
+
+def contacts(city, path_xy: np.ndarray, z: np.ndarray,
+             clearance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """First contact (as :func:`first_contact`) and number of segments in contact, (m, C) each.
+
+    ``segments`` where the whole path is clear. Five rays per segment: the centre line and two
+    parallels ``clearance`` (m,) to either side, each extended by ``clearance`` ahead, and two
+    whiskers of that length across the path at the segment's end; one batched any-hit call for
+    all of them. ``z`` is the altitude, one per row (m,) (level rays) or one per path point
+    (m, C, S + 1) (each ray from its segment's start altitude to its end altitude, the
+    whiskers at the end altitude). The rays are built by the compiled
     :func:`airspace.kernels.guard.guard_rays_kernel` (:func:`first_contact_reference` builds
-    the same ones in numpy).
+    the same ones in numpy and traces all of them).
+
+    Segments far from every wall skip the rays: every point of a segment's five rays lies
+    within ``sqrt((L / 2 + clearance)^2 + clearance^2)`` of the segment's midpoint (``L`` its
+    length), so where the city's wall-distance bound at the midpoint
+    (:attr:`airspace.city.city.City.wall_distance`) is larger than that, no ray can meet a
+    building and the segment is clear without tracing. The outcome is the same as tracing
+    every ray.
     """
     m, c, k1, _ = path_xy.shape
     segs = k1 - 1
-    a3 = np.empty((m, c, segs, 5, 3))
-    b3 = np.empty((m, c, segs, 5, 3))
-    still = np.empty((m, c, segs), np.bool_)
+    zp = _point_heights(z, m, c, k1)
     f = np.ascontiguousarray
-    _kernel.guard_rays_kernel(f(path_xy, np.float64), f(z, np.float64), f(clearance, np.float64),
-                              a3, b3, still)  # fmt: skip
-    hit = np.asarray(city.occluded(a3.reshape(-1, 3), b3.reshape(-1, 3))).reshape(m, c, segs, 5)
-    hit = hit.any(-1) & ~still  # a segment with no motion meets nothing new
-    return np.where(hit.any(-1), hit.argmax(-1), segs)
+    path_xy, clearance = f(path_xy, np.float64), f(clearance, np.float64)
+    still = np.empty((m, c, segs), np.bool_)
+    mid = np.empty((m, c, segs, 2))
+    reach = np.empty((m, c, segs))
+    _kernel.guard_segments_kernel(path_xy, clearance, still, mid, reach)
+    # each segment's rays run between its end altitudes: the lower one reads the field (more
+    # walls stand at lower altitudes, so the bound holds for the whole segment)
+    z_low = np.minimum(zp[:, :, :-1], zp[:, :, 1:]).reshape(-1)
+    bound = city.wall_distance.lower_bound(mid.reshape(-1, 1, 2), z_low).reshape(m, c, segs)
+    still &= zp[:, :, 1:] == zp[:, :, :-1]
+    need = (bound <= reach + _FIELD_TOL_M) & ~still  # a still segment meets nothing new
+    hit = np.zeros((m, c, segs), np.bool_)
+    sel = np.argwhere(need)
+    if len(sel):
+        a3 = np.empty((len(sel), 5, 3))
+        b3 = np.empty((len(sel), 5, 3))
+        _kernel.guard_rays_kernel(path_xy, zp, clearance, sel, a3, b3)
+        hit[need] = np.asarray(city.occluded(a3.reshape(-1, 3),
+                                             b3.reshape(-1, 3))).reshape(-1, 5).any(-1)  # fmt: skip
+    return np.where(hit.any(-1), hit.argmax(-1), segs), hit.sum(-1)
+
+
+def _point_heights(z: np.ndarray, m: int, c: int, k1: int) -> np.ndarray:
+    """Altitude at each path point, (m, C, S + 1) float64, from one per row (m,) or per point."""
+    z = np.asarray(z, dtype=np.float64)
+    if z.ndim == 1:
+        z = z[:, None, None]
+    return np.ascontiguousarray(np.broadcast_to(z, (m, c, k1)))
 
 
 def first_contact_reference(city, path_xy: np.ndarray, z: np.ndarray,
                             clearance: np.ndarray) -> np.ndarray:  # fmt: skip
     """:func:`first_contact` with the rays built in numpy (the oracle of its kernel).
 
-    ``segments`` where the whole path is clear. Five horizontal rays per segment at altitude
-    ``z`` (m,): the centre line and two parallels ``clearance`` (m,) to either side, each
-    extended by ``clearance`` ahead, and two whiskers of that length across the path at the
-    segment's end; one batched any-hit call for all of them.
+    Arguments and result as :func:`first_contact`; every ray is traced.
     """
     m, c, k1, _ = path_xy.shape
     segs = k1 - 1
@@ -182,29 +250,34 @@ def first_contact_reference(city, path_xy: np.ndarray, z: np.ndarray,
     # parallel that runs inside a building crosses no surface; the whisker to it does)
     starts = np.stack([a, a + n * cl, a - n * cl, b, b], 3)  # (m, C, S, 5, 2)
     ends = np.stack([b_ext, b_ext + n * cl, b_ext - n * cl, b + n * cl, b - n * cl], 3)
-    zz = np.broadcast_to(z[:, None, None, None, None], (m, c, segs, 5, 1))
-    a3 = np.concatenate([starts, zz], -1).reshape(-1, 3)
-    b3 = np.concatenate([ends, zz], -1).reshape(-1, 3)
+    zp = _point_heights(z, m, c, k1)
+    za, zb = zp[:, :, :-1, None, None], zp[:, :, 1:, None, None]
+    z_start = np.concatenate([np.broadcast_to(za, (m, c, segs, 3, 1)),
+                              np.broadcast_to(zb, (m, c, segs, 2, 1))], 3)  # fmt: skip
+    z_end = np.broadcast_to(zb, (m, c, segs, 5, 1))
+    a3 = np.concatenate([starts, z_start], -1).reshape(-1, 3)
+    b3 = np.concatenate([ends, z_end], -1).reshape(-1, 3)
     hit = np.asarray(city.occluded(a3, b3)).reshape(m, c, segs, 5).any(-1)
-    hit &= ~still  # a segment with no motion meets nothing new
+    hit &= ~(still & (zp[:, :, 1:] == zp[:, :, :-1]))  # no motion meets nothing new
     first = np.where(hit.any(-1), hit.argmax(-1), segs)
     return first
 
 
-def _first_contacts(city, k, e, rows, cands, horizon, clearance) -> np.ndarray:
-    """:func:`first_contact` of candidate inputs ``cands`` (m, C, 2) of agents ``rows``."""
+def _contacts(city, k, e, rows, cands, horizon, clearance, zk) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`contacts` of candidate inputs ``cands`` (m, C, 2) of agents ``rows`` whose
+    altitudes along the path are ``zk`` (m, 1, S + 1)."""
     paths = predict_paths(
         k.pos[rows, :2], k.vel[rows, :2], k.heading[rows], cands, horizon,
         e.v_min[rows], e.v_max[rows], e.turn_rate_max[rows],
     )  # fmt: skip
-    return first_contact(city, paths, k.pos[rows, 2], clearance)
+    return contacts(city, paths, np.broadcast_to(zk, paths.shape[:3]), clearance)
 
 
 @system(
     Phase.DECIDE,
     after=("run_guidance",),
-    reads={"kinematics.*", "envelope.*", "control.acc_ck", "agent.fleet", City, Fleets,
-           TimedTraffic},
+    reads={"kinematics.*", "envelope.*", "control.acc_ck", "agent.fleet", "agent.phase",
+           "route.managed", "route.wp", "route.idx", City, Fleets, TimedTraffic},
     writes={"control.acc_cmd", RunStats},
 )  # fmt: skip
 def building_guard(world) -> None:
@@ -216,9 +289,17 @@ def building_guard(world) -> None:
     k, e, c, a = f.view(Kinematics), f.view(Envelope), f.view(Control), f.view(Agent)
     specs = world.resources[Fleets].specs
     on_fleet = np.array([getattr(fl, "building_guard", True) for fl in specs])
+    guarded = on_fleet[a.fleet.astype(np.int64)] & ~ghosts(world, a.fleet)
+    stats = world.resources[RunStats]
+    sloped = _vertical(city, k, e, c, f.view(Route), a, guarded, stats)
+    _horizontal(city, k, e, c, guarded, sloped, stats)
+
+
+def _horizontal(city, k, e, c, guarded, sloped, stats) -> None:
+    """Steps 2-5 of the module docstring: the horizontal command; the rays of rows ``sloped``
+    (n,) climb and descend with the vertical input, the others' are level."""
     z = k.pos[:, 2]
-    cand = on_fleet[a.fleet.astype(np.int64)] & (z < float(city.heights_m.max()))
-    cand &= ~ghosts(world, a.fleet)
+    cand = guarded & (z < float(city.heights_m.max()))
     rows = np.flatnonzero(cand)
     if rows.size == 0:
         return
@@ -227,8 +308,13 @@ def building_guard(world) -> None:
     horizon = np.clip(v / np.maximum(amax, 1e-6) + 1.0, GUARD_HORIZON_MIN_S, GUARD_HORIZON_MAX_S)
     clearance = e.radius[rows] + GUARD_MARGIN_M
     reach = float((v * horizon + clearance).max()) + 1.0
-    xy = k.pos[rows, :2]
-    near = z[rows] < city.height_grid.max_along(xy, xy, reach)
+    # street level: the wall-distance field sorts the segments (no corridor query); above it
+    # the rows far from every roof higher than themselves are dropped
+    near = z[rows] - city.ground_z_m <= city.wall_distance.top_m
+    high = np.flatnonzero(~near)
+    if high.size:
+        xy = k.pos[rows[high], :2]
+        near[high] = z[rows[high]] < city.height_grid.max_along(xy, xy, reach)
     rows, v, amax, horizon, clearance = (x[near] for x in (rows, v, amax, horizon, clearance))
     if rows.size == 0:
         return
@@ -237,21 +323,158 @@ def building_guard(world) -> None:
     # flying all candidates for all rows)
     cmd = c.acc_cmd[rows]
     own = _clip(cmd[:, None, :2], amax, e.accel_box[rows])
-    first = _first_contacts(city, k, e, rows, own, horizon, clearance)
+    # the altitude along the path under the (checked) vertical input where step 1 checked it:
+    # rays climb and descend; level where course keeping flies its route (and lands)
+    zk = np.broadcast_to(z[rows, None, None], (rows.size, 1, GUARD_SEGMENTS + 1)).copy()
+    sl = np.flatnonzero(sloped[rows])
+    if sl.size:
+        rs = rows[sl]
+        zk[sl] = predict_heights(
+            z[rs], k.vel[rs, 2], np.clip(cmd[sl, 2], -e.vz_accel_max[rs], e.vz_accel_max[rs])[:, None],
+            horizon[sl], e.climb_max[rs], e.descent_max[rs])  # fmt: skip
+    first, _ = _contacts(city, k, e, rows, own, horizon, clearance, zk)
     blocked = first[:, 0] < GUARD_SEGMENTS
     if not blocked.any():
         return
-    rows, cmd, amax, horizon, clearance = (
-        x[blocked] for x in (rows, cmd, amax, horizon, clearance)
+    rows, cmd, amax, horizon, clearance, zk = (
+        x[blocked] for x in (rows, cmd, amax, horizon, clearance, zk)
     )
     cands = _clip(_candidates(cmd, c.acc_ck[rows], amax), amax, e.accel_box[rows])
-    first = _first_contacts(city, k, e, rows, cands, horizon, clearance)
+    first, touching = _contacts(city, k, e, rows, cands, horizon, clearance, zk)
     clear = first == GUARD_SEGMENTS  # column 0, the plugin's command, is blocked in every row
     dev = np.linalg.norm(cands - cands[:, :1], axis=-1)  # (m, C) from the plugin's (clipped)
-    # clear candidates first (by deviation); else the latest first contact, then deviation
+    # clear candidates first (by deviation); else the latest first contact, then the fewest
+    # segments in contact (an aircraft already within the clearance of a wall has every path
+    # in contact at once: the one that leaves the wall soonest gets it out), then deviation
     big = 1e6
-    score = np.where(clear, dev, big * (1 + GUARD_SEGMENTS - first) + dev)
+    score = np.where(clear, dev, big * (1 + GUARD_SEGMENTS - first) + 1e3 * touching + dev)
     pick = np.argmin(score, axis=1)
     c.acc_cmd[rows, :2] = cands[np.arange(rows.size), pick]
-    stats = world.resources[RunStats]
     stats["guard_overrides"] = stats.get("guard_overrides", 0) + int(rows.size)
+
+
+def predict_heights(z: np.ndarray, vz: np.ndarray, az: np.ndarray, horizon_s: np.ndarray,
+                    climb_max: np.ndarray, descent_max: np.ndarray,
+                    segments: int = GUARD_SEGMENTS) -> np.ndarray:  # fmt: skip
+    """Altitudes (m, C, segments + 1) under held vertical inputs ``az`` (m, C) [m/s^2].
+
+    The vertical speed is ``clip(vz + az t, -descent_max, climb_max)`` as in the integrator
+    (exact: the speed is piecewise linear in time, integrated in closed form per piece).
+    """
+    t = horizon_s[:, None, None] * np.arange(segments + 1)[None, None, :] / segments
+    vz0, a = vz[:, None, None], az[..., None]
+    lo, hi = -descent_max[:, None, None], climb_max[:, None, None]
+    v0 = np.clip(vz0, lo, hi)
+    # time at which the speed reaches its limit (inf when it never does)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_lim = np.where(a > 0, (hi - v0) / a, np.where(a < 0, (lo - v0) / a, np.inf))
+    t_lim = np.maximum(t_lim, 0.0)
+    v_lim = np.where(a > 0, hi, lo)
+    t1 = np.minimum(t, t_lim)
+    dz = v0 * t1 + 0.5 * a * t1**2 + np.where(t > t_lim, v_lim * (t - t_lim), 0.0)
+    return z[:, None, None] + dz
+
+
+def _vertical(city, k, e, c, r, ag, guarded, stats) -> np.ndarray:
+    """Step 1 of the module docstring: a descent onto a roof. Returns the (n,) rows it
+    looked at (the plugin's own vertical input, or off the route)."""
+    # the plugin's own vertical input, and course keeping's away from the end of a free route
+    # (the terminal descent lands on purpose, on a roof where the route ends there; missions
+    # fly their own approaches)
+    own = c.acc_cmd[:, 2] != c.acc_ck[:, 2]
+    looked = np.zeros(own.shape, np.bool_)
+    rows = np.flatnonzero(guarded & (own | (~r.managed & (ag.phase != _PHASE_DESCENT))))
+    if rows.size == 0:
+        return looked
+    # course keeping's descent is trusted on its route (planned clear of the roofs); off it
+    # (pushed aside by a law) it is checked
+    rows = rows[own[rows] | _off_route(k, r, rows, e.radius[rows] + GUARD_MARGIN_M + _OFF_ROUTE_M)]
+    looked[rows] = True
+    if rows.size == 0:
+        return looked
+    v = np.hypot(k.vel[rows, 0], k.vel[rows, 1])
+    amax = e.accel_max[rows]
+    horizon = np.clip(v / np.maximum(amax, 1e-6) + 1.0, GUARD_HORIZON_MIN_S, GUARD_HORIZON_MAX_S)
+    clearance = e.radius[rows] + GUARD_MARGIN_M
+    z0 = k.pos[rows, 2]
+    azc = np.clip(c.acc_cmd[rows, 2], -e.vz_accel_max[rows], e.vz_accel_max[rows])
+    zk = predict_heights(z0, k.vel[rows, 2], azc[:, None], horizon, e.climb_max[rows],
+                         e.descent_max[rows])[:, 0]  # fmt: skip
+    low = zk.min(-1)  # the lowest the aircraft gets
+    reach = float((v * horizon + clearance).max()) + 1.0
+    xy = k.pos[rows, :2]
+    sel = low < z0 - _DESCENT_MIN_M
+    if sel.any():
+        sel[sel] = low[sel] - clearance[sel] < city.height_grid.max_along(xy[sel], xy[sel], reach)
+    rows, horizon, clearance, z0 = rows[sel], horizon[sel], clearance[sel], z0[sel]
+    if rows.size == 0:
+        return looked
+    # the horizontal path of the (guarded) horizontal command; the command's own descent first,
+    # the alternatives only where it meets a roof: the command's without its downward
+    # acceleration, half and full upward acceleration
+    path = predict_paths(
+        k.pos[rows, :2], k.vel[rows, :2], k.heading[rows], c.acc_cmd[rows, None, :2], horizon,
+        e.v_min[rows], e.v_max[rows], e.turn_rate_max[rows],
+    )[:, 0]  # fmt: skip
+    args = (k.vel[rows, 2], horizon, e.climb_max[rows], e.descent_max[rows])
+    cmd = np.clip(c.acc_cmd[rows, 2], -e.vz_accel_max[rows], e.vz_accel_max[rows])
+    blocked = ~_descent_clear(city, path, z0, clearance, cmd[:, None], *args)[:, 0]
+    if not blocked.any():
+        return looked
+    b = np.flatnonzero(blocked)
+    azmax = e.vz_accel_max[rows[b]]
+    az = np.stack([np.maximum(cmd[b], 0.0), 0.5 * azmax, azmax], axis=1)
+    ok = _descent_clear(city, path[b], z0[b], clearance[b], az, *(x[b] for x in args))
+    # the first clear alternative in that order (the least upward change); none: full climb
+    pick = np.where(ok.any(1), ok.argmax(1), az.shape[1] - 1)
+    c.acc_cmd[rows[b], 2] = az[np.arange(b.size), pick]
+    stats["guard_vertical_overrides"] = stats.get("guard_vertical_overrides", 0) + int(b.size)
+    return looked
+
+
+def _off_route(k, r, rows, tol) -> np.ndarray:
+    """(m,) whether agents ``rows`` are more than ``tol`` (m,) [m] from their present leg.
+
+    The leg runs from the previous waypoint to the one flown to; on the first leg (no previous
+    waypoint in the route's window) an agent counts as on its route.
+    """
+    idx = r.idx[rows].astype(np.int64)
+    first = idx < 1
+    b = r.wp[rows, idx, :2]
+    a = r.wp[rows, np.maximum(idx - 1, 0), :2]
+    p = k.pos[rows, :2]
+    ab = b - a
+    t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab),
+                                                              1e-12), 0.0, 1.0)  # fmt: skip
+    d = np.hypot(*(p - a - t[:, None] * ab).T)
+    return ~first & (d > tol)
+
+
+def _descent_clear(city, path, z0, clearance, az, vz, horizon, climb_max, descent_max):
+    """(m, C): whether the descent under each vertical input ``az`` (m, C) meets no surface.
+
+    Five vertical segments per path point (``path`` (m, S + 1, 2)), at the point and
+    ``clearance`` east, north, west and south of it, from the present altitude ``z0`` down to
+    the point's predicted altitude less ``clearance``; points whose wall-distance bound at that
+    lowest altitude exceeds the clearance are clear without tracing.
+    """
+    zk = predict_heights(z0, vz, az, horizon, climb_max, descent_max)  # (m, C, S + 1)
+    m, nc, k1 = zk.shape
+    bottom = zk - clearance[:, None, None]
+    down = bottom < z0[:, None, None]
+    if down.any():  # the five segments lie within the clearance of the point: the field skips
+        pts = np.broadcast_to(path[:, None, :, :], (m, nc, k1, 2))[down]
+        bound = city.wall_distance.lower_bound(pts[:, None, :], bottom[down])[:, 0]
+        far = bound > np.broadcast_to(clearance[:, None, None], down.shape)[down] + _FIELD_TOL_M
+        down[down] = ~far
+    off = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
+    a3 = np.empty((m, nc, k1, 5, 3))
+    a3[..., :2] = path[:, None, :, None, :] + clearance[:, None, None, None, None] * off
+    a3[..., 2] = z0[:, None, None, None]
+    b3 = a3.copy()
+    b3[..., 2] = bottom[..., None]
+    hit = np.zeros((m, nc, k1), np.bool_)
+    if down.any():
+        hit[down] = np.asarray(city.occluded(a3[down].reshape(-1, 3),
+                                             b3[down].reshape(-1, 3))).reshape(-1, 5).any(-1)  # fmt: skip
+    return ~hit.any(-1)

@@ -6,8 +6,11 @@ contact search; scenario runs of one drone whose route goes through a building.
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 import pytest
+from pydantic import BaseModel, ConfigDict
 
 import airspace
 from airspace.city.build import build_city
@@ -141,3 +144,179 @@ def test_ray_kernel_matches_the_numpy_rays():
     a = guard.first_contact(city, paths, z, cl)
     np.testing.assert_array_equal(a, guard.first_contact_reference(city, paths, z, cl))
     assert 0 < (a < guard.GUARD_SEGMENTS).sum() < a.size  # both outcomes occur
+
+
+def _street_city():
+    # a street grid: 30 m blocks of 12, 20 and 35 m height, 14 m streets, over 600 m x 600 m
+    boxes = []
+    for i, x in enumerate(np.arange(-264.0, 265.0, 44.0)):
+        for j, y in enumerate(np.arange(-264.0, 265.0, 44.0)):
+            boxes.append({"center_m": [float(x), float(y)], "size_m": [30.0, 30.0],
+                          "height_m": [12.0, 20.0, 35.0][(i + 2 * j) % 3]})  # fmt: skip
+    return build_city(parse_city({"kind": "boxes", "extent_m": [600, 600], "boxes": boxes}))
+
+
+def _box_distance(city_boxes, xy, z):
+    """Exact horizontal distance from points to the boxes taller than z (inf when none)."""
+    out = np.full(len(xy), np.inf)
+    for (cx, cy), (sx, sy), h in city_boxes:
+        dx = np.maximum(np.abs(xy[:, 0] - cx) - sx / 2, 0.0)
+        dy = np.maximum(np.abs(xy[:, 1] - cy) - sy / 2, 0.0)
+        d = np.where(z <= h, np.hypot(dx, dy), np.inf)
+        out = np.minimum(out, d)
+    return out
+
+
+def test_wall_distance_is_a_lower_bound_of_the_exact_distance(monkeypatch):
+    from airspace.city import grid as grid_mod
+
+    monkeypatch.setattr(grid_mod, "WALL_TILE_AFTER", 1)  # build every tile at its first query
+    city = _street_city()
+    boxes = [((float(x), float(y)), (30.0, 30.0), [12.0, 20.0, 35.0][(i + 2 * j) % 3])
+             for i, x in enumerate(np.arange(-264.0, 265.0, 44.0))
+             for j, y in enumerate(np.arange(-264.0, 265.0, 44.0))]  # fmt: skip
+    rng = np.random.default_rng(5)
+    xy = rng.uniform(-320.0, 320.0, (4000, 2))
+    z = rng.choice([0.5, 3.0, 11.0, 15.0, 25.0, 31.0, 40.0], 4000)
+    wd = city.wall_distance
+    wd.lower_bound(xy[:, None, :], z)  # first query: tiles built
+    got = wd.lower_bound(xy[:, None, :], z)[:, 0]
+    exact = _box_distance(boxes, xy, z)
+    assert wd.tiles_built > 0
+    assert np.all(got <= exact + 1e-9)  # never above the truth
+    # ... and tight: against the exact distance to the boxes taller than the level the field
+    # reads (the highest level below z), at most the two cells' half diagonals less, up to the
+    # cap, in the streets (3 m or more from those walls) below the field's top, inside the grid
+    lv = grid_mod.WALL_LEVELS_M[np.searchsorted(grid_mod.WALL_LEVELS_M, z) - 1]
+    exact_lv = _box_distance(boxes, xy, lv + 1e-6)
+    street = (exact_lv >= 3.0) & (z <= wd.top_m) & (np.abs(xy) < 295.0).all(1)
+    loss = np.minimum(exact_lv[street], grid_mod.WALL_CAP_M) - got[street]
+    assert street.sum() > 1000
+    assert loss.max() <= np.sqrt(2.0) * wd.cell_m * 2 + 1e-6
+    # above the street level, outside the grid and for NaN: no shortcut
+    assert np.all(wd.lower_bound(xy[:50, None, :], np.full(50, 80.0)) == 0.0)
+    assert wd.lower_bound(np.array([[[5000.0, 0.0]]]), np.array([5.0]))[0, 0] == 0.0
+    assert wd.lower_bound(np.array([[[0.0, 0.0]]]), np.array([np.nan]))[0, 0] == 0.0
+
+
+@pytest.mark.parametrize("after", [1, 10**9])
+def test_first_contact_with_the_wall_field_equals_tracing_every_ray(monkeypatch, after):
+    """The field only skips rays that cannot hit: first contacts equal the all-rays oracle."""
+    from airspace.city import grid as grid_mod
+
+    monkeypatch.setattr(grid_mod, "WALL_TILE_AFTER", after)
+    city = _street_city()
+    rng = np.random.default_rng(3)
+    m, c = 400, 4
+    # start in the streets and near walls, at street level and above some of the roofs
+    pos = rng.uniform(-250.0, 250.0, (m, 2))
+    vel = rng.normal(0.0, 6.0, (m, 2))
+    args = (pos, vel, rng.uniform(-3, 3, m), rng.normal(0, 2, (m, c, 2)), rng.uniform(3, 12, m),
+            np.zeros(m), np.full(m, 20.0), np.full(m, 2.0))  # fmt: skip
+    paths = guard.predict_paths(*args)
+    z, cl = rng.choice([3.0, 9.0, 14.0, 25.0, 33.0], m), rng.uniform(1.0, 3.0, m)
+    for _ in range(2):  # the second call reads the tiles the first one built
+        got = guard.first_contact(city, paths, z, cl)
+    want = guard.first_contact_reference(city, paths, z, cl)
+    np.testing.assert_array_equal(got, want)
+    assert (want < guard.GUARD_SEGMENTS).sum() > 100  # many paths meet a wall
+    assert (want == guard.GUARD_SEGMENTS).sum() > 100  # and many do not
+
+
+ALONG_THE_WALL = SCENARIO.replace(
+    "routes: {kind: explicit, start_m: [-100.0, 0.0, 20.0], start_speed_mps: 10.0,\n"
+    "             start_heading_deg: 0.0, waypoints: [[400.0, 0.0, 20.0, 10.0]]}",
+    "routes: {kind: explicit, start_m: [98.8, -300.0, 20.0], start_speed_mps: 5.0,\n"
+    "             start_heading_deg: 90.0, waypoints: [[98.8, 400.0, 20.0, 5.0]]}",
+)
+
+
+def test_an_aircraft_inside_its_clearance_is_taken_out_of_it(tmp_path):
+    """Starting 1.2 m from the facade (rotor radius 1 m, clearance 2 m), flying along it: every
+    path is in contact from the first segment; the guard takes the one that leaves the wall,
+    and the aircraft then keeps about its clearance while course keeping pulls it back."""
+    assert "98.8" in ALONG_THE_WALL
+    path = tmp_path / "along.yaml"
+    path.write_text(ALONG_THE_WALL.replace("GUARD", "true"))
+    res = airspace.run(path)
+    assert "collision" not in res.events["kind"].to_pylist()
+    tr = res.trajectories
+    t, x = np.asarray(tr["t_s"]), np.asarray(tr["x_m"])
+    gap = 100.0 - x - 1.0  # facade to rotor tip [m]
+    assert gap[0] < 0.5
+    later = t > 5.0
+    assert gap[later].min() > 0.5  # out of the first contact, and never back so close
+    assert np.median(gap[later]) > 1.0  # beyond the 1 m margin
+
+
+class _Diver:
+    """Test plugin: course keeping's horizontal command, and a steady descent of 1 m/s^2."""
+
+    name = "diver-test"
+    api_version = 1
+    summary = "descend at 1 m/s^2 (test plugin)"
+    modes = ("course", "descend")
+    state_columns: ClassVar[dict] = {}
+
+    class Params(BaseModel):
+        model_config = ConfigDict(frozen=True, extra="forbid")
+
+    def __init__(self, params, ctx) -> None:
+        pass
+
+    def decide(self, batch, out) -> None:
+        out.acc_cmd[:, 2] = -1.0
+        out.mode[:] = 1
+
+
+def test_a_plugin_descent_onto_a_roof_is_held_above_it():
+    """At 19 m over a 10 m roof (rotor radius 6 m, clearance 7 m), a plugin commands a steady
+    descent; the guard holds the aircraft at its clearance above the roof while the rotor is
+    over it, and lets the plugin descend again once it has passed the roof's edge."""
+    from airspace.testing import BoxCity, simulate
+
+    city = BoxCity(np.array([[40.0, -20.0, 80.0, 20.0, 10.0]]))
+    tr = simulate(_Diver, pos=np.array([[45.0, 0.0, 19.0]]), vel=np.array([[3.0, 0.0, 0.0]]),
+                  duration_s=19.0, dt_s=0.1, city=city,
+                  envelope={"descent_max": 3.0, "vz_accel_max": 2.0})  # fmt: skip
+    x, z = tr.pos[:, 0, 0], tr.pos[:, 0, 2]
+    assert np.isfinite(z).all()  # never hit the building (nor the ground)
+    over = x < 80.0 + 6.0  # some of the rotor disc over the roof
+    assert over.sum() > 100
+    assert (z[over] - 10.0).min() > 6.0  # rotor clear of the roof
+    assert z.max() < 19.5  # held, not sent up
+    assert z[-1] < 10.0  # below the roof's height again, in the street past the edge
+    assert (tr.acc_cmd[:, 0, 2] == -1.0).all()  # the plugin kept asking for the descent
+
+
+def test_climbing_and_descending_paths_meet_the_roofs_they_cross(monkeypatch):
+    """Rays along climbing and descending paths: equal to tracing every ray, and a descent
+    towards a roof from above it meets the roof though a level path at the start altitude
+    does not."""
+    from airspace.city import grid as grid_mod
+
+    monkeypatch.setattr(grid_mod, "WALL_TILE_AFTER", 1)
+    city = _street_city()
+    rng = np.random.default_rng(8)
+    m, c = 300, 3
+    args = (rng.uniform(-250.0, 250.0, (m, 2)), rng.normal(0.0, 6.0, (m, 2)),
+            rng.uniform(-3, 3, m), rng.normal(0, 2, (m, c, 2)), rng.uniform(3, 12, m),
+            np.zeros(m), np.full(m, 20.0), np.full(m, 2.0))  # fmt: skip
+    paths = guard.predict_paths(*args)
+    z0 = rng.uniform(5.0, 40.0, m)
+    vz = rng.uniform(-3.0, 3.0, m)
+    zk = guard.predict_heights(z0, vz, rng.uniform(-1, 1, (m, 1)), args[4], np.full(m, 3.0),
+                               np.full(m, 3.0))  # fmt: skip
+    zk = np.broadcast_to(zk, paths.shape[:3])
+    cl = np.full(m, 1.5)
+    for _ in range(2):
+        got = guard.first_contact(city, paths, zk, cl)
+    np.testing.assert_array_equal(got, guard.first_contact_reference(city, paths, zk, cl))
+    # over the middle of a 12 m block (centre (-264, -264)... the first, (i + 2 j) % 3 == 0)
+    path = np.zeros((1, 1, 9, 2))
+    path[0, 0, :, 0] = np.linspace(-275.0, -255.0, 9)
+    path[0, 0, :, 1] = -264.0
+    level = guard.first_contact(city, path, np.array([14.0]), np.array([1.5]))
+    down = guard.first_contact(city, path, np.linspace(14.0, 8.0, 9)[None, None, :],
+                               np.array([1.5]))  # fmt: skip
+    assert level[0, 0] == guard.GUARD_SEGMENTS and down[0, 0] < guard.GUARD_SEGMENTS
