@@ -180,7 +180,8 @@ def nearest_within(
         idx[:] = -1
         d[:] = np.inf
         return idx, d
-    span = float(np.ptp(pos[:, :2], axis=0).max()) + 1.0
+    # (per-column reductions: on an (n, 2) view an axis-0 reduction is many times slower)
+    span = float(max(np.ptp(pos[:, 0]), np.ptp(pos[:, 1]))) + 1.0
     per_cell = max(1.0, 0.35 * math.sqrt(k))
     cell = float(np.clip(span / np.sqrt(n) * per_cell, span / 2048, r_max_m))
     sensing.knn_within(pos, float(r_max_m), k, cell, idx, d)
@@ -452,7 +453,8 @@ def pairs_within(
     r = _positive(r_m, "r_m", allow_zero=True)
     if n < 2 or r == 0.0:
         return np.empty(0, np.int64), np.empty(0, np.int64)
-    a, b = np.maximum(pos[:, :2].max(axis=0) - pos[:, :2].min(axis=0), r)
+    x, y = pos[:, 0], pos[:, 1]  # (per-column reductions: much faster than along axis 0)
+    a, b = max(float(x.max() - x.min()), r), max(float(y.max() - y.min()), r)
     # Stencil: 3 x 3 cells of edge r, or 5 x 5 of edge r / 2 (a third fewer candidates, more
     # lookups) once a cell of edge r would hold many points; measured on 10,000 points.
     m = 2 if n * r * r / (a * b) > 100.0 else 1

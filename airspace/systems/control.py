@@ -183,13 +183,15 @@ def _decide(world, slots, inst, rows: np.ndarray) -> None:
         raise PluginError(
             inst.name, f"decide() raised at t={world.clock.t_s:.2f} s: {exc!r}"
         ) from exc
-    if not (ok := np.isfinite(out.acc_cmd).all(axis=1)).all():
+    if not np.isfinite(out.acc_cmd).all():
+        ok = np.isfinite(out.acc_cmd).all(axis=1)
         bad = batch.eid[~ok][:5]
         raise PluginError(inst.name, f"non-finite acc_cmd at t={world.clock.t_s:.2f} s, eids {bad}")
     if m and (out.mode.min() < 0 or out.mode.max() >= len(inst.modes)):
         raise PluginError(inst.name, f"mode outside 0..{len(inst.modes) - 1}")
     c.acc_cmd[rows] = out.acc_cmd
-    a.overriding[rows] = np.any(np.abs(out.acc_cmd - batch.acc_ck) > 1e-9, axis=1)
+    moved = np.abs(out.acc_cmd - batch.acc_ck) > 1e-9
+    a.overriding[rows] = moved[:, 0] | moved[:, 1] | moved[:, 2]  # (faster than along axis 1)
     a.mode[rows] = inst.mode_ids[out.mode]
     a.intent[rows] = out.intent
     for name, key in inst.state_keys.items():  # state was gathered (a copy): scatter it back
