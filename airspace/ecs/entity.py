@@ -50,9 +50,12 @@ class Entities:
         """(k,) bool: which ids still name a live entity."""
         eids = np.asarray(eids, np.int64)
         idx = eids & INDEX
-        ok = idx < self.generation.size
-        ok[ok] = (self.generation[idx[ok]] == (eids[ok] >> _GEN_SHIFT)) & (self.row[idx[ok]] >= 0)
-        return ok
+        if not self.generation.size:
+            return np.zeros(idx.shape, bool)
+        # clipped reads (no masked gathers): out-of-range indices are cut by the first term
+        gen = self.generation.take(idx, mode="clip")
+        live = self.row.take(idx, mode="clip") >= 0
+        return (idx < self.generation.size) & (gen == (eids >> _GEN_SHIFT)) & live
 
     def rows(self, eids: np.ndarray) -> np.ndarray:
         """Rows of live ids; raises :class:`StaleEntityError` naming the first stale one."""
