@@ -379,14 +379,15 @@ def band_sweep_conflicts(
 
 
 @nb.njit(cache=True)
-def new_conflict_flags(pos, vel, m, r_h, h, lookahead, pad_h, pad_v, out):
+def new_conflict_flags(pos, vel, m, r_h, h, lookahead, pad_h, pad_v, out, blocker):
     """Flag the new rows ``0..m-1`` that conflict with an old row (``>= m``) or an earlier new one.
 
     ``out[q]`` becomes True when row ``q < m`` and some row ``e >= m``, or some row ``e < q``,
     lose separation within the look-ahead (the test of :func:`detect_conflicts`, on the same
-    swept boxes). Only pairs with a new row are tested: each row's box is looked up in a grid
-    of the new boxes, so the cost is O(n) plus the candidate pairs, not the all-pairs sweep of
-    the old rows among themselves.
+    swept boxes), and ``blocker[q]`` that row ``e``. Only pairs with a new row are tested:
+    each row's box is looked up in a grid of the new boxes, so the cost is O(n) plus the
+    candidate pairs, not the all-pairs sweep of the old rows among themselves. Rows already
+    flagged on entry are left as they are (and not tested again); they still flag others.
     """
     n = pos.shape[0]
     xlo, xhi = np.empty(n), np.empty(n)
@@ -425,6 +426,8 @@ def new_conflict_flags(pos, vel, m, r_h, h, lookahead, pad_h, pad_v, out):
     start = np.zeros(nx * ny + 1, np.int64)
     cq = np.empty(m, np.int64)
     for q in range(m):
+        if out[q]:
+            continue  # flagged already: not looked up
         cx = min(int((xlo[q] - x0) / cell), nx - 1)
         cy = min(int((ylo[q] - y0) / cell), ny - 1)
         cq[q] = cy * nx + cx
@@ -434,6 +437,8 @@ def new_conflict_flags(pos, vel, m, r_h, h, lookahead, pad_h, pad_v, out):
     fill = start[:-1].copy()
     members = np.empty(m, np.int64)
     for q in range(m):  # ascending q within a cell
+        if out[q]:
+            continue
         members[fill[cq[q]]] = q
         fill[cq[q]] += 1
     for e in range(n):
@@ -465,3 +470,73 @@ def new_conflict_flags(pos, vel, m, r_h, h, lookahead, pad_h, pad_v, out):
                 )
                 if hit:
                     out[q] = True
+                    blocker[q] = e
+
+
+_F64_EPS = float(np.finfo(np.float64).eps)
+
+
+@nb.njit(cache=True)
+def _box_pads(pos, vel, r_h, h, look):  # pragma: no cover - compiled
+    """``kernels.api.conflict_pads`` (the broad phase's margins; only their size matters)."""
+    pmax, vmax = 0.0, 0.0
+    for a in range(pos.shape[0]):
+        for x in range(3):
+            pmax = max(pmax, abs(pos[a, x]))
+            vmax = max(vmax, abs(vel[a, x]))
+    scale = pmax + look * vmax
+    return (0.5 * r_h * (1.0 + 1e-9) + 64.0 * _F64_EPS * scale,
+            0.5 * h * (1.0 + 1e-9) + 64.0 * _F64_EPS * scale)  # fmt: skip
+
+
+@nb.njit(cache=True)
+def departure_flags(new, new_vel, old, old_vel, h_los, v_los, h_nmac, v_nmac, look, out,
+                    blocker):  # pragma: no cover - compiled  # fmt: skip
+    """:func:`new_conflict_flags` twice, on the new rows and the old rows within reach of them:
+    loss of separation now (positions only), then the NMAC cylinder within ``look`` seconds
+    on the rows the first leaves free. ``out`` (m,) enters with the rows already known (left
+    as they are) and leaves with the union; ``blocker`` gets the first test's finds."""
+    m = new.shape[0]
+    if m == 0:
+        return
+    vmax = 0.0
+    for a in range(m):
+        for x in range(3):
+            vmax = max(vmax, abs(new_vel[a, x]))
+    for a in range(old.shape[0]):
+        for x in range(3):
+            vmax = max(vmax, abs(old_vel[a, x]))
+    # the larger of the two tests' reaches: an aircraft beyond it conflicts in neither
+    reach = max(h_los, h_nmac + 2.0 * math.sqrt(2.0) * vmax * look)
+    xlo, xhi, ylo, yhi = math.inf, -math.inf, math.inf, -math.inf
+    for a in range(m):
+        xlo, xhi = min(xlo, new[a, 0]), max(xhi, new[a, 0])
+        ylo, yhi = min(ylo, new[a, 1]), max(yhi, new[a, 1])
+    xlo, xhi, ylo, yhi = xlo - reach, xhi + reach, ylo - reach, yhi + reach
+    k = 0
+    for e in range(old.shape[0]):
+        if xlo <= old[e, 0] <= xhi and ylo <= old[e, 1] <= yhi:
+            k += 1
+    pos = np.empty((m + k, 3))
+    vel = np.empty((m + k, 3))
+    pos[:m] = new
+    vel[:m] = new_vel
+    k = m
+    for e in range(old.shape[0]):
+        if xlo <= old[e, 0] <= xhi and ylo <= old[e, 1] <= yhi:
+            pos[k] = old[e]
+            vel[k] = old_vel[e]
+            k += 1
+    if k < 2:
+        return
+    still = np.zeros_like(pos)
+    pad_h, pad_v = _box_pads(pos, still, h_los, v_los, 0.0)
+    new_conflict_flags(pos, still, m, h_los, v_los, 0.0, pad_h, pad_v, out, blocker)
+    free = False
+    for q in range(m):
+        free |= not out[q]
+    if not free:
+        return
+    pad_h, pad_v = _box_pads(pos, vel, h_nmac, v_nmac, look)
+    scratch = np.full(m, -1, np.int64)  # look-ahead finds are not the loss of separation now
+    new_conflict_flags(pos, vel, m, h_nmac, v_nmac, look, pad_h, pad_v, out, scratch)

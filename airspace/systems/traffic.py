@@ -238,8 +238,85 @@ def spawn_conflicts(existing: np.ndarray, new: np.ndarray, horizontal_m: float,
     # only the pairs with a new aircraft (the others' conflicts among themselves do not matter)
     pad_h, pad_v = conflict_pads(pos, vel, horizontal_m, vertical_m, lookahead_s)
     cpa.new_conflict_flags(pos, vel, m, float(horizontal_m), float(vertical_m),
-                           float(lookahead_s), pad_h, pad_v, out)  # fmt: skip
+                           float(lookahead_s), pad_h, pad_v, out,
+                           np.full(m, -1, np.int64))  # fmt: skip
     return out
+
+
+def departure_conflicts(existing: np.ndarray, existing_vel: np.ndarray, new: np.ndarray,
+                        new_vel: np.ndarray, sep: Separation,
+                        lookahead_s: float = SPAWN_LOOKAHEAD_S, known: np.ndarray | None = None,
+                        blocker: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
+    """Which of ``new`` would start in loss of separation now, or come within the NMAC
+    cylinder within ``lookahead_s`` on straight lines: (m,) bool.
+
+    Exactly ``spawn_conflicts(existing, new, h, v) | spawn_conflicts(existing, new, nmac_h,
+    nmac_v, existing_vel, new_vel, lookahead_s)``, with one gathering of the aircraft within
+    reach of the new ones for both tests, and the look-ahead test run only on the new aircraft
+    the first leaves free.
+
+    ``known``: (m,) bool, new aircraft already known to be in loss of separation now with an
+    earlier new one (not tested again). ``blocker``: (m,) int64, filled with the row the first
+    test found each flagged new aircraft in conflict with (``< m``: a new one; ``>= m``: an
+    aircraft flying; -1: none, or flagged by the look-ahead test only); rows of ``known`` keep
+    what the caller put there.
+    """
+    from airspace.kernels import cpa
+
+    m = len(new)
+    out = np.zeros(m, bool) if known is None else known.copy()
+    blk = np.full(m, -1, np.int64) if blocker is None else blocker
+    if m == 0 or out.all():
+        return out
+    f64 = np.float64
+    cpa.departure_flags(np.ascontiguousarray(new, f64), np.ascontiguousarray(new_vel, f64),
+                        np.ascontiguousarray(existing, f64),
+                        np.ascontiguousarray(existing_vel, f64), float(sep.horizontal_m),
+                        float(sep.vertical_m), float(sep.nmac_horizontal_m),
+                        float(sep.nmac_vertical_m), float(lookahead_s), out, blk)  # fmt: skip
+    return out
+
+
+def random_plans(world, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.ndarray):
+    """:func:`plan_random` of these flights, with the cold plans of the flights that waited
+    at the previous step taken from ``Demand.plans`` (drawn once, not at every step).
+
+    The flights that waited depart again first, in the same order (they are pushed back in
+    order before any other departure of the fleet), so the cache is checked against the first
+    flights by key and used by position; anything else is planned afresh."""
+    cache = world.resources[Demand].plans.get(fi)
+    if cache is None:
+        return plan_random(world, fi, slot, flight, warm)
+    keys, have, cached = cache
+    w_n = keys.size
+    key = (slot[:w_n].astype(np.int64) << np.int64(32)) | flight[:w_n].astype(np.int64)
+    if slot.size < w_n or not np.array_equal(key, keys) or warm[:w_n].any():
+        return plan_random(world, fi, slot, flight, warm)
+    if slot.size == w_n and have.all():
+        return cached
+    hit = np.zeros(slot.size, bool)
+    hit[:w_n] = have
+    miss = np.flatnonzero(~hit)
+    fresh = plan_random(world, fi, slot[miss], flight[miss], warm[miss])
+    out = []
+    for x, c in zip(fresh, cached, strict=True):
+        y = np.empty((slot.size, *x.shape[1:]), x.dtype)
+        y[miss] = x
+        y[:w_n][have] = c
+        out.append(y)
+    return tuple(out)
+
+
+def keep_plans(world, fi: int, slot: np.ndarray, flight: np.ndarray, cold: np.ndarray,
+               plan) -> None:  # fmt: skip
+    """Keep, for the next step, the keys of fleet ``fi``'s waiting flights (in order) and the
+    plans of those waiting at their origin (``cold``, aligned with them)."""
+    demand = world.resources[Demand]
+    if not slot.size:
+        demand.plans.pop(fi, None)
+        return
+    key = (slot.astype(np.int64) << np.int64(32)) | flight.astype(np.int64)
+    demand.plans[fi] = (key, cold, plan)
 
 
 @system(
@@ -272,14 +349,14 @@ def spawn_flights(world) -> None:
         return
     t = world.clock.t_s
     plans = []
-    for fi in np.unique(fl):  # loops over fleets, never agents
+    for fi in np.flatnonzero(np.bincount(fl)):  # over fleets (in order), never agents
         sel = fl == fi
         fleet = fleets[fi]
         s, k, w = slot[sel], flight[sel], warm[sel]
         n = s.size
         extra = {}
         if isinstance(fleet.routes, RandomRoutes):
-            plan = plan_random(world, fi, s, k, w)
+            plan = random_plans(world, fi, s, k, w)
         elif isinstance(fleet.routes, StreetRoutes):
             plan, extra = streets.plan(world, fi, s, k, w)
         elif fleet.routes.kind in ("flights", "replay"):
@@ -290,16 +367,16 @@ def spawn_flights(world) -> None:
     sep = res[Separation]
     here = world.fleet.column("kinematics.pos")
     here_v = world.fleet.column("kinematics.vel")
-    look = SPAWN_LOOKAHEAD_S
 
     def conflicts(pos, vel, new, new_vel):  # in LoS now, or an NMAC within the look-ahead
-        return spawn_conflicts(pos, new, sep.horizontal_m, sep.vertical_m) | spawn_conflicts(
-            pos, new, sep.nmac_horizontal_m, sep.nmac_vertical_m, vel, new_vel, look
-        )
+        return departure_conflicts(pos, vel, new, new_vel, sep, SPAWN_LOOKAHEAD_S)
 
-    wait = conflicts(here, here_v, np.concatenate([p[4][0] for p in plans]),
-                     np.concatenate([p[4][1] for p in plans]))  # fmt: skip
     offs = np.cumsum([0] + [p[1].size for p in plans])
+    gkey, static = _flight_keys(plans, fleets)
+    known, blk = _known_blocked(demand, gkey, static, plans, offs)
+    wait = departure_conflicts(here, here_v, np.concatenate([p[4][0] for p in plans]),
+                               np.concatenate([p[4][1] for p in plans]), sep,
+                               SPAWN_LOOKAHEAD_S, known, blk)  # fmt: skip
     for q, p in enumerate(plans):  # timed flights and replays keep their recorded start
         if fleets[p[0]].routes.kind in ("flights", "replay"):
             wait[offs[q] : offs[q + 1]] = False
@@ -325,9 +402,18 @@ def spawn_flights(world) -> None:
             for c, y in getattr(a, "extra", {}).items():  # street flights: their paging columns
                 plans[q][5][c][r[ok]] = y[ok]
             wait[offs[q] + r[ok]] = False
+    _keep_blocked(demand, gkey, static, blk, wait)
     for q, (fi, s, k, w, plan, extra) in enumerate(plans):
         go = ~wait[offs[q] : offs[q + 1]]
-        demand.keep_corridor(fi, s[~go], k[~go])
+        if isinstance(fleets[fi].routes, RandomRoutes):
+            cold = ~go & ~w  # waiting at the origin: the same plan at the next step
+            keep_plans(world, fi, s[~go], k[~go], ~w[~go],
+                       plan if cold.all() else tuple(x[cold] for x in plan))  # fmt: skip
+            # the corridors of the others (warm starts that found no place: their cold plan
+            # is drawn at the next step)
+            demand.keep_corridor(fi, s[~go & w], k[~go & w])
+        else:
+            demand.keep_corridor(fi, s[~go], k[~go])
         if not go.all():
             n_wait = int((~go).sum())
             # initial traffic that found no free place along its leg departs from its origin
@@ -358,6 +444,67 @@ def spawn_flights(world) -> None:
         init.update(extra)
         world.commands.spawn(n, init)
         stats["departures"] = stats.get("departures", 0) + n
+
+
+def _flight_keys(plans, fleets) -> tuple[np.ndarray, np.ndarray]:
+    """One int64 key per departing flight (fleet, slot, flight), and whether its start is
+    static: the origin of a random-route flight that is not a warm start (a pure function of
+    the flight, the same at every step while it waits)."""
+    i64 = np.int64
+    gkey = np.concatenate([(i64(p[0]) << i64(56)) | (p[1].astype(i64) << i64(32))
+                           | p[2].astype(i64) for p in plans])  # fmt: skip
+    static = np.concatenate([np.full(p[1].size, isinstance(fleets[p[0]].routes, RandomRoutes))
+                             & ~p[3] for p in plans])  # fmt: skip
+    if len(fleets) >= 128 or any(p[1].size and (p[1].max() >= 1 << 24 or p[2].max() >= 1 << 32)
+                                 for p in plans):  # fmt: skip
+        static[:] = False  # the key cannot hold them: nothing is taken as known
+    return gkey, static
+
+
+def _known_blocked(demand, gkey, static, plans, offs) -> tuple[np.ndarray, np.ndarray]:
+    """The departures known to be in loss of separation now with an earlier departure.
+
+    A static departure that was, at the previous step, in loss of separation with an earlier
+    static departure (``Demand.blocked``) still is when that one departs again before it in
+    this step's order: both stand at the same place, and the test now is on positions only.
+    The flights that waited come first in their fleet's departures, in the same order (checked
+    by key); returns the (m,) known flags and the blocker row of each (-1: none)."""
+    m = gkey.size
+    known, blk = np.zeros(m, bool), np.full(m, -1, np.int64)
+    keys, pb = demand.blocked
+    if not keys.size or not (pb >= 0).any():
+        return known, blk
+    now = np.full(keys.size, -1, np.int64)  # row of each waiting flight in this step's order
+    fl_w = keys >> np.int64(56)
+    for q, p in enumerate(plans):  # over fleets
+        seg = np.flatnonzero(fl_w == p[0])
+        if seg.size and p[1].size >= seg.size:
+            rows = offs[q] + np.arange(seg.size)
+            if np.array_equal(gkey[rows], keys[seg]):
+                now[seg] = rows
+    w = np.flatnonzero(pb >= 0)
+    qr, er = now[w], now[pb[w]]
+    ok = (qr >= 0) & (er >= 0) & (er < qr)
+    qr, er = qr[ok], er[ok]
+    ok = static[qr] & static[er]
+    known[qr[ok]] = True
+    blk[qr[ok]] = er[ok]
+    return known, blk
+
+
+def _keep_blocked(demand, gkey, static, blk, wait) -> None:
+    """Remember the waiting departures (keys, in order) and, for the static ones in loss of
+    separation with an earlier static one that waits too, that one's place among them."""
+    m = gkey.size
+    rows = np.flatnonzero(wait)
+    at = np.full(m, -1, np.int64)
+    at[rows] = np.arange(rows.size)
+    b = blk[rows]
+    ok = static[rows] & (b >= 0) & (b < m)
+    ok[ok] &= static[b[ok]] & wait[b[ok]]
+    pb = np.full(rows.size, -1, np.int64)
+    pb[ok] = at[b[ok]]
+    demand.blocked = (gkey[rows], pb)
 
 
 class _Plan(tuple):
@@ -436,9 +583,8 @@ def check_collisions(world) -> None:
     if city.building_count:
         # the 2.5-D height grid (an upper bound of the roofs within the largest disc) filters;
         # the exact disc test runs on candidates only
-        xy = k.pos[:, :2]
         radius = f.view(Envelope).radius
-        top = city.height_grid.max_along(xy, xy, float(radius.max()))
+        top = roof_bound(city.height_grid, k.pos, float(radius.max()))
         cand = np.flatnonzero(k.pos[:, 2] <= top)
         if cand.size:
             building[cand] = city.disc_collides(k.pos[cand], radius[cand])
@@ -455,6 +601,23 @@ def check_collisions(world) -> None:
         events.add(world.clock.t_s, "collision", f.eid[kind_b], pos=k.pos[kind_b])
         events.add(world.clock.t_s, "ground_collision", f.eid[kind_g], pos=k.pos[kind_g])
         end_flights(world, rows)
+
+
+def roof_bound(grid, pos: np.ndarray, radius_m: float) -> np.ndarray:
+    """(n,) an upper bound of the roofs within ``radius_m`` of each point, never below
+    ``grid.max_along(xy, xy, radius_m)``: the highest cell within ``ceil(radius / cell) + 1``
+    cells of the point's cell (a square of cells, no row spans), so a filter on it passes every
+    point that filter passes."""
+    from airspace.kernels.broadphase import roof_within_cells
+
+    reach = int(np.ceil(radius_m / grid.cell_m)) + 1
+    out = np.empty(len(pos))
+    roof_within_cells(grid.heights, float(grid.x0), float(grid.y0), float(grid.cell_m), reach,
+                      float(grid.floor_z), np.ascontiguousarray(pos, np.float64), out)  # fmt: skip
+    if np.isnan(out).any():  # a coordinate that is not a number: as the corridor query says
+        bad = np.flatnonzero(np.isnan(out))
+        out[bad] = grid.max_along(pos[bad, :2], pos[bad, :2], radius_m)
+    return out
 
 
 #: Columns of a flight's first state that define its unimpeded flight.
