@@ -584,8 +584,12 @@ def check_collisions(world) -> None:
         # the 2.5-D height grid (an upper bound of the roofs within the largest disc) filters;
         # the exact disc test runs on candidates only
         radius = f.view(Envelope).radius
-        top = roof_bound(city.height_grid, k.pos, float(radius.max()))
+        r_max = float(radius.max())
+        top = roof_bound(city.height_grid, k.pos, r_max)
         cand = np.flatnonzero(k.pos[:, 2] <= top)
+        if cand.size:  # the square of cells passes whole street canyons: the corridor query
+            xy = k.pos[cand, :2]
+            cand = cand[k.pos[cand, 2] <= city.height_grid.max_along(xy, xy, r_max)]
         if cand.size:
             building[cand] = city.disc_collides(k.pos[cand], radius[cand])
     ground = k.pos[:, 2] < city.ground_z_m - 1.0
