@@ -61,6 +61,7 @@ from airspace.ecs.schedule import Phase, system
 from airspace.interop.timed import TimedTraffic, ghosts
 from airspace.kernels import guard as _kernel
 from airspace.systems.resources import Fleets, RunStats
+from airspace.systems.traffic import PHASES
 
 #: Shortest and longest look-ahead of the guard [s].
 GUARD_HORIZON_MIN_S = 3.0
@@ -78,8 +79,8 @@ _DESCENT_MIN_M = 0.1
 #: Distance from the route's leg beyond the clearance [m] at which course keeping's descents
 #: are checked (on the route they are planned clear of the roofs).
 _OFF_ROUTE_M = 3.0
-#: Flight phase id of the terminal descent of a free route (``airspace.systems.traffic.PHASES``).
-_PHASE_DESCENT = 2
+#: Flight phase id of the terminal descent of a free route.
+_PHASE_DESCENT = PHASES.index("descent")
 #: Added to the reach of a segment's rays before the wall-distance bound clears it [m] (the
 #: ray tracer works in float32).
 _FIELD_TOL_M = 0.01
@@ -301,6 +302,21 @@ def building_guard(world) -> None:
     _horizontal(city, k, e, c, guarded, sloped, stats)
 
 
+def _look_ahead(k, e, rows) -> tuple[np.ndarray, np.ndarray, float]:
+    """Horizon ``H = clip(V / a_max + 1 s)`` [s] and clearance (radius + margin) [m] of agents
+    ``rows``, and the farthest any of them reaches in its horizon [m]."""
+    v = np.hypot(k.vel[rows, 0], k.vel[rows, 1])
+    horizon = np.clip(v / np.maximum(e.accel_max[rows], 1e-6) + 1.0, GUARD_HORIZON_MIN_S,
+                      GUARD_HORIZON_MAX_S)  # fmt: skip
+    clearance = e.radius[rows] + GUARD_MARGIN_M
+    return horizon, clearance, float((v * horizon + clearance).max()) + 1.0
+
+
+def _vertical_input(c, e, rows) -> np.ndarray:
+    """The vertical input of agents ``rows`` as the envelope limits it [m/s^2]."""
+    return np.clip(c.acc_cmd[rows, 2], -e.vz_accel_max[rows], e.vz_accel_max[rows])
+
+
 def _horizontal(city, k, e, c, guarded, sloped, stats) -> None:
     """Steps 2-5 of the module docstring: the horizontal command; the rays of rows ``sloped``
     (n,) climb and descend with the vertical input, the others' are level."""
@@ -309,11 +325,8 @@ def _horizontal(city, k, e, c, guarded, sloped, stats) -> None:
     rows = np.flatnonzero(cand)
     if rows.size == 0:
         return
-    v = np.hypot(k.vel[rows, 0], k.vel[rows, 1])
+    horizon, clearance, reach = _look_ahead(k, e, rows)
     amax = e.accel_max[rows]
-    horizon = np.clip(v / np.maximum(amax, 1e-6) + 1.0, GUARD_HORIZON_MIN_S, GUARD_HORIZON_MAX_S)
-    clearance = e.radius[rows] + GUARD_MARGIN_M
-    reach = float((v * horizon + clearance).max()) + 1.0
     # street level: the wall-distance field sorts the segments (no corridor query); above it
     # the rows far from every roof higher than themselves are dropped
     near = z[rows] - city.ground_z_m <= city.wall_distance.top_m
@@ -321,7 +334,7 @@ def _horizontal(city, k, e, c, guarded, sloped, stats) -> None:
     if high.size:
         xy = k.pos[rows[high], :2]
         near[high] = z[rows[high]] < city.height_grid.max_along(xy, xy, reach)
-    rows, v, amax, horizon, clearance = (x[near] for x in (rows, v, amax, horizon, clearance))
+    rows, amax, horizon, clearance = (x[near] for x in (rows, amax, horizon, clearance))
     if rows.size == 0:
         return
     # the plugin's command alone first: the alternatives are flown only for the rows where it
@@ -335,9 +348,8 @@ def _horizontal(city, k, e, c, guarded, sloped, stats) -> None:
     sl = np.flatnonzero(sloped[rows])
     if sl.size:
         rs = rows[sl]
-        zk[sl] = predict_heights(
-            z[rs], k.vel[rs, 2], np.clip(cmd[sl, 2], -e.vz_accel_max[rs], e.vz_accel_max[rs])[:, None],
-            horizon[sl], e.climb_max[rs], e.descent_max[rs])  # fmt: skip
+        zk[sl] = predict_heights(z[rs], k.vel[rs, 2], _vertical_input(c, e, rs)[:, None],
+                                 horizon[sl], e.climb_max[rs], e.descent_max[rs])  # fmt: skip
     first, _, _ = _contacts(city, k, e, rows, own, horizon, clearance, zk)
     blocked = first[:, 0] < GUARD_SEGMENTS
     if not blocked.any():
@@ -404,16 +416,11 @@ def _vertical(city, k, e, c, r, ag, guarded, stats) -> np.ndarray:
     looked[rows] = True
     if rows.size == 0:
         return looked
-    v = np.hypot(k.vel[rows, 0], k.vel[rows, 1])
-    amax = e.accel_max[rows]
-    horizon = np.clip(v / np.maximum(amax, 1e-6) + 1.0, GUARD_HORIZON_MIN_S, GUARD_HORIZON_MAX_S)
-    clearance = e.radius[rows] + GUARD_MARGIN_M
+    horizon, clearance, reach = _look_ahead(k, e, rows)
     z0 = k.pos[rows, 2]
-    azc = np.clip(c.acc_cmd[rows, 2], -e.vz_accel_max[rows], e.vz_accel_max[rows])
-    zk = predict_heights(z0, k.vel[rows, 2], azc[:, None], horizon, e.climb_max[rows],
-                         e.descent_max[rows])[:, 0]  # fmt: skip
+    zk = predict_heights(z0, k.vel[rows, 2], _vertical_input(c, e, rows)[:, None], horizon,
+                         e.climb_max[rows], e.descent_max[rows])[:, 0]  # fmt: skip
     low = zk.min(-1)  # the lowest the aircraft gets
-    reach = float((v * horizon + clearance).max()) + 1.0
     xy = k.pos[rows, :2]
     sel = low < z0 - _DESCENT_MIN_M
     if sel.any():
@@ -429,7 +436,7 @@ def _vertical(city, k, e, c, r, ag, guarded, stats) -> np.ndarray:
         e.v_min[rows], e.v_max[rows], e.turn_rate_max[rows],
     )[:, 0]  # fmt: skip
     args = (k.vel[rows, 2], horizon, e.climb_max[rows], e.descent_max[rows])
-    cmd = np.clip(c.acc_cmd[rows, 2], -e.vz_accel_max[rows], e.vz_accel_max[rows])
+    cmd = _vertical_input(c, e, rows)
     blocked = ~_descent_clear(city, path, z0, clearance, cmd[:, None], *args)[:, 0]
     if not blocked.any():
         return looked
