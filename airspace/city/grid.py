@@ -355,8 +355,7 @@ class WallDistance:
         self._map = np.full((len(WALL_LEVELS_M), self._nty, self._ntx), -1, np.int64)
         self._asked = np.zeros_like(self._map)
         self._pool = np.zeros((16, WALL_TILE, WALL_TILE), np.float32)
-        self._used = 0
-        self.tiles_built = 0
+        self.tiles_built = 0  # also the next free slot of the pool
 
     @property
     def top_m(self) -> float:
@@ -386,11 +385,10 @@ class WallDistance:
             d = ndimage.distance_transform_edt(free) * g.cell_m - np.sqrt(2.0) * g.cell_m
             part = np.clip(d[j0 - wj0 : j1 - wj0, i0 - wi0 : i1 - wi0], 0.0, WALL_CAP_M)
             tile[: j1 - j0, : i1 - i0] = part
-        if self._used == len(self._pool):
+        if self.tiles_built == len(self._pool):
             self._pool = np.concatenate([self._pool, np.zeros_like(self._pool)])
-        self._pool[self._used] = tile
-        self._map[s, ty, tx] = self._used
-        self._used += 1
+        self._pool[self.tiles_built] = tile
+        self._map[s, ty, tx] = self.tiles_built
         self.tiles_built += 1
 
     def lower_bound(self, xy: F64, z: F64, build: bool = False) -> F64:
