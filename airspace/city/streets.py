@@ -201,28 +201,51 @@ class StreetGraph:
     endpoints: I64  # (P,) node ids usable as origins and destinations
     source: str
 
-    #: graphs up to this many nodes keep all shortest paths (predecessors int32, lengths
-    #: float32: 8 bytes per node pair, 72 MB at the limit)
+    #: graphs up to this many nodes keep the shortest paths from every endpoint asked for
+    #: (predecessors int32, lengths float32: 8 bytes per node pair, 72 MB at the limit)
     ALL_PAIRS_MAX = 3000
 
     @cached_property
-    def all_pairs(self) -> tuple[NDArray[np.float32], NDArray[np.int32]] | None:
-        """``(dist, pred)`` (N, N) of every shortest open path, or None for large graphs."""
+    def _pair_rows(self) -> tuple[NDArray[np.float32], NDArray[np.int32], NDArray[np.bool_]] | None:
+        """``(dist, pred, done)`` (N, N) shortest open paths from the endpoints, filled row by
+        row as origins are asked for (``done``), or None for large graphs."""
         n = self.nodes.shape[0]
         if n > self.ALL_PAIRS_MAX or self.endpoints.size == 0:
             return None
-        dist = np.full((n, n), np.inf, np.float32)
-        pred = np.full((n, n), -9999, np.int32)
-        src = self.endpoints
-        d, p = dijkstra(self.matrix, directed=True, indices=src, return_predecessors=True)
-        dist[src], pred[src] = d, p
-        return dist, pred
+        return (np.full((n, n), np.inf, np.float32), np.full((n, n), -9999, np.int32),
+                np.zeros(n, bool))  # fmt: skip
+
+    def _fill_rows(self, src: I64) -> None:
+        """Run Dijkstra for the endpoints among ``src`` whose rows are not yet kept."""
+        dist, pred, done = self._pair_rows
+        is_ep = np.zeros(done.size, bool)
+        is_ep[self.endpoints] = True
+        todo = np.unique(src[~done[src] & is_ep[src]])
+        if todo.size:
+            d, p = dijkstra(self.matrix, directed=True, indices=todo, return_predecessors=True)
+            dist[todo], pred[todo] = d, p
+            done[todo] = True
+
+    @property
+    def all_pairs(self) -> tuple[NDArray[np.float32], NDArray[np.int32]] | None:
+        """``(dist, pred)`` (N, N) of every shortest open path from an endpoint (other rows:
+        ``inf`` and -9999), or None for large graphs."""
+        if self._pair_rows is None:
+            return None
+        self._fill_rows(self.endpoints)
+        return self._pair_rows[:2]
 
     def from_origins(self, src: I64):
-        """``(dist, pred)`` rows of the shortest open paths from ``src`` (distinct nodes)."""
-        ap = self.all_pairs
-        if ap is not None:
-            return ap[0][src].astype(np.float64), ap[1][src]
+        """``(dist, pred)`` rows of the shortest open paths from ``src`` (distinct nodes).
+
+        On graphs up to ``ALL_PAIRS_MAX`` nodes the rows of the endpoints are computed once,
+        when first asked for, and kept (Dijkstra from one source does not depend on the
+        others); other nodes' rows are ``inf`` and -9999 there."""
+        src = np.asarray(src, np.int64)
+        if self._pair_rows is not None:
+            self._fill_rows(src)
+            dist, pred, _ = self._pair_rows
+            return dist[src].astype(np.float64), pred[src]
         return dijkstra(self.matrix, directed=True, indices=src, return_predecessors=True)
 
     def arcs_between(self, u: I64, v: I64) -> I64:

@@ -12,6 +12,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from airspace.ecs.column import Col
+from airspace.ecs.compact import compact_rows
 from airspace.ecs.entity import INDEX, Entities
 
 
@@ -85,11 +86,13 @@ class Table:
             return
         keep = np.ones(self.n, bool)
         keep[rows] = False
-        gone = self._eid[: self.n][~keep]
-        m = int(keep.sum())
-        self._eid[:m] = self._eid[: self.n][keep]
+        at = np.flatnonzero(~keep)  # sorted, distinct
+        gone = self._eid[at]
+        m = self.n - at.size
+        # in place: only the rows after the first removed one move (no copy of the table)
+        compact_rows(self._eid, at, self.n)
         for arr in self._data.values():
-            arr[:m] = arr[: self.n][keep]
+            compact_rows(arr, at, self.n)
         self.entities.free(gone)
         self.n = m
         self._version += 1

@@ -31,6 +31,7 @@ from airspace.config.streets import StreetRoutes
 from airspace.ecs.column import col
 from airspace.ecs.schedule import Phase, system
 from airspace.errors import AirspaceError, ConfigError
+from airspace.kernels.paths import walk_back
 
 #: Columns this module adds to the fleet table (owner ``street``).
 COLUMNS = {
@@ -63,16 +64,31 @@ class StreetTraffic:
     used: int = 0
     # fleet -> (sorted keys slot * 2**32 + flight, ptr, cnt) of the routes planned so far
     cache: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=dict)
+    # fleet -> (heading, length) of the cold start (on the ground at the origin) of the same
+    # routes, aligned with ``cache``: a flight that waits at its origin departs with them
+    cold: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
 
-    def store(self, lists: np.ndarray) -> int:
-        """Append waypoints (m, 4); return the offset of the first."""
+    # horizontal length of the leg to each waypoint of ``wp`` from the one before (0 at a
+    # flight's first), kept by the route planner
+    leg: np.ndarray = field(default_factory=lambda: np.zeros(1024))
+
+    def store(self, lists: np.ndarray, leg: np.ndarray | None = None) -> int:
+        """Append waypoints (m, 4) and optionally their leg lengths (m,); return the offset of
+        the first."""
         m = len(lists)
         if self.used + m > len(self.wp):
-            grow = np.zeros((max(2 * len(self.wp), self.used + m), 4))
+            size = max(2 * len(self.wp), self.used + m)
+            grow = np.zeros((size, 4))
             grow[: self.used] = self.wp[: self.used]
             self.wp = grow
+        if self.used + m > len(self.leg):
+            grow = np.zeros(len(self.wp))
+            grow[: self.used] = self.leg[: self.used]
+            self.leg = grow
         at = self.used
         self.wp[at : at + m] = lists
+        if leg is not None:
+            self.leg[at : at + m] = leg
         self.used += m
         return at
 
@@ -162,7 +178,7 @@ def plan(world, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.ndarray,
     fleet = res[Fleets].specs[fi]
     rt: StreetRoutes = fleet.routes
     n = slot.size
-    u = uniforms(res[Run].seed, fleet.name, slot, flight, 2 + CANDIDATES + WARM_DRAWS)
+    warm = np.asarray(warm, bool)
     types = res[TypeTable]
     ti = types.names.index(fleet.aircraft)
     a_dec = res[CourseKeeping].decel_fraction * types.envelope["accel_max"][ti]
@@ -171,31 +187,51 @@ def plan(world, fi: int, slot: np.ndarray, flight: np.ndarray, warm: np.ndarray,
     # warm-start position, reuses it
     key = np.asarray(slot, np.int64) * (1 << 32) + np.asarray(flight, np.int64)
     ck, cp, cc = street.cache.get(fi, (np.zeros(0, np.int64),) * 3)
+    ch, cl = street.cold.get(fi, (np.zeros(0),) * 2)
     at = np.minimum(np.searchsorted(ck, key), max(ck.size - 1, 0))
     hit = (ck.size > 0) & (ck[at] == key) if ck.size else np.zeros(n, bool)
     new = np.flatnonzero(~hit)
+    # the uniforms of a flight: only where a route is drawn or a warm start placed
+    drawn = np.flatnonzero(~hit | warm)
+    u = np.zeros((n, 2 + CANDIDATES + WARM_DRAWS))
+    if drawn.size:
+        u[drawn] = uniforms(res[Run].seed, fleet.name, slot[drawn], flight[drawn], u.shape[1])
     ptr = np.where(hit, cp[at] if ck.size else 0, 0).astype(np.int64)
     cnt = np.where(hit, cc[at] if ck.size else 0, 0).astype(np.int64)
+    head0 = np.where(hit, ch[at] if ck.size else 0.0, 0.0)
+    len0 = np.where(hit, cl[at] if ck.size else 0.0, 0.0)
     if new.size:
         ep = g.endpoints
         o = ep[(u[new, 0] * ep.size).astype(np.int64)]
         cand = ep[(u[new, 1 : 1 + CANDIDATES] * ep.size).astype(np.int64)]
         paths, count = _routes(g, o, cand, rt.min_length_m, rt.max_length_m)
         wps, ptr_local, cnt_new = waypoints(g, paths, count, rt, ground, a_dec)
-        ptr[new] = street.store(wps) + ptr_local
+        head0[new], len0[new], leg = _cold_start(wps, ptr_local, cnt_new, ground)
+        ptr[new] = street.store(wps, leg) + ptr_local
         cnt[new] = cnt_new
-        ck, cp, cc = (np.concatenate(x) for x in ((ck, key[new]), (cp, ptr[new]), (cc, cnt[new])))
+        ck, cp, cc, ch, cl = (np.concatenate(x) for x in (
+            (ck, key[new]), (cp, ptr[new]), (cc, cnt[new]), (ch, head0[new]), (cl, len0[new])))
         order = np.argsort(ck, kind="stable")
         _, first = np.unique(ck[order], return_index=True)
-        street.cache[fi] = tuple(x[order][first] for x in (ck, cp, cc))
-    # this batch's waypoint lists back to back
-    rows = np.repeat(np.arange(n), cnt)
-    local0 = np.concatenate([[0], np.cumsum(cnt)[:-1]]).astype(np.int64)
-    gather = ptr[rows] + (np.arange(rows.size) - local0[rows])
-    wps = street.wp[gather]
-    col = 1 + CANDIDATES if draw is None else 1 + CANDIDATES + np.asarray(draw, np.int64)
-    s01 = u[np.arange(n), np.broadcast_to(col, (n,))]
-    pos, vel, heading, base, idx, length = _start(wps, local0, cnt, warm, s01, a_dec, ground)
+        ck, cp, cc, ch, cl = (x[order][first] for x in (ck, cp, cc, ch, cl))
+        street.cache[fi] = (ck, cp, cc)
+        street.cold[fi] = (ch, cl)
+    if warm.any():
+        # this batch's waypoint lists back to back
+        rows = np.repeat(np.arange(n), cnt)
+        local0 = np.concatenate([[0], np.cumsum(cnt)[:-1]]).astype(np.int64)
+        gather = ptr[rows] + (np.arange(rows.size) - local0[rows])
+        col = 1 + CANDIDATES if draw is None else 1 + CANDIDATES + np.asarray(draw, np.int64)
+        s01 = u[np.arange(n), np.broadcast_to(col, (n,))]
+        pos, vel, heading, base, idx, length = _start(
+            street.wp, gather, street.leg[gather], local0, cnt, warm, s01, a_dec, ground,
+            head0, len0)  # fmt: skip
+    else:  # every flight starts cold: the start kept with its route
+        pos = np.column_stack([street.wp[ptr, :2], np.full(n, ground)])
+        vel = np.zeros((n, 3))
+        heading, length = head0, len0
+        base = np.zeros(n, np.int64)
+        idx = np.zeros(n, np.int16)
     k = np.arange(ROUTE_K)
     take = ptr[:, None] + base[:, None] + np.minimum(k[None, :], (cnt - base - 1)[:, None])
     wp = street.wp[take].copy()
@@ -230,25 +266,15 @@ def _routes(g, o, cand, lo_m: float, hi_m: float):
             far = np.where(np.isfinite(d[r[bad]]), d[r[bad]], -1.0)
             dd[bad] = far.argmax(axis=1)
         dest[rows] = dd
-        # walk back from the destinations, all flights of the chunk at once
-        back = [dd.copy()]
-        cur = dd.copy()
-        start = src[r]
-        live = cur != start
-        while live.any():  # over path steps, vectorised over flights
-            cur = np.where(live, p[r, np.maximum(cur, 0)], -1)
-            back.append(cur)
-            live = live & (cur != start) & (cur >= 0)
-        pieces.append((rows, np.stack(back, axis=1)))
+        # walk back from the destinations, all flights of the chunk at once (a kernel over
+        # flights)
+        pieces.append((rows, *walk_back(p, r, src[r], dd)))
     width = max(pc[1].shape[1] for pc in pieces)
-    rev = np.full((n, width), -1, np.int64)
-    for rows, b in pieces:
-        rev[rows, : b.shape[1]] = b
-    count = (rev >= 0).sum(axis=1)
-    paths = np.full_like(rev, -1)
-    c = count[:, None] - 1 - np.arange(width)[None, :]
-    valid = c >= 0
-    paths[valid] = rev[np.nonzero(valid)[0], c[valid]]
+    paths = np.full((n, width), -1, np.int64)
+    count = np.zeros(n, np.int64)
+    for rows, pc, cn in pieces:  # over chunks of origins
+        paths[rows, : pc.shape[1]] = pc
+        count[rows] = cn
     return paths, count
 
 
@@ -370,46 +396,59 @@ def slow_down(wp, ptr, cnt, a_dec):
                 wp[k, 3] = cap
 
 
-def _start(wps, ptr, cnt, warm, s01, a_dec: float, ground: float):
-    """First state of each flight: on the ground at the origin, or (warm) mid-route.
-
-    A warm flight starts at fraction ``0.05 + 0.9 s01`` of its horizontal route length, on its
-    leg at the leg's altitude, flying along it at the leg's speed (no faster than it can slow
-    to the next waypoint's speed); its window starts at the leg's first waypoint.
-    """
+def _cold_start(wps, ptr, cnt, ground: float):
+    """Heading and remaining flight length of flights starting on the ground at their origin
+    (``_start`` of flights that are not warm), each from its own waypoints only, and the
+    horizontal length of each leg (waypoint q-1 -> q of a flight at q; 0 at its first)."""
     n = ptr.size
     xy0 = wps[ptr, :2]
     second = wps[ptr + 1]
     heading = np.arctan2(second[:, 1] - xy0[:, 1], second[:, 0] - xy0[:, 0])
-    pos = np.column_stack([xy0, np.full(n, ground)])
-    vel = np.zeros((n, 3))
-    base = np.zeros(n, np.int64)
-    idx = np.zeros(n, np.int16)
-    # leg q of a flight: waypoint q-1 -> q (q >= 1); horizontal lengths
     flight = np.repeat(np.arange(n), cnt)
-    d = np.zeros(len(wps))
+    d = np.zeros(len(wps))  # horizontal leg lengths
     d[1:] = np.hypot(*(wps[1:, :2] - wps[:-1, :2]).T)
     d[ptr] = 0.0
     d3 = np.zeros(len(wps))
     d3[1:] = np.sqrt(d[1:] ** 2 + (wps[1:, 2] - wps[:-1, 2]) ** 2)
     d3[ptr] = 0.0
     d3[ptr + 1] = wps[ptr + 1, 2] - ground + d[ptr + 1]  # the climb and the first leg
+    length = np.bincount(flight, weights=d3, minlength=n) + (wps[ptr + cnt - 2, 2] - ground)
+    return heading, length, d
+
+
+def _start(store, gather, d, ptr, cnt, warm, s01, a_dec: float, ground: float, heading,
+           length):  # fmt: skip
+    """First state of each flight: on the ground at the origin, or (warm) mid-route.
+
+    The flights' waypoints are ``store[gather]`` back to back (flight ``i`` from ``ptr[i]``,
+    ``cnt[i]`` of them), ``d`` their leg lengths, ``heading`` and ``length`` their cold start
+    (:func:`_cold_start`). A warm flight starts at fraction ``0.05 + 0.9 s01`` of its
+    horizontal route length, on its leg at the leg's altitude, flying along it at the leg's
+    speed (no faster than it can slow to the next waypoint's speed); its window starts at the
+    leg's first waypoint.
+    """
+    n = ptr.size
+    heading, length = heading.copy(), length.copy()
+    pos = np.column_stack([store[gather[ptr], :2], np.full(n, ground)])
+    vel = np.zeros((n, 3))
+    base = np.zeros(n, np.int64)
+    idx = np.zeros(n, np.int16)
     cum = np.cumsum(d)
     cum0 = cum[ptr]
     total = cum[ptr + cnt - 1] - cum0
-    length = np.bincount(flight, weights=d3, minlength=n) + (wps[ptr + cnt - 2, 2] - ground)
     w = np.asarray(warm, bool) & (total > 0)
     if w.any():
         rows = np.flatnonzero(w)
         target = cum0[rows] + (0.05 + 0.9 * s01[rows]) * total[rows]
-        q = np.searchsorted(cum, target, side="left")  # global index of the leg's end
+        q = np.searchsorted(cum, target, side="left")  # batch index of the leg's end
         q = np.clip(q, ptr[rows] + 1, ptr[rows] + cnt[rows] - 2)
-        a, b = wps[q - 1], wps[q]
+        a, b = store[gather[q - 1]], store[gather[q]]
         lh = np.maximum(d[q], 1e-9)
         frac = np.clip((target - (cum[q] - d[q])) / lh, 0.0, 1.0)
         p = a[:, :3] + frac[:, None] * (b[:, :3] - a[:, :3])
         hd = np.arctan2(b[:, 1] - a[:, 1], b[:, 0] - a[:, 0])
-        nxt = np.where(q + 1 < ptr[rows] + cnt[rows], wps[np.minimum(q + 1, len(wps) - 1), 3], 0)
+        nxt = np.where(q + 1 < ptr[rows] + cnt[rows],
+                       store[gather[np.minimum(q + 1, len(gather) - 1)], 3], 0)  # fmt: skip
         v0 = np.minimum(b[:, 3], np.sqrt(nxt**2 + 2.0 * a_dec * (1 - frac) * lh))
         pos[rows] = p
         vel[rows, 0], vel[rows, 1] = v0 * np.cos(hd), v0 * np.sin(hd)

@@ -1,0 +1,218 @@
+"""The shortcuts of street-flight spawning against the plain computations they replace:
+the path read-back kernel, the endpoint rows kept by the street graph, the cold starts kept
+with each route, and the in-place compaction of the fleet table."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+import airspace
+from airspace.city.city import City
+from airspace.city.streets import StreetGraph
+from airspace.config import schema
+from airspace.config.schema import CourseKeeping, Run
+from airspace.ecs.compact import compact_rows
+from airspace.ecs.table import Table
+from airspace.kernels.paths import walk_back
+from airspace.systems import streets
+from airspace.systems.hashing import uniforms
+from airspace.systems.resources import TypeTable
+from airspace.systems.streets import StreetTraffic
+
+from tests.engine.test_street_routes import grid
+
+
+def _random_graph(rng, n=60, m=150):
+    a, b = rng.integers(0, n, m), rng.integers(0, n, m)
+    keep = a != b
+    w = rng.integers(1, 4, keep.sum()).astype(float)  # integer lengths: many equal paths
+    return csr_matrix((w, (a[keep], b[keep])), shape=(n, n))
+
+
+def _plain_walk(pred, start, dest):
+    """A predecessor walk, one node at a time (the test oracle)."""
+    path = [dest]
+    cur = dest
+    while cur != start:
+        cur = pred[cur]
+        if cur < 0:
+            break
+        path.append(cur)
+    return path[::-1]
+
+
+def test_walk_back_reads_back_the_shortest_paths():
+    rng = np.random.default_rng(3)
+    mat = _random_graph(rng)
+    src = np.array([0, 5, 17])
+    d, p = dijkstra(mat, directed=True, indices=src, return_predecessors=True)
+    row = rng.integers(0, src.size, 400)
+    dest = rng.integers(0, mat.shape[0], 400)
+    dest[:3] = src[row[:3]]  # a path of one node
+    paths, count = walk_back(p, row, src[row], dest)
+    assert not np.isfinite(d[row, dest]).all()  # some destinations are unreachable
+    for i in range(dest.size):
+        want = _plain_walk(p[row[i]], src[row[i]], dest[i])
+        assert count[i] == len(want)
+        assert paths[i, : count[i]].tolist() == want
+        assert (paths[i, count[i] :] == -1).all()
+        if np.isfinite(d[row[i], dest[i]]):  # a whole path: its length is the distance
+            assert want[0] == src[row[i]]
+            length = sum(mat[u, v] for u, v in zip(want[:-1], want[1:], strict=True))
+            assert length == pytest.approx(d[row[i], dest[i]])
+    assert paths.shape[1] == count.max()
+
+
+def _graph(mat, endpoints):
+    n = mat.shape[0]
+    z = np.zeros(0)
+    return StreetGraph(np.zeros((n, 2)), z.astype(np.int64), z.astype(np.int64), z, z,
+                       z.astype(np.int64), z, z, z, z.astype(bool), mat, z.astype(np.int64),
+                       z.astype(np.int64), np.asarray(endpoints, np.int64), "test")
+
+
+def test_endpoint_rows_kept_on_demand_equal_dijkstra_from_every_endpoint():
+    rng = np.random.default_rng(5)
+    mat = _random_graph(rng)
+    ep = np.sort(rng.choice(mat.shape[0], 40, replace=False))
+    full_d, full_p = dijkstra(mat, directed=True, indices=ep, return_predecessors=True)
+    g = _graph(mat, ep)
+    for k in (3, 10, 25, 40):  # rows asked for in pieces, some again
+        src = rng.choice(ep, k, replace=False)
+        d, p = g.from_origins(src)
+        at = np.searchsorted(ep, src)
+        np.testing.assert_array_equal(d, full_d[at].astype(np.float32).astype(np.float64))
+        np.testing.assert_array_equal(p, full_p[at])
+    # a node that is not an endpoint has no paths here (as when every row was computed)
+    other = np.setdiff1d(np.arange(mat.shape[0]), ep)[:2]
+    d, p = g.from_origins(other)
+    assert np.isinf(d).all() and (p == -9999).all()
+    dist, pred = g.all_pairs
+    np.testing.assert_array_equal(pred[ep], full_p)
+
+
+def _plain_start(wps, ptr, cnt, warm, s01, a_dec, ground):
+    """The first state of street flights from their waypoint lists alone, each batch on its
+    own (the computation the planner now keeps with each route)."""
+    n = ptr.size
+    xy0 = wps[ptr, :2]
+    second = wps[ptr + 1]
+    heading = np.arctan2(second[:, 1] - xy0[:, 1], second[:, 0] - xy0[:, 0])
+    pos = np.column_stack([xy0, np.full(n, ground)])
+    vel = np.zeros((n, 3))
+    base = np.zeros(n, np.int64)
+    idx = np.zeros(n, np.int16)
+    flight = np.repeat(np.arange(n), cnt)
+    d = np.zeros(len(wps))
+    d[1:] = np.hypot(*(wps[1:, :2] - wps[:-1, :2]).T)
+    d[ptr] = 0.0
+    d3 = np.zeros(len(wps))
+    d3[1:] = np.sqrt(d[1:] ** 2 + (wps[1:, 2] - wps[:-1, 2]) ** 2)
+    d3[ptr] = 0.0
+    d3[ptr + 1] = wps[ptr + 1, 2] - ground + d[ptr + 1]
+    cum = np.cumsum(d)
+    cum0 = cum[ptr]
+    total = cum[ptr + cnt - 1] - cum0
+    length = np.bincount(flight, weights=d3, minlength=n) + (wps[ptr + cnt - 2, 2] - ground)
+    w = np.asarray(warm, bool) & (total > 0)
+    if w.any():
+        rows = np.flatnonzero(w)
+        target = cum0[rows] + (0.05 + 0.9 * s01[rows]) * total[rows]
+        q = np.searchsorted(cum, target, side="left")
+        q = np.clip(q, ptr[rows] + 1, ptr[rows] + cnt[rows] - 2)
+        a, b = wps[q - 1], wps[q]
+        lh = np.maximum(d[q], 1e-9)
+        frac = np.clip((target - (cum[q] - d[q])) / lh, 0.0, 1.0)
+        p = a[:, :3] + frac[:, None] * (b[:, :3] - a[:, :3])
+        hd = np.arctan2(b[:, 1] - a[:, 1], b[:, 0] - a[:, 0])
+        nxt = np.where(q + 1 < ptr[rows] + cnt[rows], wps[np.minimum(q + 1, len(wps) - 1), 3], 0)
+        v0 = np.minimum(b[:, 3], np.sqrt(nxt**2 + 2.0 * a_dec * (1 - frac) * lh))
+        pos[rows] = p
+        vel[rows, 0], vel[rows, 1] = v0 * np.cos(hd), v0 * np.sin(hd)
+        heading[rows] = hd
+        base[rows] = q - 1 - ptr[rows]
+        idx[rows] = 1
+        rest = cum[ptr[rows] + cnt[rows] - 1] - target
+        length[rows] = rest + (b[:, 2] - ground)
+    return pos, vel, heading, base, idx, length
+
+
+def test_street_plans_reused_for_waiting_flights_equal_plans_from_scratch(tmp_path):
+    sim = airspace.Simulation(schema.load(grid(tmp_path, count=40, duration=5.0)))
+    world = sim.world
+    street = world.resources[StreetTraffic]
+    slot = np.arange(500, 530)
+    flight = np.arange(30) % 3
+    cold = np.zeros(30, bool)
+    first, extra = streets.plan(world, 0, slot, flight, cold)  # planned now
+    # again, in another order with flights not planned yet among them, cold and warm
+    slot2 = np.concatenate([slot[::-1], np.arange(600, 610)])
+    flight2 = np.concatenate([flight[::-1], np.zeros(10, np.int64)])
+    for warm in (np.zeros(40, bool), np.arange(40) % 2 == 0):
+        for draw in (None, np.full(40, 3)):
+            got, ext = streets.plan(world, 0, slot2, flight2, warm, draw)
+            ptr, cnt = ext["street.ptr"], ext["street.cnt"]
+            wps = np.concatenate([street.wp[p : p + c] for p, c in zip(ptr, cnt, strict=True)])
+            local0 = np.concatenate([[0], np.cumsum(cnt)[:-1]])
+            u = uniforms(world.resources[Run].seed, "d", slot2, flight2, 26)
+            col = 9 if draw is None else 9 + draw
+            s01 = u[np.arange(40), np.broadcast_to(col, (40,))]
+            types = world.resources[TypeTable]
+            a_dec = (world.resources[CourseKeeping].decel_fraction
+                     * types.envelope["accel_max"][types.names.index("drone")])  # fmt: skip
+            pos, vel, heading, base, idx, length = _plain_start(
+                wps, local0, cnt, warm, s01, a_dec, world.resources[City].ground_z_m)
+            for x, y in zip(got[:3], (pos, vel, heading), strict=True):
+                np.testing.assert_array_equal(x, y)
+            np.testing.assert_array_equal(ext["street.base"], base)
+            np.testing.assert_array_equal(got[5], idx)
+            np.testing.assert_array_equal(got[6], length)
+            assert warm.any() == bool(idx.any())  # warm flights start in the air
+    # the reused routes are the same routes
+    back = {(s, k): (p, c) for s, k, p, c in zip(slot2, flight2, ptr, cnt, strict=True)}
+    for s, k, p, c in zip(slot, flight, extra["street.ptr"], extra["street.cnt"], strict=True):
+        assert back[(s, k)] == (p, c)
+    for x, y in zip(first, streets.plan(world, 0, slot, flight, cold)[0], strict=True):
+        np.testing.assert_array_equal(x, y)
+
+
+@pytest.mark.parametrize("shape,dtype", [((), np.float64), ((), bool), ((), np.int16),
+                                         ((3,), np.float64), ((32, 4), np.int8),
+                                         ((8, 4), np.float64)])  # fmt: skip
+def test_in_place_compaction_equals_the_masked_copy(shape, dtype):
+    rng = np.random.default_rng(7)
+    for _ in range(30):
+        a = (rng.random((50, *shape)) * 100).astype(dtype)
+        n = int(rng.integers(1, 51))
+        gone = np.sort(rng.choice(n, int(rng.integers(1, n + 1)), replace=False))
+        keep = np.ones(n, bool)
+        keep[gone] = False
+        want = a.copy()
+        want[: n - gone.size] = a[:n][keep]
+        got = a.copy()
+        compact_rows(got, gone.astype(np.int64), n)
+        np.testing.assert_array_equal(got, want)
+    strided = np.arange(40.0).reshape(20, 2)[:, 0]  # not contiguous: the plain copy
+    compact_rows(strided, np.array([0, 5]), 20)
+    assert strided[:18].tolist() == [float(2 * i) for i in range(20) if i not in (0, 5)]
+
+
+def test_despawn_keeps_every_column_of_the_survivors():
+    from airspace.components import Kinematics, Route
+
+    t = Table([Kinematics, Route], capacity=8)
+    rng = np.random.default_rng(1)
+    n = 30
+    init = {k: rng.random((n, *t.spec[k].shape)).astype(t.spec[k].dtype) for k in t.spec}
+    eids = t.spawn(n, init)
+    gone = np.array([2, 9, 10, 29, 9])  # unsorted, one twice
+    t.despawn_rows(gone)
+    keep = np.setdiff1d(np.arange(n), gone)
+    assert t.n == keep.size
+    np.testing.assert_array_equal(t.eid, eids[keep])
+    for k in t.spec:
+        np.testing.assert_array_equal(t.column(k), init[k][keep])
+    np.testing.assert_array_equal(t.entities.row[t.eid & 0xFFFFFFFF], np.arange(t.n))
