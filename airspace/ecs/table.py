@@ -1,6 +1,6 @@
 """Struct-of-arrays storage for one kind of entity (the fleet).
 
-One array per column, live rows ``[0, n)``, amortised 1.5x growth, despawn by stable compaction
+One array per column, live rows ``[0, n)``, amortised 1.5x growth, despawn by stable compaction in place
 (survivors keep their relative order, so results never depend on deletion patterns).
 """
 
@@ -12,7 +12,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from airspace.ecs.column import Col
-from airspace.ecs.compact import compact_rows
+from airspace.kernels.compact import compact_rows
 from airspace.ecs.entity import INDEX, Entities
 
 

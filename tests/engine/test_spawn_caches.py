@@ -14,7 +14,7 @@ from airspace.city.city import City
 from airspace.city.streets import StreetGraph
 from airspace.config import schema
 from airspace.config.schema import CourseKeeping, Run
-from airspace.ecs.compact import compact_rows
+from airspace.kernels.compact import compact_rows
 from airspace.ecs.table import Table
 from airspace.kernels.paths import walk_back
 from airspace.systems import streets

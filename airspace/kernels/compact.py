@@ -1,4 +1,7 @@
-"""In-place stable compaction of table rows (numba): the survivors move down, in order."""
+"""In-place stable compaction of table rows (numba): the survivors move down, in order.
+
+Kernels are pure: arrays in, arrays changed in place, no World or config.
+"""
 
 from __future__ import annotations
 
