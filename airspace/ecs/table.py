@@ -1,7 +1,7 @@
 """Struct-of-arrays storage for one kind of entity (the fleet).
 
-One array per column, live rows ``[0, n)``, amortised 1.5x growth, despawn by stable compaction in place
-(survivors keep their relative order, so results never depend on deletion patterns).
+One array per column, live rows ``[0, n)``, amortised 1.5x growth, despawn by stable compaction
+in place (survivors keep their relative order, so results never depend on deletion patterns).
 """
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ from types import SimpleNamespace
 import numpy as np
 
 from airspace.ecs.column import Col
-from airspace.kernels.compact import compact_rows
 from airspace.ecs.entity import INDEX, Entities
+from airspace.kernels.compact import compact_rows
 
 
 class Table:

@@ -4,6 +4,8 @@ with each route, and the in-place compaction of the fleet table."""
 
 from __future__ import annotations
 
+from itertools import pairwise
+
 import numpy as np
 import pytest
 from scipy.sparse import csr_matrix
@@ -14,14 +16,13 @@ from airspace.city.city import City
 from airspace.city.streets import StreetGraph
 from airspace.config import schema
 from airspace.config.schema import CourseKeeping, Run
-from airspace.kernels.compact import compact_rows
 from airspace.ecs.table import Table
+from airspace.kernels.compact import compact_rows
 from airspace.kernels.paths import walk_back
 from airspace.systems import streets
 from airspace.systems.hashing import uniforms
 from airspace.systems.resources import TypeTable
 from airspace.systems.streets import StreetTraffic
-
 from tests.engine.test_street_routes import grid
 
 
@@ -61,7 +62,7 @@ def test_walk_back_reads_back_the_shortest_paths():
         assert (paths[i, count[i] :] == -1).all()
         if np.isfinite(d[row[i], dest[i]]):  # a whole path: its length is the distance
             assert want[0] == src[row[i]]
-            length = sum(mat[u, v] for u, v in zip(want[:-1], want[1:], strict=True))
+            length = sum(mat[u, v] for u, v in pairwise(want))
             assert length == pytest.approx(d[row[i], dest[i]])
     assert paths.shape[1] == count.max()
 
@@ -89,8 +90,9 @@ def test_endpoint_rows_kept_on_demand_equal_dijkstra_from_every_endpoint():
     # a node that is not an endpoint has no paths here (as when every row was computed)
     other = np.setdiff1d(np.arange(mat.shape[0]), ep)[:2]
     d, p = g.from_origins(other)
-    assert np.isinf(d).all() and (p == -9999).all()
-    dist, pred = g.all_pairs
+    assert np.isinf(d).all()
+    assert (p == -9999).all()
+    _, pred = g.all_pairs
     np.testing.assert_array_equal(pred[ep], full_p)
 
 
@@ -179,9 +181,9 @@ def test_street_plans_reused_for_waiting_flights_equal_plans_from_scratch(tmp_pa
         np.testing.assert_array_equal(x, y)
 
 
-@pytest.mark.parametrize("shape,dtype", [((), np.float64), ((), bool), ((), np.int16),
-                                         ((3,), np.float64), ((32, 4), np.int8),
-                                         ((8, 4), np.float64)])  # fmt: skip
+@pytest.mark.parametrize(("shape", "dtype"), [((), np.float64), ((), bool), ((), np.int16),
+                                               ((3,), np.float64), ((32, 4), np.int8),
+                                               ((8, 4), np.float64)])  # fmt: skip
 def test_in_place_compaction_equals_the_masked_copy(shape, dtype):
     rng = np.random.default_rng(7)
     for _ in range(30):
