@@ -31,7 +31,7 @@ from airspace.config.streets import StreetRoutes
 from airspace.ecs.column import col
 from airspace.ecs.schedule import Phase, system
 from airspace.errors import AirspaceError, ConfigError
-from airspace.kernels.paths import walk_back
+from airspace.kernels.paths import street_waypoints, walk_back
 
 #: Columns this module adds to the fleet table (owner ``street``).
 COLUMNS = {
@@ -294,86 +294,25 @@ def waypoints(g, paths: np.ndarray, count: np.ndarray, rt: StreetRoutes, ground:
     ``a_dec``, speeds are lowered so that every turn and stop ahead is reached slow enough
     (:func:`slow_down`).
     """
-    n, width = paths.shape
+    width = paths.shape[1]
     m = np.maximum(count - 1, 0)  # segments per flight
     fr, j = np.nonzero(np.arange(max(width - 1, 1))[None, :] < m[:, None])  # sorted by flight
     u, v = paths[fr, j], paths[fr, j + 1]
     arc = g.arcs_between(u, v)
     if np.any(arc < 0):  # pragma: no cover - a path only follows open arcs
         raise RuntimeError("street route left the open graph")
-    z_arc = g.z[arc]
     hd = g.heading[arc]
     first = np.r_[True, fr[1:] != fr[:-1]]  # first segment of its flight
-    last = np.r_[fr[1:] != fr[:-1], True]
-    z_prev = np.where(first, z_arc, np.roll(z_arc, 1))
-    z_next = np.where(last, z_arc, np.roll(z_arc, -1))
-    z_start = np.minimum(z_prev, z_arc)  # node waypoints take the lower adjacent layer
-    z_end = np.minimum(z_arc, z_next)
     turn = np.abs(np.angle(np.exp(1j * (hd - np.roll(hd, 1)))))
     sharp = ~first & (np.rad2deg(turn) > rt.turn_angle_deg) & (rt.turn_exit_m > 0)
-    p0, p1 = g.nodes[u], g.nodes[v]
-    seg = np.hypot(*(p1 - p0).T)
-    unit = (p1 - p0) / np.maximum(seg, 1e-9)[:, None]
-    climb = z_start < z_arc - 1e-9
-    descend = z_end < z_arc - 1e-9
-    e_in = np.minimum(np.maximum(np.where(sharp, rt.turn_exit_m, 0.0),
-                                 np.where(climb, rt.layer_change_m, 0.0)), 0.5 * seg)  # fmt: skip
-    e_out = np.minimum(np.where(descend, rt.layer_change_m, 0.0), seg - e_in)
-    has_in = (sharp | climb) & (e_in >= MIN_LEG_M)
-    has_out = descend & (e_out >= MIN_LEG_M) & (seg - e_out - e_in >= MIN_LEG_M)
-    in_xy = p0 + e_in[:, None] * unit
-    out_xy = p1 - e_out[:, None] * unit
-    org = paths[:, 0]
-    dst = paths[np.arange(n), np.maximum(count - 1, 0)]
-    z0 = np.full(n, ground + rt.layer_base_m)
-    z0[fr[first]] = z_start[first]
-    vc, vt = rt.cruise_speed_mps, rt.turn_speed_mps
-    v_in = np.where(sharp, vt, vc)
-    # rows: climb (order 0), per segment j entry (3j + 1), leave (3j + 2), end node (3j + 3),
-    # landing (3m + 4); kind 1 marks the node waypoints where a sharp turn is
-    is_turn_end = np.r_[sharp[1:], False] & ~last
-    parts = [
-        (np.arange(n), np.zeros(n), np.column_stack([g.nodes[org], z0, np.zeros(n)]), 0),
-        (fr[has_in], 3 * j[has_in] + 1,
-         np.column_stack([in_xy[has_in], z_arc[has_in], v_in[has_in]]), 0),
-        (fr[has_out], 3 * j[has_out] + 2,
-         np.column_stack([out_xy[has_out], z_arc[has_out], np.full(int(has_out.sum()), vc)]), 0),
-        (fr, 3 * j + 3, np.column_stack([p1, z_end, np.full(fr.size, vc)]), 1),
-        (np.arange(n), 3 * m + 4, np.column_stack([g.nodes[dst], np.full(n, ground),
-                                                  np.zeros(n)]), 0),
-    ]  # fmt: skip
-    f_all = np.concatenate([x[0] for x in parts])
-    o_all = np.concatenate([x[1] for x in parts])
-    w_all = np.concatenate([x[2] for x in parts])
-    node = np.concatenate([np.full(len(x[0]), x[3] == 1) for x in parts])
-    turn_all = np.zeros(len(f_all), bool)
-    n_head = n + int(has_in.sum()) + int(has_out.sum())
-    turn_all[n_head : n_head + fr.size] = is_turn_end
-    last_node = np.zeros(len(f_all), bool)
-    last_node[n_head : n_head + fr.size] = last
-    order = np.lexsort((o_all, f_all))
-    w, f_s, node, turn_s, last_node = (x[order] for x in (w_all, f_all, node, turn_all,
-                                                           last_node))  # fmt: skip
-    # node waypoints too close after the previous waypoint are left out (not the last node
-    # before the landing, which the landing needs)
-    gap = np.full(len(w), np.inf)
-    gap[1:] = np.hypot(*(w[1:, :2] - w[:-1, :2]).T)
-    same = np.r_[False, f_s[1:] == f_s[:-1]]
-    drop = node & same & (gap < MIN_LEG_M) & ~last_node
-    keep = ~drop
-    turn_s[:-1] |= drop[1:] & turn_s[1:]  # a left-out turn node hands its turn back
-    w, f_s, turn_s = w[keep], f_s[keep], turn_s[keep]
-    cnt = np.bincount(f_s, minlength=n).astype(np.int64)
+    w, cnt = street_waypoints(np.ascontiguousarray(paths, np.int64),
+                              np.ascontiguousarray(count, np.int64),
+                              np.ascontiguousarray(g.nodes, np.float64), g.z[arc], sharp,
+                              float(ground + rt.layer_base_m), float(ground),
+                              float(rt.turn_exit_m), float(rt.layer_change_m),
+                              float(rt.cruise_speed_mps), float(rt.turn_speed_mps),
+                              MIN_LEG_M)  # fmt: skip
     ptr = np.concatenate([[0], np.cumsum(cnt)[:-1]]).astype(np.int64)
-    # every waypoint within turn_exit_m (along the route) after a sharp turn is flown at the
-    # turn speed: street nodes can be closer than that, and the turn is not over at the first
-    step = np.zeros(len(w))
-    step[1:] = np.hypot(*(w[1:, :2] - w[:-1, :2]).T)
-    step[ptr[cnt > 0]] = 1e7  # flights apart
-    s_along = np.cumsum(step)
-    since = s_along - np.maximum.accumulate(np.where(turn_s, s_along, -np.inf))
-    slow = (since <= rt.turn_exit_m) & (w[:, 3] > 0)
-    w[slow, 3] = np.minimum(w[slow, 3], vt)
     if a_dec is not None:
         slow_down(w, ptr, cnt, float(a_dec))
     return w, ptr, cnt
