@@ -112,7 +112,9 @@ def street_waypoints(paths, count, nodes, z_arc, sharp, z_none, ground, turn_exi
     # node waypoints too close after the previous waypoint are left out (not the last node
     # before the landing); a left-out turn node hands its turn to the waypoint before it
     keep = np.ones(r, np.bool_)
-    turn_k = turn[:r].copy()
+    turn_k = np.zeros(r, np.bool_)
+    for i in range(r):
+        turn_k[i] = turn[i]
     for i in range(1, r):
         if node[i] and f_s[i] == f_s[i - 1] and not last_node[i]:
             gap = math.hypot(w[i, 0] - w[i - 1, 0], w[i, 1] - w[i - 1, 1])
@@ -127,7 +129,8 @@ def street_waypoints(paths, count, nodes, z_arc, sharp, z_none, ground, turn_exi
     f_out = np.empty(r, np.int64)
     for i in range(r):
         if keep[i]:
-            out[k] = w[i]
+            for c in range(4):
+                out[k, c] = w[i, c]
             t_out[k] = turn_k[i]
             f_out[k] = f_s[i]
             cnt[f_s[i]] += 1
