@@ -13,7 +13,7 @@ import numpy as np
 
 from airspace.ecs.column import Col
 from airspace.ecs.entity import INDEX, Entities
-from airspace.kernels.compact import compact_rows
+from airspace.kernels.compact import byte_rows, compact_rows
 
 
 class Table:
@@ -28,6 +28,7 @@ class Table:
         # systems take many views per step, and building them is most of their Python cost.
         self._version = 0
         self._views: dict[str, tuple[int, object]] = {}
+        self._rows: list | None = None  # byte views of the arrays for despawn (None: to make)
         for comp in components:
             self.add_columns(comp.__key__, comp.__columns__)
 
@@ -40,6 +41,7 @@ class Table:
             self.spec[key] = spec
             self._data[key] = np.full((self._eid.size, *spec.shape), spec.default, spec.dtype)
         self._version += 1
+        self._rows = None
 
     @property
     def eid(self) -> np.ndarray:
@@ -90,9 +92,10 @@ class Table:
         gone = self._eid[at]
         m = self.n - at.size
         # in place: only the rows after the first removed one move (no copy of the table)
-        compact_rows(self._eid, at, self.n)
-        for arr in self._data.values():
-            compact_rows(arr, at, self.n)
+        if self._rows is None:  # the row views of the arrays, until they are replaced
+            self._rows = [byte_rows(a) for a in (self._eid, *self._data.values())]
+        for arr, rv in zip((self._eid, *self._data.values()), self._rows, strict=True):
+            compact_rows(arr, at, self.n, rv)
         self.entities.free(gone)
         self.n = m
         self._version += 1
@@ -103,6 +106,7 @@ class Table:
             return
         new = max(size, cap * 3 // 2)  # amortised growth, not a reallocation per spawn
         self._version += 1
+        self._rows = None
         self._eid = np.concatenate([self._eid, np.zeros(new - cap, np.int64)])
         for key, arr in self._data.items():
             pad = np.full((new - cap, *arr.shape[1:]), self.spec[key].default, arr.dtype)

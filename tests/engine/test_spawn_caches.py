@@ -332,3 +332,34 @@ def test_despawn_keeps_every_column_of_the_survivors():
     for k in t.spec:
         np.testing.assert_array_equal(t.column(k), init[k][keep])
     np.testing.assert_array_equal(t.entities.row[t.eid & 0xFFFFFFFF], np.arange(t.n))
+
+
+def test_despawn_after_growth_and_new_columns_moves_the_current_arrays():
+    from airspace.components import Kinematics
+    from airspace.ecs.column import col
+
+    t = Table([Kinematics], capacity=4)
+    rng = np.random.default_rng(2)
+    ref: dict[str, list] = {k: [] for k in t.spec}
+
+    def spawn(m):
+        init = {k: rng.random((m, *t.spec[k].shape)).astype(t.spec[k].dtype) for k in t.spec}
+        t.spawn(m, init)
+        for k in t.spec:
+            ref[k].extend(init[k])
+
+    def despawn(rows):
+        t.despawn_rows(np.asarray(rows))
+        for k in t.spec:
+            ref[k] = [x for i, x in enumerate(ref[k]) if i not in set(rows)]
+
+    spawn(3)
+    despawn([1])  # the row views are made here
+    spawn(10)  # growth: new arrays
+    despawn([0, 5])
+    t.add_columns("extra", {"flag": col(np.int16)})
+    ref["extra.flag"] = [0] * t.n
+    spawn(2)
+    despawn([3, 4, 11])
+    for k in t.spec:
+        np.testing.assert_array_equal(t.column(k), np.asarray(ref[k]).reshape(t.column(k).shape))
