@@ -206,8 +206,10 @@ class City:
         cell, nx, ny = grid_shape(lo, hi, WALL_CELL_M, 2**24)
 
         def fine() -> HeightGrid:
+            # -inf where no triangle touches a cell: the field's lowest slice tells touched
+            # cells (every height) from empty ones
             return build_height_grid(self._data.vertices[self._data.faces], lo, hi, WALL_CELL_M,
-                                     self.ground_z_m, max_cells=2**24)  # fmt: skip
+                                     -np.inf, max_cells=2**24)  # fmt: skip
 
         return WallDistance(fine, lo[0], lo[1], cell, (ny, nx), self.ground_z_m)
 

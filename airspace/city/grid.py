@@ -314,8 +314,10 @@ def build_height_grid(
 #: altitude above it, up to one step above the last): the street level, where traffic flies
 #: between walls. Higher up the bound is 0 (no shortcut): traffic there is above most roofs and
 #: meets few walls. Few levels: every level and tile that traffic keeps visiting costs a
-#: distance transform.
-WALL_LEVELS_M = np.array([0.0, 10.0, 20.0])
+#: distance transform. The first, ``-inf``, serves altitudes at and below the ground (rays that
+#: dip under it, a clearance below a low path): its obstacles are all cells any triangle
+#: touches, whatever its height.
+WALL_LEVELS_M = np.array([-np.inf, 0.0, 10.0, 20.0])
 #: Side [cells] of a wall-distance tile, and the distance [m] up to which tiles are exact.
 WALL_TILE = 128
 WALL_CAP_M = 24.0
@@ -336,8 +338,10 @@ class WallDistance:
     ``(p, z)`` from every triangle point at altitude ``z``: such a point lies in a cell whose
     highest roof is at least ``z`` (the rasterisation never under-estimates), ``z`` is above
     the slice read (the highest level strictly below ``z``), and both points are within
-    ``cell / sqrt(2)`` of their cells' centres. Outside the grid, below the first level, more
-    than one level step above the last level and for NaN input the bound is 0.
+    ``cell / sqrt(2)`` of their cells' centres. The fine grid holds ``-inf`` in cells no
+    triangle touches, so the slice of level ``-inf`` has every touched cell as an obstacle
+    and serves any altitude. Outside the grid, more than one level step above the last level
+    and for NaN input the bound is 0.
 
     The field is computed in tiles of ``WALL_TILE`` cells (a distance transform of the tile
     and a margin of ``WALL_CAP_M``, which holds every obstacle that can lower a value below
@@ -379,7 +383,7 @@ class WallDistance:
         j1, i1 = min(j0 + WALL_TILE, ny), min(i0 + WALL_TILE, nx)
         wj0, wi0 = max(j0 - halo, 0), max(i0 - halo, 0)
         wj1, wi1 = min(j1 + halo, ny), min(i1 + halo, nx)
-        free = ~(g.heights[wj0:wj1, wi0:wi1] > g.floor_z + WALL_LEVELS_M[s])
+        free = ~(g.heights[wj0:wj1, wi0:wi1] > self.floor_z + WALL_LEVELS_M[s])
         tile = np.full((WALL_TILE, WALL_TILE), WALL_CAP_M, np.float32)
         if not free.all():
             d = ndimage.distance_transform_edt(free) * g.cell_m - np.sqrt(2.0) * g.cell_m
@@ -413,8 +417,8 @@ class WallDistance:
         q = q.reshape(shape[0] if shape else 1, -1, 2)
         zz = np.broadcast_to(np.asarray(z, dtype=np.float64), (q.shape[0],))
         # the highest level strictly below z (-1: none, and above the levels' reach)
-        h = np.nan_to_num(zz - self.floor_z, nan=-1.0)
-        s = np.searchsorted(WALL_LEVELS_M, h, "left") - 1
+        h = np.nan_to_num(zz - self.floor_z, nan=-np.inf, neginf=-np.inf)
+        s = np.searchsorted(WALL_LEVELS_M, h, "left") - 1  # NaN and -inf: -1
         s[h > self.top_m] = -1
         s = np.ascontiguousarray(s, dtype=np.int64)
         out = np.empty(q.shape[:2])

@@ -36,7 +36,9 @@ plugins (``run_guidance``) and before the envelope (ACT), on every agent of ever
    edges just below the path) go to the city's Embree scene in one batched any-hit call; segments whose midpoint is farther from every wall than the rays reach (the city's
    wall-distance lower bound, at the segment's lower end) are clear without tracing.
 5. The plugin's command is kept when its path is clear. Otherwise the clear alternative closest
-   to it (Euclidean distance of the horizontal inputs) replaces it; when none is clear, the one
+   to it (Euclidean distance of the horizontal inputs) replaces it (the alternatives are flown
+   in rounds in that order, :func:`closest_clear`, so most rows fly a few of them, with the
+   outcome of flying all); when none is clear, the one
    that keeps farthest from the walls (the least wall-distance bound over its points, at street
    level), then the one whose first contact is latest, then the one with the fewest segments
    in contact (so an aircraft that is already within its clearance of a wall, where every path
@@ -70,6 +72,9 @@ GUARD_HORIZON_MAX_S = 12.0
 GUARD_MARGIN_M = 1.0
 #: Segments per predicted path (rays: five per segment and candidate).
 GUARD_SEGMENTS = 8
+#: Candidates flown per round, cumulative (the rest in a last round), in the order of their
+#: deviation from the plugin's command: most blocked rows find a clear one in the first round.
+_ROUNDS = (6,)
 #: Integration sub-steps per segment of the prediction.
 _SUBSTEPS = 2
 #: Hover speed below which the prediction integrates the velocity vector (as the dynamics).
@@ -358,22 +363,59 @@ def _horizontal(city, k, e, c, guarded, sloped, stats) -> None:
         x[blocked] for x in (rows, cmd, amax, horizon, clearance, zk)
     )
     cands = _clip(_candidates(cmd, c.acc_ck[rows], amax), amax, e.accel_box[rows])
-    first, touching, paths = _contacts(city, k, e, rows, cands, horizon, clearance, zk)
-    clear = first == GUARD_SEGMENTS  # column 0, the plugin's command, is blocked in every row
     dev = np.linalg.norm(cands - cands[:, :1], axis=-1)  # (m, C) from the plugin's (clipped)
-    # clear candidates first (by deviation); else the path that keeps farthest from the walls
-    # (the least wall-distance bound over its points after the present one, a clearance below
-    # the lowest altitude, in 0.1 m steps), then the latest first contact, then the fewest
-    # segments in contact (an aircraft already within the clearance of a wall has every path
-    # in contact at once: the one that leaves the wall soonest gets it out), then deviation
-    low = zk.min(axis=(1, 2)) - clearance
-    far = city.wall_distance.lower_bound(paths[:, :, 1:, :], low, build=True).min(-1)
-    big = 1e6
-    score = np.where(clear, dev, -1e8 * np.floor(10.0 * far)
-                     + big * (1 + GUARD_SEGMENTS - first) + 1e3 * touching + dev)  # fmt: skip
-    pick = np.argmin(score, axis=1)
+
+    def fly(todo: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        sub = np.take_along_axis(cands[todo], cols[..., None], 1)
+        first, _, _ = _contacts(city, k, e, rows[todo], sub, horizon[todo], clearance[todo],
+                                zk[todo])  # fmt: skip
+        return first == GUARD_SEGMENTS
+
+    pick = closest_clear(dev, fly)
+    todo = np.flatnonzero(pick < 0)
+    if todo.size:
+        # no clear candidate: the one that keeps farthest from the walls (the least
+        # wall-distance bound over its points after the present one, a clearance below the
+        # lowest altitude, in 0.1 m steps), then the latest first contact, then the fewest
+        # segments in contact (an aircraft already within the clearance of a wall has every
+        # path in contact at once: the one that leaves the wall soonest gets it out), then the
+        # deviation, then the position
+        first, touching, paths = _contacts(city, k, e, rows[todo], cands[todo], horizon[todo],
+                                           clearance[todo], zk[todo])  # fmt: skip
+        low = zk[todo].min(axis=(1, 2)) - clearance[todo]
+        far = city.wall_distance.lower_bound(paths[:, :, 1:, :], low, build=True).min(-1)
+        keys = (np.broadcast_to(np.arange(cands.shape[1]), dev[todo].shape), dev[todo],
+                touching, -first, -np.floor(10.0 * far))  # fmt: skip
+        pick[todo] = np.lexsort(keys, axis=1)[:, 0]
     c.acc_cmd[rows, :2] = cands[np.arange(rows.size), pick]
     stats["guard_overrides"] = stats.get("guard_overrides", 0) + int(rows.size)
+
+
+def closest_clear(dev: np.ndarray, fly, rounds: tuple[int, ...] | None = None) -> np.ndarray:
+    """Per row, the clear candidate with the least deviation (ties: the first), or -1.
+
+    ``dev`` (m, C) is each candidate's deviation from the plugin's command, which is blocked
+    (so are candidates equal to it, ``dev == 0``); ``fly(todo, cols)`` gives whether the
+    candidates ``cols`` (k, n) of rows ``todo`` (k,) are clear, (k, n) bool. Candidates are
+    flown in rounds (``rounds``: cumulative counts) in the order of their deviation (ties by
+    position, ``dev == 0`` last); a row stops at the first round that holds a clear candidate,
+    whose first clear one is then the closest clear one of all (the outcome of flying all).
+    """
+    m, nc = dev.shape
+    rounds = _ROUNDS if rounds is None else rounds
+    pick = np.full(m, -1)
+    order = np.argsort(np.where(dev > 0.0, dev, np.inf), axis=1, kind="stable")
+    todo = np.arange(m)
+    bounds = [*(b for b in rounds if 0 < b < nc), nc]
+    for lo, hi in zip([0, *bounds[:-1]], bounds):
+        cols = order[todo, lo:hi]
+        clear = fly(todo, cols)
+        done = clear.any(1)
+        pick[todo[done]] = cols[done, clear[done].argmax(1)]
+        todo = todo[~done]
+        if todo.size == 0:
+            break
+    return pick
 
 
 def predict_heights(z: np.ndarray, vz: np.ndarray, az: np.ndarray, horizon_s: np.ndarray,

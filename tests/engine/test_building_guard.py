@@ -177,7 +177,7 @@ def test_wall_distance_is_a_lower_bound_of_the_exact_distance(monkeypatch):
              for j, y in enumerate(np.arange(-264.0, 265.0, 44.0))]  # fmt: skip
     rng = np.random.default_rng(5)
     xy = rng.uniform(-320.0, 320.0, (4000, 2))
-    z = rng.choice([0.5, 3.0, 11.0, 15.0, 25.0, 31.0, 40.0], 4000)
+    z = rng.choice([-1.0, 0.0, 0.5, 3.0, 11.0, 15.0, 25.0, 31.0, 40.0], 4000)
     wd = city.wall_distance
     wd.lower_bound(xy[:, None, :], z)  # first query: tiles built
     got = wd.lower_bound(xy[:, None, :], z)[:, 0]
@@ -214,7 +214,7 @@ def test_first_contact_with_the_wall_field_equals_tracing_every_ray(monkeypatch,
     args = (pos, vel, rng.uniform(-3, 3, m), rng.normal(0, 2, (m, c, 2)), rng.uniform(3, 12, m),
             np.zeros(m), np.full(m, 20.0), np.full(m, 2.0))  # fmt: skip
     paths = guard.predict_paths(*args)
-    z, cl = rng.choice([3.0, 9.0, 14.0, 25.0, 33.0], m), rng.uniform(1.0, 3.0, m)
+    z, cl = rng.choice([1.0, 3.0, 9.0, 14.0, 25.0, 33.0], m), rng.uniform(1.0, 3.0, m)
     for _ in range(2):  # the second call reads the tiles the first one built
         got = guard.first_contact(city, paths, z, cl)
     want = guard.first_contact_reference(city, paths, z, cl)
@@ -320,3 +320,66 @@ def test_climbing_and_descending_paths_meet_the_roofs_they_cross(monkeypatch):
     down = guard.first_contact(city, path, np.linspace(14.0, 8.0, 9)[None, None, :],
                                np.array([1.5]))  # fmt: skip
     assert level[0, 0] == guard.GUARD_SEGMENTS and down[0, 0] < guard.GUARD_SEGMENTS
+
+
+def _closest_clear_oracle(dev, clear):
+    """Every candidate flown: the clear one with the least deviation (the first of ties)."""
+    score = np.where(clear, dev, np.inf)
+    pick = np.argmin(score, axis=1)
+    return np.where(clear.any(1), pick, -1)
+
+
+@pytest.mark.parametrize("rounds", [(), (1,), (6,), (2, 5, 11)])
+def test_candidates_flown_in_rounds_pick_the_closest_clear_one(rounds):
+    """Flying the alternatives round by round in the order of their deviation picks what
+    flying all of them picks, and flies fewer of them."""
+    rng = np.random.default_rng(2)
+    m, nc = 3000, 23
+    # deviations with ties (a few distinct values) and zeros (candidates equal to the plugin's
+    # command, which are blocked as it is)
+    dev = rng.choice([0.0, 0.5, 1.0, 1.5, 2.0, 3.0], (m, nc))
+    dev[:, 0] = 0.0
+    clear = (rng.random((m, nc)) < rng.choice([0.0, 0.05, 0.3, 0.9], (m, 1))) & (dev > 0)
+    flown = np.zeros((m, nc), np.int64)
+
+    def fly(todo, cols):
+        assert todo.ndim == 1 and cols.shape[0] == todo.size
+        np.add.at(flown, (np.repeat(todo, cols.shape[1]), cols.ravel()), 1)
+        return clear[todo[:, None], cols]
+
+    got = guard.closest_clear(dev, fly, rounds)
+    want = _closest_clear_oracle(dev, clear)
+    np.testing.assert_array_equal(got, want)
+    assert (want == -1).sum() > 100 and (want >= 0).sum() > 1000  # both outcomes occur
+    assert flown.max() == 1  # no candidate twice
+    assert (flown.sum(1)[want == -1] == nc).all()  # rows without a clear one flew all
+    if rounds and rounds[0] < nc:
+        assert flown.sum() < 0.8 * m * nc
+
+
+def test_the_guard_picks_a_clear_alternative_whenever_there_is_one(monkeypatch):
+    """In street traffic, every blocked command is replaced by the closest clear candidate
+    whenever one is clear (recomputed here by flying every candidate)."""
+    from airspace.city import grid as grid_mod
+
+    monkeypatch.setattr(grid_mod, "WALL_TILE_AFTER", 1)
+    seen = {"rows": 0, "clear": 0}
+    real = guard.closest_clear
+
+    def checked(dev, fly, rounds=None):
+        pick = real(dev, fly, rounds)
+        rows = np.arange(dev.shape[0])
+        every = fly(rows, np.broadcast_to(np.arange(dev.shape[1]), dev.shape))
+        np.testing.assert_array_equal(pick, _closest_clear_oracle(dev, every))
+        seen["rows"] += rows.size
+        seen["clear"] += int((pick >= 0).sum())
+        return pick
+
+    monkeypatch.setattr(guard, "closest_clear", checked)
+    from airspace.config import schema
+    from airspace import runner
+
+    scn = schema.load("worlds/helsinki_streets.yaml",
+                      ["fleets.0.count=200", "fleets.0.guidance=none", "run.duration_s=10"])  # fmt: skip
+    runner.run(scn, None)
+    assert seen["rows"] > 200 and seen["clear"] > 200
