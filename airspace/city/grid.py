@@ -395,6 +395,25 @@ class WallDistance:
         self._map[s, ty, tx] = self.tiles_built
         self.tiles_built += 1
 
+    def kernel_args(self, build: bool = False) -> tuple:
+        """The arguments ``(tmap, asked, pool, ny, nx, x0, y0, cell, tsz, after)`` of
+        :func:`bound_at` for compiled callers (with the levels and the top for
+        :func:`slice_of`, see :meth:`levels`); afterwards :meth:`build_missing` builds the
+        tiles they reported."""
+        after = 1 if build else WALL_TILE_AFTER
+        return (self._map, self._asked, self._pool, *self.shape, self.x0, self.y0, self.cell_m,
+                WALL_TILE, after)  # fmt: skip
+
+    def levels(self) -> tuple[F64, float, float]:
+        """Slice levels [m above the floor], the top and the floor [m] for :func:`slice_of`."""
+        return WALL_LEVELS_M, self.top_m, self.floor_z
+
+    def build_missing(self, missing: NDArray[np.int64], n: int) -> None:
+        """Build the tiles of the first ``n`` rows of ``missing`` (slice, tile row, column)."""
+        if n:
+            for key in np.unique(missing[:n], axis=0):
+                self._build(int(key[0]), int(key[1]), int(key[2]))
+
     def lower_bound(self, xy: F64, z: F64, build: bool = False) -> F64:
         """Lower bound [m] of the distance from points at altitudes ``z``, at most ``WALL_CAP_M``.
 
@@ -427,12 +446,43 @@ class WallDistance:
         n = _gather_bound(self._map, self._asked, self._pool, *self.shape, self.x0, self.y0,
                           self.cell_m, WALL_TILE, after, q, s, out, missing)  # fmt: skip
         if n:
-            for key in np.unique(missing[:n], axis=0):  # tiles that now pay (from the next call)
-                self._build(int(key[0]), int(key[1]), int(key[2]))
+            self.build_missing(missing, n)  # tiles that now pay (from the next call)
             if build:
                 _gather_bound(self._map, self._asked, self._pool, *self.shape, self.x0, self.y0,
                               self.cell_m, WALL_TILE, after, q, s, out, missing)  # fmt: skip
         return out.reshape(shape)
+
+
+@nb.njit(cache=True, inline="always")
+def bound_at(tmap, asked, pool, ny, nx, x0, y0, cell, tsz, after, x, y, sr, missing, nm):  # pragma: no cover
+    """The tile value at ``(x, y)`` on slice ``sr`` (0 outside the grid, below the first slice,
+    and in tiles not built yet, which count the query in ``asked`` and go to ``missing`` once
+    they reach ``after``); returns the value and the new count of ``missing`` rows."""
+    fx = np.floor((x - x0) / cell)
+    fy = np.floor((y - y0) / cell)
+    if sr < 0 or not (fx >= 0.0 and fy >= 0.0):  # also NaN
+        return 0.0, nm
+    i, j = int(fx), int(fy)
+    if i >= nx or j >= ny:
+        return 0.0, nm
+    tx, ty = i // tsz, j // tsz
+    k = tmap[sr, ty, tx]
+    if k < 0:
+        asked[sr, ty, tx] += 1
+        if asked[sr, ty, tx] >= after:
+            missing[nm, 0], missing[nm, 1], missing[nm, 2] = sr, ty, tx
+            nm += 1
+        return 0.0, nm
+    return float(pool[k, j - ty * tsz, i - tx * tsz]), nm
+
+
+@nb.njit(cache=True, inline="always")
+def slice_of(h, levels, top):  # pragma: no cover
+    """The slice index of height ``h`` above the floor: the highest level strictly below it;
+    -1 below every level, above ``top`` and for NaN."""
+    if not (h <= top):  # also NaN
+        return -1
+    return np.searchsorted(levels, h) - 1
 
 
 @nb.njit(cache=True)
@@ -441,26 +491,10 @@ def _gather_bound(tmap, asked, pool, ny, nx, x0, y0, cell, tsz, after, q, s, out
     below the first slice and in tiles not built yet. Tiles not built count their queries in
     ``asked``; those that reach ``after`` go to ``missing`` (slice, tile row, tile column, the
     same tile possibly more than once); returns how many rows of ``missing`` are filled."""
-    ns, nty, ntx = tmap.shape
     nm = 0
     for r in range(q.shape[0]):
         sr = s[r]
         for n in range(q.shape[1]):
-            fx = np.floor((q[r, n, 0] - x0) / cell)
-            fy = np.floor((q[r, n, 1] - y0) / cell)
-            out[r, n] = 0.0
-            if sr < 0 or not (fx >= 0.0 and fy >= 0.0):  # also NaN
-                continue
-            i, j = int(fx), int(fy)
-            if i >= nx or j >= ny:
-                continue
-            tx, ty = i // tsz, j // tsz
-            k = tmap[sr, ty, tx]
-            if k < 0:
-                asked[sr, ty, tx] += 1
-                if asked[sr, ty, tx] >= after:
-                    missing[nm, 0], missing[nm, 1], missing[nm, 2] = sr, ty, tx
-                    nm += 1
-                continue
-            out[r, n] = pool[k, j - ty * tsz, i - tx * tsz]
+            out[r, n], nm = bound_at(tmap, asked, pool, ny, nx, x0, y0, cell, tsz, after,
+                                     q[r, n, 0], q[r, n, 1], sr, missing, nm)  # fmt: skip
     return nm

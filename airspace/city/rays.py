@@ -24,7 +24,17 @@ F64 = NDArray[np.float64]
 BOOL = NDArray[np.bool_]
 
 #: Batches at least this large are split over 2 Python threads (embreex releases the GIL).
-THREADED_MIN_BATCH = 50_000
+THREADED_MIN_BATCH = 8_192
+
+_POOL: ThreadPoolExecutor | None = None
+
+
+def _pool() -> ThreadPoolExecutor:
+    """The two worker threads of large batches, started at the first such batch and kept."""
+    global _POOL
+    if _POOL is None:
+        _POOL = ThreadPoolExecutor(2, thread_name_prefix="airspace-rays")
+    return _POOL
 
 try:
     from embreex import rtcore_scene as _rtcore_scene
@@ -83,13 +93,12 @@ class EmbreeRays:
         if len(o) < THREADED_MIN_BATCH:
             return np.asarray(self._scene.run(o, d, dists=t, query=query))
         h = len(o) // 2
-        with ThreadPoolExecutor(2) as pool:
-            parts = list(
-                pool.map(
-                    lambda s: np.asarray(self._scene.run(o[s], d[s], dists=t[s], query=query)),
-                    [slice(0, h), slice(h, None)],
-                )
+        parts = list(
+            _pool().map(
+                lambda s: np.asarray(self._scene.run(o[s], d[s], dists=t[s], query=query)),
+                [slice(0, h), slice(h, None)],
             )
+        )
         return np.concatenate(parts)
 
     @staticmethod

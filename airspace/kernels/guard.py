@@ -12,6 +12,8 @@ import math
 import numba as nb
 import numpy as np
 
+from airspace.city.grid import bound_at, slice_of
+
 
 @nb.njit(cache=True)
 def predict_paths_kernel(pos_xy, vel_xy, heading, acc, horizon_s, v_min, v_max, turn_rate_max,
@@ -90,27 +92,6 @@ def predict_paths(pos_xy, vel_xy, heading, acc, horizon_s, v_min, v_max, turn_ra
 
 
 @nb.njit(cache=True)
-def guard_segments_kernel(path, clearance, still, mid, reach):
-    """Per path segment of ``airspace.systems.guard.contacts``: ``still`` (m, C, S) marks
-    segments without horizontal motion, ``mid`` (m, C, S, 2) gets the midpoint and ``reach``
-    (m, C, S) the horizontal distance from it within which all five of the segment's rays lie,
-    ``sqrt((L / 2 + clearance)^2 + clearance^2)``. ``path`` (m, C, S + 1, 2), ``clearance`` (m,).
-    """
-    m, c, k1 = path.shape[0], path.shape[1], path.shape[2]
-    for i in range(m):  # over agents, candidates and segments
-        cl = clearance[i]
-        for j in range(c):
-            for s in range(k1 - 1):
-                ax, ay = path[i, j, s, 0], path[i, j, s, 1]
-                bx, by = path[i, j, s + 1, 0], path[i, j, s + 1, 1]
-                length = math.hypot(bx - ax, by - ay)
-                still[i, j, s] = length < 1e-6
-                mid[i, j, s, 0] = 0.5 * (ax + bx)
-                mid[i, j, s, 1] = 0.5 * (ay + by)
-                reach[i, j, s] = math.sqrt((0.5 * length + cl) ** 2 + cl * cl)
-
-
-@nb.njit(cache=True)
 def guard_rays_kernel(path, z, clearance, sel, a3, b3):
     """Fill the five rays of the path segments ``sel`` of ``airspace.systems.guard.contacts``.
 
@@ -142,3 +123,34 @@ def guard_rays_kernel(path, z, clearance, sel, a3, b3):
                 zs = za if r < 3 else zb
                 a3[q, 5 * lv + r, 0], a3[q, 5 * lv + r, 1], a3[q, 5 * lv + r, 2] = sx[r], sy[r], zs
                 b3[q, 5 * lv + r, 0], b3[q, 5 * lv + r, 1], b3[q, 5 * lv + r, 2] = tx[r], ty[r], zb
+
+
+@nb.njit(cache=True)
+def guard_need_kernel(path, z, clearance, tol, levels, top, floor, tmap, asked, pool, ny, nx, x0,
+                      y0, cell, tsz, after, need, missing):  # fmt: skip
+    """Which path segments of ``airspace.systems.guard.contacts`` need their rays traced.
+
+    A segment needs them unless it is still (no horizontal motion at a constant altitude) or
+    the wall-distance bound at its midpoint, read at its rays' lowest altitude (the lower end
+    less ``clearance``), exceeds ``sqrt((L / 2 + clearance)^2 + clearance^2) + tol`` (every
+    point of its rays lies within that of the midpoint, ``L`` its length). ``path`` (m, C, S + 1, 2), ``z`` (m, C, S + 1),
+    ``clearance`` (m,); the field's arguments as ``airspace.city.grid.bound_at`` (tiles asked
+    for go to ``missing``); fills ``need`` (m, C, S) and returns the count of ``missing`` rows.
+    """
+    m, c, k1 = path.shape[0], path.shape[1], path.shape[2]
+    nm = 0
+    for i in range(m):  # over agents, candidates and segments
+        cl = clearance[i]
+        for j in range(c):
+            for s in range(k1 - 1):
+                ax, ay = path[i, j, s, 0], path[i, j, s, 1]
+                bx, by = path[i, j, s + 1, 0], path[i, j, s + 1, 1]
+                length = math.hypot(bx - ax, by - ay)
+                reach = math.sqrt((0.5 * length + cl) ** 2 + cl * cl)
+                za, zb = z[i, j, s], z[i, j, s + 1]
+                sr = slice_of(min(za, zb) - cl - floor, levels, top)
+                bound, nm = bound_at(tmap, asked, pool, ny, nx, x0, y0, cell, tsz, after,
+                                     0.5 * (ax + bx), 0.5 * (ay + by), sr, missing, nm)  # fmt: skip
+                still = length < 1e-6 and za == zb
+                need[i, j, s] = bound <= reach + tol and not still
+    return nm

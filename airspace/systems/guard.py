@@ -209,16 +209,14 @@ def contacts(city, path_xy: np.ndarray, z: np.ndarray,
     zp = _point_heights(z, m, c, k1)
     f = np.ascontiguousarray
     path_xy, clearance = f(path_xy, np.float64), f(clearance, np.float64)
-    still = np.empty((m, c, segs), np.bool_)
-    mid = np.empty((m, c, segs, 2))
-    reach = np.empty((m, c, segs))
-    _kernel.guard_segments_kernel(path_xy, clearance, still, mid, reach)
     # each segment's rays run between its end altitudes, and a clearance lower: the lowest
     # reads the field (more walls stand at lower altitudes, so the bound holds for all rays)
-    z_low = (np.minimum(zp[:, :, :-1], zp[:, :, 1:]) - clearance[:, None, None]).reshape(-1)
-    bound = city.wall_distance.lower_bound(mid.reshape(-1, 1, 2), z_low).reshape(m, c, segs)
-    still &= zp[:, :, 1:] == zp[:, :, :-1]
-    need = (bound <= reach + _FIELD_TOL_M) & ~still  # a still segment meets nothing new
+    wd = city.wall_distance
+    need = np.empty((m, c, segs), np.bool_)
+    missing = np.empty((m * c * segs, 3), np.int64)
+    n = _kernel.guard_need_kernel(path_xy, zp, clearance, _FIELD_TOL_M, *wd.levels(),
+                                  *wd.kernel_args(), need, missing)  # fmt: skip
+    wd.build_missing(missing, n)
     hit = np.zeros((m, c, segs), np.bool_)
     sel = np.argwhere(need)
     if len(sel):
