@@ -465,7 +465,7 @@ def bound_at(tmap, asked, pool, ny, nx, x0, y0, cell, tsz, after, x, y, sr, miss
     i, j = int(fx), int(fy)
     if i >= nx or j >= ny:
         return 0.0, nm
-    tx, ty = i // tsz, j // tsz
+    tx, ty = i // tsz, j // tsz  # tsz is WALL_TILE (a power of two) in every caller
     k = tmap[sr, ty, tx]
     if k < 0:
         asked[sr, ty, tx] += 1
@@ -482,7 +482,11 @@ def slice_of(h, levels, top):  # pragma: no cover
     -1 below every level, above ``top`` and for NaN."""
     if not (h <= top):  # also NaN
         return -1
-    return np.searchsorted(levels, h) - 1
+    s = -1
+    for lv in levels:  # a handful, ascending
+        if lv < h:
+            s += 1
+    return s
 
 
 @nb.njit(cache=True)

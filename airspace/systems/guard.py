@@ -74,7 +74,7 @@ GUARD_MARGIN_M = 1.0
 GUARD_SEGMENTS = 8
 #: Candidates flown per round, cumulative (the rest in a last round), in the order of their
 #: deviation from the plugin's command: most blocked rows find a clear one in the first round.
-_ROUNDS = (6,)
+_ROUNDS = (4, 8, 11)
 #: Integration sub-steps per segment of the prediction.
 _SUBSTEPS = 2
 #: Hover speed below which the prediction integrates the velocity vector (as the dynamics).
