@@ -135,6 +135,13 @@ class City:
         """Number of buildings."""
         return len(self.heights_m)
 
+    @cached_property
+    def lowest_z_m(self) -> float:
+        """Altitude of the lowest mesh vertex [m] (``inf`` without buildings): a segment wholly
+        below it meets no building."""
+        v = self._data.vertices
+        return float(v[:, 2].min()) if len(v) else float("inf")
+
     @property
     def vertices(self) -> F64:
         """(V, 3) float64 mesh vertices [m]."""

@@ -92,7 +92,7 @@ def predict_paths(pos_xy, vel_xy, heading, acc, horizon_s, v_min, v_max, turn_ra
 
 
 @nb.njit(cache=True)
-def guard_rays_kernel(path, z, clearance, sel, a3, b3):
+def guard_rays_kernel(path, z, clearance, sel, a3, b3, below_z):
     """Fill the five rays of the path segments ``sel`` of ``airspace.systems.guard.contacts``.
 
     ``path`` (m, C, S + 1, 2), ``z`` (m, C, S + 1) the altitude at each path point,
@@ -101,7 +101,9 @@ def guard_rays_kernel(path, z, clearance, sel, a3, b3):
     parallels ``clearance`` to either side (each extended by ``clearance`` ahead, from the
     segment's start altitude to its end altitude) and the two whiskers across the path at the
     segment's end (at its end altitude): rays 0-4 at the path's altitude, 5-9 the same
-    ``clearance`` lower (a roof edge just below the path is within the clearance too).
+    ``clearance`` lower (a roof edge just below the path is within the clearance too). Rays
+    wholly below ``below_z`` (under every building's lowest point) end where they start: they
+    cannot meet anything, and a zero-length segment is never traced.
     """
     for q in range(sel.shape[0]):  # over the selected segments
         i, j, s = sel[q, 0], sel[q, 1], sel[q, 2]
@@ -119,10 +121,14 @@ def guard_rays_kernel(path, z, clearance, sel, a3, b3):
         ty = (ey, ey + ny * cl, ey - ny * cl, by + ny * cl, by - ny * cl)
         for lv in range(2):  # at the path's altitude, and ``clearance`` below it
             za, zb = z[i, j, s] - lv * cl, z[i, j, s + 1] - lv * cl
+            under = max(za, zb) < below_z
             for r in range(5):
                 zs = za if r < 3 else zb
                 a3[q, 5 * lv + r, 0], a3[q, 5 * lv + r, 1], a3[q, 5 * lv + r, 2] = sx[r], sy[r], zs
-                b3[q, 5 * lv + r, 0], b3[q, 5 * lv + r, 1], b3[q, 5 * lv + r, 2] = tx[r], ty[r], zb
+                if under:
+                    b3[q, 5 * lv + r, 0], b3[q, 5 * lv + r, 1], b3[q, 5 * lv + r, 2] = sx[r], sy[r], zs
+                else:
+                    b3[q, 5 * lv + r, 0], b3[q, 5 * lv + r, 1], b3[q, 5 * lv + r, 2] = tx[r], ty[r], zb
 
 
 @nb.njit(cache=True)

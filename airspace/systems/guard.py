@@ -222,7 +222,8 @@ def contacts(city, path_xy: np.ndarray, z: np.ndarray,
     if len(sel):
         a3 = np.empty((len(sel), 10, 3))
         b3 = np.empty((len(sel), 10, 3))
-        _kernel.guard_rays_kernel(path_xy, zp, clearance, sel, a3, b3)
+        # rays under every building (a clearance below a path near the ground) are not traced
+        _kernel.guard_rays_kernel(path_xy, zp, clearance, sel, a3, b3, city.lowest_z_m - 1e-3)
         hit[need] = np.asarray(city.occluded(a3.reshape(-1, 3),
                                              b3.reshape(-1, 3))).reshape(-1, 10).any(-1)  # fmt: skip
     return np.where(hit.any(-1), hit.argmax(-1), segs), hit.sum(-1)
