@@ -160,3 +160,24 @@ def guard_need_kernel(path, z, clearance, tol, levels, top, floor, tmap, asked, 
                 still = length < 1e-6 and za == zb
                 need[i, j, s] = bound <= reach + tol and not still
     return nm
+
+
+@nb.njit(cache=True)
+def off_route_kernel(wp, idx, pos, rows, tol, out):
+    """``out[q]``: whether agent ``rows[q]`` is more than ``tol[q]`` [m] from its present leg
+    (from waypoint ``idx - 1`` to ``idx`` of ``wp`` (n, W, >= 2), horizontally); on the first
+    leg (``idx < 1``) an agent counts as on its route. As ``airspace.systems.guard._off_route``.
+    """
+    for q in range(rows.size):  # over the agents asked about
+        i = rows[q]
+        k = idx[i]
+        if k < 1:
+            out[q] = False
+            continue
+        bx, by = wp[i, k, 0], wp[i, k, 1]
+        ax, ay = wp[i, k - 1, 0], wp[i, k - 1, 1]
+        px, py = pos[i, 0] - ax, pos[i, 1] - ay
+        abx, aby = bx - ax, by - ay
+        t = (px * abx + py * aby) / max(abx * abx + aby * aby, 1e-12)
+        t = min(max(t, 0.0), 1.0)
+        out[q] = math.hypot(px - t * abx, py - t * aby) > tol[q]

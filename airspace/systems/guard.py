@@ -496,8 +496,18 @@ def _off_route(k, r, rows, tol) -> np.ndarray:
     """(m,) whether agents ``rows`` are more than ``tol`` (m,) [m] from their present leg.
 
     The leg runs from the previous waypoint to the one flown to; on the first leg (no previous
-    waypoint in the route's window) an agent counts as on its route.
+    waypoint in the route's window) an agent counts as on its route. Compiled
+    (:func:`airspace.kernels.guard.off_route_kernel`); :func:`_off_route_reference` is the
+    numpy oracle.
     """
+    out = np.empty(rows.size, np.bool_)
+    _kernel.off_route_kernel(r.wp, r.idx, k.pos, np.ascontiguousarray(rows, np.int64),
+                             np.ascontiguousarray(tol, np.float64), out)  # fmt: skip
+    return out
+
+
+def _off_route_reference(k, r, rows, tol) -> np.ndarray:
+    """:func:`_off_route` in numpy."""
     idx = r.idx[rows].astype(np.int64)
     first = idx < 1
     b = r.wp[rows, idx, :2]

@@ -383,3 +383,22 @@ def test_the_guard_picks_a_clear_alternative_whenever_there_is_one(monkeypatch):
                       ["fleets.0.count=200", "fleets.0.guidance=none", "run.duration_s=10"])  # fmt: skip
     runner.run(scn, None)
     assert seen["rows"] > 200 and seen["clear"] > 200
+
+
+def test_compiled_off_route_equals_the_numpy_reference():
+    from types import SimpleNamespace
+
+    rng = np.random.default_rng(9)
+    n, w = 500, 6
+    wp = rng.uniform(-200.0, 200.0, (n, w, 4))
+    wp[:20, 1, :2] = wp[:20, 0, :2]  # zero-length legs
+    idx = rng.integers(0, w, n).astype(np.int16)
+    pos = np.concatenate([wp[np.arange(n), idx, :2] + rng.normal(0.0, 8.0, (n, 2)),
+                          rng.uniform(0, 50, (n, 1))], axis=1)  # fmt: skip
+    k, r = SimpleNamespace(pos=pos), SimpleNamespace(wp=wp, idx=idx)
+    rows = rng.permutation(n)[:400]
+    tol = rng.uniform(2.0, 8.0, rows.size)
+    got = guard._off_route(k, r, rows, tol)
+    want = guard._off_route_reference(k, r, rows, tol)
+    np.testing.assert_array_equal(got, want)
+    assert 50 < got.sum() < 350
