@@ -165,7 +165,8 @@ def _row_spans(ay, dx, dy, ax, r, tol, y0, x0, cell, nx, ny, j0, j1, u_star, lo,
 
 @nb.njit(cache=True)
 def _max_along_blocks(grid, bmax, b, x0, y0, cell, a, bb, radius, floor_z, out):  # pragma: no cover
-    """:func:`_max_along` on the same cells, reading whole ``b x b`` blocks from ``bmax``.
+    """:func:`_max_along` on the same cells, reading whole ``b x b`` blocks from ``bmax``
+    (``radius`` one per segment).
 
     Per block row, the block columns covered in every one of its ``b`` rows are read as block
     maxima; the rest of each row's span cell by cell. The cells visited are exactly those of
@@ -173,12 +174,12 @@ def _max_along_blocks(grid, bmax, b, x0, y0, cell, a, bb, radius, floor_z, out):
     not depend on the order it is taken in).
     """
     ny, nx = grid.shape
-    r = radius
     tol = 1e-9 * cell
     cap = ny + 1
     lo = np.empty(cap, np.int64)
     hi = np.empty(cap, np.int64)
     for k in range(a.shape[0]):
+        r = radius[k]
         ax, ay = a[k, 0], a[k, 1]
         dx = bb[k, 0] - ax
         dy = bb[k, 1] - ay
@@ -234,15 +235,15 @@ class HeightGrid:
     cell_m: float  # cell side [m]
     floor_z: float  # value of empty cells [m]
 
-    def max_along(self, a_xy: F64, b_xy: F64, radius_m: float) -> F64:
+    def max_along(self, a_xy: F64, b_xy: F64, radius_m: float | F64) -> F64:
         """Upper bound of the highest roof within ``radius_m`` of segments.
 
         Parameters
         ----------
         a_xy, b_xy : (k, 2) float64
             Segment ends [m].
-        radius_m : float
-            Corridor half-width [m].
+        radius_m : float or (k,) float64
+            Corridor half-width [m], one for all or one per segment.
 
         Returns
         -------
@@ -252,8 +253,9 @@ class HeightGrid:
         a = np.ascontiguousarray(a_xy, dtype=np.float64).reshape(-1, 2)
         b = np.ascontiguousarray(b_xy, dtype=np.float64).reshape(-1, 2)
         out = np.empty(len(a))
+        r = np.ascontiguousarray(np.broadcast_to(np.asarray(radius_m, np.float64), (len(a),)))
         _max_along_blocks(self.heights, self.block_max, BLOCK, self.x0, self.y0, self.cell_m, a, b,
-                          float(radius_m), self.floor_z, out)  # fmt: skip
+                          r, self.floor_z, out)  # fmt: skip
         return out
 
     @cached_property

@@ -316,6 +316,16 @@ def _look_ahead(k, e, rows) -> tuple[np.ndarray, np.ndarray, float]:
     return horizon, clearance, float((v * horizon + clearance).max()) + 1.0
 
 
+def _path_extent(k, e, rows, horizon, acc) -> np.ndarray:
+    """(m,) farthest [m] the predicted paths of agents ``rows`` get from where they are in
+    ``horizon`` (m,) [s] with inputs of norm at most ``acc`` (m,) [m/s^2]: the speed (raised
+    to ``v_min`` at once where it is below) grows by at most ``acc`` per second and stays
+    within ``max(V, v_max)``."""
+    v = np.hypot(k.vel[rows, 0], k.vel[rows, 1])
+    v0 = np.maximum(v, e.v_min[rows])
+    return np.minimum(v0 * horizon + 0.5 * acc * horizon**2, np.maximum(v, e.v_max[rows]) * horizon)
+
+
 def _vertical_input(c, e, rows) -> np.ndarray:
     """The vertical input of agents ``rows`` as the envelope limits it [m/s^2]."""
     return np.clip(c.acc_cmd[rows, 2], -e.vz_accel_max[rows], e.vz_accel_max[rows])
@@ -336,8 +346,23 @@ def _horizontal(city, k, e, c, guarded, sloped, stats) -> None:
     near = z[rows] - city.ground_z_m <= city.wall_distance.top_m
     high = np.flatnonzero(~near)
     if high.size:
-        xy = k.pos[rows[high], :2]
-        near[high] = z[rows[high]] < city.height_grid.max_along(xy, xy, reach)
+        # first the rows whose rays cannot meet a roof (every roof within the farthest their
+        # rays reach is below the lowest of them: their paths are clear, whatever the rule
+        # below says), then the rule on the others (one reach for all rows)
+        hr = rows[high]
+        xy = k.pos[hr, :2]
+        low = z[hr].copy()
+        sl = np.flatnonzero(sloped[hr])
+        if sl.size:
+            low[sl] = np.minimum(low[sl], predict_heights(
+                z[hr[sl]], k.vel[hr[sl], 2], _vertical_input(c, e, hr[sl])[:, None], horizon[high[sl]],
+                e.climb_max[hr[sl]], e.descent_max[hr[sl]])[:, 0].min(-1))  # fmt: skip
+        a = amax[high] * np.where(e.accel_box[hr], np.sqrt(2.0), 1.0)  # the clipped inputs' norm
+        ray_reach = _path_extent(k, e, hr, horizon[high], a) + np.sqrt(2.0) * clearance[high]
+        maybe = low - clearance[high] < city.height_grid.max_along(xy, xy, ray_reach + 1.0)
+        near[high] = False
+        hm = high[maybe]
+        near[hm] = z[rows[hm]] < city.height_grid.max_along(xy[maybe], xy[maybe], reach)
     rows, amax, horizon, clearance = (x[near] for x in (rows, amax, horizon, clearance))
     if rows.size == 0:
         return
@@ -465,7 +490,16 @@ def _vertical(city, k, e, c, r, ag, guarded, stats) -> np.ndarray:
     xy = k.pos[rows, :2]
     sel = low < z0 - _DESCENT_MIN_M
     if sel.any():
-        sel[sel] = low[sel] - clearance[sel] < city.height_grid.max_along(xy[sel], xy[sel], reach)
+        # first the rows whose vertical segments cannot meet a roof (every roof within the
+        # farthest they reach is below their bottom), then the rule on the others
+        s_ = np.flatnonzero(sel)
+        acc = np.hypot(c.acc_cmd[rows[s_], 0], c.acc_cmd[rows[s_], 1])  # as flown: unclipped
+        seg_reach = _path_extent(k, e, rows[s_], horizon[s_], acc) + clearance[s_] + 1.0
+        bottom = low[s_] - clearance[s_]
+        maybe = bottom < city.height_grid.max_along(xy[s_], xy[s_], seg_reach)
+        sel[s_[~maybe]] = False
+        sm = s_[maybe]
+        sel[sm] = bottom[maybe] < city.height_grid.max_along(xy[sm], xy[sm], reach)
     rows, horizon, clearance, z0 = rows[sel], horizon[sel], clearance[sel], z0[sel]
     if rows.size == 0:
         return looked

@@ -402,3 +402,31 @@ def test_compiled_off_route_equals_the_numpy_reference():
     want = guard._off_route_reference(k, r, rows, tol)
     np.testing.assert_array_equal(got, want)
     assert 50 < got.sum() < 350
+
+
+def test_path_extent_bounds_every_predicted_path():
+    """The guard's cheap first test drops rows by how far their paths can get: no predicted
+    path under inputs of that norm gets farther (moving, hovering, above v_max, below v_min)."""
+    from types import SimpleNamespace
+
+    rng = np.random.default_rng(4)
+    m, c = 400, 12
+    vel = rng.normal(0.0, 8.0, (m, 2))
+    vel[:40] *= 0.02  # hovering
+    vmin, vmax = rng.uniform(-1.0, 6.0, m), rng.uniform(8.0, 20.0, m)
+    vel[40:80] *= 4.0  # some above v_max
+    a = rng.uniform(0.5, 4.0, m)
+    ang = rng.uniform(-np.pi, np.pi, (m, c))
+    mag = a[:, None] * np.sqrt(rng.uniform(0.0, 1.0, (m, c)))
+    mag[:, 0] = a  # full input in some direction
+    acc = np.stack([mag * np.cos(ang), mag * np.sin(ang)], -1)
+    horizon = rng.uniform(3.0, 12.0, m)
+    pos = rng.uniform(-100.0, 100.0, (m, 2))
+    paths = guard.predict_paths(pos, vel, np.arctan2(vel[:, 1], vel[:, 0]), acc, horizon,
+                                vmin, vmax, np.full(m, 1.0))  # fmt: skip
+    far = np.linalg.norm(paths - pos[:, None, None, :], axis=-1).max(axis=(1, 2))
+    k = SimpleNamespace(vel=np.column_stack([vel, np.zeros(m)]))
+    e = SimpleNamespace(v_min=vmin, v_max=vmax)
+    bound = guard._path_extent(k, e, np.arange(m), horizon, a)
+    assert np.all(far <= bound + 1e-9)
+    assert np.median(far / bound) > 0.5  # and not loose

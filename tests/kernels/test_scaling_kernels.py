@@ -78,6 +78,15 @@ def test_block_corridor_maximum_equals_the_cell_scan(radius):
     g._max_along(hg.heights, hg.x0, hg.y0, hg.cell_m, a, b, radius, hg.floor_z, want)
     assert np.array_equal(hg.max_along(a, b, radius), want)
     assert (want > -1.0).sum() > k // 2
+    # one radius per segment: each as that radius alone
+    radii = rng.uniform(0.0, 2.0 * radius + 1.0, k)
+    got = hg.max_along(a, b, radii)
+    for r in np.unique(np.round(radii[:40], 6)):  # a sample of the rows, one call per radius
+        rows = np.flatnonzero(np.round(radii, 6) == r)
+        one = np.empty(rows.size)
+        g._max_along(hg.heights, hg.x0, hg.y0, hg.cell_m, a[rows], b[rows], float(radii[rows[0]]),
+                     hg.floor_z, one)  # fmt: skip
+        assert np.array_equal(got[rows], one)
 
 
 def test_spawn_conflicts_with_aircraft_far_outside_the_new_ones_grid():
