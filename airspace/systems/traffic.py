@@ -590,6 +590,10 @@ def check_collisions(world) -> None:
         if cand.size:  # the square of cells passes whole street canyons: the corridor query
             xy = k.pos[cand, :2]
             cand = cand[k.pos[cand, 2] <= city.height_grid.max_along(xy, xy, r_max)]
+        if cand.size:  # ... and, below the roofs, the wall-distance bound (it holds for every
+            # altitude from the aircraft's up): farther from every wall than the radius is clear
+            far = city.wall_distance.lower_bound(k.pos[cand, None, :2], k.pos[cand, 2])
+            cand = cand[far[:, 0] <= radius[cand] + 1e-6]
         if cand.size:
             building[cand] = city.disc_collides(k.pos[cand], radius[cand])
     ground = k.pos[:, 2] < city.ground_z_m - 1.0

@@ -430,3 +430,20 @@ def test_path_extent_bounds_every_predicted_path():
     bound = guard._path_extent(k, e, np.arange(m), horizon, a)
     assert np.all(far <= bound + 1e-9)
     assert np.median(far / bound) > 0.5  # and not loose
+
+
+def test_collision_check_with_the_wall_field_finds_the_same_collisions(tmp_path, monkeypatch):
+    """The collision check skips aircraft the wall-distance bound puts beyond their radius from
+    every wall: with every tile built at once, the same collisions at the same times."""
+    from airspace.city import grid as grid_mod
+
+    path = tmp_path / "wall.yaml"
+    path.write_text(SCENARIO.replace("GUARD", "false"))
+    runs = []
+    for after in (1, 10**9):
+        monkeypatch.setattr(grid_mod, "WALL_TILE_AFTER", after)
+        ev = airspace.run(path).events
+        kinds = np.asarray(ev["kind"].to_pylist())
+        runs.append(np.asarray(ev["t_s"])[kinds == "collision"])
+    assert len(runs[0]) == 1
+    np.testing.assert_array_equal(runs[0], runs[1])
