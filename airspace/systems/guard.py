@@ -20,7 +20,11 @@ plugins (``run_guidance``) and before the envelope (ACT), on every agent of ever
 2. Rows that could reach a building horizontally are picked with the 2.5-D height grid: the
    agent is lower than the highest roof within the distance it can fly in the horizon (at
    street level, below ``City.wall_distance.top_m``, every row goes on: the wall-distance field
-   of step 4 sorts out their segments for less).
+   of step 4 sorts out their segments for less). Before that rule, a cheaper one per row drops
+   the rows whose rays cannot reach a roof at all: every roof within the farthest their
+   paths get (:func:`_path_extent`: the speed grows by at most the input's norm) plus the
+   rays' reach is below their lowest ray (their paths are clear, so dropping them changes
+   nothing); step 1 does the same with its vertical segments.
 3. For those rows the plugin's command is flown ahead first (as in 4 below); where its path is
    not clear, the plugin's command and a fixed set of alternatives (course keeping; full
    and no braking combined with the plugin's, half, no and full left/right lateral input) are
@@ -33,8 +37,11 @@ plugins (``run_guidance``) and before the envelope (ACT), on every agent of ever
    centre line and two lines ``radius + GUARD_MARGIN_M`` to either side, each extended by that
    much ahead, from the segment's start altitude to its end altitude, and two whiskers of that
    length across the path at its end; the same five again that clearance lower, for roof
-   edges just below the path) go to the city's Embree scene in one batched any-hit call; segments whose midpoint is farther from every wall than the rays reach (the city's
-   wall-distance lower bound, at the segment's lower end) are clear without tracing.
+   edges just below the path) go to the city's Embree scene in one batched any-hit call.
+   Segments whose midpoint is farther from every wall than the rays reach (the city's
+   wall-distance lower bound, at the segment's lower end, decided in one compiled pass) are
+   clear without tracing, and rays wholly below the lowest point of every building are not
+   traced either.
 5. The plugin's command is kept when its path is clear. Otherwise the clear alternative closest
    to it (Euclidean distance of the horizontal inputs) replaces it (the alternatives are flown
    in rounds in that order, :func:`closest_clear`, so most rows fly a few of them, with the
