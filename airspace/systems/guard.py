@@ -42,15 +42,19 @@ plugins (``run_guidance``) and before the envelope (ACT), on every agent of ever
    wall-distance lower bound, at the segment's lower end, decided in one compiled pass) are
    clear without tracing, and rays wholly below the lowest point of every building are not
    traced either.
-5. The plugin's command is kept when its path is clear. Otherwise the clear alternative closest
-   to it (Euclidean distance of the horizontal inputs) replaces it (the alternatives are flown
-   in rounds in that order, :func:`closest_clear`, so most rows fly a few of them, with the
-   outcome of flying all); when none is clear, the one
-   that keeps farthest from the walls (the least wall-distance bound over its points, at street
-   level), then the one whose first contact is latest, then the one with the fewest segments
-   in contact (so an aircraft that is already within its clearance of a wall, where every path
-   is in contact from the first segment, takes the one that leaves the wall), then the
-   closest.
+5. The plugin's command is kept when its path is clear. Otherwise an alternative replaces it
+   (:func:`_rank`): a blocked alternative whose path keeps at least 0.1 m from every wall by
+   the wall-distance bound over its points (the one that keeps farthest, then the latest
+   first contact, the fewest segments in contact, the closest), else the clear alternative
+   closest to the plugin's command (Euclidean distance of the horizontal inputs), else the
+   blocked one whose first contact is latest, then the fewest segments in contact (so an
+   aircraft already within its clearance of a wall, where every path is in contact from the
+   first segment, takes the one that leaves the wall), then the closest. Keeping off the
+   walls comes first on purpose: at hover speed next to a facade, the clear alternative
+   closest to the command lets the aircraft creep sideways into the margin step by step (in
+   the low-level Doctor-heli study, ranking the clear alternatives first lost the helicopter
+   in 6 of the 30 runs with drone traffic; this order, in none). Rays are traced only for the
+   alternatives that can decide the ranking (the outcome of tracing all).
 
 The terminal descent of a free route and the approaches of missions are left alone: they
 land, on roofs too, on purpose. Rows that do not descend, or are far from every roof the descent
@@ -79,9 +83,6 @@ GUARD_HORIZON_MAX_S = 12.0
 GUARD_MARGIN_M = 1.0
 #: Segments per predicted path (rays: five per segment and candidate).
 GUARD_SEGMENTS = 8
-#: Candidates flown per round, cumulative (the rest in a last round), in the order of their
-#: deviation from the plugin's command: most blocked rows find a clear one in the first round.
-_ROUNDS = (4, 8, 11)
 #: Integration sub-steps per segment of the prediction.
 _SUBSTEPS = 2
 #: Hover speed below which the prediction integrates the velocity vector (as the dynamics).
@@ -395,58 +396,72 @@ def _horizontal(city, k, e, c, guarded, sloped, stats) -> None:
     )
     cands = _clip(_candidates(cmd, c.acc_ck[rows], amax), amax, e.accel_box[rows])
     dev = np.linalg.norm(cands - cands[:, :1], axis=-1)  # (m, C) from the plugin's (clipped)
-
-    def fly(todo: np.ndarray, cols: np.ndarray) -> np.ndarray:
-        sub = np.take_along_axis(cands[todo], cols[..., None], 1)
-        first, _, _ = _contacts(city, k, e, rows[todo], sub, horizon[todo], clearance[todo],
-                                zk[todo])  # fmt: skip
-        return first == GUARD_SEGMENTS
-
-    pick = closest_clear(dev, fly)
-    todo = np.flatnonzero(pick < 0)
-    if todo.size:
-        # no clear candidate: the one that keeps farthest from the walls (the least
-        # wall-distance bound over its points after the present one, a clearance below the
-        # lowest altitude, in 0.1 m steps), then the latest first contact, then the fewest
-        # segments in contact (an aircraft already within the clearance of a wall has every
-        # path in contact at once: the one that leaves the wall soonest gets it out), then the
-        # deviation, then the position
-        first, touching, paths = _contacts(city, k, e, rows[todo], cands[todo], horizon[todo],
-                                           clearance[todo], zk[todo])  # fmt: skip
-        low = zk[todo].min(axis=(1, 2)) - clearance[todo]
-        far = city.wall_distance.lower_bound(paths[:, :, 1:, :], low, build=True).min(-1)
-        keys = (np.broadcast_to(np.arange(cands.shape[1]), dev[todo].shape), dev[todo],
-                touching, -first, -np.floor(10.0 * far))  # fmt: skip
-        pick[todo] = np.lexsort(keys, axis=1)[:, 0]
+    paths = predict_paths(
+        k.pos[rows, :2], k.vel[rows, :2], k.heading[rows], cands, horizon,
+        e.v_min[rows], e.v_max[rows], e.turn_rate_max[rows],
+    )  # fmt: skip
+    pick = _rank(city, paths, dev, zk, clearance)
     c.acc_cmd[rows, :2] = cands[np.arange(rows.size), pick]
     stats["guard_overrides"] = stats.get("guard_overrides", 0) + int(rows.size)
 
 
-def closest_clear(dev: np.ndarray, fly, rounds: tuple[int, ...] | None = None) -> np.ndarray:
-    """Per row, the clear candidate with the least deviation (ties: the first), or -1.
+def _far(city, paths: np.ndarray, low: np.ndarray) -> np.ndarray:
+    """(m, C) the least wall-distance bound over each path's points after the present one, at
+    the altitudes ``low`` (m,), 0 at and below the ground (the ranking's own rule)."""
+    z = np.where(low - city.ground_z_m > 0.0, low, np.nan)  # NaN: 0, and no tile built
+    return city.wall_distance.lower_bound(paths[:, :, 1:, :], z, build=True).min(-1)
 
-    ``dev`` (m, C) is each candidate's deviation from the plugin's command, which is blocked
-    (so are candidates equal to it, ``dev == 0``); ``fly(todo, cols)`` gives whether the
-    candidates ``cols`` (k, n) of rows ``todo`` (k,) are clear, (k, n) bool. Candidates are
-    flown in rounds (``rounds``: cumulative counts) in the order of their deviation (ties by
-    position, ``dev == 0`` last); a row stops at the first round that holds a clear candidate,
-    whose first clear one is then the closest clear one of all (the outcome of flying all).
+
+def _rank(city, paths, dev, zk, clearance) -> np.ndarray:
+    """The candidate that replaces a blocked command, per row (step 5 of the module docstring).
+
+    ``paths`` (m, C, S + 1, 2) of the candidates, ``dev`` (m, C) their deviation from the
+    plugin's command (column 0, blocked), ``zk`` (m, 1, S + 1) the altitudes along the paths,
+    ``clearance`` (m,). The ranking is the least of the score
+
+    - ``-1e8 floor(10 far) + 1e6 (1 + S - first) + 1e3 touching + dev`` for a blocked path
+      (``far``: :func:`_far` at a clearance below the lowest altitude; ``first`` its first
+      contact, ``touching`` its segments in contact),
+    - ``dev`` for a clear one,
+
+    ties to the first. So a blocked path whose points all keep at least 0.1 m from the walls
+    by the bound wins over every clear one (the one that keeps farthest), a clear one (the
+    closest to the command) over the other blocked ones, and among those the latest first
+    contact, then the fewest segments in contact. Rays are traced only where they can decide:
+    first the paths with ``far >= 0.1`` (where one of them is blocked, it wins), then, for the
+    other rows, those that could be a closer clear path than the closest clear one known.
     """
     m, nc = dev.shape
-    rounds = _ROUNDS if rounds is None else rounds
-    pick = np.full(m, -1)
-    order = np.argsort(np.where(dev > 0.0, dev, np.inf), axis=1, kind="stable")
-    todo = np.arange(m)
-    bounds = [*(b for b in rounds if 0 < b < nc), nc]
-    for lo, hi in zip([0, *bounds[:-1]], bounds):
-        cols = order[todo, lo:hi]
-        clear = fly(todo, cols)
-        done = clear.any(1)
-        pick[todo[done]] = cols[done, clear[done].argmax(1)]
-        todo = todo[~done]
-        if todo.size == 0:
-            break
-    return pick
+    segs = paths.shape[2] - 1
+    low = zk.min(axis=(1, 2)) - clearance
+    q = np.floor(10.0 * _far(city, paths, low))
+    first = np.full((m, nc), segs)
+    touching = np.zeros((m, nc), np.int64)
+    traced = np.zeros((m, nc), np.bool_)
+
+    def trace(mask: np.ndarray) -> None:
+        r, col = np.nonzero(mask)
+        if r.size:
+            f, t = contacts(city, paths[r, col][:, None], zk[r], clearance[r])
+            first[r, col], touching[r, col] = f[:, 0], t[:, 0]
+            traced[r, col] = True
+
+    def score() -> np.ndarray:
+        blocked = first < segs
+        s = np.where(blocked, -1e8 * q + 1e6 * (1 + segs - first) + 1e3 * touching + dev, dev)
+        return np.where(traced, s, np.inf)
+
+    off_walls = q >= 1.0
+    trace(off_walls)
+    won = (off_walls & (first < segs)).any(1)  # a blocked path off the walls: it wins
+    # the other rows: clear paths by deviation (the ones off the walls are all clear there);
+    # paths not traced yet can win only with a smaller deviation (or an equal one before it)
+    s0 = score()
+    best = np.where(won, -np.inf, s0.min(1))
+    at = np.argmin(s0, axis=1)
+    col = np.arange(nc)[None, :]
+    trace(~traced & ((dev < best[:, None]) | ((dev == best[:, None]) & (col < at[:, None]))))
+    return np.argmin(score(), axis=1)
 
 
 def predict_heights(z: np.ndarray, vz: np.ndarray, az: np.ndarray, horizon_s: np.ndarray,

@@ -322,69 +322,6 @@ def test_climbing_and_descending_paths_meet_the_roofs_they_cross(monkeypatch):
     assert level[0, 0] == guard.GUARD_SEGMENTS and down[0, 0] < guard.GUARD_SEGMENTS
 
 
-def _closest_clear_oracle(dev, clear):
-    """Every candidate flown: the clear one with the least deviation (the first of ties)."""
-    score = np.where(clear, dev, np.inf)
-    pick = np.argmin(score, axis=1)
-    return np.where(clear.any(1), pick, -1)
-
-
-@pytest.mark.parametrize("rounds", [(), (1,), (6,), (2, 5, 11)])
-def test_candidates_flown_in_rounds_pick_the_closest_clear_one(rounds):
-    """Flying the alternatives round by round in the order of their deviation picks what
-    flying all of them picks, and flies fewer of them."""
-    rng = np.random.default_rng(2)
-    m, nc = 3000, 23
-    # deviations with ties (a few distinct values) and zeros (candidates equal to the plugin's
-    # command, which are blocked as it is)
-    dev = rng.choice([0.0, 0.5, 1.0, 1.5, 2.0, 3.0], (m, nc))
-    dev[:, 0] = 0.0
-    clear = (rng.random((m, nc)) < rng.choice([0.0, 0.05, 0.3, 0.9], (m, 1))) & (dev > 0)
-    flown = np.zeros((m, nc), np.int64)
-
-    def fly(todo, cols):
-        assert todo.ndim == 1 and cols.shape[0] == todo.size
-        np.add.at(flown, (np.repeat(todo, cols.shape[1]), cols.ravel()), 1)
-        return clear[todo[:, None], cols]
-
-    got = guard.closest_clear(dev, fly, rounds)
-    want = _closest_clear_oracle(dev, clear)
-    np.testing.assert_array_equal(got, want)
-    assert (want == -1).sum() > 100 and (want >= 0).sum() > 1000  # both outcomes occur
-    assert flown.max() == 1  # no candidate twice
-    assert (flown.sum(1)[want == -1] == nc).all()  # rows without a clear one flew all
-    if rounds and rounds[0] < nc:
-        assert flown.sum() < 0.8 * m * nc
-
-
-def test_the_guard_picks_a_clear_alternative_whenever_there_is_one(monkeypatch):
-    """In street traffic, every blocked command is replaced by the closest clear candidate
-    whenever one is clear (recomputed here by flying every candidate)."""
-    from airspace.city import grid as grid_mod
-
-    monkeypatch.setattr(grid_mod, "WALL_TILE_AFTER", 1)
-    seen = {"rows": 0, "clear": 0}
-    real = guard.closest_clear
-
-    def checked(dev, fly, rounds=None):
-        pick = real(dev, fly, rounds)
-        rows = np.arange(dev.shape[0])
-        every = fly(rows, np.broadcast_to(np.arange(dev.shape[1]), dev.shape))
-        np.testing.assert_array_equal(pick, _closest_clear_oracle(dev, every))
-        seen["rows"] += rows.size
-        seen["clear"] += int((pick >= 0).sum())
-        return pick
-
-    monkeypatch.setattr(guard, "closest_clear", checked)
-    from airspace.config import schema
-    from airspace import runner
-
-    scn = schema.load("worlds/helsinki_streets.yaml",
-                      ["fleets.0.count=200", "fleets.0.guidance=none", "run.duration_s=10"])  # fmt: skip
-    runner.run(scn, None)
-    assert seen["rows"] > 200 and seen["clear"] > 200
-
-
 def test_compiled_off_route_equals_the_numpy_reference():
     from types import SimpleNamespace
 
@@ -447,3 +384,53 @@ def test_collision_check_with_the_wall_field_finds_the_same_collisions(tmp_path,
         runs.append(np.asarray(ev["t_s"])[kinds == "collision"])
     assert len(runs[0]) == 1
     np.testing.assert_array_equal(runs[0], runs[1])
+
+
+def _rank_oracle(city, paths, dev, zk, clearance):
+    """Every candidate traced: the least score of :func:`guard._rank` (ties to the first)."""
+    m, nc, k1, _ = paths.shape
+    first, touching = guard.contacts(city, paths, np.broadcast_to(zk, (m, nc, k1)), clearance)
+    low = zk.min(axis=(1, 2)) - clearance
+    far = guard._far(city, paths, low)
+    segs = k1 - 1
+    score = np.where(first < segs, -1e8 * np.floor(10.0 * far) + 1e6 * (1 + segs - first)
+                     + 1e3 * touching + dev, dev)  # fmt: skip
+    return np.argmin(score, axis=1), first
+
+
+@pytest.mark.parametrize("after", [1, 10**9])
+def test_ranking_traces_only_what_decides_and_picks_as_tracing_all(monkeypatch, after):
+    from airspace.city import grid as grid_mod
+
+    monkeypatch.setattr(grid_mod, "WALL_TILE_AFTER", after)
+    city = _street_city()
+    rng = np.random.default_rng(8)
+    m, nc = 300, 23
+    pos = rng.uniform(-250.0, 250.0, (m, 2))
+    vel = rng.normal(0.0, 5.0, (m, 2))
+    vel[:30] *= 0.05  # hovering next to walls
+    acc = rng.normal(0.0, 2.0, (m, nc, 2))
+    acc[:, 1] = acc[:, 0]  # a candidate equal to the plugin's command
+    paths = guard.predict_paths(pos, vel, rng.uniform(-3, 3, m), acc, rng.uniform(3, 9, m),
+                                np.zeros(m), np.full(m, 15.0), np.full(m, 1.5))  # fmt: skip
+    dev = np.linalg.norm(acc - acc[:, :1], axis=-1)
+    z = rng.choice([1.0, 3.0, 9.0, 14.0, 25.0], m)
+    zk = np.broadcast_to(z[:, None, None], (m, 1, paths.shape[2])).copy()
+    zk[:50] += np.linspace(0.0, -6.0, paths.shape[2])  # descending rows
+    clearance = rng.uniform(1.5, 6.0, m)
+    traced = []
+    real = guard.contacts
+
+    def counting(city_, p, zz, cl):
+        traced.append(p.shape[0] * p.shape[1])
+        return real(city_, p, zz, cl)
+
+    monkeypatch.setattr(guard, "contacts", counting)
+    got = guard._rank(city, paths, dev, zk, clearance)
+    n_traced = sum(traced)
+    monkeypatch.setattr(guard, "contacts", real)
+    want, first = _rank_oracle(city, paths, dev, zk, clearance)
+    np.testing.assert_array_equal(got, want)
+    clear = first == guard.GUARD_SEGMENTS
+    assert clear.any(1).sum() > 50 and (~clear).any(1).sum() > 50  # both outcomes occur
+    assert n_traced < 0.9 * m * nc  # and fewer paths were traced than all
