@@ -366,8 +366,12 @@ def _horizontal(city, k, e, c, guarded, sloped, stats) -> None:
                 z[hr[sl]], k.vel[hr[sl], 2], _vertical_input(c, e, hr[sl])[:, None], horizon[high[sl]],
                 e.climb_max[hr[sl]], e.descent_max[hr[sl]])[:, 0].min(-1))  # fmt: skip
         a = amax[high] * np.where(e.accel_box[hr], np.sqrt(2.0), 1.0)  # the clipped inputs' norm
-        ray_reach = _path_extent(k, e, hr, horizon[high], a) + np.sqrt(2.0) * clearance[high]
-        maybe = low - clearance[high] < city.height_grid.max_along(xy, xy, ray_reach + 1.0)
+        ray_reach = _path_extent(k, e, hr, horizon[high], a) + np.sqrt(2.0) * clearance[high] + 1.0
+        short = ray_reach < reach  # elsewhere the first test would cost more than it saves
+        maybe = np.ones(high.size, np.bool_)
+        if short.any():
+            maybe[short] = (low - clearance[high])[short] < city.height_grid.max_along(
+                xy[short], xy[short], ray_reach[short])  # fmt: skip
         near[high] = False
         hm = high[maybe]
         near[hm] = z[rows[hm]] < city.height_grid.max_along(xy[maybe], xy[maybe], reach)
@@ -514,11 +518,16 @@ def _vertical(city, k, e, c, r, ag, guarded, stats) -> np.ndarray:
     if sel.any():
         # first the rows whose vertical segments cannot meet a roof (every roof within the
         # farthest they reach is below their bottom), then the rule on the others
+        # (where their reach is shorter than the rule's: elsewhere it would cost more)
         s_ = np.flatnonzero(sel)
         acc = np.hypot(c.acc_cmd[rows[s_], 0], c.acc_cmd[rows[s_], 1])  # as flown: unclipped
         seg_reach = _path_extent(k, e, rows[s_], horizon[s_], acc) + clearance[s_] + 1.0
         bottom = low[s_] - clearance[s_]
-        maybe = bottom < city.height_grid.max_along(xy[s_], xy[s_], seg_reach)
+        short = seg_reach < reach
+        maybe = np.ones(s_.size, np.bool_)
+        if short.any():
+            ss = s_[short]
+            maybe[short] = bottom[short] < city.height_grid.max_along(xy[ss], xy[ss], seg_reach[short])
         sel[s_[~maybe]] = False
         sm = s_[maybe]
         sel[sm] = bottom[maybe] < city.height_grid.max_along(xy[sm], xy[sm], reach)
