@@ -78,6 +78,16 @@ def building_clearance(world) -> None:
     # roof within 50 m (agent.floor, an upper bound). Others are farther than that from any
     # building top close by, which is not a clearance worth recording.
     rows = np.flatnonzero(k.pos[:, 2] - a.floor < CLEARANCE_BAND_M)
+    low = rows[k.pos[rows, 2] - city.ground_z_m <= city.wall_distance.top_m]
+    if low.size:
+        # at street level, the wall-distance bound over every building (the field's lowest
+        # slice) less the radius is a lower bound of the disc's distance: rows where it is no
+        # less than the clearance recorded so far cannot lower it
+        far = city.wall_distance.lower_bound(k.pos[low, None, :2], np.full(low.size, city.ground_z_m - 1.0),
+                                             build=True)[:, 0]  # fmt: skip
+        keep = np.ones(rows.size, np.bool_)
+        keep[np.searchsorted(rows, low)] = far - e.radius[low] < a.min_clearance[low]
+        rows = rows[keep]
     if rows.size:
         d = city.disc_clearance(k.pos[rows], e.radius[rows])  # 0: the disc touches
         a.min_clearance[rows] = np.minimum(a.min_clearance[rows], d)
