@@ -142,6 +142,23 @@ class City:
         v = self._data.vertices
         return float(v[:, 2].min()) if len(v) else float("inf")
 
+    @cached_property
+    def above_ground(self) -> bool:
+        """Whether every building part lies in a cell of the wall-distance field's ground-level
+        slice (a cell some triangle rising above ``ground_z_m`` touches): the triangles that
+        do not rise above it (floors at the ground) touch only such cells. Then the bound just
+        above the ground holds for every part of every building."""
+        v, f = self._data.vertices, self._data.faces
+        tri = v[f]
+        flat = tri[:, :, 2].max(axis=1) <= self.ground_z_m
+        if not flat.any():
+            return True
+        lo, hi = self._wall_extent()
+        g = self.wall_distance.grid
+        touched = build_height_grid(tri[flat], lo, hi, WALL_CELL_M, -np.inf,
+                                    max_cells=2**24).heights > -np.inf  # fmt: skip
+        return bool((g.heights[touched] > self.ground_z_m).all())
+
     @property
     def vertices(self) -> F64:
         """(V, 3) float64 mesh vertices [m]."""
@@ -198,6 +215,12 @@ class City:
             self.ground_z_m,
         )
 
+    def _wall_extent(self) -> tuple[F64, F64]:
+        """South-west and north-east corners [m] of the wall-distance field's grid."""
+        hg = self.height_grid
+        lo = np.array([hg.x0, hg.y0])
+        return lo, lo + np.array(hg.heights.shape[::-1], dtype=np.float64) * hg.cell_m
+
     @cached_property
     def wall_distance(self) -> WallDistance:
         """Lower bounds of the horizontal distance to the buildings, by altitude.
@@ -207,9 +230,7 @@ class City:
         :class:`~airspace.city.grid.WallDistance`. The building guard reads it to skip the rays
         of path segments far from every wall.
         """
-        hg = self.height_grid
-        lo = np.array([hg.x0, hg.y0])
-        hi = lo + np.array(hg.heights.shape[::-1], dtype=np.float64) * hg.cell_m
+        lo, hi = self._wall_extent()
         cell, nx, ny = grid_shape(lo, hi, WALL_CELL_M, 2**24)
 
         def fine() -> HeightGrid:

@@ -434,3 +434,22 @@ def test_ranking_traces_only_what_decides_and_picks_as_tracing_all(monkeypatch, 
     clear = first == guard.GUARD_SEGMENTS
     assert clear.any(1).sum() > 50 and (~clear).any(1).sum() > 50  # both outcomes occur
     assert n_traced < 0.9 * m * nc  # and fewer paths were traced than all
+
+
+def test_floors_at_the_ground_lie_under_the_buildings():
+    """The ground-level slice of the wall-distance field serves every building part of the
+    shipped kinds of world (extruded footprints have their floors under their roofs); a flat
+    plate at the ground with nothing above it does not pass."""
+    city = _street_city()
+    assert city.above_ground
+    plate = build_city(parse_city({"kind": "boxes", "extent_m": [400, 400], "boxes": [
+        {"center_m": [0.0, 0.0], "size_m": [20.0, 20.0], "height_m": 10.0}]}))  # fmt: skip
+    assert plate.above_ground
+    from airspace.city.city import City, CityData
+
+    d = plate._data
+    v = np.vstack([d.vertices, [[100.0, 100.0, 0.0], [120.0, 100.0, 0.0], [100.0, 120.0, 0.0]]])
+    f = np.vstack([d.faces, [[len(d.vertices), len(d.vertices) + 1, len(d.vertices) + 2]]])
+    fields = {k: getattr(d, k) for k in d.__dataclass_fields__}
+    fields.update(vertices=v, faces=f)
+    assert not City(CityData(**fields)).above_ground
