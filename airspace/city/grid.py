@@ -165,7 +165,8 @@ def _row_spans(ay, dx, dy, ax, r, tol, y0, x0, cell, nx, ny, j0, j1, u_star, lo,
 
 @nb.njit(cache=True)
 def _max_along_blocks(grid, bmax, b, x0, y0, cell, a, bb, radius, floor_z, out):  # pragma: no cover
-    """:func:`_max_along` on the same cells, reading whole ``b x b`` blocks from ``bmax``.
+    """:func:`_max_along` on the same cells, reading whole ``b x b`` blocks from ``bmax``
+    (``radius`` one per segment).
 
     Per block row, the block columns covered in every one of its ``b`` rows are read as block
     maxima; the rest of each row's span cell by cell. The cells visited are exactly those of
@@ -173,12 +174,12 @@ def _max_along_blocks(grid, bmax, b, x0, y0, cell, a, bb, radius, floor_z, out):
     not depend on the order it is taken in).
     """
     ny, nx = grid.shape
-    r = radius
     tol = 1e-9 * cell
     cap = ny + 1
     lo = np.empty(cap, np.int64)
     hi = np.empty(cap, np.int64)
     for k in range(a.shape[0]):
+        r = radius[k]
         ax, ay = a[k, 0], a[k, 1]
         dx = bb[k, 0] - ax
         dy = bb[k, 1] - ay
@@ -234,15 +235,15 @@ class HeightGrid:
     cell_m: float  # cell side [m]
     floor_z: float  # value of empty cells [m]
 
-    def max_along(self, a_xy: F64, b_xy: F64, radius_m: float) -> F64:
+    def max_along(self, a_xy: F64, b_xy: F64, radius_m: float | F64) -> F64:
         """Upper bound of the highest roof within ``radius_m`` of segments.
 
         Parameters
         ----------
         a_xy, b_xy : (k, 2) float64
             Segment ends [m].
-        radius_m : float
-            Corridor half-width [m].
+        radius_m : float or (k,) float64
+            Corridor half-width [m], one for all or one per segment.
 
         Returns
         -------
@@ -252,8 +253,9 @@ class HeightGrid:
         a = np.ascontiguousarray(a_xy, dtype=np.float64).reshape(-1, 2)
         b = np.ascontiguousarray(b_xy, dtype=np.float64).reshape(-1, 2)
         out = np.empty(len(a))
+        r = np.ascontiguousarray(np.broadcast_to(np.asarray(radius_m, np.float64), (len(a),)))
         _max_along_blocks(self.heights, self.block_max, BLOCK, self.x0, self.y0, self.cell_m, a, b,
-                          float(radius_m), self.floor_z, out)  # fmt: skip
+                          r, self.floor_z, out)  # fmt: skip
         return out
 
     @cached_property
@@ -314,8 +316,10 @@ def build_height_grid(
 #: altitude above it, up to one step above the last): the street level, where traffic flies
 #: between walls. Higher up the bound is 0 (no shortcut): traffic there is above most roofs and
 #: meets few walls. Few levels: every level and tile that traffic keeps visiting costs a
-#: distance transform.
-WALL_LEVELS_M = np.array([0.0, 10.0, 20.0])
+#: distance transform. The first, ``-inf``, serves altitudes at and below the ground (rays that
+#: dip under it, a clearance below a low path): its obstacles are all cells any triangle
+#: touches, whatever its height.
+WALL_LEVELS_M = np.array([-np.inf, 0.0, 10.0, 20.0])
 #: Side [cells] of a wall-distance tile, and the distance [m] up to which tiles are exact.
 WALL_TILE = 128
 WALL_CAP_M = 24.0
@@ -336,8 +340,10 @@ class WallDistance:
     ``(p, z)`` from every triangle point at altitude ``z``: such a point lies in a cell whose
     highest roof is at least ``z`` (the rasterisation never under-estimates), ``z`` is above
     the slice read (the highest level strictly below ``z``), and both points are within
-    ``cell / sqrt(2)`` of their cells' centres. Outside the grid, below the first level, more
-    than one level step above the last level and for NaN input the bound is 0.
+    ``cell / sqrt(2)`` of their cells' centres. The fine grid holds ``-inf`` in cells no
+    triangle touches, so the slice of level ``-inf`` has every touched cell as an obstacle
+    and serves any altitude. Outside the grid, more than one level step above the last level
+    and for NaN input the bound is 0.
 
     The field is computed in tiles of ``WALL_TILE`` cells (a distance transform of the tile
     and a margin of ``WALL_CAP_M``, which holds every obstacle that can lower a value below
@@ -379,7 +385,7 @@ class WallDistance:
         j1, i1 = min(j0 + WALL_TILE, ny), min(i0 + WALL_TILE, nx)
         wj0, wi0 = max(j0 - halo, 0), max(i0 - halo, 0)
         wj1, wi1 = min(j1 + halo, ny), min(i1 + halo, nx)
-        free = ~(g.heights[wj0:wj1, wi0:wi1] > g.floor_z + WALL_LEVELS_M[s])
+        free = ~(g.heights[wj0:wj1, wi0:wi1] > self.floor_z + WALL_LEVELS_M[s])
         tile = np.full((WALL_TILE, WALL_TILE), WALL_CAP_M, np.float32)
         if not free.all():
             d = ndimage.distance_transform_edt(free) * g.cell_m - np.sqrt(2.0) * g.cell_m
@@ -390,6 +396,25 @@ class WallDistance:
         self._pool[self.tiles_built] = tile
         self._map[s, ty, tx] = self.tiles_built
         self.tiles_built += 1
+
+    def kernel_args(self, build: bool = False) -> tuple:
+        """The arguments ``(tmap, asked, pool, ny, nx, x0, y0, cell, tsz, after)`` of
+        :func:`bound_at` for compiled callers (with the levels and the top for
+        :func:`slice_of`, see :meth:`levels`); afterwards :meth:`build_missing` builds the
+        tiles they reported."""
+        after = 1 if build else WALL_TILE_AFTER
+        return (self._map, self._asked, self._pool, *self.shape, self.x0, self.y0, self.cell_m,
+                WALL_TILE, after)  # fmt: skip
+
+    def levels(self) -> tuple[F64, float, float]:
+        """Slice levels [m above the floor], the top and the floor [m] for :func:`slice_of`."""
+        return WALL_LEVELS_M, self.top_m, self.floor_z
+
+    def build_missing(self, missing: NDArray[np.int64], n: int) -> None:
+        """Build the tiles of the first ``n`` rows of ``missing`` (slice, tile row, column)."""
+        if n:
+            for key in np.unique(missing[:n], axis=0):
+                self._build(int(key[0]), int(key[1]), int(key[2]))
 
     def lower_bound(self, xy: F64, z: F64, build: bool = False) -> F64:
         """Lower bound [m] of the distance from points at altitudes ``z``, at most ``WALL_CAP_M``.
@@ -413,8 +438,8 @@ class WallDistance:
         q = q.reshape(shape[0] if shape else 1, -1, 2)
         zz = np.broadcast_to(np.asarray(z, dtype=np.float64), (q.shape[0],))
         # the highest level strictly below z (-1: none, and above the levels' reach)
-        h = np.nan_to_num(zz - self.floor_z, nan=-1.0)
-        s = np.searchsorted(WALL_LEVELS_M, h, "left") - 1
+        h = np.nan_to_num(zz - self.floor_z, nan=-np.inf, neginf=-np.inf)
+        s = np.searchsorted(WALL_LEVELS_M, h, "left") - 1  # NaN and -inf: -1
         s[h > self.top_m] = -1
         s = np.ascontiguousarray(s, dtype=np.int64)
         out = np.empty(q.shape[:2])
@@ -423,12 +448,47 @@ class WallDistance:
         n = _gather_bound(self._map, self._asked, self._pool, *self.shape, self.x0, self.y0,
                           self.cell_m, WALL_TILE, after, q, s, out, missing)  # fmt: skip
         if n:
-            for key in np.unique(missing[:n], axis=0):  # tiles that now pay (from the next call)
-                self._build(int(key[0]), int(key[1]), int(key[2]))
+            self.build_missing(missing, n)  # tiles that now pay (from the next call)
             if build:
                 _gather_bound(self._map, self._asked, self._pool, *self.shape, self.x0, self.y0,
                               self.cell_m, WALL_TILE, after, q, s, out, missing)  # fmt: skip
         return out.reshape(shape)
+
+
+@nb.njit(cache=True, inline="always")
+def bound_at(tmap, asked, pool, ny, nx, x0, y0, cell, tsz, after, x, y, sr, missing, nm):  # pragma: no cover
+    """The tile value at ``(x, y)`` on slice ``sr`` (0 outside the grid, below the first slice,
+    and in tiles not built yet, which count the query in ``asked`` and go to ``missing`` once
+    they reach ``after``); returns the value and the new count of ``missing`` rows."""
+    fx = np.floor((x - x0) / cell)
+    fy = np.floor((y - y0) / cell)
+    if sr < 0 or not (fx >= 0.0 and fy >= 0.0):  # also NaN
+        return 0.0, nm
+    i, j = int(fx), int(fy)
+    if i >= nx or j >= ny:
+        return 0.0, nm
+    tx, ty = i // tsz, j // tsz  # tsz is WALL_TILE (a power of two) in every caller
+    k = tmap[sr, ty, tx]
+    if k < 0:
+        asked[sr, ty, tx] += 1
+        if asked[sr, ty, tx] >= after:
+            missing[nm, 0], missing[nm, 1], missing[nm, 2] = sr, ty, tx
+            nm += 1
+        return 0.0, nm
+    return float(pool[k, j - ty * tsz, i - tx * tsz]), nm
+
+
+@nb.njit(cache=True, inline="always")
+def slice_of(h, levels, top):  # pragma: no cover
+    """The slice index of height ``h`` above the floor: the highest level strictly below it;
+    -1 below every level, above ``top`` and for NaN."""
+    if not (h <= top):  # also NaN
+        return -1
+    s = -1
+    for lv in levels:  # a handful, ascending
+        if lv < h:
+            s += 1
+    return s
 
 
 @nb.njit(cache=True)
@@ -437,26 +497,10 @@ def _gather_bound(tmap, asked, pool, ny, nx, x0, y0, cell, tsz, after, q, s, out
     below the first slice and in tiles not built yet. Tiles not built count their queries in
     ``asked``; those that reach ``after`` go to ``missing`` (slice, tile row, tile column, the
     same tile possibly more than once); returns how many rows of ``missing`` are filled."""
-    ns, nty, ntx = tmap.shape
     nm = 0
     for r in range(q.shape[0]):
         sr = s[r]
         for n in range(q.shape[1]):
-            fx = np.floor((q[r, n, 0] - x0) / cell)
-            fy = np.floor((q[r, n, 1] - y0) / cell)
-            out[r, n] = 0.0
-            if sr < 0 or not (fx >= 0.0 and fy >= 0.0):  # also NaN
-                continue
-            i, j = int(fx), int(fy)
-            if i >= nx or j >= ny:
-                continue
-            tx, ty = i // tsz, j // tsz
-            k = tmap[sr, ty, tx]
-            if k < 0:
-                asked[sr, ty, tx] += 1
-                if asked[sr, ty, tx] >= after:
-                    missing[nm, 0], missing[nm, 1], missing[nm, 2] = sr, ty, tx
-                    nm += 1
-                continue
-            out[r, n] = pool[k, j - ty * tsz, i - tx * tsz]
+            out[r, n], nm = bound_at(tmap, asked, pool, ny, nx, x0, y0, cell, tsz, after,
+                                     q[r, n, 0], q[r, n, 1], sr, missing, nm)  # fmt: skip
     return nm

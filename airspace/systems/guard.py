@@ -20,7 +20,11 @@ plugins (``run_guidance``) and before the envelope (ACT), on every agent of ever
 2. Rows that could reach a building horizontally are picked with the 2.5-D height grid: the
    agent is lower than the highest roof within the distance it can fly in the horizon (at
    street level, below ``City.wall_distance.top_m``, every row goes on: the wall-distance field
-   of step 4 sorts out their segments for less).
+   of step 4 sorts out their segments for less). Before that rule, a cheaper one per row drops
+   the rows whose rays cannot reach a roof at all: every roof within the farthest their
+   paths get (:func:`_path_extent`: the speed grows by at most the input's norm) plus the
+   rays' reach is below their lowest ray (their paths are clear, so dropping them changes
+   nothing); step 1 does the same with its vertical segments.
 3. For those rows the plugin's command is flown ahead first (as in 4 below); where its path is
    not clear, the plugin's command and a fixed set of alternatives (course keeping; full
    and no braking combined with the plugin's, half, no and full left/right lateral input) are
@@ -33,15 +37,24 @@ plugins (``run_guidance``) and before the envelope (ACT), on every agent of ever
    centre line and two lines ``radius + GUARD_MARGIN_M`` to either side, each extended by that
    much ahead, from the segment's start altitude to its end altitude, and two whiskers of that
    length across the path at its end; the same five again that clearance lower, for roof
-   edges just below the path) go to the city's Embree scene in one batched any-hit call; segments whose midpoint is farther from every wall than the rays reach (the city's
-   wall-distance lower bound, at the segment's lower end) are clear without tracing.
-5. The plugin's command is kept when its path is clear. Otherwise the clear alternative closest
-   to it (Euclidean distance of the horizontal inputs) replaces it; when none is clear, the one
-   that keeps farthest from the walls (the least wall-distance bound over its points, at street
-   level), then the one whose first contact is latest, then the one with the fewest segments
-   in contact (so an aircraft that is already within its clearance of a wall, where every path
-   is in contact from the first segment, takes the one that leaves the wall), then the
-   closest.
+   edges just below the path) go to the city's Embree scene in one batched any-hit call.
+   Segments whose midpoint is farther from every wall than the rays reach (the city's
+   wall-distance lower bound, at the segment's lower end, decided in one compiled pass) are
+   clear without tracing, and rays wholly below the lowest point of every building are not
+   traced either.
+5. The plugin's command is kept when its path is clear. Otherwise an alternative replaces it
+   (:func:`_rank`): a blocked alternative whose path keeps at least 0.1 m from every wall by
+   the wall-distance bound over its points (the one that keeps farthest, then the latest
+   first contact, the fewest segments in contact, the closest), else the clear alternative
+   closest to the plugin's command (Euclidean distance of the horizontal inputs), else the
+   blocked one whose first contact is latest, then the fewest segments in contact (so an
+   aircraft already within its clearance of a wall, where every path is in contact from the
+   first segment, takes the one that leaves the wall), then the closest. Keeping off the
+   walls comes first on purpose: at hover speed next to a facade, the clear alternative
+   closest to the command lets the aircraft creep sideways into the margin step by step (in
+   the low-level Doctor-heli study, ranking the clear alternatives first lost the helicopter
+   in 6 of the 30 runs with drone traffic; this order, in none). Rays are traced only for the
+   alternatives that can decide the ranking (the outcome of tracing all).
 
 The terminal descent of a free route and the approaches of missions are left alone: they
 land, on roofs too, on purpose. Rows that do not descend, or are far from every roof the descent
@@ -204,22 +217,21 @@ def contacts(city, path_xy: np.ndarray, z: np.ndarray,
     zp = _point_heights(z, m, c, k1)
     f = np.ascontiguousarray
     path_xy, clearance = f(path_xy, np.float64), f(clearance, np.float64)
-    still = np.empty((m, c, segs), np.bool_)
-    mid = np.empty((m, c, segs, 2))
-    reach = np.empty((m, c, segs))
-    _kernel.guard_segments_kernel(path_xy, clearance, still, mid, reach)
     # each segment's rays run between its end altitudes, and a clearance lower: the lowest
     # reads the field (more walls stand at lower altitudes, so the bound holds for all rays)
-    z_low = (np.minimum(zp[:, :, :-1], zp[:, :, 1:]) - clearance[:, None, None]).reshape(-1)
-    bound = city.wall_distance.lower_bound(mid.reshape(-1, 1, 2), z_low).reshape(m, c, segs)
-    still &= zp[:, :, 1:] == zp[:, :, :-1]
-    need = (bound <= reach + _FIELD_TOL_M) & ~still  # a still segment meets nothing new
+    wd = city.wall_distance
+    need = np.empty((m, c, segs), np.bool_)
+    missing = np.empty((m * c * segs, 3), np.int64)
+    n = _kernel.guard_need_kernel(path_xy, zp, clearance, _FIELD_TOL_M, *wd.levels(),
+                                  *wd.kernel_args(), need, missing)  # fmt: skip
+    wd.build_missing(missing, n)
     hit = np.zeros((m, c, segs), np.bool_)
     sel = np.argwhere(need)
     if len(sel):
         a3 = np.empty((len(sel), 10, 3))
         b3 = np.empty((len(sel), 10, 3))
-        _kernel.guard_rays_kernel(path_xy, zp, clearance, sel, a3, b3)
+        # rays under every building (a clearance below a path near the ground) are not traced
+        _kernel.guard_rays_kernel(path_xy, zp, clearance, sel, a3, b3, city.lowest_z_m - 1e-3)
         hit[need] = np.asarray(city.occluded(a3.reshape(-1, 3),
                                              b3.reshape(-1, 3))).reshape(-1, 10).any(-1)  # fmt: skip
     return np.where(hit.any(-1), hit.argmax(-1), segs), hit.sum(-1)
@@ -312,6 +324,16 @@ def _look_ahead(k, e, rows) -> tuple[np.ndarray, np.ndarray, float]:
     return horizon, clearance, float((v * horizon + clearance).max()) + 1.0
 
 
+def _path_extent(k, e, rows, horizon, acc) -> np.ndarray:
+    """(m,) farthest [m] the predicted paths of agents ``rows`` get from where they are in
+    ``horizon`` (m,) [s] with inputs of norm at most ``acc`` (m,) [m/s^2]: the speed (raised
+    to ``v_min`` at once where it is below) grows by at most ``acc`` per second and stays
+    within ``max(V, v_max)``."""
+    v = np.hypot(k.vel[rows, 0], k.vel[rows, 1])
+    v0 = np.maximum(v, e.v_min[rows])
+    return np.minimum(v0 * horizon + 0.5 * acc * horizon**2, np.maximum(v, e.v_max[rows]) * horizon)
+
+
 def _vertical_input(c, e, rows) -> np.ndarray:
     """The vertical input of agents ``rows`` as the envelope limits it [m/s^2]."""
     return np.clip(c.acc_cmd[rows, 2], -e.vz_accel_max[rows], e.vz_accel_max[rows])
@@ -332,8 +354,27 @@ def _horizontal(city, k, e, c, guarded, sloped, stats) -> None:
     near = z[rows] - city.ground_z_m <= city.wall_distance.top_m
     high = np.flatnonzero(~near)
     if high.size:
-        xy = k.pos[rows[high], :2]
-        near[high] = z[rows[high]] < city.height_grid.max_along(xy, xy, reach)
+        # first the rows whose rays cannot meet a roof (every roof within the farthest their
+        # rays reach is below the lowest of them: their paths are clear, whatever the rule
+        # below says), then the rule on the others (one reach for all rows)
+        hr = rows[high]
+        xy = k.pos[hr, :2]
+        low = z[hr].copy()
+        sl = np.flatnonzero(sloped[hr])
+        if sl.size:
+            low[sl] = np.minimum(low[sl], predict_heights(
+                z[hr[sl]], k.vel[hr[sl], 2], _vertical_input(c, e, hr[sl])[:, None], horizon[high[sl]],
+                e.climb_max[hr[sl]], e.descent_max[hr[sl]])[:, 0].min(-1))  # fmt: skip
+        a = amax[high] * np.where(e.accel_box[hr], np.sqrt(2.0), 1.0)  # the clipped inputs' norm
+        ray_reach = _path_extent(k, e, hr, horizon[high], a) + np.sqrt(2.0) * clearance[high] + 1.0
+        short = ray_reach < reach  # elsewhere the first test would cost more than it saves
+        maybe = np.ones(high.size, np.bool_)
+        if short.any():
+            maybe[short] = (low - clearance[high])[short] < city.height_grid.max_along(
+                xy[short], xy[short], ray_reach[short])  # fmt: skip
+        near[high] = False
+        hm = high[maybe]
+        near[hm] = z[rows[hm]] < city.height_grid.max_along(xy[maybe], xy[maybe], reach)
     rows, amax, horizon, clearance = (x[near] for x in (rows, amax, horizon, clearance))
     if rows.size == 0:
         return
@@ -358,22 +399,73 @@ def _horizontal(city, k, e, c, guarded, sloped, stats) -> None:
         x[blocked] for x in (rows, cmd, amax, horizon, clearance, zk)
     )
     cands = _clip(_candidates(cmd, c.acc_ck[rows], amax), amax, e.accel_box[rows])
-    first, touching, paths = _contacts(city, k, e, rows, cands, horizon, clearance, zk)
-    clear = first == GUARD_SEGMENTS  # column 0, the plugin's command, is blocked in every row
     dev = np.linalg.norm(cands - cands[:, :1], axis=-1)  # (m, C) from the plugin's (clipped)
-    # clear candidates first (by deviation); else the path that keeps farthest from the walls
-    # (the least wall-distance bound over its points after the present one, a clearance below
-    # the lowest altitude, in 0.1 m steps), then the latest first contact, then the fewest
-    # segments in contact (an aircraft already within the clearance of a wall has every path
-    # in contact at once: the one that leaves the wall soonest gets it out), then deviation
-    low = zk.min(axis=(1, 2)) - clearance
-    far = city.wall_distance.lower_bound(paths[:, :, 1:, :], low, build=True).min(-1)
-    big = 1e6
-    score = np.where(clear, dev, -1e8 * np.floor(10.0 * far)
-                     + big * (1 + GUARD_SEGMENTS - first) + 1e3 * touching + dev)  # fmt: skip
-    pick = np.argmin(score, axis=1)
+    paths = predict_paths(
+        k.pos[rows, :2], k.vel[rows, :2], k.heading[rows], cands, horizon,
+        e.v_min[rows], e.v_max[rows], e.turn_rate_max[rows],
+    )  # fmt: skip
+    pick = _rank(city, paths, dev, zk, clearance)
     c.acc_cmd[rows, :2] = cands[np.arange(rows.size), pick]
     stats["guard_overrides"] = stats.get("guard_overrides", 0) + int(rows.size)
+
+
+def _far(city, paths: np.ndarray, low: np.ndarray) -> np.ndarray:
+    """(m, C) the least wall-distance bound over each path's points after the present one, at
+    the altitudes ``low`` (m,), 0 at and below the ground (the ranking's own rule)."""
+    z = np.where(low - city.ground_z_m > 0.0, low, np.nan)  # NaN: 0, and no tile built
+    return city.wall_distance.lower_bound(paths[:, :, 1:, :], z, build=True).min(-1)
+
+
+def _rank(city, paths, dev, zk, clearance) -> np.ndarray:
+    """The candidate that replaces a blocked command, per row (step 5 of the module docstring).
+
+    ``paths`` (m, C, S + 1, 2) of the candidates, ``dev`` (m, C) their deviation from the
+    plugin's command (column 0, blocked), ``zk`` (m, 1, S + 1) the altitudes along the paths,
+    ``clearance`` (m,). The ranking is the least of the score
+
+    - ``-1e8 floor(10 far) + 1e6 (1 + S - first) + 1e3 touching + dev`` for a blocked path
+      (``far``: :func:`_far` at a clearance below the lowest altitude; ``first`` its first
+      contact, ``touching`` its segments in contact),
+    - ``dev`` for a clear one,
+
+    ties to the first. So a blocked path whose points all keep at least 0.1 m from the walls
+    by the bound wins over every clear one (the one that keeps farthest), a clear one (the
+    closest to the command) over the other blocked ones, and among those the latest first
+    contact, then the fewest segments in contact. Rays are traced only where they can decide:
+    first the paths with ``far >= 0.1`` (where one of them is blocked, it wins), then, for the
+    other rows, those that could be a closer clear path than the closest clear one known.
+    """
+    m, nc = dev.shape
+    segs = paths.shape[2] - 1
+    low = zk.min(axis=(1, 2)) - clearance
+    q = np.floor(10.0 * _far(city, paths, low))
+    first = np.full((m, nc), segs)
+    touching = np.zeros((m, nc), np.int64)
+    traced = np.zeros((m, nc), np.bool_)
+
+    def trace(mask: np.ndarray) -> None:
+        r, col = np.nonzero(mask)
+        if r.size:
+            f, t = contacts(city, paths[r, col][:, None], zk[r], clearance[r])
+            first[r, col], touching[r, col] = f[:, 0], t[:, 0]
+            traced[r, col] = True
+
+    def score() -> np.ndarray:
+        blocked = first < segs
+        s = np.where(blocked, -1e8 * q + 1e6 * (1 + segs - first) + 1e3 * touching + dev, dev)
+        return np.where(traced, s, np.inf)
+
+    off_walls = q >= 1.0
+    trace(off_walls)
+    won = (off_walls & (first < segs)).any(1)  # a blocked path off the walls: it wins
+    # the other rows: clear paths by deviation (the ones off the walls are all clear there);
+    # paths not traced yet can win only with a smaller deviation (or an equal one before it)
+    s0 = score()
+    best = np.where(won, -np.inf, s0.min(1))
+    at = np.argmin(s0, axis=1)
+    col = np.arange(nc)[None, :]
+    trace(~traced & ((dev < best[:, None]) | ((dev == best[:, None]) & (col < at[:, None]))))
+    return np.argmin(score(), axis=1)
 
 
 def predict_heights(z: np.ndarray, vz: np.ndarray, az: np.ndarray, horizon_s: np.ndarray,
@@ -424,7 +516,21 @@ def _vertical(city, k, e, c, r, ag, guarded, stats) -> np.ndarray:
     xy = k.pos[rows, :2]
     sel = low < z0 - _DESCENT_MIN_M
     if sel.any():
-        sel[sel] = low[sel] - clearance[sel] < city.height_grid.max_along(xy[sel], xy[sel], reach)
+        # first the rows whose vertical segments cannot meet a roof (every roof within the
+        # farthest they reach is below their bottom), then the rule on the others
+        # (where their reach is shorter than the rule's: elsewhere it would cost more)
+        s_ = np.flatnonzero(sel)
+        acc = np.hypot(c.acc_cmd[rows[s_], 0], c.acc_cmd[rows[s_], 1])  # as flown: unclipped
+        seg_reach = _path_extent(k, e, rows[s_], horizon[s_], acc) + clearance[s_] + 1.0
+        bottom = low[s_] - clearance[s_]
+        short = seg_reach < reach
+        maybe = np.ones(s_.size, np.bool_)
+        if short.any():
+            ss = s_[short]
+            maybe[short] = bottom[short] < city.height_grid.max_along(xy[ss], xy[ss], seg_reach[short])
+        sel[s_[~maybe]] = False
+        sm = s_[maybe]
+        sel[sm] = bottom[maybe] < city.height_grid.max_along(xy[sm], xy[sm], reach)
     rows, horizon, clearance, z0 = rows[sel], horizon[sel], clearance[sel], z0[sel]
     if rows.size == 0:
         return looked
@@ -455,8 +561,18 @@ def _off_route(k, r, rows, tol) -> np.ndarray:
     """(m,) whether agents ``rows`` are more than ``tol`` (m,) [m] from their present leg.
 
     The leg runs from the previous waypoint to the one flown to; on the first leg (no previous
-    waypoint in the route's window) an agent counts as on its route.
+    waypoint in the route's window) an agent counts as on its route. Compiled
+    (:func:`airspace.kernels.guard.off_route_kernel`); :func:`_off_route_reference` is the
+    numpy oracle.
     """
+    out = np.empty(rows.size, np.bool_)
+    _kernel.off_route_kernel(r.wp, r.idx, k.pos, np.ascontiguousarray(rows, np.int64),
+                             np.ascontiguousarray(tol, np.float64), out)  # fmt: skip
+    return out
+
+
+def _off_route_reference(k, r, rows, tol) -> np.ndarray:
+    """:func:`_off_route` in numpy."""
     idx = r.idx[rows].astype(np.int64)
     first = idx < 1
     b = r.wp[rows, idx, :2]

@@ -177,7 +177,7 @@ def test_wall_distance_is_a_lower_bound_of_the_exact_distance(monkeypatch):
              for j, y in enumerate(np.arange(-264.0, 265.0, 44.0))]  # fmt: skip
     rng = np.random.default_rng(5)
     xy = rng.uniform(-320.0, 320.0, (4000, 2))
-    z = rng.choice([0.5, 3.0, 11.0, 15.0, 25.0, 31.0, 40.0], 4000)
+    z = rng.choice([-1.0, 0.0, 0.5, 3.0, 11.0, 15.0, 25.0, 31.0, 40.0], 4000)
     wd = city.wall_distance
     wd.lower_bound(xy[:, None, :], z)  # first query: tiles built
     got = wd.lower_bound(xy[:, None, :], z)[:, 0]
@@ -214,7 +214,7 @@ def test_first_contact_with_the_wall_field_equals_tracing_every_ray(monkeypatch,
     args = (pos, vel, rng.uniform(-3, 3, m), rng.normal(0, 2, (m, c, 2)), rng.uniform(3, 12, m),
             np.zeros(m), np.full(m, 20.0), np.full(m, 2.0))  # fmt: skip
     paths = guard.predict_paths(*args)
-    z, cl = rng.choice([3.0, 9.0, 14.0, 25.0, 33.0], m), rng.uniform(1.0, 3.0, m)
+    z, cl = rng.choice([1.0, 3.0, 9.0, 14.0, 25.0, 33.0], m), rng.uniform(1.0, 3.0, m)
     for _ in range(2):  # the second call reads the tiles the first one built
         got = guard.first_contact(city, paths, z, cl)
     want = guard.first_contact_reference(city, paths, z, cl)
@@ -320,3 +320,136 @@ def test_climbing_and_descending_paths_meet_the_roofs_they_cross(monkeypatch):
     down = guard.first_contact(city, path, np.linspace(14.0, 8.0, 9)[None, None, :],
                                np.array([1.5]))  # fmt: skip
     assert level[0, 0] == guard.GUARD_SEGMENTS and down[0, 0] < guard.GUARD_SEGMENTS
+
+
+def test_compiled_off_route_equals_the_numpy_reference():
+    from types import SimpleNamespace
+
+    rng = np.random.default_rng(9)
+    n, w = 500, 6
+    wp = rng.uniform(-200.0, 200.0, (n, w, 4))
+    wp[:20, 1, :2] = wp[:20, 0, :2]  # zero-length legs
+    idx = rng.integers(0, w, n).astype(np.int16)
+    pos = np.concatenate([wp[np.arange(n), idx, :2] + rng.normal(0.0, 8.0, (n, 2)),
+                          rng.uniform(0, 50, (n, 1))], axis=1)  # fmt: skip
+    k, r = SimpleNamespace(pos=pos), SimpleNamespace(wp=wp, idx=idx)
+    rows = rng.permutation(n)[:400]
+    tol = rng.uniform(2.0, 8.0, rows.size)
+    got = guard._off_route(k, r, rows, tol)
+    want = guard._off_route_reference(k, r, rows, tol)
+    np.testing.assert_array_equal(got, want)
+    assert 50 < got.sum() < 350
+
+
+def test_path_extent_bounds_every_predicted_path():
+    """The guard's cheap first test drops rows by how far their paths can get: no predicted
+    path under inputs of that norm gets farther (moving, hovering, above v_max, below v_min)."""
+    from types import SimpleNamespace
+
+    rng = np.random.default_rng(4)
+    m, c = 400, 12
+    vel = rng.normal(0.0, 8.0, (m, 2))
+    vel[:40] *= 0.02  # hovering
+    vmin, vmax = rng.uniform(-1.0, 6.0, m), rng.uniform(8.0, 20.0, m)
+    vel[40:80] *= 4.0  # some above v_max
+    a = rng.uniform(0.5, 4.0, m)
+    ang = rng.uniform(-np.pi, np.pi, (m, c))
+    mag = a[:, None] * np.sqrt(rng.uniform(0.0, 1.0, (m, c)))
+    mag[:, 0] = a  # full input in some direction
+    acc = np.stack([mag * np.cos(ang), mag * np.sin(ang)], -1)
+    horizon = rng.uniform(3.0, 12.0, m)
+    pos = rng.uniform(-100.0, 100.0, (m, 2))
+    paths = guard.predict_paths(pos, vel, np.arctan2(vel[:, 1], vel[:, 0]), acc, horizon,
+                                vmin, vmax, np.full(m, 1.0))  # fmt: skip
+    far = np.linalg.norm(paths - pos[:, None, None, :], axis=-1).max(axis=(1, 2))
+    k = SimpleNamespace(vel=np.column_stack([vel, np.zeros(m)]))
+    e = SimpleNamespace(v_min=vmin, v_max=vmax)
+    bound = guard._path_extent(k, e, np.arange(m), horizon, a)
+    assert np.all(far <= bound + 1e-9)
+    assert np.median(far / bound) > 0.5  # and not loose
+
+
+def test_collision_check_with_the_wall_field_finds_the_same_collisions(tmp_path, monkeypatch):
+    """The collision check skips aircraft the wall-distance bound puts beyond their radius from
+    every wall: with every tile built at once, the same collisions at the same times."""
+    from airspace.city import grid as grid_mod
+
+    path = tmp_path / "wall.yaml"
+    path.write_text(SCENARIO.replace("GUARD", "false"))
+    runs = []
+    for after in (1, 10**9):
+        monkeypatch.setattr(grid_mod, "WALL_TILE_AFTER", after)
+        ev = airspace.run(path).events
+        kinds = np.asarray(ev["kind"].to_pylist())
+        runs.append(np.asarray(ev["t_s"])[kinds == "collision"])
+    assert len(runs[0]) == 1
+    np.testing.assert_array_equal(runs[0], runs[1])
+
+
+def _rank_oracle(city, paths, dev, zk, clearance):
+    """Every candidate traced: the least score of :func:`guard._rank` (ties to the first)."""
+    m, nc, k1, _ = paths.shape
+    first, touching = guard.contacts(city, paths, np.broadcast_to(zk, (m, nc, k1)), clearance)
+    low = zk.min(axis=(1, 2)) - clearance
+    far = guard._far(city, paths, low)
+    segs = k1 - 1
+    score = np.where(first < segs, -1e8 * np.floor(10.0 * far) + 1e6 * (1 + segs - first)
+                     + 1e3 * touching + dev, dev)  # fmt: skip
+    return np.argmin(score, axis=1), first
+
+
+@pytest.mark.parametrize("after", [1, 10**9])
+def test_ranking_traces_only_what_decides_and_picks_as_tracing_all(monkeypatch, after):
+    from airspace.city import grid as grid_mod
+
+    monkeypatch.setattr(grid_mod, "WALL_TILE_AFTER", after)
+    city = _street_city()
+    rng = np.random.default_rng(8)
+    m, nc = 300, 23
+    pos = rng.uniform(-250.0, 250.0, (m, 2))
+    vel = rng.normal(0.0, 5.0, (m, 2))
+    vel[:30] *= 0.05  # hovering next to walls
+    acc = rng.normal(0.0, 2.0, (m, nc, 2))
+    acc[:, 1] = acc[:, 0]  # a candidate equal to the plugin's command
+    paths = guard.predict_paths(pos, vel, rng.uniform(-3, 3, m), acc, rng.uniform(3, 9, m),
+                                np.zeros(m), np.full(m, 15.0), np.full(m, 1.5))  # fmt: skip
+    dev = np.linalg.norm(acc - acc[:, :1], axis=-1)
+    z = rng.choice([1.0, 3.0, 9.0, 14.0, 25.0], m)
+    zk = np.broadcast_to(z[:, None, None], (m, 1, paths.shape[2])).copy()
+    zk[:50] += np.linspace(0.0, -6.0, paths.shape[2])  # descending rows
+    clearance = rng.uniform(1.5, 6.0, m)
+    traced = []
+    real = guard.contacts
+
+    def counting(city_, p, zz, cl):
+        traced.append(p.shape[0] * p.shape[1])
+        return real(city_, p, zz, cl)
+
+    monkeypatch.setattr(guard, "contacts", counting)
+    got = guard._rank(city, paths, dev, zk, clearance)
+    n_traced = sum(traced)
+    monkeypatch.setattr(guard, "contacts", real)
+    want, first = _rank_oracle(city, paths, dev, zk, clearance)
+    np.testing.assert_array_equal(got, want)
+    clear = first == guard.GUARD_SEGMENTS
+    assert clear.any(1).sum() > 50 and (~clear).any(1).sum() > 50  # both outcomes occur
+    assert n_traced < 0.9 * m * nc  # and fewer paths were traced than all
+
+
+def test_floors_at_the_ground_lie_under_the_buildings():
+    """The ground-level slice of the wall-distance field serves every building part of the
+    shipped kinds of world (extruded footprints have their floors under their roofs); a flat
+    plate at the ground with nothing above it does not pass."""
+    city = _street_city()
+    assert city.above_ground
+    plate = build_city(parse_city({"kind": "boxes", "extent_m": [400, 400], "boxes": [
+        {"center_m": [0.0, 0.0], "size_m": [20.0, 20.0], "height_m": 10.0}]}))  # fmt: skip
+    assert plate.above_ground
+    from airspace.city.city import City, CityData
+
+    d = plate._data
+    v = np.vstack([d.vertices, [[100.0, 100.0, 0.0], [120.0, 100.0, 0.0], [100.0, 120.0, 0.0]]])
+    f = np.vstack([d.faces, [[len(d.vertices), len(d.vertices) + 1, len(d.vertices) + 2]]])
+    fields = {k: getattr(d, k) for k in d.__dataclass_fields__}
+    fields.update(vertices=v, faces=f)
+    assert not City(CityData(**fields)).above_ground
