@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from airspace.city.geodesy import LocalProjection
 from airspace.city.grid import HeightGrid, WallDistance, build_height_grid, grid_shape
 from airspace.city.rays import EmbreeRays, NoRays, NumpyRays, embree_available
+from airspace.city.segments import pair_rays, top_z
 from airspace.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -237,20 +238,53 @@ class City:
         (k,) bool
         """
         a = np.asarray(a, dtype=np.float64).reshape(-1, 3)
-        d = np.asarray(b, dtype=np.float64).reshape(-1, 3) - a
+        b = np.asarray(b, dtype=np.float64).reshape(-1, 3)
+        d = b - a
         length = np.sqrt(np.einsum("ij,ij->i", d, d))
         # Contacts within END_TOL_M of either end do not occlude: an aircraft resting on a roof
         # (or a sensor on a wall) must see past the surface it touches.
         valid = length > 2.0 * END_TOL_M
+        # A segment wholly above every building touches none: no ray.
+        valid &= np.minimum(a[:, 2], b[:, 2]) <= self._top_z
         if valid.all():
             d /= length[:, None]
             return self._rays.any_hit(a + END_TOL_M * d, d, length - 2.0 * END_TOL_M)
         out = np.zeros(len(a), dtype=bool)
+        if not valid.any():
+            return out
         dv = d[valid] / length[valid, None]
         out[valid] = self._rays.any_hit(
             a[valid] + END_TOL_M * dv, dv, length[valid] - 2.0 * END_TOL_M
         )
         return out
+
+    @cached_property
+    def _top_z(self) -> float:
+        """A height no building reaches [m] (1 m above the highest vertex)."""
+        return top_z(self._data.vertices)
+
+    def occluded_pairs(
+        self, pos: F64, i: NDArray[np.int64], j: NDArray[np.int64], ok: BOOL
+    ) -> BOOL:
+        """``ok`` with the pairs whose segment ``pos[i[p]]`` -> ``pos[j[p]]`` is occluded cleared.
+
+        The same test as :meth:`occluded` on ``pos[i[ok]]``, ``pos[j[ok]]`` (one ray batch),
+        without gathering the end points; in place on ``ok`` (a (p,) bool array), which is
+        returned. ``pos`` (n, 3) float64, ``i``, ``j`` (p,) rows of it.
+        """
+        if not len(self._data.faces):
+            return ok
+        pos = np.ascontiguousarray(pos, dtype=np.float64)
+        i = np.ascontiguousarray(i, dtype=np.int64)
+        j = np.ascontiguousarray(j, dtype=np.int64)
+        k = len(i)
+        o, d, t = np.empty((k, 3)), np.empty((k, 3)), np.empty(k)
+        at = np.empty(k, np.int64)
+        c = pair_rays(pos, i, j, ok, END_TOL_M, self._top_z, o, d, t, at)
+        if c:
+            hit = self._rays.any_hit(o[:c], d[:c], t[:c])
+            ok[at[:c][hit]] = False
+        return ok
 
     def ray_distance(self, origins: F64, dirs: F64, tmax: float | F64) -> F64:
         """Distance to the first building along each ray, up to ``tmax``.

@@ -337,12 +337,40 @@ def in_view(pos, cos_h, sin_h, owner, other, r, cos_fov, dist, out):
     afterwards, by the caller, in one batched ray call."""
     for p in range(owner.shape[0]):
         a = owner[p]
+        if not dist[p] < r[a]:  # out of range: the bearing does not matter
+            out[p] = False
+            continue
         b = other[p]
         dx = pos[b, 0] - pos[a, 0]
         dy = pos[b, 1] - pos[a, 1]
         dh = max(math.hypot(dx, dy), 1e-9)
         ca = (dx * cos_h[a] + dy * sin_h[a]) / dh
-        out[p] = dist[p] < r[a] and ca >= cos_fov[a]
+        out[p] = ca >= cos_fov[a]
+
+
+@nb.njit(cache=True)
+def merge_sorted_runs(keys, bounds, order):
+    """The stable ascending order of ``keys`` when it is made of ascending runs.
+
+    ``keys[bounds[c]:bounds[c + 1]]`` is run ``c``. When every run is ascending, writes into
+    ``order`` what ``np.argsort(keys, kind="stable")`` gives (equal keys: the earlier run
+    first) by merging the runs, and returns True; otherwise returns False (``order`` is then
+    garbage).
+    """
+    nr = bounds.shape[0] - 1
+    for c in range(nr):
+        for q in range(bounds[c] + 1, bounds[c + 1]):
+            if keys[q] < keys[q - 1]:
+                return False
+    at = bounds[:-1].copy()
+    for o in range(order.shape[0]):
+        best = -1
+        for c in range(nr):
+            if at[c] < bounds[c + 1] and (best < 0 or keys[at[c]] < keys[at[best]]):
+                best = c
+        order[o] = at[best]
+        at[best] += 1
+    return True
 
 
 @nb.njit(cache=True)

@@ -142,8 +142,14 @@ class Observations:
         if all(c is not None for c in cands):
             # The candidates are ordered by (owner, distance, other) with no two alike, so their
             # index is that order; a stable sort keeps the source order within a pair (the
-            # channels are concatenated by source) and each channel is nearly sorted already.
-            order = np.argsort(np.concatenate(cands), kind="stable")
+            # channels are concatenated by source) and each channel is nearly sorted already
+            # (sorted, as the sensors give them: then a merge of the runs is that sort).
+            keys = np.concatenate(cands)
+            bounds = np.zeros(len(cands) + 1, np.int64)
+            np.cumsum([c.size for c in cands], out=bounds[1:])
+            order = np.empty(keys.size, np.int64)
+            if not sensing.merge_sorted_runs(keys, bounds, order):
+                order = np.argsort(keys, kind="stable")
         else:
             order = np.lexsort((b, out["other"], out["dist"], out["owner"]))
         out["src"] = (np.int8(1) << b).astype(np.int8)
@@ -281,6 +287,8 @@ def emits_now(t: float, dt_sense: float, phase: np.ndarray, period: np.ndarray) 
 def clear_line(city, pos: np.ndarray, owner: np.ndarray, other: np.ndarray, ok: np.ndarray):
     """``ok`` with the pairs whose line of sight a building blocks removed (one Embree call)."""
     if city.building_count:
+        if hasattr(city, "occluded_pairs"):  # the same test, without gathering the ends
+            return city.occluded_pairs(pos, owner, other, ok)
         q = np.flatnonzero(ok)
         if q.size:
             ok[q] &= ~city.occluded(pos[owner[q]], pos[other[q]])

@@ -91,9 +91,9 @@ def sense_transponder(world) -> None:
         heard &= ~blocked
     heard = np.flatnonzero(heard)
     o, b = owner[heard], other[heard]
-    world.resources[LinkObservations].put(o, b, cand.dist[heard], world.clock.t_s, k.pos[b],
-                                          k.vel[b], a.priority[b], a.intent[b],
-                                          cand=heard)  # fmt: skip
+    world.resources[LinkObservations].put(o, b, cand.dist[heard], world.clock.t_s,
+                                          np.take(k.pos, b, axis=0), np.take(k.vel, b, axis=0),
+                                          a.priority[b], a.intent[b], cand=heard)  # fmt: skip
 
 
 SENSOR = Sensor(

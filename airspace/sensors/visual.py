@@ -81,8 +81,9 @@ def sense_visual(world) -> None:
     seen = np.flatnonzero(vis)
     o, b = owner[seen], other[seen]
     world.resources[VisualObservations].put(
-        o, b, cand.dist[seen], world.clock.t_s, k.pos[b], k.vel[b], a.priority[b], cand=seen
-    )
+        o, b, cand.dist[seen], world.clock.t_s, np.take(k.pos, b, axis=0),
+        np.take(k.vel, b, axis=0), a.priority[b], cand=seen,
+    )  # fmt: skip
 
 
 SENSOR = Sensor(
