@@ -60,6 +60,16 @@ def cell_pairs(pos, r, horizontal, m, cell, out_i, out_j, dz_max=math.inf):
     sx, sy, sz = pos[order, 0], pos[order, 1], pos[order, 2]
     r2 = r * r
     cap = out_i.shape[0]
+    # Where the grid is not much larger than the point count, the first sorted position of
+    # every key (a counting table) replaces the two binary searches per stencil row.
+    ncol = cx.max() + 1
+    dense = ncol * ny <= 4 * n + 65536
+    kstart = np.zeros(ncol * ny + 1 if dense else 1, np.int64)
+    if dense:
+        for a in range(n):
+            kstart[key[a] + 1] += 1
+        for q in range(ncol * ny):
+            kstart[q + 1] += kstart[q]
     # Pass 1 takes j in ascending order and writes its partners i < j into out_i, in any order,
     # counting pairs per i. Pass 2 is a stable counting sort by i: within each i the j then
     # arrive in ascending order, so the (i, j) order costs no comparisons at all.
@@ -70,8 +80,13 @@ def cell_pairs(pos, r, horizontal, m, cell, out_i, out_j, dz_max=math.inf):
         xj, yj, zj = pos[j, 0], pos[j, 1], pos[j, 2]
         for dx in range(-m, m + 1):
             k0 = (cx[j] + dx) * ny + cy[j]
-            lo = np.searchsorted(skey, k0, side="left")
-            hi = np.searchsorted(skey, k0 + 2 * m, side="right")
+            if dense:  # the keys k0 .. k0 + 2m: sorted positions kstart[k0] .. kstart[k0+2m+1]
+                if cx[j] + dx < 0 or cx[j] + dx >= ncol:
+                    continue
+                lo, hi = kstart[k0], kstart[k0 + 2 * m + 1]
+            else:
+                lo = np.searchsorted(skey, k0, side="left")
+                hi = np.searchsorted(skey, k0 + 2 * m, side="right")
             for s in range(lo, hi):
                 i = order[s]
                 if i >= j:

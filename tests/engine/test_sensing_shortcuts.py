@@ -45,3 +45,21 @@ def test_in_view_is_range_and_bearing():
         ref[q] = dist[q] < r[owner[q]] and ca >= cos_fov[a]
     np.testing.assert_array_equal(out, ref)
     assert 0 < out.sum() < p
+
+
+def test_cell_pairs_key_table_and_binary_search_find_the_same_pairs():
+    # 2,000 points over 8 km: a cell of 300 m gives a grid of about 30 x 30 cells (the key
+    # table), one of 1 m a grid of millions (the binary searches); both equal brute force.
+    from airspace.kernels.api import pairs_within
+
+    rng = np.random.default_rng(8)
+    pos = rng.uniform([0, 0, 0], [8000, 8000, 400], (2000, 3))
+    pos[1000:1400, :2] = pos[:400, :2] + rng.normal(0, 0.4, (400, 2))  # pairs under 1 m
+    for r, dz in ((300.0, 60.0), (1.0, 1e9)):
+        i, j = pairs_within(pos, r, horizontal=True, vertical_m=dz)
+        d = pos[:, None, :] - pos[None, :, :]
+        near = ((d[..., :2] ** 2).sum(-1) < r * r) & (np.abs(d[..., 2]) < dz)
+        bi, bj = np.nonzero(np.triu(near, 1))
+        assert bi.size > 100
+        np.testing.assert_array_equal(i, bi)
+        np.testing.assert_array_equal(j, bj)
