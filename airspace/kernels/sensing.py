@@ -277,8 +277,10 @@ def knn_within(pos, r_max, k, cell, out_idx, out_d):
     bd = np.empty(k)
     bi = np.empty(k, np.int64)
     rings = max(nx, ny)
+    r2_far = r_max * r_max * (1.0 + 1e-12)
     for a in range(n):
         m = 0
+        bd2_far = math.inf
         ring = 0
         # the point's distances to the edges of its own cell: ring ``ring`` lies outside the
         # square of the rings before it, at least this far plus (ring - 1) cells away
@@ -305,7 +307,12 @@ def knn_within(pos, r_max, k, cell, out_idx, out_d):
                         dx = pos[b, 0] - pos[a, 0]
                         dy = pos[b, 1] - pos[a, 1]
                         dz = pos[b, 2] - pos[a, 2]
-                        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+                        d2 = dx * dx + dy * dy + dz * dz
+                        # a square well beyond the range or the k-th best (by a relative 1e-12,
+                        # far above rounding) is a distance the tests below reject: no sqrt
+                        if d2 > r2_far or (m == k and d2 > bd2_far):
+                            continue
+                        d = math.sqrt(d2)
                         if d >= r_max:
                             continue
                         if m == k and (d > bd[k - 1] or (d == bd[k - 1] and b > bi[k - 1])):
@@ -323,6 +330,8 @@ def knn_within(pos, r_max, k, cell, out_idx, out_d):
                         bi[pos_] = b
                         if m < k:
                             m += 1
+                        if m == k:
+                            bd2_far = bd[k - 1] * bd[k - 1] * (1.0 + 1e-12)
             ring += 1
         for q in range(m):
             out_idx[a, q] = bi[q]
