@@ -57,6 +57,7 @@ def merge_tracks(
     tk_prio_src,
     tk_intent_src,
     fresh,
+    index_map=True,
 ):
     """Merge each row's new observations into its K track slots, in place, at time ``t``.
 
@@ -81,6 +82,11 @@ def merge_tracks(
     it is alive, else 0; ``tk_coop`` the latest observation's. When more than K tracks remain,
     the K nearest (dead-reckoned) are kept. Slots end up ordered by the tracked aircraft's
     entity index; empty slots have ``other = -1``.
+
+    An observation's track is looked up through a table from entity index to candidate
+    (``index_map``; set and cleared row by row), which gives the one track the bisection would
+    find without its mispredicted branches, and falls back to the bisection when it does not
+    hold that aircraft; ``index_map=False`` always bisects (the reference it is tested against).
     """
     n, k_max = tk_other.shape
     ns = timeout.shape[1]
@@ -98,6 +104,17 @@ def merge_tracks(
     perm = np.empty(cap, np.int64)  # candidate order (sorts in place: no allocation per row)
     c_idx = np.empty(cap, np.int64)
     c_ix0 = np.empty(cap, np.int64)  # entity index of the tracks carried over (the lookup)
+    # the table: candidate of each entity index in the current row (-1: none)
+    ix_max = -1
+    if index_map:
+        for i in range(obs_eid.shape[0]):
+            ix_max = max(ix_max, obs_eid[i] & INDEX)
+        for r in range(n):
+            for s in range(k_max):
+                if tk_other[r, s] >= 0:
+                    ix_max = max(ix_max, tk_other[r, s] & INDEX)
+    use_map = index_map and ix_max < (1 << 26)
+    slot_of = np.full(ix_max + 1 if use_map else 0, -1, np.int64)
     for r in range(n):
         m = 0
         for s in range(k_max):
@@ -126,6 +143,10 @@ def merge_tracks(
             c_ix0[c] = c_eid[c] & INDEX
             if c > 0 and c_ix0[c] <= c_ix0[c - 1]:
                 by_index = False
+        mapped = use_map and by_index  # candidates' entity ids are then distinct
+        if mapped:
+            for c in range(m0):
+                slot_of[c_ix0[c]] = c
         last = -1
         for o in range(ptr[r], ptr[r + 1]):
             i = order[o]
@@ -133,6 +154,8 @@ def merge_tracks(
             q = -1
             if last >= 0 and c_eid[last] == e:  # the same aircraft by another sensor
                 q = last
+            elif mapped and slot_of[e & INDEX] >= 0 and c_eid[slot_of[e & INDEX]] == e:
+                q = slot_of[e & INDEX]  # the one candidate of this aircraft
             elif by_index:
                 ix = e & INDEX
                 lo, hi = 0, m0
@@ -158,6 +181,8 @@ def merge_tracks(
             if q < 0:
                 q = m
                 m += 1
+                if mapped:
+                    slot_of[e & INDEX] = q
                 for b in range(ns):
                     c_ts[q, b] = -np.inf
                     for x in range(3):
@@ -174,6 +199,9 @@ def merge_tracks(
                         c_vs[q, b, x] = obs_vel[i, x]
                     c_prs[q, b] = obs_prio[i]
                     c_is[q, b] = obs_intent[i] if b == ib else 0  # only the link carries intent
+        if mapped:
+            for c in range(m):
+                slot_of[c_eid[c] & INDEX] = -1
         for c in range(m):  # the freshest source alive; the higher index on a tie
             best = 0
             for b in range(1, ns):

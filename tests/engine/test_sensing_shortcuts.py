@@ -63,3 +63,53 @@ def test_cell_pairs_key_table_and_binary_search_find_the_same_pairs():
         assert bi.size > 100
         np.testing.assert_array_equal(i, bi)
         np.testing.assert_array_equal(j, bj)
+
+
+def _slots(n, k, ns):
+    return [np.full((n, k), -1, np.int64), np.zeros((n, k, 3)), np.zeros((n, k, 3)),
+            np.zeros((n, k)), np.zeros((n, k), np.int8), np.zeros((n, k), bool),
+            np.zeros((n, k), np.int8), np.zeros((n, k), np.int16),
+            np.full((n, k, ns), -np.inf), np.zeros((n, k, ns, 3)), np.zeros((n, k, ns, 3)),
+            np.zeros((n, k, ns), np.int8), np.zeros((n, k, ns), np.int16)]  # fmt: skip
+
+
+def test_merge_index_table_equals_the_bisection():
+    """Many sensing steps, two sensors, aircraft reusing an index under a new generation, dead
+    aircraft, more candidates than slots: every column equal with and without the table."""
+    rng = np.random.default_rng(11)
+    for case in range(12):
+        n, k, ns = int(rng.integers(1, 6)), int(rng.choice([2, 4, 8])), 2
+        pool = rng.choice(40, 16, replace=False) + (rng.integers(0, 3, 16) << 32)
+        if case % 3 == 0:  # the same index under two generations, both observed
+            pool[1] = (pool[0] & 0xFFFFFFFF) + (int(pool[0] >> 32) + 1 << 32)
+        own = rng.uniform(-500, 500, (n, 3))
+        timeout = rng.choice([0.4, 1.0, 2.5], (n, ns))
+        a, b = _slots(n, k, ns), _slots(n, k, ns)
+        for step in range(15):
+            t = 0.5 * step
+            dead = rng.random(pool.size) < 0.05
+            owner, eid, src = [], [], []
+            for r in range(n):
+                for e in rng.choice(pool[~dead], rng.integers(0, 9)):
+                    for bits in ((1,), (2,), (1, 2))[rng.integers(0, 3)]:  # one or both sensors
+                        owner.append(r), eid.append(int(e)), src.append(bits)
+            m = len(owner)
+            order = np.lexsort((np.arange(m), np.asarray(owner)))  # by owner, stable
+            ptr = np.zeros(n + 1, np.int64)
+            np.cumsum(np.bincount(np.asarray(owner, np.int64), minlength=n), out=ptr[1:])
+            obs = (np.asarray(eid, np.int64).reshape(m), np.full(m, t),
+                   rng.uniform(-2000, 2000, (m, 3)), rng.normal(0, 30, (m, 3)),
+                   np.asarray(src, np.int8).reshape(m), rng.random(m) < 0.5,
+                   rng.integers(0, 3, m).astype(np.int8),
+                   rng.integers(0, 0x7FFF, m).astype(np.int16))  # fmt: skip
+            fresh = []
+            for slots, use in ((a, True), (b, False)):
+                alive = ~np.isin(slots[0], pool[dead])
+                f = np.zeros(m, bool)
+                sensing.merge_tracks(t, ptr, order.astype(np.int64), *obs, 3, own, timeout,
+                                     alive, *slots, f, use)  # fmt: skip
+                fresh.append(f)
+            np.testing.assert_array_equal(fresh[0], fresh[1])
+            for x, y in zip(a, b, strict=True):
+                np.testing.assert_array_equal(x, y)
+        assert (a[0] >= 0).any()
