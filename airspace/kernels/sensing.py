@@ -380,9 +380,16 @@ def in_view(pos, cos_h, sin_h, owner, other, r, cos_fov, dist, out):
         b = other[p]
         dx = pos[b, 0] - pos[a, 0]
         dy = pos[b, 1] - pos[a, 1]
-        dh = max(math.hypot(dx, dy), 1e-9)
-        ca = (dx * cos_h[a] + dy * sin_h[a]) / dh
-        out[p] = ca >= cos_fov[a]
+        dot = dx * cos_h[a] + dy * sin_h[a]
+        # the cosine ``dot / dh`` (dh > 0) has the sign of ``dot``: against a half angle of 90
+        # degrees or more (cos_fov <= 0) every bearing ahead passes, against a narrower one
+        # every bearing abeam or behind fails, with no distance to compute
+        if dot >= 0.0 and cos_fov[a] <= 0.0:
+            out[p] = True
+        elif dot <= 0.0 and cos_fov[a] > 0.0:
+            out[p] = False
+        else:
+            out[p] = dot / max(math.hypot(dx, dy), 1e-9) >= cos_fov[a]
 
 
 @nb.njit(cache=True)
