@@ -393,27 +393,28 @@ def in_view(pos, cos_h, sin_h, owner, other, r, cos_fov, dist, out):
 
 
 @nb.njit(cache=True)
-def merge_sorted_runs(keys, bounds, order):
-    """The stable ascending order of ``keys`` when it is made of ascending runs.
+def stable_counting_order(keys, order):
+    """``np.argsort(keys, kind="stable")`` of small non-negative integer keys, by counting.
 
-    ``keys[bounds[c]:bounds[c + 1]]`` is run ``c``. When every run is ascending, writes into
-    ``order`` what ``np.argsort(keys, kind="stable")`` gives (equal keys: the earlier run
-    first) by merging the runs, and returns True; otherwise returns False (``order`` is then
-    garbage).
+    Keys must lie in ``0 .. 4 * keys.size + 65536`` (memory in proportion); returns False,
+    having written nothing meaningful, when one does not.
     """
-    nr = bounds.shape[0] - 1
-    for c in range(nr):
-        for q in range(bounds[c] + 1, bounds[c + 1]):
-            if keys[q] < keys[q - 1]:
-                return False
-    at = bounds[:-1].copy()
-    for o in range(order.shape[0]):
-        best = -1
-        for c in range(nr):
-            if at[c] < bounds[c + 1] and (best < 0 or keys[at[c]] < keys[at[best]]):
-                best = c
-        order[o] = at[best]
-        at[best] += 1
+    n = keys.shape[0]
+    lim = 4 * n + 65536
+    kmax = -1
+    for q in range(n):
+        if keys[q] < 0 or keys[q] >= lim:
+            return False
+        kmax = max(kmax, keys[q])
+    start = np.zeros(kmax + 2, np.int64)
+    for q in range(n):
+        start[keys[q] + 1] += 1
+    for v in range(kmax + 1):
+        start[v + 1] += start[v]
+    for q in range(n):  # in input order: equal keys keep it
+        v = keys[q]
+        order[start[v]] = q
+        start[v] += 1
     return True
 
 

@@ -142,13 +142,11 @@ class Observations:
         if all(c is not None for c in cands):
             # The candidates are ordered by (owner, distance, other) with no two alike, so their
             # index is that order; a stable sort keeps the source order within a pair (the
-            # channels are concatenated by source) and each channel is nearly sorted already
-            # (sorted, as the sensors give them: then a merge of the runs is that sort).
+            # channels are concatenated by source); the indices are small integers, so the
+            # stable sort is a counting sort.
             keys = np.concatenate(cands)
-            bounds = np.zeros(len(cands) + 1, np.int64)
-            np.cumsum([c.size for c in cands], out=bounds[1:])
             order = np.empty(keys.size, np.int64)
-            if not sensing.merge_sorted_runs(keys, bounds, order):
+            if not sensing.stable_counting_order(keys, order):
                 order = np.argsort(keys, kind="stable")
         else:
             order = np.lexsort((b, out["other"], out["dist"], out["owner"]))

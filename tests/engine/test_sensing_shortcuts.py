@@ -9,18 +9,17 @@ import numpy as np
 from airspace.kernels import sensing
 
 
-def test_merge_sorted_runs_is_the_stable_argsort():
+def test_stable_counting_order_is_the_stable_argsort():
     rng = np.random.default_rng(2)
     for _ in range(200):
-        runs = [np.sort(rng.integers(0, rng.integers(1, 40), rng.integers(0, 30)))
-                for _ in range(rng.integers(1, 5))]  # fmt: skip
-        keys = np.concatenate(runs).astype(np.int64)
-        bounds = np.concatenate([[0], np.cumsum([r.size for r in runs])]).astype(np.int64)
-        order = np.empty(keys.size, np.int64)
-        assert sensing.merge_sorted_runs(keys, bounds, order)
+        n = int(rng.integers(0, 300))
+        keys = rng.integers(0, rng.integers(1, 2 * n + 2), n).astype(np.int64)  # many ties
+        order = np.empty(n, np.int64)
+        assert sensing.stable_counting_order(keys, order)
         np.testing.assert_array_equal(order, np.argsort(keys, kind="stable"))
-    keys = np.array([0, 3, 2, 5], np.int64)  # the first run is not ascending
-    assert not sensing.merge_sorted_runs(keys, np.array([0, 3, 4]), np.empty(4, np.int64))
+    for bad in ([0, -1, 2], [0, 10**9]):  # negative, or too large for a count table
+        keys = np.array(bad, np.int64)
+        assert not sensing.stable_counting_order(keys, np.empty(keys.size, np.int64))
 
 
 def test_in_view_is_range_and_bearing():
