@@ -262,8 +262,12 @@ def sense_candidates(world) -> None:
     k, a = f.view(Kinematics), f.view(Agent)
     r_max = float(by_type[a.actype.astype(np.int64)].max())
     nb_idx, nb_d = nearest_within(k.pos, r_max, TRACK_K)  # the grid's one cell-size rule
-    owner, slot = np.nonzero(nb_idx >= 0)
-    cand.owner, cand.other, cand.dist = owner, nb_idx[owner, slot], nb_d[owner, slot]
+    found = nb_idx >= 0  # (row-major: by owner, then distance)
+    if found.all():  # every agent has its K: the tables read as they lie
+        cand.owner = np.repeat(np.arange(n), TRACK_K)
+        cand.other, cand.dist = nb_idx.ravel(), nb_d.ravel()
+    else:
+        cand.owner, cand.other, cand.dist = np.nonzero(found)[0], nb_idx[found], nb_d[found]
 
 
 def broadcast_phase(eid: np.ndarray, period: np.ndarray, salt: int) -> np.ndarray:
