@@ -57,6 +57,7 @@ def merge_tracks(
     tk_prio_src,
     tk_intent_src,
     fresh,
+    index_map=True,
 ):
     """Merge each row's new observations into its K track slots, in place, at time ``t``.
 
@@ -81,6 +82,11 @@ def merge_tracks(
     it is alive, else 0; ``tk_coop`` the latest observation's. When more than K tracks remain,
     the K nearest (dead-reckoned) are kept. Slots end up ordered by the tracked aircraft's
     entity index; empty slots have ``other = -1``.
+
+    An observation's track is looked up through a table from entity index to candidate
+    (``index_map``; set and cleared row by row), which gives the one track the bisection would
+    find without its mispredicted branches, and falls back to the bisection when it does not
+    hold that aircraft; ``index_map=False`` always bisects (the reference it is tested against).
     """
     n, k_max = tk_other.shape
     ns = timeout.shape[1]
@@ -98,6 +104,17 @@ def merge_tracks(
     perm = np.empty(cap, np.int64)  # candidate order (sorts in place: no allocation per row)
     c_idx = np.empty(cap, np.int64)
     c_ix0 = np.empty(cap, np.int64)  # entity index of the tracks carried over (the lookup)
+    # the table: candidate of each entity index in the current row (-1: none)
+    ix_max = -1
+    if index_map:
+        for i in range(obs_eid.shape[0]):
+            ix_max = max(ix_max, obs_eid[i] & INDEX)
+        for r in range(n):
+            for s in range(k_max):
+                if tk_other[r, s] >= 0:
+                    ix_max = max(ix_max, tk_other[r, s] & INDEX)
+    use_map = index_map and ix_max < (1 << 26)
+    slot_of = np.full(ix_max + 1 if use_map else 0, -1, np.int64)
     for r in range(n):
         m = 0
         for s in range(k_max):
@@ -126,6 +143,10 @@ def merge_tracks(
             c_ix0[c] = c_eid[c] & INDEX
             if c > 0 and c_ix0[c] <= c_ix0[c - 1]:
                 by_index = False
+        mapped = use_map and by_index  # candidates' entity ids are then distinct
+        if mapped:
+            for c in range(m0):
+                slot_of[c_ix0[c]] = c
         last = -1
         for o in range(ptr[r], ptr[r + 1]):
             i = order[o]
@@ -133,6 +154,8 @@ def merge_tracks(
             q = -1
             if last >= 0 and c_eid[last] == e:  # the same aircraft by another sensor
                 q = last
+            elif mapped and slot_of[e & INDEX] >= 0 and c_eid[slot_of[e & INDEX]] == e:
+                q = slot_of[e & INDEX]  # the one candidate of this aircraft
             elif by_index:
                 ix = e & INDEX
                 lo, hi = 0, m0
@@ -158,6 +181,8 @@ def merge_tracks(
             if q < 0:
                 q = m
                 m += 1
+                if mapped:
+                    slot_of[e & INDEX] = q
                 for b in range(ns):
                     c_ts[q, b] = -np.inf
                     for x in range(3):
@@ -174,6 +199,9 @@ def merge_tracks(
                         c_vs[q, b, x] = obs_vel[i, x]
                     c_prs[q, b] = obs_prio[i]
                     c_is[q, b] = obs_intent[i] if b == ib else 0  # only the link carries intent
+        if mapped:
+            for c in range(m):
+                slot_of[c_eid[c] & INDEX] = -1
         for c in range(m):  # the freshest source alive; the higher index on a tie
             best = 0
             for b in range(1, ns):
@@ -277,8 +305,10 @@ def knn_within(pos, r_max, k, cell, out_idx, out_d):
     bd = np.empty(k)
     bi = np.empty(k, np.int64)
     rings = max(nx, ny)
+    r2_far = r_max * r_max * (1.0 + 1e-12)
     for a in range(n):
         m = 0
+        bd2_far = math.inf
         ring = 0
         # the point's distances to the edges of its own cell: ring ``ring`` lies outside the
         # square of the rings before it, at least this far plus (ring - 1) cells away
@@ -305,7 +335,12 @@ def knn_within(pos, r_max, k, cell, out_idx, out_d):
                         dx = pos[b, 0] - pos[a, 0]
                         dy = pos[b, 1] - pos[a, 1]
                         dz = pos[b, 2] - pos[a, 2]
-                        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+                        d2 = dx * dx + dy * dy + dz * dz
+                        # a square well beyond the range or the k-th best (by a relative 1e-12,
+                        # far above rounding) is a distance the tests below reject: no sqrt
+                        if d2 > r2_far or (m == k and d2 > bd2_far):
+                            continue
+                        d = math.sqrt(d2)
                         if d >= r_max:
                             continue
                         if m == k and (d > bd[k - 1] or (d == bd[k - 1] and b > bi[k - 1])):
@@ -323,6 +358,8 @@ def knn_within(pos, r_max, k, cell, out_idx, out_d):
                         bi[pos_] = b
                         if m < k:
                             m += 1
+                        if m == k:
+                            bd2_far = bd[k - 1] * bd[k - 1] * (1.0 + 1e-12)
             ring += 1
         for q in range(m):
             out_idx[a, q] = bi[q]
@@ -337,12 +374,48 @@ def in_view(pos, cos_h, sin_h, owner, other, r, cos_fov, dist, out):
     afterwards, by the caller, in one batched ray call."""
     for p in range(owner.shape[0]):
         a = owner[p]
+        if not dist[p] < r[a]:  # out of range: the bearing does not matter
+            out[p] = False
+            continue
         b = other[p]
         dx = pos[b, 0] - pos[a, 0]
         dy = pos[b, 1] - pos[a, 1]
-        dh = max(math.hypot(dx, dy), 1e-9)
-        ca = (dx * cos_h[a] + dy * sin_h[a]) / dh
-        out[p] = dist[p] < r[a] and ca >= cos_fov[a]
+        dot = dx * cos_h[a] + dy * sin_h[a]
+        # the cosine ``dot / dh`` (dh > 0) has the sign of ``dot``: against a half angle of 90
+        # degrees or more (cos_fov <= 0) every bearing ahead passes, against a narrower one
+        # every bearing abeam or behind fails, with no distance to compute
+        if dot >= 0.0 and cos_fov[a] <= 0.0:
+            out[p] = True
+        elif dot <= 0.0 and cos_fov[a] > 0.0:
+            out[p] = False
+        else:
+            out[p] = dot / max(math.hypot(dx, dy), 1e-9) >= cos_fov[a]
+
+
+@nb.njit(cache=True)
+def stable_counting_order(keys, order):
+    """``np.argsort(keys, kind="stable")`` of small non-negative integer keys, by counting.
+
+    Keys must lie in ``0 .. 4 * keys.size + 65536`` (memory in proportion); returns False,
+    having written nothing meaningful, when one does not.
+    """
+    n = keys.shape[0]
+    lim = 4 * n + 65536
+    kmax = -1
+    for q in range(n):
+        if keys[q] < 0 or keys[q] >= lim:
+            return False
+        kmax = max(kmax, keys[q])
+    start = np.zeros(kmax + 2, np.int64)
+    for q in range(n):
+        start[keys[q] + 1] += 1
+    for v in range(kmax + 1):
+        start[v + 1] += start[v]
+    for q in range(n):  # in input order: equal keys keep it
+        v = keys[q]
+        order[start[v]] = q
+        start[v] += 1
+    return True
 
 
 @nb.njit(cache=True)

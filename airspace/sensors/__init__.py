@@ -142,8 +142,12 @@ class Observations:
         if all(c is not None for c in cands):
             # The candidates are ordered by (owner, distance, other) with no two alike, so their
             # index is that order; a stable sort keeps the source order within a pair (the
-            # channels are concatenated by source) and each channel is nearly sorted already.
-            order = np.argsort(np.concatenate(cands), kind="stable")
+            # channels are concatenated by source); the indices are small integers, so the
+            # stable sort is a counting sort.
+            keys = np.concatenate(cands)
+            order = np.empty(keys.size, np.int64)
+            if not sensing.stable_counting_order(keys, order):
+                order = np.argsort(keys, kind="stable")
         else:
             order = np.lexsort((b, out["other"], out["dist"], out["owner"]))
         out["src"] = (np.int8(1) << b).astype(np.int8)
@@ -258,8 +262,12 @@ def sense_candidates(world) -> None:
     k, a = f.view(Kinematics), f.view(Agent)
     r_max = float(by_type[a.actype.astype(np.int64)].max())
     nb_idx, nb_d = nearest_within(k.pos, r_max, TRACK_K)  # the grid's one cell-size rule
-    owner, slot = np.nonzero(nb_idx >= 0)
-    cand.owner, cand.other, cand.dist = owner, nb_idx[owner, slot], nb_d[owner, slot]
+    found = nb_idx >= 0  # (row-major: by owner, then distance)
+    if found.all():  # every agent has its K: the tables read as they lie
+        cand.owner = np.repeat(np.arange(n), TRACK_K)
+        cand.other, cand.dist = nb_idx.ravel(), nb_d.ravel()
+    else:
+        cand.owner, cand.other, cand.dist = np.nonzero(found)[0], nb_idx[found], nb_d[found]
 
 
 def broadcast_phase(eid: np.ndarray, period: np.ndarray, salt: int) -> np.ndarray:
@@ -281,6 +289,8 @@ def emits_now(t: float, dt_sense: float, phase: np.ndarray, period: np.ndarray) 
 def clear_line(city, pos: np.ndarray, owner: np.ndarray, other: np.ndarray, ok: np.ndarray):
     """``ok`` with the pairs whose line of sight a building blocks removed (one Embree call)."""
     if city.building_count:
+        if hasattr(city, "occluded_pairs"):  # the same test, without gathering the ends
+            return city.occluded_pairs(pos, owner, other, ok)
         q = np.flatnonzero(ok)
         if q.size:
             ok[q] &= ~city.occluded(pos[owner[q]], pos[other[q]])
