@@ -334,6 +334,26 @@ def _path_extent(k, e, rows, horizon, acc) -> np.ndarray:
     return np.minimum(v0 * horizon + 0.5 * acc * horizon**2, np.maximum(v, e.v_max[rows]) * horizon)
 
 
+def _may_meet_roofs(city, xy, lowest, own_reach, z_rule, reach) -> np.ndarray:
+    """(m,) which rows at ``xy`` (m, 2) go on to the rays, in two tests on the 2.5-D grid.
+
+    First, where the row's own reach ``own_reach`` (m,) [m] (the farthest its rays get) is
+    shorter than the one reach ``reach`` [m] of all rows, rows with every roof within it below
+    their lowest ray ``lowest`` (m,) [m] are dropped: their rays cannot meet a roof, so
+    dropping them changes nothing (elsewhere this test would cost more than it saves). Then
+    the rule: a row goes on where ``z_rule`` (m,) [m] is below the highest roof within
+    ``reach``.
+    """
+    maybe = np.ones(len(xy), np.bool_)
+    short = own_reach < reach
+    if short.any():
+        maybe[short] = lowest[short] < city.height_grid.max_along(xy[short], xy[short],
+                                                                 own_reach[short])  # fmt: skip
+    out = np.zeros(len(xy), np.bool_)
+    out[maybe] = z_rule[maybe] < city.height_grid.max_along(xy[maybe], xy[maybe], reach)
+    return out
+
+
 def _vertical_input(c, e, rows) -> np.ndarray:
     """The vertical input of agents ``rows`` as the envelope limits it [m/s^2]."""
     return np.clip(c.acc_cmd[rows, 2], -e.vz_accel_max[rows], e.vz_accel_max[rows])
@@ -349,40 +369,6 @@ def _horizontal(city, k, e, c, guarded, sloped, stats) -> None:
         return
     horizon, clearance, reach = _look_ahead(k, e, rows)
     amax = e.accel_max[rows]
-    # street level: the wall-distance field sorts the segments (no corridor query); above it
-    # the rows far from every roof higher than themselves are dropped
-    near = z[rows] - city.ground_z_m <= city.wall_distance.top_m
-    high = np.flatnonzero(~near)
-    if high.size:
-        # first the rows whose rays cannot meet a roof (every roof within the farthest their
-        # rays reach is below the lowest of them: their paths are clear, whatever the rule
-        # below says), then the rule on the others (one reach for all rows)
-        hr = rows[high]
-        xy = k.pos[hr, :2]
-        low = z[hr].copy()
-        sl = np.flatnonzero(sloped[hr])
-        if sl.size:
-            low[sl] = np.minimum(low[sl], predict_heights(
-                z[hr[sl]], k.vel[hr[sl], 2], _vertical_input(c, e, hr[sl])[:, None], horizon[high[sl]],
-                e.climb_max[hr[sl]], e.descent_max[hr[sl]])[:, 0].min(-1))  # fmt: skip
-        a = amax[high] * np.where(e.accel_box[hr], np.sqrt(2.0), 1.0)  # the clipped inputs' norm
-        ray_reach = _path_extent(k, e, hr, horizon[high], a) + np.sqrt(2.0) * clearance[high] + 1.0
-        short = ray_reach < reach  # elsewhere the first test would cost more than it saves
-        maybe = np.ones(high.size, np.bool_)
-        if short.any():
-            maybe[short] = (low - clearance[high])[short] < city.height_grid.max_along(
-                xy[short], xy[short], ray_reach[short])  # fmt: skip
-        near[high] = False
-        hm = high[maybe]
-        near[hm] = z[rows[hm]] < city.height_grid.max_along(xy[maybe], xy[maybe], reach)
-    rows, amax, horizon, clearance = (x[near] for x in (rows, amax, horizon, clearance))
-    if rows.size == 0:
-        return
-    # the plugin's command alone first: the alternatives are flown only for the rows where it
-    # is not clear (every path is independent of the others, so the outcome is the same as
-    # flying all candidates for all rows)
-    cmd = c.acc_cmd[rows]
-    own = _clip(cmd[:, None, :2], amax, e.accel_box[rows])
     # the altitude along the path under the (checked) vertical input where step 1 checked it:
     # rays climb and descend; level where course keeping flies its route (and lands)
     zk = np.broadcast_to(z[rows, None, None], (rows.size, 1, GUARD_SEGMENTS + 1)).copy()
@@ -391,6 +377,24 @@ def _horizontal(city, k, e, c, guarded, sloped, stats) -> None:
         rs = rows[sl]
         zk[sl] = predict_heights(z[rs], k.vel[rs, 2], _vertical_input(c, e, rs)[:, None],
                                  horizon[sl], e.climb_max[rs], e.descent_max[rs])  # fmt: skip
+    # street level: the wall-distance field sorts the segments (no corridor query); above it
+    # the rows far from every roof higher than themselves are dropped
+    near = z[rows] - city.ground_z_m <= city.wall_distance.top_m
+    high = np.flatnonzero(~near)
+    if high.size:
+        hr = rows[high]
+        a = amax[high] * np.where(e.accel_box[hr], np.sqrt(2.0), 1.0)  # the clipped inputs' norm
+        ray_reach = _path_extent(k, e, hr, horizon[high], a) + np.sqrt(2.0) * clearance[high] + 1.0
+        lowest_ray = zk[high, 0].min(-1) - clearance[high]
+        near[high] = _may_meet_roofs(city, k.pos[hr, :2], lowest_ray, ray_reach, z[hr], reach)
+    rows, amax, horizon, clearance, zk = (x[near] for x in (rows, amax, horizon, clearance, zk))
+    if rows.size == 0:
+        return
+    # the plugin's command alone first: the alternatives are flown only for the rows where it
+    # is not clear (every path is independent of the others, so the outcome is the same as
+    # flying all candidates for all rows)
+    cmd = c.acc_cmd[rows]
+    own = _clip(cmd[:, None, :2], amax, e.accel_box[rows])
     first, _, _ = _contacts(city, k, e, rows, own, horizon, clearance, zk)
     blocked = first[:, 0] < GUARD_SEGMENTS
     if not blocked.any():
@@ -516,21 +520,11 @@ def _vertical(city, k, e, c, r, ag, guarded, stats) -> np.ndarray:
     xy = k.pos[rows, :2]
     sel = low < z0 - _DESCENT_MIN_M
     if sel.any():
-        # first the rows whose vertical segments cannot meet a roof (every roof within the
-        # farthest they reach is below their bottom), then the rule on the others
-        # (where their reach is shorter than the rule's: elsewhere it would cost more)
         s_ = np.flatnonzero(sel)
         acc = np.hypot(c.acc_cmd[rows[s_], 0], c.acc_cmd[rows[s_], 1])  # as flown: unclipped
         seg_reach = _path_extent(k, e, rows[s_], horizon[s_], acc) + clearance[s_] + 1.0
         bottom = low[s_] - clearance[s_]
-        short = seg_reach < reach
-        maybe = np.ones(s_.size, np.bool_)
-        if short.any():
-            ss = s_[short]
-            maybe[short] = bottom[short] < city.height_grid.max_along(xy[ss], xy[ss], seg_reach[short])
-        sel[s_[~maybe]] = False
-        sm = s_[maybe]
-        sel[sm] = bottom[maybe] < city.height_grid.max_along(xy[sm], xy[sm], reach)
+        sel[s_] = _may_meet_roofs(city, xy[s_], bottom, seg_reach, bottom, reach)
     rows, horizon, clearance, z0 = rows[sel], horizon[sel], clearance[sel], z0[sel]
     if rows.size == 0:
         return looked

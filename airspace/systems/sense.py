@@ -78,17 +78,17 @@ def building_clearance(world) -> None:
     # roof within 50 m (agent.floor, an upper bound). Others are farther than that from any
     # building top close by, which is not a clearance worth recording.
     rows = np.flatnonzero(k.pos[:, 2] - a.floor < CLEARANCE_BAND_M)
-    low = rows[k.pos[rows, 2] - city.ground_z_m <= city.wall_distance.top_m]
-    if low.size and city.wall_distance.tiles_built and city.above_ground:
+    street = k.pos[rows, 2] - city.ground_z_m <= city.wall_distance.top_m
+    if street.any() and city.wall_distance.tiles_built and city.above_ground:
         # at street level, the wall-distance bound just above the ground (every building part
         # rises above it: the bound holds for all of them) less the radius is a lower bound of
         # the disc's distance: rows where it is no less than the clearance recorded so far
         # cannot lower it (once the guard's queries have built tiles: the field's grid exists)
+        low = rows[street]
         z = np.full(low.size, city.ground_z_m + 1e-3)
         far = city.wall_distance.lower_bound(k.pos[low, None, :2], z)[:, 0]
-        keep = np.ones(rows.size, np.bool_)
-        keep[np.searchsorted(rows, low)] = far - e.radius[low] < a.min_clearance[low]
-        rows = rows[keep]
+        street[street] = far - e.radius[low] >= a.min_clearance[low]  # cannot lower it
+        rows = rows[~street]
     if rows.size:
         d = city.disc_clearance(k.pos[rows], e.radius[rows])  # 0: the disc touches
         a.min_clearance[rows] = np.minimum(a.min_clearance[rows], d)
