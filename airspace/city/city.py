@@ -316,6 +316,21 @@ class City:
             ok[at[:c][hit]] = False
         return ok
 
+    def occluded_prepared(self, origins: F64, dirs: F64, length: F64) -> BOOL:
+        """:meth:`occluded` of rays its callers prepared as it does.
+
+        ``origins`` (k, 3) the segment's start moved ``END_TOL_M`` along it, ``dirs`` (k, 3)
+        unit directions and ``length`` (k,) the segment's length less ``2 END_TOL_M``, for
+        segments longer than ``2 END_TOL_M`` that are not wholly above :attr:`top_z_m`, all
+        float64 (compiled callers build them in one pass). Returns (k,) bool.
+        """
+        return np.asarray(self._rays.any_hit(origins, dirs, length), dtype=bool)
+
+    @property
+    def top_z_m(self) -> float:
+        """A height no building reaches [m]: segments wholly above it meet nothing."""
+        return self._top_z
+
     def ray_distance(self, origins: F64, dirs: F64, tmax: float | F64) -> F64:
         """Distance to the first building along each ray, up to ``tmax``.
 

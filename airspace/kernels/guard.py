@@ -14,6 +14,12 @@ import numpy as np
 
 from airspace.city.grid import bound_at, slice_of
 
+#: Shortest segment [m] whose strip of rays the need test also splits into pieces (and the
+#: shortest piece).
+_PIECE_MIN_M = 1e-3
+#: Most pieces per segment.
+_PIECES_MAX = 64
+
 
 @nb.njit(cache=True)
 def predict_paths_kernel(pos_xy, vel_xy, heading, acc, horizon_s, v_min, v_max, turn_rate_max,
@@ -92,43 +98,81 @@ def predict_paths(pos_xy, vel_xy, heading, acc, horizon_s, v_min, v_max, turn_ra
 
 
 @nb.njit(cache=True)
-def guard_rays_kernel(path, z, clearance, sel, a3, b3, below_z):
-    """Fill the five rays of the path segments ``sel`` of ``airspace.systems.guard.contacts``.
+def guard_rays_kernel(path, z, clearance, need, below_z, top_z, end_tol, o, u, t, seg):
+    """The rays of the path segments ``need`` of ``airspace.systems.guard.contacts``, ready
+    for the ray tracer; returns how many rows of the outputs it filled.
 
     ``path`` (m, C, S + 1, 2), ``z`` (m, C, S + 1) the altitude at each path point,
-    ``clearance`` (m,), ``sel`` (k, 3) the (agent, candidate, segment) of each segment to
-    build; ``a3``, ``b3`` (k, 10, 3) get the starts and ends of the centre line and the two
-    parallels ``clearance`` to either side (each extended by ``clearance`` ahead, from the
-    segment's start altitude to its end altitude) and the two whiskers across the path at the
-    segment's end (at its end altitude): rays 0-4 at the path's altitude, 5-9 the same
-    ``clearance`` lower (a roof edge just below the path is within the clearance too). Rays
-    wholly below ``below_z`` (under every building's lowest point) end where they start: they
-    cannot meet anything, and a zero-length segment is never traced.
+    ``clearance`` (m,), ``need`` (m, C, S) the segments to build. Per segment, ten rays: the
+    centre line and the two parallels ``clearance`` to either side (each extended by
+    ``clearance`` ahead, from the segment's start altitude to its end altitude) and the two
+    whiskers across the path at the segment's end (at its end altitude), at the path's
+    altitude and the same five ``clearance`` lower (a roof edge just below the path is within
+    the clearance too). Each ray from ``A`` to ``B`` is written as
+    :meth:`airspace.city.city.City.occluded` prepares it, with the same arithmetic: origin
+    ``A + end_tol * D / |D|`` to ``o``, unit direction to ``u``, length ``|D| - 2 end_tol``
+    to ``t`` (``D = B - A``), and its segment's flat index ``(i * C + j) * S + s`` to ``seg``.
+    Rays that cannot meet anything are left out: those wholly below ``below_z`` (under every
+    building's lowest point), of ``2 end_tol`` or less, and wholly above ``top_z``.
     """
-    for q in range(sel.shape[0]):  # over the selected segments
-        i, j, s = sel[q, 0], sel[q, 1], sel[q, 2]
+    m, c, segs = need.shape[0], need.shape[1], need.shape[2]
+    nr = 0
+    for i in range(m):  # over agents, candidates and segments
         cl = clearance[i]
-        ax, ay = path[i, j, s, 0], path[i, j, s, 1]
-        bx, by = path[i, j, s + 1, 0], path[i, j, s + 1, 1]
-        dx, dy = bx - ax, by - ay
-        ln = max(math.hypot(dx, dy), 1e-9)
-        ux, uy = dx / ln, dy / ln
-        nx, ny = -uy, ux
-        ex, ey = bx + ux * cl, by + uy * cl
-        sx = (ax, ax + nx * cl, ax - nx * cl, bx, bx)
-        sy = (ay, ay + ny * cl, ay - ny * cl, by, by)
-        tx = (ex, ex + nx * cl, ex - nx * cl, bx + nx * cl, bx - nx * cl)
-        ty = (ey, ey + ny * cl, ey - ny * cl, by + ny * cl, by - ny * cl)
-        for lv in range(2):  # at the path's altitude, and ``clearance`` below it
-            za, zb = z[i, j, s] - lv * cl, z[i, j, s + 1] - lv * cl
-            under = max(za, zb) < below_z
-            for r in range(5):
-                zs = za if r < 3 else zb
-                a3[q, 5 * lv + r, 0], a3[q, 5 * lv + r, 1], a3[q, 5 * lv + r, 2] = sx[r], sy[r], zs
-                if under:
-                    b3[q, 5 * lv + r, 0], b3[q, 5 * lv + r, 1], b3[q, 5 * lv + r, 2] = sx[r], sy[r], zs
-                else:
-                    b3[q, 5 * lv + r, 0], b3[q, 5 * lv + r, 1], b3[q, 5 * lv + r, 2] = tx[r], ty[r], zb
+        for j in range(c):
+            for s in range(segs):
+                if not need[i, j, s]:
+                    continue
+                ax, ay = path[i, j, s, 0], path[i, j, s, 1]
+                bx, by = path[i, j, s + 1, 0], path[i, j, s + 1, 1]
+                dx, dy = bx - ax, by - ay
+                ln = max(math.hypot(dx, dy), 1e-9)
+                ux, uy = dx / ln, dy / ln
+                nx, ny = -uy, ux
+                ex, ey = bx + ux * cl, by + uy * cl
+                sx = (ax, ax + nx * cl, ax - nx * cl, bx, bx)
+                sy = (ay, ay + ny * cl, ay - ny * cl, by, by)
+                tx = (ex, ex + nx * cl, ex - nx * cl, bx + nx * cl, bx - nx * cl)
+                ty = (ey, ey + ny * cl, ey - ny * cl, by + ny * cl, by - ny * cl)
+                flat = (i * c + j) * segs + s
+                for lv in range(2):  # at the path's altitude, and ``clearance`` below it
+                    za, zb = z[i, j, s] - lv * cl, z[i, j, s + 1] - lv * cl
+                    if max(za, zb) < below_z:
+                        continue
+                    for r in range(5):
+                        zs = za if r < 3 else zb
+                        ddx, ddy, ddz = tx[r] - sx[r], ty[r] - sy[r], zb - zs
+                        length = math.sqrt(ddx * ddx + ddy * ddy + ddz * ddz)
+                        if not (length > 2.0 * end_tol and min(zs, zb) <= top_z):
+                            continue
+                        vx, vy, vz = ddx / length, ddy / length, ddz / length
+                        o[nr, 0] = sx[r] + end_tol * vx
+                        o[nr, 1] = sy[r] + end_tol * vy
+                        o[nr, 2] = zs + end_tol * vz
+                        u[nr, 0], u[nr, 1], u[nr, 2] = vx, vy, vz
+                        t[nr] = length - 2.0 * end_tol
+                        seg[nr] = flat
+                        nr += 1
+    return nr
+
+
+@nb.njit(cache=True)
+def reduce_contacts(hit, seg, n_paths, segs, first, touching):
+    """Per path (``n_paths`` of ``segs`` segments): the first segment with a ray in ``hit``
+    (``segs`` when none) to ``first`` and the number of such segments to ``touching``; ray
+    ``r`` belongs to the segment of flat index ``seg[r]``."""
+    hs = np.zeros(n_paths * segs, np.bool_)
+    for r in range(hit.size):
+        if hit[r]:
+            hs[seg[r]] = True
+    for p in range(n_paths):
+        f, k = segs, 0
+        for s in range(segs):
+            if hs[p * segs + s]:
+                k += 1
+                if f == segs:
+                    f = s
+        first[p], touching[p] = f, k
 
 
 @nb.njit(cache=True)
@@ -139,8 +183,11 @@ def guard_need_kernel(path, z, clearance, tol, levels, top, floor, tmap, asked, 
     A segment needs them unless it is still (no horizontal motion at a constant altitude) or
     the wall-distance bound at its midpoint, read at its rays' lowest altitude (the lower end
     less ``clearance``), exceeds ``sqrt((L / 2 + clearance)^2 + clearance^2) + tol`` (every
-    point of its rays lies within that of the midpoint, ``L`` its length). ``path`` (m, C, S + 1, 2), ``z`` (m, C, S + 1),
-    ``clearance`` (m,); the field's arguments as ``airspace.city.grid.bound_at`` (tiles asked
+    point of its rays lies within that of the midpoint, ``L`` its length), or the strip its
+    rays cover (``t`` in ``[0, L + clearance]`` along it, ``clearance`` to either side), cut
+    into ``K = ceil((L + clearance) / clearance)`` pieces (at most ``_PIECES_MAX``) of length
+    ``l``, has a bound above ``sqrt((l / 2)^2 + clearance^2) + tol`` at every piece's centre.
+    ``path`` (m, C, S + 1, 2), ``z`` (m, C, S + 1), ``clearance`` (m,); the field's arguments as ``airspace.city.grid.bound_at`` (tiles asked
     for go to ``missing``); fills ``need`` (m, C, S) and returns the count of ``missing`` rows.
     """
     m, c, k1 = path.shape[0], path.shape[1], path.shape[2]
@@ -154,11 +201,30 @@ def guard_need_kernel(path, z, clearance, tol, levels, top, floor, tmap, asked, 
                 length = math.hypot(bx - ax, by - ay)
                 reach = math.sqrt((0.5 * length + cl) ** 2 + cl * cl)
                 za, zb = z[i, j, s], z[i, j, s + 1]
+                if length < 1e-6 and za == zb:  # still: no motion meets nothing new
+                    need[i, j, s] = False
+                    continue
                 sr = slice_of(min(za, zb) - cl - floor, levels, top)
                 bound, nm = bound_at(tmap, asked, pool, ny, nx, x0, y0, cell, tsz, after,
                                      0.5 * (ax + bx), 0.5 * (ay + by), sr, missing, nm)  # fmt: skip
-                still = length < 1e-6 and za == zb
-                need[i, j, s] = bound <= reach + tol and not still
+                needed = bound <= reach + tol
+                if needed and length >= _PIECE_MIN_M and bound > 0.0:
+                    # the rays' strip, t in [0, L + cl] along the path and cl to either side,
+                    # in K pieces: each within sqrt((l / 2)^2 + cl^2) of its centre
+                    span = length + cl
+                    k_pieces = min(int(math.ceil(span / max(cl, _PIECE_MIN_M))), _PIECES_MAX)
+                    piece = span / k_pieces
+                    pr = math.sqrt((0.5 * piece) ** 2 + cl * cl) + tol
+                    ux, uy = (bx - ax) / length, (by - ay) / length
+                    needed = False
+                    for q in range(k_pieces):
+                        t = (q + 0.5) * piece
+                        bq, nm = bound_at(tmap, asked, pool, ny, nx, x0, y0, cell, tsz, after,
+                                          ax + ux * t, ay + uy * t, sr, missing, nm)  # fmt: skip
+                        if bq <= pr:
+                            needed = True
+                            break
+                need[i, j, s] = needed
     return nm
 
 

@@ -39,8 +39,9 @@ plugins (``run_guidance``) and before the envelope (ACT), on every agent of ever
    length across the path at its end; the same five again that clearance lower, for roof
    edges just below the path) go to the city's Embree scene in one batched any-hit call.
    Segments whose midpoint is farther from every wall than the rays reach (the city's
-   wall-distance lower bound, at the segment's lower end, decided in one compiled pass) are
-   clear without tracing, and rays wholly below the lowest point of every building are not
+   wall-distance lower bound, at the segment's lower end, decided in one compiled pass), or
+   whose strip of rays is so in every piece about a clearance long, are clear without
+   tracing, and rays wholly below the lowest point of every building are not
    traced either.
 5. The plugin's command is kept when its path is clear. Otherwise an alternative replaces it
    (:func:`_rank`): a blocked alternative whose path keeps at least 0.1 m from every wall by
@@ -68,7 +69,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from airspace.city.city import City
+from airspace.city.city import END_TOL_M, City
 from airspace.components import Agent, Control, Envelope, Kinematics, Route
 from airspace.ecs.schedule import Phase, system
 from airspace.interop.timed import TimedTraffic, ghosts
@@ -206,11 +207,14 @@ def contacts(city, path_xy: np.ndarray, z: np.ndarray,
     the same ones in numpy and traces all of them).
 
     Segments far from every wall skip the rays: every point of a segment's five rays lies
-    within ``sqrt((L / 2 + clearance)^2 + clearance^2)`` of the segment's midpoint (horizontally) (``L`` its
-    length), so where the city's wall-distance bound at the midpoint
+    within ``sqrt((L / 2 + clearance)^2 + clearance^2)`` of the segment's midpoint
+    (horizontally; ``L`` its length), so where the city's wall-distance bound at the midpoint
     (:attr:`airspace.city.city.City.wall_distance`) is larger than that, no ray can meet a
-    building and the segment is clear without tracing. The outcome is the same as tracing
-    every ray.
+    building and the segment is clear without tracing. Where it is not, the strip the rays
+    cover (``L + clearance`` along the path, ``clearance`` to either side) is cut into pieces
+    about ``clearance`` long, and the segment is clear when the bound at every piece's centre
+    is larger than the piece's own reach (a street flight a few metres from a facade is
+    cleared so). The outcome is the same as tracing every ray.
     """
     m, c, k1, _ = path_xy.shape
     segs = k1 - 1
@@ -225,16 +229,18 @@ def contacts(city, path_xy: np.ndarray, z: np.ndarray,
     n = _kernel.guard_need_kernel(path_xy, zp, clearance, _FIELD_TOL_M, *wd.levels(),
                                   *wd.kernel_args(), need, missing)  # fmt: skip
     wd.build_missing(missing, n)
-    hit = np.zeros((m, c, segs), np.bool_)
-    sel = np.argwhere(need)
-    if len(sel):
-        a3 = np.empty((len(sel), 10, 3))
-        b3 = np.empty((len(sel), 10, 3))
-        # rays under every building (a clearance below a path near the ground) are not traced
-        _kernel.guard_rays_kernel(path_xy, zp, clearance, sel, a3, b3, city.lowest_z_m - 1e-3)
-        hit[need] = np.asarray(city.occluded(a3.reshape(-1, 3),
-                                             b3.reshape(-1, 3))).reshape(-1, 10).any(-1)  # fmt: skip
-    return np.where(hit.any(-1), hit.argmax(-1), segs), hit.sum(-1)
+    first = np.empty(m * c, np.int64)
+    touching = np.empty(m * c, np.int64)
+    k = 10 * int(np.count_nonzero(need))
+    o, u, t, seg = np.empty((k, 3)), np.empty((k, 3)), np.empty(k), np.empty(k, np.int64)
+    # the rays as the city's ray test prepares them (the same arithmetic), less those that
+    # cannot meet anything: wholly under every building (a clearance below a path near the
+    # ground), too short, or above every roof
+    nr = _kernel.guard_rays_kernel(path_xy, zp, clearance, need, city.lowest_z_m - 1e-3,
+                                   city.top_z_m, END_TOL_M, o, u, t, seg)  # fmt: skip
+    hit = city.occluded_prepared(o[:nr], u[:nr], t[:nr]) if nr else np.zeros(0, np.bool_)
+    _kernel.reduce_contacts(hit, seg[:nr], m * c, segs, first, touching)
+    return first.reshape(m, c), touching.reshape(m, c)
 
 
 def _point_heights(z: np.ndarray, m: int, c: int, k1: int) -> np.ndarray:

@@ -223,6 +223,43 @@ def test_first_contact_with_the_wall_field_equals_tracing_every_ray(monkeypatch,
     assert (want == guard.GUARD_SEGMENTS).sum() > 100  # and many do not
 
 
+def test_segments_near_walls_cleared_piece_by_piece_have_no_hit(monkeypatch):
+    """Street segments a few metres from a facade: the midpoint bound is too small for the
+    whole strip of rays, the pieces clear many of them, and none of those has a hit."""
+    from airspace.city import grid as grid_mod
+    from airspace.kernels import guard as kernel
+
+    monkeypatch.setattr(grid_mod, "WALL_TILE_AFTER", 1)
+    city = _street_city()
+    rng = np.random.default_rng(8)
+    m = 6000
+    # along the 14 m streets between the blocks (centre lines at x = -242 + 44 k), 1 to 6 m
+    # from the centre line, 6 to 30 m long, at street level
+    x = -242.0 + 44.0 * rng.integers(0, 12, m) + rng.uniform(-6.0, 6.0, m)
+    y = rng.uniform(-250.0, 250.0, m)
+    ln = rng.uniform(6.0, 30.0, m)
+    ang = np.pi / 2 + rng.normal(0.0, 0.05, m)
+    a = np.stack([x, y], -1)
+    b = a + ln[:, None] * np.stack([np.cos(ang), np.sin(ang)], -1)
+    paths = np.stack([a, b], 1)[:, None]  # (m, 1, 2, 2): one segment each
+    z = np.full((m, 1, 2), 6.0)
+    cl = np.full(m, 1.5)
+    wd = city.wall_distance
+    wd.lower_bound(paths.reshape(m, -1, 2), np.full(m, 4.0), build=True)
+    need = np.empty((m, 1, 1), np.bool_)
+    missing = np.empty((m, 3), np.int64)
+    kernel.guard_need_kernel(paths, z, cl, guard._FIELD_TOL_M, *wd.levels(), *wd.kernel_args(),
+                             need, missing)  # fmt: skip
+    mid = wd.lower_bound(0.5 * (a + b)[:, None, :], np.full(m, 4.5))[:, 0]
+    whole = mid > np.sqrt((0.5 * ln + cl) ** 2 + cl**2) + guard._FIELD_TOL_M
+    by_pieces = ~need[:, 0, 0] & ~whole
+    hit = guard.first_contact_reference(city, paths, z, cl)[:, 0] < 1
+    assert by_pieces.sum() > 1000  # the pieces decide most street segments
+    assert hit.sum() > 500  # and many segments do meet a wall
+    assert not (hit & ~need[:, 0, 0]).any()  # nothing cleared has a hit
+    np.testing.assert_array_equal(guard.first_contact(city, paths, z, cl)[:, 0] < 1, hit)
+
+
 ALONG_THE_WALL = SCENARIO.replace(
     "routes: {kind: explicit, start_m: [-100.0, 0.0, 20.0], start_speed_mps: 10.0,\n"
     "             start_heading_deg: 0.0, waypoints: [[400.0, 0.0, 20.0, 10.0]]}",
