@@ -23,17 +23,18 @@ __all__ = ["THREADED_MIN_BATCH", "EmbreeRays", "NoRays", "NumpyRays", "embree_av
 F64 = NDArray[np.float64]
 BOOL = NDArray[np.bool_]
 
-#: Batches at least this large are split over 2 Python threads (embreex releases the GIL).
-THREADED_MIN_BATCH = 8_192
+#: Batches at least this large are split over 2 Python threads (embreex releases the GIL);
+#: below it, handing half to a thread costs more than it saves.
+THREADED_MIN_BATCH = 12_288
 
 _POOL: ThreadPoolExecutor | None = None
 
 
 def _pool() -> ThreadPoolExecutor:
-    """The two worker threads of large batches, started at the first such batch and kept."""
+    """The worker thread of large batches, started at the first such batch and kept."""
     global _POOL
     if _POOL is None:
-        _POOL = ThreadPoolExecutor(2, thread_name_prefix="airspace-rays")
+        _POOL = ThreadPoolExecutor(1, thread_name_prefix="airspace-rays")
     return _POOL
 
 try:
@@ -93,13 +94,11 @@ class EmbreeRays:
         if len(o) < THREADED_MIN_BATCH:
             return np.asarray(self._scene.run(o, d, dists=t, query=query))
         h = len(o) // 2
-        parts = list(
-            _pool().map(
-                lambda s: np.asarray(self._scene.run(o[s], d[s], dists=t[s], query=query)),
-                [slice(0, h), slice(h, None)],
-            )
-        )
-        return np.concatenate(parts)
+        # the second half on the worker, the first on this thread meanwhile
+        later = _pool().submit(lambda: np.asarray(self._scene.run(o[h:], d[h:], dists=t[h:],
+                                                                 query=query)))  # fmt: skip
+        first = np.asarray(self._scene.run(o[:h], d[:h], dists=t[:h], query=query))
+        return np.concatenate([first, later.result()])
 
     @staticmethod
     def _f32(origins: F64, dirs: F64, tmax: F64):

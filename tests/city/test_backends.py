@@ -54,12 +54,14 @@ def test_ray_distance_agree(procedural_embree, procedural_numpy):
 def test_threaded_batch_matches_single(procedural_embree):
     rng = np.random.default_rng(3)
     a, b = random_segments(rng, 60_000)
-    whole = procedural_embree.occluded(a, b)  # >= 50k: 2 threads
-    parts = np.concatenate(
-        [procedural_embree.occluded(a[:30_000], b[:30_000]),
-         procedural_embree.occluded(a[30_000:], b[30_000:])]
-    )
+    from airspace.city.rays import THREADED_MIN_BATCH
+
+    whole = procedural_embree.occluded(a, b)  # split over two threads
+    step = THREADED_MIN_BATCH - 1  # each piece on this thread alone
+    parts = np.concatenate([procedural_embree.occluded(a[i : i + step], b[i : i + step])
+                            for i in range(0, len(a), step)])  # fmt: skip
     np.testing.assert_array_equal(whole, parts)
+    assert 0 < whole.sum() < whole.size
     d = (b - a) / np.linalg.norm(b - a, axis=1, keepdims=True)
     np.testing.assert_array_equal(
         procedural_embree.ray_distance(a, d, 500.0)[:100],
