@@ -10,6 +10,11 @@ dynamics-only, the per-system cost and the peak resident memory.
     python tools/bench_streets.py                       # Helsinki, 2,000 drones, 120 s
     python tools/bench_streets.py --cases helsinki:2000,city:2000 --sim-s 60
     python tools/bench_streets.py --set fleets.0.building_guard=false   # without the guard
+    python tools/bench_streets.py --reps 3 --code /tmp/old-tree   # medians, beside another tree
+
+With ``--reps`` every figure is the median of that many runs (the range in brackets) and the
+per-system table holds medians of this tree's runs; ``--code`` runs another source tree's own
+copy of this script alternately with this one, case by case.
 
 Shared machines are noisy: compare ratios from one run, and rerun before trusting an absolute
 figure.
@@ -21,6 +26,7 @@ import argparse
 import json
 import os
 import resource
+import statistics
 import subprocess
 import sys
 import time
@@ -73,10 +79,62 @@ def child(world: str, agents: int, sim_s: float) -> None:
     print(json.dumps(res))
 
 
+def _env(code: Path) -> dict[str, str]:
+    """The environment of a child that runs the source tree ``code``."""
+    paths = [str(code)] + [
+        p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p and Path(p) != ROOT
+    ]
+    return {**os.environ, "PYTHONPATH": os.pathsep.join(paths)}
+
+
+def run_case(code: Path, case: str, sim_s: float, extra: list[str]) -> dict:
+    """One case in a fresh process of source tree ``code`` (its own copy of this script)."""
+    cmd = [sys.executable, str(code / "tools" / "bench_streets.py"), "--child", case,
+           "--sim-s", str(sim_s), *[f"--set={x}" for x in extra]]  # fmt: skip
+    out = subprocess.run(cmd, capture_output=True, text=True, cwd=code, env=_env(code))
+    if out.returncode != 0:
+        last = (out.stderr.strip().splitlines() or ["(no output)"])[-1]
+        print(f"bench_streets: case {case} of {code} failed: {last}", file=sys.stderr)
+        sys.exit(2)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _line(label: str, runs: list[dict]) -> str:
+    """The summary line of one case and code over its runs (medians, with the range)."""
+    def med(f) -> float:
+        return statistics.median(f(r) for r in runs)
+
+    def span(f) -> str:
+        v = sorted(f(r) for r in runs)
+        return f" [{v[0]:.1f}-{v[-1]:.1f}]" if len(v) > 1 else ""
+
+    def full(k):
+        return lambda r: r["full"][k]
+
+    def base(k):
+        return lambda r: r["base"][k]
+
+    r0 = runs[0]
+    n = f", median of {len(runs)} runs [range]" if len(runs) > 1 else ""
+    return (f"{label}{r0['world']} {r0['agents']:,} drones, {r0['sim_s']:g} s{n}: "
+            f"{med(full('rtf')):.1f}x real time{span(full('rtf'))} (CPU time "
+            f"{med(full('rtf_cpu')):.1f}x{span(full('rtf_cpu'))}); dynamics only "
+            f"{med(base('rtf')):.1f}x{span(base('rtf'))} (CPU {med(base('rtf_cpu')):.1f}x); "
+            f"ratio full / dynamics-only {med(lambda r: r['full']['rtf'] / r['base']['rtf']):.2f} "
+            f"(CPU {med(lambda r: r['full']['rtf_cpu'] / r['base']['rtf_cpu']):.2f}); peak "
+            f"airborne {r0['full']['peak_airborne']}, building collisions "
+            f"{max(r['full']['collisions'] for r in runs)}, peak RSS "
+            f"{max(r['peak_rss_mb'] for r in runs):.0f} MB, load average "
+            f"{min(r['load'] for r in runs):.1f}-{max(r['load'] for r in runs):.1f}")  # fmt: skip
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--cases", default="helsinki:2000")
     ap.add_argument("--sim-s", type=float, default=120.0)
+    ap.add_argument("--reps", type=int, default=1, help="runs per case and code (medians)")
+    ap.add_argument("--code", action="append", default=[], type=Path, metavar="DIR",
+                    help="another source tree, run alternately with this one (repeatable)")
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
                     help="scenario override for every run, e.g. fleets.0.building_guard=false")
@@ -86,20 +144,20 @@ def main() -> None:
         w, n = args.child.split(":")
         child(w, int(n), args.sim_s)
         return
-    results = []
+    codes = [ROOT, *(c.resolve() for c in args.code)]
+    results = []  # the medians' tables: the first code's runs
     for case in args.cases.split(","):
-        cmd = [sys.executable, __file__, "--child", case, "--sim-s", str(args.sim_s),
-               *[f"--set={x}" for x in args.set]]  # fmt: skip
-        out = subprocess.run(cmd, capture_output=True, text=True, check=True, cwd=ROOT)
-        r = json.loads(out.stdout.strip().splitlines()[-1])
-        results.append(r)
-        f, b = r["full"], r["base"]
-        print(f"{r['world']} {r['agents']:,} drones, {r['sim_s']:g} s: {f['rtf']:.1f}x real time "
-              f"(CPU time {f['rtf_cpu']:.1f}x); dynamics only {b['rtf']:.1f}x (CPU "
-              f"{b['rtf_cpu']:.1f}x); ratio full / dynamics-only {f['rtf'] / b['rtf']:.2f} "
-              f"(CPU {f['rtf_cpu'] / b['rtf_cpu']:.2f}); peak airborne {f['peak_airborne']}, "
-              f"building collisions {f['collisions']}, peak RSS {r['peak_rss_mb']:.0f} MB, "
-              f"load average {r['load']:.1f}", flush=True)  # fmt: skip
+        runs: dict[Path, list[dict]] = {c: [] for c in codes}
+        for _ in range(max(args.reps, 1)):
+            for code in codes:  # alternately, so that the machine's drift hits all alike
+                runs[code].append(run_case(code, case, args.sim_s, args.set))
+        for code in codes:
+            label = f"{code}: " if len(codes) > 1 else ""
+            print(_line(label, runs[code]), flush=True)
+        mine = runs[ROOT]
+        results.append({**mine[0], "full": {**mine[0]["full"], "timings_s": {
+            k: statistics.median(r["full"]["timings_s"].get(k, 0.0) for r in mine)
+            for k in mine[0]["full"]["timings_s"]}}})  # fmt: skip
     names = {k for r in results for k in r["full"]["timings_s"]}
     names = sorted(names, key=lambda k: -max(r["full"]["timings_s"].get(k, 0) for r in results))
     print()
