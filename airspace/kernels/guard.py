@@ -98,9 +98,11 @@ def predict_paths(pos_xy, vel_xy, heading, acc, horizon_s, v_min, v_max, turn_ra
 
 
 @nb.njit(cache=True)
-def guard_rays_kernel(path, z, clearance, need, below_z, top_z, end_tol, o, u, t, seg):
+def guard_rays_kernel(path, z, clearance, need, below_z, top_z, end_tol, part, o, u, t, seg):
     """The rays of the path segments ``need`` of ``airspace.systems.guard.contacts``, ready
-    for the ray tracer; returns how many rows of the outputs it filled.
+    for the ray tracer; returns how many rows of the outputs it filled. ``part`` 0 builds the
+    two parallels at the path's altitude (the rays that meet a facade most often), 1 the
+    other eight, and -1 all ten.
 
     ``path`` (m, C, S + 1, 2), ``z`` (m, C, S + 1) the altitude at each path point,
     ``clearance`` (m,), ``need`` (m, C, S) the segments to build. Per segment, ten rays: the
@@ -140,6 +142,8 @@ def guard_rays_kernel(path, z, clearance, need, below_z, top_z, end_tol, o, u, t
                     if max(za, zb) < below_z:
                         continue
                     for r in range(5):
+                        if part >= 0 and (lv == 0 and (r == 1 or r == 2)) != (part == 0):
+                            continue
                         zs = za if r < 3 else zb
                         ddx, ddy, ddz = tx[r] - sx[r], ty[r] - sy[r], zb - zs
                         length = math.sqrt(ddx * ddx + ddy * ddy + ddz * ddz)
@@ -157,11 +161,11 @@ def guard_rays_kernel(path, z, clearance, need, below_z, top_z, end_tol, o, u, t
 
 
 @nb.njit(cache=True)
-def reduce_contacts(hit, seg, n_paths, segs, first, touching):
+def reduce_contacts(hit, seg, hs, n_paths, segs, first, touching):
     """Per path (``n_paths`` of ``segs`` segments): the first segment with a ray in ``hit``
     (``segs`` when none) to ``first`` and the number of such segments to ``touching``; ray
-    ``r`` belongs to the segment of flat index ``seg[r]``."""
-    hs = np.zeros(n_paths * segs, np.bool_)
+    ``r`` belongs to the segment of flat index ``seg[r]``. The segments hit are or-ed into
+    ``hs`` (``n_paths * segs``,) bool, which may hold those of an earlier batch already."""
     for r in range(hit.size):
         if hit[r]:
             hs[seg[r]] = True

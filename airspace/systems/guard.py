@@ -37,7 +37,8 @@ plugins (``run_guidance``) and before the envelope (ACT), on every agent of ever
    centre line and two lines ``radius + GUARD_MARGIN_M`` to either side, each extended by that
    much ahead, from the segment's start altitude to its end altitude, and two whiskers of that
    length across the path at its end; the same five again that clearance lower, for roof
-   edges just below the path) go to the city's Embree scene in one batched any-hit call.
+   edges just below the path) go to the city's Embree scene in batched any-hit calls (the
+   two parallels first, the other rays only for the segments they leave clear).
    Segments whose midpoint is farther from every wall than the rays reach (the city's
    wall-distance lower bound, at the segment's lower end, decided in one compiled pass), or
    whose strip of rays is so in every piece about a clearance long, are clear without
@@ -199,8 +200,9 @@ def contacts(city, path_xy: np.ndarray, z: np.ndarray,
     ``segments`` where the whole path is clear. Ten rays per segment: the centre line and two
     parallels ``clearance`` (m,) to either side, each extended by ``clearance`` ahead, and two
     whiskers of that length across the path at the segment's end, at the path's altitude and
-    the same five ``clearance`` lower (a roof edge just below the path); one batched any-hit
-    call for all of them. ``z`` is the altitude, one per row (m,) (level rays) or one per path point
+    the same five ``clearance`` lower (a roof edge just below the path); two batched any-hit
+    calls: the two parallels at the path's altitude, then the other eight rays of the
+    segments those leave clear. ``z`` is the altitude, one per row (m,) (level rays) or one per path point
     (m, C, S + 1) (each ray from its segment's start altitude to its end altitude, the
     whiskers at the end altitude). The rays are built by the compiled
     :func:`airspace.kernels.guard.guard_rays_kernel` (:func:`first_contact_reference` builds
@@ -231,15 +233,20 @@ def contacts(city, path_xy: np.ndarray, z: np.ndarray,
     wd.build_missing(missing, n)
     first = np.empty(m * c, np.int64)
     touching = np.empty(m * c, np.int64)
+    hs = np.zeros(m * c * segs, np.bool_)  # the segments in contact
     k = 10 * int(np.count_nonzero(need))
     o, u, t, seg = np.empty((k, 3)), np.empty((k, 3)), np.empty(k), np.empty(k, np.int64)
     # the rays as the city's ray test prepares them (the same arithmetic), less those that
     # cannot meet anything: wholly under every building (a clearance below a path near the
-    # ground), too short, or above every roof
-    nr = _kernel.guard_rays_kernel(path_xy, zp, clearance, need, city.lowest_z_m - 1e-3,
-                                   city.top_z_m, END_TOL_M, o, u, t, seg)  # fmt: skip
-    hit = city.occluded_prepared(o[:nr], u[:nr], t[:nr]) if nr else np.zeros(0, np.bool_)
-    _kernel.reduce_contacts(hit, seg[:nr], m * c, segs, first, touching)
+    # ground), too short, or above every roof; the two parallels first, the other eight only
+    # for the segments they leave clear (a segment is in contact when any of its rays is)
+    for part in (0, 1):
+        nr = _kernel.guard_rays_kernel(path_xy, zp, clearance, need, city.lowest_z_m - 1e-3,
+                                       city.top_z_m, END_TOL_M, part, o, u, t, seg)  # fmt: skip
+        hit = city.occluded_prepared(o[:nr], u[:nr], t[:nr]) if nr else np.zeros(0, np.bool_)
+        _kernel.reduce_contacts(hit, seg[:nr], hs, m * c, segs, first, touching)
+        if part == 0:
+            need &= ~hs.reshape(need.shape)
     return first.reshape(m, c), touching.reshape(m, c)
 
 
