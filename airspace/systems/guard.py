@@ -193,9 +193,13 @@ def first_contact(city, path_xy: np.ndarray, z: np.ndarray, clearance: np.ndarra
     return contacts(city, path_xy, z, clearance)[0]
 
 
-def contacts(city, path_xy: np.ndarray, z: np.ndarray,
-             clearance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+def contacts(city, path_xy: np.ndarray, z: np.ndarray, clearance: np.ndarray,
+             settle: bool = False) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """First contact (as :func:`first_contact`) and number of segments in contact, (m, C) each.
+
+    ``settle``: only whether each path is clear is asked for; where the parallels meet a wall,
+    the path's other rays are not traced, and its first contact and count may be later and
+    fewer than tracing all would give (the results of clear paths are the same).
 
     ``segments`` where the whole path is clear. Ten rays per segment: the centre line and two
     parallels ``clearance`` (m,) to either side, each extended by ``clearance`` ahead, and two
@@ -247,6 +251,8 @@ def contacts(city, path_xy: np.ndarray, z: np.ndarray,
         _kernel.reduce_contacts(hit, seg[:nr], hs, m * c, segs, first, touching)
         if part == 0:
             need &= ~hs.reshape(need.shape)
+            if settle:  # a path in contact is blocked: nothing more to trace on it
+                need &= ~hs.reshape(m, c, segs).any(-1)[:, :, None]
     return first.reshape(m, c), touching.reshape(m, c)
 
 
@@ -450,7 +456,9 @@ def _rank(city, paths, dev, zk, clearance) -> np.ndarray:
     closest to the command) over the other blocked ones, and among those the latest first
     contact, then the fewest segments in contact. Rays are traced only where they can decide:
     first the paths with ``far >= 0.1`` (where one of them is blocked, it wins), then, for the
-    other rows, those that could be a closer clear path than the closest clear one known.
+    other rows, those that could be a closer clear path than the closest clear one known
+    (where one is known, a blocked path cannot win: those are only asked whether they are
+    clear, see ``settle`` of :func:`contacts`).
     """
     m, nc = dev.shape
     segs = paths.shape[2] - 1
@@ -460,10 +468,10 @@ def _rank(city, paths, dev, zk, clearance) -> np.ndarray:
     touching = np.zeros((m, nc), np.int64)
     traced = np.zeros((m, nc), np.bool_)
 
-    def trace(mask: np.ndarray) -> None:
+    def trace(mask: np.ndarray, settle: bool = False) -> None:
         r, col = np.nonzero(mask)
         if r.size:
-            f, t = contacts(city, paths[r, col][:, None], zk[r], clearance[r])
+            f, t = contacts(city, paths[r, col][:, None], zk[r], clearance[r], settle)
             first[r, col], touching[r, col] = f[:, 0], t[:, 0]
             traced[r, col] = True
 
@@ -481,7 +489,12 @@ def _rank(city, paths, dev, zk, clearance) -> np.ndarray:
     best = np.where(won, -np.inf, s0.min(1))
     at = np.argmin(s0, axis=1)
     col = np.arange(nc)[None, :]
-    trace(~traced & ((dev < best[:, None]) | ((dev == best[:, None]) & (col < at[:, None]))))
+    can = ~traced & ((dev < best[:, None]) | ((dev == best[:, None]) & (col < at[:, None])))
+    # where a clear path is known (a finite best), a blocked one cannot win (its score is
+    # above 1e6): whether it is clear is all that matters
+    lose = can & np.isfinite(best)[:, None]
+    trace(can & ~lose)
+    trace(lose, settle=True)
     return np.argmin(score(), axis=1)
 
 

@@ -260,6 +260,39 @@ def test_segments_near_walls_cleared_piece_by_piece_have_no_hit(monkeypatch):
     np.testing.assert_array_equal(guard.first_contact(city, paths, z, cl)[:, 0] < 1, hit)
 
 
+def test_settled_contacts_tell_clear_from_blocked_as_tracing_all():
+    """``settle``: every path comes out clear or blocked as with all rays traced, with fewer
+    rays; clear paths keep their results exactly."""
+    city = _street_city()
+    rng = np.random.default_rng(12)
+    m, c = 300, 5
+    args = (rng.uniform(-250.0, 250.0, (m, 2)), rng.normal(0.0, 6.0, (m, 2)),
+            rng.uniform(-3, 3, m), rng.normal(0, 2, (m, c, 2)), rng.uniform(3, 12, m),
+            np.zeros(m), np.full(m, 20.0), np.full(m, 2.0))  # fmt: skip
+    paths = guard.predict_paths(*args)
+    z = np.broadcast_to(rng.choice([1.0, 3.0, 9.0, 14.0], m)[:, None, None], paths.shape[:3])
+    cl = rng.uniform(1.0, 3.0, m)
+    rays = []
+    real = city.occluded_prepared
+
+    def counting(o, u, t):
+        rays.append(len(o))
+        return real(o, u, t)
+
+    city.occluded_prepared = counting
+    f_all, t_all = guard.contacts(city, paths, z, cl)
+    n_all = sum(rays)
+    rays.clear()
+    f_set, t_set = guard.contacts(city, paths, z, cl, settle=True)
+    n_set = sum(rays)
+    blocked = f_all < guard.GUARD_SEGMENTS
+    np.testing.assert_array_equal(f_set < guard.GUARD_SEGMENTS, blocked)
+    np.testing.assert_array_equal(t_set[~blocked], t_all[~blocked])
+    assert (f_set[blocked] >= f_all[blocked]).all() and (t_set <= t_all).all()
+    assert blocked.sum() > 100 and (~blocked).sum() > 100
+    assert n_set < 0.8 * n_all
+
+
 ALONG_THE_WALL = SCENARIO.replace(
     "routes: {kind: explicit, start_m: [-100.0, 0.0, 20.0], start_speed_mps: 10.0,\n"
     "             start_heading_deg: 0.0, waypoints: [[400.0, 0.0, 20.0, 10.0]]}",
@@ -458,9 +491,9 @@ def test_ranking_traces_only_what_decides_and_picks_as_tracing_all(monkeypatch, 
     traced = []
     real = guard.contacts
 
-    def counting(city_, p, zz, cl):
+    def counting(city_, p, zz, cl, *settle):
         traced.append(p.shape[0] * p.shape[1])
-        return real(city_, p, zz, cl)
+        return real(city_, p, zz, cl, *settle)
 
     monkeypatch.setattr(guard, "contacts", counting)
     got = guard._rank(city, paths, dev, zk, clearance)
