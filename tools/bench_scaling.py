@@ -25,8 +25,12 @@ the README is printed at the end.
     python tools/bench_scaling.py                           # 1k, 2k, 5k, 10k, 20k, 50k, 100k
     python tools/bench_scaling.py --ns 1000,10000 --sim-s 5
 
-Runs are sized for a shared 2-core machine (seconds of simulated time; the 100,000 case needs
-about 4 GB and a few minutes); compare the per-aircraft costs of one run, and read the load
+Runs are sized for a shared 2-core machine (15 simulated seconds; the 100,000 case needs about
+4 GB and a minute or two). Shorter windows read high at large N: the first sensing cycles of a
+large run still grow the process's memory (at 100,000 aircraft each cycle handles some 5 million
+observations, hundreds of MB, on pages the system must first hand out), so on one machine and
+day 5 s after the first step gave 0.26x real time and 39 µs per aircraft at 100,000, and 15 s
+0.34x and 29 µs; compare the per-aircraft costs of one run, and read the load
 average the script prints. Targets: 100,000 aircraft at 0.3x real time or better within 8 GB,
 the cost per aircraft not growing with N.
 """
@@ -154,7 +158,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--ns", default="1000,2000,5000,10000,20000,50000,100000")
     ap.add_argument("--sim-s", type=float, default=None,
-                    help="simulated seconds per case (default 10 s, 5 s from 50,000)")  # fmt: skip
+                    help="simulated seconds per case (default 15 s)")  # fmt: skip
     ap.add_argument("--out", type=Path, default=ROOT / "tools" / "scaling")
     ap.add_argument("--child", type=int, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -168,7 +172,7 @@ def main() -> None:
     print(f"{stamp}, {os.cpu_count()} cores, load average {load0:.2f} at start", flush=True)
     rows = []
     for n in ns:
-        sim_s = args.sim_s or (10.0 if n < 50_000 else 5.0)
+        sim_s = args.sim_s or 15.0
         cmd = [sys.executable, __file__, "--child", str(n), "--sim-s", str(sim_s)]
         out = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, check=False)
         if out.returncode != 0:
