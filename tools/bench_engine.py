@@ -9,6 +9,12 @@ full / dynamics-only, and the peak resident memory.
 
     python tools/bench_engine.py                  # all three cases
     python tools/bench_engine.py --cases 200 --sim-s 120
+    python tools/bench_engine.py --reps 3 --code /tmp/old-tree   # medians, beside another tree
+
+With ``--reps`` every figure is the median of that many runs (the range in brackets), and the
+per-system table holds medians of this tree's runs; ``--code`` runs another source tree's own
+copy of this script alternately with this one, case by case, so that the drift of a shared
+machine's speed falls on both alike.
 
 The machines this runs on are shared and noisy: compare ratios, and rerun before trusting an
 absolute number.
@@ -17,8 +23,10 @@ absolute number.
 from __future__ import annotations
 
 import argparse
+import os
 import json
 import resource
+import statistics
 import subprocess
 import sys
 import time
@@ -84,27 +92,70 @@ def child(agents: int, sim_s: float) -> None:
     )
 
 
+def _env(code: Path) -> dict[str, str]:
+    """The environment of a child that runs the source tree ``code``."""
+    paths = [str(code)] + [
+        p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p and Path(p) != ROOT
+    ]
+    return {**os.environ, "PYTHONPATH": os.pathsep.join(paths)}
+
+
+def run_case(code: Path, n: int, sim_s: float) -> dict:
+    """One case in a fresh process of source tree ``code`` (its own copy of this script)."""
+    cmd = [sys.executable, str(code / "tools" / "bench_engine.py"), "--child", str(n),
+           "--sim-s", str(sim_s)]  # fmt: skip
+    out = subprocess.run(cmd, capture_output=True, text=True, cwd=code, env=_env(code))
+    if out.returncode != 0:
+        last = (out.stderr.strip().splitlines() or ["(no output)"])[-1]
+        print(f"bench_engine: case {n} of {code} failed: {last}", file=sys.stderr)
+        sys.exit(2)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _median_run(runs: list[dict]) -> dict:
+    """One result whose figures are the medians of ``runs`` (per system too)."""
+    med = statistics.median
+    out = dict(runs[0])
+    for key in ("rtf", "rtf_dynamics_only", "peak_rss_mb"):
+        out[key] = med(r[key] for r in runs)
+    for key in ("timings_s", "timings_base_s"):
+        out[key] = {k: med(r[key].get(k, 0.0) for r in runs) for k in runs[0][key]}
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--cases", default="200,2000,10000")
     ap.add_argument("--sim-s", type=float, default=None, help="override simulated seconds")
+    ap.add_argument("--reps", type=int, default=1, help="runs per case and code (medians)")
+    ap.add_argument("--code", action="append", default=[], type=Path, metavar="DIR",
+                    help="another source tree, run alternately with this one (repeatable)")
     ap.add_argument("--child", type=int, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child is not None:
         child(args.child, args.sim_s or CASES[args.child][1])
         return
-    results = []
+    codes = [ROOT, *(c.resolve() for c in args.code)]
+    results = []  # the table: medians of this tree's runs
     for n in (int(x) for x in args.cases.split(",")):
         sim_s = args.sim_s or CASES[n][1]
-        cmd = [sys.executable, __file__, "--child", str(n), "--sim-s", str(sim_s)]
-        out = subprocess.run(cmd, capture_output=True, text=True, check=True, cwd=ROOT)
-        results.append(json.loads(out.stdout.strip().splitlines()[-1]))
-        r = results[-1]
-        print(
-            f"{n:>6} agents: {r['rtf']:.1f}x real time (dynamics only {r['rtf_dynamics_only']:.1f}x,"
-            f" ratio {r['rtf_dynamics_only'] / r['rtf']:.1f}), peak RSS {r['peak_rss_mb']:.0f} MB",
-            flush=True,
-        )
+        runs: dict[Path, list[dict]] = {c: [] for c in codes}
+        for _ in range(max(args.reps, 1)):
+            for code in codes:  # alternately, so that the machine's drift hits all alike
+                runs[code].append(run_case(code, n, sim_s))
+        for code in codes:
+            rs = runs[code]
+            f = sorted(r["rtf"] for r in rs)
+            b = sorted(r["rtf_dynamics_only"] for r in rs)
+            ratio = statistics.median(r["rtf_dynamics_only"] / r["rtf"] for r in rs)
+            rng = f" [{f[0]:.1f}-{f[-1]:.1f}]" if len(rs) > 1 else ""
+            brng = f" [{b[0]:.1f}-{b[-1]:.1f}]" if len(rs) > 1 else ""
+            label = f"{code}: " if len(codes) > 1 else ""
+            many = f", median of {len(rs)} runs" if len(rs) > 1 else ""
+            print(f"{label}{n:>6} agents{many}: {statistics.median(f):.1f}x real time{rng} "
+                  f"(dynamics only {statistics.median(b):.1f}x{brng}, ratio {ratio:.1f}), peak "
+                  f"RSS {max(r['peak_rss_mb'] for r in rs):.0f} MB", flush=True)  # fmt: skip
+        results.append(_median_run(runs[ROOT]))
     names = sorted(
         {k for r in results for k in r["timings_s"]},
         key=lambda k: -max(r["timings_s"].get(k, 0) / r["sim_s"] for r in results),
