@@ -1,6 +1,8 @@
 """Engine benchmark: per-system cost and real-time factor on worlds/city.yaml.
 
-For each case (200, 2,000 and 10,000 aircraft) the scenario runs in a fresh subprocess (so its
+For each case (200 and 2,000 aircraft on ``worlds/city.yaml``; 10,000 on the scaling world
+``worlds/city_100k.yaml`` at its density, 9.5 km x 9.5 km, since 10,000 helicopters do not fit
+conflict-free into city.yaml's 8 km with its separation) the scenario runs in a fresh subprocess (so its
 peak memory is its own): a warm-up run first (numba cache loaded, city built), then the timed
 run, then the same traffic with only the dynamics (sensing, detection and monitors at a rate of
 once per run) as the in-process baseline. Printed per case: milliseconds of wall time per
@@ -12,9 +14,9 @@ full / dynamics-only, and the peak resident memory.
     python tools/bench_engine.py --reps 3 --code /tmp/old-tree   # medians, beside another tree
 
 With ``--reps`` every figure is the median of that many runs (the range in brackets), and the
-per-system table holds medians of this tree's runs; ``--code`` runs another source tree's own
-copy of this script alternately with this one, case by case, so that the drift of a shared
-machine's speed falls on both alike.
+per-system table holds medians of this tree's runs; ``--code`` runs the same cases (this
+script, these worlds) on another source tree's ``airspace`` alternately with this one, case by
+case, so that the drift of a shared machine's speed falls on both alike.
 
 The machines this runs on are shared and noisy: compare ratios, and rerun before trusting an
 absolute number.
@@ -40,11 +42,22 @@ CASES = {
     2000: ((0.5, 0.5, 0.2, 1.0, 2.0), 60.0),
     10000: ((1.0, 1.0, 0.5, 5.0, 10.0), 30.0),
 }
+#: The world of each case and its own overrides. 10,000 helicopters do not fit into
+#: city.yaml's 8 km x 8 km with its 300 m / 60 m separation (departures are conflict-free, so
+#: fewer than 2,000 get airborne there): that case flies the scaling world at its density, 111
+#: aircraft per km^2 over 9.5 km x 9.5 km with a drone-sized 80 m / 20 m cylinder.
+WORLDS = {
+    200: ("city.yaml", []),
+    2000: ("city.yaml", []),
+    10000: ("city_100k.yaml", ["city.extent_m=[9490,9490]"]),
+}
 
 
-def _overrides(agents: int, rates, sim_s: float) -> list[str]:
+def _overrides(agents: int, rates, sim_s: float, case: int | None = None) -> list[str]:
+    """The overrides of ``agents`` aircraft in the world of ``case`` (default: ``agents``)."""
     sense, detect, monitor, enc, clear = rates
     return [
+        *WORLDS[agents if case is None else case][1],
         f"fleets.0.count={agents}",
         "fleets.0.guidance=none",  # the engine's own cost; the main job's plugin is measured apart
         f"run.duration_s={sim_s}",
@@ -62,8 +75,8 @@ def child(agents: int, sim_s: float) -> None:
     from airspace.config import schema
 
     rates, _ = CASES[agents]
-    world = ROOT / "worlds" / "city.yaml"
-    warm = schema.load(world, _overrides(min(agents, 200), rates, 5.0))
+    world = ROOT / "worlds" / WORLDS[agents][0]
+    warm = schema.load(world, _overrides(min(agents, 200), rates, 5.0, case=agents))
     runner.run(warm, None)  # numba cache, imports
     full = schema.load(world, _overrides(agents, rates, sim_s))
     t0 = time.perf_counter()
@@ -87,6 +100,8 @@ def child(agents: int, sim_s: float) -> None:
                 "timings_base_s": s_base.timings_s,
                 "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
                 "los_events": s_full.los_events,
+                "peak_airborne": s_full.peak_airborne,
+                "world": WORLDS[agents][0],
             }
         )
     )
@@ -101,9 +116,9 @@ def _env(code: Path) -> dict[str, str]:
 
 
 def run_case(code: Path, n: int, sim_s: float) -> dict:
-    """One case in a fresh process of source tree ``code`` (its own copy of this script)."""
-    cmd = [sys.executable, str(code / "tools" / "bench_engine.py"), "--child", str(n),
-           "--sim-s", str(sim_s)]  # fmt: skip
+    """One case in a fresh process that imports airspace from source tree ``code`` (this
+    script and its worlds, so that every tree runs the same cases)."""
+    cmd = [sys.executable, __file__, "--child", str(n), "--sim-s", str(sim_s)]
     out = subprocess.run(cmd, capture_output=True, text=True, cwd=code, env=_env(code))
     if out.returncode != 0:
         last = (out.stderr.strip().splitlines() or ["(no output)"])[-1]
@@ -152,7 +167,10 @@ def main() -> None:
             brng = f" [{b[0]:.1f}-{b[-1]:.1f}]" if len(rs) > 1 else ""
             label = f"{code}: " if len(codes) > 1 else ""
             many = f", median of {len(rs)} runs" if len(rs) > 1 else ""
-            print(f"{label}{n:>6} agents{many}: {statistics.median(f):.1f}x real time{rng} "
+            air = max(r.get("peak_airborne", 0) for r in rs)
+            world = rs[0].get("world", "city.yaml")
+            print(f"{label}{n:>6} agents ({world}, peak airborne {air:,}){many}: "
+                  f"{statistics.median(f):.1f}x real time{rng} "
                   f"(dynamics only {statistics.median(b):.1f}x{brng}, ratio {ratio:.1f}), peak "
                   f"RSS {max(r['peak_rss_mb'] for r in rs):.0f} MB", flush=True)  # fmt: skip
         results.append(_median_run(runs[ROOT]))
