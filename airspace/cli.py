@@ -217,6 +217,8 @@ def _print_summary(s, profile: bool) -> None:
         ("results", s.out_dir),
         ("guidance", guid),
         ("agents flown", f"{s.agents:,} (peak airborne {s.peak_airborne:,})"),
+        *([("waiting to depart", f"{s.waiting_departures:,} (no start clear of the others' "
+                                 "separation cylinders)")] if s.waiting_departures else []),
         ("flight hours", f"{s.flight_hours:,.2f}"),
         ("losses of separation", f"{s.los_events:,} ({_rate(s.los_per_flight_hour)})"),
         ("NMACs", f"{s.nmac_events:,} ({_rate(s.nmac_per_flight_hour)})"),

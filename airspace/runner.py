@@ -36,7 +36,7 @@ from airspace.results.writer import event_rows as _rows
 from airspace.results.writer import flight_hours as _flight_hours
 from airspace.results.writer import write_tables as _write_tables
 from airspace.systems import record
-from airspace.systems.resources import AgentRows, EventLog, Fleets, RunStats
+from airspace.systems.resources import AgentRows, Demand, EventLog, Fleets, RunStats
 
 log = logging.getLogger(__name__)
 
@@ -93,6 +93,9 @@ class Summary:
     realtime_factor: float
     peak_airborne: int
     timings_s: dict[str, float] = field(default_factory=dict)
+    # departures still waiting at the end for a start clear of the others' separation cylinder
+    # (a count above the airspace's room for conflict-free starts leaves them waiting)
+    waiting_departures: int = 0
     build_seconds: float = 0.0  # world build (city, plugins, demand), numba compiles excluded
     compile_seconds: float = 0.0  # numba compiles and cache loads; not in the real-time factor
     guidance_by_fleet: dict[str, str] = field(default_factory=dict)  # fleet -> plugin(s)
@@ -303,6 +306,12 @@ def _run(resolved, out, sig, progress, backend, argv, keep=None) -> Summary:
         raise
 
 
+def _waiting(world) -> int:
+    """Departures still pending in the world's demand (0 without a world or demand)."""
+    d = world.resources.get(Demand) if world is not None else None
+    return int(d.fleet.size) if d is not None else 0
+
+
 def _reason(exc: BaseException) -> str:
     if isinstance(exc, OSError) and exc.strerror:
         where = f" ({exc.filename})" if exc.filename else ""
@@ -329,6 +338,7 @@ def _summary(out, status, world, sim_s, peak, t_run, t_wall0, signum=None) -> Su
         timings_s={k: round(v, 6) for k, v in sorted(world.timings.items())} if world else {},
         guidance_by_fleet=_guidance_by_fleet(world.resources[Fleets].specs) if world else {},
         signal=int(signum) if signum is not None else None,
+        waiting_departures=_waiting(world),
     )
     if summary.flight_hours > 0:
         fh = summary.flight_hours

@@ -1,8 +1,10 @@
 # A procedural city: 8 km x 8 km street grid, about 8,000 buildings of 10-150 m (taller towards
 # the centre), five hospitals with rooftop helipads. 200 helicopters fly origin-destination
 # routes above the rooftops; each is replaced by a new flight when it lands, so 200 stay
-# airborne, avoiding each other with the seed paper's risk-function law (`avoidance`). The same
-# file scales to 10,000 aircraft (--agents 10000).
+# airborne, avoiding each other with the seed paper's risk-function law (`avoidance`).
+# --agents raises the count; departures are conflict-free, and about 1,800 helicopters fit into
+# these 8 km with the 300 m / 60 m separation (the others wait, and the run's summary says how
+# many): for 10,000 and more, worlds/city_100k.yaml (drone-sized separation, larger city).
 #   airspace run worlds/city.yaml --agents 200
 description: Procedural city, helicopter traffic on random origin-destination routes, risk-function avoidance
 city:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pyarrow.parquet as pq
 
@@ -49,6 +51,7 @@ def test_dense_initial_traffic_starts_without_losses_of_separation(tmp_path):
     # nearly all find a clear start along their legs at once; the others wait
     assert len(dep0) >= 27
     assert s.agents == len(ag)
+    assert s.waiting_departures == 0  # the others found a clear start later
     # the flights that started at t = 0 are pairwise clear of the separation cylinder
     traj = pq.read_table(tmp_path / "o" / "trajectories.parquet").to_pandas()
     t0 = traj[traj.t_s == traj.t_s.min()]
@@ -58,6 +61,24 @@ def test_dense_initial_traffic_starts_without_losses_of_separation(tmp_path):
     inside = (dh < 300 - 2 * 2.0) & (dv < 60 - 2 * 0.5)  # one step of motion each
     np.fill_diagonal(inside, False)
     assert not inside.any()
+
+
+def test_more_aircraft_than_fit_conflict_free_are_reported_waiting(tmp_path):
+    # 200 cruising in one layer over 2 km x 2 km with 300 m x 60 m separation: at most a few
+    # dozen fit without a loss of separation; the rest wait, and the summary says how many
+    p = tmp_path / "crowd.yaml"
+    p.write_text(
+        "city: {kind: none, extent_m: [2000, 2000]}\n"
+        "run: {duration_s: 3, seed: 2}\n"
+        "fleets:\n  - name: t\n    count: 200\n"
+        "    routes: {kind: random, min_length_m: 400, max_length_m: 1500, cruise_speed_mps: 20,\n"
+        "             cruise_alt_min_m: 100, layer_step_m: 0}\n"
+    )
+    s = runner.run(schema.load(p), tmp_path / "o")
+    assert 0 < s.peak_airborne < 100
+    assert s.waiting_departures == 200 - s.peak_airborne  # every slot not flying waits
+    manifest = json.loads((tmp_path / "o" / "manifest.json").read_text())
+    assert manifest["summary"]["waiting_departures"] == s.waiting_departures
 
 
 def test_spawn_waits_for_a_converging_aircraft():
