@@ -2,12 +2,13 @@
 
 For each case (200 and 2,000 aircraft on ``worlds/city.yaml``; 10,000 on the scaling world
 ``worlds/city_100k.yaml`` at its density, 9.5 km x 9.5 km, since 10,000 helicopters do not fit
-conflict-free into city.yaml's 8 km with its separation) the scenario runs in a fresh subprocess (so its
-peak memory is its own): a warm-up run first (numba cache loaded, city built), then the timed
-run, then the same traffic with only the dynamics (sensing, detection and monitors at a rate of
-once per run) as the in-process baseline. Printed per case: milliseconds of wall time per
-simulated second for every system (full run / dynamics only), the real-time factor, the ratio
-full / dynamics-only, and the peak resident memory.
+conflict-free into city.yaml's 8 km with its separation) the scenario runs in a fresh
+subprocess (so its peak memory is its own): a warm-up run first (numba cache loaded, city
+built), then the timed run, then the same traffic with only the dynamics (sensing, detection
+and monitors at a rate of once per run) as the in-process baseline. Printed per case: the
+world and its peak airborne count, milliseconds of wall time per simulated second for every
+system (full run / dynamics only), the real-time factor, the ratio full / dynamics-only, and the
+peak resident memory.
 
     python tools/bench_engine.py                  # all three cases
     python tools/bench_engine.py --cases 200 --sim-s 120
@@ -25,14 +26,13 @@ absolute number.
 from __future__ import annotations
 
 import argparse
-import os
 import json
 import resource
 import statistics
-import subprocess
-import sys
 import time
 from pathlib import Path
+
+from _benchlib import run_child
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -107,24 +107,10 @@ def child(agents: int, sim_s: float) -> None:
     )
 
 
-def _env(code: Path) -> dict[str, str]:
-    """The environment of a child that runs the source tree ``code``."""
-    paths = [str(code)] + [
-        p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p and Path(p) != ROOT
-    ]
-    return {**os.environ, "PYTHONPATH": os.pathsep.join(paths)}
-
-
 def run_case(code: Path, n: int, sim_s: float) -> dict:
     """One case in a fresh process that imports airspace from source tree ``code`` (this
     script and its worlds, so that every tree runs the same cases)."""
-    cmd = [sys.executable, __file__, "--child", str(n), "--sim-s", str(sim_s)]
-    out = subprocess.run(cmd, capture_output=True, text=True, cwd=code, env=_env(code))
-    if out.returncode != 0:
-        last = (out.stderr.strip().splitlines() or ["(no output)"])[-1]
-        print(f"bench_engine: case {n} of {code} failed: {last}", file=sys.stderr)
-        sys.exit(2)
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return run_child(__file__, ["--child", str(n), "--sim-s", str(sim_s)], code, f"case {n}")
 
 
 def _median_run(runs: list[dict]) -> dict:

@@ -4,8 +4,9 @@ Each case runs in a fresh subprocess: a short warm-up run (numba cache, imports,
 timed run, then the same traffic with only the dynamics (sensing, detection and the monitors at
 a rate of once per run) as the baseline of the same process, as in ``tools/bench_engine.py``.
 Printed per case: the real-time factor of the stepping (wall clock), the same from the process
-CPU time (closer to what an idle machine gives when other jobs share it), the ratio full /
-dynamics-only, the per-system cost and the peak resident memory.
+CPU time (closer to what an idle machine gives when other jobs share it), the cost of the full
+run over that of dynamics only (the inverse ratio of their real-time factors), the per-system
+cost and the peak resident memory.
 
     python tools/bench_streets.py                       # Helsinki, 2,000 drones, 120 s
     python tools/bench_streets.py --cases helsinki:2000,city:2000 --sim-s 60
@@ -13,8 +14,9 @@ dynamics-only, the per-system cost and the peak resident memory.
     python tools/bench_streets.py --reps 3 --code /tmp/old-tree   # medians, beside another tree
 
 With ``--reps`` every figure is the median of that many runs (the range in brackets) and the
-per-system table holds medians of this tree's runs; ``--code`` runs another source tree's own
-copy of this script alternately with this one, case by case.
+per-system table holds medians of this tree's runs; ``--code`` runs the same cases (this
+script, these worlds) on another source tree's ``airspace`` alternately with this one, case by
+case.
 
 Shared machines are noisy: compare ratios from one run, and rerun before trusting an absolute
 figure.
@@ -27,10 +29,10 @@ import json
 import os
 import resource
 import statistics
-import subprocess
-import sys
 import time
 from pathlib import Path
+
+from _benchlib import run_child
 
 ROOT = Path(__file__).resolve().parents[1]
 WORLDS = {"helsinki": "helsinki_streets.yaml", "city": "city_streets.yaml"}
@@ -79,24 +81,11 @@ def child(world: str, agents: int, sim_s: float) -> None:
     print(json.dumps(res))
 
 
-def _env(code: Path) -> dict[str, str]:
-    """The environment of a child that runs the source tree ``code``."""
-    paths = [str(code)] + [
-        p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p and Path(p) != ROOT
-    ]
-    return {**os.environ, "PYTHONPATH": os.pathsep.join(paths)}
-
-
 def run_case(code: Path, case: str, sim_s: float, extra: list[str]) -> dict:
-    """One case in a fresh process of source tree ``code`` (its own copy of this script)."""
-    cmd = [sys.executable, str(code / "tools" / "bench_streets.py"), "--child", case,
-           "--sim-s", str(sim_s), *[f"--set={x}" for x in extra]]  # fmt: skip
-    out = subprocess.run(cmd, capture_output=True, text=True, cwd=code, env=_env(code))
-    if out.returncode != 0:
-        last = (out.stderr.strip().splitlines() or ["(no output)"])[-1]
-        print(f"bench_streets: case {case} of {code} failed: {last}", file=sys.stderr)
-        sys.exit(2)
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    """One case in a fresh process that imports airspace from source tree ``code`` (this
+    script and its worlds, so that every tree runs the same cases)."""
+    args = ["--child", case, "--sim-s", str(sim_s), *[f"--set={x}" for x in extra]]
+    return run_child(__file__, args, code, f"case {case}")
 
 
 def _line(label: str, runs: list[dict]) -> str:
@@ -120,8 +109,8 @@ def _line(label: str, runs: list[dict]) -> str:
             f"{med(full('rtf')):.1f}x real time{span(full('rtf'))} (CPU time "
             f"{med(full('rtf_cpu')):.1f}x{span(full('rtf_cpu'))}); dynamics only "
             f"{med(base('rtf')):.1f}x{span(base('rtf'))} (CPU {med(base('rtf_cpu')):.1f}x); "
-            f"ratio full / dynamics-only {med(lambda r: r['full']['rtf'] / r['base']['rtf']):.2f} "
-            f"(CPU {med(lambda r: r['full']['rtf_cpu'] / r['base']['rtf_cpu']):.2f}); peak "
+            f"cost full / dynamics-only {med(lambda r: r['base']['rtf'] / r['full']['rtf']):.2f} "
+            f"(CPU {med(lambda r: r['base']['rtf_cpu'] / r['full']['rtf_cpu']):.2f}); peak "
             f"airborne {r0['full']['peak_airborne']}, building collisions "
             f"{max(r['full']['collisions'] for r in runs)}, peak RSS "
             f"{max(r['peak_rss_mb'] for r in runs):.0f} MB, load average "

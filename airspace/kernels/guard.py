@@ -191,8 +191,9 @@ def guard_need_kernel(path, z, clearance, tol, levels, top, floor, tmap, asked, 
     rays cover (``t`` in ``[0, L + clearance]`` along it, ``clearance`` to either side), cut
     into ``K = ceil((L + clearance) / clearance)`` pieces (at most ``_PIECES_MAX``) of length
     ``l``, has a bound above ``sqrt((l / 2)^2 + clearance^2) + tol`` at every piece's centre.
-    ``path`` (m, C, S + 1, 2), ``z`` (m, C, S + 1), ``clearance`` (m,); the field's arguments as ``airspace.city.grid.bound_at`` (tiles asked
-    for go to ``missing``); fills ``need`` (m, C, S) and returns the count of ``missing`` rows.
+    ``path`` (m, C, S + 1, 2), ``z`` (m, C, S + 1), ``clearance`` (m,); the field's arguments
+    as ``airspace.city.grid.bound_at`` (tiles asked for go to ``missing``); fills ``need``
+    (m, C, S) and returns the count of ``missing`` rows.
     """
     m, c, k1 = path.shape[0], path.shape[1], path.shape[2]
     nm = 0

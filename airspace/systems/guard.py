@@ -206,9 +206,9 @@ def contacts(city, path_xy: np.ndarray, z: np.ndarray, clearance: np.ndarray,
     whiskers of that length across the path at the segment's end, at the path's altitude and
     the same five ``clearance`` lower (a roof edge just below the path); two batched any-hit
     calls: the two parallels at the path's altitude, then the other eight rays of the
-    segments those leave clear. ``z`` is the altitude, one per row (m,) (level rays) or one per path point
-    (m, C, S + 1) (each ray from its segment's start altitude to its end altitude, the
-    whiskers at the end altitude). The rays are built by the compiled
+    segments those leave clear. ``z`` is the altitude, one per row (m,) (level rays) or one
+    per path point (m, C, S + 1) (each ray from its segment's start altitude to its end
+    altitude, the whiskers at the end altitude). The rays are built by the compiled
     :func:`airspace.kernels.guard.guard_rays_kernel` (:func:`first_contact_reference` builds
     the same ones in numpy and traces all of them).
 

@@ -260,16 +260,24 @@ def test_segments_near_walls_cleared_piece_by_piece_have_no_hit(monkeypatch):
     np.testing.assert_array_equal(guard.first_contact(city, paths, z, cl)[:, 0] < 1, hit)
 
 
+def _street_paths(rng, m: int, c: int) -> tuple[np.ndarray, np.ndarray]:
+    """Predicted paths of ``m`` aircraft with ``c`` random inputs each over ``_street_city``,
+    and their horizons."""
+    horizon = rng.uniform(3, 12, m)
+    paths = guard.predict_paths(
+        rng.uniform(-250.0, 250.0, (m, 2)), rng.normal(0.0, 6.0, (m, 2)), rng.uniform(-3, 3, m),
+        rng.normal(0, 2, (m, c, 2)), horizon, np.zeros(m), np.full(m, 20.0), np.full(m, 2.0),
+    )  # fmt: skip
+    return paths, horizon
+
+
 def test_settled_contacts_tell_clear_from_blocked_as_tracing_all():
     """``settle``: every path comes out clear or blocked as with all rays traced, with fewer
     rays; clear paths keep their results exactly."""
     city = _street_city()
     rng = np.random.default_rng(12)
-    m, c = 300, 5
-    args = (rng.uniform(-250.0, 250.0, (m, 2)), rng.normal(0.0, 6.0, (m, 2)),
-            rng.uniform(-3, 3, m), rng.normal(0, 2, (m, c, 2)), rng.uniform(3, 12, m),
-            np.zeros(m), np.full(m, 20.0), np.full(m, 2.0))  # fmt: skip
-    paths = guard.predict_paths(*args)
+    m = 300
+    paths, _ = _street_paths(rng, m, 5)
     z = np.broadcast_to(rng.choice([1.0, 3.0, 9.0, 14.0], m)[:, None, None], paths.shape[:3])
     cl = rng.uniform(1.0, 3.0, m)
     rays = []
@@ -368,14 +376,11 @@ def test_climbing_and_descending_paths_meet_the_roofs_they_cross(monkeypatch):
     monkeypatch.setattr(grid_mod, "WALL_TILE_AFTER", 1)
     city = _street_city()
     rng = np.random.default_rng(8)
-    m, c = 300, 3
-    args = (rng.uniform(-250.0, 250.0, (m, 2)), rng.normal(0.0, 6.0, (m, 2)),
-            rng.uniform(-3, 3, m), rng.normal(0, 2, (m, c, 2)), rng.uniform(3, 12, m),
-            np.zeros(m), np.full(m, 20.0), np.full(m, 2.0))  # fmt: skip
-    paths = guard.predict_paths(*args)
+    m = 300
+    paths, horizon = _street_paths(rng, m, 3)
     z0 = rng.uniform(5.0, 40.0, m)
     vz = rng.uniform(-3.0, 3.0, m)
-    zk = guard.predict_heights(z0, vz, rng.uniform(-1, 1, (m, 1)), args[4], np.full(m, 3.0),
+    zk = guard.predict_heights(z0, vz, rng.uniform(-1, 1, (m, 1)), horizon, np.full(m, 3.0),
                                np.full(m, 3.0))  # fmt: skip
     zk = np.broadcast_to(zk, paths.shape[:3])
     cl = np.full(m, 1.5)
