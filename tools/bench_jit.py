@@ -47,6 +47,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from _benchlib import env_for
+
 CHILD = r"""
 import json, time
 t0 = time.perf_counter()
@@ -120,12 +122,8 @@ print(json.dumps(out))
 
 
 def _env(code: Path, cache_dir: str) -> dict[str, str]:
-    env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir}
-    paths = [str(code)] + [
-        p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p and Path(p) != ROOT
-    ]
-    env["PYTHONPATH"] = os.pathsep.join(paths)
-    return env
+    """A child's environment: ``code``'s package, numba's cache in ``cache_dir``."""
+    return env_for(code, NUMBA_CACHE_DIR=cache_dir)
 
 
 #: ``python -m airspace`` with the end of the first simulation step reported on stderr
