@@ -1,4 +1,4 @@
-"""Engine benchmark: per-system cost and real-time factor on worlds/city.yaml.
+"""Engine benchmark: per-system cost and real-time factor (worlds/city.yaml, the scaling world).
 
 For each case (200 and 2,000 aircraft on ``worlds/city.yaml``; 10,000 on the scaling world
 ``worlds/city_100k.yaml`` at its density, 9.5 km x 9.5 km, since 10,000 helicopters do not fit
@@ -7,8 +7,10 @@ subprocess (so its peak memory is its own): a warm-up run first (numba cache loa
 built), then the timed run, then the same traffic with only the dynamics (sensing, detection
 and monitors at a rate of once per run) as the in-process baseline. Printed per case: the
 world and its peak airborne count, milliseconds of wall time per simulated second for every
-system (full run / dynamics only), the real-time factor, the ratio full / dynamics-only, and the
-peak resident memory.
+system (full run / dynamics only), the real-time factors (every step of the run, the first one
+too), the cost ratio full / dynamics-only (dynamics only's real-time factor over the full run's;
+short runs, where the first step's spawning weighs most, can give less than 1), and the peak
+resident memory of the process (warm-up and baseline included).
 
     python tools/bench_engine.py                  # all three cases
     python tools/bench_engine.py --cases 200 --sim-s 120
@@ -157,8 +159,8 @@ def main() -> None:
             world = rs[0].get("world", "city.yaml")
             print(f"{label}{n:>6} agents ({world}, peak airborne {air:,}){many}: "
                   f"{statistics.median(f):.1f}x real time{rng} "
-                  f"(dynamics only {statistics.median(b):.1f}x{brng}, ratio {ratio:.1f}), peak "
-                  f"RSS {max(r['peak_rss_mb'] for r in rs):.0f} MB", flush=True)  # fmt: skip
+                  f"(dynamics only {statistics.median(b):.1f}x{brng}, cost ratio {ratio:.1f}), "
+                  f"peak RSS {max(r['peak_rss_mb'] for r in rs):.0f} MB", flush=True)  # fmt: skip
         results.append(_median_run(runs[ROOT]))
     names = sorted(
         {k for r in results for k in r["timings_s"]},

@@ -25,14 +25,14 @@ the README is printed at the end.
     python tools/bench_scaling.py                           # 1k, 2k, 5k, 10k, 20k, 50k, 100k
     python tools/bench_scaling.py --ns 1000,10000 --sim-s 5
 
-Runs are sized for a shared 2-core machine (15 simulated seconds; the 100,000 case needs about
-4 GB and a minute or two). Shorter windows read high at large N: the first sensing cycles of a
+Runs are sized for a shared 2-core machine (15 simulated seconds; the 100,000 case needs about 4
+GB and a minute or two). Shorter windows read high at large N: the first sensing cycles of a
 large run still grow the process's memory (at 100,000 aircraft each cycle handles some 5 million
 observations, hundreds of MB, on pages the system must first hand out), so on one machine and
-day 5 s after the first step gave 0.26x real time and 39 µs per aircraft at 100,000, and 15 s
-0.34x and 29 µs; compare the per-aircraft costs of one run, and read the load
-average the script prints. Targets: 100,000 aircraft at 0.3x real time or better within 8 GB,
-the cost per aircraft not growing with N.
+day (two runs of the 100,000 case, 2026-12-25) 5 s after the first step gave 0.26x real time and
+39 µs per aircraft, and 15 s 0.34x and 29 µs; compare the per-aircraft costs of one run, and
+read the load average the script prints. Targets: 100,000 aircraft at 0.3x real time or better
+within 8 GB, the cost per aircraft not growing with N.
 """
 
 from __future__ import annotations
