@@ -32,9 +32,10 @@ import json
 import resource
 import statistics
 import time
+from functools import partial
 from pathlib import Path
 
-from _benchlib import run_child
+from _benchlib import add_pairing_args, alternate, run_child, span
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -130,9 +131,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--cases", default="200,2000,10000")
     ap.add_argument("--sim-s", type=float, default=None, help="override simulated seconds")
-    ap.add_argument("--reps", type=int, default=1, help="runs per case and code (medians)")
-    ap.add_argument("--code", action="append", default=[], type=Path, metavar="DIR",
-                    help="another source tree, run alternately with this one (repeatable)")
+    add_pairing_args(ap)
     ap.add_argument("--child", type=int, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child is not None:
@@ -142,17 +141,13 @@ def main() -> None:
     results = []  # the table: medians of this tree's runs
     for n in (int(x) for x in args.cases.split(",")):
         sim_s = args.sim_s or CASES[n][1]
-        runs: dict[Path, list[dict]] = {c: [] for c in codes}
-        for _ in range(max(args.reps, 1)):
-            for code in codes:  # alternately, so that the machine's drift hits all alike
-                runs[code].append(run_case(code, n, sim_s))
+        runs = alternate(codes, args.reps, partial(run_case, n=n, sim_s=sim_s))
         for code in codes:
             rs = runs[code]
-            f = sorted(r["rtf"] for r in rs)
-            b = sorted(r["rtf_dynamics_only"] for r in rs)
+            f = [r["rtf"] for r in rs]
+            b = [r["rtf_dynamics_only"] for r in rs]
             ratio = statistics.median(r["rtf_dynamics_only"] / r["rtf"] for r in rs)
-            rng = f" [{f[0]:.1f}-{f[-1]:.1f}]" if len(rs) > 1 else ""
-            brng = f" [{b[0]:.1f}-{b[-1]:.1f}]" if len(rs) > 1 else ""
+            rng, brng = span(f), span(b)
             label = f"{code}: " if len(codes) > 1 else ""
             many = f", median of {len(rs)} runs" if len(rs) > 1 else ""
             air = max(r.get("peak_airborne", 0) for r in rs)

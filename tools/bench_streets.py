@@ -30,9 +30,10 @@ import os
 import resource
 import statistics
 import time
+from functools import partial
 from pathlib import Path
 
-from _benchlib import run_child
+from _benchlib import add_pairing_args, alternate, run_child, span
 
 ROOT = Path(__file__).resolve().parents[1]
 WORLDS = {"helsinki": "helsinki_streets.yaml", "city": "city_streets.yaml"}
@@ -93,10 +94,6 @@ def _line(label: str, runs: list[dict]) -> str:
     def med(f) -> float:
         return statistics.median(f(r) for r in runs)
 
-    def span(f) -> str:
-        v = sorted(f(r) for r in runs)
-        return f" [{v[0]:.1f}-{v[-1]:.1f}]" if len(v) > 1 else ""
-
     def full(k):
         return lambda r: r["full"][k]
 
@@ -106,9 +103,10 @@ def _line(label: str, runs: list[dict]) -> str:
     r0 = runs[0]
     n = f", median of {len(runs)} runs [range]" if len(runs) > 1 else ""
     return (f"{label}{r0['world']} {r0['agents']:,} drones, {r0['sim_s']:g} s{n}: "
-            f"{med(full('rtf')):.1f}x real time{span(full('rtf'))} (CPU time "
-            f"{med(full('rtf_cpu')):.1f}x{span(full('rtf_cpu'))}); dynamics only "
-            f"{med(base('rtf')):.1f}x{span(base('rtf'))} (CPU {med(base('rtf_cpu')):.1f}x); "
+            f"{med(full('rtf')):.1f}x real time{span(map(full('rtf'), runs))} (CPU time "
+            f"{med(full('rtf_cpu')):.1f}x{span(map(full('rtf_cpu'), runs))}); dynamics only "
+            f"{med(base('rtf')):.1f}x{span(map(base('rtf'), runs))} "
+            f"(CPU {med(base('rtf_cpu')):.1f}x); "
             f"cost full / dynamics-only {med(lambda r: r['base']['rtf'] / r['full']['rtf']):.2f} "
             f"(CPU {med(lambda r: r['base']['rtf_cpu'] / r['full']['rtf_cpu']):.2f}); peak "
             f"airborne {r0['full']['peak_airborne']}, building collisions "
@@ -121,9 +119,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--cases", default="helsinki:2000")
     ap.add_argument("--sim-s", type=float, default=120.0)
-    ap.add_argument("--reps", type=int, default=1, help="runs per case and code (medians)")
-    ap.add_argument("--code", action="append", default=[], type=Path, metavar="DIR",
-                    help="another source tree, run alternately with this one (repeatable)")
+    add_pairing_args(ap)
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
                     help="scenario override for every run, e.g. fleets.0.building_guard=false")
@@ -136,10 +132,8 @@ def main() -> None:
     codes = [ROOT, *(c.resolve() for c in args.code)]
     results = []  # the medians' tables: the first code's runs
     for case in args.cases.split(","):
-        runs: dict[Path, list[dict]] = {c: [] for c in codes}
-        for _ in range(max(args.reps, 1)):
-            for code in codes:  # alternately, so that the machine's drift hits all alike
-                runs[code].append(run_case(code, case, args.sim_s, args.set))
+        runs = alternate(codes, args.reps,
+                         partial(run_case, case=case, sim_s=args.sim_s, extra=args.set))
         for code in codes:
             label = f"{code}: " if len(codes) > 1 else ""
             print(_line(label, runs[code]), flush=True)

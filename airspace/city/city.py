@@ -312,8 +312,7 @@ class City:
         at = np.empty(k, np.int64)
         c = pair_rays(pos, i, j, ok, END_TOL_M, self._top_z, o, d, t, at)
         if c:
-            hit = self._rays.any_hit(o[:c], d[:c], t[:c])
-            ok[at[:c][hit]] = False
+            ok[at[:c][self.occluded_prepared(o[:c], d[:c], t[:c])]] = False
         return ok
 
     def occluded_prepared(self, origins: F64, dirs: F64, length: F64) -> BOOL:

@@ -102,7 +102,7 @@ def guard_rays_kernel(path, z, clearance, need, below_z, top_z, end_tol, part, o
     """The rays of the path segments ``need`` of ``airspace.systems.guard.contacts``, ready
     for the ray tracer; returns how many rows of the outputs it filled. ``part`` 0 builds the
     two parallels at the path's altitude (the rays that meet a facade most often), 1 the
-    other eight, and -1 all ten.
+    other eight.
 
     ``path`` (m, C, S + 1, 2), ``z`` (m, C, S + 1) the altitude at each path point,
     ``clearance`` (m,), ``need`` (m, C, S) the segments to build. Per segment, ten rays: the
@@ -142,7 +142,7 @@ def guard_rays_kernel(path, z, clearance, need, below_z, top_z, end_tol, part, o
                     if max(za, zb) < below_z:
                         continue
                     for r in range(5):
-                        if part >= 0 and (lv == 0 and (r == 1 or r == 2)) != (part == 0):
+                        if (lv == 0 and (r == 1 or r == 2)) != (part == 0):
                             continue
                         zs = za if r < 3 else zb
                         ddx, ddy, ddz = tx[r] - sx[r], ty[r] - sy[r], zb - zs

@@ -249,10 +249,9 @@ def contacts(city, path_xy: np.ndarray, z: np.ndarray, clearance: np.ndarray,
                                        city.top_z_m, END_TOL_M, part, o, u, t, seg)  # fmt: skip
         hit = city.occluded_prepared(o[:nr], u[:nr], t[:nr]) if nr else np.zeros(0, np.bool_)
         _kernel.reduce_contacts(hit, seg[:nr], hs, m * c, segs, first, touching)
-        if part == 0:
-            need &= ~hs.reshape(need.shape)
-            if settle:  # a path in contact is blocked: nothing more to trace on it
-                need &= ~hs.reshape(m, c, segs).any(-1)[:, :, None]
+        if part == 0:  # (settle: a path in contact is blocked, nothing more to trace on it)
+            touched = hs.reshape(need.shape)
+            need &= ~(touched.any(-1, keepdims=True) if settle else touched)
     return first.reshape(m, c), touching.reshape(m, c)
 
 
