@@ -13,6 +13,7 @@ import numba as nb
 import numpy as np
 
 from airspace.city.grid import bound_at, slice_of
+from airspace.kernels.dynamics import advance_routes, apply_envelope, course_keeping, integrate
 
 #: Shortest segment [m] whose strip of rays the need test also splits into pieces (and the
 #: shortest piece).
@@ -80,6 +81,74 @@ def predict_paths_kernel(pos_xy, vel_xy, heading, acc, horizon_s, v_min, v_max, 
                     k = (s + 1) // substeps
                     out[i, j, k, 0] = px
                     out[i, j, k, 1] = py
+
+
+@nb.njit(cache=True)
+def predict_route_paths_kernel(pos, vel, heading, wp, idx, nwp, store, ptr, cnt, base, accel_max,
+                               accel_box, v_min, v_max, vz_accel_max, turn_rate_max, climb_max,
+                               descent_max, gains, horizon_s, segments, substeps, out):  # fmt: skip
+    """Fill ``out`` (m, segments + 1, 2) with the horizontal positions of each agent flying
+    its route under course keeping for ``horizon_s[i]``, in still air.
+
+    Each of the ``segments * substeps`` steps runs the engine's own kernels on the agent
+    alone: :func:`~airspace.kernels.dynamics.course_keeping` (Eq. 13 toward the current
+    waypoint), :func:`~airspace.kernels.dynamics.apply_envelope`,
+    :func:`~airspace.kernels.dynamics.integrate` and
+    :func:`~airspace.kernels.dynamics.advance_routes` (waypoint switching), so the law is
+    re-evaluated along the way instead of holding its present input. The route is the
+    window ``wp[i, :nwp[i]]`` flown from ``idx[i]``, or where ``cnt[i] > 0`` (a street route
+    whose window pages forward) the whole list ``store[ptr[i]:ptr[i] + cnt[i]]`` flown from
+    ``base[i] + idx[i]``. After the last waypoint the path stays where it ended. ``gains``:
+    ``(k_v, k_psi, k_z, k_vz, decel_fraction, arrive_radius, switch_radius, dz_switch,
+    arrive_dz)`` of the run's course keeping. Point 0 is the present position.
+    """
+    m = pos.shape[0]
+    n_steps = segments * substeps
+    p, v, h = np.empty((1, 3)), np.empty((1, 3)), np.empty(1)
+    lw = np.empty((1, 3, 4))
+    li, ln = idx[:1].copy(), nwp[:1].copy()
+    still = np.zeros((1, 3))
+    acc_ck, acc = np.empty((1, 3)), np.empty((1, 3))
+    psi_ref, v_ref, flown = np.empty(1), np.empty(1), np.zeros(1)
+    arrived = np.zeros(1, np.bool_)
+    k_v, k_psi, k_z, k_vz, decel = gains[0], gains[1], gains[2], gains[3], gains[4]
+    arrive, switch, dz_switch, arrive_dz = gains[5], gains[6], gains[7], gains[8]
+    for i in range(m):  # over agents, then time steps
+        dt = horizon_s[i] / n_steps
+        paged = cnt[i] > 0
+        count = cnt[i] if paged else nwp[i]
+        j = base[i] + idx[i] if paged else idx[i]
+        p[0, 0], p[0, 1], p[0, 2] = pos[i, 0], pos[i, 1], pos[i, 2]
+        v[0, 0], v[0, 1], v[0, 2] = vel[i, 0], vel[i, 1], vel[i, 2]
+        h[0] = heading[i]
+        out[i, 0, 0], out[i, 0, 1] = p[0, 0], p[0, 1]
+        done = False
+        e = slice(i, i + 1)
+        for s in range(n_steps):
+            if not done:
+                # the waypoints before, at and after the present one: all the law and the
+                # switching read
+                j0 = j - 1 if j > 0 else 0
+                for q in range(3):
+                    jj = min(j0 + q, count - 1)
+                    for d in range(4):
+                        lw[0, q, d] = store[ptr[i] + jj, d] if paged else wp[i, jj, d]
+                li[0] = j - j0
+                ln[0] = min(count - j0, 3)
+                course_keeping(p, v, h, lw, li, ln, accel_max[e], climb_max[e], descent_max[e],
+                               k_v, k_psi, k_z, k_vz, decel, arrive, acc_ck, psi_ref, v_ref,
+                               still)  # fmt: skip
+                apply_envelope(acc_ck, v, accel_max[e], accel_box[e], v_min[e], v_max[e],
+                               vz_accel_max[e], turn_rate_max[e], dt, acc)  # fmt: skip
+                integrate(p, v, h, acc, dt, v_max[e], climb_max[e], descent_max[e], flown)
+                advance_routes(p, lw, li, ln, switch, dz_switch, arrive, arrive_dz, arrived)
+                if arrived[0]:
+                    done = True
+                else:
+                    j = j0 + li[0]
+            if (s + 1) % substeps == 0:
+                k = (s + 1) // substeps
+                out[i, k, 0], out[i, k, 1] = p[0, 0], p[0, 1]
 
 
 def predict_paths(pos_xy, vel_xy, heading, acc, horizon_s, v_min, v_max, turn_rate_max,

@@ -33,6 +33,18 @@ plugins (``run_guidance``) and before the envelope (ACT), on every agent of ever
    second) with the same point-mass model as the dynamics, climbing or descending as the
    vertical input of step 1 makes it where step 1 looked at it (elsewhere, on the route, at
    the present altitude: course keeping's climbs, descents and landings follow the route).
+   Before the alternatives, one more chance for course keeping: where the plugin's command is
+   course keeping's own (``none``, or a law that is not manoeuvring) and the aircraft is on
+   its route (within ``radius + GUARD_MARGIN_M + _OFF_ROUTE_M`` of its present leg), its
+   blocked path is flown again with the law re-evaluated along the route
+   (:func:`_route_paths`: the engine's course keeping, envelope, integration and waypoint
+   switching, in still air, over the whole route of a street flight, not only its window),
+   and the command stands where that flight is clear. Held, course keeping's turn toward the
+   next leg would circle on past it into the corner's facade: in Helsinki's street traffic
+   that flagged about 50 of 2,000 drones at every step, each then ranking 23 alternatives,
+   and overrode course keeping where it flies clear (the test runs the city's street traffic
+   with the guard and without it: the same tables). Off its route (a law pushed it aside),
+   course keeping steers straight at its waypoint, across the blocks, and is checked as held.
 4. Each predicted path is cut into ``GUARD_SEGMENTS`` segments and ten rays per segment (the
    centre line and two lines ``radius + GUARD_MARGIN_M`` to either side, each extended by that
    much ahead, from the segment's start altitude to its end altitude, and two whiskers of that
@@ -68,14 +80,19 @@ intervened is counted in the run counters (``RunStats["guard_overrides"]`` horiz
 
 from __future__ import annotations
 
+from functools import partial
+
 import numpy as np
 
 from airspace.city.city import END_TOL_M, City
 from airspace.components import Agent, Control, Envelope, Kinematics, Route
+from airspace.config.schema import CourseKeeping
 from airspace.ecs.schedule import Phase, system
 from airspace.interop.timed import TimedTraffic, ghosts
 from airspace.kernels import guard as _kernel
+from airspace.systems import streets
 from airspace.systems.resources import Fleets, RunStats
+from airspace.systems.streets import StreetTraffic
 from airspace.systems.traffic import PHASES
 
 #: Shortest and longest look-ahead of the guard [s].
@@ -87,6 +104,9 @@ GUARD_MARGIN_M = 1.0
 GUARD_SEGMENTS = 8
 #: Integration sub-steps per segment of the prediction.
 _SUBSTEPS = 2
+#: Integration steps per segment of the flight along the route (the law is re-evaluated at
+#: each).
+_ROUTE_SUBSTEPS = 4
 #: Hover speed below which the prediction integrates the velocity vector (as the dynamics).
 _V_HOVER = 0.5
 #: Descent over the horizon [m] below which the vertical check (step 5) does not look.
@@ -314,7 +334,8 @@ def _contacts(city, k, e, rows, cands, horizon, clearance, zk):
     Phase.DECIDE,
     after=("run_guidance",),
     reads={"kinematics.*", "envelope.*", "control.acc_ck", "agent.fleet", "agent.phase",
-           "route.managed", "route.wp", "route.idx", City, Fleets, TimedTraffic},
+           "route.managed", "route.wp", "route.idx", "route.n", "street.*", City, Fleets,
+           TimedTraffic, CourseKeeping, StreetTraffic},
     writes={"control.acc_cmd", RunStats},
 )  # fmt: skip
 def building_guard(world) -> None:
@@ -328,8 +349,9 @@ def building_guard(world) -> None:
     on_fleet = np.array([getattr(fl, "building_guard", True) for fl in specs])
     guarded = on_fleet[a.fleet.astype(np.int64)] & ~ghosts(world, a.fleet)
     stats = world.resources[RunStats]
-    sloped = _vertical(city, k, e, c, f.view(Route), a, guarded, stats)
-    _horizontal(city, k, e, c, guarded, sloped, stats)
+    r = f.view(Route)
+    sloped = _vertical(city, k, e, c, r, a, guarded, stats)
+    _horizontal(city, k, e, c, r, guarded, sloped, stats, partial(_route_paths, world))
 
 
 def _look_ahead(k, e, rows) -> tuple[np.ndarray, np.ndarray, float]:
@@ -377,9 +399,42 @@ def _vertical_input(c, e, rows) -> np.ndarray:
     return np.clip(c.acc_cmd[rows, 2], -e.vz_accel_max[rows], e.vz_accel_max[rows])
 
 
-def _horizontal(city, k, e, c, guarded, sloped, stats) -> None:
+def _route_paths(world, rows: np.ndarray, horizon: np.ndarray) -> np.ndarray:
+    """(m, S + 1, 2) the horizontal paths of agents ``rows`` flying their routes under course
+    keeping for ``horizon`` (m,) [s] (:func:`airspace.kernels.guard.predict_route_paths_kernel`:
+    the engine's law, envelope, integration and waypoint switching, in still air)."""
+    f = world.fleet
+    k, e, r = f.view(Kinematics), f.view(Envelope), f.view(Route)
+    ck = world.resources[CourseKeeping]
+    street = world.resources.get(StreetTraffic)
+    m = rows.size
+    if street is not None and "street.cnt" in f.spec:
+        store = street.wp
+        ptr, cnt, base = (np.ascontiguousarray(f.column(n)[rows], dtype=np.int64)
+                          for n in streets.FIRST_STATE)  # fmt: skip
+    else:
+        store = np.zeros((1, 4))
+        ptr = cnt = base = np.zeros(m, np.int64)
+    gains = np.array([ck.k_v_per_s, ck.k_psi_per_s, ck.k_z_per_s, ck.k_vz_per_s,
+                      ck.decel_fraction, ck.arrive_radius_m, ck.switch_radius_m, ck.dz_switch_m,
+                      ck.arrive_dz_m])  # fmt: skip
+    out = np.empty((m, GUARD_SEGMENTS + 1, 2))
+    g = np.ascontiguousarray
+    _kernel.predict_route_paths_kernel(
+        g(k.pos[rows]), g(k.vel[rows]), g(k.heading[rows]), g(r.wp[rows]), g(r.idx[rows]),
+        g(r.n[rows]), store, ptr, cnt, base, g(e.accel_max[rows]), g(e.accel_box[rows]),
+        g(e.v_min[rows]), g(e.v_max[rows]), g(e.vz_accel_max[rows]), g(e.turn_rate_max[rows]),
+        g(e.climb_max[rows]), g(e.descent_max[rows]), gains, g(horizon, dtype=np.float64),
+        GUARD_SEGMENTS, _ROUTE_SUBSTEPS, out,
+    )  # fmt: skip
+    return out
+
+
+def _horizontal(city, k, e, c, r, guarded, sloped, stats, route_paths) -> None:
     """Steps 2-5 of the module docstring: the horizontal command; the rays of rows ``sloped``
-    (n,) climb and descend with the vertical input, the others' are level."""
+    (n,) climb and descend with the vertical input, the others' are level. ``route_paths``
+    (rows, horizon) gives the paths of course keeping flown along the routes
+    (:func:`_route_paths`)."""
     z = k.pos[:, 2]
     cand = guarded & (z < float(city.heights_m.max()))
     rows = np.flatnonzero(cand)
@@ -420,6 +475,22 @@ def _horizontal(city, k, e, c, guarded, sloped, stats) -> None:
     rows, cmd, amax, horizon, clearance, zk = (
         x[blocked] for x in (rows, cmd, amax, horizon, clearance, zk)
     )
+    # course keeping flown along the route (its input re-evaluated on the way, waypoints
+    # switched): where the plugin's command is course keeping's own and that flight is clear,
+    # the command stands (held, a turn toward the next leg would circle on into a wall)
+    own_ck = np.flatnonzero((cmd[:, :2] == c.acc_ck[rows, :2]).all(axis=1))
+    if own_ck.size:  # ... on the route: off it, course keeping cuts back across the blocks
+        own_ck = own_ck[~_off_route(k, r, rows[own_ck], clearance[own_ck] + _OFF_ROUTE_M)]
+    if own_ck.size:
+        along = route_paths(rows[own_ck], horizon[own_ck])
+        along_first, _ = contacts(city, along[:, None], zk[own_ck], clearance[own_ck])
+        stays = np.ones(rows.size, np.bool_)
+        stays[own_ck[along_first[:, 0] >= GUARD_SEGMENTS]] = False
+        if not stays.any():
+            return
+        rows, cmd, amax, horizon, clearance, zk = (
+            x[stays] for x in (rows, cmd, amax, horizon, clearance, zk)
+        )
     cands = _clip(_candidates(cmd, c.acc_ck[rows], amax), amax, e.accel_box[rows])
     dev = np.linalg.norm(cands - cands[:, :1], axis=-1)  # (m, C) from the plugin's (clipped)
     paths = predict_paths(

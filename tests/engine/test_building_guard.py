@@ -6,6 +6,7 @@ contact search; scenario runs of one drone whose route goes through a building.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
@@ -528,3 +529,114 @@ def test_floors_at_the_ground_lie_under_the_buildings():
     fields = {k: getattr(d, k) for k in d.__dataclass_fields__}
     fields.update(vertices=v, faces=f)
     assert not City(CityData(**fields)).above_ground
+
+
+def _fly_route_oracle(pos, vel, hd, wp, n, horizon, steps, env, ck):
+    """The engine's kernels stepped on whole-route arrays: course keeping, envelope,
+    integration and waypoint switching, in still air; positions after every step."""
+    p, v, h = pos.copy(), vel.copy(), hd.copy()
+    idx = np.zeros(len(p), np.int16)
+    idx[:] = env["idx"]
+    nwp = np.asarray(n, np.int16)
+    dt = horizon / steps
+    acc_ck, acc = np.zeros((len(p), 3)), np.zeros((len(p), 3))
+    done = np.zeros(len(p), bool)
+    out = [p[:, :2].copy()]
+    for _ in range(steps):  # time steps of the oracle
+        live = np.flatnonzero(~done)
+        for r in live:  # one row at a time: each its own dt
+            s = slice(r, r + 1)
+            dynamics.course_keeping(p[s], v[s], h[s], wp[s], idx[s], nwp[s], env["a"][s],
+                                    env["climb"][s], env["descent"][s], *ck[:5], ck[5],
+                                    acc_ck[s], np.zeros(1), np.zeros(1), np.zeros((1, 3)))
+            dynamics.apply_envelope(acc_ck[s], v[s], env["a"][s], env["box"][s], env["vmin"][s],
+                                    env["vmax"][s], env["vza"][s], env["w"][s], dt[r], acc[s])
+            dynamics.integrate(p[s], v[s], h[s], acc[s], dt[r], env["vmax"][s], env["climb"][s],
+                               env["descent"][s], np.zeros(1))
+            arrived = np.zeros(1, bool)
+            dynamics.advance_routes(p[s], wp[s], idx[s], nwp[s], ck[6], ck[7], ck[5], ck[8],
+                                    arrived)
+            done[r] = arrived[0]
+        out.append(p[:, :2].copy())
+    return np.stack(out, axis=1)
+
+
+def test_route_prediction_is_the_engine_flying_course_keeping():
+    """The guard's flight along the route equals the engine's own kernels stepped on the whole
+    route, for a route held in its window and for the same route paged from a waypoint list."""
+    from airspace.kernels import guard as kernel
+
+    rng = np.random.default_rng(3)
+    m, k = 24, 8
+    # zig-zag street routes at 10 m with a hover point and a landing at the end
+    wp = np.zeros((m, k, 4))
+    for i in range(m):  # building the fixture
+        xy = np.cumsum(rng.uniform(-60.0, 60.0, (k, 2)), axis=0)
+        wp[i, :, :2] = xy
+        wp[i, :, 2] = 10.0 + rng.integers(0, 3, k) * 3.0
+        wp[i, :, 3] = rng.uniform(5.0, 15.0, k)
+    wp[:, -2, :2] = wp[:, -1, :2]  # the last leg is vertical: a hover point, then the landing
+    wp[:, -1, 2], wp[:, -1, 3] = 0.0, 0.0
+    n = np.full(m, k)
+    n[:4] = rng.integers(2, k, 4)
+    idx = np.minimum(rng.integers(0, 4, m), n - 1)
+    start = wp[np.arange(m), np.maximum(idx - 1, 0), :3] + rng.normal(0, 3.0, (m, 3))
+    hd = rng.uniform(-np.pi, np.pi, m)
+    spd = rng.uniform(0.0, 14.0, m)
+    vel = np.stack([spd * np.cos(hd), spd * np.sin(hd), rng.normal(0.0, 1.0, m)], axis=1)
+    env = {"a": np.full(m, 3.0), "box": rng.random(m) < 0.5, "vmin": np.zeros(m),
+           "vmax": np.full(m, 15.0), "vza": np.full(m, 2.0), "w": np.full(m, 1.5),
+           "climb": np.full(m, 3.0), "descent": np.full(m, 2.0), "idx": idx}  # fmt: skip
+    ck = (1.0, 1.0, 0.2, 1.0, 0.3, 3.0, 2.0, 10.0, 2.0)
+    horizon = rng.uniform(3.0, 12.0, m)
+    segs, sub = 8, 4
+    want = _fly_route_oracle(start, vel, hd, wp.copy(), n, horizon, segs * sub, env, ck)
+    want = want[:, ::sub]
+
+    def fly(wp_rows, idx_rows, n_rows, store, ptr, cnt, base):
+        out = np.empty((m, segs + 1, 2))
+        kernel.predict_route_paths_kernel(
+            start, vel, hd, wp_rows, idx_rows.astype(np.int16), n_rows.astype(np.int16), store,
+            ptr, cnt, base, env["a"], env["box"], env["vmin"], env["vmax"], env["vza"],
+            env["w"], env["climb"], env["descent"], np.array(ck), horizon, segs, sub, out)
+        return out
+
+    zeros = np.zeros(m, np.int64)
+    windowed = fly(wp, idx, n, np.zeros((1, 4)), zeros, zeros, zeros)
+    np.testing.assert_allclose(windowed, want, rtol=0.0, atol=1e-9)
+    # the same routes in one list, each window starting two waypoints before the present one
+    store = np.concatenate([np.zeros((5, 4))] + [wp[i, : n[i]] for i in range(m)])
+    ptr = 5 + np.concatenate([[0], np.cumsum(n)[:-1]]).astype(np.int64)
+    base = np.minimum(idx, 2).astype(np.int64)
+    win = np.zeros_like(wp)  # the window as paging leaves it: from base on
+    for i in range(m):  # building the fixture
+        w = wp[i, base[i]: n[i]]
+        win[i, : len(w)] = w
+    paged = fly(win, idx - base, n - base, store, ptr, n.astype(np.int64), base)
+    np.testing.assert_allclose(paged, want, rtol=0.0, atol=1e-9)
+    # the paths go somewhere: most rows move, some reach their landing and stay
+    moved = np.hypot(*(want[:, -1] - want[:, 0]).T)
+    assert (moved > 10.0).sum() > m // 2
+
+
+
+def test_course_keeping_along_helsinki_streets_is_left_alone():
+    """In Helsinki's street traffic without avoidance, course keeping flies every street route
+    clear of the walls; flown along the route, its command is seen to be clear (held, its turn
+    input toward the next leg would circle on into a facade), so the guard changes nothing:
+    the same tables as without the guard, and no building collision either way."""
+    pytest.importorskip("osmium")
+    from airspace.config import schema
+
+    root = Path(__file__).resolve().parents[2]
+    runs = {}
+    for on in (True, False):
+        res = schema.load(root / "worlds" / "helsinki_streets.yaml", [
+            "fleets.0.count=150", "fleets.0.guidance=none", "run.duration_s=20",
+            f"fleets.0.building_guard={str(on).lower()}"])  # fmt: skip
+        runs[on] = airspace.run(res)
+    for res in runs.values():
+        assert "collision" not in res.events["kind"].to_pylist()
+    assert runs[True].trajectories.equals(runs[False].trajectories)
+    assert runs[True].events.equals(runs[False].events)
+    assert runs[True].trajectories.num_rows >= 150 * 20
