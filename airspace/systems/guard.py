@@ -42,7 +42,7 @@ plugins (``run_guidance``) and before the envelope (ACT), on every agent of ever
    and the command stands where that flight is clear. Held, course keeping's turn toward the
    next leg would circle on past it into the corner's facade: in Helsinki's street traffic
    that flagged about 50 of 2,000 drones at every step, each then ranking 23 alternatives,
-   and overrode course keeping where it flies clear (the test runs the city's street traffic
+   and overrode course keeping where it flies clear (a test runs Helsinki's street traffic
    with the guard and without it: the same tables). Off its route (a law pushed it aside),
    course keeping steers straight at its waypoint, across the blocks, and is checked as held.
 4. Each predicted path is cut into ``GUARD_SEGMENTS`` segments and ten rays per segment (the
