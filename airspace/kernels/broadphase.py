@@ -55,8 +55,11 @@ def cell_pairs(pos, r, horizontal, m, cell, out_i, out_j, dz_max=math.inf):
     # next column; the cells (cx + dx, cy - m .. cy + m) are then one contiguous key range.
     ny = cy.max() + 1 + 2 * m
     key = cx * ny + cy + m
-    order = np.argsort(key, kind="mergesort")  # stable: ascending row within a cell
-    skey = key[order]
+    # sorted as float64, exact for these keys (far below 2**53): the same sort (and search)
+    # specialisation as the band sweep's, one compile less at a cold start
+    fkey = key.astype(np.float64)
+    order = np.argsort(fkey, kind="mergesort")  # stable: ascending row within a cell
+    skey = fkey[order]
     sx, sy, sz = pos[order, 0], pos[order, 1], pos[order, 2]
     r2 = r * r
     cap = out_i.shape[0]
@@ -85,8 +88,8 @@ def cell_pairs(pos, r, horizontal, m, cell, out_i, out_j, dz_max=math.inf):
                     continue
                 lo, hi = kstart[k0], kstart[k0 + 2 * m + 1]
             else:
-                lo = np.searchsorted(skey, k0, side="left")
-                hi = np.searchsorted(skey, k0 + 2 * m, side="right")
+                lo = np.searchsorted(skey, np.float64(k0), side="left")
+                hi = np.searchsorted(skey, np.float64(k0 + 2 * m), side="right")
             for s in range(lo, hi):
                 i = order[s]
                 if i >= j:

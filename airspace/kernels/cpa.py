@@ -519,13 +519,18 @@ def departure_flags(new, new_vel, old, old_vel, h_los, v_los, h_nmac, v_nmac, lo
             k += 1
     pos = np.empty((m + k, 3))
     vel = np.empty((m + k, 3))
-    pos[:m] = new
-    vel[:m] = new_vel
+    # element by element: an array assigned to a slice compiles numba's shape-mismatch
+    # message (string formatting), seconds of a cold start
+    for a in range(m):
+        for x in range(3):
+            pos[a, x] = new[a, x]
+            vel[a, x] = new_vel[a, x]
     k = m
     for e in range(old.shape[0]):
         if xlo <= old[e, 0] <= xhi and ylo <= old[e, 1] <= yhi:
-            pos[k] = old[e]
-            vel[k] = old_vel[e]
+            for x in range(3):
+                pos[k, x] = old[e, x]
+                vel[k, x] = old_vel[e, x]
             k += 1
     if k < 2:
         return
