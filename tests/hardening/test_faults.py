@@ -249,7 +249,9 @@ def test_writers_never_share_a_temporary_name(tmp_path):
 
 def test_two_processes_into_one_folder(tmp_path):
     slow = tmp_path / "slow.yaml"
-    slow.write_text(fuzzlib.HEAD_ON.replace("duration_s: 20", "duration_s: 600"))
+    # long enough to be still running when the second process has started and been refused
+    # (600 s finished first once: the two aircraft land early and empty steps are quick)
+    slow.write_text(fuzzlib.HEAD_ON.replace("duration_s: 20", "duration_s: 36000"))
     out = tmp_path / "o"
     a = subprocess.Popen(
         [
