@@ -80,8 +80,6 @@ intervened is counted in the run counters (``RunStats["guard_overrides"]`` horiz
 
 from __future__ import annotations
 
-from functools import partial
-
 import numpy as np
 
 from airspace.city.city import END_TOL_M, City
@@ -351,7 +349,7 @@ def building_guard(world) -> None:
     stats = world.resources[RunStats]
     r = f.view(Route)
     sloped = _vertical(city, k, e, c, r, a, guarded, stats)
-    _horizontal(city, k, e, c, r, guarded, sloped, stats, partial(_route_paths, world))
+    _horizontal(world, city, k, e, c, r, guarded, sloped, stats)
 
 
 def _look_ahead(k, e, rows) -> tuple[np.ndarray, np.ndarray, float]:
@@ -430,11 +428,9 @@ def _route_paths(world, rows: np.ndarray, horizon: np.ndarray) -> np.ndarray:
     return out
 
 
-def _horizontal(city, k, e, c, r, guarded, sloped, stats, route_paths) -> None:
+def _horizontal(world, city, k, e, c, r, guarded, sloped, stats) -> None:
     """Steps 2-5 of the module docstring: the horizontal command; the rays of rows ``sloped``
-    (n,) climb and descend with the vertical input, the others' are level. ``route_paths``
-    (rows, horizon) gives the paths of course keeping flown along the routes
-    (:func:`_route_paths`)."""
+    (n,) climb and descend with the vertical input, the others' are level."""
     z = k.pos[:, 2]
     cand = guarded & (z < float(city.heights_m.max()))
     rows = np.flatnonzero(cand)
@@ -482,7 +478,7 @@ def _horizontal(city, k, e, c, r, guarded, sloped, stats, route_paths) -> None:
     if own_ck.size:  # ... on the route: off it, course keeping cuts back across the blocks
         own_ck = own_ck[~_off_route(k, r, rows[own_ck], clearance[own_ck] + _OFF_ROUTE_M)]
     if own_ck.size:
-        along = route_paths(rows[own_ck], horizon[own_ck])
+        along = _route_paths(world, rows[own_ck], horizon[own_ck])
         along_first, _ = contacts(city, along[:, None], zk[own_ck], clearance[own_ck])
         stays = np.ones(rows.size, np.bool_)
         stays[own_ck[along_first[:, 0] >= GUARD_SEGMENTS]] = False
