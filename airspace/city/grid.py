@@ -168,8 +168,10 @@ def _max_along_blocks(grid, bmax, b, x0, y0, cell, a, bb, radius, floor_z, out):
     """:func:`_max_along` on the same cells, reading whole ``b x b`` blocks from ``bmax``
     (``radius`` one per segment).
 
-    Per block row, the block columns covered in every one of its ``b`` rows are read as block
-    maxima; the rest of each row's span cell by cell. The cells visited are exactly those of
+    First, per complete block row, the block columns covered in every one of its ``b`` rows are
+    read as block maxima. Then the other blocks the row spans touch, each only where its
+    maximum is above the highest value found so far (else none of its cells can raise it):
+    those are read cell by cell, over the row spans. The cells that count are exactly those of
     the row spans, so the result is bit for bit that of the cell-by-cell scan (a maximum does
     not depend on the order it is taken in).
     """
@@ -178,6 +180,9 @@ def _max_along_blocks(grid, bmax, b, x0, y0, cell, a, bb, radius, floor_z, out):
     cap = ny + 1
     lo = np.empty(cap, np.int64)
     hi = np.empty(cap, np.int64)
+    nbr = cap // b + 2
+    full_l = np.empty(nbr, np.int64)  # per block row: the full block columns (none: l > r)
+    full_r = np.empty(nbr, np.int64)
     for k in range(a.shape[0]):
         r = radius[k]
         ax, ay = a[k, 0], a[k, 1]
@@ -192,36 +197,36 @@ def _max_along_blocks(grid, bmax, b, x0, y0, cell, a, bb, radius, floor_z, out):
             out[k] = best
             continue
         _row_spans(ay, dx, dy, ax, r, tol, y0, x0, cell, nx, ny, j0, j1, u_star, lo, hi)
-        jb = j0
-        while jb <= j1:
-            je = min((jb // b + 1) * b - 1, j1)  # last row of this block row within j0..j1
-            bl, br = 1, 0  # full block columns covered by every row of a complete block row
-            if jb % b == 0 and je - jb == b - 1:
+        bj0 = j0 // b
+        for bj in range(bj0, j1 // b + 1):  # the full blocks first
+            jb, je = max(bj * b, j0), min(bj * b + b - 1, j1)
+            bl, br = 1, 0
+            if jb == bj * b and je - jb == b - 1:
                 left, right = 0, nx - 1
                 for j in range(jb, je + 1):
                     left = max(left, lo[j - j0])
                     right = min(right, hi[j - j0])
                 bl = (left + b - 1) // b
                 br = (right + 1) // b - 1
-                if bl <= br:
-                    bj = jb // b
-                    for ib in range(bl, br + 1):
-                        if bmax[bj, ib] > best:
-                            best = bmax[bj, ib]
+                for ib in range(bl, br + 1):
+                    if bmax[bj, ib] > best:
+                        best = bmax[bj, ib]
+            full_l[bj - bj0], full_r[bj - bj0] = bl, br
+        for bj in range(bj0, j1 // b + 1):  # then the partial ones that could raise it
+            jb, je = max(bj * b, j0), min(bj * b + b - 1, j1)
+            c0, c1 = nx, -1  # the block columns the rows' spans touch
             for j in range(jb, je + 1):
-                i0, i1 = lo[j - j0], hi[j - j0]
-                if bl <= br:
-                    for i in range(i0, bl * b):
+                if lo[j - j0] <= hi[j - j0]:
+                    c0 = min(c0, lo[j - j0] // b)
+                    c1 = max(c1, hi[j - j0] // b)
+            bl, br = full_l[bj - bj0], full_r[bj - bj0]
+            for ib in range(c0, c1 + 1):
+                if bl <= ib <= br or not bmax[bj, ib] > best:
+                    continue
+                for j in range(jb, je + 1):
+                    for i in range(max(lo[j - j0], ib * b), min(hi[j - j0], ib * b + b - 1) + 1):
                         if grid[j, i] > best:
                             best = grid[j, i]
-                    for i in range((br + 1) * b, i1 + 1):
-                        if grid[j, i] > best:
-                            best = grid[j, i]
-                else:
-                    for i in range(i0, i1 + 1):
-                        if grid[j, i] > best:
-                            best = grid[j, i]
-            jb = je + 1
         out[k] = best
 
 

@@ -108,6 +108,8 @@ class Table:
         self._version += 1
         self._rows = None
         self._eid = np.concatenate([self._eid, np.zeros(new - cap, np.int64)])
-        for key, arr in self._data.items():
-            pad = np.full((new - cap, *arr.shape[1:]), self.spec[key].default, arr.dtype)
-            self._data[key] = np.concatenate([arr, pad])
+        for key, arr in self._data.items():  # one pass over the new storage, not two
+            grown = np.empty((new, *arr.shape[1:]), arr.dtype)
+            grown[:cap] = arr
+            grown[cap:] = self.spec[key].default
+            self._data[key] = grown

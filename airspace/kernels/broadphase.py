@@ -123,13 +123,18 @@ def cell_pairs(pos, r, horizontal, m, cell, out_i, out_j, dz_max=math.inf):
 
 
 @nb.njit(cache=True)
-def roof_within_cells(heights, x0, y0, cell, reach, floor_z, pos, out):
+def roof_within_cells(heights, bmax, b, x0, y0, cell, reach, floor_z, pos, out):
     """Highest cell of ``heights`` within ``reach`` cells (in x and in y) of each point's cell.
 
     ``heights`` (ny, nx), cell ``(j, i)`` spanning ``x0 + i * cell``, ``y0 + j * cell``; a point
     outside the grid reads the cells of the grid within ``reach`` of its (virtual) cell, and
     ``floor_z`` when there are none; a point with a non-finite coordinate gets NaN. With
     ``reach = ceil(r / cell) + 1`` this bounds from above every cell within ``r`` of the point.
+
+    ``bmax`` holds the maximum of every ``b x b`` block of cells. The blocks that cover a
+    point's square of cells are read first: where the point's altitude ``pos[k, 2]`` is above
+    their maximum (which is no less than the cells'), that maximum is the result (an upper bound
+    the point is above either way), and the cells are not read.
     """
     ny, nx = heights.shape
     for k in range(pos.shape[0]):
@@ -142,9 +147,19 @@ def roof_within_cells(heights, x0, y0, cell, reach, floor_z, pos, out):
             out[k] = floor_z
             continue
         i, j = int(fx), int(fy)
+        j0, j1 = max(j - reach, 0), min(j + reach, ny - 1)
+        i0, i1 = max(i - reach, 0), min(i + reach, nx - 1)
+        coarse = floor_z
+        for bj in range(j0 // b, j1 // b + 1):
+            for bi in range(i0 // b, i1 // b + 1):
+                if bmax[bj, bi] > coarse:
+                    coarse = bmax[bj, bi]
+        if pos[k, 2] > coarse:
+            out[k] = coarse
+            continue
         best = floor_z
-        for jj in range(max(j - reach, 0), min(j + reach, ny - 1) + 1):
-            for ii in range(max(i - reach, 0), min(i + reach, nx - 1) + 1):
+        for jj in range(j0, j1 + 1):
+            for ii in range(i0, i1 + 1):
                 if heights[jj, ii] > best:
                     best = heights[jj, ii]
         out[k] = best

@@ -611,17 +611,24 @@ def check_collisions(world) -> None:
         end_flights(world, rows)
 
 
-def roof_bound(grid, pos: np.ndarray, radius_m: float) -> np.ndarray:
-    """(n,) an upper bound of the roofs within ``radius_m`` of each point, never below
+def roof_bound(grid, pos: np.ndarray, radius_m: float, exact: bool = False) -> np.ndarray:
+    """(n,) an upper bound of the roofs within ``radius_m`` of each point (n, 3), never below
     ``grid.max_along(xy, xy, radius_m)``: the highest cell within ``ceil(radius / cell) + 1``
     cells of the point's cell (a square of cells, no row spans), so a filter on it passes every
-    point that filter passes."""
+    point that filter passes. Where a point is above the blocks of the grid's block maximum
+    that cover that square, their maximum is returned instead (a larger bound that the point
+    is above all the same: ``z <= bound`` selects the same points), unless ``exact``."""
+    from airspace.city.grid import BLOCK
     from airspace.kernels.broadphase import roof_within_cells
 
     reach = int(np.ceil(radius_m / grid.cell_m)) + 1
     out = np.empty(len(pos))
-    roof_within_cells(grid.heights, float(grid.x0), float(grid.y0), float(grid.cell_m), reach,
-                      float(grid.floor_z), np.ascontiguousarray(pos, np.float64), out)  # fmt: skip
+    p = np.ascontiguousarray(pos, np.float64)
+    if exact:
+        p = p.copy()
+        p[:, 2] = -np.inf
+    roof_within_cells(grid.heights, grid.block_max, BLOCK, float(grid.x0), float(grid.y0),
+                      float(grid.cell_m), reach, float(grid.floor_z), p, out)  # fmt: skip
     if np.isnan(out).any():  # a coordinate that is not a number: as the corridor query says
         bad = np.flatnonzero(np.isnan(out))
         out[bad] = grid.max_along(pos[bad, :2], pos[bad, :2], radius_m)

@@ -27,9 +27,17 @@ def test_roof_bound_is_never_below_the_corridor_query():
     pts[:50, 0] = -200.0 + 5.0 * rng.integers(0, 80, 50)
     for r in (0.0, 2.5, 6.0, 12.0):
         exact = grid.max_along(pts[:, :2], pts[:, :2], r)
-        bound = traffic.roof_bound(grid, pts, r)
+        bound = traffic.roof_bound(grid, pts, r, exact=True)
         assert (bound >= exact).all()
         assert bound.max() <= heights.max()
+        # at altitudes above the blocks the bound may be the blocks' maximum: the points at or
+        # below it are the same (the collision filter's use), and it still bounds the corridor
+        alt = pts.copy()
+        alt[:, 2] = rng.uniform(-10, 170, len(alt))
+        alt[:20, 2] = bound[:20]  # exactly at the bound: selected either way
+        coarse = traffic.roof_bound(grid, alt, r)
+        assert (coarse >= bound).all() and (coarse > bound).any()
+        assert np.array_equal(alt[:, 2] <= coarse, alt[:, 2] <= bound)
     # far from every building the bound is the floor
     far = np.array([[-1000.0, -1000.0, 0.0]])
     assert traffic.roof_bound(grid, far, 6.0)[0] == 0.0
