@@ -302,11 +302,16 @@ def knn_within(pos, r_max, k, cell, out_idx, out_d):
         c = cy[a] * nx + cx[a]
         members[fill[c]] = a
         fill[c] += 1
+    sp = np.empty((n, 3))  # the positions in cell order: a cell's members are read in a row
+    for q in range(n):
+        b = members[q]
+        sp[q, 0], sp[q, 1], sp[q, 2] = pos[b, 0], pos[b, 1], pos[b, 2]
     bd = np.empty(k)
     bi = np.empty(k, np.int64)
     rings = max(nx, ny)
     r2_far = r_max * r_max * (1.0 + 1e-12)
     for a in range(n):
+        px, py, pz = pos[a, 0], pos[a, 1], pos[a, 2]
         m = 0
         bd2_far = math.inf
         ring = 0
@@ -332,9 +337,9 @@ def knn_within(pos, r_max, k, cell, out_idx, out_d):
                         b = members[q]
                         if b == a:
                             continue
-                        dx = pos[b, 0] - pos[a, 0]
-                        dy = pos[b, 1] - pos[a, 1]
-                        dz = pos[b, 2] - pos[a, 2]
+                        dx = sp[q, 0] - px
+                        dy = sp[q, 1] - py
+                        dz = sp[q, 2] - pz
                         d2 = dx * dx + dy * dy + dz * dz
                         # a square well beyond the range or the k-th best (by a relative 1e-12,
                         # far above rounding) is a distance the tests below reject: no sqrt
