@@ -129,6 +129,9 @@ def run(
     cold = not quiet and _kernels_cold()
     if cold:
         typer.echo("compiling kernels (first run only, about a minute)", err=True)
+    from airspace import _precompile
+
+    _precompile.start()  # a cold cache: the second core compiles the kernels from the back
     with user_errors():
         if show:
             from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn

@@ -121,6 +121,63 @@ print(json.dumps(out))
 """
 
 
+#: the cold main job's top-level compiles (called from Python), in order, as manifest lines
+RECORD = r"""
+import sys
+from numba.core import event
+depth, lines, seen = [0], [], set()
+
+def path_of(disp):
+    mod = sys.modules[disp.py_func.__module__]
+    for name, obj in vars(mod).items():  # the module's attribute, or one of a wrapper's builds
+        if obj is disp:
+            return f"{mod.__name__}:{name}"
+        for sub in ("serial", "parallel"):
+            if getattr(obj, sub, None) is disp:
+                return f"{mod.__name__}:{name}.{sub}"
+    return None
+
+class Recorder(event.Listener):
+    def on_start(self, e):
+        if depth[0] == 0 and e.data["dispatcher"].py_func.__module__.startswith("airspace"):
+            where = path_of(e.data["dispatcher"])
+            line = f"{where} {tuple(e.data['args'])!r}"
+            if where and line not in seen:
+                seen.add(line)
+                lines.append(line)
+        depth[0] += 1
+
+    def on_end(self, e):
+        depth[0] -= 1
+
+event.register("numba:compile", Recorder())
+from airspace import cli
+try:
+    cli.app(sys.argv[1:], standalone_mode=False)
+except SystemExit:
+    pass
+print("\n".join(lines))
+"""
+
+
+def manifest(code: Path) -> None:
+    """Write ``airspace/kernels/first_calls.txt``: the cold main job's kernels in the order it
+    first compiles them (the helper of ``airspace._precompile`` compiles them from the back)."""
+    with tempfile.TemporaryDirectory(prefix="airspace-bench-jit-") as tmp:
+        res = subprocess.run(
+            [sys.executable, "-c", RECORD, *RUN_ARGS, "--out", os.path.join(tmp, "out")],
+            env={**_env(code, os.path.join(tmp, "cache")), "AIRSPACE_PRECOMPILE": "0"},
+            cwd=code, check=True, capture_output=True, text=True,
+        )  # fmt: skip
+    lines = [ln for ln in res.stdout.splitlines() if ln.startswith("airspace")]
+    head = ("# The main job's kernels (airspace run worlds/city.yaml --agents 200 --duration 1)\n"
+            "# in the order a cold run first compiles them: module:function, argument types.\n"
+            "# Written by tools/bench_jit.py --manifest; read by airspace/_precompile.py.\n")  # fmt: skip
+    out = code / "airspace" / "kernels" / "first_calls.txt"
+    out.write_text(head + "\n".join(lines) + "\n")
+    print(f"{out}: {len(lines)} kernels")
+
+
 def _env(code: Path, cache_dir: str) -> dict[str, str]:
     """A child's environment: ``code``'s package, numba's cache in ``cache_dir``."""
     return env_for(code, NUMBA_CACHE_DIR=cache_dir)
@@ -285,10 +342,15 @@ def main() -> None:
     )
     ap.add_argument("--functions", action="store_true", help="CPU seconds per numba function, cold")
     ap.add_argument("--imports", action="store_true", help="the warm job's costliest imports")
+    ap.add_argument("--manifest", action="store_true",
+                    help="write airspace/kernels/first_calls.txt from a cold main job")  # fmt: skip
     ap.add_argument(
         "--kernels", action="store_true", help="the kernel table too (the default alone)"
     )
     args = ap.parse_args()
+    if args.manifest:
+        manifest(ROOT)
+        return
     if args.kernels or not (args.run or args.functions or args.imports):
         kernels_table(args.reps)
     if args.run:
