@@ -302,6 +302,22 @@ def guard_need_kernel(path, z, clearance, tol, levels, top, floor, tmap, asked, 
     return nm
 
 
+@nb.njit(cache=True, inline="always")
+def _off_leg(wp, idx, pos, i, tol):
+    """Whether agent ``i`` is more than ``tol`` [m] from its present leg (horizontally); on
+    the first leg it counts as on its route (:func:`off_route_kernel`, one agent)."""
+    k = idx[i]
+    if k < 1:
+        return False
+    bx, by = wp[i, k, 0], wp[i, k, 1]
+    ax, ay = wp[i, k - 1, 0], wp[i, k - 1, 1]
+    px, py = pos[i, 0] - ax, pos[i, 1] - ay
+    abx, aby = bx - ax, by - ay
+    t = (px * abx + py * aby) / max(abx * abx + aby * aby, 1e-12)
+    t = min(max(t, 0.0), 1.0)
+    return math.hypot(px - t * abx, py - t * aby) > tol
+
+
 @nb.njit(cache=True)
 def off_route_kernel(wp, idx, pos, rows, tol, out):
     """``out[q]``: whether agent ``rows[q]`` is more than ``tol[q]`` [m] from its present leg
@@ -309,15 +325,28 @@ def off_route_kernel(wp, idx, pos, rows, tol, out):
     leg (``idx < 1``) an agent counts as on its route. As ``airspace.systems.guard._off_route``.
     """
     for q in range(rows.size):  # over the agents asked about
-        i = rows[q]
-        k = idx[i]
-        if k < 1:
-            out[q] = False
-            continue
-        bx, by = wp[i, k, 0], wp[i, k, 1]
-        ax, ay = wp[i, k - 1, 0], wp[i, k - 1, 1]
-        px, py = pos[i, 0] - ax, pos[i, 1] - ay
-        abx, aby = bx - ax, by - ay
-        t = (px * abx + py * aby) / max(abx * abx + aby * aby, 1e-12)
-        t = min(max(t, 0.0), 1.0)
-        out[q] = math.hypot(px - t * abx, py - t * aby) > tol[q]
+        out[q] = _off_leg(wp, idx, pos, rows[q], tol[q])
+
+
+@nb.njit(cache=True)
+def vertical_rows_kernel(guarded, acc_cmd, acc_ck, managed, phase, descent, wp, idx, pos, radius,
+                         margin, off_m, looked):  # fmt: skip
+    """``looked[i]``: whether the guard's vertical step looks at agent ``i``; returns how many.
+
+    A guarded agent is looked at where its plugin set its own vertical input (``acc_cmd`` is
+    not course keeping's ``acc_ck``), or, with course keeping's, away from the terminal descent
+    (``phase != descent``) of a free route (not ``managed``) where it is more than ``radius +
+    margin + off_m`` [m] from its present leg (:func:`_off_leg`). One pass for what
+    ``airspace.systems.guard._vertical`` selected with masks and :func:`off_route_kernel`.
+    """
+    n = 0
+    for i in range(guarded.shape[0]):
+        hit = False
+        if guarded[i]:
+            if acc_cmd[i, 2] != acc_ck[i, 2]:
+                hit = True
+            elif not managed[i] and phase[i] != descent:
+                hit = _off_leg(wp, idx, pos, i, radius[i] + margin + off_m)
+        looked[i] = hit
+        n += hit
+    return n

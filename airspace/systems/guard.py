@@ -593,17 +593,14 @@ def _vertical(city, k, e, c, r, ag, guarded, stats) -> np.ndarray:
     # the plugin's own vertical input, and course keeping's away from the end of a free route
     # (the terminal descent lands on purpose, on a roof where the route ends there; missions
     # fly their own approaches)
-    own = c.acc_cmd[:, 2] != c.acc_ck[:, 2]
-    looked = np.zeros(own.shape, np.bool_)
-    rows = np.flatnonzero(guarded & (own | (~r.managed & (ag.phase != _PHASE_DESCENT))))
-    if rows.size == 0:
-        return looked
     # course keeping's descent is trusted on its route (planned clear of the roofs); off it
-    # (pushed aside by a law) it is checked
-    rows = rows[own[rows] | _off_route(k, r, rows, e.radius[rows] + GUARD_MARGIN_M + _OFF_ROUTE_M)]
-    looked[rows] = True
-    if rows.size == 0:
+    # (pushed aside by a law) it is checked: one compiled pass over the agents
+    looked = np.empty(guarded.shape, np.bool_)
+    if not _kernel.vertical_rows_kernel(guarded, c.acc_cmd, c.acc_ck, r.managed, ag.phase,
+                                        _PHASE_DESCENT, r.wp, r.idx, k.pos, e.radius,
+                                        GUARD_MARGIN_M, _OFF_ROUTE_M, looked):  # fmt: skip
         return looked
+    rows = np.flatnonzero(looked)
     horizon, clearance, reach = _look_ahead(k, e, rows)
     z0 = k.pos[rows, 2]
     zk = predict_heights(z0, k.vel[rows, 2], _vertical_input(c, e, rows)[:, None], horizon,

@@ -417,6 +417,43 @@ def test_compiled_off_route_equals_the_numpy_reference():
     assert 50 < got.sum() < 350
 
 
+def test_the_vertical_steps_rows_in_one_pass_are_the_masks_of_the_numpy_reference():
+    from types import SimpleNamespace
+
+    from airspace.kernels import guard as kernel
+
+    rng = np.random.default_rng(10)
+    n, w = 600, 6
+    wp = rng.uniform(-200.0, 200.0, (n, w, 4))
+    idx = rng.integers(0, w, n).astype(np.int16)
+    pos = np.concatenate([wp[np.arange(n), idx, :2] + rng.normal(0.0, 8.0, (n, 2)),
+                          rng.uniform(0, 50, (n, 1))], axis=1)  # fmt: skip
+    acc_ck = rng.normal(0.0, 1.0, (n, 3))
+    acc_cmd = acc_ck.copy()
+    own = rng.random(n) < 0.3
+    acc_cmd[own, 2] += rng.normal(0.0, 1.0, own.sum())
+    acc_cmd[:5, 2] = np.nan  # not a number: not course keeping's either
+    guarded, managed = rng.random(n) < 0.9, rng.random(n) < 0.3
+    phase = rng.integers(0, 3, n).astype(np.int8)
+    radius = rng.uniform(1.0, 6.0, n)
+    looked = np.empty(n, np.bool_)
+    count = kernel.vertical_rows_kernel(guarded, acc_cmd, acc_ck, managed, phase,
+                                        guard._PHASE_DESCENT, wp, idx, pos, radius,
+                                        guard.GUARD_MARGIN_M, guard._OFF_ROUTE_M, looked)  # fmt: skip
+    # the masks the guard used before: own input, or course keeping's off the route of a free
+    # flight away from its terminal descent
+    k, r = SimpleNamespace(pos=pos), SimpleNamespace(wp=wp, idx=idx)
+    mine = acc_cmd[:, 2] != acc_ck[:, 2]
+    rows = np.flatnonzero(guarded & (mine | (~managed & (phase != guard._PHASE_DESCENT))))
+    tol = radius[rows] + guard.GUARD_MARGIN_M + guard._OFF_ROUTE_M
+    rows = rows[mine[rows] | guard._off_route_reference(k, r, rows, tol)]
+    want = np.zeros(n, np.bool_)
+    want[rows] = True
+    np.testing.assert_array_equal(looked, want)
+    assert count == want.sum() and 100 < count < 500
+    assert (looked & ~mine).any() and (~looked & guarded & ~mine & ~managed).any()
+
+
 def test_path_extent_bounds_every_predicted_path():
     """The guard's cheap first test drops rows by how far their paths can get: no predicted
     path under inputs of that norm gets farther (moving, hovering, above v_max, below v_min)."""
