@@ -108,8 +108,9 @@ class Table:
         self._version += 1
         self._rows = None
         self._eid = np.concatenate([self._eid, np.zeros(new - cap, np.int64)])
-        for key, arr in self._data.items():  # one pass over the new storage, not two
+        for key, arr in self._data.items():
+            # rows from n on are never read: spawn writes every column of the rows it adds, so
+            # the new rows are left unwritten here (their pages are touched once, by spawn)
             grown = np.empty((new, *arr.shape[1:]), arr.dtype)
             grown[:cap] = arr
-            grown[cap:] = self.spec[key].default
             self._data[key] = grown
