@@ -15,6 +15,7 @@ resident memory of the process (warm-up and baseline included).
     python tools/bench_engine.py                  # all three cases
     python tools/bench_engine.py --cases 200 --sim-s 120
     python tools/bench_engine.py --reps 3 --code /tmp/old-tree   # medians, beside another tree
+    python tools/bench_engine.py --cases 10000 --city-rates      # 10,000 at city.yaml's rates
 
 With ``--reps`` every figure is the median of that many runs (the range in brackets), and the
 per-system table holds medians of this tree's runs; ``--code`` runs the same cases (this
@@ -72,12 +73,20 @@ def _overrides(agents: int, rates, sim_s: float, case: int | None = None) -> lis
     ]
 
 
-def child(agents: int, sim_s: float) -> None:
+#: ``--city-rates``: every case at the rates of ``worlds/city.yaml`` (the 200 case's)
+CITY_RATES = CASES[200][0]
+
+
+def _rates(agents: int, city_rates: bool):
+    return CITY_RATES if city_rates else CASES[agents][0]
+
+
+def child(agents: int, sim_s: float, city_rates: bool = False) -> None:
     """Run one case in this process and print a JSON line."""
     from airspace import runner
     from airspace.config import schema
 
-    rates, _ = CASES[agents]
+    rates = _rates(agents, city_rates)
     world = ROOT / "worlds" / WORLDS[agents][0]
     warm = schema.load(world, _overrides(min(agents, 200), rates, 5.0, case=agents))
     runner.run(warm, None)  # numba cache, imports
@@ -110,10 +119,12 @@ def child(agents: int, sim_s: float) -> None:
     )
 
 
-def run_case(code: Path, n: int, sim_s: float) -> dict:
+def run_case(code: Path, n: int, sim_s: float, city_rates: bool = False) -> dict:
     """One case in a fresh process that imports airspace from source tree ``code`` (this
     script and its worlds, so that every tree runs the same cases)."""
-    return run_child(__file__, ["--child", str(n), "--sim-s", str(sim_s)], code, f"case {n}")
+    extra = ["--city-rates"] if city_rates else []
+    return run_child(__file__, ["--child", str(n), "--sim-s", str(sim_s), *extra], code,
+                     f"case {n}")  # fmt: skip
 
 
 def _median_run(runs: list[dict]) -> dict:
@@ -132,16 +143,19 @@ def main() -> None:
     ap.add_argument("--cases", default="200,2000,10000")
     ap.add_argument("--sim-s", type=float, default=None, help="override simulated seconds")
     add_pairing_args(ap)
+    ap.add_argument("--city-rates", action="store_true",
+                    help="every case at worlds/city.yaml's rates (sense 0.5 s, monitor 0.2 s)")  # fmt: skip
     ap.add_argument("--child", type=int, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child is not None:
-        child(args.child, args.sim_s or CASES[args.child][1])
+        child(args.child, args.sim_s or CASES[args.child][1], args.city_rates)
         return
     codes = [ROOT, *(c.resolve() for c in args.code)]
     results = []  # the table: medians of this tree's runs
     for n in (int(x) for x in args.cases.split(",")):
         sim_s = args.sim_s or CASES[n][1]
-        runs = alternate(codes, args.reps, partial(run_case, n=n, sim_s=sim_s))
+        runs = alternate(codes, args.reps, partial(run_case, n=n, sim_s=sim_s,
+                                                   city_rates=args.city_rates))  # fmt: skip
         for code in codes:
             rs = runs[code]
             f = [r["rtf"] for r in rs]
@@ -185,7 +199,8 @@ def main() -> None:
     )
     print("| peak RSS | " + " | ".join(f"{r['peak_rss_mb']:.0f} MB" for r in results) + " |")
     rates = " | ".join(
-        "sense {}/detect {}/monitor {} s".format(*CASES[r["agents"]][0][:3]) for r in results
+        "sense {}/detect {}/monitor {} s".format(*_rates(r["agents"], args.city_rates)[:3])
+        for r in results
     )
     print(f"| rates | {rates} |")
 
