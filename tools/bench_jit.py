@@ -17,9 +17,11 @@ Target: warm total (import plus first calls) under 2 s.
 worlds/city.yaml --agents 200 --duration 1`` (ten 0.1 s steps; once compiled they take
 milliseconds, so this is the time to the first steps), cold and warm, alternating. It reports
 the wall time to the end of the first simulation step and to the end of the run, and the CPU
-time (user + sys) of the child process. On a shared machine the wall time
-mostly measures the other work; the CPU seconds are what the run itself costs, and on a quiet
-2-core machine the cold wall time is close to them (numba compiles on one thread). ``--code``
+time (user + sys) of the child process, its cold-start helper included (``airspace._precompile``:
+on a cold cache a second process compiles the kernels from the other end, so on 2 cores the cold
+wall time is about half the CPU time; ``--helper-off`` adds a row per tree without it). On a
+shared machine the wall time mostly measures the other work; the CPU seconds are what the run
+itself costs. ``--code``
 runs the same table for other source trees (e.g. an export of an older commit), alternating with
 this one, so the ratios come from one run. Targets: cold under 30 s, warm under 2 s.
 
@@ -199,15 +201,19 @@ runpy.run_module("airspace", run_name="__main__", alter_sys=True)
 """
 
 
-def run_job(code: Path, cache_dir: str, out_dir: str) -> dict[str, float]:
+def run_job(code: Path, cache_dir: str, out_dir: str, helper: bool = True) -> dict[str, float]:
     """One fresh ``airspace run`` of the main job: wall seconds to the end of the first step
-    and in all, and the CPU seconds of the whole process."""
+    and in all, and the CPU seconds of the whole process (its cold-start helper included; with
+    ``helper`` False, ``AIRSPACE_PRECOMPILE=0`` keeps it to one process)."""
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t_epoch = time.time()
     t0 = time.perf_counter()
+    env = _env(code, cache_dir)
+    if not helper:
+        env["AIRSPACE_PRECOMPILE"] = "0"
     res = subprocess.run(
         [sys.executable, "-c", FIRST_STEP, *RUN_ARGS, "--out", out_dir],
-        env=_env(code, cache_dir),
+        env=env,
         cwd=code,
         check=True,
         capture_output=True,
@@ -220,17 +226,21 @@ def run_job(code: Path, cache_dir: str, out_dir: str) -> dict[str, float]:
     return {"wall": wall, "cpu": cpu, "first": float(first[0]) - t_epoch if first else float("nan")}
 
 
-def run_table(codes: list[Path], reps: int) -> None:
-    """Alternate cold and warm main-job runs over the source trees and print the table."""
+def run_table(codes: list[Path], reps: int, helper_off: bool = False) -> None:
+    """Alternate cold and warm main-job runs over the source trees and print the table (with
+    ``helper_off``, each tree also without its cold-start helper, alternating)."""
+    variants = [(code, True) for code in codes]
+    if helper_off:
+        variants = [(code, on) for code in codes for on in (True, False)]
     res: dict[tuple[int, str], list[dict[str, float]]] = {}
     with tempfile.TemporaryDirectory(prefix="airspace-bench-jit-") as tmp:
         for rep in range(reps):
-            for c, code in enumerate(codes):
+            for c, (code, on) in enumerate(variants):
                 cache = os.path.join(tmp, f"cache-{rep}-{c}")
                 os.makedirs(cache)
                 out = os.path.join(tmp, f"out-{c}")
-                res.setdefault((c, "cold"), []).append(run_job(code, cache, out))
-                res.setdefault((c, "warm"), []).append(run_job(code, cache, out))
+                res.setdefault((c, "cold"), []).append(run_job(code, cache, out, on))
+                res.setdefault((c, "warm"), []).append(run_job(code, cache, out, on))
     print()
     print(
         f"Main job ({' '.join(RUN_ARGS[:6])}), fresh processes, load "
@@ -241,7 +251,7 @@ def run_table(codes: list[Path], reps: int) -> None:
           "| warm wall | CPU vs first |")  # fmt: skip
     print("|---|---|---|---|---|---|---|---|")
     base = None
-    for c, code in enumerate(codes):
+    for c, (code, on) in enumerate(variants):
         row = []
         for kind in ("cold", "warm"):
             for key in ("first", "cpu", "wall"):
@@ -249,7 +259,8 @@ def run_table(codes: list[Path], reps: int) -> None:
                 row.append(f"{statistics.median(v):.1f} [{min(v):.1f}]")
         cold_cpu = statistics.median(r["cpu"] for r in res[(c, "cold")])
         base = base or cold_cpu
-        print(f"| {code} | {' | '.join(row)} | {cold_cpu / base:.2f} |")
+        label = f"{code}" if on or not helper_off else f"{code} (helper off)"
+        print(f"| {label} | {' | '.join(row)} | {cold_cpu / base:.2f} |")
     print()
     print("first step = wall seconds from starting the process to the end of the first "
           "simulation step (imports, config, world build, the first kernels' compiles or cache "
@@ -341,6 +352,8 @@ def main() -> None:
         help="another source tree to run alternately with this one (repeatable)",
     )
     ap.add_argument("--functions", action="store_true", help="CPU seconds per numba function, cold")
+    ap.add_argument("--helper-off", action="store_true",
+                    help="with --run: each tree also with AIRSPACE_PRECOMPILE=0 (one process)")  # fmt: skip
     ap.add_argument("--imports", action="store_true", help="the warm job's costliest imports")
     ap.add_argument("--manifest", action="store_true",
                     help="write airspace/kernels/first_calls.txt from a cold main job")  # fmt: skip
@@ -354,7 +367,7 @@ def main() -> None:
     if args.kernels or not (args.run or args.functions or args.imports):
         kernels_table(args.reps)
     if args.run:
-        run_table([ROOT, *[c.resolve() for c in args.code]], args.reps)
+        run_table([ROOT, *[c.resolve() for c in args.code]], args.reps, args.helper_off)
     if args.functions:
         functions_table(ROOT)
     if args.imports:

@@ -34,6 +34,7 @@ import json, sys
 from pathlib import Path
 from airspace import _precompile
 from airspace.kernels import dynamics
+_precompile.cores = lambda: 2  # as on a machine of two cores, whatever this one has
 m = Path(sys.argv[1])
 before = _precompile.cold(m)
 proc = _precompile.start(m)
@@ -75,13 +76,42 @@ def test_the_helper_is_not_started_when_switched_off(tmp_path):
                    "hits": 0, "misses": 1}  # fmt: skip
 
 
-def test_a_manifest_line_that_names_nothing_is_passed_over(tmp_path):
+def test_a_manifest_line_that_names_nothing_is_passed_over_and_a_failure_remembered(tmp_path):
     m = tmp_path / "first_calls.txt"
     m.write_text("airspace.kernels.dynamics:no_such_kernel (float64,)\n"
                  "airspace.kernels.dynamics:_wrap (float64,)\n"
-                 "airspace.kernels.dynamics:_wrap (float64, float64)\n")  # fmt: skip
-    # the kernel that exists is compiled; the line whose types it does not take stays cold, so
-    # a helper would start again (the manifest test keeps the shipped file free of such lines)
+                 "airspace.kernels.dynamics:_wrap (float64, float64)\n"
+                 "airspace.kernels.dynamics:_wrap (not a type\n")  # fmt: skip
+    # the kernel that exists is compiled; the line whose types it does not take fails once and
+    # is remembered, so no helper is started for it again
     got = _child(tmp_path, m)
-    assert got == {"before": True, "started": True, "after": True, "again": True,
+    assert got == {"before": True, "started": True, "after": False, "again": False,
                    "hits": 1, "misses": 0}  # fmt: skip
+    memo = list((tmp_path / "cache").glob("precompile-failed-*.txt"))
+    assert len(memo) == 1
+    assert memo[0].read_text().splitlines() == [
+        "airspace.kernels.dynamics:_wrap (float64, float64)",
+        "airspace.kernels.dynamics:no_such_kernel (float64,)",
+    ]
+
+
+def test_the_switch_and_the_core_count(monkeypatch):
+    for off in ("0", "no", "Off", "false"):
+        monkeypatch.setenv(_precompile.ENV, off)
+        assert not _precompile.enabled()
+        assert _precompile.start() is None
+    monkeypatch.setenv(_precompile.ENV, "1")
+    assert _precompile.enabled()
+    assert 1 <= _precompile.cores() <= (os.cpu_count() or 1)
+    monkeypatch.setattr(_precompile, "cores", lambda: 1)
+    assert _precompile.start() is None  # one core: the helper would only compete with the run
+
+
+def test_the_manifest_is_package_data():
+    # a wheel or a plain ``pip install .`` carries the manifest next to the kernels
+    import tomllib
+
+    data = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    declared = data["tool"]["setuptools"]["package-data"]["airspace.kernels"]
+    assert _precompile.MANIFEST.name in declared
+    assert _precompile.MANIFEST.parent == ROOT / "airspace" / "kernels"
