@@ -128,7 +128,7 @@ def run(
         _note_default_fleets(world, resolved)
     cold = not quiet and _kernels_cold()
     if cold:
-        typer.echo("compiling kernels (first run only, under half a minute)", err=True)
+        typer.echo("compiling kernels (first run only, about half a minute)", err=True)
     from airspace import _precompile
 
     _precompile.start()  # a cold cache: the second core compiles the kernels from the back

@@ -65,7 +65,7 @@ def test_cli_prints_the_compile_notice_and_the_split(small_scenario, tmp_path, m
     res = CliRunner().invoke(app, ["run", str(small_scenario), "--out", str(tmp_path / "r"),
                                    "--duration", "5"])  # fmt: skip
     assert res.exit_code == 0, res.output
-    assert "compiling kernels (first run only, under half a minute)" in res.stderr
+    assert "compiling kernels (first run only, about half a minute)" in res.stderr
     for row in ("guidance", "traffic: avoidance; east: none; west: none", "per flight hour",
                 "world build", "kernel compile and load", "(stepping only)"):  # fmt: skip
         assert row in res.stderr, row
