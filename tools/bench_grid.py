@@ -22,7 +22,6 @@ import argparse
 import json
 import statistics
 import time
-from functools import partial
 from pathlib import Path
 
 from _benchlib import add_pairing_args, alternate, run_child, span
@@ -69,9 +68,9 @@ def main() -> None:
         child(args.repeats)
         return
     codes = [ROOT, *(c.resolve() for c in args.code)]
-    run = partial(lambda code, r: run_child(__file__, ["--child", "--repeats", str(r)], code,
-                                            "roof queries"), r=args.repeats)  # fmt: skip
-    runs = alternate(codes, args.reps, run)
+    child_args = ["--child", "--repeats", str(args.repeats)]
+    runs = alternate(codes, args.reps, lambda code: run_child(__file__, child_args, code,
+                                                              "roof queries"))  # fmt: skip
     for code in codes:
         rs = runs[code]
         label = f"{code}: " if len(codes) > 1 else ""
