@@ -36,8 +36,8 @@ def child(repeats: int) -> None:
     from airspace.city.city import City
     from airspace.config import schema
 
-    cfg = schema.load(ROOT / "worlds" / "city_100k.yaml",
-                      ["city.extent_m=[9490,9490]", "fleets.0.count=10000", "run.duration_s=1"])  # fmt: skip
+    overrides = ["city.extent_m=[9490,9490]", "fleets.0.count=10000", "run.duration_s=1"]
+    cfg = schema.load(ROOT / "worlds" / "city_100k.yaml", overrides)
     city = runner.build_world(cfg).resources[City]
     hg = city.height_grid
     rng = np.random.default_rng(0)
