@@ -133,6 +133,9 @@ class WorldBuilder:
                       on_despawn=on_despawn)  # fmt: skip
         for owner, specs in self.columns:
             world.fleet.add_columns(owner, specs)
+        # the rows of the fleets' own counts at once: the first step spawns most of them, and a
+        # later growth would copy every column of the table (unwritten rows take no memory)
+        world.fleet.reserve(sum(f.count for f in self.scenario.fleets))
         world.check_resources()
         return world
 

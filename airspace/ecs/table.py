@@ -101,6 +101,10 @@ class Table:
         self._version += 1
         self.entities.row[self._eid[:m] & INDEX] = np.arange(m)
 
+    def reserve(self, size: int) -> None:
+        """Room for ``size`` rows without growing (the rows' pages are taken when written)."""
+        self._reserve(size)
+
     def _reserve(self, size: int) -> None:
         if size <= (cap := self._eid.size):
             return

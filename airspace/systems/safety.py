@@ -89,9 +89,10 @@ def predict_encounters(world) -> None:
     enc = world.resources[EncounterStore]
     if f.n >= 2:
         k = f.view(Kinematics)
-        # sized from the previous call's count: a buffer that overflows costs a second sweep
+        # sized from the previous call's count (a buffer that overflows costs a second sweep);
+        # at first four pairs per aircraft (dense traffic predicts about 2.5 in a minute)
         c = detect_conflicts(k.pos, k.vel, sep.horizontal_m, sep.vertical_m, sep.lookahead_s,
-                             capacity=enc.capacity_hint or None)  # fmt: skip
+                             capacity=enc.capacity_hint or 4 * f.n + 64)  # fmt: skip
         enc.capacity_hint = int(1.25 * c.i.size) + 2 * f.n + 64
         rel = k.pos[c.j] - k.pos[c.i]
         dh, dv = np.hypot(rel[:, 0], rel[:, 1]), np.abs(rel[:, 2])

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -9,6 +11,8 @@ from airspace.ecs.column import col, component
 from airspace.ecs.schedule import Phase, build_schedule, system
 from airspace.ecs.table import Table
 from airspace.errors import ScheduleError, StaleEntityError
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @component
@@ -46,6 +50,23 @@ def test_growth_preserves_data():
     t.spawn(100, {"pos.x": np.arange(100.0)})
     assert t.n == 102
     np.testing.assert_array_equal(t.column("pos.x")[:3], [1.0, 2.0, 0.0])
+
+
+def test_a_run_reserves_its_fleets_rows_once():
+    """The world holds rows for every aircraft of its fleets before the first spawn, so the
+    first steps (which spawn the initial traffic, then the first replacements) never copy the
+    table to grow it."""
+    from airspace import runner
+    from airspace.config import schema
+
+    res = schema.load(ROOT / "worlds" / "city.yaml", ["fleets.0.count=150", "run.duration_s=3"])
+    world = runner.build_world(res)
+    cols = {k: id(a) for k, a in world.fleet._data.items()}
+    assert world.fleet._eid.size >= 150 and world.fleet.n == 0
+    for _ in range(30):
+        world.step()
+    assert 0 < world.fleet.n <= 150
+    assert {k: id(a) for k, a in world.fleet._data.items()} == cols  # never reallocated
 
 
 def test_unknown_column_is_an_error():
