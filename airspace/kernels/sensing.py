@@ -431,3 +431,47 @@ def pair_separation(pos, i, j, dh, dv):
         b = j[p]
         dh[p] = math.hypot(pos[b, 0] - pos[a, 0], pos[b, 1] - pos[a, 1])
         dv[p] = abs(pos[b, 2] - pos[a, 2])
+
+
+@nb.njit(cache=True)
+def gather_tracks(t, rows, other, pos, vel, t_obs, source, coop, prio, intent, conflict, t_in,
+                  t_cpa, d_cpa_h):  # fmt: skip
+    """The tracks of fleet rows ``rows`` as flat arrays, in batch-row then slot order.
+
+    Returns ``(ptr, owner, eid, pos, vel, age, source, coop, prio, intent, conflict, t_in,
+    t_cpa, d_cpa_h)``: ``ptr`` (m + 1,) the CSR offsets over the batch rows, ``owner`` the batch
+    row of each track, ``pos`` the observed position dead-reckoned to ``t`` (``pos + vel *
+    age``, ``age = t - t_obs``), the others the slots' columns as they are.
+    """
+    m, k_max = rows.shape[0], other.shape[1]
+    ptr = np.zeros(m + 1, np.int64)
+    for q in range(m):
+        c = 0
+        for s in range(k_max):
+            if other[rows[q], s] >= 0:
+                c += 1
+        ptr[q + 1] = ptr[q] + c
+    n = ptr[m]
+    o_owner, o_eid = np.empty(n, np.int64), np.empty(n, np.int64)
+    o_pos, o_vel, o_age = np.empty((n, 3)), np.empty((n, 3)), np.empty(n)
+    o_src, o_coop = np.empty(n, source.dtype), np.empty(n, np.bool_)
+    o_prio, o_intent = np.empty(n, prio.dtype), np.empty(n, intent.dtype)
+    o_conf, o_tin = np.empty(n, np.bool_), np.empty(n)
+    o_tcpa, o_dcpa = np.empty(n), np.empty(n)
+    j = 0
+    for q in range(m):
+        r = rows[q]
+        for s in range(k_max):
+            if other[r, s] < 0:
+                continue
+            age = t - t_obs[r, s]
+            o_owner[j], o_eid[j], o_age[j] = q, other[r, s], age
+            for x in range(3):
+                v = vel[r, s, x]
+                o_vel[j, x] = v
+                o_pos[j, x] = pos[r, s, x] + v * age
+            o_src[j], o_coop[j], o_prio[j], o_intent[j] = source[r, s], coop[r, s], prio[r, s], intent[r, s]
+            o_conf[j], o_tin[j], o_tcpa[j], o_dcpa[j] = conflict[r, s], t_in[r, s], t_cpa[r, s], d_cpa_h[r, s]
+            j += 1
+    return (ptr, o_owner, o_eid, o_pos, o_vel, o_age, o_src, o_coop, o_prio, o_intent, o_conf,
+            o_tin, o_tcpa, o_dcpa)

@@ -14,7 +14,7 @@ from airspace.config.schema import CourseKeeping
 from airspace.ecs.schedule import Phase, system
 from airspace.errors import PluginError
 from airspace.guidance.protocol import GuidanceBatch, GuidanceOutput, Tracks
-from airspace.kernels import dynamics
+from airspace.kernels import dynamics, sensing
 from airspace.systems.air import AirMass, fly
 from airspace.systems.resources import EventLog
 from airspace.systems.slots import GuidanceSlots
@@ -206,30 +206,21 @@ def gather_tracks(world, slots, rows: np.ndarray, m: int | None = None) -> Track
     """
     m = rows.size if m is None else m
     tk = world.fleet.view(TrackSlots)
-    valid = tk.other[rows] >= 0  # (m', K)
-    rr, ss = np.nonzero(valid)
-    full = rows[rr]
-    ptr = np.zeros(m + 1, np.int64)
-    if rows.size:
-        np.cumsum(valid.sum(axis=1), out=ptr[1:])
-    age = world.clock.t_s - tk.t_obs[full, ss]
-    vel = tk.vel[full, ss]
-    return Tracks(
-        ptr=ptr,
-        owner=rr.astype(np.int64),
-        eid=_ro(tk.other[full, ss]),
-        pos=_ro(tk.pos[full, ss] + vel * age[:, None]),
-        vel=_ro(vel),
-        age_s=_ro(age),
-        source=_ro(tk.source[full, ss]),
-        cooperative=_ro(tk.coop[full, ss]),
-        priority=_ro(tk.prio[full, ss]),
-        intent=_ro(tk.intent[full, ss]),
-        conflict=_ro(tk.conflict[full, ss]),
-        t_in_s=_ro(tk.t_in[full, ss]),
-        t_cpa_s=_ro(tk.t_cpa[full, ss]),
-        d_cpa_h_m=_ro(tk.d_cpa_h[full, ss]),
+    if rows.size == 0:
+        rows = np.zeros(0, np.int64)
+    ptr, owner, *cols = sensing.gather_tracks(
+        world.clock.t_s, np.ascontiguousarray(rows, np.int64), tk.other, tk.pos, tk.vel,
+        tk.t_obs, tk.source, tk.coop, tk.prio, tk.intent, tk.conflict, tk.t_in, tk.t_cpa,
+        tk.d_cpa_h,
+    )  # fmt: skip
+    if ptr.size < m + 1:  # (a plugin without tracks: its batch rows all hold none)
+        ptr = np.zeros(m + 1, np.int64)
+    eid, pos, vel, age, source, coop, prio, intent, conflict, t_in, t_cpa, d_cpa = (
+        _ro(x) for x in cols
     )
+    return Tracks(ptr=ptr, owner=owner, eid=eid, pos=pos, vel=vel, age_s=age, source=source,
+                  cooperative=coop, priority=prio, intent=intent, conflict=conflict,
+                  t_in_s=t_in, t_cpa_s=t_cpa, d_cpa_h_m=d_cpa)  # fmt: skip
 
 
 def _ro(x: np.ndarray) -> np.ndarray:

@@ -325,3 +325,35 @@ def test_one_observation_per_sensor_merges_like_one_with_both_sources(seed, n, k
         assert not f2[~first].any()
         for c in COLS:
             np.testing.assert_array_equal(split[c], fused[c], err_msg=c)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(0, 30), k=st.integers(1, 8))
+def test_gathered_tracks_equal_the_slots_read_by_fancy_indexing(seed, n, k):
+    """The batch's tracks (one compiled pass over the slots) are the slots' columns read with
+    numpy's fancy indexing, row-major over the batch rows, positions dead-reckoned."""
+    rng = np.random.default_rng(seed)
+    t = 12.5
+    other = np.where(rng.random((n, k)) < 0.6, rng.integers(0, 1 << 40, (n, k)), -1)
+    cols = {"pos": rng.normal(0, 500, (n, k, 3)), "vel": rng.normal(0, 20, (n, k, 3)),
+            "t_obs": t - rng.uniform(0, 3, (n, k)), "source": rng.integers(0, 16, (n, k)).astype(np.int8),
+            "coop": rng.random((n, k)) < 0.5, "prio": rng.integers(0, 3, (n, k)).astype(np.int8),
+            "intent": rng.integers(0, 999, (n, k)).astype(np.int16),
+            "conflict": rng.random((n, k)) < 0.3, "t_in": rng.uniform(0, 60, (n, k)),
+            "t_cpa": rng.uniform(0, 60, (n, k)), "d_cpa_h": rng.uniform(0, 300, (n, k))}  # fmt: skip
+    rows = rng.permutation(n)[: rng.integers(0, n + 1)].astype(np.int64)
+    ptr, owner, eid, pos, vel, age, *rest = sensing.gather_tracks(t, rows, other, *cols.values())
+    valid = other[rows] >= 0
+    rr, ss = np.nonzero(valid)
+    full = rows[rr]
+    np.testing.assert_array_equal(ptr, np.r_[0, np.cumsum(valid.sum(axis=1))])
+    np.testing.assert_array_equal(owner, rr)
+    np.testing.assert_array_equal(eid, other[full, ss])
+    ref_age = t - cols["t_obs"][full, ss]
+    np.testing.assert_array_equal(age, ref_age)
+    np.testing.assert_array_equal(vel, cols["vel"][full, ss])
+    np.testing.assert_array_equal(pos, cols["pos"][full, ss] + cols["vel"][full, ss] * ref_age[:, None])
+    for got, name in zip(rest, ("source", "coop", "prio", "intent", "conflict", "t_in", "t_cpa",
+                                "d_cpa_h"), strict=True):  # fmt: skip
+        np.testing.assert_array_equal(got, cols[name][full, ss], err_msg=name)
+        assert got.dtype == cols[name].dtype

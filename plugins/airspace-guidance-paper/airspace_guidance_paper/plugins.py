@@ -180,20 +180,26 @@ class _PaperGuidance:
         rise to 1/2 at the CPA), so under ``progress`` course keeping wins as soon as it is safe.
         """
         p, e, tr, m = self.p, self.eff, batch.tracks, batch.pos.shape[0]
-        own = tr.owner
-        rel = tr.pos - batch.pos[own]
+        rel = tr.pos - batch.pos[tr.owner]
         recognised = tr.age_s <= p.max_track_age_s
         if e.vertical_window_m is not None:
             recognised &= np.abs(rel[:, 2]) <= e.vertical_window_m
+        # Only recognised tracks count (an unrecognised one has no risk, constrains nothing and
+        # is never the riskiest: a row with none keeps risk 0): the law runs on those alone,
+        # in their order, so each value below is what it would be among all the tracks.
+        keep = np.flatnonzero(recognised)
+        own, rel = tr.owner[keep], rel[keep]
+        psi_o = psi[own]
+        cos_sin = np.cos(psi_o), np.sin(psi_o)
         rc = risk_constraints(
-            world_to_body(rel[:, :2], psi[own]),
-            world_to_body(tr.vel[:, :2] - batch.vel[own, :2], psi[own]),
+            world_to_body(rel[:, :2], psi_o, cos_sin),
+            world_to_body(tr.vel[keep, :2] - batch.vel[own, :2], psi_o, cos_sin),
             e.r0_m,
             p.risk_form,
         )
         in_hold = was_avoiding & (batch.t_s - batch.state["avoid_t0_s"] < e.min_avoid_s)
         thr = np.where(in_hold, 0.0, np.where(was_avoiding, e.exit_risk, 0.5))
-        risky = recognised & (rc.phi > thr[own])
+        risky = rc.phi > thr[own]
         if e.tcpa_max_s is not None:
             risky &= rc.tcpa <= e.tcpa_max_s
         active = risky & (rc.tcpa > rearm_threshold(hold, p.rearm_tcpa_s)[own])
@@ -201,7 +207,7 @@ class _PaperGuidance:
         np.logical_or.at(passed, own, risky & (rc.tcpa <= 0.0))
 
         # Perceived risk (Fig. 8) and its TCPA: the riskiest recognised track of each row.
-        perceived = np.where(recognised, rc.phi, 0.0)
+        perceived = rc.phi
         order = np.lexsort((-perceived, own))
         first = order[np.r_[True, own[order][1:] != own[order][:-1]]] if own.size else order
         risk_row, tcpa_row = np.zeros(m), np.zeros(m)
@@ -237,7 +243,7 @@ class _PaperGuidance:
         stay = in_hold
         if e.exit_risk < 0.5:
             near_phi, _ = risk(np.hypot(rel[:, 0], rel[:, 1]), e.r0_m, p.risk_form)
-            near = recognised & (rc.tcpa <= 0.0) & (near_phi > e.exit_risk)
+            near = (rc.tcpa <= 0.0) & (near_phi > e.exit_risk)
             lingering = np.zeros(m, dtype=bool)
             np.logical_or.at(lingering, own, near)
             stay = stay | (was_avoiding & lingering)
