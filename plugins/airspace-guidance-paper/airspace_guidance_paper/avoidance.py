@@ -28,6 +28,8 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from . import _kernels
+
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
 
@@ -172,6 +174,21 @@ def _ranges(first: I64, count: I64) -> tuple[I64, I64]:
 
 
 def min_norm_command(
+    owner: I64, c: F64, d: F64, phi: F64, tcpa: F64, m: int, a0: F64 | None = None
+) -> tuple[F64, NDArray[np.bool_]]:
+    """Minimum-norm input meeting ``c_i . a <= d_i`` for all active tracks of each owner.
+
+    Compiled (:func:`airspace_guidance_paper._kernels.min_norm_command`); arguments, results
+    and every bit of them as :func:`min_norm_command_reference`, the numpy formulation.
+    """
+    f = np.ascontiguousarray
+    ref = np.zeros((0, 2)) if a0 is None else f(a0, np.float64)
+    return _kernels.min_norm_command(f(owner, np.int64), f(c, np.float64), f(d, np.float64),
+                                     f(phi, np.float64), f(tcpa, np.float64), int(m), ref,
+                                     a0 is not None)  # fmt: skip
+
+
+def min_norm_command_reference(
     owner: I64, c: F64, d: F64, phi: F64, tcpa: F64, m: int, a0: F64 | None = None
 ) -> tuple[F64, NDArray[np.bool_]]:
     """Minimum-norm input meeting ``c_i . a <= d_i`` for all active tracks of each owner.

@@ -28,6 +28,7 @@ from airspace.guidance import (
     col,
 )
 
+from ._kernels import riskiest
 from .avoidance import min_norm_command, risk, risk_constraints, single_command
 from .iafb import iafb_command, next_hold, rearm_threshold
 from .information import InfoRate, ray_fan_info, wall_corner_info, world_to_body
@@ -207,12 +208,7 @@ class _PaperGuidance:
         np.logical_or.at(passed, own, risky & (rc.tcpa <= 0.0))
 
         # Perceived risk (Fig. 8) and its TCPA: the riskiest recognised track of each row.
-        perceived = rc.phi
-        order = np.lexsort((-perceived, own))
-        first = order[np.r_[True, own[order][1:] != own[order][:-1]]] if own.size else order
-        risk_row, tcpa_row = np.zeros(m), np.zeros(m)
-        risk_row[own[first]] = perceived[first]
-        tcpa_row[own[first]] = np.where(perceived[first] > 0.0, rc.tcpa[first], 0.0)
+        risk_row, tcpa_row = riskiest(own, rc.phi, rc.tcpa, m)
 
         a = np.flatnonzero(active)
         progress = e.avoid_command == "progress"

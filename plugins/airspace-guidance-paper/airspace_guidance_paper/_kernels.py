@@ -1,0 +1,134 @@
+"""Compiled loops of the avoidance law (numba): the multi-intruder command and the riskiest
+track of each row.
+
+Each is the numpy formulation in :mod:`airspace_guidance_paper.avoidance` written as loops over
+the owners' groups of tracks, with the same arithmetic in the same order (products, sums of two,
+quotients and square roots, no transcendental functions), so the results are bit for bit those
+of the numpy code, which the tests hold them to. The numpy code builds every candidate and
+every candidate-constraint pair as arrays: a few dozen array operations per call, whatever the
+number of tracks; here a call costs the tracks it reads.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+
+@nb.njit(cache=True, inline="always")
+def _before(a, b):
+    """``a`` sorts before ``b`` in numpy's ascending order (NaN last)."""
+    return a < b or (a == a and b != b)
+
+
+@nb.njit(cache=True, inline="always")
+def _same(a, b):
+    return a == b or (a != a and b != b)
+
+
+@nb.njit(cache=True, inline="always")
+def _projection(c0, c1, d):
+    """Eq. 22 for one track: the minimum-norm ``a`` with ``c . a = d`` (0 where ``c = 0``)."""
+    cc = c0 * c0 + c1 * c1
+    s = d / (cc if cc > 0.0 else 1.0)
+    on = 1.0 if cc > 0.0 else 0.0
+    return s * c0 * on, s * c1 * on
+
+
+@nb.njit(cache=True)
+def min_norm_command(owner, c, d, phi, tcpa, m, a0, use_a0):  # pragma: no cover - compiled
+    """:func:`airspace_guidance_paper.avoidance.min_norm_command_reference` (arguments and
+    results alike; ``a0`` is read only where ``use_a0``)."""
+    k = owner.shape[0]
+    acc = np.zeros((m, 2))
+    has = np.zeros(m, np.bool_)
+    if k == 0:
+        return acc, has
+    dd = np.empty(k)  # the bounds, shifted to the reference input
+    for t in range(k):
+        has[owner[t]] = True
+        dd[t] = d[t] - (c[t, 0] * a0[owner[t], 0] + c[t, 1] * a0[owner[t], 1]) if use_a0 else d[t]
+    s = 0
+    while s < k:
+        e = s
+        while e < k and owner[e] == owner[s]:
+            e += 1
+        row = owner[s]
+        # candidates in the reference's order: the projections, the origin (with a reference
+        # input), the intersections of pairs i < j; the first of least norm among the
+        # feasible ones wins (NaN norms last, as numpy's sort)
+        best_x, best_y, best_n = 0.0, 0.0, 0.0
+        have = False
+        n_cand = (e - s) + (1 if use_a0 else 0) + (e - s) * (e - s - 1) // 2
+        for q in range(n_cand):
+            if q < e - s:
+                ax, ay = _projection(c[s + q, 0], c[s + q, 1], dd[s + q])
+            elif use_a0 and q == e - s:
+                ax, ay = 0.0, 0.0
+            else:
+                continue  # the pairs follow below, in their own loop
+            feasible = True
+            for u in range(s, e):
+                slack = (c[u, 0] * ax + c[u, 1] * ay) - dd[u]
+                if slack > 1e-9 * (abs(dd[u]) + 1e-12):
+                    feasible = False
+                    break
+            nrm = ax * ax + ay * ay if feasible else np.inf
+            if not have or _before(nrm, best_n):
+                best_x, best_y, best_n, have = ax, ay, nrm, True
+        for i in range(s, e):
+            ni = np.sqrt(c[i, 0] * c[i, 0] + c[i, 1] * c[i, 1])
+            for j in range(i + 1, e):
+                det = c[i, 0] * c[j, 1] - c[i, 1] * c[j, 0]
+                nj = np.sqrt(c[j, 0] * c[j, 0] + c[j, 1] * c[j, 1])
+                if not abs(det) > 1e-12 * ni * nj:
+                    continue
+                ax = (dd[i] * c[j, 1] - dd[j] * c[i, 1]) / det
+                ay = (c[i, 0] * dd[j] - c[j, 0] * dd[i]) / det
+                feasible = True
+                for u in range(s, e):
+                    slack = (c[u, 0] * ax + c[u, 1] * ay) - dd[u]
+                    if slack > 1e-9 * (abs(dd[u]) + 1e-12):
+                        feasible = False
+                        break
+                nrm = ax * ax + ay * ay if feasible else np.inf
+                if _before(nrm, best_n):
+                    best_x, best_y, best_n = ax, ay, nrm
+        if np.isfinite(best_n):
+            acc[row, 0], acc[row, 1] = best_x, best_y
+        else:  # no common input: the highest risk alone (ties: smaller TCPA, then first)
+            top = s
+            for t in range(s + 1, e):
+                kt, kb = -phi[t], -phi[top]
+                if _before(kt, kb) or (_same(kt, kb) and _before(tcpa[t], tcpa[top])):
+                    top = t
+            dt = (0.0 if dd[top] > 0.0 else dd[top]) if use_a0 else dd[top]  # np.minimum
+            acc[row, 0], acc[row, 1] = _projection(c[top, 0], c[top, 1], dt)
+        s = e
+    if use_a0:
+        for r in range(m):
+            if has[r]:
+                acc[r, 0] += a0[r, 0]
+                acc[r, 1] += a0[r, 1]
+    return acc, has
+
+
+@nb.njit(cache=True)
+def riskiest(owner, phi, tcpa, m):  # pragma: no cover - compiled
+    """Per row of ``m``: the largest ``phi`` of its tracks (``owner`` sorted) and the TCPA of
+    the first track that has it (0 where that risk is not positive, and for rows without
+    tracks): what a stable sort by (owner, -phi) picks first."""
+    risk_row, tcpa_row = np.zeros(m), np.zeros(m)
+    s = 0
+    k = owner.shape[0]
+    while s < k:
+        top = s
+        e = s + 1
+        while e < k and owner[e] == owner[s]:
+            if _before(-phi[e], -phi[top]):
+                top = e
+            e += 1
+        risk_row[owner[s]] = phi[top]
+        tcpa_row[owner[s]] = tcpa[top] if phi[top] > 0.0 else 0.0
+        s = e
+    return risk_row, tcpa_row
