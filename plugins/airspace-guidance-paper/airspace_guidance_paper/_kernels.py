@@ -132,3 +132,32 @@ def riskiest(owner, phi, tcpa, m):  # pragma: no cover - compiled
         tcpa_row[owner[s]] = tcpa[top] if phi[top] > 0.0 else 0.0
         s = e
     return risk_row, tcpa_row
+
+
+@nb.njit(cache=True)
+def cpa(rel_pos_b, rel_vel_b, rcpa_eps_m):  # pragma: no cover - compiled
+    """:func:`airspace_guidance_paper.avoidance.cpa_reference`: ``(tcpa, rcpa, unit_c)``."""
+    k = rel_pos_b.shape[0]
+    tcpa, rcpa, unit = np.empty(k), np.empty(k), np.empty((k, 2))
+    for t in range(k):
+        px, py = rel_pos_b[t, 0], rel_pos_b[t, 1]
+        vx, vy = rel_vel_b[t, 0], rel_vel_b[t, 1]
+        w2 = vx * vx + vy * vy
+        moving = w2 > 1e-18
+        tc = -(px * vx + py * vy) / (w2 if moving else 1.0) if moving else 0.0
+        cx, cy = px + vx * tc, py + vy * tc
+        r = np.sqrt(cx * cx + cy * cy)
+        tcpa[t], rcpa[t] = tc, r
+        if r < rcpa_eps_m:  # exact collision course: the normal that passes the intruder left
+            if moving:
+                w = max(np.sqrt(w2), 1e-18)
+                nx, ny = vy / w, -vx / w
+                if ny < 0.0:
+                    nx, ny = -nx, -ny
+            else:
+                nx, ny = 0.0, 1.0
+            unit[t, 0], unit[t, 1] = nx, ny
+        else:
+            rr = max(r, rcpa_eps_m)
+            unit[t, 0], unit[t, 1] = cx / rr, cy / rr
+    return tcpa, rcpa, unit

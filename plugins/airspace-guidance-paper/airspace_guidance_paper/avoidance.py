@@ -51,6 +51,14 @@ class CpaGeometry:
 
 
 def cpa(rel_pos_b: F64, rel_vel_b: F64) -> CpaGeometry:
+    """Eqs. 16, 17, 23 for straight-line relative motion: :func:`cpa_reference`, compiled
+    (:func:`airspace_guidance_paper._kernels.cpa`, bit for bit the same)."""
+    f = np.ascontiguousarray
+    return CpaGeometry(*_kernels.cpa(f(rel_pos_b, np.float64), f(rel_vel_b, np.float64),
+                                     _RCPA_EPS_M))  # fmt: skip
+
+
+def cpa_reference(rel_pos_b: F64, rel_vel_b: F64) -> CpaGeometry:
     """Eqs. 16, 17, 23 for straight-line relative motion.
 
     Parameters

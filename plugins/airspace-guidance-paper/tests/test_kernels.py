@@ -60,3 +60,21 @@ def test_riskiest_is_a_stable_sort_by_owner_and_risk(seed, m, k):
     want_r[owner[first]] = phi[first]
     want_t[owner[first]] = np.where(phi[first] > 0.0, tcpa[first], 0.0)
     assert risk_row.tobytes() == want_r.tobytes() and tcpa_row.tobytes() == want_t.tobytes()
+
+
+@settings(max_examples=200, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), k=st.integers(0, 50))
+def test_compiled_cpa_is_the_reference_bit_for_bit(seed, k):
+    """Straight-line CPA, with tracks at rest relative to the owner and on exact collision
+    courses (the right-turn normal) among them."""
+    from airspace_guidance_paper.avoidance import cpa, cpa_reference
+
+    rng = np.random.default_rng(seed)
+    rp, rv = rng.uniform(-150, 150, (k, 2)), rng.uniform(-15, 15, (k, 2))
+    kind = rng.integers(0, 4, k)
+    rv[kind == 1] = 0.0  # no relative motion
+    rp[kind == 2] = -rv[kind == 2] * rng.uniform(0.5, 20, (kind == 2).sum())[:, None]  # head-on
+    rv[kind == 3] *= 1e-10  # barely moving
+    got, want = cpa(rp, rv), cpa_reference(rp, rv)
+    for name in ("tcpa", "rcpa", "unit_c"):
+        assert getattr(got, name).tobytes() == getattr(want, name).tobytes(), name
