@@ -161,3 +161,47 @@ def cpa(rel_pos_b, rel_vel_b, rcpa_eps_m):  # pragma: no cover - compiled
             rr = max(r, rcpa_eps_m)
             unit[t, 0], unit[t, 1] = cx / rr, cy / rr
     return tcpa, rcpa, unit
+
+
+@nb.njit(cache=True)
+def recognised_tracks(t_pos, t_vel, age, owner, pos, vel, psi, max_age_s, window_m, windowed):
+    """The tracks the law recognises (observed within ``max_age_s``; within ``window_m`` of
+    the owner's height where ``windowed``), in their order: ``(keep, owner, rel_pos, rel_vel,
+    psi)`` with the horizontal position and velocity relative to the owner [m, m/s] and the
+    owner's heading, each as the numpy gathers and differences give them."""
+    k = owner.shape[0]
+    keep = np.empty(k, np.int64)
+    n = 0
+    for t in range(k):
+        if age[t] <= max_age_s and (not windowed or abs(t_pos[t, 2] - pos[owner[t], 2]) <= window_m):
+            keep[n] = t
+            n += 1
+    own = np.empty(n, np.int64)
+    rel, rel_v, psi_o = np.empty((n, 2)), np.empty((n, 2)), np.empty(n)
+    for q in range(n):
+        t = keep[q]
+        o = owner[t]
+        own[q], psi_o[q] = o, psi[o]
+        rel[q, 0], rel[q, 1] = t_pos[t, 0] - pos[o, 0], t_pos[t, 1] - pos[o, 1]
+        rel_v[q, 0], rel_v[q, 1] = t_vel[t, 0] - vel[o, 0], t_vel[t, 1] - vel[o, 1]
+    return keep[:n], own, rel, rel_v, psi_o
+
+
+@nb.njit(cache=True)
+def to_body(vec, c, s):
+    """:func:`airspace_guidance_paper.information.world_to_body` given ``cos(psi), sin(psi)``."""
+    out = np.empty((vec.shape[0], 2))
+    for t in range(vec.shape[0]):
+        x, y = vec[t, 0], vec[t, 1]
+        out[t, 0], out[t, 1] = c[t] * x + s[t] * y, -s[t] * x + c[t] * y
+    return out
+
+
+@nb.njit(cache=True)
+def any_per_row(owner, flag, m):
+    """(m,) whether any entry of each row (``owner``) has ``flag``: ``np.logical_or.at``."""
+    out = np.zeros(m, np.bool_)
+    for t in range(owner.shape[0]):
+        if flag[t]:
+            out[owner[t]] = True
+    return out

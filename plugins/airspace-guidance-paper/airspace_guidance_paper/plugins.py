@@ -28,10 +28,10 @@ from airspace.guidance import (
     col,
 )
 
-from ._kernels import riskiest
+from ._kernels import any_per_row, recognised_tracks, riskiest, to_body
 from .avoidance import min_norm_command, risk, risk_constraints, single_command
 from .iafb import iafb_command, next_hold, rearm_threshold
-from .information import InfoRate, ray_fan_info, wall_corner_info, world_to_body
+from .information import InfoRate, ray_fan_info, wall_corner_info
 
 
 class AvoidanceParams(BaseModel):
@@ -181,31 +181,27 @@ class _PaperGuidance:
         rise to 1/2 at the CPA), so under ``progress`` course keeping wins as soon as it is safe.
         """
         p, e, tr, m = self.p, self.eff, batch.tracks, batch.pos.shape[0]
-        rel = tr.pos - batch.pos[tr.owner]
-        recognised = tr.age_s <= p.max_track_age_s
-        if e.vertical_window_m is not None:
-            recognised &= np.abs(rel[:, 2]) <= e.vertical_window_m
         # Only recognised tracks count (an unrecognised one has no risk, constrains nothing and
         # is never the riskiest: a row with none keeps risk 0): the law runs on those alone,
         # in their order, so each value below is what it would be among all the tracks.
-        keep = np.flatnonzero(recognised)
-        own, rel = tr.owner[keep], rel[keep]
-        psi_o = psi[own]
-        cos_sin = np.cos(psi_o), np.sin(psi_o)
-        rc = risk_constraints(
-            world_to_body(rel[:, :2], psi_o, cos_sin),
-            world_to_body(tr.vel[keep, :2] - batch.vel[own, :2], psi_o, cos_sin),
-            e.r0_m,
-            p.risk_form,
-        )
+        f = np.ascontiguousarray
+        window = e.vertical_window_m
+        _, own, rel, rel_v, psi_o = recognised_tracks(
+            f(tr.pos, np.float64), f(tr.vel, np.float64), f(tr.age_s, np.float64),
+            f(tr.owner, np.int64), f(batch.pos, np.float64), f(batch.vel, np.float64),
+            f(psi, np.float64), float(p.max_track_age_s), 0.0 if window is None else window,
+            window is not None,
+        )  # fmt: skip
+        cos, sin = np.cos(psi_o), np.sin(psi_o)
+        rc = risk_constraints(to_body(rel, cos, sin), to_body(rel_v, cos, sin), e.r0_m,
+                              p.risk_form)  # fmt: skip
         in_hold = was_avoiding & (batch.t_s - batch.state["avoid_t0_s"] < e.min_avoid_s)
         thr = np.where(in_hold, 0.0, np.where(was_avoiding, e.exit_risk, 0.5))
         risky = rc.phi > thr[own]
         if e.tcpa_max_s is not None:
             risky &= rc.tcpa <= e.tcpa_max_s
         active = risky & (rc.tcpa > rearm_threshold(hold, p.rearm_tcpa_s)[own])
-        passed = np.zeros(m, dtype=bool)
-        np.logical_or.at(passed, own, risky & (rc.tcpa <= 0.0))
+        passed = any_per_row(own, risky & (rc.tcpa <= 0.0), m)
 
         # Perceived risk (Fig. 8) and its TCPA: the riskiest recognised track of each row.
         risk_row, tcpa_row = riskiest(own, rc.phi, rc.tcpa, m)
@@ -240,8 +236,7 @@ class _PaperGuidance:
         if e.exit_risk < 0.5:
             near_phi, _ = risk(np.hypot(rel[:, 0], rel[:, 1]), e.r0_m, p.risk_form)
             near = (rc.tcpa <= 0.0) & (near_phi > e.exit_risk)
-            lingering = np.zeros(m, dtype=bool)
-            np.logical_or.at(lingering, own, near)
+            lingering = any_per_row(own, near, m)
             stay = stay | (was_avoiding & lingering)
         idle = stay & ~avoiding
         acc[idle] = batch.acc_ck[idle, :2]

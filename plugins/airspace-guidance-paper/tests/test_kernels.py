@@ -78,3 +78,39 @@ def test_compiled_cpa_is_the_reference_bit_for_bit(seed, k):
     got, want = cpa(rp, rv), cpa_reference(rp, rv)
     for name in ("tcpa", "rcpa", "unit_c"):
         assert getattr(got, name).tobytes() == getattr(want, name).tobytes(), name
+
+
+@settings(max_examples=100, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), m=st.integers(1, 10), k=st.integers(0, 60),
+       windowed=st.booleans())  # fmt: skip
+def test_recognised_tracks_in_the_body_frame_are_the_numpy_gathers(seed, m, k, windowed):
+    """The recognised tracks, relative to their owners and turned into the owners' body axes,
+    and the per-row any: bit for bit the numpy formulation (gathers, differences,
+    ``world_to_body``, ``np.logical_or.at``)."""
+    from airspace_guidance_paper.information import world_to_body
+
+    rng = np.random.default_rng(seed)
+    owner = np.sort(rng.integers(0, m, k)).astype(np.int64)
+    t_pos, t_vel = rng.uniform(-500, 500, (k, 3)), rng.normal(0, 20, (k, 3))
+    age = rng.choice([0.0, 0.5, 1.0, 1.5], k)
+    pos, vel = rng.uniform(-500, 500, (m, 3)), rng.normal(0, 20, (m, 3))
+    psi = rng.uniform(-np.pi, np.pi, m)
+    keep, own, rel, rel_v, psi_o = _kernels.recognised_tracks(
+        t_pos, t_vel, age, owner, pos, vel, psi, 1.0, 200.0, windowed)  # fmt: skip
+    ref_rel = t_pos - pos[owner]
+    ok = age <= 1.0
+    if windowed:
+        ok &= np.abs(ref_rel[:, 2]) <= 200.0
+    want = np.flatnonzero(ok)
+    np.testing.assert_array_equal(keep, want)
+    np.testing.assert_array_equal(own, owner[want])
+    assert rel.tobytes() == np.ascontiguousarray(ref_rel[want, :2]).tobytes()
+    ref_v = t_vel[want, :2] - vel[owner[want], :2]
+    assert rel_v.tobytes() == ref_v.tobytes()
+    c, s = np.cos(psi_o), np.sin(psi_o)
+    for v in (rel, rel_v):
+        assert _kernels.to_body(v, c, s).tobytes() == world_to_body(v, psi_o).tobytes()
+    flag = rng.random(own.size) < 0.3
+    ref_any = np.zeros(m, bool)
+    np.logical_or.at(ref_any, own, flag)
+    np.testing.assert_array_equal(_kernels.any_per_row(own, flag, m), ref_any)
