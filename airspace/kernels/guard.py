@@ -12,7 +12,7 @@ import math
 import numba as nb
 import numpy as np
 
-from airspace.city.grid import bound_at, slice_of
+from airspace.city.grid import _max_along_blocks, bound_at, slice_of
 from airspace.kernels.dynamics import advance_routes, apply_envelope, course_keeping, integrate
 
 #: Shortest segment [m] whose strip of rays the need test also splits into pieces (and the
@@ -350,3 +350,173 @@ def vertical_rows_kernel(guarded, acc_cmd, acc_ck, managed, phase, descent, wp, 
         looked[i] = hit
         n += hit
     return n
+
+
+@nb.njit(cache=True)
+def _look(vx, vy, accel_max, radius, h_min, h_max, margin):
+    """Speed, horizon and clearance of one row (``systems.guard._look_ahead``)."""
+    v = math.hypot(vx, vy)
+    h = min(max(v / max(accel_max, 1e-6) + 1.0, h_min), h_max)
+    return v, h, radius + margin
+
+
+@nb.njit(cache=True)
+def _heights(z, vz, az, horizon, climb_max, descent_max, segments, out):
+    """``systems.guard.predict_heights`` of one row and input into ``out`` (segments + 1,)."""
+    lo, hi = -descent_max, climb_max
+    v0 = min(max(vz, lo), hi)
+    if az > 0:
+        t_lim = (hi - v0) / az
+    elif az < 0:
+        t_lim = (lo - v0) / az
+    else:
+        t_lim = np.inf
+    t_lim = max(t_lim, 0.0) if t_lim == t_lim else t_lim
+    v_lim = hi if az > 0 else lo
+    for j in range(segments + 1):
+        t = horizon * j / segments
+        t1 = min(t, t_lim) if t_lim == t_lim else t_lim
+        dz = v0 * t1 + 0.5 * az * (t1 * t1) + (v_lim * (t - t_lim) if t > t_lim else 0.0)
+        out[j] = z + dz
+
+
+@nb.njit(cache=True)
+def _extent(v, v_min, v_max, horizon, acc):
+    """``systems.guard._path_extent`` of one row."""
+    v0 = max(v, v_min)
+    return min(v0 * horizon + 0.5 * acc * (horizon * horizon), max(v, v_max) * horizon)
+
+
+@nb.njit(cache=True)
+def _meet_roofs(xy, lowest, own_reach, z_rule, reach, grid, bmax, block, x0, y0, cell, floor_z,
+                out):  # fmt: skip
+    """``systems.guard._may_meet_roofs`` into ``out`` (the same two corridor queries)."""
+    m = xy.shape[0]
+    maybe = np.ones(m, np.bool_)
+    short = np.flatnonzero(own_reach < reach)
+    if short.size:
+        q = np.empty((short.size, 2))
+        for i in range(short.size):
+            q[i, 0], q[i, 1] = xy[short[i], 0], xy[short[i], 1]
+        top = np.empty(short.size)
+        _max_along_blocks(grid, bmax, block, x0, y0, cell, q, q, own_reach[short], floor_z, top)
+        for i in range(short.size):
+            maybe[short[i]] = lowest[short[i]] < top[i]
+    sel = np.flatnonzero(maybe)
+    out[:] = False
+    if sel.size:
+        q = np.empty((sel.size, 2))
+        for i in range(sel.size):
+            q[i, 0], q[i, 1] = xy[sel[i], 0], xy[sel[i], 1]
+        top = np.empty(sel.size)
+        _max_along_blocks(grid, bmax, block, x0, y0, cell, q, q, np.full(sel.size, reach),
+                          floor_z, top)  # fmt: skip
+        for i in range(sel.size):
+            out[sel[i]] = z_rule[sel[i]] < top[i]
+
+
+@nb.njit(cache=True)
+def horizontal_rows_kernel(guarded, sloped, pos, vel, acc_cmd, accel_max, accel_box, v_min, v_max,
+                           radius, vz_accel_max, climb_max, descent_max, roof_max, ground_z,
+                           street_top, grid, bmax, block, x0, y0, cell, floor_z, h_min, h_max,
+                           margin, segments):  # fmt: skip
+    """Steps 2 of ``systems.guard``: the rows whose horizontal command is flown ahead, with
+    their horizon [s], clearance [m] and altitude along the path (m, 1, segments + 1) [m]: the
+    numpy pre-filter of ``_horizontal`` in one pass (the same arithmetic, so the same rows)."""
+    n = pos.shape[0]
+    rows = np.empty(n, np.int64)
+    m = 0
+    for i in range(n):
+        if guarded[i] and pos[i, 2] < roof_max:
+            rows[m] = i
+            m += 1
+    rows = rows[:m]
+    v, horizon, clearance = np.empty(m), np.empty(m), np.empty(m)
+    reach = -np.inf
+    for q in range(m):
+        i = rows[q]
+        v[q], horizon[q], clearance[q] = _look(vel[i, 0], vel[i, 1], accel_max[i], radius[i],
+                                               h_min, h_max, margin)  # fmt: skip
+        reach = max(reach, v[q] * horizon[q] + clearance[q])
+    reach += 1.0
+    zk = np.empty((m, 1, segments + 1))
+    for q in range(m):
+        i = rows[q]
+        if sloped[i]:
+            az = min(max(acc_cmd[i, 2], -vz_accel_max[i]), vz_accel_max[i])
+            _heights(pos[i, 2], vel[i, 2], az, horizon[q], climb_max[i], descent_max[i],
+                     segments, zk[q, 0])  # fmt: skip
+        else:
+            zk[q, 0, :] = pos[i, 2]
+    near = np.empty(m, np.bool_)
+    high = np.empty(m, np.int64)
+    nh = 0
+    for q in range(m):
+        near[q] = pos[rows[q], 2] - ground_z <= street_top
+        if not near[q]:
+            high[nh] = q
+            nh += 1
+    if nh:
+        xy, lowest = np.empty((nh, 2)), np.empty(nh)
+        ray_reach, z_rule = np.empty(nh), np.empty(nh)
+        for h in range(nh):
+            q = high[h]
+            i = rows[q]
+            a = accel_max[i] * (np.sqrt(2.0) if accel_box[i] else 1.0)  # the clipped inputs' norm
+            ray_reach[h] = (_extent(v[q], v_min[i], v_max[i], horizon[q], a)
+                            + np.sqrt(2.0) * clearance[q] + 1.0)  # fmt: skip
+            lowest[h] = zk[q, 0].min() - clearance[q]
+            xy[h, 0], xy[h, 1] = pos[i, 0], pos[i, 1]
+            z_rule[h] = pos[i, 2]
+        hit = np.empty(nh, np.bool_)
+        _meet_roofs(xy, lowest, ray_reach, z_rule, reach, grid, bmax, block, x0, y0, cell,
+                    floor_z, hit)  # fmt: skip
+        for h in range(nh):
+            near[high[h]] = hit[h]
+    keep = np.flatnonzero(near)
+    return rows[keep], horizon[keep], clearance[keep], zk[keep]
+
+
+@nb.njit(cache=True)
+def descent_rows_kernel(looked, pos, vel, acc_cmd, accel_max, v_min, v_max, radius, vz_accel_max,
+                        climb_max, descent_max, descent_min, grid, bmax, block, x0, y0, cell,
+                        floor_z, h_min, h_max, margin, segments):  # fmt: skip
+    """Step 1 of ``systems.guard``: of the rows ``looked`` at, those whose descent over the
+    horizon could meet a roof, with their horizon [s] and clearance [m]: the numpy pre-filter
+    of ``_vertical`` in one pass (the same arithmetic, so the same rows)."""
+    rows = np.flatnonzero(looked)
+    m = rows.size
+    v, horizon, clearance = np.empty(m), np.empty(m), np.empty(m)
+    reach = -np.inf
+    for q in range(m):
+        i = rows[q]
+        v[q], horizon[q], clearance[q] = _look(vel[i, 0], vel[i, 1], accel_max[i], radius[i],
+                                               h_min, h_max, margin)  # fmt: skip
+        reach = max(reach, v[q] * horizon[q] + clearance[q])
+    reach += 1.0
+    zk = np.empty(segments + 1)
+    sel = np.zeros(m, np.bool_)
+    low = np.empty(m)
+    for q in range(m):
+        i = rows[q]
+        az = min(max(acc_cmd[i, 2], -vz_accel_max[i]), vz_accel_max[i])
+        _heights(pos[i, 2], vel[i, 2], az, horizon[q], climb_max[i], descent_max[i], segments, zk)
+        low[q] = zk.min()
+        sel[q] = low[q] < pos[i, 2] - descent_min
+    s_ = np.flatnonzero(sel)
+    if s_.size:
+        xy, bottom, seg_reach = np.empty((s_.size, 2)), np.empty(s_.size), np.empty(s_.size)
+        for h in range(s_.size):
+            q = s_[h]
+            i = rows[q]
+            acc = math.hypot(acc_cmd[i, 0], acc_cmd[i, 1])  # as flown: unclipped
+            seg_reach[h] = _extent(v[q], v_min[i], v_max[i], horizon[q], acc) + clearance[q] + 1.0
+            bottom[h] = low[q] - clearance[q]
+            xy[h, 0], xy[h, 1] = pos[i, 0], pos[i, 1]
+        hit = np.empty(s_.size, np.bool_)
+        _meet_roofs(xy, bottom, seg_reach, bottom, reach, grid, bmax, block, x0, y0, cell,
+                    floor_z, hit)  # fmt: skip
+        for h in range(s_.size):
+            sel[s_[h]] = hit[h]
+    keep = np.flatnonzero(sel)
+    return rows[keep], horizon[keep], clearance[keep]

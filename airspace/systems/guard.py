@@ -83,6 +83,7 @@ from __future__ import annotations
 import numpy as np
 
 from airspace.city.city import END_TOL_M, City
+from airspace.city.grid import BLOCK
 from airspace.components import Agent, Control, Envelope, Kinematics, Route
 from airspace.config.schema import CourseKeeping
 from airspace.ecs.schedule import Phase, system
@@ -431,34 +432,10 @@ def _route_paths(world, rows: np.ndarray, horizon: np.ndarray) -> np.ndarray:
 def _horizontal(world, city, k, e, c, r, guarded, sloped, stats) -> None:
     """Steps 2-5 of the module docstring: the horizontal command; the rays of rows ``sloped``
     (n,) climb and descend with the vertical input, the others' are level."""
-    z = k.pos[:, 2]
-    cand = guarded & (z < float(city.heights_m.max()))
-    rows = np.flatnonzero(cand)
+    rows, horizon, clearance, zk = _horizontal_rows(city, k, e, c, guarded, sloped)
     if rows.size == 0:
         return
-    horizon, clearance, reach = _look_ahead(k, e, rows)
     amax = e.accel_max[rows]
-    # the altitude along the path under the (checked) vertical input where step 1 checked it:
-    # rays climb and descend; level where course keeping flies its route (and lands)
-    zk = np.broadcast_to(z[rows, None, None], (rows.size, 1, GUARD_SEGMENTS + 1)).copy()
-    sl = np.flatnonzero(sloped[rows])
-    if sl.size:
-        rs = rows[sl]
-        zk[sl] = predict_heights(z[rs], k.vel[rs, 2], _vertical_input(c, e, rs)[:, None],
-                                 horizon[sl], e.climb_max[rs], e.descent_max[rs])  # fmt: skip
-    # street level: the wall-distance field sorts the segments (no corridor query); above it
-    # the rows far from every roof higher than themselves are dropped
-    near = z[rows] - city.ground_z_m <= city.wall_distance.top_m
-    high = np.flatnonzero(~near)
-    if high.size:
-        hr = rows[high]
-        a = amax[high] * np.where(e.accel_box[hr], np.sqrt(2.0), 1.0)  # the clipped inputs' norm
-        ray_reach = _path_extent(k, e, hr, horizon[high], a) + np.sqrt(2.0) * clearance[high] + 1.0
-        lowest_ray = zk[high, 0].min(-1) - clearance[high]
-        near[high] = _may_meet_roofs(city, k.pos[hr, :2], lowest_ray, ray_reach, z[hr], reach)
-    rows, amax, horizon, clearance, zk = (x[near] for x in (rows, amax, horizon, clearance, zk))
-    if rows.size == 0:
-        return
     # the plugin's command alone first: the alternatives are flown only for the rows where it
     # is not clear (every path is independent of the others, so the outcome is the same as
     # flying all candidates for all rows)
@@ -496,6 +473,54 @@ def _horizontal(world, city, k, e, c, r, guarded, sloped, stats) -> None:
     pick = _rank(city, paths, dev, zk, clearance)
     c.acc_cmd[rows, :2] = cands[np.arange(rows.size), pick]
     stats["guard_overrides"] = stats.get("guard_overrides", 0) + int(rows.size)
+
+
+def _horizontal_rows(city, k, e, c, guarded, sloped):
+    """Step 2: the rows whose horizontal command is flown ahead, with their horizon [s],
+    clearance [m] and altitude along the path (m, 1, S + 1) [m]. Compiled
+    (:func:`airspace.kernels.guard.horizontal_rows_kernel`); :func:`_horizontal_rows_reference`
+    is the numpy oracle."""
+    hg = city.height_grid
+    return _kernel.horizontal_rows_kernel(
+        guarded, sloped, k.pos, k.vel, c.acc_cmd, e.accel_max, e.accel_box, e.v_min, e.v_max,
+        e.radius, e.vz_accel_max, e.climb_max, e.descent_max, _roof_max(city), city.ground_z_m,
+        city.wall_distance.top_m, hg.heights, hg.block_max, BLOCK, hg.x0, hg.y0, hg.cell_m,
+        hg.floor_z, GUARD_HORIZON_MIN_S, GUARD_HORIZON_MAX_S, GUARD_MARGIN_M, GUARD_SEGMENTS,
+    )  # fmt: skip
+
+
+def _roof_max(city) -> float:
+    """The highest roof of the city [m]."""
+    return float(city.heights_m.max())
+
+
+def _horizontal_rows_reference(city, k, e, c, guarded, sloped):
+    """:func:`_horizontal_rows` in numpy."""
+    z = k.pos[:, 2]
+    rows = np.flatnonzero(guarded & (z < _roof_max(city)))
+    if rows.size == 0:
+        return rows, np.zeros(0), np.zeros(0), np.zeros((0, 1, GUARD_SEGMENTS + 1))
+    horizon, clearance, reach = _look_ahead(k, e, rows)
+    amax = e.accel_max[rows]
+    # the altitude along the path under the (checked) vertical input where step 1 checked it:
+    # rays climb and descend; level where course keeping flies its route (and lands)
+    zk = np.broadcast_to(z[rows, None, None], (rows.size, 1, GUARD_SEGMENTS + 1)).copy()
+    sl = np.flatnonzero(sloped[rows])
+    if sl.size:
+        rs = rows[sl]
+        zk[sl] = predict_heights(z[rs], k.vel[rs, 2], _vertical_input(c, e, rs)[:, None],
+                                 horizon[sl], e.climb_max[rs], e.descent_max[rs])  # fmt: skip
+    # street level: the wall-distance field sorts the segments (no corridor query); above it
+    # the rows far from every roof higher than themselves are dropped
+    near = z[rows] - city.ground_z_m <= city.wall_distance.top_m
+    high = np.flatnonzero(~near)
+    if high.size:
+        hr = rows[high]
+        a = amax[high] * np.where(e.accel_box[hr], np.sqrt(2.0), 1.0)  # the clipped inputs' norm
+        ray_reach = _path_extent(k, e, hr, horizon[high], a) + np.sqrt(2.0) * clearance[high] + 1.0
+        lowest_ray = zk[high, 0].min(-1) - clearance[high]
+        near[high] = _may_meet_roofs(city, k.pos[hr, :2], lowest_ray, ray_reach, z[hr], reach)
+    return rows[near], horizon[near], clearance[near], zk[near]
 
 
 def _far(city, paths: np.ndarray, low: np.ndarray) -> np.ndarray:
@@ -600,23 +625,10 @@ def _vertical(city, k, e, c, r, ag, guarded, stats) -> np.ndarray:
                                         _PHASE_DESCENT, r.wp, r.idx, k.pos, e.radius,
                                         GUARD_MARGIN_M, _OFF_ROUTE_M, looked):  # fmt: skip
         return looked
-    rows = np.flatnonzero(looked)
-    horizon, clearance, reach = _look_ahead(k, e, rows)
-    z0 = k.pos[rows, 2]
-    zk = predict_heights(z0, k.vel[rows, 2], _vertical_input(c, e, rows)[:, None], horizon,
-                         e.climb_max[rows], e.descent_max[rows])[:, 0]  # fmt: skip
-    low = zk.min(-1)  # the lowest the aircraft gets
-    xy = k.pos[rows, :2]
-    sel = low < z0 - _DESCENT_MIN_M
-    if sel.any():
-        s_ = np.flatnonzero(sel)
-        acc = np.hypot(c.acc_cmd[rows[s_], 0], c.acc_cmd[rows[s_], 1])  # as flown: unclipped
-        seg_reach = _path_extent(k, e, rows[s_], horizon[s_], acc) + clearance[s_] + 1.0
-        bottom = low[s_] - clearance[s_]
-        sel[s_] = _may_meet_roofs(city, xy[s_], bottom, seg_reach, bottom, reach)
-    rows, horizon, clearance, z0 = rows[sel], horizon[sel], clearance[sel], z0[sel]
+    rows, horizon, clearance = _descent_rows(city, k, e, c, looked)
     if rows.size == 0:
         return looked
+    z0 = k.pos[rows, 2]
     # the horizontal path of the (guarded) horizontal command; the command's own descent first,
     # the alternatives only where it meets a roof: the command's without its downward
     # acceleration, half and full upward acceleration
@@ -638,6 +650,40 @@ def _vertical(city, k, e, c, r, ag, guarded, stats) -> np.ndarray:
     c.acc_cmd[rows[b], 2] = az[np.arange(b.size), pick]
     stats["guard_vertical_overrides"] = stats.get("guard_vertical_overrides", 0) + int(b.size)
     return looked
+
+
+def _descent_rows(city, k, e, c, looked):
+    """Of the rows ``looked`` at, those whose descent could meet a roof, with their horizon
+    [s] and clearance [m]. Compiled (:func:`airspace.kernels.guard.descent_rows_kernel`);
+    :func:`_descent_rows_reference` is the numpy oracle."""
+    hg = city.height_grid
+    return _kernel.descent_rows_kernel(
+        looked, k.pos, k.vel, c.acc_cmd, e.accel_max, e.v_min, e.v_max, e.radius,
+        e.vz_accel_max, e.climb_max, e.descent_max, _DESCENT_MIN_M, hg.heights, hg.block_max,
+        BLOCK, hg.x0, hg.y0, hg.cell_m, hg.floor_z, GUARD_HORIZON_MIN_S, GUARD_HORIZON_MAX_S,
+        GUARD_MARGIN_M, GUARD_SEGMENTS,
+    )  # fmt: skip
+
+
+def _descent_rows_reference(city, k, e, c, looked):
+    """:func:`_descent_rows` in numpy."""
+    rows = np.flatnonzero(looked)
+    if rows.size == 0:
+        return rows, np.zeros(0), np.zeros(0)
+    horizon, clearance, reach = _look_ahead(k, e, rows)
+    z0 = k.pos[rows, 2]
+    zk = predict_heights(z0, k.vel[rows, 2], _vertical_input(c, e, rows)[:, None], horizon,
+                         e.climb_max[rows], e.descent_max[rows])[:, 0]  # fmt: skip
+    low = zk.min(-1)  # the lowest the aircraft gets
+    xy = k.pos[rows, :2]
+    sel = low < z0 - _DESCENT_MIN_M
+    if sel.any():
+        s_ = np.flatnonzero(sel)
+        acc = np.hypot(c.acc_cmd[rows[s_], 0], c.acc_cmd[rows[s_], 1])  # as flown: unclipped
+        seg_reach = _path_extent(k, e, rows[s_], horizon[s_], acc) + clearance[s_] + 1.0
+        bottom = low[s_] - clearance[s_]
+        sel[s_] = _may_meet_roofs(city, xy[s_], bottom, seg_reach, bottom, reach)
+    return rows[sel], horizon[sel], clearance[sel]
 
 
 def _off_route(k, r, rows, tol) -> np.ndarray:

@@ -677,3 +677,42 @@ def test_course_keeping_along_helsinki_streets_is_left_alone():
     assert runs[True].trajectories.equals(runs[False].trajectories)
     assert runs[True].events.equals(runs[False].events)
     assert runs[True].trajectories.num_rows >= 150 * 20
+
+
+def _street_fleet(rng, n):
+    """``n`` aircraft over the street grid, from street level to above the roofs, at rest to
+    fast, with random commands, as the guard's column views."""
+    from types import SimpleNamespace
+
+    z = np.concatenate([rng.uniform(0.5, 12.0, n // 3), rng.uniform(12.0, 60.0, n - n // 3)])
+    pos = np.column_stack([rng.uniform(-300, 300, (n, 2)), rng.permutation(z)])
+    vel = rng.normal(0.0, 6.0, (n, 3)) * (rng.random((n, 1)) < 0.8)  # a fifth at rest
+    k = SimpleNamespace(pos=pos, vel=vel)
+    e = SimpleNamespace(accel_max=rng.uniform(1.0, 4.0, n), accel_box=rng.random(n) < 0.4,
+                        v_min=rng.choice([0.0, 5.0], n), v_max=rng.uniform(10.0, 40.0, n),
+                        radius=rng.uniform(0.5, 6.0, n), vz_accel_max=rng.uniform(0.5, 3.0, n),
+                        climb_max=rng.uniform(2.0, 8.0, n), descent_max=rng.uniform(2.0, 6.0, n))  # fmt: skip
+    c = SimpleNamespace(acc_cmd=rng.normal(0.0, 1.5, (n, 3)) * (rng.random((n, 1)) < 0.7))
+    return k, e, c
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_guards_row_filters_in_one_pass_are_the_numpy_reference(seed):
+    """Steps 1 and 2 of the guard choose their rows, horizons, clearances and altitudes along
+    the path in compiled passes: bit for bit the numpy formulation, over a street grid with
+    aircraft from street level to above the roofs, climbing, descending and at rest."""
+    city = _street_city()
+    rng = np.random.default_rng(seed)
+    n = 500
+    k, e, c = _street_fleet(rng, n)
+    guarded, sloped, looked = (rng.random(n) < p for p in (0.9, 0.3, 0.5))
+    got = guard._horizontal_rows(city, k, e, c, guarded, sloped)
+    want = guard._horizontal_rows_reference(city, k, e, c, guarded, sloped)
+    for g, w in zip(got, want, strict=True):
+        assert g.shape == w.shape and g.tobytes() == w.tobytes()
+    assert 20 < got[0].size < guarded.sum()  # some rows go on, some are dropped
+    got = guard._descent_rows(city, k, e, c, looked)
+    want = guard._descent_rows_reference(city, k, e, c, looked)
+    for g, w in zip(got, want, strict=True):
+        assert g.shape == w.shape and g.tobytes() == w.tobytes()
+    assert 5 < got[0].size < looked.sum()
