@@ -16,6 +16,12 @@ resident memory of the process (warm-up and baseline included).
     python tools/bench_engine.py --cases 200 --sim-s 120
     python tools/bench_engine.py --reps 3 --code /tmp/old-tree   # medians, beside another tree
     python tools/bench_engine.py --cases 10000 --city-rates      # 10,000 at city.yaml's rates
+    python tools/bench_engine.py --cases 200 --guidance avoidance --sim-s 600  # the main job
+
+Every case flies ``guidance: none`` (the engine's own cost) unless ``--guidance`` names a plugin
+for it: ``--cases 200 --guidance avoidance --sim-s 600`` is the main job of the quick start
+(``worlds/city.yaml`` as shipped); its dynamics-only baseline still calls the plugin at every
+step, on the tracks the single sensing step left.
 
 With ``--reps`` every figure is the median of that many runs (the range in brackets), and the
 per-system table holds medians of this tree's runs; ``--code`` runs the same cases (this
@@ -57,13 +63,14 @@ WORLDS = {
 }
 
 
-def _overrides(agents: int, rates, sim_s: float, case: int | None = None) -> list[str]:
+def _overrides(agents: int, rates, sim_s: float, case: int | None = None,
+               guidance: str = "none") -> list[str]:  # fmt: skip
     """The overrides of ``agents`` aircraft in the world of ``case`` (default: ``agents``)."""
     sense, detect, monitor, enc, clear = rates
     return [
         *WORLDS[agents if case is None else case][1],
         f"fleets.0.count={agents}",
-        "fleets.0.guidance=none",  # the engine's own cost; the main job's plugin is measured apart
+        f"fleets.0.guidance={guidance}",  # none: the engine's own cost
         f"run.duration_s={sim_s}",
         f"rates.sense_every_s={sense}",
         f"rates.detect_every_s={detect}",
@@ -81,21 +88,22 @@ def _rates(agents: int, city_rates: bool):
     return CITY_RATES if city_rates else CASES[agents][0]
 
 
-def child(agents: int, sim_s: float, city_rates: bool = False) -> None:
+def child(agents: int, sim_s: float, city_rates: bool = False, guidance: str = "none") -> None:
     """Run one case in this process and print a JSON line."""
     from airspace import runner
     from airspace.config import schema
 
     rates = _rates(agents, city_rates)
     world = ROOT / "worlds" / WORLDS[agents][0]
-    warm = schema.load(world, _overrides(min(agents, 200), rates, 5.0, case=agents))
+    warm = schema.load(world, _overrides(min(agents, 200), rates, 5.0, case=agents,
+                                         guidance=guidance))  # fmt: skip
     runner.run(warm, None)  # numba cache, imports
-    full = schema.load(world, _overrides(agents, rates, sim_s))
+    full = schema.load(world, _overrides(agents, rates, sim_s, guidance=guidance))
     t0 = time.perf_counter()
     s_full = runner.run(full, None)
     wall_full = time.perf_counter() - t0
     off = (sim_s,) * 5
-    base = schema.load(world, _overrides(agents, off, sim_s))
+    base = schema.load(world, _overrides(agents, off, sim_s, guidance=guidance))
     t0 = time.perf_counter()
     s_base = runner.run(base, None)
     wall_base = time.perf_counter() - t0
@@ -119,10 +127,11 @@ def child(agents: int, sim_s: float, city_rates: bool = False) -> None:
     )
 
 
-def run_case(code: Path, n: int, sim_s: float, city_rates: bool = False) -> dict:
+def run_case(code: Path, n: int, sim_s: float, city_rates: bool = False,
+             guidance: str = "none") -> dict:  # fmt: skip
     """One case in a fresh process that imports airspace from source tree ``code`` (this
     script and its worlds, so that every tree runs the same cases)."""
-    extra = ["--city-rates"] if city_rates else []
+    extra = (["--city-rates"] if city_rates else []) + ["--guidance", guidance]
     return run_child(__file__, ["--child", str(n), "--sim-s", str(sim_s), *extra], code,
                      f"case {n}")  # fmt: skip
 
@@ -145,17 +154,20 @@ def main() -> None:
     add_pairing_args(ap)
     ap.add_argument("--city-rates", action="store_true",
                     help="every case at worlds/city.yaml's rates (sense 0.5 s, monitor 0.2 s)")  # fmt: skip
+    ap.add_argument("--guidance", default="none",
+                    help="the fleet's guidance plugin (default none: the engine's own cost)")  # fmt: skip
     ap.add_argument("--child", type=int, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child is not None:
-        child(args.child, args.sim_s or CASES[args.child][1], args.city_rates)
+        child(args.child, args.sim_s or CASES[args.child][1], args.city_rates, args.guidance)
         return
     codes = [ROOT, *(c.resolve() for c in args.code)]
     results = []  # the table: medians of this tree's runs
     for n in (int(x) for x in args.cases.split(",")):
         sim_s = args.sim_s or CASES[n][1]
         runs = alternate(codes, args.reps, partial(run_case, n=n, sim_s=sim_s,
-                                                   city_rates=args.city_rates))  # fmt: skip
+                                                   city_rates=args.city_rates,
+                                                   guidance=args.guidance))  # fmt: skip
         for code in codes:
             rs = runs[code]
             f = [r["rtf"] for r in rs]
@@ -203,6 +215,7 @@ def main() -> None:
         for r in results
     )
     print(f"| rates | {rates} |")
+    print(f"| guidance | {' | '.join(args.guidance for _ in results)} |")
 
 
 if __name__ == "__main__":
