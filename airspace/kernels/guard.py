@@ -361,6 +361,21 @@ def _look(vx, vy, accel_max, radius, h_min, h_max, margin):
 
 
 @nb.njit(cache=True)
+def _look_rows(rows, vel, accel_max, radius, h_min, h_max, margin):
+    """Speed, horizon and clearance of every row of ``rows``, and the farthest any of them
+    reaches in its horizon plus a metre (``systems.guard._look_ahead``)."""
+    m = rows.shape[0]
+    v, horizon, clearance = np.empty(m), np.empty(m), np.empty(m)
+    reach = -np.inf
+    for q in range(m):
+        i = rows[q]
+        v[q], horizon[q], clearance[q] = _look(vel[i, 0], vel[i, 1], accel_max[i], radius[i],
+                                               h_min, h_max, margin)  # fmt: skip
+        reach = max(reach, v[q] * horizon[q] + clearance[q])
+    return v, horizon, clearance, reach + 1.0
+
+
+@nb.njit(cache=True)
 def _heights(z, vz, az, horizon, climb_max, descent_max, segments, out):
     """``systems.guard.predict_heights`` of one row and input into ``out`` (segments + 1,)."""
     lo, hi = -descent_max, climb_max
@@ -431,14 +446,7 @@ def horizontal_rows_kernel(guarded, sloped, pos, vel, acc_cmd, accel_max, accel_
             rows[m] = i
             m += 1
     rows = rows[:m]
-    v, horizon, clearance = np.empty(m), np.empty(m), np.empty(m)
-    reach = -np.inf
-    for q in range(m):
-        i = rows[q]
-        v[q], horizon[q], clearance[q] = _look(vel[i, 0], vel[i, 1], accel_max[i], radius[i],
-                                               h_min, h_max, margin)  # fmt: skip
-        reach = max(reach, v[q] * horizon[q] + clearance[q])
-    reach += 1.0
+    v, horizon, clearance, reach = _look_rows(rows, vel, accel_max, radius, h_min, h_max, margin)
     zk = np.empty((m, 1, segments + 1))
     for q in range(m):
         i = rows[q]
@@ -486,14 +494,7 @@ def descent_rows_kernel(looked, pos, vel, acc_cmd, accel_max, v_min, v_max, radi
     of ``_vertical`` in one pass (the same arithmetic, so the same rows)."""
     rows = np.flatnonzero(looked)
     m = rows.size
-    v, horizon, clearance = np.empty(m), np.empty(m), np.empty(m)
-    reach = -np.inf
-    for q in range(m):
-        i = rows[q]
-        v[q], horizon[q], clearance[q] = _look(vel[i, 0], vel[i, 1], accel_max[i], radius[i],
-                                               h_min, h_max, margin)  # fmt: skip
-        reach = max(reach, v[q] * horizon[q] + clearance[q])
-    reach += 1.0
+    v, horizon, clearance, reach = _look_rows(rows, vel, accel_max, radius, h_min, h_max, margin)
     zk = np.empty(segments + 1)
     sel = np.zeros(m, np.bool_)
     low = np.empty(m)

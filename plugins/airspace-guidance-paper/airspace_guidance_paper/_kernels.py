@@ -59,14 +59,25 @@ def min_norm_command(owner, c, d, phi, tcpa, m, a0, use_a0):  # pragma: no cover
         # feasible ones wins (NaN norms last, as numpy's sort)
         best_x, best_y, best_n = 0.0, 0.0, 0.0
         have = False
-        n_cand = (e - s) + (1 if use_a0 else 0) + (e - s) * (e - s - 1) // 2
-        for q in range(n_cand):
-            if q < e - s:
+        n1 = e - s
+        i, j = s, s + 1  # the next pair
+        for q in range(n1 + (1 if use_a0 else 0) + n1 * (n1 - 1) // 2):
+            if q < n1:
                 ax, ay = _projection(c[s + q, 0], c[s + q, 1], dd[s + q])
-            elif use_a0 and q == e - s:
+            elif use_a0 and q == n1:
                 ax, ay = 0.0, 0.0
             else:
-                continue  # the pairs follow below, in their own loop
+                pi, pj = i, j
+                j += 1
+                if j == e:
+                    i, j = i + 1, i + 2
+                det = c[pi, 0] * c[pj, 1] - c[pi, 1] * c[pj, 0]
+                ni = np.sqrt(c[pi, 0] * c[pi, 0] + c[pi, 1] * c[pi, 1])
+                nj = np.sqrt(c[pj, 0] * c[pj, 0] + c[pj, 1] * c[pj, 1])
+                if not abs(det) > 1e-12 * ni * nj:
+                    continue  # parallel lines: no intersection
+                ax = (dd[pi] * c[pj, 1] - dd[pj] * c[pi, 1]) / det
+                ay = (c[pi, 0] * dd[pj] - c[pj, 0] * dd[pi]) / det
             feasible = True
             for u in range(s, e):
                 slack = (c[u, 0] * ax + c[u, 1] * ay) - dd[u]
@@ -76,24 +87,6 @@ def min_norm_command(owner, c, d, phi, tcpa, m, a0, use_a0):  # pragma: no cover
             nrm = ax * ax + ay * ay if feasible else np.inf
             if not have or _before(nrm, best_n):
                 best_x, best_y, best_n, have = ax, ay, nrm, True
-        for i in range(s, e):
-            ni = np.sqrt(c[i, 0] * c[i, 0] + c[i, 1] * c[i, 1])
-            for j in range(i + 1, e):
-                det = c[i, 0] * c[j, 1] - c[i, 1] * c[j, 0]
-                nj = np.sqrt(c[j, 0] * c[j, 0] + c[j, 1] * c[j, 1])
-                if not abs(det) > 1e-12 * ni * nj:
-                    continue
-                ax = (dd[i] * c[j, 1] - dd[j] * c[i, 1]) / det
-                ay = (c[i, 0] * dd[j] - c[j, 0] * dd[i]) / det
-                feasible = True
-                for u in range(s, e):
-                    slack = (c[u, 0] * ax + c[u, 1] * ay) - dd[u]
-                    if slack > 1e-9 * (abs(dd[u]) + 1e-12):
-                        feasible = False
-                        break
-                nrm = ax * ax + ay * ay if feasible else np.inf
-                if _before(nrm, best_n):
-                    best_x, best_y, best_n = ax, ay, nrm
         if np.isfinite(best_n):
             acc[row, 0], acc[row, 1] = best_x, best_y
         else:  # no common input: the highest risk alone (ties: smaller TCPA, then first)
