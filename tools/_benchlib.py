@@ -18,10 +18,22 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def package_roots(code: Path) -> list[Path]:
+    """Where source tree ``code``'s packages import from: its root (``airspace``) and each of
+    its first-party plugins (``plugins/<name>/`` or ``plugins/<name>/src/``), so that a child
+    runs that tree's guidance plugins too, not the installed ones."""
+    roots = [Path(code)]
+    for d in sorted(Path(code, "plugins").glob("*/")):
+        roots.append(d / "src" if (d / "src").is_dir() else d)
+    return roots
+
+
 def env_for(code: Path, **extra: str) -> dict[str, str]:
-    """The environment of a child that imports airspace from source tree ``code``."""
-    paths = [str(code)] + [
-        p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p and Path(p) != ROOT
+    """The environment of a child that imports airspace and its first-party plugins from
+    source tree ``code``."""
+    own = {str(p) for p in package_roots(ROOT)}
+    paths = [str(p) for p in package_roots(code)] + [
+        p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p and p not in own
     ]
     return {**os.environ, **extra, "PYTHONPATH": os.pathsep.join(paths)}
 
