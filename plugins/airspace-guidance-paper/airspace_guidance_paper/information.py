@@ -42,7 +42,7 @@ class InfoRate:
         return cls(np.ones(m), z, z.copy(), z.copy())
 
 
-def world_to_body(vec_xy: F64, psi: F64, cos_sin: tuple[F64, F64] | None = None) -> F64:
+def world_to_body(vec_xy: F64, psi: F64) -> F64:
     """Rotate world-frame horizontal vectors into the body frame.
 
     Parameters
@@ -51,15 +51,13 @@ def world_to_body(vec_xy: F64, psi: F64, cos_sin: tuple[F64, F64] | None = None)
         Vectors in the city frame [any unit].
     psi : (k,) float64
         Headings, CCW from +x [rad].
-    cos_sin : ((k,), (k,)) float64, optional
-        ``cos(psi), sin(psi)`` when the caller has them (several rotations by one heading).
 
     Returns
     -------
     (k, 2) float64
         ``R(psi)^T vec``: components along x_B (forward) and y_B (left).
     """
-    c, s = (np.cos(psi), np.sin(psi)) if cos_sin is None else cos_sin
+    c, s = np.cos(psi), np.sin(psi)
     return np.stack([c * vec_xy[:, 0] + s * vec_xy[:, 1], -s * vec_xy[:, 0] + c * vec_xy[:, 1]], 1)
 
 
