@@ -27,11 +27,11 @@ import sys
 import time
 from pathlib import Path
 
+from _benchlib import package_roots
+
 ROOT = Path(__file__).resolve().parents[1]
 SENSING = ("sense_tracks", "sense_candidates", "sense_visual", "sense_transponder",
            "sense_radar", "sense_remote_id", "merge_observations")  # fmt: skip
-PLUGINS = ("plugins/airspace-guidance-paper", "plugins/airspace-guidance-tcas/src",
-           "plugins/airspace-guidance-mvp/src", "plugins/airspace-guidance-example/src")  # fmt: skip
 
 
 def child(agents: int, sim_s: float) -> None:
@@ -53,7 +53,7 @@ def child(agents: int, sim_s: float) -> None:
 
 def run_one(checkout: Path, agents: int, sim_s: float) -> dict:
     env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(checkout), *(str(checkout / p) for p in PLUGINS)])
+    env["PYTHONPATH"] = os.pathsep.join(str(p) for p in package_roots(checkout))
     env["NUMBA_CACHE_DIR"] = str(checkout / ".numba_cache")
     cmd = [sys.executable, str(Path(__file__).resolve()), "--child", str(agents), "--sim-s",
            str(sim_s)]  # fmt: skip

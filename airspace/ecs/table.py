@@ -71,7 +71,7 @@ class Table:
         unknown = set(init) - set(self.spec)
         if unknown:
             raise KeyError(f"unknown columns {sorted(unknown)}")
-        self._reserve(self.n + n)
+        self.reserve(self.n + n)
         lo, hi = self.n, self.n + n
         eids = self.entities.allocate(n)
         self._eid[lo:hi] = eids
@@ -103,9 +103,6 @@ class Table:
 
     def reserve(self, size: int) -> None:
         """Room for ``size`` rows without growing (the rows' pages are taken when written)."""
-        self._reserve(size)
-
-    def _reserve(self, size: int) -> None:
         if size <= (cap := self._eid.size):
             return
         new = max(size, cap * 3 // 2)  # amortised growth, not a reallocation per spawn

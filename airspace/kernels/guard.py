@@ -406,28 +406,19 @@ def _extent(v, v_min, v_max, horizon, acc):
 def _meet_roofs(xy, lowest, own_reach, z_rule, reach, grid, bmax, block, x0, y0, cell, floor_z,
                 out):  # fmt: skip
     """``systems.guard._may_meet_roofs`` into ``out`` (the same two corridor queries)."""
-    m = xy.shape[0]
-    maybe = np.ones(m, np.bool_)
+    maybe = np.ones(xy.shape[0], np.bool_)
     short = np.flatnonzero(own_reach < reach)
     if short.size:
-        q = np.empty((short.size, 2))
-        for i in range(short.size):
-            q[i, 0], q[i, 1] = xy[short[i], 0], xy[short[i], 1]
-        top = np.empty(short.size)
+        q, top = xy[short], np.empty(short.size)
         _max_along_blocks(grid, bmax, block, x0, y0, cell, q, q, own_reach[short], floor_z, top)
-        for i in range(short.size):
-            maybe[short[i]] = lowest[short[i]] < top[i]
+        maybe[short] = lowest[short] < top
     sel = np.flatnonzero(maybe)
     out[:] = False
     if sel.size:
-        q = np.empty((sel.size, 2))
-        for i in range(sel.size):
-            q[i, 0], q[i, 1] = xy[sel[i], 0], xy[sel[i], 1]
-        top = np.empty(sel.size)
+        q, top = xy[sel], np.empty(sel.size)
         _max_along_blocks(grid, bmax, block, x0, y0, cell, q, q, np.full(sel.size, reach),
                           floor_z, top)  # fmt: skip
-        for i in range(sel.size):
-            out[sel[i]] = z_rule[sel[i]] < top[i]
+        out[sel] = z_rule[sel] < top
 
 
 @nb.njit(cache=True)

@@ -470,8 +470,10 @@ def gather_tracks(t, rows, other, pos, vel, t_obs, source, coop, prio, intent, c
                 v = vel[r, s, x]
                 o_vel[j, x] = v
                 o_pos[j, x] = pos[r, s, x] + v * age
-            o_src[j], o_coop[j], o_prio[j], o_intent[j] = source[r, s], coop[r, s], prio[r, s], intent[r, s]
-            o_conf[j], o_tin[j], o_tcpa[j], o_dcpa[j] = conflict[r, s], t_in[r, s], t_cpa[r, s], d_cpa_h[r, s]
+            o_src[j], o_coop[j] = source[r, s], coop[r, s]
+            o_prio[j], o_intent[j] = prio[r, s], intent[r, s]
+            o_conf[j], o_tin[j] = conflict[r, s], t_in[r, s]
+            o_tcpa[j], o_dcpa[j] = t_cpa[r, s], d_cpa_h[r, s]
             j += 1
     return (ptr, o_owner, o_eid, o_pos, o_vel, o_age, o_src, o_coop, o_prio, o_intent, o_conf,
             o_tin, o_tcpa, o_dcpa)

@@ -206,8 +206,6 @@ def gather_tracks(world, slots, rows: np.ndarray, m: int | None = None) -> Track
     """
     m = rows.size if m is None else m
     tk = world.fleet.view(TrackSlots)
-    if rows.size == 0:
-        rows = np.zeros(0, np.int64)
     ptr, owner, *cols = sensing.gather_tracks(
         world.clock.t_s, np.ascontiguousarray(rows, np.int64), tk.other, tk.pos, tk.vel,
         tk.t_obs, tk.source, tk.coop, tk.prio, tk.intent, tk.conflict, tk.t_in, tk.t_cpa,

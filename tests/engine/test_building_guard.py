@@ -691,7 +691,8 @@ def _street_fleet(rng, n):
     e = SimpleNamespace(accel_max=rng.uniform(1.0, 4.0, n), accel_box=rng.random(n) < 0.4,
                         v_min=rng.choice([0.0, 5.0], n), v_max=rng.uniform(10.0, 40.0, n),
                         radius=rng.uniform(0.5, 6.0, n), vz_accel_max=rng.uniform(0.5, 3.0, n),
-                        climb_max=rng.uniform(2.0, 8.0, n), descent_max=rng.uniform(2.0, 6.0, n))  # fmt: skip
+                        climb_max=rng.uniform(2.0, 8.0, n),
+                        descent_max=rng.uniform(2.0, 6.0, n))  # fmt: skip
     c = SimpleNamespace(acc_cmd=rng.normal(0.0, 1.5, (n, 3)) * (rng.random((n, 1)) < 0.7))
     return k, e, c
 

@@ -166,7 +166,8 @@ def recognised_tracks(t_pos, t_vel, age, owner, pos, vel, psi, max_age_s, window
     keep = np.empty(k, np.int64)
     n = 0
     for t in range(k):
-        if age[t] <= max_age_s and (not windowed or abs(t_pos[t, 2] - pos[owner[t], 2]) <= window_m):
+        dz = abs(t_pos[t, 2] - pos[owner[t], 2])
+        if age[t] <= max_age_s and (not windowed or dz <= window_m):
             keep[n] = t
             n += 1
     own = np.empty(n, np.int64)

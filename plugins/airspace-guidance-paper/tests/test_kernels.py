@@ -1,4 +1,5 @@
-"""The compiled loops of the avoidance law equal, bit for bit, the numpy formulation they replace."""
+"""The compiled loops of the avoidance law equal, bit for bit, the numpy formulations they
+replace."""
 
 from __future__ import annotations
 
