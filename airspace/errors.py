@@ -7,6 +7,8 @@ keeps its traceback.
 
 from __future__ import annotations
 
+import signal
+
 
 class AirspaceError(Exception):
     """Base of every error airspace raises on purpose."""
@@ -50,3 +52,25 @@ class CapacityError(AirspaceError):
 
 class RunFailed(AirspaceError):
     """A run could not finish (e.g. its results could not be written); the manifest says so."""
+
+
+class Interrupted(BaseException):
+    """SIGTERM/SIGINT arrived; the run stops and writes what it has under partial names."""
+
+    def __init__(self, signum: int = signal.SIGTERM) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def interruption(exc: BaseException) -> Interrupted | None:
+    """The :class:`Interrupted` behind ``exc``, if any. A signal that arrives while a compiled
+    kernel's call is being set up or returned raises :class:`Interrupted` inside the call, and
+    Python reports it as a ``SystemError`` ("returned a result with an exception set") whose
+    cause it is; that error is the interruption, not a fault."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, Interrupted):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None

@@ -26,6 +26,7 @@ from numba.core import event as _nb_event
 from airspace import __version__
 from airspace.config.schema import Resolved
 from airspace.ecs.world import World
+from airspace.errors import Interrupted, interruption
 from airspace.features import Hooks
 from airspace.results import tables
 from airspace.results.provenance import git_commit as _git_commit
@@ -56,14 +57,6 @@ __all__ = [
     "manifest_status",
     "run",
 ]  # fmt: skip
-
-
-class Interrupted(BaseException):
-    """SIGTERM/SIGINT arrived; the run stops and writes what it has under partial names."""
-
-    def __init__(self, signum: int = signal.SIGTERM) -> None:
-        super().__init__(signal.Signals(signum).name)
-        self.signum = signum
 
 
 def build_world(resolved: Resolved, *, backend: str = "embree") -> World:
@@ -200,6 +193,10 @@ def _run(resolved, out, sig, progress, backend, argv, keep=None) -> Summary:
                 if progress is not None and step % 50 == 0:
                     progress(world.clock.t_s, scn.run.duration_s, world.fleet.n)
         except Interrupted:
+            status = "interrupted"
+        except Exception as exc:  # a signal inside a compiled call: see interruption()
+            if interruption(exc) is None:
+                raise
             status = "interrupted"
         finally:
             jit.__exit__(None, None, None)

@@ -12,7 +12,7 @@ import numpy as np
 from airspace.components import Agent, Control, Envelope, Kinematics, Route, TrackSlots
 from airspace.config.schema import CourseKeeping
 from airspace.ecs.schedule import Phase, system
-from airspace.errors import PluginError
+from airspace.errors import PluginError, interruption
 from airspace.guidance.protocol import GuidanceBatch, GuidanceOutput, Tracks
 from airspace.kernels import dynamics, sensing
 from airspace.systems.air import AirMass, fly
@@ -180,6 +180,8 @@ def _decide(world, slots, inst, rows: np.ndarray) -> None:
     except PluginError:
         raise
     except Exception as exc:  # a plugin's bug is reported with its name and the sim time
+        if (stop := interruption(exc)) is not None:  # a signal inside a compiled call
+            raise stop from None
         raise PluginError(
             inst.name, f"decide() raised at t={world.clock.t_s:.2f} s: {exc!r}"
         ) from exc

@@ -15,6 +15,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import fuzzlib
 import pytest
@@ -24,6 +25,8 @@ from airspace.config import schema
 from airspace.ecs.world import World
 from airspace.errors import ConfigError, RunFailed
 from airspace.results import tables
+
+ROOT = Path(__file__).resolve().parents[2]
 
 ENOSPC = OSError(errno.ENOSPC, "No space left on device")
 
@@ -364,3 +367,47 @@ def test_a_new_run_removes_only_the_stale_results(resolved, tmp_path):
                 "agents.parquet.partial", "traffic.parquet"} & names  # fmt: skip
     assert fuzzlib.manifest(out)["status"] == "complete"
     assert not fuzzlib.tables_ok(out)
+
+
+def _signal_inside_a_compiled_call():
+    """What Python raises when SIGTERM arrives while a compiled kernel's call returns: a
+    ``SystemError`` whose cause is the handler's ``Interrupted``."""
+    from airspace.errors import Interrupted
+
+    try:
+        raise Interrupted(signal.SIGTERM)
+    except Interrupted as stop:
+        raise SystemError("returned a result with an exception set") from stop
+
+
+@pytest.mark.parametrize("where", ["plugin", "system"])
+def test_a_signal_inside_a_compiled_call_interrupts_the_run(tmp_path, monkeypatch, where):
+    """The run stops as interrupted (partial tables, a truthful manifest), not as a plugin's
+    or the engine's fault, wherever the signal lands."""
+    import airspace_guidance_paper.plugins as paper
+
+    from airspace.systems import guard
+
+    calls = {"n": 0}
+
+    def late(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] > 5:
+            _signal_inside_a_compiled_call()
+        return plain(*args, **kwargs)
+
+    if where == "plugin":
+        plain = paper._PaperGuidance.decide
+
+        def decide(self, batch, out):  # the signature the plugin contract checks
+            return late(self, batch, out)
+
+        monkeypatch.setattr(paper._PaperGuidance, "decide", decide)
+    else:
+        plain = guard._horizontal_rows
+        monkeypatch.setattr(guard, "_horizontal_rows", late)
+    cfg = schema.load(ROOT / "worlds" / "city.yaml", ["fleets.0.count=30", "run.duration_s=5"])
+    s = runner.run(cfg, tmp_path / "o")
+    assert calls["n"] > 5
+    assert s.status == "interrupted"
+    assert runner.manifest_status(tmp_path / "o") == "interrupted"
